@@ -1,0 +1,21 @@
+"""Session-wide test set-up: DDS confined to loopback and a fresh ROS domain per session.
+
+Set before any rclpy Context exists, so both in-process nodes and the node processes that
+end-to-end tests start inherit it.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PROFILE = ROOT / "vibrogyro_ros" / "config" / "fastdds_localhost.xml"
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(PROFILE)
+# A fresh domain each session: parallel sessions on one machine must not cross-talk.
+os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 100))
+os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)

@@ -1,0 +1,3 @@
+"""The ``vibrogyro`` command line: one module per sub-command, dispatched by :mod:`.main`."""
+
+from __future__ import annotations

@@ -1,0 +1,238 @@
+"""Validated, immutable parameters of the resonator model, eq. (1) of Bugrov (2005).
+
+All quantities are *per unit mass* and in SI-consistent units (rad/s, rad²/s², 1/s, m/s²):
+the model never needs the mass itself except for noise (see :mod:`vibrogyro_ros.core.noise`).
+
+Every dataclass validates itself on construction and raises :class:`ValueError` whose
+message starts with the offending field name, so that a ROS parameter callback can reuse
+the same check and hand the message back as ``SetParametersResult.reason``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+#: Fewest samples per resonance period accepted by the propagator and the estimators.
+MIN_SAMPLES_PER_PERIOD = 8.0
+
+
+def _finite(name: str, value: float) -> float:
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: must be finite, got {value!r}")
+    return v
+
+
+def _nonneg(name: str, value: float) -> float:
+    v = _finite(name, value)
+    if v < 0.0:
+        raise ValueError(f"{name}: must be >= 0, got {value!r}")
+    return v
+
+
+def _positive(name: str, value: float) -> float:
+    v = _finite(name, value)
+    if v <= 0.0:
+        raise ValueError(f"{name}: must be > 0, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True, kw_only=True)
+class ResonatorParams:
+    """Suspension, damping and constant base motion of the proof mass, eq. (1).
+
+    Parameters
+    ----------
+    k_xx, k_yy, k_xy
+        Stiffness per unit mass (rad²/s²); the stiffness matrix must be positive definite.
+    c_xx, c_yy, c_xy
+        Viscous damping per unit mass (1/s) acting on case-frame velocities; the damping
+        matrix must be positive semi-definite. ``c_xx = c_yy = ε`` is the paper's isotropic
+        damping of eq. (2); ``c_xy`` models cross-damping.
+    omega_x, omega_y
+        Constant in-plane components of the base rate (rad/s), eq. (1).
+    accel_x, accel_y
+        Constant linear acceleration of the case origin, W (m/s²), eq. (1).
+    """
+
+    k_xx: float
+    k_yy: float
+    k_xy: float = 0.0
+    c_xx: float = 0.0
+    c_yy: float = 0.0
+    c_xy: float = 0.0
+    omega_x: float = 0.0
+    omega_y: float = 0.0
+    accel_x: float = 0.0
+    accel_y: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            _finite(f.name, getattr(self, f.name))
+        _positive("k_xx", self.k_xx)
+        _positive("k_yy", self.k_yy)
+        if self.k_xx * self.k_yy - self.k_xy**2 <= 0.0:
+            raise ValueError(
+                "k_xy: stiffness matrix must be positive definite "
+                f"(k_xx*k_yy > k_xy^2), got k_xy={self.k_xy!r}"
+            )
+        _nonneg("c_xx", self.c_xx)
+        _nonneg("c_yy", self.c_yy)
+        if self.c_xx * self.c_yy - self.c_xy**2 < 0.0:
+            raise ValueError(
+                "c_xy: damping matrix must be positive semi-definite "
+                f"(c_xx*c_yy >= c_xy^2), got c_xy={self.c_xy!r}"
+            )
+
+    @classmethod
+    def isotropic(cls, *, omega_n: float, eps: float = 0.0) -> ResonatorParams:
+        """Isotropic suspension of eq. (2): ``k/m = ωn²``, ``r/m = ε``."""
+        w = _positive("omega_n", omega_n)
+        return cls(k_xx=w * w, k_yy=w * w, c_xx=eps, c_yy=eps)
+
+    @classmethod
+    def identification(
+        cls, *, h: float, omega_n_sq: float, k_xy: float, eps: float
+    ) -> ResonatorParams:
+        """Identification set-up of eqs. (27)/(28), parametrized as in (38).
+
+        ``k_xx/m = ωn² + h``, ``k_yy/m = ωn² − h``; the ``−ε ẋ`` part of the forcing (28)
+        is isotropic damping ``c_xx = c_yy = ε``.
+        """
+        return cls(
+            k_xx=omega_n_sq + h, k_yy=omega_n_sq - h, k_xy=k_xy, c_xx=eps, c_yy=eps
+        )
+
+    @property
+    def omega_n(self) -> float:
+        """Mean natural frequency, ``sqrt((k_xx + k_yy)/2)`` (rad/s), eq. (38)."""
+        return math.sqrt(0.5 * (self.k_xx + self.k_yy))
+
+    @property
+    def omega_min(self) -> float:
+        """Lowest natural frequency, sqrt of the smallest eigenvalue of the stiffness."""
+        mean = 0.5 * (self.k_xx + self.k_yy)
+        half = math.hypot(0.5 * (self.k_xx - self.k_yy), self.k_xy)
+        return math.sqrt(mean - half)
+
+    @property
+    def omega_max(self) -> float:
+        """Highest natural frequency, sqrt of the largest eigenvalue of the stiffness."""
+        mean = 0.5 * (self.k_xx + self.k_yy)
+        half = math.hypot(0.5 * (self.k_xx - self.k_yy), self.k_xy)
+        return math.sqrt(mean + half)
+
+    @property
+    def is_isotropic_stiffness(self) -> bool:
+        """True for ``k_xx == k_yy`` and ``k_xy == 0`` (the ideal suspension (26))."""
+        return self.k_xx == self.k_yy and self.k_xy == 0.0
+
+    @property
+    def is_isotropic_damping(self) -> bool:
+        """True for ``c_xx == c_yy`` and ``c_xy == 0``."""
+        return self.c_xx == self.c_yy and self.c_xy == 0.0
+
+    @property
+    def has_base_extras(self) -> bool:
+        """True when Ωx, Ωy or W is non-zero (terms beyond eq. (2))."""
+        return any(
+            v != 0.0 for v in (self.omega_x, self.omega_y, self.accel_x, self.accel_y)
+        )
+
+    def check_sample_step(self, dt: float, *, name: str = "dt") -> float:
+        """Validate a sample step against the fastest resonance; return it as float."""
+        step = _positive(name, dt)
+        period = 2.0 * math.pi / self.omega_max
+        if step > period / MIN_SAMPLES_PER_PERIOD:
+            raise ValueError(
+                f"{name}: {step!r} s gives {period / step:.3g} samples per resonance period; "
+                f"at least {MIN_SAMPLES_PER_PERIOD:g} are needed (dt <= {period / 8:.6g} s)"
+            )
+        return step
+
+    def check_rate(self, omega_z: ArrayLike, *, name: str = "omega_z") -> NDArray[np.float64]:
+        """Validate rate samples: finite and ``|Ωz| < ωmin``; return them as a float array."""
+        w = np.asarray(omega_z, dtype=np.float64)
+        if not np.all(np.isfinite(w)):
+            raise ValueError(f"{name}: rate samples must be finite (NaN or inf found)")
+        if w.size and float(np.max(np.abs(w))) >= self.omega_min:
+            raise ValueError(
+                f"{name}: |Ωz| reaches {float(np.max(np.abs(w))):.6g} rad/s, not below the "
+                f"lowest natural frequency {self.omega_min:.6g} rad/s (model loses its meaning)"
+            )
+        return w
+
+
+@dataclass(frozen=True, kw_only=True)
+class Drive:
+    """Sinusoidal external force per unit mass, ``F/m = a sin(ω t + p)`` on each axis.
+
+    The forced-oscillation mode (3) drives y only; the identification forcing (28) drives
+    both axes in phase with equal amplitude ``f``.
+    """
+
+    omega: float
+    amp_x: float = 0.0
+    phase_x: float = 0.0
+    amp_y: float = 0.0
+    phase_y: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            _finite(f.name, getattr(self, f.name))
+        _nonneg("omega", self.omega)
+
+    @classmethod
+    def identification(cls, *, omega: float, f: float) -> Drive:
+        """The sinusoidal part of the forcing (28): ``f sin ωt`` on both axes."""
+        return cls(omega=_positive("omega", omega), amp_x=f, amp_y=f)
+
+    @classmethod
+    def forced_y(cls, *, omega: float, f: float, phase: float = 0.0) -> Drive:
+        """The forced mode's drive (3): ``Fy/m = f sin(ω t + φ1)``, ``Fx = 0``."""
+        return cls(omega=_positive("omega", omega), amp_y=f, phase_y=phase)
+
+    @property
+    def is_zero(self) -> bool:
+        """True when the drive applies no force."""
+        return self.amp_x == 0.0 and self.amp_y == 0.0
+
+    def force(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Force per unit mass at times ``t``: array of shape ``(len(t), 2)``."""
+        tt = np.asarray(t, dtype=np.float64)
+        out = np.empty(tt.shape + (2,))
+        out[..., 0] = self.amp_x * np.sin(self.omega * tt + self.phase_x)
+        out[..., 1] = self.amp_y * np.sin(self.omega * tt + self.phase_y)
+        return out
+
+
+def check_state(state: ArrayLike, *, name: str = "state0") -> NDArray[np.float64]:
+    """Validate a mass state ``(x, y, ẋ, ẏ)`` (case frame); return a float copy."""
+    s = np.array(state, dtype=np.float64).reshape(-1)
+    if s.shape != (4,):
+        raise ValueError(f"{name}: must hold 4 values (x, y, vx, vy), got {s.size}")
+    if not np.all(np.isfinite(s)):
+        raise ValueError(f"{name}: must be finite, got {s.tolist()!r}")
+    return s
+
+
+def check_time_grid(t: ArrayLike, *, name: str = "t") -> NDArray[np.float64]:
+    """Validate a strictly increasing, finite time grid; return it as a float array."""
+    tt = np.asarray(t, dtype=np.float64).reshape(-1)
+    if tt.size == 0:
+        raise ValueError(f"{name}: time grid is empty")
+    if not np.all(np.isfinite(tt)):
+        raise ValueError(f"{name}: time grid must be finite")
+    if tt.size > 1 and not np.all(np.diff(tt) > 0.0):
+        raise ValueError(f"{name}: time grid must be strictly increasing")
+    return tt
+
+
+def as_dict(obj: Any) -> dict[str, float]:
+    """Flat ``{field: value}`` of a parameter dataclass (for recordings and ROS params)."""
+    return {f.name: float(getattr(obj, f.name)) for f in fields(obj)}
