@@ -1,0 +1,866 @@
+"""Identification of the suspension stiffness from forced oscillation, section 6 of Bugrov (2005).
+
+Two methods on the same measurements of the forced motion (27)/(28) (base at rest, isotropic
+damping ``ε`` applied as part of the forcing, drive ``f sin ωt`` on both axes):
+
+* **The paper's procedure** (eqs. 31, 32, 39, 40, 43, 38), reproduced exactly:
+  :func:`ellipse_from_state` turns one measured state into the ellipse ``a, b, φ`` (31)/(32);
+  :func:`candidates` gives the four triples ``(h, ωn², k_xy/m)`` of (39)/(40) and of the
+  mirrored parametrization (41)/(43); :func:`common_triple` keeps the triple that repeats in
+  tests at different ``ω``; ``k_xx/m = ωn² + h``, ``k_yy/m = ωn² − h`` (38).
+  :func:`identify_paper` chains them.
+
+* **Beyond the paper**: the elimination of ``ϑ0`` in (35) throws away the phase of the
+  response against the known drive. Keeping it (:func:`demodulate`, or :func:`response_from_state`)
+  gives the complex steady-state amplitudes ``X`` with ``(K − ω² I + iω C) X = F``, which is
+  *linear* in the stiffness (and damping) entries; :func:`identify_least_squares` solves it
+  over one or several frequencies and reports residual, rank and condition number.
+
+Every formula printed in section 6 ((32), (34), (36), (37), (39), (40), (42), (43)) was checked
+numerically against the exact steady state and found correct as printed. Two facts found
+here and used only as documented extras: ``b = |H|/(ω a)`` is the same quantity as the
+printed ``b`` of (32) without its cancellation for thin ellipses, and the sign of ``H``
+tells which parametrization is the physical one ((30) with ``b > 0`` has ``H = +ωab``,
+(41) has ``H = −ωab``), see :attr:`CandidateSet.preferred_family`.
+
+Failures of the data (no real root of (40), no triple common to the tests, a degenerate
+line-shaped ellipse, a rank-deficient least-squares problem) are *results* with a ``status``
+and a ``message``, not exceptions; exceptions are reserved for invalid arguments.
+
+A simulator of the test run, :func:`simulate_forced`, integrates the constant-coefficient
+linear system exactly (matrix exponential of the system augmented with the drive oscillator).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+from vibrogyro_ros.core.params import Drive, ResonatorParams, check_state
+
+#: Family label of the triples from parametrization (30), eqs. (39)/(40) (``h >= 0``).
+FAMILY_30 = 1
+#: Family label of the triples from the mirrored parametrization (41), eqs. (43)/(40) (``h <= 0``).
+FAMILY_41 = -1
+
+#: Default relative tolerance for two triples of different tests to count as the same.
+DEFAULT_MATCH_TOL = 1e-6
+
+
+def _finite(name: str, value: float) -> float:
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: must be finite, got {value!r}")
+    return v
+
+
+def _positive(name: str, value: float) -> float:
+    v = _finite(name, value)
+    if v <= 0.0:
+        raise ValueError(f"{name}: must be > 0, got {value!r}")
+    return v
+
+
+# --------------------------------------------------------------------------------------
+# The paper's procedure
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class Ellipse:
+    """Ellipse of a harmonic motion at frequency ``ω`` through one measured state, eq. (32).
+
+    Parameters
+    ----------
+    a, b
+        Semi-major and semi-minor axes (``a >= b >= 0``).
+    phi
+        Angle of the major axis from Ox, in ``(−π/2, π/2]``.
+    energy
+        ``E = (ω²(x² + y²) + ẋ² + ẏ²)/2`` of (31).
+    momentum
+        ``H = x ẏ − y ẋ`` of (31); ``|H| = ω a b``.
+    """
+
+    a: float
+    b: float
+    phi: float
+    energy: float
+    momentum: float
+
+    def __post_init__(self) -> None:
+        for name in ("a", "b", "phi", "energy", "momentum"):
+            _finite(name, getattr(self, name))
+        if self.b < 0.0:
+            raise ValueError(f"b: must be >= 0, got {self.b!r}")
+        if self.a < self.b:
+            raise ValueError(f"a: must be >= b, got a={self.a!r} < b={self.b!r}")
+
+
+def ellipse_from_state(*, x: float, y: float, vx: float, vy: float, omega: float) -> Ellipse:
+    """Semi-axes and orientation of the forced ellipse through the state, eqs. (31)/(32).
+
+    Parameters
+    ----------
+    x, y, vx, vy
+        Measured position and velocity of the mass (case frame).
+    omega
+        Drive frequency ``ω`` (rad/s), > 0.
+
+    Returns
+    -------
+    Ellipse
+        ``a`` as printed in (32); ``b = |H|/(ω a)``, which equals the printed
+        ``sqrt(E − sqrt(E² − ω²H²))/ω`` (their product is ``|H|/ω``) but does not lose
+        digits by cancellation when the ellipse is thin; ``φ`` from the atan2 of the printed
+        ``sin 2φ`` and ``cos 2φ`` (their common positive denominator drops out).
+    """
+    w = _positive("omega", omega)
+    xs, ys, us, vs = (_finite(n, v) for n, v in (("x", x), ("y", y), ("vx", vx), ("vy", vy)))
+    energy = 0.5 * (w * w * (xs * xs + ys * ys) + us * us + vs * vs)
+    momentum = xs * vs - ys * us
+    # E² − ω²H² = ((ω²(x²−y²) + ẋ²−ẏ²)/2)² + (ω²xy + ẋẏ)², a sum of squares: no negative
+    # round-off under the root, unlike the printed difference.
+    s2 = w * w * xs * ys + us * vs
+    c2 = 0.5 * (w * w * (xs * xs - ys * ys) + us * us - vs * vs)
+    root = math.hypot(s2, c2)
+    a = math.sqrt(energy + root) / w
+    b = abs(momentum) / (w * a) if a > 0.0 else 0.0
+    phi = 0.5 * math.atan2(s2, c2)
+    if phi <= -0.5 * math.pi:  # keep (−π/2, π/2]
+        phi += math.pi
+    return Ellipse(a=a, b=min(b, a), phi=phi, energy=energy, momentum=momentum)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Triple:
+    """One candidate ``(h, ωn², k_xy/m)`` of the paper's procedure, parametrized as in (38).
+
+    Parameters
+    ----------
+    h
+        Stiffness anisotropy ``(k_xx − k_yy)/(2m)`` (rad²/s²).
+    omega_n_sq
+        Nominal natural frequency squared ``(k_xx + k_yy)/(2m)`` (rad²/s²).
+    k_xy
+        Cross stiffness per unit mass (rad²/s²).
+    family
+        :data:`FAMILY_30` (eqs. (30)/(39)) or :data:`FAMILY_41` (mirrored (41)/(43)).
+    """
+
+    h: float
+    omega_n_sq: float
+    k_xy: float
+    family: int = FAMILY_30
+
+    def __post_init__(self) -> None:
+        for name in ("h", "omega_n_sq", "k_xy"):
+            _finite(name, getattr(self, name))
+        if self.family not in (FAMILY_30, FAMILY_41):
+            raise ValueError(f"family: must be {FAMILY_30} or {FAMILY_41}, got {self.family!r}")
+
+    @property
+    def k_xx(self) -> float:
+        """``k_xx/m = ωn² + h``, eq. (38)."""
+        return self.omega_n_sq + self.h
+
+    @property
+    def k_yy(self) -> float:
+        """``k_yy/m = ωn² − h``, eq. (38)."""
+        return self.omega_n_sq - self.h
+
+    def distance(self, other: Triple) -> float:
+        """Largest component difference, relative to the larger ``|ωn²|`` (at least 1)."""
+        scale = max(1.0, abs(self.omega_n_sq), abs(other.omega_n_sq))
+        return (
+            max(
+                abs(self.h - other.h),
+                abs(self.omega_n_sq - other.omega_n_sq),
+                abs(self.k_xy - other.k_xy),
+            )
+            / scale
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class CandidateSet:
+    """The candidates of one test at one frequency: eqs. (39), (40), (43).
+
+    Parameters
+    ----------
+    omega
+        Drive frequency of the test (rad/s).
+    ellipse
+        The measured ellipse the candidates come from.
+    triples
+        Four triples, family (39) first (``h >= 0``), then (43) (``h <= 0``), each family in
+        ascending ``ωn²`` (the paper's table order); empty when ``status != "ok"``.
+    discriminant
+        Discriminant of the quadratic (40), the same for both families (NaN if degenerate).
+    status
+        ``"ok"``, ``"no_real_root"`` ((40) has negative discriminant, e.g. noisy a, b, φ)
+        or ``"degenerate"`` (``a b = 0``: a line or no motion; (39) divides by ``ab``).
+    message
+        Human-readable explanation of ``status``.
+    preferred_family
+        The parametrization that runs the ellipse in the measured direction, from the sign
+        of ``H``: (30) with ``b > 0`` has ``H = +ω a b`` and (41) has ``H = −ω a b``, and the
+        true triple lies in that family (checked numerically; the paper does not use this and
+        selects with a second test instead). 0 when the sign of ``H`` was not given.
+    """
+
+    omega: float
+    ellipse: Ellipse
+    triples: tuple[Triple, ...]
+    discriminant: float
+    status: str
+    message: str
+    preferred_family: int = 0
+
+
+def _family_quadratic(
+    *, a: float, b: float, phi: float, omega: float, eps: float, f: float
+) -> tuple[float, float, float, float, float]:
+    """Coefficients of (40) for one parametrization, with ``h`` of (39) and the k_xy offset."""
+    s2, c2 = math.sin(2.0 * phi), math.cos(2.0 * phi)
+    sum2, dif2 = a * a + b * b, a * a - b * b
+    ratio = eps * omega / (2.0 * a * b)
+    h = ratio * (sum2 - dif2 * s2)
+    qa = sum2 + dif2 * s2
+    qb = (a**4 - b**4) * eps * omega * c2 / (a * b)
+    qc = (
+        sum2 * sum2 * eps * eps * omega * omega * (sum2 - dif2 * s2) / (4.0 * a * a * b * b) - f * f
+    )
+    return h, qa, qb, qc, ratio * dif2 * c2
+
+
+def _quadratic_roots(qa: float, qb: float, qc: float) -> tuple[float, float] | None:
+    disc = qb * qb - 4.0 * qa * qc
+    if disc < 0.0:
+        return None
+    # Cancellation-free form: the root of larger magnitude first, then Vieta.
+    q = -0.5 * (qb + math.copysign(math.sqrt(disc), qb))
+    if q == 0.0:
+        return (0.0, 0.0)
+    r1, r2 = q / qa, qc / q
+    return (min(r1, r2), max(r1, r2))
+
+
+def candidates(
+    *,
+    a: float,
+    b: float,
+    phi: float,
+    omega: float,
+    eps: float,
+    f: float,
+    momentum: float | None = None,
+) -> CandidateSet:
+    """Return the four triples ``(h, ωn², k_xy/m)`` of one test, eqs. (39), (40) and (43).
+
+    For (30): ``h`` from (39), the two roots ``u = ωn² − ω²`` of (40), then ``k_xy/m`` from
+    (39). For the mirrored (41) the same formulas with the angle ``π/2 − φ`` and ``h`` of
+    opposite sign (43); ``a``, ``b`` are the same.
+
+    Parameters
+    ----------
+    a, b, phi
+        The measured ellipse, eq. (32) (see :func:`ellipse_from_state`).
+    omega, eps, f
+        Drive frequency (rad/s), damping of the forcing (1/s) and drive amplitude per unit
+        mass, eq. (28); all > 0.
+    momentum
+        The measured ``H`` of (31), optional: only its sign is used, to set
+        :attr:`CandidateSet.preferred_family`.
+
+    Returns
+    -------
+    CandidateSet
+        With ``status`` ``"ok"`` and four triples, or an empty set and a reason.
+    """
+    w = _positive("omega", omega)
+    e = _positive("eps", eps)
+    ff = _positive("f", f)
+    if momentum is None:
+        mom, family = w * a * b, 0
+    else:
+        mom = _finite("momentum", momentum)
+        family = FAMILY_30 if mom >= 0.0 else FAMILY_41
+    ell = Ellipse(a=a, b=b, phi=phi, energy=0.5 * w * w * (a * a + b * b), momentum=mom)
+    return _candidates_of(ell, omega=w, eps=e, f=ff, preferred=family)
+
+
+def _candidates_of(
+    ell: Ellipse, *, omega: float, eps: float, f: float, preferred: int
+) -> CandidateSet:
+    a, b = ell.a, ell.b
+    if a * b <= 0.0 or not math.isfinite(eps * omega / (a * b)):
+        return CandidateSet(
+            omega=omega,
+            ellipse=ell,
+            triples=(),
+            discriminant=math.nan,
+            status="degenerate",
+            message=(
+                f"omega={omega:g}: the ellipse is degenerate (a={a:.6g}, b={b:.6g}); "
+                "(39) divides by a*b"
+            ),
+            preferred_family=preferred,
+        )
+    triples: list[Triple] = []
+    disc = math.nan
+    for family, angle in ((FAMILY_30, ell.phi), (FAMILY_41, 0.5 * math.pi - ell.phi)):
+        h, qa, qb, qc, offset = _family_quadratic(
+            a=ell.a, b=ell.b, phi=angle, omega=omega, eps=eps, f=f
+        )
+        disc = qb * qb - 4.0 * qa * qc
+        roots = _quadratic_roots(qa, qb, qc)
+        if roots is None:
+            return CandidateSet(
+                omega=omega,
+                ellipse=ell,
+                triples=(),
+                discriminant=disc,
+                status="no_real_root",
+                message=(
+                    f"omega={omega:g}: eq. (40) has no real root (discriminant {disc:.3e}); "
+                    "the measured a, b, phi are not consistent with f and eps (noise?)"
+                ),
+                preferred_family=preferred,
+            )
+        for u in roots:
+            triples.append(
+                Triple(h=family * h, omega_n_sq=u + omega * omega, k_xy=u + offset, family=family)
+            )
+    return CandidateSet(
+        omega=omega,
+        ellipse=ell,
+        triples=tuple(triples),
+        discriminant=disc,
+        status="ok",
+        message=f"omega={omega:g}: four candidate triples",
+        preferred_family=preferred,
+    )
+
+
+def candidates_from_state(*, state: ArrayLike, omega: float, eps: float, f: float) -> CandidateSet:
+    """Return the candidates of one test from one measured state ``(x, y, ẋ, ẏ)``.
+
+    Eqs. (31)/(32) then (39), (40), (43): :func:`ellipse_from_state` then :func:`candidates`.
+    """
+    s = check_state(state, name="state")
+    ell = ellipse_from_state(x=s[0], y=s[1], vx=s[2], vy=s[3], omega=omega)
+    return candidates(
+        a=ell.a, b=ell.b, phi=ell.phi, omega=omega, eps=eps, f=f, momentum=ell.momentum
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class PaperResult:
+    """Outcome of the paper's selection step (item 6 of the procedure).
+
+    Parameters
+    ----------
+    status
+        ``"ok"``; ``"single_test"`` (one frequency: the triple cannot be selected);
+        ``"no_real_root"`` / ``"degenerate"`` (a test has no candidates);
+        ``"no_common_triple"`` (no triple repeats within ``tol``, e.g. noise);
+        ``"ambiguous"`` (more than one triple repeats, e.g. equal frequencies).
+    message
+        Human-readable explanation of ``status``.
+    tests
+        The candidate sets of every test, in input order.
+    solution
+        The repeated triple (mean over the tests) when ``status == "ok"``; for
+        ``"no_common_triple"`` and ``"ambiguous"`` the best match, for inspection.
+    mismatch
+        Largest :meth:`Triple.distance` between the matched triples (NaN if none).
+    tol
+        The matching tolerance used.
+    """
+
+    status: str
+    message: str
+    tests: tuple[CandidateSet, ...]
+    solution: Triple | None
+    mismatch: float
+    tol: float
+
+    @property
+    def ok(self) -> bool:
+        """True when a unique triple was selected."""
+        return self.status == "ok"
+
+
+def common_triple(tests: Sequence[CandidateSet], *, tol: float = DEFAULT_MATCH_TOL) -> PaperResult:
+    """Select the triple present in every test (item 6 of the paper's procedure).
+
+    Each triple of the first test is matched with its nearest triple (same family) in every
+    other test; it repeats when all those distances are at most ``tol`` (relative to ``ωn²``).
+
+    Parameters
+    ----------
+    tests
+        Candidate sets at different frequencies (at least two are needed to select).
+    tol
+        Relative matching tolerance, > 0 (noise-free data match to ~1e-12).
+
+    Returns
+    -------
+    PaperResult
+        Never raises for bad *data*; only for bad arguments.
+    """
+    tol = _positive("tol", tol)
+    sets = tuple(tests)
+    if not sets:
+        raise ValueError("tests: at least one candidate set is needed")
+    bad = [t for t in sets if t.status != "ok"]
+    if bad:
+        return PaperResult(
+            status=bad[0].status,
+            message="; ".join(t.message for t in bad),
+            tests=sets,
+            solution=None,
+            mismatch=math.nan,
+            tol=tol,
+        )
+    if len(sets) == 1:
+        return PaperResult(
+            status="single_test",
+            message=(
+                "one test frequency only: its four triples cannot be told apart "
+                "(the paper needs a second omega)"
+            ),
+            tests=sets,
+            solution=None,
+            mismatch=math.nan,
+            tol=tol,
+        )
+    scored: list[tuple[float, Triple]] = []
+    for cand in sets[0].triples:
+        worst = 0.0
+        group = [cand]
+        for other in sets[1:]:
+            same = [t for t in other.triples if t.family == cand.family]
+            nearest = min(same, key=cand.distance)
+            worst = max(worst, cand.distance(nearest))
+            group.append(nearest)
+        mean = Triple(
+            h=float(np.mean([g.h for g in group])),
+            omega_n_sq=float(np.mean([g.omega_n_sq for g in group])),
+            k_xy=float(np.mean([g.k_xy for g in group])),
+            family=cand.family,
+        )
+        scored.append((worst, mean))
+    scored.sort(key=lambda s: s[0])
+    hits = [s for s in scored if s[0] <= tol]
+    best_mismatch, best = scored[0]
+    if not hits:
+        status, message = (
+            "no_common_triple",
+            f"no triple repeats in all {len(sets)} tests within tol={tol:g} "
+            f"(closest mismatch {best_mismatch:.3e}); noisy data, or tests too alike",
+        )
+    elif len(hits) > 1:
+        status, message = (
+            "ambiguous",
+            f"{len(hits)} triples repeat within tol={tol:g}; use more distinct frequencies",
+        )
+    else:
+        status, message = "ok", f"one triple repeats in all {len(sets)} tests"
+    return PaperResult(
+        status=status, message=message, tests=sets, solution=best, mismatch=best_mismatch, tol=tol
+    )
+
+
+def identify_paper(
+    *,
+    omegas: Sequence[float],
+    states: ArrayLike,
+    eps: float,
+    f: float,
+    tol: float = DEFAULT_MATCH_TOL,
+) -> PaperResult:
+    """Run the paper's whole procedure: one measured state per test frequency → the triple.
+
+    Parameters
+    ----------
+    omegas
+        Drive frequencies of the tests (rad/s).
+    states
+        Measured ``(x, y, ẋ, ẏ)`` after settling, one row per frequency, shape ``(n, 4)``.
+    eps, f
+        Damping and drive amplitude of the forcing (28).
+    tol
+        Relative matching tolerance of :func:`common_triple`.
+    """
+    w = [_positive("omegas", v) for v in omegas]
+    st = np.asarray(states, dtype=np.float64)
+    if st.ndim != 2 or st.shape != (len(w), 4):
+        raise ValueError(
+            f"states: need shape ({len(w)}, 4) for {len(w)} frequencies, got {st.shape}"
+        )
+    sets = [candidates_from_state(state=st[i], omega=w[i], eps=eps, f=f) for i in range(len(w))]
+    return common_triple(sets, tol=tol)
+
+
+# --------------------------------------------------------------------------------------
+# Beyond the paper: phase-keeping linear least squares
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class Response:
+    """Steady-state complex amplitudes at one drive frequency: ``x(t) = Re(X e^{iωt})``.
+
+    Parameters
+    ----------
+    omega
+        Drive frequency (rad/s).
+    x, y
+        Complex amplitudes of x and y against ``e^{iωt}`` (drive ``f sin ωt`` is
+        ``Re(−i f e^{iωt})``).
+    fit_residual
+        RMS misfit of the sampled signal to the pure sinusoid (0 for a single state).
+    """
+
+    omega: float
+    x: complex
+    y: complex
+    fit_residual: float = 0.0
+
+    def __post_init__(self) -> None:
+        _positive("omega", self.omega)
+        for name in ("x", "y"):
+            v = complex(getattr(self, name))
+            if not (math.isfinite(v.real) and math.isfinite(v.imag)):
+                raise ValueError(f"{name}: must be finite, got {v!r}")
+
+
+def demodulate(*, t: ArrayLike, x: ArrayLike, y: ArrayLike, omega: float) -> Response:
+    """Demodulate x and y synchronously against ``cos ωt`` and ``sin ωt``.
+
+    Least-squares fit of ``C cos ωt + S sin ωt`` to each signal; over whole periods of
+    uniform samples this equals the classic ``(2/N) Σ x cos ωt``, ``(2/N) Σ x sin ωt``, and it
+    stays exact for a pure sinusoid on any grid. Use samples taken after the free motion has
+    decayed (it decays as ``e^{−εt/2}``).
+
+    Parameters
+    ----------
+    t, x, y
+        Sample times (s) and positions, equal lengths, at least 3 samples.
+    omega
+        Drive frequency (rad/s).
+    """
+    w = _positive("omega", omega)
+    tt = np.asarray(t, dtype=np.float64).reshape(-1)
+    xx = np.asarray(x, dtype=np.float64).reshape(-1)
+    yy = np.asarray(y, dtype=np.float64).reshape(-1)
+    if not (tt.size == xx.size == yy.size):
+        raise ValueError(f"t: t, x, y must have equal lengths, got {tt.size}, {xx.size}, {yy.size}")
+    if tt.size < 3:
+        raise ValueError(f"t: at least 3 samples are needed, got {tt.size}")
+    if not (np.all(np.isfinite(tt)) and np.all(np.isfinite(xx)) and np.all(np.isfinite(yy))):
+        raise ValueError("t: samples must be finite (NaN or inf found)")
+    basis = np.column_stack((np.cos(w * tt), np.sin(w * tt)))
+    coef, _, rank, _ = np.linalg.lstsq(basis, np.column_stack((xx, yy)), rcond=None)
+    if rank < 2:
+        raise ValueError("t: the samples do not resolve the drive (all at the same phase)")
+    misfit = np.column_stack((xx, yy)) - basis @ coef
+    rms = float(np.sqrt(np.mean(misfit * misfit)))
+    # x = C cos ωt + S sin ωt = Re((C − iS) e^{iωt}).
+    return Response(
+        omega=w,
+        x=complex(coef[0, 0], -coef[1, 0]),
+        y=complex(coef[0, 1], -coef[1, 1]),
+        fit_residual=rms,
+    )
+
+
+def response_from_state(*, state: ArrayLike, t: float, omega: float) -> Response:
+    """Return the complex amplitudes from one steady-state sample at a known drive phase ``ωt``.
+
+    ``x − iẋ/ω = X e^{iωt}`` for a pure sinusoid, so one state with its time suffices.
+    """
+    w = _positive("omega", omega)
+    s = check_state(state, name="state")
+    rot = complex(math.cos(w * _finite("t", t)), -math.sin(w * t))
+    return Response(omega=w, x=complex(s[0], -s[2] / w) * rot, y=complex(s[1], -s[3] / w) * rot)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LeastSquaresResult:
+    """Stiffness (and optionally damping) from the linear steady-state equations.
+
+    Parameters
+    ----------
+    status
+        ``"ok"``, ``"underdetermined"`` (rank below the number of unknowns: e.g. the damping
+        from one frequency) or ``"ill_conditioned"`` (condition number above 1e10).
+    message
+        Human-readable explanation of ``status``.
+    k_xx, k_yy, k_xy
+        Stiffness per unit mass (rad²/s²); None unless identifiable.
+    c_xx, c_yy, c_xy
+        Damping per unit mass (1/s): estimated when ``estimate_damping``, else the assumed
+        isotropic ``ε`` (None if not identifiable).
+    residual
+        2-norm of the equation residual ``(K − ω²I + iωC)X − F`` over all frequencies.
+    relative_residual
+        ``residual`` divided by the 2-norm of the right-hand side.
+    condition
+        2-norm condition number of the design matrix (columns scaled to unit norm).
+    rank, n_equations, n_unknowns
+        Numerical rank and size of the real least-squares problem.
+    omegas
+        The frequencies used.
+    """
+
+    status: str
+    message: str
+    k_xx: float | None
+    k_yy: float | None
+    k_xy: float | None
+    c_xx: float | None
+    c_yy: float | None
+    c_xy: float | None
+    residual: float
+    relative_residual: float
+    condition: float
+    rank: int
+    n_equations: int
+    n_unknowns: int
+    estimate_damping: bool
+    omegas: tuple[float, ...]
+
+    @property
+    def ok(self) -> bool:
+        """True when the solution is determined."""
+        return self.status == "ok"
+
+
+#: Condition number above which the least-squares result is flagged.
+ILL_CONDITIONED = 1e10
+
+
+def identify_least_squares(
+    responses: Sequence[Response],
+    *,
+    f: float,
+    eps: float | None = None,
+    estimate_damping: bool = False,
+) -> LeastSquaresResult:
+    """Identify the suspension by linear least squares from steady-state complex amplitudes.
+
+    Per frequency, ``(K − ω² I + iω C) X = F`` with ``F = −i f (1, 1)`` (the drive
+    ``f sin ωt`` of (28) on both axes) gives four real equations, linear in
+    ``k_xx, k_yy, k_xy`` (and ``c_xx, c_yy, c_xy``).
+
+    Parameters
+    ----------
+    responses
+        One :class:`Response` per frequency (at least one).
+    f
+        Drive amplitude per unit mass, > 0.
+    eps
+        Known isotropic damping ``ε`` (``C = ε I``); required unless ``estimate_damping``.
+    estimate_damping
+        Also estimate the damping matrix (six unknowns: needs at least two frequencies).
+    """
+    ff = _positive("f", f)
+    resp = tuple(responses)
+    if not resp:
+        raise ValueError("responses: at least one frequency is needed")
+    if not estimate_damping:
+        if eps is None:
+            raise ValueError("eps: the damping must be given unless estimate_damping=True")
+        e = _finite("eps", eps)
+        if e < 0.0:
+            raise ValueError(f"eps: must be >= 0, got {eps!r}")
+    rows: list[NDArray[np.complex128]] = []
+    rhs: list[complex] = []
+    force = -1j * ff
+    for r in resp:
+        w = r.omega
+        X1, X2 = complex(r.x), complex(r.y)
+        # Unknowns (k_xx, k_yy, k_xy[, c_xx, c_yy, c_xy]); rows = x and y equations.
+        kx = [X1, 0.0, X2]
+        ky = [0.0, X2, X1]
+        if estimate_damping:
+            rows.append(np.array(kx + [1j * w * v for v in kx], dtype=np.complex128))
+            rows.append(np.array(ky + [1j * w * v for v in ky], dtype=np.complex128))
+            rhs += [force + w * w * X1, force + w * w * X2]
+        else:
+            rows.append(np.array(kx, dtype=np.complex128))
+            rows.append(np.array(ky, dtype=np.complex128))
+            rhs += [force + (w * w - 1j * w * e) * X1, force + (w * w - 1j * w * e) * X2]
+    Ac = np.array(rows)
+    bc = np.array(rhs, dtype=np.complex128)
+    A = np.vstack((Ac.real, Ac.imag))
+    bvec = np.concatenate((bc.real, bc.imag))
+    n_unknowns = A.shape[1]
+    norms = np.linalg.norm(A, axis=0)
+    norms[norms == 0.0] = 1.0
+    As = A / norms  # unit columns: the condition number then measures identifiability
+    sol_s, _, rank, sv = np.linalg.lstsq(As, bvec, rcond=None)
+    sol = sol_s / norms
+    cond = float(sv[0] / sv[-1]) if sv.size and sv[-1] > 0.0 else math.inf
+    res = float(np.linalg.norm(A @ sol - bvec))
+    bnorm = float(np.linalg.norm(bvec))
+    omegas = tuple(r.omega for r in resp)
+    base = {
+        "residual": res,
+        "relative_residual": res / bnorm if bnorm > 0.0 else math.inf,
+        "condition": cond,
+        "rank": int(rank),
+        "n_equations": int(A.shape[0]),
+        "n_unknowns": int(n_unknowns),
+        "estimate_damping": estimate_damping,
+        "omegas": omegas,
+    }
+    if rank < n_unknowns:
+        need = " (damping needs at least two frequencies)" if estimate_damping else ""
+        return LeastSquaresResult(
+            status="underdetermined",
+            message=f"rank {rank} < {n_unknowns} unknowns{need}",
+            k_xx=None,
+            k_yy=None,
+            k_xy=None,
+            c_xx=None,
+            c_yy=None,
+            c_xy=None,
+            **base,  # type: ignore[arg-type]
+        )
+    status, message = "ok", f"{A.shape[0]} equations, {n_unknowns} unknowns"
+    if cond > ILL_CONDITIONED:
+        status, message = "ill_conditioned", f"condition number {cond:.3e} > {ILL_CONDITIONED:g}"
+    if estimate_damping:
+        c_xx, c_yy, c_xy = (float(v) for v in sol[3:6])
+    else:
+        c_xx, c_yy, c_xy = e, e, 0.0
+    return LeastSquaresResult(
+        status=status,
+        message=message,
+        k_xx=float(sol[0]),
+        k_yy=float(sol[1]),
+        k_xy=float(sol[2]),
+        c_xx=c_xx,
+        c_yy=c_yy,
+        c_xy=c_xy,
+        **base,  # type: ignore[arg-type]
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Simulation of one test run (27)/(28)
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class ForcedRun:
+    """Samples of one simulated identification test.
+
+    Parameters
+    ----------
+    t
+        Sample times (s), shape ``(N,)``, from 0 to ``periods · 2π/ω`` inclusive.
+    state
+        ``(x, y, ẋ, ẏ)`` at the samples, shape ``(N, 4)``.
+    omega
+        Drive frequency (rad/s).
+    samples_per_period
+        Samples per drive period.
+    """
+
+    t: NDArray[np.float64]
+    state: NDArray[np.float64]
+    omega: float
+    samples_per_period: int
+
+    def last_periods(self, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(t, state)`` over the last ``n`` whole drive periods (one sample per phase)."""
+        if n < 1:
+            raise ValueError(f"n: must be >= 1, got {n!r}")
+        count = min(n * self.samples_per_period, self.t.size - 1)
+        # Drop the final sample: it repeats the phase of the first one of the window.
+        return self.t[-count - 1 : -1], self.state[-count - 1 : -1]
+
+
+def _augmented_matrix(params: ResonatorParams, drive: Drive) -> NDArray[np.float64]:
+    """System matrix of (x, y, ẋ, ẏ, sin ωt, cos ωt): the drive as an exact oscillator."""
+    w = drive.omega
+    A = np.zeros((6, 6))
+    A[0, 2] = A[1, 3] = 1.0
+    A[2, :4] = (-params.k_xx, -params.k_xy, -params.c_xx, -params.c_xy)
+    A[3, :4] = (-params.k_xy, -params.k_yy, -params.c_xy, -params.c_yy)
+    # a sin(ωt + p) = a cos p · sin ωt + a sin p · cos ωt
+    A[2, 4:] = (drive.amp_x * math.cos(drive.phase_x), drive.amp_x * math.sin(drive.phase_x))
+    A[3, 4:] = (drive.amp_y * math.cos(drive.phase_y), drive.amp_y * math.sin(drive.phase_y))
+    A[4, 5] = w
+    A[5, 4] = -w
+    return A
+
+
+def simulate_forced(
+    params: ResonatorParams,
+    *,
+    drive: Drive,
+    periods: int,
+    samples_per_period: int = 64,
+    state0: ArrayLike = (0.0, 0.0, 0.0, 0.0),
+) -> ForcedRun:
+    """Exact samples of the linear constant-coefficient model (27)/(28), base at rest.
+
+    The drive is appended to the state as the oscillator ``(sin ωt, cos ωt)``, so one
+    matrix exponential over a sample step propagates everything exactly (round-off grows
+    only linearly with the number of steps).
+
+    Parameters
+    ----------
+    params
+        Suspension and damping (``ResonatorParams.identification`` for (27)/(28));
+        Ωx, Ωy and W must be zero (base at rest).
+    drive
+        The sinusoidal forcing (``Drive.identification`` for (28)).
+    periods
+        Whole drive periods to simulate, >= 1.
+    samples_per_period
+        Sample grid, >= 3 (exact at any step; it only sets where the state is reported).
+    state0
+        Initial ``(x, y, ẋ, ẏ)`` (the paper: zero).
+    """
+    if params.has_base_extras:
+        raise ValueError("params: the identification test needs the base at rest (Ωx=Ωy=W=0)")
+    if isinstance(periods, bool) or int(periods) != periods or periods < 1:
+        raise ValueError(f"periods: must be a whole number >= 1, got {periods!r}")
+    if (
+        isinstance(samples_per_period, bool)
+        or int(samples_per_period) != samples_per_period
+        or samples_per_period < 3
+    ):
+        raise ValueError(
+            f"samples_per_period: must be a whole number >= 3, got {samples_per_period!r}"
+        )
+    w = _positive("drive.omega", drive.omega)
+    s0 = check_state(state0)
+    n = int(periods) * int(samples_per_period)
+    dt = 2.0 * math.pi / w / samples_per_period
+    step = scipy.linalg.expm(_augmented_matrix(params, drive) * dt)
+    z = np.empty((n + 1, 6))
+    z[0, :4] = s0
+    z[0, 4:] = (0.0, 1.0)
+    t = np.arange(n + 1, dtype=np.float64) * dt
+    drive_sin, drive_cos = np.sin(w * t), np.cos(w * t)
+    for k in range(n):
+        z[k + 1] = step @ z[k]
+        # The drive's own state is known exactly: resetting it keeps its phase from drifting.
+        z[k + 1, 4] = drive_sin[k + 1]
+        z[k + 1, 5] = drive_cos[k + 1]
+    return ForcedRun(
+        t=t, state=z[:, :4].copy(), omega=w, samples_per_period=int(samples_per_period)
+    )
