@@ -1,0 +1,297 @@
+"""The one mapping between ROS messages and numpy used by every node, test and replay tool.
+
+Keeping it in one module is what lets the offline MCAP replay reproduce the live ``imu``
+stream bit for bit: the live estimator_node and the replay both call :func:`imu_fields` and
+:func:`output_indices` on the same numbers.
+
+Layouts (see docs/ros.md):
+
+* ``mass_state_batch`` — ``std_msgs/Float64MultiArray``, ``dim[0] = ("samples", N, 7N)``,
+  ``dim[1] = ("t,x,y,vx,vy,fx,fy", 7, 7)``, data row-major ``N × 7``. Chosen over a custom or
+  per-sample type because it is a standard message that carries a whole integration block in
+  one contiguous buffer (one DDS sample, one memcpy each side), so nothing is lost or aliased
+  at full rate; the label names the columns so that recordings are self-describing.
+* stamps — simulation time in seconds ↔ ``builtin_interfaces/Time`` rounded to the nanosecond.
+
+Message modules are imported (they are plain rosidl Python classes), rclpy is not.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Vector3Stamped
+from numpy.typing import ArrayLike, NDArray
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+FloatArray = NDArray[np.float64]
+
+#: Column labels of a full-rate batch (also the ``dim[1]`` label, comma-joined).
+BATCH_FIELDS = ("t", "x", "y", "vx", "vy", "fx", "fy")
+BATCH_LABEL = ",".join(BATCH_FIELDS)
+#: Joint names of ``mass_state``.
+JOINT_NAMES = ("x", "y")
+#: Variance reported for the axes a single-axis gyroscope does not measure (x, y rotation
+#: and rate): large enough that any fusion filter ignores them, finite so that it can invert.
+UNMEASURED_VARIANCE = 1.0e6
+
+
+# --------------------------------------------------------------------------- time
+def seconds_to_ns(t: float) -> int:
+    """Convert a simulation time (s, ``>= 0``) to integer nanoseconds (rounded)."""
+    if not math.isfinite(t) or t < 0.0:
+        raise ValueError(f"t: simulation time must be finite and >= 0, got {t!r}")
+    return round(t * 1e9)
+
+
+def time_msg(t: float) -> Time:
+    """``builtin_interfaces/Time`` of a simulation time in seconds."""
+    ns = seconds_to_ns(t)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def stamp_seconds(stamp: Time) -> float:
+    """Seconds of a ``builtin_interfaces/Time``."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def stamp_ns(stamp: Time) -> int:
+    """Integer nanoseconds of a ``builtin_interfaces/Time``."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def clock_msg(t: float) -> Clock:
+    """``rosgraph_msgs/Clock`` at simulation time ``t``."""
+    return Clock(clock=time_msg(t))
+
+
+# --------------------------------------------------------------------------- profile
+def rate_msg(t: float, omega: ArrayLike, frame_id: str = "") -> Vector3Stamped:
+    """``angular_rate_profile`` sample: ``(Ωx, Ωy, Ωz)`` rad/s at simulation time ``t``."""
+    w = np.asarray(omega, dtype=np.float64).reshape(3)
+    msg = Vector3Stamped()
+    msg.header.stamp = time_msg(t)
+    msg.header.frame_id = frame_id
+    msg.vector.x, msg.vector.y, msg.vector.z = (float(w[0]), float(w[1]), float(w[2]))
+    return msg
+
+
+def rate_from_msg(msg: Vector3Stamped) -> tuple[float, float, float, float]:
+    """``(t, Ωx, Ωy, Ωz)`` of an ``angular_rate_profile`` sample."""
+    v = msg.vector
+    return stamp_seconds(msg.header.stamp), float(v.x), float(v.y), float(v.z)
+
+
+# --------------------------------------------------------------------------- batches
+def batch_msg(t: ArrayLike, state: ArrayLike, force: ArrayLike | None = None) -> Float64MultiArray:
+    """Full-rate batch of ``N`` samples: times ``(N,)``, states ``(N, 4)``, forces ``(N, 2)``."""
+    tt = np.asarray(t, dtype=np.float64).reshape(-1)
+    n = tt.size
+    rows = np.empty((n, len(BATCH_FIELDS)), dtype=np.float64)
+    rows[:, 0] = tt
+    rows[:, 1:5] = np.asarray(state, dtype=np.float64).reshape(n, 4)
+    rows[:, 5:7] = 0.0 if force is None else np.asarray(force, dtype=np.float64).reshape(n, 2)
+    msg = Float64MultiArray()
+    f = len(BATCH_FIELDS)
+    msg.layout.dim = [
+        MultiArrayDimension(label="samples", size=n, stride=n * f),
+        MultiArrayDimension(label=BATCH_LABEL, size=f, stride=f),
+    ]
+    # array.array from raw bytes is a memcpy; assigning the ndarray would copy element-wise
+    msg.data = array.array("d", rows.tobytes())
+    return msg
+
+
+def batch_rows(msg: Float64MultiArray) -> FloatArray:
+    """Return the ``N × 7`` rows ``t, x, y, vx, vy, fx, fy`` of a batch (read-only view).
+
+    Raises
+    ------
+    ValueError
+        If the layout is not the ``mass_state_batch`` layout.
+    """
+    dims = msg.layout.dim
+    f = len(BATCH_FIELDS)
+    if len(dims) != 2 or dims[1].size != f or dims[1].label != BATCH_LABEL:
+        raise ValueError(f"layout: expected dims (samples, {BATCH_LABEL!r}) in a batch")
+    n = int(dims[0].size)
+    data = np.frombuffer(msg.data, dtype=np.float64) if len(msg.data) else np.empty(0)
+    if data.size != n * f or int(msg.layout.data_offset) != 0:
+        raise ValueError(f"layout: {n} samples × {f} fields but {data.size} values")
+    return data.reshape(n, f)
+
+
+def joint_state_msg(t: float, state: ArrayLike, force: ArrayLike) -> JointState:
+    """``mass_state``: positions, velocities and force per unit mass of the proof mass."""
+    s = np.asarray(state, dtype=np.float64).reshape(4)
+    fv = np.asarray(force, dtype=np.float64).reshape(2)
+    msg = JointState()
+    msg.header.stamp = time_msg(t)
+    msg.name = list(JOINT_NAMES)
+    msg.position = [float(s[0]), float(s[1])]
+    msg.velocity = [float(s[2]), float(s[3])]
+    msg.effort = [float(fv[0]), float(fv[1])]
+    return msg
+
+
+# --------------------------------------------------------------------------- decimation
+def output_indices(t: ArrayLike, *, rate: float, prev_t: float | None) -> NDArray[np.intp]:
+    """Pick the indices of the samples published on decimated topics (``mass_state``, ``imu*``).
+
+    A sample is published when it is the first one in a new output period
+    ``floor(t · rate)``; ``prev_t`` is the time of the sample before ``t[0]`` (None at the
+    start of a stream, where the first sample is published). A pure function of the sample
+    times, so the simulator, the estimator and the offline replay pick the same samples.
+    """
+    tt = np.asarray(t, dtype=np.float64).reshape(-1)
+    if tt.size == 0:
+        return np.empty(0, dtype=np.intp)
+    if rate <= 0.0:
+        return np.arange(tt.size, dtype=np.intp)
+    period = np.floor(tt * rate)
+    before = np.empty_like(period)
+    before[1:] = period[:-1]
+    before[0] = -np.inf if prev_t is None else math.floor(prev_t * rate)
+    return np.flatnonzero(period > before)
+
+
+# --------------------------------------------------------------------------- imu
+def yaw_quaternion(angle: float) -> tuple[float, float, float, float]:
+    """Quaternion ``(x, y, z, w)`` of a rotation by ``angle`` about z."""
+    return (0.0, 0.0, math.sin(0.5 * angle), math.cos(0.5 * angle))
+
+
+def quaternion_yaw(x: float, y: float, z: float, w: float) -> float:
+    """Rotation angle about z of a quaternion that rotates about z only."""
+    return (
+        2.0 * math.atan2(z, w)
+        if (x == 0.0 and y == 0.0)
+        else math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class ImuFields:
+    """The numbers of one ``sensor_msgs/Imu`` (REP 145), independent of rclpy.
+
+    Attributes
+    ----------
+    stamp_ns
+        Simulation time of the state the estimate refers to (ns).
+    orientation
+        ``(x, y, z, w)``; rotation about z by the estimated angle.
+    orientation_covariance, angular_velocity_covariance, linear_acceleration_covariance
+        Row-major 3 × 3 covariances.
+    angular_velocity
+        ``(0, 0, Ωz estimate)`` rad/s.
+    """
+
+    stamp_ns: int
+    orientation: tuple[float, float, float, float]
+    orientation_covariance: tuple[float, ...]
+    angular_velocity: tuple[float, float, float]
+    angular_velocity_covariance: tuple[float, ...]
+    linear_acceleration_covariance: tuple[float, ...]
+
+
+def _variance(v: float) -> float:
+    # An estimator with no uncertainty figure yet (NaN/inf, e.g. before its window fills)
+    # is reported as "unmeasured" rather than as a falsely confident 0.
+    return float(v) if math.isfinite(v) and v >= 0.0 else UNMEASURED_VARIANCE
+
+
+def imu_fields(
+    *, t: float, rate: float, angle: float, rate_variance: float, angle_variance: float
+) -> ImuFields | None:
+    """REP 145 Imu numbers of one estimate, or None when the estimate is not finite.
+
+    ``linear_acceleration_covariance[0] = -1`` (not provided); the unmeasured x and y axes get
+    :data:`UNMEASURED_VARIANCE`.
+    """
+    if not (math.isfinite(rate) and math.isfinite(angle)):
+        return None
+    u = UNMEASURED_VARIANCE
+    return ImuFields(
+        stamp_ns=seconds_to_ns(t),
+        orientation=yaw_quaternion(angle),
+        orientation_covariance=(u, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, _variance(angle_variance)),
+        angular_velocity=(0.0, 0.0, float(rate)),
+        angular_velocity_covariance=(u, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, _variance(rate_variance)),
+        linear_acceleration_covariance=(-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    )
+
+
+def imu_msg(fields: ImuFields, *, frame_id: str) -> Imu:
+    """``sensor_msgs/Imu`` from :class:`ImuFields`."""
+    msg = Imu()
+    msg.header.stamp = Time(
+        sec=fields.stamp_ns // 1_000_000_000, nanosec=fields.stamp_ns % 1_000_000_000
+    )
+    msg.header.frame_id = frame_id
+    q = msg.orientation
+    q.x, q.y, q.z, q.w = fields.orientation
+    msg.orientation_covariance = np.asarray(fields.orientation_covariance)
+    av = msg.angular_velocity
+    av.x, av.y, av.z = fields.angular_velocity
+    msg.angular_velocity_covariance = np.asarray(fields.angular_velocity_covariance)
+    msg.linear_acceleration_covariance = np.asarray(fields.linear_acceleration_covariance)
+    return msg
+
+
+def imu_truth_msg(*, t: float, omega: ArrayLike, phi: float, frame_id: str) -> Imu:
+    """``imu_truth``: true case rate ``(Ωx, Ωy, Ωz)`` and orientation (rotation by φ about z).
+
+    Covariances are 0 (exact) except linear acceleration, which is not provided (-1).
+    """
+    w = np.asarray(omega, dtype=np.float64).reshape(3)
+    msg = Imu()
+    msg.header.stamp = time_msg(t)
+    msg.header.frame_id = frame_id
+    q = msg.orientation
+    q.x, q.y, q.z, q.w = yaw_quaternion(phi)
+    av = msg.angular_velocity
+    av.x, av.y, av.z = float(w[0]), float(w[1]), float(w[2])
+    cov = np.zeros(9)
+    cov[0] = -1.0
+    msg.linear_acceleration_covariance = cov
+    return msg
+
+
+def imu_rate_angle(msg: Imu) -> tuple[int, float, float]:
+    """``(stamp ns, Ωz, angle about z)`` of an Imu (estimate or truth)."""
+    q = msg.orientation
+    return (
+        stamp_ns(msg.header.stamp),
+        float(msg.angular_velocity.z),
+        quaternion_yaw(q.x, q.y, q.z, q.w),
+    )
+
+
+# --------------------------------------------------------------------------- diagnostics
+def diagnostic_array(
+    *, t: float, statuses: list[tuple[str, str, dict[str, float | int | str]]], hardware_id: str
+) -> DiagnosticArray:
+    """DiagnosticArray of ``(name, message, {key: value})``; floats as ``repr`` (full precision)."""
+    arr = DiagnosticArray()
+    arr.header.stamp = time_msg(t)
+    for name, message, values in statuses:
+        st = DiagnosticStatus(level=DiagnosticStatus.OK, name=name, message=message)
+        st.hardware_id = hardware_id
+        st.values = [
+            KeyValue(key=k, value=repr(float(v)) if isinstance(v, float) else str(v))
+            for k, v in values.items()
+        ]
+        arr.status.append(st)
+    return arr
+
+
+def diagnostic_values(status: DiagnosticStatus) -> dict[str, str]:
+    """``{key: value}`` of a DiagnosticStatus."""
+    return {kv.key: kv.value for kv in status.values}

@@ -1,0 +1,430 @@
+"""Angular-rate profiles Ωz(t) and the streaming profile follower of the simulator.
+
+Two halves, both pure (no rclpy):
+
+* **Generators** — frozen, validated dataclasses (:class:`ConstantProfile`,
+  :class:`StepsProfile`, :class:`RampProfile`, :class:`SineProfile`, :class:`ChirpProfile`,
+  :class:`TableProfile`) evaluating Ωz at arbitrary times. ``profile_node`` samples one of them
+  on a knot grid (:func:`knot_times`) and publishes the knots.
+* **Follower** — :class:`ProfileFollower` receives knots ``(t_k, Ωz_k)`` one by one,
+  rejects bad ones with a reason (non-finite, ``|Ωz| >= ωmin``, stamps going backwards) and
+  resamples the accepted ones to the simulator's sample times by linear interpolation. It
+  never extrapolates past the latest knot: the simulator may only integrate a block once the
+  knots covering it have arrived, which is what makes a run independent of DDS timing.
+
+Equal consecutive stamps are accepted and mean a jump (the value is right-continuous), so a
+step profile is reproduced exactly rather than as a ramp over one knot period.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+#: Profile kinds understood by :func:`make_profile` (the ``profile`` parameter of profile_node).
+PROFILE_KINDS = ("constant", "steps", "ramp", "sine", "chirp", "table")
+
+
+def _finite(name: str, value: float) -> float:
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: must be finite, got {value!r}")
+    return v
+
+
+def _positive(name: str, value: float) -> float:
+    v = _finite(name, value)
+    if v <= 0.0:
+        raise ValueError(f"{name}: must be > 0, got {value!r}")
+    return v
+
+
+def _finite_tuple(name: str, values: Sequence[float]) -> tuple[float, ...]:
+    out = tuple(float(v) for v in values)
+    if not all(math.isfinite(v) for v in out):
+        raise ValueError(f"{name}: must be finite, got {list(values)!r}")
+    return out
+
+
+class RateProfile(Protocol):
+    """Anything that evaluates Ωz (rad/s) at an array of times (s)."""
+
+    def omega_z(self, t: ArrayLike) -> FloatArray:
+        """Ωz at times ``t`` (same shape as ``t``)."""
+        ...
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConstantProfile:
+    """Constant rate ``Ωz(t) = value``."""
+
+    value: float = 0.0
+
+    def __post_init__(self) -> None:
+        _finite("value", self.value)
+
+    def omega_z(self, t: ArrayLike) -> FloatArray:
+        """Ωz at times ``t``."""
+        return np.full(np.shape(t), float(self.value))
+
+
+@dataclass(frozen=True, kw_only=True)
+class StepsProfile:
+    """Piecewise-constant rate: ``values[i]`` from ``times[i]`` on, ``initial`` before.
+
+    Parameters
+    ----------
+    times, values
+        Step times (strictly increasing) and the levels that start there.
+    initial
+        Level before ``times[0]``.
+    """
+
+    times: tuple[float, ...]
+    values: tuple[float, ...]
+    initial: float = 0.0
+
+    def __post_init__(self) -> None:
+        t = _finite_tuple("times", self.times)
+        v = _finite_tuple("values", self.values)
+        if len(t) != len(v):
+            raise ValueError(f"times: {len(t)} step times but {len(v)} values")
+        if any(b <= a for a, b in itertools.pairwise(t)):
+            raise ValueError("times: step times must be strictly increasing")
+        _finite("initial", self.initial)
+
+    def omega_z(self, t: ArrayLike) -> FloatArray:
+        """Ωz at times ``t``."""
+        tt = np.asarray(t, dtype=np.float64)
+        levels = np.concatenate(([self.initial], np.asarray(self.values, dtype=np.float64)))
+        idx = np.searchsorted(np.asarray(self.times, dtype=np.float64), tt, side="right")
+        return np.asarray(levels[idx], dtype=np.float64)
+
+    def jump_times(self) -> tuple[float, ...]:
+        """Return the times where the profile jumps (knots are doubled there)."""
+        return self.times
+
+
+@dataclass(frozen=True, kw_only=True)
+class RampProfile:
+    """Linear ramp from ``start`` at ``t_start`` to ``end`` at ``t_end``, constant outside."""
+
+    start: float = 0.0
+    end: float = 1.0
+    t_start: float = 0.0
+    t_end: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("start", "end", "t_start", "t_end"):
+            _finite(name, getattr(self, name))
+        if self.t_end <= self.t_start:
+            raise ValueError(f"t_end: must be > t_start, got {self.t_end!r} <= {self.t_start!r}")
+
+    def omega_z(self, t: ArrayLike) -> FloatArray:
+        """Ωz at times ``t``."""
+        tt = np.asarray(t, dtype=np.float64)
+        return np.asarray(
+            np.interp(tt, [self.t_start, self.t_end], [self.start, self.end]), dtype=np.float64
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class SineProfile:
+    """``Ωz(t) = offset + amplitude sin(2π frequency t + phase)``."""
+
+    amplitude: float = 1.0
+    frequency: float = 1.0
+    offset: float = 0.0
+    phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("amplitude", "offset", "phase"):
+            _finite(name, getattr(self, name))
+        _positive("frequency", self.frequency)
+
+    def omega_z(self, t: ArrayLike) -> FloatArray:
+        """Ωz at times ``t``."""
+        tt = np.asarray(t, dtype=np.float64)
+        w = 2.0 * math.pi * self.frequency
+        return np.asarray(self.offset + self.amplitude * np.sin(w * tt + self.phase))
+
+
+@dataclass(frozen=True, kw_only=True)
+class ChirpProfile:
+    """Linear chirp: ``offset + amplitude sin(2π (f0 t + (f1 − f0) t² / (2 T)))`` for t ≤ T.
+
+    After ``duration`` T the frequency stays at ``f1`` (the phase stays continuous).
+    """
+
+    amplitude: float = 1.0
+    f0: float = 0.1
+    f1: float = 10.0
+    duration: float = 10.0
+    offset: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("amplitude", "offset"):
+            _finite(name, getattr(self, name))
+        _positive("f0", self.f0)
+        _positive("f1", self.f1)
+        _positive("duration", self.duration)
+
+    def omega_z(self, t: ArrayLike) -> FloatArray:
+        """Ωz at times ``t``."""
+        tt = np.asarray(t, dtype=np.float64)
+        T = self.duration
+        tc = np.minimum(tt, T)
+        cycles = self.f0 * tc + (self.f1 - self.f0) * tc * tc / (2.0 * T)
+        cycles = cycles + self.f1 * np.maximum(tt - T, 0.0)
+        return np.asarray(self.offset + self.amplitude * np.sin(2.0 * math.pi * cycles))
+
+
+@dataclass(frozen=True, kw_only=True)
+class TableProfile:
+    """Piecewise-linear table ``(times[i], values[i])``, held constant outside its range.
+
+    Repeated times are allowed and mean a jump (right-continuous).
+    """
+
+    times: tuple[float, ...]
+    values: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        t = _finite_tuple("times", self.times)
+        v = _finite_tuple("values", self.values)
+        if len(t) == 0:
+            raise ValueError("times: table is empty")
+        if len(t) != len(v):
+            raise ValueError(f"times: {len(t)} times but {len(v)} values")
+        if any(b < a for a, b in itertools.pairwise(t)):
+            raise ValueError("times: table times must be non-decreasing")
+
+    @classmethod
+    def from_csv(cls, path: str | Path) -> TableProfile:
+        """Read a two-column CSV ``t, omega_z`` (a non-numeric first row is a header)."""
+        times: list[float] = []
+        values: list[float] = []
+        with Path(path).open(newline="") as fh:
+            for lineno, row in enumerate(csv.reader(fh), start=1):
+                cells = [c.strip() for c in row if c.strip()]
+                if not cells or cells[0].startswith("#"):
+                    continue
+                if len(cells) < 2:
+                    raise ValueError(f"table_file: {path}:{lineno}: expected 't, omega_z'")
+                try:
+                    times.append(float(cells[0]))
+                    values.append(float(cells[1]))
+                except ValueError:
+                    if not times and lineno == 1:
+                        continue  # header row
+                    raise ValueError(
+                        f"table_file: {path}:{lineno}: not a number in {row!r}"
+                    ) from None
+        return cls(times=tuple(times), values=tuple(values))
+
+    def omega_z(self, t: ArrayLike) -> FloatArray:
+        """Ωz at times ``t``."""
+        return _interp_right(
+            np.asarray(t, dtype=np.float64),
+            np.asarray(self.times, dtype=np.float64),
+            np.asarray(self.values, dtype=np.float64),
+        )
+
+    def jump_times(self) -> tuple[float, ...]:
+        """Return the times where the table jumps (they appear twice)."""
+        return tuple(a for a, b in itertools.pairwise(self.times) if a == b)
+
+
+def _interp_right(t: FloatArray, kt: FloatArray, kv: FloatArray) -> FloatArray:
+    """Linear interpolation through knots with possibly repeated times (right-continuous)."""
+    idx = np.searchsorted(kt, t, side="right") - 1
+    idx = np.clip(idx, 0, kt.size - 1)
+    nxt = np.minimum(idx + 1, kt.size - 1)
+    t0, t1 = kt[idx], kt[nxt]
+    span = t1 - t0
+    # where span is 0 (last knot, or t before the first knot) the left knot's value holds
+    w = np.where(span > 0.0, (t - t0) / np.where(span > 0.0, span, 1.0), 0.0)
+    w = np.clip(w, 0.0, 1.0)
+    return np.asarray(kv[idx] + w * (kv[nxt] - kv[idx]), dtype=np.float64)
+
+
+def make_profile(
+    kind: str,
+    *,
+    value: float = 0.0,
+    amplitude: float = 1.0,
+    frequency: float = 1.0,
+    offset: float = 0.0,
+    phase: float = 0.0,
+    f0: float = 0.1,
+    f1: float = 10.0,
+    duration: float = 10.0,
+    t_start: float = 0.0,
+    t_end: float = 1.0,
+    start: float = 0.0,
+    end: float = 1.0,
+    step_times: Sequence[float] = (),
+    step_values: Sequence[float] = (),
+    table_file: str = "",
+) -> RateProfile:
+    """Build a profile from the flat parameter set of profile_node.
+
+    Raises
+    ------
+    ValueError
+        Unknown ``kind`` (message starts with ``profile``) or invalid values for that kind.
+    """
+    if kind == "constant":
+        return ConstantProfile(value=value)
+    if kind == "steps":
+        return StepsProfile(times=tuple(step_times), values=tuple(step_values), initial=value)
+    if kind == "ramp":
+        return RampProfile(start=start, end=end, t_start=t_start, t_end=t_end)
+    if kind == "sine":
+        return SineProfile(amplitude=amplitude, frequency=frequency, offset=offset, phase=phase)
+    if kind == "chirp":
+        return ChirpProfile(amplitude=amplitude, f0=f0, f1=f1, duration=duration, offset=offset)
+    if kind == "table":
+        if not table_file:
+            raise ValueError("table_file: required for profile 'table'")
+        return TableProfile.from_csv(table_file)
+    raise ValueError(f"profile: unknown kind {kind!r}, expected one of {', '.join(PROFILE_KINDS)}")
+
+
+def knot_times(profile: RateProfile, *, t_from: float, t_to: float, spacing: float) -> FloatArray:
+    """Knot times in ``[t_from, t_to)`` on the grid ``k·spacing``, plus doubled jump times.
+
+    The grid is absolute (``k·spacing``, not ``t_from + k·spacing``) so that chunks published
+    one after another join without duplicates or drift.
+    """
+    _positive("spacing", spacing)
+    k0 = math.ceil(t_from / spacing - 1e-9)
+    k1 = math.ceil(t_to / spacing - 1e-9)
+    grid = np.arange(k0, k1, dtype=np.float64) * spacing
+    jumps = getattr(profile, "jump_times", None)
+    if jumps is None:
+        return grid
+    jt = np.asarray([j for j in jumps() if t_from <= j < t_to], dtype=np.float64)
+    if jt.size == 0:
+        return grid
+    # A jump is two knots at the same stamp: the left limit then the new value.
+    return np.sort(np.concatenate((grid, jt, jt)), kind="stable")
+
+
+def knot_values(profile: RateProfile, times: FloatArray) -> FloatArray:
+    """Ωz at the knots of :func:`knot_times`; at a doubled time the first is the left limit."""
+    values = profile.omega_z(times)
+    if times.size > 1:
+        dup = np.flatnonzero(times[1:] == times[:-1])
+        if dup.size:
+            # the first of each pair takes the value just before the jump
+            left = np.nextafter(times[dup], -np.inf)
+            values = values.copy()
+            values[dup] = profile.omega_z(left)
+    return values
+
+
+@dataclass(frozen=True, kw_only=True)
+class FollowerConfig:
+    """Limits of :class:`ProfileFollower`.
+
+    Parameters
+    ----------
+    omega_limit
+        Knots with ``|Ωz| >= omega_limit`` are rejected: the lowest natural frequency of the
+        resonator, beyond which the model of eq. (2) loses its meaning.
+    """
+
+    omega_limit: float
+
+    def __post_init__(self) -> None:
+        _positive("omega_limit", self.omega_limit)
+
+
+@dataclass(kw_only=True)
+class ProfileFollower:
+    """Streaming, non-extrapolating resampler of received rate knots.
+
+    Not frozen: it is a stream state, owned by one node. Knots older than the simulator's
+    consumed time are dropped by :meth:`release` so memory stays bounded.
+    """
+
+    config: FollowerConfig
+    _t: list[float] = field(default_factory=list)
+    _v: list[float] = field(default_factory=list)
+
+    def check(self, t: float, omega_z: float) -> str | None:
+        """Reason why the knot ``(t, Ωz)`` would be rejected, or None when it is acceptable."""
+        if not math.isfinite(t):
+            return f"stamp {t!r} is not finite"
+        if not math.isfinite(omega_z):
+            return f"Ωz {omega_z!r} at t={t!r} is not finite"
+        if abs(omega_z) >= self.config.omega_limit:
+            return (
+                f"|Ωz| = {abs(omega_z):.6g} rad/s at t={t!r} is not below the lowest natural "
+                f"frequency {self.config.omega_limit:.6g} rad/s"
+            )
+        if self._t and t < self._t[-1]:
+            return f"stamp t={t!r} goes backwards (latest knot at t={self._t[-1]!r})"
+        if len(self._t) >= 2 and t == self._t[-1] == self._t[-2]:
+            return f"stamp t={t!r} repeated a third time"
+        return None
+
+    def push(self, t: float, omega_z: float) -> str | None:
+        """Accept the knot ``(t, Ωz)``; return None, or the rejection reason (state unchanged)."""
+        reason = self.check(t, omega_z)
+        if reason is None:
+            self._t.append(float(t))
+            self._v.append(float(omega_z))
+        return reason
+
+    @property
+    def first(self) -> float | None:
+        """Stamp of the oldest knot held, or None."""
+        return self._t[0] if self._t else None
+
+    @property
+    def latest(self) -> float | None:
+        """Stamp of the newest knot received (the horizon the simulator may reach), or None."""
+        return self._t[-1] if self._t else None
+
+    def covers(self, t_from: float, t_to: float) -> bool:
+        """Tell whether the knots span ``[t_from, t_to]`` (interpolation, no extrapolation)."""
+        return bool(self._t) and self._t[0] <= t_from and t_to <= self._t[-1]
+
+    def sample(self, t: ArrayLike) -> FloatArray:
+        """Ωz at times ``t`` by linear interpolation of the knots.
+
+        Raises
+        ------
+        ValueError
+            If any time lies outside the received knots (the follower never extrapolates).
+        """
+        tt = np.asarray(t, dtype=np.float64)
+        if not self._t:
+            raise ValueError("t: no profile knots received yet")
+        if tt.size and (float(tt.min()) < self._t[0] or float(tt.max()) > self._t[-1]):
+            raise ValueError(
+                f"t: [{float(tt.min())!r}, {float(tt.max())!r}] outside the received knots "
+                f"[{self._t[0]!r}, {self._t[-1]!r}] (no extrapolation)"
+            )
+        return _interp_right(tt, np.asarray(self._t), np.asarray(self._v))
+
+    def release(self, t: float) -> None:
+        """Forget knots no longer needed to sample times ``>= t`` (keeps the bracketing one)."""
+        kt = self._t
+        # index of the last knot at or before t: everything before it is never needed again
+        i = int(np.searchsorted(np.asarray(kt), t, side="right")) - 1
+        if i > 0:
+            del self._t[:i]
+            del self._v[:i]
