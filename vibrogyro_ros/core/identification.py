@@ -48,6 +48,12 @@ FAMILY_30 = 1
 #: Family label of the triples from the mirrored parametrization (41), eqs. (43)/(40) (``h <= 0``).
 FAMILY_41 = -1
 
+#: Ellipses with ``b/a`` below this are treated as lines: (39) would divide by ``a b ≈ 0``.
+#: The drive (28) pushes along (1, 1); it moves on a line exactly when (1, 1) is an
+#: eigenvector of the stiffness, i.e. when ``h = 0``, so such a suspension is not
+#: identifiable from this drive (by either method).
+DEGENERATE_RATIO = 1e-8
+
 #: Default relative tolerance for two triples of different tests to count as the same.
 DEFAULT_MATCH_TOL = 1e-6
 
@@ -204,7 +210,8 @@ class CandidateSet:
         Discriminant of the quadratic (40), the same for both families (NaN if degenerate).
     status
         ``"ok"``, ``"no_real_root"`` ((40) has negative discriminant, e.g. noisy a, b, φ)
-        or ``"degenerate"`` (``a b = 0``: a line or no motion; (39) divides by ``ab``).
+        or ``"degenerate"`` (``b/a`` below :data:`DEGENERATE_RATIO`: a line or no motion;
+        (39) divides by ``ab``).
     message
         Human-readable explanation of ``status``.
     preferred_family
@@ -299,7 +306,7 @@ def _candidates_of(
     ell: Ellipse, *, omega: float, eps: float, f: float, preferred: int
 ) -> CandidateSet:
     a, b = ell.a, ell.b
-    if a * b <= 0.0 or not math.isfinite(eps * omega / (a * b)):
+    if b <= DEGENERATE_RATIO * a or not math.isfinite(eps * omega / (a * b)):
         return CandidateSet(
             omega=omega,
             ellipse=ell,
@@ -307,8 +314,8 @@ def _candidates_of(
             discriminant=math.nan,
             status="degenerate",
             message=(
-                f"omega={omega:g}: the ellipse is degenerate (a={a:.6g}, b={b:.6g}); "
-                "(39) divides by a*b"
+                f"omega={omega:g}: the motion is (nearly) a line (a={a:.6g}, b={b:.6g}) and "
+                "(39) divides by a*b; the drive along (1, 1) gives a line when h = 0"
             ),
             preferred_family=preferred,
         )
