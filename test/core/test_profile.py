@@ -139,3 +139,20 @@ def test_follower_reproduces_piecewise_linear_knots(values: list[float], spacing
         assert f.push(float(t), v) is None
     q = np.linspace(0.0, kt[-1], 97)
     assert f.sample(q) == pytest.approx(np.interp(q, kt, values), abs=1e-12)
+
+
+def test_knot_stream_covers_horizon_in_chunks_without_duplicates() -> None:
+    from vibrogyro_ros.core.profile import KnotStream
+
+    ks = KnotStream(profile=StepsProfile(times=(0.5,), values=(2.0,)), spacing=0.1)
+    f = _follower()
+    chunks = [ks.advance(h) for h in (0.25, 0.25, 0.55, 1.0)]
+    assert chunks[1][0].size == 0
+    for times, values in chunks:
+        for t, v in zip(times, values, strict=True):
+            assert f.push(float(t), float(v)) is None
+    assert f.covers(0.0, 1.0)
+    assert f.sample([0.45, 0.5, 1.0]).tolist() == [0.0, 2.0, 2.0]
+    # the jump on a grid point gives exactly two knots at 0.5
+    all_t = np.concatenate([c[0] for c in chunks])
+    assert int(np.sum(np.isclose(all_t, 0.5))) == 2

@@ -317,6 +317,9 @@ def knot_times(profile: RateProfile, *, t_from: float, t_to: float, spacing: flo
     jt = np.asarray([j for j in jumps() if t_from <= j < t_to], dtype=np.float64)
     if jt.size == 0:
         return grid
+    # a grid knot (nearly) on a jump would make a third knot at the same stamp once rounded
+    near = np.min(np.abs(grid[:, None] - jt[None, :]), axis=1) < 1e-6 * spacing
+    grid = grid[~near] if grid.size else grid
     # A jump is two knots at the same stamp: the left limit then the new value.
     return np.sort(np.concatenate((grid, jt, jt)), kind="stable")
 
@@ -428,3 +431,39 @@ class ProfileFollower:
         if i > 0:
             del self._t[:i]
             del self._v[:i]
+
+
+@dataclass(kw_only=True)
+class KnotStream:
+    """Publishing side of the profile: knots of a generator, released up to a horizon.
+
+    ``advance(horizon)`` returns the knots not yet released on the absolute grid
+    ``k·spacing`` up to and including the first one at or after ``horizon``, so a follower
+    holding them covers ``[0, horizon]``. profile_node advances it to ``clock + lookahead``.
+    """
+
+    profile: RateProfile
+    spacing: float
+    _k: int = 0  # grid knots with index < _k were released
+
+    def __post_init__(self) -> None:
+        _positive("spacing", self.spacing)
+
+    @property
+    def released_until(self) -> float:
+        """Time of the newest knot released (-inf before the first)."""
+        return (self._k - 1) * self.spacing if self._k else -math.inf
+
+    def advance(self, horizon: float) -> tuple[FloatArray, FloatArray]:
+        """Release the knots ``(times, values)`` up to the horizon to ``horizon``."""
+        k_need = max(0, math.ceil(horizon / self.spacing - 1e-9))
+        if k_need < self._k:
+            return np.empty(0), np.empty(0)
+        times = knot_times(
+            self.profile,
+            t_from=self._k * self.spacing,
+            t_to=(k_need + 0.5) * self.spacing,
+            spacing=self.spacing,
+        )
+        self._k = k_need + 1
+        return times, knot_values(self.profile, times)

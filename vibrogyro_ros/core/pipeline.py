@@ -1,0 +1,360 @@
+"""Configurations and stream logic of the simulator node, free of rclpy.
+
+sim_node is a thin shell around :class:`SimCore`: it feeds received profile knots and clock
+ticks in, asks :meth:`SimCore.next_block` for the next integration block whenever one can be
+computed, and publishes what comes out. Everything that decides *what* is simulated lives
+here, so that it is unit-tested without DDS and the simulation is a pure function of the
+parameters and of the accepted profile knots.
+
+Time rules (see docs/ros.md):
+
+* The simulation advances in fixed blocks of ``batch_samples`` samples of ``dt``; a block is
+  computed only when Ωz is known over all of it: with ``rate_source="profile"`` the profile
+  knots received must cover the block (no extrapolation), and when an external clock is
+  followed the block must end at or before the latest clock time.
+* The first published sample is the initial state at ``t0``; consecutive batches join with
+  no gap (``next.t[0] == last.t[-1] + dt``).
+* In ``identify`` mode the run is a sequence of tests (forcing (28) at each of
+  ``identify_omegas``), each from the initial state, of a whole number of samples
+  (:func:`identify_schedule`); the drive phase restarts at each test start as in the paper.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vibrogyro_ros.core.params import Drive, ResonatorParams, check_state
+from vibrogyro_ros.core.profile import FollowerConfig, ProfileFollower
+from vibrogyro_ros.core.propagator import Propagator
+
+FloatArray = NDArray[np.float64]
+
+#: Operating modes of sim_node and estimator_node.
+MODES = ("rate", "angle", "forced", "identify")
+#: Where sim_node takes Ωz from.
+RATE_SOURCES = ("profile", "parameter")
+
+
+def _finite(name: str, value: float) -> float:
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: must be finite, got {value!r}")
+    return v
+
+
+def _nonneg(name: str, value: float) -> float:
+    v = _finite(name, value)
+    if v < 0.0:
+        raise ValueError(f"{name}: must be >= 0, got {value!r}")
+    return v
+
+
+def _positive(name: str, value: float) -> float:
+    v = _finite(name, value)
+    if v <= 0.0:
+        raise ValueError(f"{name}: must be > 0, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True, kw_only=True)
+class IdentifyTest:
+    """One identification test: forcing (28) at ``omega`` from ``t_start`` for ``n_samples``."""
+
+    omega: float
+    t_start: float
+    n_samples: int
+
+    def t_end(self, dt: float) -> float:
+        """Time of the test's last sample: its measured, settled state."""
+        return self.t_start + self.n_samples * dt
+
+
+def identify_schedule(
+    *, omegas: tuple[float, ...], periods: float, dt: float, t0: float = 0.0
+) -> tuple[IdentifyTest, ...]:
+    """List the tests of an identification run, each ``periods`` forcing periods (whole samples).
+
+    Shared by sim_node (which switches the forcing) and estimator_node (which measures the
+    state at each :meth:`IdentifyTest.t_end`), so both agree sample for sample.
+    """
+    tests = []
+    start = t0
+    for w in omegas:
+        n = math.ceil(periods * 2.0 * math.pi / w / dt - 1e-9)
+        tests.append(IdentifyTest(omega=w, t_start=start, n_samples=n))
+        start = start + n * dt
+    return tuple(tests)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimConfig:
+    """Everything sim_node simulates, validated (messages start with the parameter name).
+
+    Parameters
+    ----------
+    mode
+        ``rate`` / ``angle`` (free oscillation, eq. (9)), ``forced`` (drive y at
+        ``drive_omega``, eqs. (3)-(5)) or ``identify`` (forcing (28), base at rest).
+    omega_n, h, k_xy, eps
+        Suspension and damping per unit mass as in (38): ``k_xx = ωn² + h``,
+        ``k_yy = ωn² − h``, cross stiffness ``k_xy``, isotropic damping ``ε`` (1/s).
+    samples_per_period
+        Samples per period of the fastest mode: ``dt = 2π / (ωmax · samples_per_period)``.
+    batch_samples
+        Samples per ``mass_state_batch`` message (integration block).
+    initial_state
+        ``(x, y, ẋ, ẏ)`` case frame at ``t0 = 0`` (and at each identification test start).
+    rate_source, omega_z
+        ``profile``: follow ``angular_rate_profile``; ``parameter``: constant ``omega_z``.
+    drive_amplitude, drive_omega, drive_phase
+        Forced mode: ``Fy/m = f sin(ω t + φ1)`` (``drive_omega = 0`` means ``ωn``).
+        Identify mode: the amplitude ``f`` of (28).
+    identify_omegas, identify_periods
+        Test frequencies (rad/s) and forcing periods per test of the identify mode.
+    duration
+        Simulated time to stop at (s); 0 runs until stopped.
+    """
+
+    mode: str = "rate"
+    omega_n: float = 2.0 * math.pi * 100.0
+    h: float = 0.0
+    k_xy: float = 0.0
+    eps: float = 0.0
+    samples_per_period: int = 32
+    batch_samples: int = 320
+    initial_state: tuple[float, float, float, float] = (1e-6, 0.0, 0.0, 0.0)
+    rate_source: str = "profile"
+    omega_z: float = 0.0
+    drive_amplitude: float = 0.0
+    drive_omega: float = 0.0
+    drive_phase: float = 0.0
+    identify_omegas: tuple[float, ...] = (3.0, 4.0)
+    identify_periods: float = 30.0
+    duration: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"mode: must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.rate_source not in RATE_SOURCES:
+            raise ValueError(
+                f"rate_source: must be one of {', '.join(RATE_SOURCES)}, got {self.rate_source!r}"
+            )
+        _positive("omega_n", self.omega_n)
+        for name in ("h", "k_xy", "omega_z", "drive_amplitude", "drive_phase"):
+            _finite(name, getattr(self, name))
+        _nonneg("eps", self.eps)
+        _nonneg("drive_omega", self.drive_omega)
+        _nonneg("duration", self.duration)
+        _positive("identify_periods", self.identify_periods)
+        if self.samples_per_period < 8:
+            raise ValueError(f"samples_per_period: must be >= 8, got {self.samples_per_period!r}")
+        if self.batch_samples < 2:
+            raise ValueError(f"batch_samples: must be >= 2, got {self.batch_samples!r}")
+        check_state(self.initial_state, name="initial_state")
+        try:
+            params = self.params
+        except ValueError as exc:
+            raise ValueError(
+                f"h: suspension not positive definite with these values ({exc})"
+            ) from None
+        if self.mode == "forced" and self.eps <= 0.0:
+            raise ValueError("eps: forced mode needs damping eps > 0 (eqs. 3-5)")
+        if self.mode == "identify":
+            if self.eps <= 0.0:
+                raise ValueError("eps: identify mode needs eps > 0 (forcing (28))")
+            if not self.identify_omegas or not all(
+                math.isfinite(w) and w > 0.0 for w in self.identify_omegas
+            ):
+                raise ValueError("identify_omegas: need positive finite frequencies")
+        if abs(self.omega_z) >= params.omega_min:
+            raise ValueError(
+                f"omega_z: |Ωz| must be below the lowest natural frequency {params.omega_min:.6g}"
+            )
+
+    @property
+    def params(self) -> ResonatorParams:
+        """The resonator of eq. (1)."""
+        return ResonatorParams.identification(
+            h=self.h, omega_n_sq=self.omega_n**2, k_xy=self.k_xy, eps=self.eps
+        )
+
+    @property
+    def dt(self) -> float:
+        """Sample step (s)."""
+        return 2.0 * math.pi / (self.params.omega_max * self.samples_per_period)
+
+    @property
+    def free(self) -> bool:
+        """True in the free-oscillation modes (no drive)."""
+        return self.mode in ("rate", "angle")
+
+    @property
+    def follows_profile(self) -> bool:
+        """True when Ωz comes from the ``angular_rate_profile`` topic."""
+        return self.mode != "identify" and self.rate_source == "profile"
+
+    def schedule(self) -> tuple[IdentifyTest, ...]:
+        """Identification tests (identify mode; empty otherwise)."""
+        if self.mode != "identify":
+            return ()
+        return identify_schedule(
+            omegas=self.identify_omegas, periods=self.identify_periods, dt=self.dt
+        )
+
+    def drive_at(self, test: IdentifyTest | None = None) -> Drive | None:
+        """Drive of the forced mode, or of an identification test (phase 0 at its start)."""
+        if self.mode == "forced":
+            w = self.drive_omega if self.drive_omega > 0.0 else self.params.omega_n
+            return Drive.forced_y(omega=w, f=self.drive_amplitude, phase=self.drive_phase)
+        if self.mode == "identify" and test is not None:
+            # f sin ω(t − t_start): the paper's forcing restarted at each test
+            ph = -test.omega * test.t_start
+            return Drive(
+                omega=test.omega,
+                amp_x=self.drive_amplitude,
+                phase_x=ph,
+                amp_y=self.drive_amplitude,
+                phase_y=ph,
+            )
+        return None
+
+    @property
+    def end_time(self) -> float:
+        """Last simulated time (inf when unbounded); identify mode ends after its tests."""
+        if self.mode == "identify":
+            tests = self.schedule()
+            return tests[-1].t_end(self.dt)
+        return self.duration if self.duration > 0.0 else math.inf
+
+
+@dataclass(frozen=True)
+class SimBlock:
+    """One published integration block (samples in time order)."""
+
+    t: FloatArray
+    state: FloatArray
+    force: FloatArray
+    omega: FloatArray  # (N, 3) true (Ωx, Ωy, Ωz)
+    phi: FloatArray
+
+
+@dataclass(kw_only=True)
+class SimCore:
+    """The simulator as a stream: knots and clock in, gap-free blocks out.
+
+    Mutable stream state owned by one node; the configuration is frozen.
+    """
+
+    config: SimConfig
+    follower: ProfileFollower = field(init=False)
+    clock_limit: float | None = None  # latest external clock time, when one is followed
+    _prop: Propagator | None = None
+    _test: int = 0
+    _started: bool = False
+    _n: int = 0  # samples published
+
+    def __post_init__(self) -> None:
+        self.follower = ProfileFollower(
+            config=FollowerConfig(omega_limit=self.config.params.omega_min)
+        )
+
+    @property
+    def t(self) -> float:
+        """Time of the last published sample (``0`` before the first block)."""
+        return self._n_time(self._n - 1) if self._n else 0.0
+
+    @property
+    def samples(self) -> int:
+        """Samples published so far."""
+        return self._n
+
+    @property
+    def done(self) -> bool:
+        """True once the configured duration (or the identification tests) is simulated."""
+        return self._started and self.t >= self.config.end_time - 0.5 * self.config.dt
+
+    def _n_time(self, k: int) -> float:
+        # sample k at k·dt (no accumulated round-off), as the Propagator's own times
+        return k * self.config.dt
+
+    def push_knot(self, t: float, omega_z: float) -> str | None:
+        """Offer a profile knot; return the rejection reason or None."""
+        return self.follower.push(t, omega_z)
+
+    def _rate(self, times: FloatArray) -> FloatArray | None:
+        cfg = self.config
+        if self.clock_limit is not None and times.size and times[-1] > self.clock_limit:
+            return None
+        if cfg.mode == "identify":
+            return np.zeros(times.shape)
+        if cfg.rate_source == "parameter":
+            return np.full(times.shape, cfg.omega_z)
+        if not self.follower.covers(float(times[0]), float(times[-1])):
+            return None
+        return self.follower.sample(times)
+
+    def _new_propagator(self, *, t0: float, omega_z0: float, test: IdentifyTest | None) -> None:
+        cfg = self.config
+        self._prop = Propagator(
+            cfg.params,
+            dt=cfg.dt,
+            state0=cfg.initial_state,
+            t0=t0,
+            omega_z0=omega_z0,
+            drive=cfg.drive_at(test),
+        )
+
+    def _last_index(self) -> int | None:
+        """Index of the last sample of the current segment (duration or identification test)."""
+        cfg = self.config
+        tests = cfg.schedule()
+        if tests:
+            return round(tests[self._test].t_end(cfg.dt) / cfg.dt)
+        if math.isinf(cfg.end_time):
+            return None
+        return round(cfg.end_time / cfg.dt)
+
+    def next_block(self) -> SimBlock | None:
+        """Integrate and return the next block, or None if its Ωz (or clock) is not there yet."""
+        cfg = self.config
+        if self.done:
+            return None
+        k0 = self._n
+        k1 = k0 + cfg.batch_samples - 1
+        last = self._last_index()
+        if last is not None:
+            k1 = min(k1, last)
+        # sample k is at k·dt exactly: the times published are these, not a running sum
+        times = np.arange(k0, k1 + 1, dtype=np.float64) * cfg.dt
+        w = self._rate(times)
+        if w is None:
+            return None
+        tests = cfg.schedule()
+        if not self._started:
+            self._new_propagator(t0=0.0, omega_z0=float(w[0]), test=tests[0] if tests else None)
+        prop = self._prop
+        assert prop is not None
+        if not self._started:
+            blk = prop.step(w[1:])
+            s0 = check_state(cfg.initial_state)[None, :]
+            f0 = prop.drive.force(times[:1]) if prop.drive is not None else np.zeros((1, 2))
+            state = np.vstack((s0, blk.state))
+            force = np.vstack((f0, blk.force))
+            phi = np.concatenate(([0.0], blk.phi))
+            self._started = True
+        else:
+            blk = prop.step(w)
+            state, force, phi = blk.state, blk.force, blk.phi
+        self._n = k1 + 1
+        self.follower.release(float(times[-1]))
+        if tests and self._test + 1 < len(tests) and last is not None and k1 == last:
+            # next identification test: the forcing (28) restarts from the initial state
+            self._test += 1
+            self._new_propagator(t0=float(times[-1]), omega_z0=0.0, test=tests[self._test])
+        p = cfg.params
+        omega = np.column_stack((np.full(times.size, p.omega_x), np.full(times.size, p.omega_y), w))
+        return SimBlock(t=times, state=state, force=force, omega=omega, phi=phi)

@@ -1,0 +1,198 @@
+"""Shared wiring of the vibrogyro nodes: parameter declaration, validation, QoS and main().
+
+Each node describes its parameters as a tuple of :class:`ParamSpec`; :func:`declare_all`
+declares them with descriptors and ranges, :func:`read_values` reads them back, and
+:func:`install_validator` refuses any runtime update whose merged parameter set does not
+build the node's frozen configuration (the dataclass's own ValueError becomes the
+``SetParametersResult.reason``). Nothing here computes anything about the gyroscope.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+#: Rate limit of the warnings about rejected input (s, wall time).
+WARN_THROTTLE_S = 2.0
+#: Largest magnitude accepted by unbounded floating-point parameters.
+BIG = 1.0e12
+
+#: Full-rate streams (``mass_state_batch``, ``angular_rate_profile``): every sample must
+#: arrive, so reliable KEEP_ALL; the publisher blocks rather than drops when a reader lags.
+STREAM_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+#: Decimated outputs (``mass_state``, ``imu``, ``imu_truth``): reliable with a deep history, so
+#: a reader that keeps up loses nothing while a slow one (a viewer) never stalls the pipeline.
+OUTPUT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+#: Results that late joiners must still get (``identification``, ``estimator_status``).
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+#: ``/clock`` as rclpy's own time source subscribes to it.
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ParamSpec:
+    """One ROS parameter: name, default (which fixes its type), description and range."""
+
+    name: str
+    default: Any
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    read_only: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        """ParameterDescriptor with a FloatingPointRange / IntegerRange for numbers."""
+        d = ParameterDescriptor(
+            name=self.name, description=self.description, read_only=self.read_only
+        )
+        if isinstance(self.default, (bool, str)):
+            return d
+        if isinstance(self.default, int):
+            lo = int(self.lo) if self.lo is not None else -(2**62)
+            hi = int(self.hi) if self.hi is not None else 2**62
+            d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=0)]
+        elif isinstance(self.default, float):
+            lo_f = float(self.lo) if self.lo is not None else -BIG
+            hi_f = float(self.hi) if self.hi is not None else BIG
+            d.floating_point_range = [FloatingPointRange(from_value=lo_f, to_value=hi_f, step=0.0)]
+        elif self.lo is not None or self.hi is not None:
+            # arrays: the range is documented and checked by the configuration's validator
+            d.additional_constraints = f"each element in [{self.lo}, {self.hi}]"
+        return d
+
+
+def declare_all(node: Node, specs: Sequence[ParamSpec]) -> None:
+    """Declare every parameter with its default and descriptor."""
+    for s in specs:
+        default = list(s.default) if isinstance(s.default, tuple) else s.default
+        if isinstance(default, list) and not default:
+            node.declare_parameter(s.name, Parameter.Type.DOUBLE_ARRAY, s.descriptor())
+        else:
+            node.declare_parameter(s.name, default, s.descriptor())
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
+        return tuple(float(v) for v in value)
+    return value
+
+
+def read_values(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
+    """Read the current parameter values as plain Python (arrays as tuples of float)."""
+    out: dict[str, Any] = {}
+    for s in specs:
+        v = node.get_parameter(s.name).value
+        out[s.name] = _plain(v if v is not None else s.default)
+    return out
+
+
+def check_ranges(specs: Sequence[ParamSpec], values: dict[str, Any]) -> None:
+    """Raise ValueError (starting with the name) for values outside a spec's range."""
+    for s in specs:
+        v = values.get(s.name)
+        items = v if isinstance(v, tuple) else (v,)
+        for x in items:
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                continue
+            if not math.isfinite(float(x)):
+                raise ValueError(f"{s.name}: must be finite, got {x!r}")
+            if (s.lo is not None and x < s.lo) or (s.hi is not None and x > s.hi):
+                raise ValueError(f"{s.name}: {x!r} outside [{s.lo}, {s.hi}]")
+
+
+def install_validator(
+    node: Node,
+    specs: Sequence[ParamSpec],
+    build: Callable[[dict[str, Any]], object],
+    apply: Callable[[object], None],
+) -> None:
+    """Refuse parameter updates that do not build a valid configuration; apply the rest.
+
+    ``build`` is the configuration's constructor on the merged values (it raises ValueError
+    naming the field); ``apply`` receives the new configuration after a successful update.
+    """
+    pending: list[object] = []
+
+    def on_set(params: list[Parameter]) -> SetParametersResult:
+        values = read_values(node, specs)
+        for p in params:
+            values[p.name] = _plain(p.value)
+        try:
+            check_ranges(specs, values)
+            cfg = build(values)
+        except (ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        pending.append(cfg)
+        return SetParametersResult(successful=True)
+
+    def post_set(params: list[Parameter]) -> None:
+        del params
+        if pending:
+            apply(pending.pop())
+            pending.clear()
+
+    node.add_on_set_parameters_callback(on_set)
+    node.add_post_set_parameters_callback(post_set)
+
+
+def main_for(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Run one node until SIGINT / shutdown; return the exit code.
+
+    A configuration error at start-up (bad parameter file) is one line on stderr and exit 2.
+    """
+    rclpy.init(args=list(args) if args is not None else sys.argv)
+    node: Node | None = None
+    try:
+        node = factory()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, ParameterException) as exc:
+        sys.stderr.write(f"{getattr(node, 'get_name', lambda: 'vibrogyro')()}: error: {exc}\n")
+        return 2
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
