@@ -1,0 +1,187 @@
+"""recorder_node with real publishers: SIGINT keeps everything, SIGKILL loses <= one chunk."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from vibrogyro_ros.conversions import clock_msg, imu_truth_msg
+from vibrogyro_ros.mcap_io import cdr
+from vibrogyro_ros.mcap_io.reader import McapStream
+from vibrogyro_ros.mcap_io.recover import recover
+
+pytestmark = pytest.mark.timeout(120)
+
+
+@pytest.fixture
+def ctx() -> Iterator[Context]:
+    c = Context()
+    rclpy.init(context=c)
+    yield c
+    rclpy.try_shutdown(context=c)
+
+
+def _stamps(path: Path, *, strict: bool) -> dict[str, list[int]]:
+    out: dict[str, list[int]] = {}
+    with McapStream(path, strict=strict) as s:
+        for m in s.messages():
+            out.setdefault(m.channel.topic, []).append(cdr.stamp_ns(m.data))
+    return out
+
+
+def test_in_process_recorder_writes_every_message(ctx: Context, tmp_path: Path) -> None:
+    from sensor_msgs.msg import Imu
+
+    from vibrogyro_ros.nodes.recorder_node import RecorderNode
+
+    out = tmp_path / "inproc.mcap"
+    ns = f"t{os.getpid()}"
+    rec = RecorderNode(
+        context=ctx,
+        namespace=ns,
+        parameter_overrides=[
+            rclpy.parameter.Parameter("output", value=str(out)),
+            rclpy.parameter.Parameter("topics", value=["imu_truth"]),
+            rclpy.parameter.Parameter("chunk_duration", value=0.1),
+        ],
+    )
+    pub_node = Node("pub", context=ctx, namespace=ns)
+    pub = pub_node.create_publisher(Imu, "imu_truth", 10)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(rec)
+    ex.add_node(pub_node)
+    deadline = time.monotonic() + 10
+    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.05)
+    settle = time.monotonic() + 0.5  # let the subscription match the publisher back
+    while time.monotonic() < settle:
+        ex.spin_once(timeout_sec=0.05)
+    n = 200
+    for k in range(n):
+        pub.publish(imu_truth_msg(t=0.01 * k, omega=(0, 0, 0.1), phi=0.001 * k, frame_id="g"))
+        ex.spin_once(timeout_sec=0)
+    while rec.message_count < n and time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.05)
+    rec.close()
+    ex.shutdown()
+    got = _stamps(out, strict=True)
+    assert got == {f"/{ns}/imu_truth": [round(0.01 * k * 1e9) for k in range(n)]}
+
+
+def _start_recorder(out: Path, ns: str, chunk: float) -> subprocess.Popen[bytes]:
+    cmd = [
+        sys.executable, "-m", "vibrogyro_ros.nodes.recorder_node", "--ros-args",
+        "-r", f"__ns:=/{ns}",
+        "-p", f"output:={out}",
+        "-p", "topics:=[imu_truth, /clock]",
+        "-p", f"chunk_duration:={chunk}",
+        "-p", "compression:=zstd",
+    ]  # fmt: skip
+    return subprocess.Popen(cmd, stderr=subprocess.PIPE)
+
+
+def _publish_until(
+    ctx: Context, ns: str, proc: subprocess.Popen[bytes], *, count: int, period: float
+) -> list[float]:
+    """Publish imu_truth + /clock at sim step 0.01 s; return the wall time of each send."""
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Imu
+
+    node = Node("pub", context=ctx, namespace=ns)
+    pub = node.create_publisher(Imu, "imu_truth", 10)
+    clk = node.create_publisher(
+        Clock, "/clock", QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    )
+    deadline = time.monotonic() + 30
+    while pub.get_subscription_count() == 0 or clk.get_subscription_count() == 0:
+        assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        assert time.monotonic() < deadline, "recorder never subscribed"
+        time.sleep(0.05)
+    # A matched publisher does not mean the subscriber has matched it back yet.
+    time.sleep(1.0)
+    sent = []
+    for k in range(count):
+        pub.publish(imu_truth_msg(t=0.01 * k, omega=(0, 0, 0.2), phi=0.002 * k, frame_id="g"))
+        clk.publish(clock_msg(0.01 * k))
+        sent.append(time.monotonic())
+        time.sleep(period)
+    node.destroy_node()
+    return sent
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_finishes_the_file_with_every_message(
+    ctx: Context, tmp_path: Path, sig: signal.Signals
+) -> None:
+    out = tmp_path / "sig.mcap"
+    ns = f"s{os.getpid()}{int(sig)}"
+    proc = _start_recorder(out, ns, 0.1)
+    try:
+        n = 150
+        _publish_until(ctx, ns, proc, count=n, period=0.002)
+        time.sleep(1.5)  # reliable delivery over loopback: far more than needed
+        proc.send_signal(sig)
+        assert proc.wait(timeout=20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    got = _stamps(out, strict=True)
+    want = [round(0.01 * k * 1e9) for k in range(n)]
+    assert got[f"/{ns}/imu_truth"] == want
+    # /clock is best effort; on loopback nothing is dropped, but order is what matters
+    assert got["/clock"] == sorted(got["/clock"]) and len(got["/clock"]) >= 0.9 * n
+    from mcap.reader import make_reader
+
+    with open(out, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None
+    assert summary.statistics.message_count == n + len(got["/clock"])
+    assert summary.chunk_indexes, "file must be indexed"
+
+
+def test_sigkill_at_random_points_loses_at_most_the_open_chunk(
+    ctx: Context, tmp_path: Path
+) -> None:
+    rng = random.Random(4)
+    chunk = 0.1  # simulation seconds; sim step 0.01 s: 10 messages per topic per chunk
+    for trial in range(3):
+        out = tmp_path / f"kill{trial}.mcap"
+        ns = f"k{os.getpid()}x{trial}"
+        proc = _start_recorder(out, ns, chunk)
+        count = rng.randint(60, 240)
+        try:
+            sent = _publish_until(ctx, ns, proc, count=count, period=0.004)
+            time.sleep(rng.uniform(0.0, 0.3))
+            kill_at = time.monotonic()
+            proc.send_signal(signal.SIGKILL)
+            proc.wait(timeout=10)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        with pytest.raises(ValueError, match=r"truncated|interrupted|footer"):
+            _stamps(out, strict=True)
+        got = _stamps(out, strict=False).get(f"/{ns}/imu_truth", [])
+        want = [round(0.01 * k * 1e9) for k in range(count)]
+        # What survives is an exact prefix of what was sent ...
+        assert got == want[: len(got)]
+        # ... and contains everything sent well before the kill except the open chunk.
+        early = sum(1 for s in sent if s < kill_at - 1.0)
+        assert len(got) >= early - round(chunk / 0.01) - 1
+        fixed = tmp_path / f"fixed{trial}.mcap"
+        report = recover(out, fixed)
+        assert not report.source_complete
+        again = _stamps(fixed, strict=True)
+        assert again.get(f"/{ns}/imu_truth", []) == got

@@ -1,0 +1,168 @@
+"""ROS 2 node that records topics to one MCAP file in the rosbag2 layout.
+
+A thin shell: it subscribes to each configured topic *raw* (the serialized CDR bytes the
+publisher sent, never re-serialized) and hands them to a
+:class:`~vibrogyro_ros.mcap_io.writer.RecordingWriter`. On SIGINT/SIGTERM the spin ends
+and :meth:`RecorderNode.close` finishes the file (last chunk, index, summary, footer) with
+every message received; after a SIGKILL the chunks already closed are on disk (see
+docs/mcap.md for recovery).
+
+Parameters
+----------
+output : string
+    Path of the ``.mcap`` file (overwritten).
+topics : string[]
+    Topics to record (contract names, or ``name:pkg/msg/Type``).
+compression : string
+    ``none``, ``zstd`` or ``lz4``.
+chunk_duration : double
+    Simulation seconds per chunk (bounds what a crash can lose).
+config_json : string
+    JSON object stored in the recording's ``vibrogyro`` metadata record.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+from vibrogyro_ros.mcap_io.schema import DEFAULT_TOPICS, QosSpec
+from vibrogyro_ros.mcap_io.topics import message_class, parse_topics
+from vibrogyro_ros.mcap_io.writer import RecordingWriter, WriterOptions
+
+#: Subscription queue depth: deep enough that a burst of batches is not dropped.
+QUEUE_DEPTH = 1000
+
+
+def subscription_qos(spec: QosSpec) -> QoSProfile:
+    """QoS that matches a publisher offering ``spec`` and loses nothing it can avoid."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=max(QUEUE_DEPTH, spec.depth),
+        reliability=ReliabilityPolicy.BEST_EFFORT
+        if spec.reliability == "best_effort"
+        else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL
+        if spec.durability == "transient_local"
+        else DurabilityPolicy.VOLATILE,
+    )
+
+
+class RecorderNode(Node):
+    """Records raw messages of the configured topics to an MCAP file."""
+
+    def __init__(self, *, context: Context | None = None, **kwargs: Any) -> None:
+        super().__init__("recorder", context=context, **kwargs)
+        p = self.declare_parameter(
+            "output",
+            "recording.mcap",
+            ParameterDescriptor(description="Path of the .mcap file to write (overwritten)."),
+        ).value
+        topics = self.declare_parameter(
+            "topics",
+            list(DEFAULT_TOPICS),
+            ParameterDescriptor(
+                description="Topics to record: contract names or name:pkg/msg/Type."
+            ),
+        ).value
+        compression = self.declare_parameter(
+            "compression",
+            "none",
+            ParameterDescriptor(description="Chunk compression: none, zstd or lz4."),
+        ).value
+        chunk_duration = self.declare_parameter(
+            "chunk_duration",
+            1.0,
+            ParameterDescriptor(
+                description="Simulation seconds per chunk (crash loses at most one)."
+            ),
+        ).value
+        config_json = self.declare_parameter(
+            "config_json",
+            "{}",
+            ParameterDescriptor(
+                description="JSON object stored in the 'vibrogyro' metadata record."
+            ),
+        ).value
+        try:
+            config = json.loads(config_json)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"config_json: not valid JSON: {exc}") from None
+        if not isinstance(config, dict):
+            raise ValueError("config_json: must be a JSON object")
+        specs = parse_topics(list(topics))
+        options = WriterOptions(compression=compression, chunk_duration=float(chunk_duration))
+        config = {
+            **config,
+            "recorder": {
+                "output": p,
+                "topics": list(topics),
+                "compression": compression,
+                "chunk_duration": float(chunk_duration),
+            },
+        }
+        self._writer = RecordingWriter(p, options=options, config=config)
+        for spec in specs:
+            resolved = self.resolve_topic_name(spec.name)
+            self._writer.add_channel(resolved, spec.type_name, qos=spec.qos)
+            self.create_subscription(
+                message_class(spec.type_name),
+                spec.name,
+                self._writer_callback(resolved),
+                subscription_qos(spec.qos),
+                raw=True,
+            )
+
+    def _writer_callback(self, topic: str) -> Any:
+        write = self._writer.write
+
+        def on_message(data: bytes) -> None:
+            write(topic, data)
+
+        return on_message
+
+    @property
+    def message_count(self) -> int:
+        """Messages written so far."""
+        return self._writer.message_count
+
+    def close(self) -> None:
+        """Finish the recording (idempotent)."""
+        self._writer.close()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the recorder until SIGINT/SIGTERM, then finish the file."""
+    rclpy.init(args=args)
+    node: RecorderNode | None = None
+    try:
+        node = RecorderNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        sys.stderr.write(f"recorder_node: error: {exc}\n")
+        return 2
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
