@@ -857,17 +857,23 @@ def simulate_forced(
     s0 = check_state(state0)
     n = int(periods) * int(samples_per_period)
     dt = 2.0 * math.pi / w / samples_per_period
-    step = scipy.linalg.expm(_augmented_matrix(params, drive) * dt)
+    m = int(samples_per_period)
+    A = _augmented_matrix(params, drive)
+    # Propagators over 1..m steps, each its own exponential; one period is then one batched
+    # product, and the error grows per period, not per sample.
+    powers = np.stack([scipy.linalg.expm(A * (j * dt)) for j in range(1, m + 1)])
+    phase = w * dt * np.arange(1, m + 1)
     z = np.empty((n + 1, 6))
     z[0, :4] = s0
     z[0, 4:] = (0.0, 1.0)
-    t = np.arange(n + 1, dtype=np.float64) * dt
-    drive_sin, drive_cos = np.sin(w * t), np.cos(w * t)
-    for k in range(n):
-        z[k + 1] = step @ z[k]
+    for k in range(int(periods)):
+        block = powers @ z[k * m]
         # The drive's own state is known exactly: resetting it keeps its phase from drifting.
-        z[k + 1, 4] = drive_sin[k + 1]
-        z[k + 1, 5] = drive_cos[k + 1]
+        block[:, 4] = np.sin(phase)
+        block[:, 5] = np.cos(phase)
+        block[-1, 4:] = (0.0, 1.0)
+        z[k * m + 1 : (k + 1) * m + 1] = block
+    t = np.arange(n + 1, dtype=np.float64) * dt
     return ForcedRun(
         t=t, state=z[:, :4].copy(), omega=w, samples_per_period=int(samples_per_period)
     )
