@@ -1,0 +1,268 @@
+"""Overlapping Allan deviation and the IEEE Std 952 / 1431 noise terms of a rate signal.
+
+:func:`overlapping_adev` computes the fully overlapping Allan deviation of rate samples
+``y`` (rad/s) taken every ``tau0`` seconds, at octave-spaced cluster times (or given ones),
+with χ² confidence bounds from the equivalent degrees of freedom of Howe, Allan & Barnes
+(1981) for white rate noise — the noise that dominates where the terms below are read.
+
+:func:`noise_terms` reads the log–log curve as the standards do:
+
+* **angle random walk** N: on the slope −1/2 region, σ(τ) = N/√τ, so N = σ(1 s) of the
+  fitted −1/2 line (rad/√s, i.e. rad/s/√Hz);
+* **bias instability** B: at the flat minimum, B = σ_min / √(2 ln 2 / π) ≈ σ_min / 0.664;
+* **rate random walk** K: on the slope +1/2 region, σ(τ) = K √(τ/3), so K = σ(3 s) of the
+  fitted +1/2 line (rad/s/√s).
+
+A term whose region is not present in the curve is ``None``: the function never invents a
+value from the wrong part of the curve.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.stats import chi2
+
+FloatArray = NDArray[np.float64]
+
+#: √(2 ln 2 / π): σ_min of flicker rate noise in units of its bias-instability coefficient.
+BIAS_INSTABILITY_FACTOR = math.sqrt(2.0 * math.log(2.0) / math.pi)
+_RAD2DEG = 180.0 / math.pi
+
+
+@dataclass(frozen=True, kw_only=True)
+class AllanResult:
+    """An Allan-deviation curve.
+
+    Attributes
+    ----------
+    tau
+        Cluster times (s).
+    adev
+        Overlapping Allan deviation at ``tau`` (units of the input).
+    lo, hi
+        Confidence bounds of ``adev`` at level ``confidence``.
+    edf
+        Equivalent degrees of freedom of each point.
+    n_samples, tau0, confidence
+        Input length, sample interval and the confidence level of ``lo``/``hi``.
+    """
+
+    tau: FloatArray
+    adev: FloatArray
+    lo: FloatArray
+    hi: FloatArray
+    edf: FloatArray
+    n_samples: int
+    tau0: float
+    confidence: float
+
+
+def octave_clusters(n: int) -> NDArray[np.int64]:
+    """Cluster sizes 1, 2, 4, … up to the largest with at least two clusters (``2m ≤ n - 1``)."""
+    if n < 3:
+        return np.empty(0, dtype=np.int64)
+    top = math.floor(math.log2((n - 1) / 2.0))
+    return np.asarray([1 << k for k in range(top + 1)], dtype=np.int64)
+
+
+def edf_white_fm(n_phase: int, m: ArrayLike) -> FloatArray:
+    """EDF of the overlapping Allan variance for white rate noise (Howe, Allan & Barnes 1981).
+
+    ``n_phase`` is the number of phase (integrated) points, ``len(y) + 1``.
+    """
+    mm = np.asarray(m, dtype=np.float64)
+    n = float(n_phase)
+    edf = (3.0 * (n - 1.0) / (2.0 * mm) - 2.0 * (n - 2.0) / n) * (4.0 * mm**2) / (4.0 * mm**2 + 5.0)
+    # The approximation falls apart for the last one or two clusters; one degree of
+    # freedom is the honest floor there.
+    return np.asarray(np.maximum(edf, 1.0), dtype=np.float64)
+
+
+def overlapping_adev(
+    y: ArrayLike,
+    *,
+    tau0: float,
+    m: ArrayLike | None = None,
+    confidence: float = 0.683,
+) -> AllanResult:
+    """Fully overlapping Allan deviation of rate samples.
+
+    Parameters
+    ----------
+    y
+        Rate samples (finite), equally spaced by ``tau0``.
+    tau0
+        Sample interval (s, > 0).
+    m
+        Cluster sizes (samples); default :func:`octave_clusters`.
+    confidence
+        Two-sided confidence level of the bounds, in (0, 1).
+
+    Raises
+    ------
+    ValueError
+        ``y: ...`` for fewer than 3 samples or non-finite values, ``tau0: ...``,
+        ``m: ...`` for a cluster size outside ``1 ≤ m ≤ (n − 1)/2``, ``confidence: ...``.
+    """
+    data = np.asarray(y, dtype=np.float64).reshape(-1)
+    if data.size < 3:
+        raise ValueError(f"y: at least 3 samples are needed, got {data.size}")
+    if not np.all(np.isfinite(data)):
+        raise ValueError("y: samples must be finite")
+    if not (math.isfinite(tau0) and tau0 > 0.0):
+        raise ValueError(f"tau0: must be finite and > 0, got {tau0!r}")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence: must be in (0, 1), got {confidence!r}")
+    n = data.size
+    ms = octave_clusters(n) if m is None else np.asarray(m, dtype=np.int64).reshape(-1)
+    if ms.size and (ms.min() < 1 or 2 * ms.max() > n):
+        raise ValueError(f"m: cluster sizes must be in [1, {(n) // 2}], got {ms.tolist()}")
+    # Phase (integrated rate) in units of tau0, mean removed first for numerical range.
+    x = np.concatenate(([0.0], np.cumsum(data - data.mean())))
+    avar = np.empty(ms.size)
+    for i, k in enumerate(ms.tolist()):
+        d = x[2 * k :] - 2.0 * x[k:-k] + x[: -2 * k]
+        avar[i] = float(np.dot(d, d)) / (2.0 * k * k * d.size)
+    adev = np.sqrt(avar)
+    edf = edf_white_fm(n + 1, ms)
+    lo = adev * np.sqrt(edf / chi2.ppf(0.5 + confidence / 2.0, edf))
+    hi = adev * np.sqrt(edf / chi2.ppf(0.5 - confidence / 2.0, edf))
+    return AllanResult(
+        tau=ms.astype(np.float64) * tau0,
+        adev=adev,
+        lo=np.asarray(lo, dtype=np.float64),
+        hi=np.asarray(hi, dtype=np.float64),
+        edf=edf,
+        n_samples=n,
+        tau0=float(tau0),
+        confidence=float(confidence),
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class Term:
+    """One noise coefficient with its confidence bounds and the τ range it was read on."""
+
+    value: float
+    lo: float
+    hi: float
+    tau_min: float
+    tau_max: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class NoiseTerms:
+    """IEEE 952 reading of an Allan curve (``None`` where the region is absent).
+
+    Attributes
+    ----------
+    arw
+        Angle random walk N (rad/√s), σ at τ = 1 s on the −1/2 line.
+    bias_instability
+        B (rad/s) = σ_min / 0.664 at the flat minimum (``tau_min == tau_max`` = its τ).
+    rrw
+        Rate random walk K (rad/s/√s), σ at τ = 3 s on the +1/2 line.
+    """
+
+    arw: Term | None
+    bias_instability: Term | None
+    rrw: Term | None
+
+    def as_dict(self) -> dict[str, dict[str, float] | None]:
+        """JSON form, SI units plus the customary deg/√h, deg/h, deg/h/√h."""
+        scale = {
+            "arw": _RAD2DEG * 60.0,
+            "bias_instability": _RAD2DEG * 3600.0,
+            "rrw": _RAD2DEG * 3600.0 * 60.0,
+        }
+        unit = {"arw": "deg_per_sqrt_h", "bias_instability": "deg_per_h", "rrw": "deg_per_h_sqrt_h"}
+        out: dict[str, dict[str, float] | None] = {}
+        for name in ("arw", "bias_instability", "rrw"):
+            t: Term | None = getattr(self, name)
+            out[name] = (
+                None
+                if t is None
+                else {
+                    "value": t.value,
+                    "lo": t.lo,
+                    "hi": t.hi,
+                    "tau_min": t.tau_min,
+                    "tau_max": t.tau_max,
+                    unit[name]: t.value * scale[name],
+                }
+            )
+        return out
+
+
+def _slopes(res: AllanResult) -> FloatArray:
+    return np.asarray(np.diff(np.log(res.adev)) / np.diff(np.log(res.tau)), dtype=np.float64)
+
+
+def _slope_run(res: AllanResult, target: float, tol: float) -> tuple[int, int] | None:
+    """Longest run of consecutive points whose joining segments have slope ≈ ``target``."""
+    s = _slopes(res)
+    ok = np.abs(s - target) <= tol
+    best: tuple[int, int] | None = None
+    i = 0
+    while i < ok.size:
+        if ok[i]:
+            j = i
+            while j + 1 < ok.size and ok[j + 1]:
+                j += 1
+            if best is None or (j - i) > (best[1] - best[0] - 1):
+                best = (i, j + 1)  # points i .. j+1 inclusive
+            i = j + 1
+        else:
+            i += 1
+    return best
+
+
+def _line_term(res: AllanResult, run: tuple[int, int], slope: float, tau_ref: float) -> Term:
+    a, b = run
+    sl = slice(a, b + 1)
+    lt = np.log(res.tau[sl] / tau_ref)
+    # σ(τ) = C (τ/τ_ref)^slope  →  log C = mean(log σ − slope log(τ/τ_ref)); bounds likewise.
+    c = float(np.exp(np.mean(np.log(res.adev[sl]) - slope * lt)))
+    lo = float(np.exp(np.mean(np.log(res.lo[sl]) - slope * lt)))
+    hi = float(np.exp(np.mean(np.log(res.hi[sl]) - slope * lt)))
+    return Term(value=c, lo=lo, hi=hi, tau_min=float(res.tau[a]), tau_max=float(res.tau[b]))
+
+
+def noise_terms(res: AllanResult, *, slope_tol: float = 0.15) -> NoiseTerms:
+    """Read ARW, bias instability and RRW from an Allan curve (IEEE Std 952 Annex C).
+
+    Parameters
+    ----------
+    res
+        The curve, from :func:`overlapping_adev`.
+    slope_tol
+        How far (in log–log slope) a segment may deviate from ∓1/2 and still belong to
+        the random-walk region.
+    """
+    if not slope_tol > 0.0:
+        raise ValueError(f"slope_tol: must be > 0, got {slope_tol!r}")
+    if res.tau.size < 2 or not np.all(res.adev > 0.0):
+        return NoiseTerms(arw=None, bias_instability=None, rrw=None)
+    arw_run = _slope_run(res, -0.5, slope_tol)
+    rrw_run = _slope_run(res, 0.5, slope_tol)
+    arw = None if arw_run is None else _line_term(res, arw_run, -0.5, 1.0)
+    rrw = None if rrw_run is None else _line_term(res, rrw_run, 0.5, 3.0)
+    bias = None
+    k = int(np.argmin(res.adev))
+    # A minimum at either end of the curve is not a flat region: the curve may still fall
+    # (too short a record) or never have risen; report nothing rather than a bound.
+    if 0 < k < res.tau.size - 1:
+        f = BIAS_INSTABILITY_FACTOR
+        t = float(res.tau[k])
+        bias = Term(
+            value=float(res.adev[k]) / f,
+            lo=float(res.lo[k]) / f,
+            hi=float(res.hi[k]) / f,
+            tau_min=t,
+            tau_max=t,
+        )
+    return NoiseTerms(arw=arw, bias_instability=bias, rrw=rrw)
