@@ -393,6 +393,46 @@ def test_noisy_measurements_give_no_common_triple_at_tight_tolerance():
     assert loose.solution.omega_n_sq == pytest.approx(10.45, abs=0.3)
 
 
+def test_averaging_noisy_ellipses_recovers_the_suspension():
+    # The paper's remark: with unbiased noise, use mean a, b, phi. Noise 1e-3 of the amplitude
+    # on every sample of the last 10 periods (640 samples per test).
+    rng = np.random.default_rng(11)
+    params = ResonatorParams.identification(h=0.5, omega_n_sq=10.45, k_xy=0.5, eps=EPS)
+    single, many, responses = [], [], []
+    for omega in (3.0, 4.0):
+        run = ident.simulate_forced(
+            params, drive=Drive.identification(omega=omega, f=F), periods=PERIODS
+        )
+        t, s = run.last_periods(10)
+        scale = np.max(np.abs(s), axis=0)
+        noisy = s + 1e-3 * scale * rng.standard_normal(s.shape)
+        single.append(noisy[-1])
+        many.append(noisy)
+        responses.append(ident.demodulate(t=t, x=noisy[:, 0], y=noisy[:, 1], omega=omega))
+    truth = (10.95, 9.95, 0.5)
+    one = ident.identify_paper(omegas=[3.0, 4.0], states=single, eps=EPS, f=F, tol=0.1)
+    avg = ident.identify_paper(omegas=[3.0, 4.0], states=many, eps=EPS, f=F, tol=0.1)
+    assert avg.status == "ok", avg.message
+    assert avg.solution is not None and one.solution is not None
+    err_avg = max(
+        abs(g - e)
+        for g, e in zip(
+            (avg.solution.k_xx, avg.solution.k_yy, avg.solution.k_xy), truth, strict=True
+        )
+    )
+    err_one = max(
+        abs(g - e)
+        for g, e in zip(
+            (one.solution.k_xx, one.solution.k_yy, one.solution.k_xy), truth, strict=True
+        )
+    )
+    assert err_avg < 1e-3  # seen 8e-5
+    assert err_one > 10 * err_avg  # seen 6e-2
+    ls = ident.identify_least_squares(responses, f=F, eps=EPS)
+    assert (ls.k_xx, ls.k_yy, ls.k_xy) == pytest.approx(truth, abs=1e-3)  # seen 1.5e-4
+    assert ls.relative_residual > 1e-6  # noise shows in the residual
+
+
 def test_argument_validation_names_the_field():
     with pytest.raises(ValueError, match=r"^omega"):
         ident.ellipse_from_state(x=1, y=0, vx=0, vy=1, omega=0.0)
@@ -408,6 +448,10 @@ def test_argument_validation_names_the_field():
         ident.common_triple([])
     with pytest.raises(ValueError, match=r"^states"):
         ident.identify_paper(omegas=[3.0, 4.0], states=np.zeros((1, 4)), eps=2.0, f=1.0)
+    with pytest.raises(ValueError, match=r"^states"):
+        ident.identify_paper(omegas=[3.0], states=[np.zeros((2, 3))], eps=2.0, f=1.0)
+    with pytest.raises(ValueError, match=r"^states"):
+        ident.mean_ellipse(states=np.zeros((0, 4)), omega=1.0)
     with pytest.raises(ValueError, match=r"^b"):
         ident.Ellipse(a=1.0, b=-0.1, phi=0.0, energy=1.0, momentum=0.0)
     with pytest.raises(ValueError, match=r"^family"):

@@ -485,34 +485,79 @@ def common_triple(tests: Sequence[CandidateSet], *, tol: float = DEFAULT_MATCH_T
     )
 
 
+def mean_ellipse(*, states: ArrayLike, omega: float) -> Ellipse:
+    """Average the ellipse over many steady-state samples (the paper's remark on noise).
+
+    With unbiased measurement noise the paper suggests using mean values of ``a``, ``b`` and
+    ``φ`` in (39)-(43). ``a``, ``b``, ``E`` and ``H`` are averaged directly; ``φ`` as an axis
+    (the mean of ``e^{2iφ}``), since ``φ`` and ``φ ± π`` are the same ellipse.
+
+    Parameters
+    ----------
+    states
+        Samples ``(x, y, ẋ, ẏ)``, shape ``(k, 4)`` with ``k >= 1``, all on the forced ellipse.
+    omega
+        Drive frequency (rad/s).
+    """
+    st = np.asarray(states, dtype=np.float64)
+    if st.ndim != 2 or st.shape[1] != 4 or st.shape[0] < 1:
+        raise ValueError(f"states: need shape (k, 4) with k >= 1, got {st.shape}")
+    ells = [ellipse_from_state(x=r[0], y=r[1], vx=r[2], vy=r[3], omega=omega) for r in st]
+    two_phi = np.array([2.0 * e.phi for e in ells])
+    a = float(np.mean([e.a for e in ells]))
+    b = float(np.mean([e.b for e in ells]))
+    phi = 0.5 * math.atan2(float(np.mean(np.sin(two_phi))), float(np.mean(np.cos(two_phi))))
+    if phi <= -0.5 * math.pi:
+        phi += math.pi
+    return Ellipse(
+        a=a,
+        b=min(a, b),
+        phi=phi,
+        energy=float(np.mean([e.energy for e in ells])),
+        momentum=float(np.mean([e.momentum for e in ells])),
+    )
+
+
 def identify_paper(
     *,
     omegas: Sequence[float],
-    states: ArrayLike,
+    states: Sequence[ArrayLike],
     eps: float,
     f: float,
     tol: float = DEFAULT_MATCH_TOL,
 ) -> PaperResult:
-    """Run the paper's whole procedure: one measured state per test frequency → the triple.
+    """Run the paper's whole procedure: measured states per test frequency → the triple.
 
     Parameters
     ----------
     omegas
         Drive frequencies of the tests (rad/s).
     states
-        Measured ``(x, y, ẋ, ẏ)`` after settling, one row per frequency, shape ``(n, 4)``.
+        Per frequency, either one measured ``(x, y, ẋ, ẏ)`` after settling (shape ``(4,)``,
+        as the paper did) or many steady samples (shape ``(k, 4)``), whose ellipses are
+        averaged by :func:`mean_ellipse`. An ``(n, 4)`` array means one state per frequency.
     eps, f
         Damping and drive amplitude of the forcing (28).
     tol
         Relative matching tolerance of :func:`common_triple`.
     """
     w = [_positive("omegas", v) for v in omegas]
-    st = np.asarray(states, dtype=np.float64)
-    if st.ndim != 2 or st.shape != (len(w), 4):
-        raise ValueError(
-            f"states: need shape ({len(w)}, 4) for {len(w)} frequencies, got {st.shape}"
-        )
-    sets = [candidates_from_state(state=st[i], omega=w[i], eps=eps, f=f) for i in range(len(w))]
+    per_test = [np.asarray(s, dtype=np.float64) for s in states]
+    if len(per_test) != len(w):
+        raise ValueError(f"states: need one entry per frequency ({len(w)}), got {len(per_test)}")
+    sets = []
+    for wi, st in zip(w, per_test, strict=True):
+        if st.shape == (4,):
+            sets.append(candidates_from_state(state=st, omega=wi, eps=eps, f=f))
+        elif st.ndim == 2 and st.shape[1] == 4:
+            ell = mean_ellipse(states=st, omega=wi)
+            sets.append(
+                candidates(
+                    a=ell.a, b=ell.b, phi=ell.phi, omega=wi, eps=eps, f=f, momentum=ell.momentum
+                )
+            )
+        else:
+            raise ValueError(f"states: each entry must have shape (4,) or (k, 4), got {st.shape}")
     return common_triple(sets, tol=tol)
 
 
