@@ -246,6 +246,32 @@ def test_printed_section_6_formulas_hold(p):
     S2, C2 = math.sin(2 * phi), math.cos(2 * phi)
     r = eps * w / (2 * a * b)
     rel = 1e-6 * (1 + wn2)
+    # (34) for (30), (42) for (41): the phase theta = omega t + theta0 from the coordinates of
+    # the state along the major and minor axes (a cos theta, b sin theta).
+    if H >= 0:
+        major, minor = (math.cos(phi), math.sin(phi)), (-math.sin(phi), math.cos(phi))
+    else:
+        major, minor = (math.sin(phi), math.cos(phi)), (math.cos(phi), -math.sin(phi))
+    along = (x * major[0] + y * major[1]) / a
+    across = (x * minor[0] + y * minor[1]) / b
+    theta0 = math.atan2(across, along) - w * t
+    cp, sp = math.cos(phi), math.sin(phi)
+    if H >= 0:  # (34)
+        lhs = [
+            -w * w * a * cp - eps * w * b * sp + kxx * a * cp + kxy * a * sp,
+            w * w * b * sp - eps * w * a * cp - kxx * b * sp + kxy * b * cp,
+            -w * w * a * sp + eps * w * b * cp + kyy * a * sp + kxy * a * cp,
+            -w * w * b * cp - eps * w * a * sp + kyy * b * cp - kxy * b * sp,
+        ]
+    else:  # (42)
+        lhs = [
+            -w * w * a * sp + eps * w * b * cp + kxx * a * sp + kxy * a * cp,
+            -w * w * b * cp - eps * w * a * sp + kxx * b * cp - kxy * b * sp,
+            -w * w * a * cp - eps * w * b * sp + kyy * a * cp + kxy * a * sp,
+            w * w * b * sp - eps * w * a * cp - kyy * b * sp + kxy * b * cp,
+        ]
+    rhs = [-f * math.sin(theta0), f * math.cos(theta0)] * 2
+    assert lhs == pytest.approx(rhs, abs=1e-6 * f)
     # (36)
     assert kxx_ == pytest.approx(
         kxy + w * w + r * (a * a + b * b - (a * a - b * b) * (C2 + S2)), abs=rel
