@@ -1,0 +1,788 @@
+"""Streaming estimators of the base rate Ωz and rotation angle φ from the proof-mass motion.
+
+Two estimators, each built from a frozen config and fed successive blocks of samples with
+``update(t, state, force=None) -> Estimates`` (``t`` (N,), ``state`` (N, 4) case-frame
+``x, y, ẋ, ẏ``, ``force`` (N, 2) per unit mass). They keep everything they need between
+blocks, so the output does not depend on how a stream is cut into blocks; ``reset()``
+starts over. The time grid must be uniform with the configured step ``dt``.
+
+:class:`FreeOscillationEstimator` — free (or known-forced) oscillation, Bugrov (2005) §3–4.
+    *Rate*, eq. (22) in its correct general form (digest §4)::
+
+        Ωz = (h − H) / (x² + y²),   H = x ẏ − y ẋ,   h = H + Ωz (x² + y²)
+
+    ``h`` is the inertial angular momentum per unit mass, ``h0 = x0 ẏ0 − y0 ẋ0 +
+    Ωz(0) r0²`` from the first sample and the configured ``omega_z0`` (default 0: base at rest
+    at the start; the simplified identity printed after (23) is a misprint). ``h`` is carried
+    through every known torque, ``dh/dt = x Fy − y Fx`` (drive) ``− (C v)``-torque (damping
+    on case-frame velocities; ``−ε H`` when isotropic) ``− k_xy (x² − y²) + (k_xx − k_yy) x
+    y`` (anisotropic suspension); that right-hand side needs no Ωz, so it is integrated by
+    an 8-point (8th-order) cumulative Newton–Cotes rule of the sampled integrand. Because
+    ``r² → 0`` twice a period for a line oscillation, the rate is never divided out sample
+    by sample: over each output interval of ``decimation`` samples a polynomial Ωz(t) of
+    degree ``poly_degree`` is fitted by least squares to ``r_i² Ωz(t_i) = h_i − H_i`` (the
+    equation itself, weight ``r⁴`` on Ωz), and evaluated at the interval's reference sample
+    ``decimation // 2``. Its residuals give ``rate_var``.
+
+    *Angle*, eq. (8) with atan2, unwrapped sample by sample (an integer turn count is
+    carried between blocks, so any number of turns is followed); base angle ``φ = phi0 −
+    (θ − θ0)``, θ the pattern angle. The velocities in (8) are the inertial ones, ``ẋ − Ωz
+    y, ẏ + Ωz x``, with the fitted Ωz (digest §3: removes the O(Ωz/ωn) error). With
+    damping ε the decay part ``−ε/2 · r`` is removed from the velocity and ``ωd² = ωn² −
+    ε²/4`` replaces ωn². ``angle_var`` is the scatter of the per-sample angle about the
+    integral of the fitted rate within the interval.
+
+    *Reported, not hidden* (digest §7): :attr:`Flag.NEAR_CIRCULAR` when the pattern
+    ellipticity ``(a² − b²)/(a² + b²)`` is below ``min_ellipticity`` (θ ill-defined);
+    :attr:`Flag.IMPERFECT` on every output when the suspension or damping is anisotropic
+    (the pattern then drifts by up to ``FreeEstimatorConfig.drift_rate_bound`` rad/s and
+    (8) with the mean ωn carries an error); :attr:`Flag.LOCK_IN` when ``|Ωz|`` is below
+    ``FreeEstimatorConfig.lock_in_rate = Δω/2`` (a frequency split locks the pattern).
+
+:class:`ForcedOscillationEstimator` — forced mode, eqs. (3)–(5).
+    y is driven at ω (default ωn) with ε > 0. Over each output interval x and y are fitted
+    by least squares to ``a cos ωτ + b sin ωτ`` (exact I/Q demodulation for any window
+    length; whole drive periods are recommended), giving complex amplitudes X, Y. Only the
+    ratio ``X/Y`` is used, so the drive phase never enters: any (known or not) drive phase
+    works. With ``Δ = ωn² − ω²`` the steady state (4) is ``X/Y = 2iωΩz / (Δ − Ωz² + iεω)``.
+    Its modulus ρ gives the quadratic ``ρ² s² − (2ρ²Δ + 4ω²) s + ρ²(Δ² + ε²ω²) = 0`` in
+    ``s = Ωz²`` (for ω = ωn the digest's ``Ωz² = (2ωn² − ωn sqrt(4ωn² − ρ⁴ε²))/ρ²``); the
+    small root is the branch ``Ωz² < sqrt(Δ² + ε²ω²)`` (``|Ωz| < sqrt(ε ωn)`` at ω = ωn).
+    The sign is that of ``Re(X Ȳ)`` (the in-phase part of x against y). The phase of (4)
+    gives independently ``Ωz = ε / (2 Re(Y/X))``; when that points to the upper branch the
+    upper root is returned and :attr:`Flag.OUT_OF_RANGE` is set (also when ρ exceeds its
+    maximum). ``rate_var`` = propagated fit residuals + (amplitude − phase inversion)², so it
+    grows while the transient has not settled. ``angle`` is the trapezoidal integral of the
+    rate outputs (low accuracy; the free mode measures the angle directly).
+
+    *Settling and bandwidth*: the free transient decays as ``e^{−εt/2}``, so after a start
+    or a rate change the estimate settles to a relative ``δ`` in ``2 ln(1/δ)/ε`` (≈ 18.4/ε
+    for 1e-4; :attr:`ForcedEstimatorConfig.settle_time`, default for 1e-5). The sense
+    envelope is a first-order lag of time constant 2/ε, i.e. a rate bandwidth of about
+    ``ε/2`` rad/s = ``ε/(4π)`` Hz (``ForcedEstimatorConfig.bandwidth_hz``). Outputs before
+    ``settle_time`` after the start are flagged :attr:`Flag.UNSETTLED`.
+
+Measured (2-core shared machine, numpy 2.4, 10⁶-sample blocks, 32 samples/period):
+free estimator ≈ 12 million samples/s (decimation 32), forced estimator ≈ 40 million
+samples/s; see ``test/core/test_estimators.py`` for the accuracy figures.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vibrogyro_ros.core.params import ResonatorParams
+
+FloatArray = NDArray[np.float64]
+
+__all__ = [
+    "Estimates",
+    "Flag",
+    "ForcedEstimatorConfig",
+    "ForcedOscillationEstimator",
+    "FreeEstimatorConfig",
+    "FreeOscillationEstimator",
+]
+
+
+class Flag(enum.IntFlag):
+    """Bit flags attached to every output sample (``Estimates.flags``)."""
+
+    #: The rate fit has (almost) no signal: the mass is (nearly) at rest.
+    ILL_CONDITIONED = 1
+    #: Pattern nearly circular (a ≈ b): the angle of eq. (8) is ill-defined.
+    NEAR_CIRCULAR = 2
+    #: |Ωz| below half the frequency split: the pattern can lock to a stiffness axis.
+    LOCK_IN = 4
+    #: Anisotropic stiffness or damping: whole-angle imperfections affect the angle.
+    IMPERFECT = 8
+    #: Forced mode: less than ``settle_time`` since the start.
+    UNSETTLED = 16
+    #: Forced mode: amplitude ratio outside the invertible branch of eq. (4).
+    OUT_OF_RANGE = 32
+
+
+@dataclass(frozen=True, kw_only=True)
+class Estimates:
+    """Output samples of an estimator (all arrays of equal length K).
+
+    Attributes
+    ----------
+    t
+        Simulation time of the state each estimate refers to (s).
+    rate
+        Estimated Ωz (rad/s); NaN where :attr:`Flag.ILL_CONDITIONED`.
+    angle
+        Estimated case rotation angle φ (rad).
+    rate_var, angle_var
+        Variances (rad²/s², rad²) from the estimator's own residuals (for Imu covariances).
+    flags
+        :class:`Flag` bits, ``uint8``.
+    """
+
+    t: FloatArray
+    rate: FloatArray
+    angle: FloatArray
+    rate_var: FloatArray
+    angle_var: FloatArray
+    flags: NDArray[np.uint8]
+
+    def __post_init__(self) -> None:
+        n = self.t.shape
+        for name in ("rate", "angle", "rate_var", "angle_var", "flags"):
+            if getattr(self, name).shape != n:
+                raise ValueError(f"{name}: shape {getattr(self, name).shape} differs from t {n}")
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @classmethod
+    def empty(cls) -> Estimates:
+        """No output samples."""
+        z = np.empty(0)
+        return cls(t=z, rate=z, angle=z, rate_var=z, angle_var=z, flags=np.empty(0, dtype=np.uint8))
+
+    @classmethod
+    def concat(cls, parts: list[Estimates]) -> Estimates:
+        """Join the outputs of successive updates."""
+        if not parts:
+            return cls.empty()
+        return cls(
+            t=np.concatenate([p.t for p in parts]),
+            rate=np.concatenate([p.rate for p in parts]),
+            angle=np.concatenate([p.angle for p in parts]),
+            rate_var=np.concatenate([p.rate_var for p in parts]),
+            angle_var=np.concatenate([p.angle_var for p in parts]),
+            flags=np.concatenate([p.flags for p in parts]),
+        )
+
+
+# --- configuration -----------------------------------------------------------------------
+
+
+def _finite(name: str, value: float) -> float:
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: must be finite, got {value!r}")
+    return v
+
+
+def _check_params(params: object) -> ResonatorParams:
+    if not isinstance(params, ResonatorParams):
+        raise ValueError(f"params: must be a ResonatorParams, got {type(params).__name__}")
+    if params.has_base_extras:
+        # Ωx, Ωy and W add torques that eq. (22) and (4) do not model.
+        raise ValueError("params: Ωx, Ωy and W must be zero for the estimators of eqs. (4), (22)")
+    return params
+
+
+def _check_int(name: str, value: object, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{name}: must be an integer, got {value!r}")
+    if int(value) < lo:
+        raise ValueError(f"{name}: must be >= {lo}, got {value!r}")
+    return int(value)
+
+
+def _damping_split(p: ResonatorParams) -> float:
+    """Difference of the principal damping rates, ε_x − ε_y of digest §7."""
+    return math.hypot(p.c_xx - p.c_yy, 2.0 * p.c_xy)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FreeEstimatorConfig:
+    """Configuration of :class:`FreeOscillationEstimator`.
+
+    Parameters
+    ----------
+    params
+        The resonator (stiffness and damping per unit mass), assumed known; its torques are
+        integrated into ``h``. Ωx, Ωy, W must be zero.
+    dt
+        Sample step (s); at least 8 samples per period. The 8th-order quadrature of ``h``
+        wants >= 32 samples per period when the damping or drive torque is large.
+    decimation
+        Samples per output interval; must span at least half a resonance period (π/ω_min),
+        so that a line oscillation never leaves a whole interval near the origin.
+    omega_z0
+        Ωz at the first sample (rad/s) — needed for ``h0``; default 0 (base at rest).
+    phi0
+        Base angle at the first sample (rad).
+    poly_degree
+        Degree (0–4) of the local polynomial model of Ωz(t) over an interval.
+    min_ellipticity
+        Threshold on ``(a² − b²)/(a² + b²)`` below which :attr:`Flag.NEAR_CIRCULAR` is set.
+    """
+
+    params: ResonatorParams
+    dt: float
+    decimation: int
+    omega_z0: float = 0.0
+    phi0: float = 0.0
+    poly_degree: int = 2
+    min_ellipticity: float = 1e-2
+
+    def __post_init__(self) -> None:
+        p = _check_params(self.params)
+        p.check_sample_step(self.dt, name="dt")
+        _check_int("poly_degree", self.poly_degree, 0)
+        if self.poly_degree > 4:
+            raise ValueError(f"poly_degree: must be <= 4, got {self.poly_degree!r}")
+        m = _check_int("decimation", self.decimation, self.poly_degree + 2)
+        half = math.pi / p.omega_min
+        if m * self.dt < half * (1.0 - 1e-9):
+            raise ValueError(
+                f"decimation: {m} samples span {m * self.dt:.6g} s, less than half a period "
+                f"{half:.6g} s (need >= {math.ceil(half / self.dt - 1e-9)})"
+            )
+        w0 = _finite("omega_z0", self.omega_z0)
+        if abs(w0) >= p.omega_min:
+            raise ValueError(f"omega_z0: |Ωz(0)| must be below ω_min = {p.omega_min:.6g}")
+        _finite("phi0", self.phi0)
+        e = _finite("min_ellipticity", self.min_ellipticity)
+        if not 0.0 <= e < 1.0:
+            raise ValueError(f"min_ellipticity: must be in [0, 1), got {e!r}")
+
+    @property
+    def lock_in_rate(self) -> float:
+        """Half the frequency split Δω/2 (rad/s): below it the pattern can lock (digest §7)."""
+        return 0.5 * (self.params.omega_max - self.params.omega_min)
+
+    @property
+    def drift_rate_bound(self) -> float:
+        """Bound ¼|ε_x − ε_y| (rad/s) on the pattern drift caused by damping anisotropy."""
+        return 0.25 * _damping_split(self.params)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ForcedEstimatorConfig:
+    """Configuration of :class:`ForcedOscillationEstimator`.
+
+    Parameters
+    ----------
+    params
+        The resonator; its mean ωn and mean damping ``ε = (c_xx + c_yy)/2 > 0`` enter (4).
+    dt
+        Sample step (s).
+    decimation
+        Samples per output interval; must span at least one drive period (whole periods
+        recommended).
+    drive_omega
+        Drive frequency ω (rad/s); default ωn.
+    phi0
+        Base angle at the first sample (rad), start of the integrated angle.
+    settle_time
+        Outputs earlier than this after the first sample are flagged UNSETTLED; default
+        ``2 ln(1e5)/ε`` (transient down to 1e-5).
+    """
+
+    params: ResonatorParams
+    dt: float
+    decimation: int
+    drive_omega: float | None = None
+    phi0: float = 0.0
+    settle_time: float | None = None
+
+    def __post_init__(self) -> None:
+        p = _check_params(self.params)
+        p.check_sample_step(self.dt, name="dt")
+        if not self.eps > 0.0:
+            raise ValueError("params: the forced mode (4) needs damping c_xx + c_yy > 0")
+        w = self.omega
+        if not (math.isfinite(w) and w > 0.0):
+            raise ValueError(f"drive_omega: must be finite and > 0, got {self.drive_omega!r}")
+        if w * self.dt > math.pi / 4.0:
+            raise ValueError("drive_omega: fewer than 8 samples per drive period")
+        m = _check_int("decimation", self.decimation, 3)
+        if m * self.dt * w < 2.0 * math.pi * (1.0 - 1e-9):
+            raise ValueError(
+                f"decimation: {m} samples span less than one drive period "
+                f"(need >= {math.ceil(2.0 * math.pi / (w * self.dt) - 1e-9)})"
+            )
+        _finite("phi0", self.phi0)
+        if self.settle_time is not None and not (
+            math.isfinite(self.settle_time) and self.settle_time >= 0.0
+        ):
+            raise ValueError(f"settle_time: must be finite and >= 0, got {self.settle_time!r}")
+
+    @property
+    def eps(self) -> float:
+        """Mean damping ε per unit mass (1/s)."""
+        return 0.5 * (self.params.c_xx + self.params.c_yy)
+
+    @property
+    def omega(self) -> float:
+        """Drive frequency ω (rad/s)."""
+        return self.params.omega_n if self.drive_omega is None else float(self.drive_omega)
+
+    @property
+    def settling_time(self) -> float:
+        """Time after which outputs are considered settled (s)."""
+        if self.settle_time is not None:
+            return float(self.settle_time)
+        return 2.0 * math.log(1e5) / self.eps
+
+    @property
+    def bandwidth_hz(self) -> float:
+        """Approximate rate bandwidth ε/(4π) Hz (first-order lag of time constant 2/ε)."""
+        return self.eps / (4.0 * math.pi)
+
+    @property
+    def max_rate(self) -> float:
+        """Upper end of the invertible branch of (4): ``(Δ² + ε²ω²)^¼`` (rad/s)."""
+        d = self.params.omega_n**2 - self.omega**2
+        return float((d * d + (self.eps * self.omega) ** 2) ** 0.25)
+
+
+# --- shared helpers ----------------------------------------------------------------------
+
+
+def _lagrange_integral_weights(nodes: list[int], a: int) -> list[Fraction]:
+    """Exact weights w_k with Σ w_k f(nodes_k) = ∫_a^{a+1} f for polynomials of degree < n."""
+    n = len(nodes)
+    # Solve Σ_k w_k node_k^p = ∫_a^{a+1} s^p ds (p < n) by exact Gaussian elimination.
+    rows = [
+        [Fraction(k) ** p for k in nodes] + [Fraction((a + 1) ** (p + 1) - a ** (p + 1), p + 1)]
+        for p in range(n)
+    ]
+    for c in range(n):
+        piv = next(r for r in range(c, n) if rows[r][c] != 0)
+        rows[c], rows[piv] = rows[piv], rows[c]
+        for r in range(n):
+            if r != c and rows[r][c] != 0:
+                f = rows[r][c] / rows[c][c]
+                rows[r] = [x - f * y for x, y in zip(rows[r], rows[c], strict=True)]
+    return [rows[k][n] / rows[k][k] for k in range(n)]
+
+
+_Q_HALF = 4  # the centred rule uses samples i-3 .. i+4 for the step i -> i+1
+#: Centred 8-point rule for ∫ over [t_i, t_{i+1}] (in units of dt).
+_W_MID = np.array([float(w) for w in _lagrange_integral_weights(list(range(-3, 5)), 0)])
+#: One-sided 8-point rules for the first three steps of a stream (samples 0..7).
+_W_START = np.array(
+    [[float(w) for w in _lagrange_integral_weights(list(range(8)), a)] for a in range(3)]
+)
+
+
+def _as_block(
+    t: ArrayLike, state: ArrayLike, force: ArrayLike | None
+) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+    tt = np.asarray(t, dtype=np.float64)
+    if tt.ndim != 1:
+        raise ValueError(f"t: must be 1-D, got shape {tt.shape}")
+    n = tt.shape[0]
+    ss = np.asarray(state, dtype=np.float64)
+    if ss.shape != (n, 4):
+        raise ValueError(f"state: must have shape ({n}, 4), got {ss.shape}")
+    if not np.all(np.isfinite(tt)):
+        raise ValueError("t: must be finite (NaN or inf found)")
+    if not np.all(np.isfinite(ss)):
+        raise ValueError("state: must be finite (NaN or inf found)")
+    ff = None
+    if force is not None:
+        ff = np.asarray(force, dtype=np.float64)
+        if ff.shape != (n, 2):
+            raise ValueError(f"force: must have shape ({n}, 2), got {ff.shape}")
+        if not np.all(np.isfinite(ff)):
+            raise ValueError("force: must be finite (NaN or inf found)")
+    return tt, ss, ff
+
+
+class _Grid:
+    """Checks that successive blocks continue one uniform time grid of step dt."""
+
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self.last: float | None = None
+
+    def check(self, t: FloatArray) -> None:
+        if t.size == 0:
+            return
+        tol = 1e-6 * self.dt + 8.0 * np.finfo(float).eps * float(np.max(np.abs(t)))
+        if t.size > 1 and float(np.max(np.abs(np.diff(t) - self.dt))) > tol:
+            raise ValueError(f"t: sample spacing must be uniform and equal to dt = {self.dt!r}")
+        if self.last is not None and abs(float(t[0]) - self.last - self.dt) > tol:
+            raise ValueError(
+                f"t: block starts at {float(t[0])!r}, expected {self.last + self.dt!r} "
+                "(blocks must continue the stream; call reset() to start over)"
+            )
+        self.last = float(t[-1])
+
+
+# --- free oscillation: eqs. (8) and (22) -----------------------------------------------------
+
+
+class FreeOscillationEstimator:
+    """Rate by eq. (22) and angle by eq. (8) from free (or known-forced) oscillation.
+
+    See the module docstring for the method. Outputs appear once ``decimation`` samples of
+    an interval and 3 more (quadrature look-ahead) have arrived; the output time is the
+    interval's sample ``decimation // 2``.
+    """
+
+    def __init__(self, config: FreeEstimatorConfig) -> None:
+        if not isinstance(config, FreeEstimatorConfig):
+            raise ValueError("config: must be a FreeEstimatorConfig")
+        self.config = config
+        p = config.params
+        m, d = config.decimation, config.poly_degree
+        self._ref = m // 2
+        # Local time τ in half-interval units, 0 at the reference sample: well-scaled basis.
+        half = 0.5 * m
+        tau = (np.arange(m) - self._ref) / half
+        self._basis = np.vander(tau, 2 * d + 1, increasing=True)  # (M, 2d+1) moments
+        self._fit_basis = np.ascontiguousarray(self._basis[:, : d + 1])
+        # Antiderivative basis: ∫_0^τ p dτ' in seconds, for the angle residuals.
+        self._int_basis = np.stack(
+            [tau ** (j + 1) / (j + 1) * half * config.dt for j in range(d + 1)], axis=1
+        )
+        eps = 0.5 * (p.c_xx + p.c_yy)
+        self._half_eps = 0.5 * eps
+        self._wd2 = p.omega_n**2 - 0.25 * eps * eps
+        self._imperfect = not (p.is_isotropic_stiffness and p.is_isotropic_damping)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the stream: the next sample is the start (``h0``, ``θ0``, ``phi0``)."""
+        self._grid = _Grid(self.config.dt)
+        self._n = 0  # samples received
+        self._s = 0  # global index of the first sample of the pending interval
+        self._b = 0  # global index of the first buffered sample (s - min(3, s))
+        self._buf_t = np.empty(0)
+        self._buf_s = np.empty((0, 4))
+        self._buf_f = np.empty((0, 2))
+        self._h_s = 0.0  # h at global sample s
+        self._theta_ref = 0.0  # 2θ at the first sample (wrapped)
+        self._theta_last = 0.0  # wrapped 2θ at sample s - 1
+        self._turns = 0  # 2π turns of 2θ at sample s - 1
+
+    # -- per-sample quantities --
+    def _torque(self, s: FloatArray, f: FloatArray) -> FloatArray:
+        """dh/dt: torque per unit mass of damping, suspension and drive (no Ωz needed)."""
+        p = self.config.params
+        x, y, vx, vy = s[:, 0], s[:, 1], s[:, 2], s[:, 3]
+        q = x * f[:, 1] - y * f[:, 0]
+        if p.c_xx == p.c_yy and p.c_xy == 0.0:
+            if p.c_xx != 0.0:
+                q -= p.c_xx * (x * vy - y * vx)
+        else:
+            q += p.c_xx * y * vx - p.c_yy * x * vy - p.c_xy * (x * vx - y * vy)
+        if p.k_xy != 0.0:
+            q -= p.k_xy * (x * x - y * y)
+        if p.k_xx != p.k_yy:
+            q += (p.k_xx - p.k_yy) * x * y
+        return q
+
+    def _pattern(self, s: FloatArray, w: FloatArray | np.float64) -> tuple[FloatArray, FloatArray]:
+        """Doubled pattern angle 2θ (wrapped) and ellipticity, eq. (8) generalised.
+
+        In the inertial complex form (digest §7), ζ = e^{−εt/2} ψ with ψ̈ + σ² ψ = 0,
+        σ² = ωd² − iεΩz(t). WKB: ψ = σ^{−1/2} (P e^{i∫σ} + N e^{−i∫σ}) with constant P, N,
+        and the pattern's major axis is at ``2θ = arg(P N)``. From one sample, the local
+        modes p, n (ψ = p + n, ψ̇ ≈ iσ(p − n)) give ``arg(p n) = arg(σ² z² + w²) − arg σ²``,
+        ``w = ż + iΩz z + (ε/2) z`` (inertial, decay-free velocity), and ``arg(P N) =
+        arg(p n) + arg σ``: so ``2θ = arg(σ² z² + w²) − ½ arg σ²``. Without the WKB factor
+        a varying Ωz leaves an error ¼ εΔΩz/ωd² in θ. For ε = 0 this is exactly (8) with
+        inertial velocities.
+        Ellipticity ``(a² − b²)/(a² + b²) = |σ² z² + w²| / (|w|² + |σ²| r²)``.
+        """
+        x, y = s[..., 0], s[..., 1]
+        ux = s[..., 2] - w * y + self._half_eps * x
+        uy = s[..., 3] + w * x + self._half_eps * y
+        a = self._wd2
+        b = 2.0 * self._half_eps * w  # ε Ωz
+        xx, xy2 = x * x - y * y, 2.0 * x * y
+        num = a * xy2 - b * xx + 2.0 * ux * uy
+        den = a * xx + b * xy2 + ux * ux - uy * uy
+        theta2 = np.arctan2(num, den)
+        if self._half_eps != 0.0:
+            theta2 = theta2 + 0.5 * np.arctan2(b, a)
+        mod = np.hypot(num, den)
+        norm = ux * ux + uy * uy + np.hypot(a, b) * (x * x + y * y)
+        ellip = mod / np.where(norm > 0.0, norm, 1.0)
+        return np.asarray(theta2), np.asarray(ellip)
+
+    def update(self, t: ArrayLike, state: ArrayLike, force: ArrayLike | None = None) -> Estimates:
+        """Feed the next block; return the outputs of every interval completed by it.
+
+        Parameters
+        ----------
+        t
+            Sample times (N,), continuing the stream's uniform grid of step ``dt``.
+        state
+            Case-frame ``x, y, ẋ, ẏ`` (N, 4).
+        force
+            External force per unit mass (N, 2); ``None`` means zero.
+        """
+        tt, ss, ff = _as_block(t, state, force)
+        self._grid.check(tt)
+        n_new = tt.shape[0]
+        if n_new == 0:
+            return Estimates.empty()
+        if ff is None:
+            ff = np.zeros((n_new, 2))
+        cfg = self.config
+        if self._n == 0:
+            x0, y0, vx0, vy0 = ss[0]
+            r0 = x0 * x0 + y0 * y0
+            self._h_s = x0 * vy0 - y0 * vx0 + cfg.omega_z0 * r0
+            self._theta_ref = float(self._pattern(ss[0], np.float64(cfg.omega_z0))[0])
+            self._theta_last = self._theta_ref
+        self._buf_t = np.concatenate([self._buf_t, tt])
+        self._buf_s = np.concatenate([self._buf_s, ss])
+        self._buf_f = np.concatenate([self._buf_f, ff])
+        self._n += n_new
+
+        m = cfg.decimation
+        s0, b = self._s, self._b
+        k = (self._n - _Q_HALF - s0) // m if self._n >= 8 else 0
+        if k <= 0:
+            return Estimates.empty()
+        n_use = k * m
+        hi = s0 + n_use + _Q_HALF  # exclusive global end of the samples the steps need
+        q = self._torque(self._buf_s[: hi - b], self._buf_f[: hi - b])
+
+        # Steps s0 .. s0+n_use-1 of the cumulative integral of q (8th order).
+        inc = np.empty(n_use)
+        first_mid = max(s0, 3)
+        for i in range(s0, min(3, s0 + n_use)):  # stream start: one-sided rules
+            inc[i - s0] = cfg.dt * float(_W_START[i] @ q[0:8])
+        if first_mid < s0 + n_use:
+            qq = q[first_mid - 3 - b : hi - b]
+            inc[first_mid - s0 :] = cfg.dt * np.correlate(qq, _W_MID, mode="valid")
+        h_all = np.cumsum(np.concatenate([[self._h_s], inc]))
+        h = h_all[:-1].reshape(k, m)
+
+        lo = s0 - b
+        sv = self._buf_s[lo : lo + n_use].reshape(k, m, 4)
+        tv = self._buf_t[lo : lo + n_use].reshape(k, m)
+        x, y, vx, vy = sv[..., 0], sv[..., 1], sv[..., 2], sv[..., 3]
+        r2 = x * x + y * y
+        g = h - (x * vy - y * vx)  # = r² Ωz, eq. (22) multiplied out
+
+        # Weighted least squares of r² p(τ) = g: normal equations from the moment basis.
+        d = cfg.poly_degree
+        mom = (r2 * r2) @ self._basis  # (K, 2d+1)
+        idx = np.arange(d + 1)
+        normal = mom[:, idx[:, None] + idx[None, :]]  # Hankel (K, d+1, d+1)
+        rhs = (r2 * g) @ self._fit_basis  # (K, d+1)
+        scale = np.mean(r2 + (vx * vx + vy * vy) / self._wd2, axis=1)  # ~ a² + b²
+        ill = (mom[:, 0] <= 1e-8 * m * scale * scale) | ~(scale > 0.0)
+        normal[ill] = np.eye(d + 1)
+        rhs[ill] = 0.0
+        e0 = np.zeros((k, d + 1, 1))
+        e0[:, 0, 0] = 1.0
+        sol = np.linalg.solve(normal, np.concatenate([rhs[..., None], e0], axis=2))
+        coef = sol[..., 0]  # (K, d+1)
+        inv00 = sol[:, 0, 1]
+        w_all = coef @ self._fit_basis.T  # fitted Ωz at every sample (K, M)
+        res = r2 * w_all - g
+        sigma2 = np.sum(res * res, axis=1) / (m - d - 1)
+        rate = coef[:, 0].copy()
+        rate_var = sigma2 * inv00
+        rate[ill] = np.nan
+        rate_var[ill] = np.nan
+
+        # Pattern angle, eq. (8), unwrapped with an integer turn count.
+        th2, ellip_all = self._pattern(sv, np.where(ill[:, None], 0.0, w_all))
+        th = th2.reshape(-1)
+        prev = np.empty_like(th)
+        prev[0] = self._theta_last
+        prev[1:] = th[:-1]
+        turns = self._turns + np.cumsum(np.rint((prev - th) / (2.0 * np.pi)).astype(np.int64))
+        th_u = th + 2.0 * np.pi * turns
+        self._theta_last = float(th[-1])
+        self._turns = int(turns[-1])
+        phi = (cfg.phi0 - 0.5 * (th_u - self._theta_ref)).reshape(k, m)
+        ref = self._ref
+        ares = phi - phi[:, ref : ref + 1] - coef @ self._int_basis.T
+        angle_var = np.sum(ares * ares, axis=1) / (m - 1)
+
+        # Flags.
+        ellip = ellip_all[:, ref]
+        flags = np.zeros(k, dtype=np.uint8)
+        flags[ill] |= np.uint8(Flag.ILL_CONDITIONED)
+        flags[~(ellip >= cfg.min_ellipticity)] |= np.uint8(Flag.NEAR_CIRCULAR)
+        if self._imperfect:
+            flags |= np.uint8(Flag.IMPERFECT)
+            lock = cfg.lock_in_rate
+            if lock > 0.0:
+                flags[np.abs(rate) < lock] |= np.uint8(Flag.LOCK_IN)
+
+        out = Estimates(
+            t=tv[:, ref].copy(),
+            rate=rate,
+            angle=phi[:, ref].copy(),
+            rate_var=rate_var,
+            angle_var=angle_var,
+            flags=flags,
+        )
+        # Advance: keep 3 samples of look-back for the centred rule.
+        self._h_s = float(h_all[-1])
+        self._s = s0 + n_use
+        new_b = self._s - min(3, self._s)
+        cut = new_b - b
+        self._buf_t = self._buf_t[cut:]
+        self._buf_s = self._buf_s[cut:]
+        self._buf_f = self._buf_f[cut:]
+        self._b = new_b
+        return out
+
+
+# --- forced oscillation: eqs. (3)-(5) --------------------------------------------------------
+
+
+class ForcedOscillationEstimator:
+    """Rate from the forced mode, eqs. (3)–(5), by I/Q demodulation and exact inversion of (4).
+
+    See the module docstring. The output time is the centre of each interval (the time the
+    demodulated amplitudes refer to); an output appears as soon as its interval is complete.
+    """
+
+    def __init__(self, config: ForcedEstimatorConfig) -> None:
+        if not isinstance(config, ForcedEstimatorConfig):
+            raise ValueError("config: must be a ForcedEstimatorConfig")
+        self.config = config
+        m = config.decimation
+        tau = (np.arange(m) - 0.5 * (m - 1)) * config.dt
+        basis = np.stack([np.cos(config.omega * tau), np.sin(config.omega * tau)], axis=1)
+        # Least-squares projector: exact I/Q for any window length (no leakage).
+        self._proj = np.ascontiguousarray(np.linalg.pinv(basis).T)  # (M, 2)
+        self._basis_t = np.ascontiguousarray(basis.T)  # (2, M)
+        cov = np.linalg.inv(basis.T @ basis)
+        self._coef_var = float(np.trace(cov)) / 2.0  # per unit residual variance, per axis
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the stream."""
+        self._grid = _Grid(self.config.dt)
+        self._t_first: float | None = None
+        self._buf_t = np.empty(0)
+        self._buf_xy = np.empty((0, 2))
+        self._angle = self.config.phi0
+        self._angle_var = 0.0
+        self._last: tuple[float, float] | None = None  # (t, rate) of the last output
+
+    def invert(self, ratio: NDArray[np.complex128]) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Exact inversion of eq. (4) for complex ratios ``X/Y``.
+
+        Returns
+        -------
+        rate, rate_phase, out_of_range
+            The amplitude-based rate (branch chosen by the phase), the phase-based rate
+            ``ε/(2 Re(Y/X))`` and a 0/1 array marking the upper branch or ρ > ρ_max.
+        """
+        cfg = self.config
+        w, eps = cfg.omega, cfg.eps
+        delta = cfg.params.omega_n**2 - w * w
+        c0 = delta * delta + (eps * w) ** 2
+        rho2 = (ratio * ratio.conjugate()).real
+        bq = 2.0 * rho2 * delta + 4.0 * w * w
+        disc = bq * bq - 4.0 * rho2 * rho2 * c0
+        over = disc < 0.0
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        # Small root in the cancellation-free form 2c/(b + sqrt(b² − 4ac)).
+        s_lo = 2.0 * rho2 * c0 / (bq + sq)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_hi = np.where(rho2 > 0.0, (bq + sq) / (2.0 * rho2), np.inf)
+            re_yx = (ratio.conjugate()).real / np.where(rho2 > 0.0, rho2, np.nan)  # Re(1/R)
+            w_phase = eps / (2.0 * re_yx)
+        w_phase = np.where(rho2 > 0.0, w_phase, 0.0)
+        s_star = math.sqrt(c0)
+        upper = (w_phase * w_phase > s_star) & ~over
+        s = np.where(upper, s_hi, s_lo)
+        sign = np.where(ratio.real >= 0.0, 1.0, -1.0)
+        rate = sign * np.sqrt(s)
+        return rate, w_phase, (upper | over).astype(np.float64)
+
+    def update(self, t: ArrayLike, state: ArrayLike, force: ArrayLike | None = None) -> Estimates:
+        """Feed the next block; return the outputs of the intervals it completes.
+
+        ``force`` is accepted for a uniform API and not used: only the drive frequency
+        matters, because the ratio X/Y does not depend on the drive phase.
+        """
+        tt, ss, _ = _as_block(t, state, force)
+        self._grid.check(tt)
+        if tt.size == 0:
+            return Estimates.empty()
+        cfg = self.config
+        if self._t_first is None:
+            self._t_first = float(tt[0])
+        self._buf_t = np.concatenate([self._buf_t, tt])
+        self._buf_xy = np.concatenate([self._buf_xy, ss[:, :2]])
+        m = cfg.decimation
+        k = self._buf_t.size // m
+        if k == 0:
+            return Estimates.empty()
+        n_use = k * m
+        xy = self._buf_xy[:n_use].reshape(k, m, 2)
+        tc = self._buf_t[:n_use].reshape(k, m).mean(axis=1)
+        xs = np.ascontiguousarray(xy[..., 0])
+        ys = np.ascontiguousarray(xy[..., 1])
+        cx = xs @ self._proj  # (K, 2): a, b of a cos ωτ + b sin ωτ
+        cy = ys @ self._proj
+        big_x = cx[:, 0] - 1j * cx[:, 1]
+        big_y = cy[:, 0] - 1j * cy[:, 1]
+        ry = (big_y * big_y.conjugate()).real
+        dead = ~(ry > 0.0)
+        ratio = big_x / np.where(dead, 1.0, big_y)
+        rate, w_phase, out = self.invert(ratio)
+
+        # Residual-based variance, propagated to first order through the inversion.
+        rx = xs - cx @ self._basis_t
+        rsy = ys - cy @ self._basis_t
+        var_x = np.sum(rx * rx, axis=1) / (m - 2) * self._coef_var
+        var_y = np.sum(rsy * rsy, axis=1) / (m - 2) * self._coef_var
+        w, eps = cfg.omega, cfg.eps
+        delta = cfg.params.omega_n**2 - w * w
+        s = rate * rate
+        qd = (delta - s) ** 2 + (eps * w) ** 2
+        slope = qd**1.5 / (
+            2.0 * w * np.maximum(np.abs(delta * delta + (eps * w) ** 2 - s * s), 1e-300)
+        )
+        rho2 = (ratio * ratio.conjugate()).real
+        rx2 = (big_x * big_x.conjugate()).real
+        rel = var_y / np.where(dead, 1.0, ry) + np.where(
+            rx2 > 0.0, var_x / np.where(rx2 > 0.0, rx2, 1.0), 0.0
+        )
+        rate_var = slope * slope * rho2 * rel + (rate - w_phase) ** 2
+        rate = np.where(dead, np.nan, rate)
+        rate_var = np.where(dead, np.nan, rate_var)
+
+        # Angle: trapezoidal integral of the outputs, carried between blocks; its variance
+        # accumulates the per-output rate variances as a random walk.
+        if self._last is None:
+            t_prev = np.concatenate([[self._t_first], tc[:-1]])
+            r_prev = np.concatenate([[rate[0]], rate[:-1]])
+        else:
+            t_prev = np.concatenate([[self._last[0]], tc[:-1]])
+            r_prev = np.concatenate([[self._last[1]], rate[:-1]])
+        steps = 0.5 * (tc - t_prev) * (r_prev + rate)
+        angle = np.cumsum(np.concatenate([[self._angle], steps]))[1:]
+        angle_var = np.cumsum(np.concatenate([[self._angle_var], (tc - t_prev) ** 2 * rate_var]))[
+            1:
+        ]
+        self._angle = float(angle[-1])
+        self._angle_var = float(angle_var[-1])
+        self._last = (float(tc[-1]), float(rate[-1]))
+
+        flags = np.zeros(k, dtype=np.uint8)
+        flags[dead] |= np.uint8(Flag.ILL_CONDITIONED)
+        flags[out > 0.0] |= np.uint8(Flag.OUT_OF_RANGE)
+        flags[tc - self._t_first < cfg.settling_time] |= np.uint8(Flag.UNSETTLED)
+        self._buf_t = self._buf_t[n_use:]
+        self._buf_xy = self._buf_xy[n_use:]
+        return Estimates(
+            t=tc,
+            rate=rate,
+            angle=angle,
+            rate_var=rate_var,
+            angle_var=angle_var,
+            flags=flags,
+        )
