@@ -590,3 +590,28 @@ def test_random_suspensions_recovered(*, h, wn2, kxy, eps, f, omega1, ratio):
     assert lsd.status == "ok"
     assert (lsd.k_xx, lsd.k_yy, lsd.k_xy) == pytest.approx((wn2 + h, wn2 - h, kxy), abs=1e-6)
     assert (lsd.c_xx, lsd.c_yy, lsd.c_xy) == pytest.approx((eps, eps, 0.0), abs=1e-6)
+
+
+def test_real_device_scale_needs_no_rescaling():
+    # The paper advises dimensionless time for omega_n ~ 10 kHz; in floating point the
+    # formulas are scale-free, so the identification keeps its digits at that scale.
+    wn2 = (2 * math.pi * 1e4) ** 2
+    h, kxy, eps = 2e-3 * wn2, 1e-3 * wn2, math.sqrt(wn2) / 50
+    params = ResonatorParams.identification(h=h, omega_n_sq=wn2, k_xy=kxy, eps=eps)
+    omegas = [0.98 * math.sqrt(wn2), 1.03 * math.sqrt(wn2)]
+    states, responses = [], []
+    for w in omegas:
+        run = ident.simulate_forced(
+            params, drive=Drive.identification(omega=w, f=1.0), periods=2000, samples_per_period=16
+        )
+        states.append(run.state[-1])
+        t, s = run.last_periods(5)
+        responses.append(ident.demodulate(t=t, x=s[:, 0], y=s[:, 1], omega=w))
+    res = ident.identify_paper(omegas=omegas, states=states, eps=eps, f=1.0)
+    assert res.status == "ok" and res.solution is not None
+    truth = (wn2 + h, wn2 - h, kxy)
+    got = (res.solution.k_xx, res.solution.k_yy, res.solution.k_xy)
+    assert got == pytest.approx(truth, abs=1e-10 * wn2)
+    assert res.solution.h == pytest.approx(h, rel=1e-9)
+    ls = ident.identify_least_squares(responses, f=1.0, eps=eps)
+    assert (ls.k_xx, ls.k_yy, ls.k_xy) == pytest.approx(truth, abs=1e-10 * wn2)
