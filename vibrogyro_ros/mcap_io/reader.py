@@ -577,3 +577,49 @@ def scan(path: str | os.PathLike[str], *, strict: bool = True) -> ScanResult:
             topics=topics,
             metadata=dict(s.metadata),
         )
+
+
+_OP_STATISTICS = 0x0B
+_STATS = struct.Struct("<QHIIIIQQ")
+
+
+def read_statistics(path: str | os.PathLike[str]) -> tuple[int, int, int] | None:  # noqa: PLR0911
+    """``(message_start_time, message_end_time, message_count)`` from the summary, or None.
+
+    Reads only the footer and the summary section, every length checked; any problem (no
+    summary, no statistics record, damage) gives ``None`` — the caller streams anyway.
+    """
+    try:
+        f, size = _open(path)
+    except McapError:
+        return None
+    with f:
+        if size < 8 + 9 + 20 + 8:
+            return None
+        f.seek(size - 8 - 29)
+        tail = f.read(29 + 8)
+        if tail[-8:] != MAGIC or tail[0] != OP_FOOTER:
+            return None
+        start = int(_U64.unpack_from(tail, 9)[0])
+        if not 8 <= start < size - 37:
+            return None
+        f.seek(start)
+        pos = start
+        while pos < size - 37:
+            head = f.read(9)
+            if len(head) < 9:
+                return None
+            op, length = _REC.unpack(head)
+            if length > size - pos - 9:
+                return None
+            if op == _OP_STATISTICS:
+                if length < _STATS.size:
+                    return None
+                body = f.read(_STATS.size)
+                count, _s, _c, _a, _m, _ch, t0, t1 = _STATS.unpack(body)
+                return int(t0), int(t1), int(count)
+            if op == OP_FOOTER:
+                return None
+            f.seek(length, 1)
+            pos += 9 + length
+    return None

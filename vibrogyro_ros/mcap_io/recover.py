@@ -17,7 +17,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from mcap.writer import CompressionType, Writer
+from mcap.writer import Writer
 
 from vibrogyro_ros.mcap_io.reader import Limits, McapError, McapStream
 from vibrogyro_ros.mcap_io.writer import _COMPRESSION, _library
@@ -57,8 +57,8 @@ def recover(
     Raises
     ------
     McapError
-        When ``src`` is not an MCAP ``ros2`` recording at all (bad magic or header), or
-        when ``src`` and ``dst`` are the same file.
+        When ``src`` is not an MCAP ``ros2`` recording at all (bad magic or header), holds
+        no intact channel or message, or is the same file as ``dst``.
     """
     src_p, dst_p = Path(src), Path(dst)
     if compression not in _COMPRESSION:
@@ -71,9 +71,7 @@ def recover(
             w = Writer(
                 f,
                 chunk_size=chunk_bytes,
-                compression=_COMPRESSION[compression]
-                if compression != "none"
-                else CompressionType.NONE,
+                compression=_COMPRESSION[compression],
                 enable_data_crcs=True,
             )
             w.start(profile=stream.profile, library=_library())
@@ -112,6 +110,10 @@ def recover(
                 count += 1
             for cid in stream.channels:
                 channel(cid)
+            if count == 0 and not channel_ids:
+                raise McapError(
+                    f"{src_p}: nothing recoverable ({stream.end_reason or 'no channels'})"
+                )
             for name, data in stream.metadata.items():
                 w.add_metadata(name, data)
             report = RecoveryReport(

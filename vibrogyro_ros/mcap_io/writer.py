@@ -10,11 +10,13 @@ Log time is **simulation time** (the message's own ``header.stamp``; for
 ``mass_state_batch``, the time of its last sample; for ``/clock``, the clock value), so
 two recordings of one deterministic run are identical whatever the host's speed.
 
-Crash safety: the header, metadata and every channel are flushed to the file before the
-first message, and a chunk is closed and flushed to the operating system as soon as it
-spans ``chunk_duration`` seconds of simulation or ``chunk_bytes`` bytes; a SIGKILL therefore
-loses at most the open chunk, and :mod:`vibrogyro_ros.mcap_io.recover` rewrites what is
-left as a complete indexed file. ``fsync=True`` also survives power loss, at a cost.
+Crash safety: the header and the metadata record are flushed to the file at once; schema
+and channel records travel in the first chunk written after they are registered (the
+``mcap`` writer puts them there), before any message that refers to them. A chunk is closed
+and flushed to the operating system as soon as it spans ``chunk_duration`` seconds of
+simulation or ``chunk_bytes`` bytes; a SIGKILL therefore loses at most the open chunk,
+and :mod:`vibrogyro_ros.mcap_io.recover` rewrites what is left as a complete indexed file.
+``fsync=True`` also survives power loss, at a cost.
 """
 
 from __future__ import annotations
@@ -185,7 +187,7 @@ class RecordingWriter:
         self._flush()
 
     def add_channel(self, topic: str, type_name: str, *, qos: QosSpec | None = None) -> int:
-        """Register ``topic`` (idempotent) and flush its schema/channel records; return its id."""
+        """Register ``topic`` (idempotent) with its schema and QoS metadata; return its id."""
         if topic in self._channels:
             if self._types[topic] != normalize_type(type_name):
                 raise ValueError(
@@ -207,8 +209,6 @@ class RecordingWriter:
         )
         self._channels[topic] = cid
         self._types[topic] = t
-        # Channel records outside any chunk reach the disk now: a later crash cannot lose them.
-        self._flush()
         return cid
 
     def write(

@@ -1,0 +1,577 @@
+"""Offline analysis of a recording: estimates (``imu``) against the truth (``imu_truth``).
+
+:func:`analyze_file` makes one streaming pass over an MCAP recording
+(:class:`~vibrogyro_ros.mcap_io.reader.McapStream`) and returns an :class:`Analysis`:
+
+* rate and angle error (estimate − truth, the truth linearly interpolated at the
+  estimate's stamp, angles compared modulo 2π) after the settling time: RMS, max |·|, mean;
+* the overlapping Allan deviation of the rate error with the IEEE 952 noise terms
+  (:mod:`vibrogyro_ros.core.allan`);
+* the last identification result against the true stiffness from the recording's
+  ``vibrogyro`` metadata record;
+* bounded series for the plots of :func:`write_plots`.
+
+Memory does not grow with the file: the error series kept for the Allan deviation is
+halved by averaging adjacent pairs whenever it exceeds ``max_points`` (the base cluster
+time doubles; the curve at τ ≥ the new τ0 is still the overlapping estimate, on fewer
+overlaps), plot series are decimated the same way, the trajectory keeps its last samples.
+The JSON keys are documented in ``docs/mcap.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections import deque
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vibrogyro_ros.core.allan import noise_terms, overlapping_adev
+from vibrogyro_ros.mcap_io import cdr
+from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message, read_statistics
+from vibrogyro_ros.mcap_io.writer import CONFIG_METADATA_NAME
+
+FloatArray = NDArray[np.float64]
+
+#: Identification keys of the topic contract.
+ID_KEYS = ("a", "b", "phi", "h", "omega_n_sq", "k_xy", "k_xx", "k_yy")
+_TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True, kw_only=True)
+class AnalysisOptions:
+    """What :func:`analyze_file` reads and how.
+
+    Parameters
+    ----------
+    settle
+        Seconds after the first truth sample excluded from the error statistics and the
+        Allan deviation; ``None``: 10 % of the recording.
+    max_points
+        Cap of every kept series (memory bound).
+    trajectory_points
+        Last mass positions kept for the x–y plot.
+    """
+
+    settle: float | None = None
+    max_points: int = 1 << 20
+    trajectory_points: int = 20_000
+
+    def __post_init__(self) -> None:
+        if self.settle is not None and not (math.isfinite(self.settle) and self.settle >= 0):
+            raise ValueError(f"settle: must be finite and >= 0, got {self.settle!r}")
+        if self.max_points < 16:
+            raise ValueError(f"max_points: must be >= 16, got {self.max_points!r}")
+        if self.trajectory_points < 1:
+            raise ValueError(f"trajectory_points: must be >= 1, got {self.trajectory_points!r}")
+
+
+class BoundedSeries:
+    """Append-only columns whose length stays ≤ ``cap`` by averaging adjacent pairs."""
+
+    def __init__(self, ncols: int, cap: int) -> None:
+        self.cap = cap
+        self.factor = 1  # how many raw samples each kept row averages
+        self._rows: list[FloatArray] = []
+        self._n = 0
+        self._pending = np.empty((0, ncols))
+        self.ncols = ncols
+
+    def extend(self, rows: FloatArray) -> None:
+        """Append raw rows ``(k, ncols)``."""
+        if rows.size == 0:
+            return
+        rows = np.concatenate([self._pending, rows]) if self._pending.size else rows
+        usable = rows.shape[0] - rows.shape[0] % self.factor
+        self._pending = rows[usable:].copy()
+        if usable:
+            r = rows[:usable].reshape(-1, self.factor, self.ncols).mean(axis=1)
+            self._rows.append(r)
+            self._n += r.shape[0]
+        while self._n > self.cap:
+            self._halve()
+
+    def _halve(self) -> None:
+        a = self.array()
+        keep = a.shape[0] - a.shape[0] % 2
+        halved = a[:keep].reshape(-1, 2, self.ncols).mean(axis=1)
+        # an odd last row goes back to pending at the new factor (it averages factor raws)
+        if a.shape[0] % 2:
+            self._pending = np.concatenate([np.repeat(a[-1:], self.factor, axis=0), self._pending])
+        self.factor *= 2
+        self._rows = [halved]
+        self._n = halved.shape[0]
+
+    def array(self) -> FloatArray:
+        """Kept rows ``(n, ncols)``."""
+        if not self._rows:
+            return np.empty((0, self.ncols))
+        if len(self._rows) > 1:
+            self._rows = [np.concatenate(self._rows)]
+        return self._rows[0]
+
+
+class _ErrorStats:
+    """Streaming count / mean / RMS / max |·| of an error signal."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.s = 0.0
+        self.ss = 0.0
+        self.mx = 0.0
+
+    def add(self, e: FloatArray) -> None:
+        if e.size:
+            self.n += e.size
+            self.s += float(e.sum())
+            self.ss += float(np.dot(e, e))
+            self.mx = max(self.mx, float(np.max(np.abs(e))))
+
+    def as_dict(self) -> dict[str, float | int | None]:
+        if self.n == 0:
+            return {"n": 0, "rms": None, "max_abs": None, "mean": None}
+        return {
+            "n": self.n,
+            "rms": math.sqrt(self.ss / self.n),
+            "max_abs": self.mx,
+            "mean": self.s / self.n,
+        }
+
+
+def _wrap(a: FloatArray) -> FloatArray:
+    return np.asarray((a + math.pi) % _TWO_PI - math.pi, dtype=np.float64)
+
+
+def _imu_rows(msgs: Iterable[cdr.ImuSample]) -> FloatArray:
+    rows = [
+        (
+            m.stamp_ns * 1e-9,
+            m.angular_velocity[2] if m.rate_valid else math.nan,
+            m.yaw if m.orientation_valid else math.nan,
+        )
+        for m in msgs
+    ]
+    return np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+
+
+class _Pairer:
+    """Pairs estimates with the truth interpolated at their stamps, in bounded memory."""
+
+    BLOCK = 4096
+
+    def __init__(self) -> None:
+        self.truth: deque[FloatArray] = deque()  # rows t, rate, yaw_unwrapped
+        self._truth_buf: list[tuple[float, float, float]] = []
+        self._last_yaw: float | None = None
+        self._turns = 0.0
+        self.pending: list[cdr.ImuSample] = []
+        self.unmatched = 0
+
+    def add_truth(self, s: cdr.ImuSample) -> None:
+        yaw = s.yaw
+        if self._last_yaw is not None:
+            d = yaw - self._last_yaw
+            self._turns -= _TWO_PI * round(d / _TWO_PI)
+        self._last_yaw = yaw
+        self._truth_buf.append((s.stamp_ns * 1e-9, s.angular_velocity[2], yaw + self._turns))
+
+    def _truth_array(self) -> FloatArray:
+        if self._truth_buf:
+            self.truth.append(np.asarray(self._truth_buf, dtype=np.float64))
+            self._truth_buf = []
+        if len(self.truth) > 1:
+            merged = np.concatenate(list(self.truth))
+            self.truth.clear()
+            self.truth.append(merged)
+        return self.truth[0] if self.truth else np.empty((0, 3))
+
+    def drain(self, *, final: bool) -> FloatArray | None:
+        """Pair what can be paired → rows ``t, est_rate, true_rate, est_yaw, true_yaw``."""
+        if not self.pending or (not final and len(self.pending) < self.BLOCK):
+            return None
+        est = _imu_rows(self.pending)
+        tr = self._truth_array()
+        if tr.shape[0] == 0:
+            if final:
+                self.unmatched += est.shape[0]
+                self.pending = []
+            return None
+        order = np.argsort(tr[:, 0], kind="stable")
+        tr = tr[order]
+        last = tr[-1, 0]
+        ready = est[:, 0] <= last if not final else np.ones(est.shape[0], dtype=bool)
+        use = est[ready]
+        self.pending = [p for p, r in zip(self.pending, ready, strict=True) if not r]
+        inside = (use[:, 0] >= tr[0, 0]) & (use[:, 0] <= last)
+        self.unmatched += int(np.count_nonzero(~inside))
+        use = use[inside]
+        # Keep truth from just before the oldest estimate still waiting.
+        keep_from = min((p.stamp_ns * 1e-9 for p in self.pending), default=last)
+        i = max(int(np.searchsorted(tr[:, 0], keep_from)) - 1, 0)
+        self.truth.clear()
+        self.truth.append(tr[i:])
+        if use.shape[0] == 0:
+            return None
+        t = use[:, 0]
+        true_rate = np.interp(t, tr[:, 0], tr[:, 1])
+        true_yaw = np.interp(t, tr[:, 0], tr[:, 2])
+        return np.column_stack([t, use[:, 1], true_rate, use[:, 2], true_yaw])
+
+
+@dataclass
+class Series:
+    """Bounded series kept for the plots."""
+
+    paired: BoundedSeries  # t, est_rate, true_rate, est_yaw, true_yaw, rate_err, angle_err
+    allan_input: BoundedSeries  # rate error after settling
+    trajectory: deque[tuple[float, float]]
+    ellipses: list[dict[str, float]] = field(default_factory=list)
+
+
+@dataclass
+class Analysis:
+    """Result of :func:`analyze_file`: the JSON summary and the plot series."""
+
+    summary: dict[str, Any]
+    series: Series
+
+
+def _match(topic: str, name: str) -> bool:
+    return topic == name or topic.endswith("/" + name)
+
+
+def _find_stiffness(obj: Any) -> dict[str, float] | None:
+    """First mapping in a config holding ``k_xx``, ``k_yy`` (and optionally ``k_xy``)."""
+    if isinstance(obj, dict):
+        if "k_xx" in obj and "k_yy" in obj:
+            try:
+                return {
+                    "k_xx": float(obj["k_xx"]),
+                    "k_yy": float(obj["k_yy"]),
+                    "k_xy": float(obj.get("k_xy", 0.0)),
+                }
+            except (TypeError, ValueError):
+                return None
+        for k, v in obj.items():
+            if k != "recorder":
+                found = _find_stiffness(v)
+                if found is not None:
+                    return found
+    elif isinstance(obj, list):
+        for v in obj:
+            found = _find_stiffness(v)
+            if found is not None:
+                return found
+    return None
+
+
+def read_config(metadata: dict[str, dict[str, str]]) -> dict[str, Any]:
+    """Return the run configuration from the ``vibrogyro`` metadata record (``{}`` if absent)."""
+    rec = metadata.get(CONFIG_METADATA_NAME, {})
+    try:
+        cfg = json.loads(rec.get("config_json", "{}"))
+    except json.JSONDecodeError:
+        raise McapError("the vibrogyro metadata record holds invalid JSON") from None
+    return cfg if isinstance(cfg, dict) else {}
+
+
+def _identification_summary(
+    last: dict[str, float] | None, cfg: dict[str, Any]
+) -> dict[str, Any] | None:
+    if last is None:
+        return None
+    true = _find_stiffness(cfg)
+    out: dict[str, Any] = {"estimated": last, "true": None, "error": None}
+    if true is not None:
+        t = dict(true)
+        t["h"] = 0.5 * (true["k_xx"] - true["k_yy"])
+        t["omega_n_sq"] = 0.5 * (true["k_xx"] + true["k_yy"])
+        out["true"] = t
+        out["error"] = {k: last[k] - t[k] for k in t if k in last and math.isfinite(last[k])}
+    return out
+
+
+def _decode(m: Message, fn: Callable[[bytes], Any]) -> Any:
+    try:
+        return fn(m.data)
+    except cdr.CdrError as exc:
+        raise McapError(
+            f"message at log time {m.log_time} ns on {m.channel.topic} does not decode: {exc}"
+        ) from None
+
+
+def _check_type(m: Message, want: str) -> None:
+    got = m.schema.name if m.schema else ""
+    if got != want:
+        raise McapError(f"topic {m.channel.topic} has type {got!r}, expected {want!r}")
+
+
+def analyze_file(
+    path: str | os.PathLike[str],
+    *,
+    options: AnalysisOptions | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> Analysis:
+    """Stream ``path`` once and compute the comparison (see the module docstring).
+
+    Raises
+    ------
+    McapError
+        For an unreadable, truncated, non-ros2 file or one without the needed topics.
+    """
+    opts = options or AnalysisOptions()
+    pairer = _Pairer()
+    series = Series(
+        paired=BoundedSeries(7, opts.max_points),
+        allan_input=BoundedSeries(2, opts.max_points),
+        trajectory=deque(maxlen=opts.trajectory_points),
+    )
+    rate_stats, angle_stats = _ErrorStats(), _ErrorStats()
+    counts = {"imu": 0, "imu_truth": 0, "identification": 0, "mass_state": 0}
+    last_id: dict[str, float] | None = None
+    t_first: float | None = None
+    settle: float | None = opts.settle
+    span: tuple[float, float] | None = None
+    with McapStream(path) as stream:
+        span = _time_span(path)
+        if settle is None:
+            settle = 0.1 * (span[1] - span[0]) if span else 0.0
+
+        def consume(rows: FloatArray | None) -> None:
+            if rows is None:
+                return
+            rate_err = rows[:, 1] - rows[:, 2]
+            angle_err = _wrap(rows[:, 3] - rows[:, 4])
+            full = np.column_stack([rows, rate_err, angle_err])
+            series.paired.extend(full)
+            assert t_first is not None and settle is not None
+            after = rows[:, 0] >= t_first + settle
+            re = rate_err[after & np.isfinite(rate_err)]
+            ae = angle_err[after & np.isfinite(angle_err)]
+            rate_stats.add(re)
+            angle_stats.add(ae)
+            ok = after & np.isfinite(rate_err)
+            series.allan_input.extend(np.column_stack([rows[ok, 0], rate_err[ok]]))
+
+        topics_seen: set[str] = set()
+        every = max(stream.size // 200, 1)
+        next_tick = every
+        for m in stream.messages():
+            topic = m.channel.topic
+            if _match(topic, "imu"):
+                _check_type(m, "sensor_msgs/msg/Imu")
+                pairer.pending.append(_decode(m, cdr.decode_imu))
+                counts["imu"] += 1
+                topics_seen.add("imu")
+                consume(pairer.drain(final=False))
+            elif _match(topic, "imu_truth"):
+                _check_type(m, "sensor_msgs/msg/Imu")
+                s = _decode(m, cdr.decode_imu)
+                if t_first is None:
+                    t_first = s.stamp_ns * 1e-9
+                pairer.add_truth(s)
+                counts["imu_truth"] += 1
+                topics_seen.add("imu_truth")
+            elif _match(topic, "identification"):
+                _check_type(m, "diagnostic_msgs/msg/DiagnosticArray")
+                _, statuses = _decode(m, cdr.decode_diagnostic_array)
+                counts["identification"] += 1
+                topics_seen.add("identification")
+                for st in statuses:
+                    vals = {}
+                    for k in ID_KEYS:
+                        try:
+                            vals[k] = float(st.values[k])
+                        except (KeyError, ValueError):
+                            continue
+                    if vals:
+                        if len(series.ellipses) < 1000:
+                            series.ellipses.append(vals)
+                        last_id = vals
+            elif _match(topic, "mass_state"):
+                _check_type(m, "sensor_msgs/msg/JointState")
+                _, joints = _decode(m, cdr.decode_joint_state)
+                counts["mass_state"] += 1
+                if "x" in joints and "y" in joints:
+                    series.trajectory.append((joints["x"][0], joints["y"][0]))
+            elif _match(topic, "mass_state_batch") and counts["mass_state"] == 0:
+                _check_type(m, "std_msgs/msg/Float64MultiArray")
+                rows = _decode(m, cdr.decode_mass_state_batch)
+                series.trajectory.extend(zip(rows[:, 1].tolist(), rows[:, 2].tolist(), strict=True))
+            if progress is not None and stream.position >= next_tick:
+                next_tick = stream.position + every
+                progress(stream.position / max(stream.size, 1))
+        if t_first is None and pairer.pending:
+            raise McapError(f"{path}: has imu but no imu_truth messages: nothing to compare")
+        if t_first is not None:
+            consume(pairer.drain(final=True))
+        cfg = read_config(stream.metadata)
+        version = stream.metadata.get(CONFIG_METADATA_NAME, {}).get("package_version")
+    if not ({"imu", "imu_truth"} <= topics_seen or "identification" in topics_seen):
+        missing = sorted({"imu", "imu_truth"} - topics_seen)
+        raise McapError(
+            f"{path}: no {' / '.join(missing)} messages (and no identification): nothing to analyze"
+        )
+    if progress is not None:
+        progress(1.0)
+    summary: dict[str, Any] = {
+        "file": str(path),
+        "package_version": version,
+        "time_span_s": None if span is None else [span[0], span[1]],
+        "settle_s": settle,
+        "counts": {**counts, "paired": rate_stats.n, "unmatched": pairer.unmatched},
+        "rate_error": rate_stats.as_dict(),
+        "angle_error": angle_stats.as_dict(),
+        "allan": _allan_summary(series.allan_input),
+        "identification": _identification_summary(last_id, cfg),
+        "config": cfg,
+    }
+    return Analysis(summary=summary, series=series)
+
+
+def _allan_summary(s: BoundedSeries) -> dict[str, Any] | None:
+    a = s.array()
+    if a.shape[0] < 16:
+        return None
+    dt = np.diff(a[:, 0])
+    tau0 = float(np.median(dt))
+    if not tau0 > 0:
+        return None
+    # Allan needs uniform sampling: gaps (dropped estimates) are counted, not hidden.
+    gaps = int(np.count_nonzero(np.abs(dt - tau0) > 0.01 * tau0))
+    res = overlapping_adev(a[:, 1], tau0=tau0)
+    terms = noise_terms(res)
+    return {
+        "tau0_s": tau0,
+        "n": res.n_samples,
+        "gaps": gaps,
+        "confidence": res.confidence,
+        "tau_s": res.tau.tolist(),
+        "adev": res.adev.tolist(),
+        "lo": res.lo.tolist(),
+        "hi": res.hi.tolist(),
+        **terms.as_dict(),
+    }
+
+
+def _time_span(path: str | os.PathLike[str]) -> tuple[float, float] | None:
+    """Message time span from the summary statistics (bounded read), or None."""
+    st = read_statistics(path)
+    if st is None or st[0] > st[1]:
+        return None
+    return st[0] * 1e-9, st[1] * 1e-9
+
+
+# -- plots ---------------------------------------------------------------------------
+
+
+def write_plots(analysis: Analysis, out_dir: str | os.PathLike[str]) -> list[Path]:
+    """Write the PNG figures (rate, angle, error, Allan, trajectory, identification).
+
+    Each file is written under a temporary name and renamed when complete.
+    """
+    # matplotlib is the optional "plots" extra: imported only when plots are asked for.
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    p = analysis.series.paired.array()
+
+    def save(fig: Any, name: str) -> None:
+        target = out / name
+        tmp = out / f".{name}.partial.png"
+        fig.tight_layout()
+        fig.savefig(tmp, dpi=110)
+        plt.close(fig)
+        os.replace(tmp, target)
+        written.append(target)
+
+    if p.shape[0]:
+        t = p[:, 0]
+        fig, ax = plt.subplots(figsize=(8, 4))
+        ax.plot(t, p[:, 2], label="truth", lw=1.5)
+        ax.plot(t, p[:, 1], label="estimate (imu)", lw=0.8)
+        ax.set(xlabel="simulation time (s)", ylabel="Ωz (rad/s)", title="Angular rate")
+        ax.legend()
+        save(fig, "rate.png")
+        fig, ax = plt.subplots(figsize=(8, 4))
+        ax.plot(t, p[:, 4], label="truth", lw=1.5)
+        ax.plot(t, p[:, 3], label="estimate (imu)", lw=0.8)
+        ax.set(xlabel="simulation time (s)", ylabel="angle (rad)", title="Rotation angle")
+        ax.legend()
+        save(fig, "angle.png")
+        fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+        axes[0].plot(t, p[:, 5], lw=0.7)
+        axes[0].set(ylabel="rate error (rad/s)", title="Estimate − truth")
+        axes[1].plot(t, p[:, 6], lw=0.7)
+        axes[1].set(xlabel="simulation time (s)", ylabel="angle error (rad)")
+        settle = analysis.summary.get("settle_s")
+        if settle and p.shape[0]:
+            for a in axes:
+                a.axvline(t[0] + settle, color="k", ls=":", lw=0.8, label="settled")
+        save(fig, "error.png")
+    allan = analysis.summary.get("allan")
+    if allan:
+        tau = np.asarray(allan["tau_s"])
+        adev = np.asarray(allan["adev"])
+        fig, ax = plt.subplots(figsize=(6, 5))
+        ax.errorbar(
+            tau,
+            adev,
+            yerr=[adev - np.asarray(allan["lo"]), np.asarray(allan["hi"]) - adev],
+            fmt="o-",
+            ms=3,
+            lw=1,
+            capsize=2,
+            label="overlapping ADEV",
+        )
+        if allan.get("arw"):
+            n = allan["arw"]["value"]
+            ax.loglog(tau, n / np.sqrt(tau), "--", label=f"−1/2: N = {n:.3g} rad/√s")
+        if allan.get("rrw"):
+            k = allan["rrw"]["value"]
+            ax.loglog(tau, k * np.sqrt(tau / 3.0), "--", label=f"+1/2: K = {k:.3g} rad/s/√s")
+        if allan.get("bias_instability"):
+            b = allan["bias_instability"]
+            ax.axhline(b["value"] * 0.664, color="g", ls=":", label=f"B = {b['value']:.3g} rad/s")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set(xlabel="τ (s)", ylabel="σ(τ) (rad/s)", title="Allan deviation of the rate error")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        save(fig, "allan.png")
+    traj = analysis.series.trajectory
+    if traj:
+        xy = np.asarray(traj)
+        fig, ax = plt.subplots(figsize=(5, 5))
+        ax.plot(xy[:, 0], xy[:, 1], lw=0.5)
+        ax.set(xlabel="x", ylabel="y", title=f"Mass trajectory (last {xy.shape[0]} samples)")
+        ax.set_aspect("equal", adjustable="datalim")
+        save(fig, "trajectory.png")
+    ell = [e for e in analysis.series.ellipses if {"a", "b", "phi"} <= e.keys()]
+    if ell:
+        fig, ax = plt.subplots(figsize=(5, 5))
+        th = np.linspace(0.0, _TWO_PI, 200)
+        for i, e in enumerate(ell[-12:]):
+            a, b, ph = e["a"], e["b"], e["phi"]
+            x = a * np.cos(th) * math.cos(ph) - b * np.sin(th) * math.sin(ph)
+            y = a * np.cos(th) * math.sin(ph) + b * np.sin(th) * math.cos(ph)
+            ax.plot(x, y, lw=1, label=f"#{i}: a={a:.3g}, b={b:.3g}, φ={ph:.3g}")
+        if traj:
+            xy = np.asarray(traj)
+            ax.plot(xy[:, 0], xy[:, 1], "k", lw=0.3, alpha=0.4, label="measured")
+        ax.set(xlabel="x", ylabel="y", title="Identification ellipses (29)/(30)")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.legend(fontsize=7)
+        save(fig, "identification.png")
+    return written
