@@ -1,8 +1,8 @@
 """The one mapping between ROS messages and numpy used by every node, test and replay tool.
 
 Keeping it in one module is what lets the offline MCAP replay reproduce the live ``imu``
-stream bit for bit: the live estimator_node and the replay both call :func:`imu_fields` and
-:func:`output_indices` on the same numbers.
+stream bit for bit: the live estimator_node and the replay both turn estimator outputs into
+Imu numbers with :func:`imu_fields`.
 
 Layouts (see docs/ros.md):
 
@@ -139,27 +139,6 @@ def joint_state_msg(t: float, state: ArrayLike, force: ArrayLike) -> JointState:
     msg.velocity = [float(s[2]), float(s[3])]
     msg.effort = [float(fv[0]), float(fv[1])]
     return msg
-
-
-# --------------------------------------------------------------------------- decimation
-def output_indices(t: ArrayLike, *, rate: float, prev_t: float | None) -> NDArray[np.intp]:
-    """Pick the indices of the samples published on decimated topics (``mass_state``, ``imu*``).
-
-    A sample is published when it is the first one in a new output period
-    ``floor(t · rate)``; ``prev_t`` is the time of the sample before ``t[0]`` (None at the
-    start of a stream, where the first sample is published). A pure function of the sample
-    times, so the simulator, the estimator and the offline replay pick the same samples.
-    """
-    tt = np.asarray(t, dtype=np.float64).reshape(-1)
-    if tt.size == 0:
-        return np.empty(0, dtype=np.intp)
-    if rate <= 0.0:
-        return np.arange(tt.size, dtype=np.intp)
-    period = np.floor(tt * rate)
-    before = np.empty_like(period)
-    before[1:] = period[:-1]
-    before[0] = -np.inf if prev_t is None else math.floor(prev_t * rate)
-    return np.flatnonzero(period > before)
 
 
 # --------------------------------------------------------------------------- imu

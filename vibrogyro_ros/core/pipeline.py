@@ -1,4 +1,4 @@
-"""Configurations and stream logic of the simulator node, free of rclpy.
+"""Configurations and stream logic of sim_node and estimator_node, free of rclpy.
 
 sim_node is a thin shell around :class:`SimCore`: it feeds received profile knots and clock
 ticks in, asks :meth:`SimCore.next_block` for the next integration block whenever one can be
@@ -27,6 +27,19 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from vibrogyro_ros.core.estimators import (
+    Estimates,
+    ForcedEstimatorConfig,
+    ForcedOscillationEstimator,
+    FreeEstimatorConfig,
+    FreeOscillationEstimator,
+)
+from vibrogyro_ros.core.identification import (
+    CandidateSet,
+    PaperResult,
+    candidates_from_state,
+    common_triple,
+)
 from vibrogyro_ros.core.params import Drive, ResonatorParams, check_state
 from vibrogyro_ros.core.profile import FollowerConfig, ProfileFollower
 from vibrogyro_ros.core.propagator import Propagator
@@ -281,6 +294,34 @@ class SimCore:
         # sample k at k·dt (no accumulated round-off), as the Propagator's own times
         return k * self.config.dt
 
+    def reconfigure(self, config: SimConfig) -> None:
+        """Apply new parameters from the next block on, continuing the current state.
+
+        Only parameters that keep the time grid may change (damping, drive, constant rate):
+        a different ``dt``, mode, batch size or schedule raises ValueError (the node
+        declares those read-only).
+        """
+        old = self.config
+        for name in ("mode", "samples_per_period", "batch_samples", "rate_source"):
+            if getattr(config, name) != getattr(old, name):
+                raise ValueError(f"{name}: cannot change while running")
+        if config.dt != old.dt or config.schedule() != old.schedule():
+            raise ValueError("omega_n: the time grid cannot change while running")
+        self.config = config
+        prop = self._prop
+        if prop is None:
+            return
+        test = config.schedule()[self._test] if config.mode == "identify" else None
+        self._prop = Propagator(
+            config.params,
+            dt=config.dt,
+            state0=prop.state,
+            t0=prop.t,
+            omega_z0=prop.omega_z,
+            phi0=prop.phi,
+            drive=config.drive_at(test),
+        )
+
     def push_knot(self, t: float, omega_z: float) -> str | None:
         """Offer a profile knot; return the rejection reason or None."""
         return self.follower.push(t, omega_z)
@@ -358,3 +399,257 @@ class SimCore:
         p = cfg.params
         omega = np.column_stack((np.full(times.size, p.omega_x), np.full(times.size, p.omega_y), w))
         return SimBlock(t=times, state=state, force=force, omega=omega, phi=phi)
+
+
+def output_indices(*, k0: int, n: int, decimation: int) -> NDArray[np.intp]:
+    """Select the indices within a block (first sample ``k0``) of the decimated outputs.
+
+    Sample ``k`` is published on ``mass_state`` and ``imu_truth`` when
+    ``k % decimation == decimation // 2``: the reference sample of the free estimator's
+    output interval, so ``imu`` and ``imu_truth`` share stamps in the free modes.
+    """
+    m = max(1, int(decimation))
+    first = (m // 2 - k0) % m
+    return np.arange(first, n, m, dtype=np.intp)
+
+
+# --------------------------------------------------------------------------- estimator
+@dataclass(frozen=True, kw_only=True)
+class EstimatorNodeConfig:
+    """What estimator_node estimates, validated (messages start with the parameter name).
+
+    The resonator parameters (``omega_n``, ``h``, ``k_xy``, ``eps``, ``samples_per_period``)
+    are those the sim uses (one shared parameter file): the estimator of eqs. (4)/(22)
+    assumes a known resonator, and ``dt`` must match the batches. In ``identify`` mode only
+    ``eps``, ``drive_amplitude`` and the schedule are used: the stiffness is the unknown.
+    """
+
+    mode: str = "rate"
+    omega_n: float = 2.0 * math.pi * 100.0
+    h: float = 0.0
+    k_xy: float = 0.0
+    eps: float = 0.0
+    samples_per_period: int = 32
+    decimation: int = 32
+    omega_z0: float = 0.0
+    poly_degree: int = 2
+    drive_omega: float = 0.0
+    drive_amplitude: float = 0.0
+    identify_omegas: tuple[float, ...] = (3.0, 4.0)
+    identify_periods: float = 30.0
+
+    def __post_init__(self) -> None:
+        # the shared resonator / schedule checks are SimConfig's (same parameter names)
+        self.sim_view()
+        if self.decimation < 1:
+            raise ValueError(f"decimation: must be >= 1, got {self.decimation!r}")
+        if self.mode != "identify":
+            self.estimator_config(omega_z0=self.omega_z0, phi0=0.0)
+
+    def sim_view(self) -> SimConfig:
+        """Build the matching :class:`SimConfig` (resonator, dt, identification schedule)."""
+        return SimConfig(
+            mode=self.mode,
+            omega_n=self.omega_n,
+            h=self.h,
+            k_xy=self.k_xy,
+            eps=self.eps,
+            samples_per_period=self.samples_per_period,
+            drive_omega=self.drive_omega,
+            drive_amplitude=self.drive_amplitude,
+            identify_omegas=self.identify_omegas,
+            identify_periods=self.identify_periods,
+        )
+
+    @property
+    def dt(self) -> float:
+        """Sample step (s), as the simulator's."""
+        return self.sim_view().dt
+
+    def estimator_config(
+        self, *, omega_z0: float, phi0: float
+    ) -> FreeEstimatorConfig | ForcedEstimatorConfig:
+        """Build the core estimator configuration for this mode (free or forced)."""
+        sim = self.sim_view()
+        if self.mode == "forced":
+            return ForcedEstimatorConfig(
+                params=sim.params,
+                dt=sim.dt,
+                decimation=self.decimation,
+                drive_omega=self.drive_omega if self.drive_omega > 0.0 else None,
+                phi0=phi0,
+            )
+        return FreeEstimatorConfig(
+            params=sim.params,
+            dt=sim.dt,
+            decimation=self.decimation,
+            omega_z0=omega_z0,
+            phi0=phi0,
+            poly_degree=self.poly_degree,
+        )
+
+
+@dataclass(frozen=True)
+class Gap:
+    """A discontinuity of the batch stream: what was expected and what came."""
+
+    expected_t: float
+    got_t: float
+    missing_samples: int
+
+    def describe(self) -> str:
+        """One-line explanation for the log."""
+        if self.missing_samples > 0:
+            return (
+                f"gap in mass_state_batch: expected t={self.expected_t!r}, got t={self.got_t!r} "
+                f"({self.missing_samples} samples missing); estimator re-initialized"
+            )
+        return (
+            f"mass_state_batch went back in time (expected t={self.expected_t!r}, got "
+            f"t={self.got_t!r}); estimator re-initialized"
+        )
+
+
+@dataclass(frozen=True)
+class IdentifyOutput:
+    """Identification results released by one batch: candidates of tests, maybe the solution."""
+
+    tests: tuple[CandidateSet, ...]
+    result: PaperResult | None
+
+
+@dataclass(frozen=True)
+class EstimatorStep:
+    """What one batch produced."""
+
+    estimates: Estimates
+    gap: Gap | None
+    identify: IdentifyOutput | None
+
+
+@dataclass(kw_only=True)
+class EstimatorCore:
+    """estimator_node's stream: batches in, estimates / identification out, gaps detected.
+
+    A gap (first time of a batch not equal to the previous last time + dt) re-initializes the
+    estimator from the batch that follows it, starting from the last estimated rate and angle
+    (the best knowledge left; the estimates are flagged in the log, never silently wrong).
+    A stream that starts later than t = 0 counts as a gap too (``h0`` needs Ωz(0)).
+    """
+
+    config: EstimatorNodeConfig
+    samples: int = 0
+    batches: int = 0
+    gaps: int = 0
+    missing_samples: int = 0
+    _est: FreeOscillationEstimator | ForcedOscillationEstimator | None = None
+    _last_t: float | None = None
+    _last_rate: float = 0.0
+    _last_angle: float = 0.0
+    _tests_done: int = 0
+    _pending_restart: bool = False
+    _measured: list[CandidateSet] = field(default_factory=list)
+
+    @property
+    def last_t(self) -> float:
+        """Time of the last sample received (0 before any)."""
+        return 0.0 if self._last_t is None else self._last_t
+
+    def counters(self) -> dict[str, float | int | str]:
+        """Stream counters for ``estimator_status``."""
+        return {
+            "samples": self.samples,
+            "batches": self.batches,
+            "gaps": self.gaps,
+            "missing_samples": self.missing_samples,
+            "last_t": self.last_t,
+        }
+
+    def reconfigure(self, config: EstimatorNodeConfig) -> None:
+        """Use a new configuration from the next batch on (restarting from the last estimates)."""
+        if config.mode != self.config.mode or config.dt != self.config.dt:
+            raise ValueError("mode: mode and time grid cannot change while running")
+        self.config = config
+        if self._est is not None:
+            self._est = None
+            # continue from the last estimates, as after a gap but without one
+            self._pending_restart = True
+
+    def _restart(self, *, omega_z0: float, phi0: float) -> None:
+        cfg = self.config.estimator_config(omega_z0=omega_z0, phi0=phi0)
+        self._est = (
+            ForcedOscillationEstimator(cfg)
+            if isinstance(cfg, ForcedEstimatorConfig)
+            else FreeOscillationEstimator(cfg)
+        )
+
+    def _check_gap(self, t0: float) -> Gap | None:
+        dt = self.config.dt
+        expected = 0.0 if self._last_t is None else self._last_t + dt
+        if abs(t0 - expected) <= 1e-6 * dt + 1e-12 * abs(expected):
+            return None
+        return Gap(expected_t=expected, got_t=t0, missing_samples=round((t0 - expected) / dt))
+
+    def feed(self, rows: FloatArray) -> EstimatorStep:
+        """Process one batch of rows ``t, x, y, vx, vy, fx, fy`` (shape ``(N, 7)``)."""
+        if rows.ndim != 2 or rows.shape[1] != 7:
+            raise ValueError(f"rows: expected shape (N, 7), got {rows.shape}")
+        if rows.shape[0] == 0:
+            return EstimatorStep(Estimates.empty(), None, None)
+        if not np.all(np.isfinite(rows)):
+            raise ValueError("rows: batch contains NaN or inf")
+        t = rows[:, 0]
+        gap = self._check_gap(float(t[0]))
+        if gap is not None:
+            self.gaps += 1
+            self.missing_samples += max(gap.missing_samples, 0)
+        self.batches += 1
+        self.samples += rows.shape[0]
+        if self.config.mode == "identify":
+            out = self._identify(rows, restart=gap is not None)
+            self._last_t = float(t[-1])
+            return EstimatorStep(Estimates.empty(), gap, out)
+        if self._est is None or gap is not None or self._pending_restart:
+            self._pending_restart = False
+            # after a gap the rate and angle carry on from the last estimates (extrapolated)
+            elapsed = 0.0 if self._last_t is None else float(t[0]) - self._last_t
+            w0 = self.config.omega_z0 if self._last_t is None else self._last_rate
+            ph0 = self._last_angle + w0 * elapsed
+            self._restart(omega_z0=w0, phi0=ph0)
+        assert self._est is not None
+        self._last_t = float(t[-1])
+        est = self._est.update(t, rows[:, 1:5], rows[:, 5:7])
+        if len(est):
+            ok = np.isfinite(est.rate)
+            if np.any(ok):
+                i = int(np.flatnonzero(ok)[-1])
+                self._last_rate = float(est.rate[i])
+                self._last_angle = float(est.angle[i])
+        return EstimatorStep(est, gap, None)
+
+    def _identify(self, rows: FloatArray, *, restart: bool) -> IdentifyOutput | None:
+        cfg = self.config
+        sim = cfg.sim_view()
+        tests = sim.schedule()
+        if restart:
+            # a lost batch may hold a measurement instant: identification starts over
+            self._tests_done = 0
+            self._measured.clear()
+        k = np.rint(rows[:, 0] / sim.dt).astype(np.int64)
+        released: list[CandidateSet] = []
+        while self._tests_done < len(tests):
+            test = tests[self._tests_done]
+            k_end = round(test.t_end(sim.dt) / sim.dt)
+            hit = np.flatnonzero(k == k_end)
+            if hit.size == 0:
+                break
+            cand = candidates_from_state(
+                state=rows[int(hit[0]), 1:5], omega=test.omega, eps=cfg.eps, f=cfg.drive_amplitude
+            )
+            self._measured.append(cand)
+            released.append(cand)
+            self._tests_done += 1
+        if not released:
+            return None
+        result = common_triple(self._measured) if self._tests_done == len(tests) else None
+        return IdentifyOutput(tests=tuple(released), result=result)

@@ -20,6 +20,7 @@ from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
+    ParameterType,
     SetParametersResult,
 )
 from rclpy.exceptions import ParameterException
@@ -100,10 +101,11 @@ def declare_all(node: Node, specs: Sequence[ParamSpec]) -> None:
     """Declare every parameter with its default and descriptor."""
     for s in specs:
         default = list(s.default) if isinstance(s.default, tuple) else s.default
-        if isinstance(default, list) and not default:
-            node.declare_parameter(s.name, Parameter.Type.DOUBLE_ARRAY, s.descriptor())
-        else:
-            node.declare_parameter(s.name, default, s.descriptor())
+        desc = s.descriptor()
+        if isinstance(default, list):
+            # an empty list has no type of its own: the descriptor gives it
+            desc.type = ParameterType.PARAMETER_DOUBLE_ARRAY
+        node.declare_parameter(s.name, default, desc)
 
 
 def _plain(value: Any) -> Any:

@@ -1,0 +1,23 @@
+# Forced mode (eqs. 3-5): y driven at ωn = 2π·100 Hz with f = 1 m/s², ε = 20 1/s
+# (settles in 2 ln(1e5)/ε ≈ 1.15 s, linear range |Ωz| < sqrt(ε ωn) ≈ 112 rad/s), constant
+# Ωz = 1.5 rad/s.
+/**:
+  ros__parameters:
+    mode: forced
+    omega_n: 628.3185307179587
+    eps: 20.0
+    samples_per_period: 32
+    decimation: 32
+    drive_amplitude: 1.0
+    drive_omega: 0.0
+    initial_state: [0.0, 0.0, 0.0, 0.0]
+    duration: 3.0
+sim_node:
+  ros__parameters:
+    batch_samples: 320
+profile_node:
+  ros__parameters:
+    profile: constant
+    value: 1.5
+    knot_spacing: 0.01
+    lookahead: 0.5

@@ -1,0 +1,198 @@
+"""estimator_node: turns the full-rate proof-mass batches into angular rate, angle and Imu.
+
+Thin ROS shell around :class:`vibrogyro_ros.core.pipeline.EstimatorCore`.
+
+Subscribes
+    ``mass_state_batch`` (std_msgs/Float64MultiArray, reliable KEEP_ALL).
+Publishes
+    ``imu`` (sensor_msgs/Imu, REP 145; numbers from :func:`vibrogyro_ros.conversions.imu_fields`),
+    ``identification`` (diagnostic_msgs/DiagnosticArray, reliable transient-local) in
+    identify mode, ``estimator_status`` (diagnostic_msgs/DiagnosticArray, transient-local:
+    samples, batches, gaps, missing samples, last time) after every batch.
+
+A gap in the batch stream (time discontinuity) is logged as a warning and re-initializes the
+estimator; a malformed batch is rejected with a rate-limited warning. The node never stops
+on input.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64MultiArray
+
+from vibrogyro_ros import conversions as cv
+from vibrogyro_ros.core.identification import CandidateSet, PaperResult
+from vibrogyro_ros.core.pipeline import EstimatorCore, EstimatorNodeConfig, EstimatorStep
+from vibrogyro_ros.nodes.common import (
+    LATCHED_QOS,
+    OUTPUT_QOS,
+    STREAM_QOS,
+    WARN_THROTTLE_S,
+    ParamSpec,
+    declare_all,
+    install_validator,
+    main_for,
+    read_values,
+)
+from vibrogyro_ros.nodes.sim_node import SIM_PARAMS
+
+_D = EstimatorNodeConfig()
+_SHARED = {"mode", "omega_n", "h", "k_xy", "eps", "samples_per_period", "drive_omega"}
+_SHARED |= {"drive_amplitude", "identify_omegas", "identify_periods"}
+
+#: Parameters of estimator_node: the resonator ones are the sim's (same names, one file).
+ESTIMATOR_PARAMS: tuple[ParamSpec, ...] = (
+    *(p for p in SIM_PARAMS if p.name in _SHARED),
+    ParamSpec(
+        name="decimation",
+        default=_D.decimation,
+        description="Samples per output interval (>= half a period free, one period forced)",
+        lo=1,
+        hi=10000000,
+    ),
+    ParamSpec(
+        name="omega_z0",
+        default=_D.omega_z0,
+        description="Base rate at t = 0, needed for h0 of eq. (22) (rad/s); 0 = base at rest",
+        lo=-1e7,
+        hi=1e7,
+    ),
+    ParamSpec(
+        name="poly_degree",
+        default=_D.poly_degree,
+        description="Degree of the local polynomial rate model of the free estimator",
+        lo=0,
+        hi=4,
+    ),
+    ParamSpec(name="frame_id", default="gyro_link", description="frame_id of imu"),
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class EstimatorShellConfig:
+    """estimator_node's parameters: the core's configuration and the frame id."""
+
+    core: EstimatorNodeConfig
+    frame_id: str
+
+
+def build_config(values: dict[str, Any]) -> EstimatorShellConfig:
+    """Build the configuration from parameter values (raises ValueError naming one)."""
+    kw = {k: v for k, v in values.items() if k != "frame_id"}
+    kw["identify_omegas"] = tuple(kw["identify_omegas"])
+    return EstimatorShellConfig(core=EstimatorNodeConfig(**kw), frame_id=str(values["frame_id"]))
+
+
+def identification_statuses(
+    tests: tuple[CandidateSet, ...], result: PaperResult | None
+) -> list[tuple[str, str, dict[str, float | int | str]]]:
+    """Diagnostic statuses of identification outputs, keys after the paper's symbols."""
+    out: list[tuple[str, str, dict[str, float | int | str]]] = []
+    for cs in tests:
+        e = cs.ellipse
+        out.append(
+            (
+                f"identification/omega={cs.omega!r}/ellipse",
+                cs.status,
+                {"omega": cs.omega, "a": e.a, "b": e.b, "phi": e.phi, "status": cs.status},
+            )
+        )
+        for i, tr in enumerate(cs.triples):
+            out.append(
+                (
+                    f"identification/omega={cs.omega!r}/candidate{i}",
+                    cs.message,
+                    {
+                        "omega": cs.omega,
+                        "h": tr.h,
+                        "omega_n_sq": tr.omega_n_sq,
+                        "k_xy": tr.k_xy,
+                        "k_xx": tr.k_xx,
+                        "k_yy": tr.k_yy,
+                        "family": tr.family,
+                    },
+                )
+            )
+    if result is not None:
+        vals: dict[str, float | int | str] = {"status": result.status, "mismatch": result.mismatch}
+        if result.solution is not None:
+            s = result.solution
+            vals.update(h=s.h, omega_n_sq=s.omega_n_sq, k_xy=s.k_xy, k_xx=s.k_xx, k_yy=s.k_yy)
+        out.append(("identification/solution", result.message, vals))
+    return out
+
+
+class EstimatorNode(Node):
+    """The estimator node (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("estimator_node", **kwargs)
+        declare_all(self, ESTIMATOR_PARAMS)
+        self._cfg = build_config(read_values(self, ESTIMATOR_PARAMS))
+        self._core = EstimatorCore(config=self._cfg.core)
+        install_validator(self, ESTIMATOR_PARAMS, build_config, self._apply)
+        self._imu_pub = self.create_publisher(Imu, "imu", OUTPUT_QOS)
+        self._id_pub = self.create_publisher(DiagnosticArray, "identification", LATCHED_QOS)
+        self._status_pub = self.create_publisher(DiagnosticArray, "estimator_status", LATCHED_QOS)
+        self.create_subscription(Float64MultiArray, "mass_state_batch", self._on_batch, STREAM_QOS)
+
+    def _apply(self, cfg: object) -> None:
+        assert isinstance(cfg, EstimatorShellConfig)
+        self._cfg = cfg
+        self._core.reconfigure(cfg.core)
+
+    def _on_batch(self, msg: Float64MultiArray) -> None:
+        try:
+            step = self._core.feed(cv.batch_rows(msg))
+        except ValueError as exc:
+            self.get_logger().warning(
+                f"mass_state_batch rejected: {exc}", throttle_duration_sec=WARN_THROTTLE_S
+            )
+            return
+        self._publish(step)
+
+    def _publish(self, step: EstimatorStep) -> None:
+        if step.gap is not None:
+            self.get_logger().warning(step.gap.describe())
+        est = step.estimates
+        frame = self._cfg.frame_id
+        for i in range(len(est)):
+            f = cv.imu_fields(
+                t=float(est.t[i]),
+                rate=float(est.rate[i]),
+                angle=float(est.angle[i]),
+                rate_variance=float(est.rate_var[i]),
+                angle_variance=float(est.angle_var[i]),
+            )
+            if f is not None:
+                self._imu_pub.publish(cv.imu_msg(f, frame_id=frame))
+        c = self._core
+        if step.identify is not None:
+            self._id_pub.publish(
+                cv.diagnostic_array(
+                    t=c.last_t,
+                    statuses=identification_statuses(step.identify.tests, step.identify.result),
+                    hardware_id=self.get_name(),
+                )
+            )
+        self._status_pub.publish(
+            cv.diagnostic_array(
+                t=c.last_t,
+                statuses=[("estimator_status", c.config.mode, c.counters())],
+                hardware_id=self.get_name(),
+            )
+        )
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console entry point ``estimator_node``."""
+    return main_for(EstimatorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

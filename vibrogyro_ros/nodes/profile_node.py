@@ -1,0 +1,210 @@
+"""profile_node: publishes the base angular-rate profile Ωz(t) on ``angular_rate_profile``.
+
+Thin ROS shell around :mod:`vibrogyro_ros.core.profile`: a generator (constant, steps,
+ramp, sine, chirp or a CSV table) is sampled on the knot grid ``k · knot_spacing`` and the
+knots are published (geometry_msgs/Vector3Stamped, stamp = simulation time of the knot,
+reliable KEEP_ALL) *ahead* of simulation time: ``lookahead`` seconds once the simulator has
+subscribed, then up to ``clock + lookahead`` on every ``/clock`` message. The simulator
+integrates only what the knots cover, so the run does not depend on DDS timing; any other
+publisher of the same topic (a larger stack's body rate) drives the simulator the same way.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from vibrogyro_ros import conversions as cv
+from vibrogyro_ros.core.profile import PROFILE_KINDS, KnotStream, RateProfile, make_profile
+from vibrogyro_ros.nodes.common import (
+    STREAM_QOS,
+    ParamSpec,
+    declare_all,
+    install_validator,
+    main_for,
+    read_values,
+)
+
+#: Parameters of profile_node.
+PROFILE_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        name="profile", default="sine", description=f"Profile kind: {', '.join(PROFILE_KINDS)}"
+    ),
+    ParamSpec(
+        name="value",
+        default=0.0,
+        description="constant: Ωz; steps: Ωz before the first step",
+        lo=-1e7,
+        hi=1e7,
+    ),
+    ParamSpec(
+        name="amplitude", default=1.0, description="sine/chirp amplitude (rad/s)", lo=-1e7, hi=1e7
+    ),
+    ParamSpec(name="frequency", default=1.0, description="sine frequency (Hz)", lo=1e-9, hi=1e7),
+    ParamSpec(name="offset", default=0.0, description="sine/chirp offset (rad/s)", lo=-1e7, hi=1e7),
+    ParamSpec(name="phase", default=0.0, description="sine phase (rad)", lo=-100.0, hi=100.0),
+    ParamSpec(name="f0", default=0.1, description="chirp start frequency (Hz)", lo=1e-9, hi=1e7),
+    ParamSpec(name="f1", default=10.0, description="chirp end frequency (Hz)", lo=1e-9, hi=1e7),
+    ParamSpec(
+        name="chirp_duration", default=10.0, description="chirp sweep time (s)", lo=1e-9, hi=1e9
+    ),
+    ParamSpec(name="t_start", default=0.0, description="ramp start time (s)", lo=0.0, hi=1e9),
+    ParamSpec(name="t_end", default=1.0, description="ramp end time (s)", lo=0.0, hi=1e9),
+    ParamSpec(name="start", default=0.0, description="ramp start rate (rad/s)", lo=-1e7, hi=1e7),
+    ParamSpec(name="end", default=1.0, description="ramp end rate (rad/s)", lo=-1e7, hi=1e7),
+    ParamSpec(name="step_times", default=(), description="steps: step times (s)", lo=0.0, hi=1e9),
+    ParamSpec(
+        name="step_values",
+        default=(),
+        description="steps: rates from each step (rad/s)",
+        lo=-1e7,
+        hi=1e7,
+    ),
+    ParamSpec(name="table_file", default="", description="table: CSV file 't, omega_z'"),
+    ParamSpec(
+        name="omega_x", default=0.0, description="Constant Ωx published (rad/s)", lo=-1e7, hi=1e7
+    ),
+    ParamSpec(
+        name="omega_y", default=0.0, description="Constant Ωy published (rad/s)", lo=-1e7, hi=1e7
+    ),
+    ParamSpec(
+        name="knot_spacing",
+        default=0.005,
+        description="Knot grid of the published profile (s, simulation time)",
+        lo=1e-9,
+        hi=1e6,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="lookahead",
+        default=0.5,
+        description="How far ahead of /clock knots are published (s, simulation time)",
+        lo=1e-9,
+        hi=1e9,
+    ),
+    ParamSpec(name="frame_id", default="gyro_link", description="header.frame_id of the knots"),
+    ParamSpec(
+        name="wait_for_subscribers",
+        default=1,
+        description="Start publishing when angular_rate_profile has this many subscribers",
+        lo=0,
+        hi=1000,
+    ),
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ProfileNodeConfig:
+    """profile_node's parameters; building it builds (and so validates) the generator."""
+
+    profile: RateProfile
+    omega_x: float
+    omega_y: float
+    knot_spacing: float
+    lookahead: float
+    frame_id: str
+    wait_for_subscribers: int
+
+    def __post_init__(self) -> None:
+        for name in ("omega_x", "omega_y"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name}: must be finite")
+        if not self.knot_spacing > 0.0:
+            raise ValueError(f"knot_spacing: must be > 0, got {self.knot_spacing!r}")
+        if not self.lookahead > 0.0:
+            raise ValueError(f"lookahead: must be > 0, got {self.lookahead!r}")
+
+
+def build_config(values: dict[str, Any]) -> ProfileNodeConfig:
+    """Build the configuration from parameter values (raises ValueError naming one)."""
+    profile = make_profile(
+        values["profile"],
+        value=values["value"],
+        amplitude=values["amplitude"],
+        frequency=values["frequency"],
+        offset=values["offset"],
+        phase=values["phase"],
+        f0=values["f0"],
+        f1=values["f1"],
+        duration=values["chirp_duration"],
+        t_start=values["t_start"],
+        t_end=values["t_end"],
+        start=values["start"],
+        end=values["end"],
+        step_times=tuple(values["step_times"]),
+        step_values=tuple(values["step_values"]),
+        table_file=values["table_file"],
+    )
+    return ProfileNodeConfig(
+        profile=profile,
+        omega_x=float(values["omega_x"]),
+        omega_y=float(values["omega_y"]),
+        knot_spacing=float(values["knot_spacing"]),
+        lookahead=float(values["lookahead"]),
+        frame_id=str(values["frame_id"]),
+        wait_for_subscribers=int(values["wait_for_subscribers"]),
+    )
+
+
+class ProfileNode(Node):
+    """The profile publisher (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("profile_node", **kwargs)
+        declare_all(self, PROFILE_PARAMS)
+        self._cfg = build_config(read_values(self, PROFILE_PARAMS))
+        self._stream = KnotStream(profile=self._cfg.profile, spacing=self._cfg.knot_spacing)
+        install_validator(self, PROFILE_PARAMS, build_config, self._apply)
+        self._pub = self.create_publisher(Vector3Stamped, "angular_rate_profile", STREAM_QOS)
+        self._clock_t: float | None = None
+        self._started = False
+        self.create_subscription(
+            ClockMsg,
+            "/clock",
+            self._on_clock,
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT),
+        )
+        # wall-time poll only to notice the simulator's subscription (discovery)
+        self.create_timer(0.05, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _apply(self, cfg: object) -> None:
+        assert isinstance(cfg, ProfileNodeConfig)
+        # knots already published stay; the new generator applies to the next ones
+        self._stream.profile = cfg.profile
+        self._cfg = cfg
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        self._clock_t = cv.stamp_seconds(msg.clock)
+        if self._started:
+            self._publish_until(self._clock_t + self._cfg.lookahead)
+
+    def _poll(self) -> None:
+        if not self._started:
+            if self._pub.get_subscription_count() < self._cfg.wait_for_subscribers:
+                return
+            self._started = True
+        base = 0.0 if self._clock_t is None else self._clock_t
+        self._publish_until(base + self._cfg.lookahead)
+
+    def _publish_until(self, horizon: float) -> None:
+        times, values = self._stream.advance(horizon)
+        w = [self._cfg.omega_x, self._cfg.omega_y, 0.0]
+        for t, v in zip(times, values, strict=True):
+            w[2] = float(v)
+            self._pub.publish(cv.rate_msg(float(t), w, self._cfg.frame_id))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console entry point ``profile_node``."""
+    return main_for(ProfileNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,332 @@
+"""sim_node: integrates the proof-mass model under the rate profile and publishes its motion.
+
+Thin ROS shell around :class:`vibrogyro_ros.core.pipeline.SimCore`.
+
+Subscribes
+    ``angular_rate_profile`` (geometry_msgs/Vector3Stamped, reliable KEEP_ALL) when
+    ``rate_source = "profile"``; ``/clock`` when following an external clock
+    (``use_sim_time = true`` and ``publish_clock = false``).
+Publishes
+    ``mass_state_batch`` (std_msgs/Float64MultiArray, every sample, reliable KEEP_ALL),
+    ``mass_state`` (sensor_msgs/JointState) and ``imu_truth`` (sensor_msgs/Imu) decimated,
+    ``/clock`` (rosgraph_msgs/Clock, the time of the last sample of each block) when
+    ``publish_clock = true``.
+
+Work is event driven: a guard condition runs one block per trigger and re-triggers while
+blocks can be computed, so the executor serves the profile subscription between blocks. A
+block runs only once the profile knots covering it have arrived (never extrapolated) and,
+under an external clock, once that clock has reached the block's end.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64MultiArray
+
+from vibrogyro_ros import conversions as cv
+from vibrogyro_ros.core.pipeline import SimConfig, SimCore, output_indices
+from vibrogyro_ros.nodes.common import (
+    OUTPUT_QOS,
+    STREAM_QOS,
+    WARN_THROTTLE_S,
+    ParamSpec,
+    declare_all,
+    install_validator,
+    main_for,
+    read_values,
+)
+
+_D = SimConfig()
+
+#: Parameters of sim_node (names shared with estimator_node where they mean the same thing).
+SIM_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        name="mode",
+        default=_D.mode,
+        description="rate | angle (free oscillation), forced (drive y, eqs. 3-5), identify (28)",
+        read_only=True,
+    ),
+    ParamSpec(
+        name="omega_n",
+        default=_D.omega_n,
+        description="Mean natural frequency sqrt((k_xx+k_yy)/2) (rad/s)",
+        lo=1e-3,
+        hi=1e7,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="h",
+        default=_D.h,
+        description="Stiffness anisotropy (k_xx-k_yy)/2 per unit mass (rad^2/s^2), eq. (38)",
+        lo=-1e14,
+        hi=1e14,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="k_xy",
+        default=_D.k_xy,
+        description="Cross stiffness per unit mass (rad^2/s^2)",
+        lo=-1e14,
+        hi=1e14,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="eps",
+        default=_D.eps,
+        description="Isotropic damping per unit mass epsilon = r/m (1/s)",
+        lo=0.0,
+        hi=1e7,
+    ),
+    ParamSpec(
+        name="samples_per_period",
+        default=_D.samples_per_period,
+        description="Samples per period of the fastest mode (dt = 2 pi / (omega_max * this))",
+        lo=8,
+        hi=100000,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="batch_samples",
+        default=_D.batch_samples,
+        description="Samples per mass_state_batch message (integration block)",
+        lo=2,
+        hi=1000000,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="initial_state",
+        default=_D.initial_state,
+        description="Initial x, y (m), vx, vy (m/s), case frame",
+        read_only=True,
+    ),
+    ParamSpec(
+        name="rate_source",
+        default=_D.rate_source,
+        description="profile: follow angular_rate_profile; parameter: constant omega_z",
+        read_only=True,
+    ),
+    ParamSpec(
+        name="omega_z",
+        default=_D.omega_z,
+        description="Constant base rate when rate_source = parameter (rad/s)",
+        lo=-1e7,
+        hi=1e7,
+    ),
+    ParamSpec(
+        name="drive_amplitude",
+        default=_D.drive_amplitude,
+        description="Drive force per unit mass f (m/s^2): forced mode y drive, identify (28)",
+        lo=-1e9,
+        hi=1e9,
+    ),
+    ParamSpec(
+        name="drive_omega",
+        default=_D.drive_omega,
+        description="Forced-mode drive frequency (rad/s); 0 means omega_n",
+        lo=0.0,
+        hi=1e8,
+    ),
+    ParamSpec(
+        name="drive_phase",
+        default=_D.drive_phase,
+        description="Forced-mode drive phase phi1 (rad)",
+        lo=-100.0,
+        hi=100.0,
+    ),
+    ParamSpec(
+        name="identify_omegas",
+        default=_D.identify_omegas,
+        description="Identification test frequencies omega (rad/s), one test each",
+        lo=0.0,
+        hi=1e8,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="identify_periods",
+        default=_D.identify_periods,
+        description="Forcing periods per identification test (measured at the end)",
+        lo=1.0,
+        hi=1e6,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="duration",
+        default=_D.duration,
+        description="Simulated time to stop at (s); 0 runs until stopped",
+        lo=0.0,
+        hi=1e9,
+        read_only=True,
+    ),
+)
+
+#: Parameters of the ROS shell only.
+SHELL_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        name="decimation",
+        default=32,
+        description="Samples per output of mass_state / imu_truth (as the estimator's)",
+        lo=1,
+        hi=10000000,
+    ),
+    ParamSpec(
+        name="publish_clock",
+        default=True,
+        description="Publish /clock (sim is the time source); false with use_sim_time follows it",
+        read_only=True,
+    ),
+    ParamSpec(name="frame_id", default="gyro_link", description="frame_id of imu_truth"),
+    ParamSpec(
+        name="wait_for_subscribers",
+        default=0,
+        description="Start only when mass_state_batch has this many subscribers",
+        lo=0,
+        hi=1000,
+    ),
+)
+
+ALL_PARAMS = SIM_PARAMS + SHELL_PARAMS
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimNodeConfig:
+    """sim_node's parameters, validated by :class:`SimConfig` and here."""
+
+    sim: SimConfig
+    decimation: int
+    publish_clock: bool
+    frame_id: str
+    wait_for_subscribers: int
+
+    def __post_init__(self) -> None:
+        if self.decimation < 1:
+            raise ValueError(f"decimation: must be >= 1, got {self.decimation!r}")
+        if self.wait_for_subscribers < 0:
+            raise ValueError("wait_for_subscribers: must be >= 0")
+
+
+def build_config(values: dict[str, Any]) -> SimNodeConfig:
+    """Build the node configuration from parameter values (raises ValueError naming one)."""
+    sim_kwargs = {p.name: values[p.name] for p in SIM_PARAMS}
+    sim_kwargs["initial_state"] = tuple(sim_kwargs["initial_state"])
+    sim_kwargs["identify_omegas"] = tuple(sim_kwargs["identify_omegas"])
+    return SimNodeConfig(
+        sim=SimConfig(**sim_kwargs),
+        decimation=int(values["decimation"]),
+        publish_clock=bool(values["publish_clock"]),
+        frame_id=str(values["frame_id"]),
+        wait_for_subscribers=int(values["wait_for_subscribers"]),
+    )
+
+
+class SimNode(Node):
+    """The simulator node (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("sim_node", **kwargs)
+        declare_all(self, ALL_PARAMS)
+        self._cfg = build_config(read_values(self, ALL_PARAMS))
+        self._core = SimCore(config=self._cfg.sim)
+        install_validator(self, ALL_PARAMS, build_config, self._apply)
+        self._batch_pub = self.create_publisher(Float64MultiArray, "mass_state_batch", STREAM_QOS)
+        self._state_pub = self.create_publisher(JointState, "mass_state", OUTPUT_QOS)
+        self._truth_pub = self.create_publisher(Imu, "imu_truth", OUTPUT_QOS)
+        self._clock_pub = (
+            self.create_publisher(
+                ClockMsg, "/clock", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+            )
+            if self._cfg.publish_clock
+            else None
+        )
+        if self._cfg.sim.follows_profile:
+            self.create_subscription(
+                Vector3Stamped, "angular_rate_profile", self._on_knot, STREAM_QOS
+            )
+        if self.get_parameter("use_sim_time").value and not self._cfg.publish_clock:
+            self._core.clock_limit = -math.inf
+            self.create_subscription(
+                ClockMsg,
+                "/clock",
+                self._on_clock,
+                QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT),
+            )
+        self._guard = self.create_guard_condition(self._work)
+        # the only wall-clock element: a slow poll that notices new subscribers
+        self.create_timer(0.05, self._kick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._finished_logged = False
+
+    # -- callbacks: hand the data to the core, then let _work run ----------------------
+    def _on_knot(self, msg: Vector3Stamped) -> None:
+        t, wx, wy, wz = cv.rate_from_msg(msg)
+        reason = self._core.push_knot(t, wz)
+        if reason is None and (wx != 0.0 or wy != 0.0):
+            reason = "Ωx, Ωy of the profile are ignored (single-axis model, eq. 2)"
+            self.get_logger().warning(reason, throttle_duration_sec=WARN_THROTTLE_S)
+            reason = None
+        if reason is not None:
+            self.get_logger().warning(
+                f"angular_rate_profile sample rejected: {reason}",
+                throttle_duration_sec=WARN_THROTTLE_S,
+            )
+            return
+        self._guard.trigger()
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        self._core.clock_limit = cv.stamp_seconds(msg.clock)
+        self._guard.trigger()
+
+    def _kick(self) -> None:
+        self._guard.trigger()
+
+    def _apply(self, cfg: object) -> None:
+        assert isinstance(cfg, SimNodeConfig)
+        self._core.reconfigure(cfg.sim)
+        self._cfg = cfg
+
+    # -- the work: one block per trigger ------------------------------------------------
+    def _ready(self) -> bool:
+        need = self._cfg.wait_for_subscribers
+        return self._core.samples > 0 or self._batch_pub.get_subscription_count() >= need
+
+    def _work(self) -> None:
+        if not self._ready():
+            return
+        blk = self._core.next_block()
+        if blk is None:
+            if self._core.done and not self._finished_logged:
+                self._finished_logged = True
+                self.get_logger().info(
+                    f"simulation finished at t={self._core.t!r} s ({self._core.samples} samples)"
+                )
+            return
+        self._batch_pub.publish(cv.batch_msg(blk.t, blk.state, blk.force))
+        k0 = self._core.samples - blk.t.size
+        cfg = self._cfg
+        for i in output_indices(k0=k0, n=blk.t.size, decimation=cfg.decimation):
+            t = float(blk.t[i])
+            self._state_pub.publish(cv.joint_state_msg(t, blk.state[i], blk.force[i]))
+            self._truth_pub.publish(
+                cv.imu_truth_msg(
+                    t=t, omega=blk.omega[i], phi=float(blk.phi[i]), frame_id=cfg.frame_id
+                )
+            )
+        if self._clock_pub is not None:
+            self._clock_pub.publish(cv.clock_msg(float(blk.t[-1])))
+        self._guard.trigger()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console entry point ``sim_node``."""
+    return main_for(SimNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,520 @@
+"""Standalone multi-process runner: the node set of a mode, over DDS on loopback, no ``launch``.
+
+``vibrogyro run`` and ``vibrogyro bench pipeline`` use it. It
+
+1. confines DDS to loopback for itself and the children (``ROS_AUTOMATIC_DISCOVERY_RANGE``,
+   the package's Fast DDS profile, a random ``ROS_DOMAIN_ID``) unless already set;
+2. starts ``recorder_node`` (with ``--out``) and the mode's nodes (:data:`MODE_NODES`) as
+   separate processes (``python -m vibrogyro_ros.nodes.<node> --ros-args --params-file
+   config/<mode>.yaml [--params-file user.yaml] -p ...``), consumers first, each after the
+   previous one is visible on the graph (discovery is waited for, never slept for); the
+   simulator itself waits for its ``mass_state_batch`` subscribers;
+3. follows the run in simulation time until the estimator has processed the last sample
+   (or published the identification solution), then stops the nodes with SIGINT;
+4. returns a summary: rate / angle error of ``imu`` against ``imu_truth``, samples, gaps,
+   real-time factor, Imu latency.
+
+The monitor in this process is an ordinary subscriber with its own rclpy Context.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu
+
+from vibrogyro_ros import conversions as cv
+from vibrogyro_ros.core.pipeline import SimConfig
+from vibrogyro_ros.nodes import MODE_NODES, NodeSpec, params_file_name
+from vibrogyro_ros.nodes.common import CLOCK_QOS, LATCHED_QOS, OUTPUT_QOS
+
+CONFIG_DIR = Path(__file__).resolve().parent / "config"
+FASTDDS_PROFILE = CONFIG_DIR / "fastdds_localhost.xml"
+#: Topics the runner asks recorder_node to record (the topic contract).
+RECORD_TOPICS = (
+    "angular_rate_profile",
+    "mass_state",
+    "mass_state_batch",
+    "imu_truth",
+    "imu",
+    "identification",
+    "/clock",
+)
+
+
+def loopback_env(base: dict[str, str] | None = None) -> dict[str, str]:
+    """Environment with DDS confined to loopback (values already set are kept)."""
+    env = dict(os.environ if base is None else base)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILE))
+    env.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 100)))
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    # children print their logs unbuffered into the run's log files
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def merged_parameters(files: list[Path], node: str) -> dict[str, Any]:
+    """Parameters a node gets from ROS 2 parameter files (``/**`` then its name; later wins)."""
+    out: dict[str, Any] = {}
+    for f in files:
+        data = yaml.safe_load(f.read_text()) or {}
+        if not isinstance(data, dict):
+            raise ValueError(f"params_file: {f} is not a ROS 2 parameter file")
+        for key in ("/**", node, f"/{node}"):
+            block = data.get(key)
+            if isinstance(block, dict):
+                params = block.get("ros__parameters", {})
+                if not isinstance(params, dict):
+                    raise ValueError(f"params_file: {f}: {key}.ros__parameters is not a mapping")
+                out.update(params)
+    return out
+
+
+def _param_arg(name: str, value: Any) -> str:
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    elif isinstance(value, (list, tuple)):
+        text = "[" + ",".join(repr(float(v)) for v in value) + "]"
+    elif isinstance(value, float):
+        text = repr(value)
+    else:
+        text = str(value)
+    return f"{name}:={text}"
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunOptions:
+    """What to run.
+
+    Parameters
+    ----------
+    mode
+        One of :data:`vibrogyro_ros.nodes.MODES`.
+    duration
+        Simulated seconds (overrides the parameter files); None keeps them.
+    params_file
+        Extra ROS 2 parameter file applied after ``config/<mode>.yaml``.
+    out
+        MCAP path: also run recorder_node.
+    overrides
+        ``{node name: {parameter: value}}`` applied last (``-p``).
+    without
+        Node names of the mode not to start (e.g. the profile for a constant-rate bench).
+    timeout
+        Wall-clock limit of the whole run (s).
+    """
+
+    mode: str = "rate"
+    duration: float | None = None
+    params_file: str | None = None
+    out: str | None = None
+    overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
+    without: tuple[str, ...] = ()
+    timeout: float = 600.0
+
+    def __post_init__(self) -> None:
+        params_file_name(self.mode)
+        if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"duration: must be > 0 s, got {self.duration!r}")
+        if self.params_file is not None and not Path(self.params_file).is_file():
+            raise ValueError(f"params_file: {self.params_file} not found")
+
+    def files(self) -> list[Path]:
+        """Parameter files in the order they apply."""
+        out = [CONFIG_DIR / params_file_name(self.mode)]
+        if self.params_file:
+            out.append(Path(self.params_file))
+        return out
+
+    def node_overrides(self, name: str) -> dict[str, Any]:
+        """``-p`` values for one node (duration included)."""
+        vals: dict[str, Any] = {}
+        if self.duration is not None and name in ("sim_node",):
+            vals["duration"] = float(self.duration)
+        vals.update(self.overrides.get(name, {}))
+        return vals
+
+
+@dataclass
+class _Monitor:
+    """What the runner's subscriber saw (wall times from ``time.monotonic``)."""
+
+    imu: list[tuple[int, float, float, float]] = field(default_factory=list)
+    truth: list[tuple[int, float, float]] = field(default_factory=list)
+    clock: list[tuple[float, float]] = field(default_factory=list)
+    status: dict[str, str] = field(default_factory=dict)
+    identification: dict[str, dict[str, str]] = field(default_factory=dict)
+    last_msg_wall: float = 0.0
+
+
+class NodeProcess:
+    """One node as a child process, its output in a log file."""
+
+    def __init__(self, spec: NodeSpec, argv: list[str], env: dict[str, str], log: Path) -> None:
+        self.spec = spec
+        self.log = log
+        self._fh = log.open("wb")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", spec.module, *argv],
+            env=env,
+            stdout=self._fh,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+        )
+
+    def alive(self) -> bool:
+        """Tell whether the process still runs."""
+        return self.proc.poll() is None
+
+    def tail(self, n: int = 15) -> str:
+        """Last lines of its log."""
+        self._fh.flush()
+        lines = self.log.read_text(errors="replace").splitlines()
+        return "\n".join(lines[-n:])
+
+    def stop(self, timeout: float = 15.0) -> int:
+        """SIGINT, wait; SIGKILL if it does not stop. Returns the exit code."""
+        if self.alive():
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._fh.close()
+        return int(self.proc.returncode)
+
+
+class RunError(RuntimeError):
+    """The run could not complete (a node died, or a wait timed out)."""
+
+
+class Runner:
+    """Runs one mode's node set and monitors it (see the module docstring)."""
+
+    def __init__(self, options: RunOptions) -> None:
+        self.opt = options
+        self.env = loopback_env()
+        # the runner's own participant must use the same loopback set-up as the children
+        for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTDDS_DEFAULT_PROFILES_FILE"):
+            os.environ[k] = self.env[k]
+        os.environ["ROS_DOMAIN_ID"] = self.env["ROS_DOMAIN_ID"]
+        self.log_dir = Path(tempfile.mkdtemp(prefix=f"vibrogyro-{options.mode}-"))
+        self.procs: list[NodeProcess] = []
+        self.mon = _Monitor()
+        self.sim_params = merged_parameters(options.files(), "sim_node")
+        self.sim_params.update(options.node_overrides("sim_node"))
+
+    # -- rclpy side --------------------------------------------------------------------
+    def _open(self) -> None:
+        self._ctx = Context()
+        rclpy.init(context=self._ctx, args=[])
+        self.node = rclpy.create_node("vibrogyro_runner", context=self._ctx)
+        self.exec = SingleThreadedExecutor(context=self._ctx)
+        self.exec.add_node(self.node)
+        mon = self.mon
+
+        def on_imu(m: Imu) -> None:
+            ns, w, a = cv.imu_rate_angle(m)
+            mon.last_msg_wall = time.monotonic()
+            mon.imu.append((ns, w, a, mon.last_msg_wall))
+
+        def on_truth(m: Imu) -> None:
+            ns, w, a = cv.imu_rate_angle(m)
+            mon.truth.append((ns, w, a))
+
+        def on_clock(m: Clock) -> None:
+            mon.clock.append((cv.stamp_seconds(m.clock), time.monotonic()))
+
+        def on_status(m: DiagnosticArray) -> None:
+            for st in m.status:
+                mon.status = cv.diagnostic_values(st)
+
+        def on_ident(m: DiagnosticArray) -> None:
+            for st in m.status:
+                mon.identification[st.name] = cv.diagnostic_values(st)
+
+        self.node.create_subscription(Imu, "imu", on_imu, OUTPUT_QOS)
+        self.node.create_subscription(Imu, "imu_truth", on_truth, OUTPUT_QOS)
+        self.node.create_subscription(Clock, "/clock", on_clock, CLOCK_QOS)
+        self.node.create_subscription(DiagnosticArray, "estimator_status", on_status, LATCHED_QOS)
+        self.node.create_subscription(DiagnosticArray, "identification", on_ident, LATCHED_QOS)
+
+    def _close(self) -> None:
+        self.exec.shutdown()
+        self.node.destroy_node()
+        self._ctx.try_shutdown()
+
+    def _spin_until(self, pred: Callable[[], bool], what: str, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while not pred():
+            for p in self.procs:
+                if not p.alive():
+                    raise RunError(
+                        f"{p.spec.name} exited ({p.proc.returncode}) while waiting for {what}:\n"
+                        + p.tail()
+                    )
+            if time.monotonic() > deadline:
+                raise RunError(f"timed out waiting for {what} (logs in {self.log_dir})")
+            self.exec.spin_once(timeout_sec=0.05)
+
+    # -- processes -----------------------------------------------------------------------
+    def _start(self, spec: NodeSpec, extra: dict[str, Any]) -> NodeProcess:
+        argv = ["--ros-args", "-r", f"__node:={spec.name}"]
+        for f in self.opt.files():
+            argv += ["--params-file", str(f)]
+        vals = dict(extra)
+        vals.update(self.opt.node_overrides(spec.name))
+        for k, v in vals.items():
+            argv += ["-p", _param_arg(k, v)]
+        p = NodeProcess(spec, argv, self.env, self.log_dir / f"{spec.name}.log")
+        self.procs.append(p)
+        return p
+
+    def _count(self, kind: str, topic: str) -> int:
+        if kind == "sub":
+            return int(self.node.count_subscribers(topic))
+        return int(self.node.count_publishers(topic))
+
+    def run(self) -> dict[str, Any]:
+        """Run to completion and return the summary (raises RunError on failure)."""
+        fields = set(SimConfig.__dataclass_fields__)
+        sim_kwargs = {k: v for k, v in self.sim_params.items() if k in fields}
+        for k in ("initial_state", "identify_omegas"):
+            if k in sim_kwargs:
+                sim_kwargs[k] = tuple(float(v) for v in sim_kwargs[k])
+        sim_cfg = SimConfig(**sim_kwargs)
+        if math.isinf(sim_cfg.end_time):
+            raise ValueError("duration: a run needs a finite duration (--duration)")
+        self._open()
+        t_wall0 = time.monotonic()
+        try:
+            summary = self._run(sim_cfg)
+        finally:
+            codes = {p.spec.name: p.stop() for p in reversed(self.procs)}
+            self._close()
+        summary["exit_codes"] = codes
+        summary["wall_time_total"] = time.monotonic() - t_wall0
+        summary["logs"] = str(self.log_dir)
+        return summary
+
+    def _run(self, sim_cfg: Any) -> dict[str, Any]:
+        opt = self.opt
+        timeout = opt.timeout
+        batch_readers = 1
+        if opt.out:
+            rec = NodeSpec(executable="recorder_node", name="recorder_node")
+            self._start(rec, {"output": str(Path(opt.out).resolve()), "topics": RECORD_TOPICS})
+            self._spin_until(
+                lambda: (
+                    self._count("sub", "mass_state_batch") >= 1 and self._count("sub", "imu") >= 2
+                ),
+                "recorder_node subscriptions",
+                timeout,
+            )
+            batch_readers = 2
+        nodes = [s for s in MODE_NODES[opt.mode] if s.name not in opt.without]
+        for spec in nodes:
+            if spec.executable == "estimator_node":
+                self._start(spec, {})
+                self._spin_until(
+                    lambda: (
+                        self._count("sub", "mass_state_batch") >= batch_readers
+                        and self._count("pub", "imu") >= 1
+                    ),
+                    "estimator_node on the graph",
+                    timeout,
+                )
+            elif spec.executable == "sim_node":
+                self._start(spec, {"wait_for_subscribers": batch_readers})
+                self._spin_until(
+                    lambda: (
+                        self._count("pub", "imu_truth") >= 1
+                        and self._count("pub", "mass_state_batch") >= 1
+                    ),
+                    "sim_node on the graph",
+                    timeout,
+                )
+            else:
+                self._start(spec, {"wait_for_subscribers": 1})
+        t_start = time.monotonic()
+        end_t = float(sim_cfg.end_time)
+        dt = float(sim_cfg.dt)
+        if sim_cfg.mode == "identify":
+            self._spin_until(
+                lambda: "identification/solution" in self.mon.identification,
+                "the identification solution",
+                timeout,
+            )
+        else:
+            self._spin_until(
+                lambda: float(self.mon.status.get("last_t", "-1")) >= end_t - 0.5 * dt,
+                f"the estimator to reach t={end_t:g} s",
+                timeout,
+            )
+        t_done = time.monotonic()
+        # drain: outputs still in flight on the other topics (no new message for 0.3 s)
+        self.mon.last_msg_wall = time.monotonic()
+        self._spin_until(
+            lambda: time.monotonic() - self.mon.last_msg_wall > 0.3, "outputs to drain", timeout
+        )
+        return self._summary(sim_cfg, t_start=t_start, t_done=t_done)
+
+    # -- summary -------------------------------------------------------------------------
+    def _summary(self, sim_cfg: Any, *, t_start: float, t_done: float) -> dict[str, Any]:
+        mon = self.mon
+        st = mon.status
+        dt = float(sim_cfg.dt)
+        end_t = float(sim_cfg.end_time)
+        out: dict[str, Any] = {
+            "mode": sim_cfg.mode,
+            "sim_time": end_t,
+            "dt": dt,
+            "samples": int(st.get("samples", "0")),
+            "samples_expected": round(end_t / dt) + 1,
+            "batches": int(st.get("batches", "0")),
+            "dropped_batches": int(st.get("gaps", "0")),
+            "missing_samples": int(st.get("missing_samples", "0")),
+            "imu_messages": len(mon.imu),
+            "imu_truth_messages": len(mon.truth),
+        }
+        if mon.clock:
+            t0_sim, t0_wall = mon.clock[0]
+            wall = max(t_done - t0_wall, 1e-9)
+            out["wall_time"] = wall
+            out["real_time_factor"] = (end_t - t0_sim) / wall
+        else:
+            out["wall_time"] = t_done - t_start
+            out["real_time_factor"] = end_t / max(t_done - t_start, 1e-9)
+        out.update(compare_with_truth(mon.imu, mon.truth, settle=settle_time(sim_cfg)))
+        out.update(imu_latency(mon.imu, mon.clock))
+        if mon.identification:
+            out["identification"] = mon.identification
+        if self.opt.out:
+            out["recording"] = str(Path(self.opt.out).resolve())
+        return out
+
+
+def settle_time(sim_cfg: Any) -> float:
+    """Start-up time excluded from the error figures: the forced mode's 2 ln(1e5)/ε."""
+    if sim_cfg.mode == "forced":
+        return 2.0 * math.log(1e5) / float(sim_cfg.eps)
+    return 0.0
+
+
+def compare_with_truth(
+    imu: list[tuple[int, float, float, float]],
+    truth: list[tuple[int, float, float]],
+    *,
+    settle: float,
+) -> dict[str, Any]:
+    """Rate and angle errors of the estimates against the truth (interpolated to the stamps)."""
+    if not imu or len(truth) < 2:
+        return {"matched": 0}
+    tr = np.array(sorted(truth))
+    tt = tr[:, 0] * 1e-9
+    ang_true = np.unwrap(tr[:, 2])
+    est = np.array([(ns * 1e-9, w, a) for ns, w, a, _ in imu])
+    keep = (est[:, 0] >= tt[0]) & (est[:, 0] <= tt[-1]) & (est[:, 0] >= settle)
+    est = est[keep]
+    if est.size == 0:
+        return {"matched": 0}
+    w_true = np.interp(est[:, 0], tt, tr[:, 1])
+    a_true = np.interp(est[:, 0], tt, ang_true)
+    ew = est[:, 1] - w_true
+    ea = np.angle(np.exp(1j * (est[:, 2] - a_true)))
+    return {
+        "matched": int(est.shape[0]),
+        "error_from_t": settle,
+        "rate_error_rms": float(np.sqrt(np.mean(ew * ew))),
+        "rate_error_max": float(np.max(np.abs(ew))),
+        "angle_error_rms": float(np.sqrt(np.mean(ea * ea))),
+        "angle_error_max": float(np.max(np.abs(ea))),
+        "rate_true_max": float(np.max(np.abs(tr[:, 1]))),
+    }
+
+
+def imu_latency(
+    imu: list[tuple[int, float, float, float]], clock: list[tuple[float, float]]
+) -> dict[str, Any]:
+    """Latency from the publication of a state (its block's /clock tick) to its Imu's arrival."""
+    if not imu or not clock:
+        return {}
+    ck = np.array(clock)
+    order = np.argsort(ck[:, 0], kind="stable")
+    ck = ck[order]
+    st = np.array([ns * 1e-9 for ns, *_ in imu])
+    recv = np.array([r for *_, r in imu])
+    idx = np.searchsorted(ck[:, 0], st - 1e-12, side="left")
+    ok = idx < ck.shape[0]
+    lat = recv[ok] - ck[idx[ok], 1]
+    if lat.size == 0:
+        return {}
+    return {
+        "imu_latency_median_s": float(np.median(lat)),
+        "imu_latency_p99_s": float(np.percentile(lat, 99)),
+        "imu_latency_samples": int(lat.size),
+    }
+
+
+def run(options: RunOptions) -> dict[str, Any]:
+    """Run a mode's node set (see :class:`Runner`)."""
+    return Runner(options).run()
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """Human-readable summary of :func:`run`."""
+    lines = [
+        f"vibrogyro run: mode {s['mode']}, {s['sim_time']:.6g} s simulated "
+        f"(dt = {s['dt']:.6g} s) in {s.get('wall_time', float('nan')):.3g} s wall "
+        f"-> real-time factor {s.get('real_time_factor', float('nan')):.3g}",
+        f"  samples: {s['samples']} received by the estimator of {s['samples_expected']} "
+        f"simulated, {s['batches']} batches, dropped batches: {s['dropped_batches']} "
+        f"(missing samples: {s['missing_samples']})",
+    ]
+    if s.get("matched"):
+        lines.append(
+            f"  rate  error vs imu_truth over {s['matched']} Imu samples"
+            + (f" (t >= {s['error_from_t']:.3g} s)" if s["error_from_t"] else "")
+            + f": rms {s['rate_error_rms']:.3e} rad/s, max {s['rate_error_max']:.3e} rad/s"
+            + f" (|true rate| up to {s['rate_true_max']:.3g} rad/s)"
+        )
+        lines.append(
+            f"  angle error vs imu_truth: rms {s['angle_error_rms']:.3e} rad, "
+            f"max {s['angle_error_max']:.3e} rad"
+        )
+    if "imu_latency_median_s" in s:
+        lines.append(
+            f"  imu latency (state published -> Imu received): median "
+            f"{1e3 * s['imu_latency_median_s']:.3g} ms, p99 {1e3 * s['imu_latency_p99_s']:.3g} ms"
+        )
+    sol = s.get("identification", {}).get("identification/solution")
+    if sol:
+        lines.append(
+            f"  identification: {sol.get('status')}: h = {sol.get('h')}, "
+            f"omega_n^2 = {sol.get('omega_n_sq')}, k_xy = {sol.get('k_xy')} "
+            f"(k_xx = {sol.get('k_xx')}, k_yy = {sol.get('k_yy')})"
+        )
+    if "recording" in s:
+        lines.append(f"  recording: {s['recording']}")
+    lines.append(f"  node logs: {s['logs']}; exit codes {s['exit_codes']}")
+    return "\n".join(lines)
