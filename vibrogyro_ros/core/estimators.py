@@ -568,10 +568,10 @@ class FreeOscillationEstimator:
 
         # Weighted least squares of r² p(τ) = g: normal equations from the moment basis.
         d = cfg.poly_degree
-        mom = (r2 * r2) @ self._basis  # (K, 2d+1)
+        mom = np.einsum("km,mj->kj", r2 * r2, self._basis)  # (K, 2d+1)
         idx = np.arange(d + 1)
         normal = mom[:, idx[:, None] + idx[None, :]]  # Hankel (K, d+1, d+1)
-        rhs = (r2 * g) @ self._fit_basis  # (K, d+1)
+        rhs = np.einsum("km,mj->kj", r2 * g, self._fit_basis)  # (K, d+1)
         scale = np.mean(r2 + (vx * vx + vy * vy) / self._wd2, axis=1)  # ~ a² + b²
         ill = (mom[:, 0] <= 1e-8 * m * scale * scale) | ~(scale > 0.0)
         normal[ill] = np.eye(d + 1)
@@ -581,7 +581,7 @@ class FreeOscillationEstimator:
         sol = np.linalg.solve(normal, np.concatenate([rhs[..., None], e0], axis=2))
         coef = sol[..., 0]  # (K, d+1)
         inv00 = sol[:, 0, 1]
-        w_all = coef @ self._fit_basis.T  # fitted Ωz at every sample (K, M)
+        w_all = np.einsum("kj,mj->km", coef, self._fit_basis)  # fitted Ωz, every sample
         res = r2 * w_all - g
         sigma2 = np.sum(res * res, axis=1) / (m - d - 1)
         rate = coef[:, 0].copy()
@@ -601,7 +601,7 @@ class FreeOscillationEstimator:
         self._turns = int(turns[-1])
         phi = (cfg.phi0 - 0.5 * (th_u - self._theta_ref)).reshape(k, m)
         ref = self._ref
-        ares = phi - phi[:, ref : ref + 1] - coef @ self._int_basis.T
+        ares = phi - phi[:, ref : ref + 1] - np.einsum("kj,mj->km", coef, self._int_basis)
         angle_var = np.sum(ares * ares, axis=1) / (m - 1)
 
         # Flags.
