@@ -24,7 +24,7 @@ import json
 import math
 import os
 from collections import deque
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from vibrogyro_ros.core.allan import noise_terms, overlapping_adev
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message, read_statistics
+from vibrogyro_ros.mcap_io.runconfig import true_stiffness
 from vibrogyro_ros.mcap_io.writer import CONFIG_METADATA_NAME
 
 FloatArray = NDArray[np.float64]
@@ -148,16 +149,10 @@ def _wrap(a: FloatArray) -> FloatArray:
     return np.asarray((a + math.pi) % _TWO_PI - math.pi, dtype=np.float64)
 
 
-def _imu_rows(msgs: Iterable[cdr.ImuSample]) -> FloatArray:
-    rows = [
-        (
-            m.stamp_ns * 1e-9,
-            m.angular_velocity[2] if m.rate_valid else math.nan,
-            m.yaw if m.orientation_valid else math.nan,
-        )
-        for m in msgs
-    ]
-    return np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+def _imu_row(raw: bytes) -> tuple[float, float, float]:
+    """``(t, Ωz, yaw)`` of an Imu, NaN where REP 145 says "no estimate" (covariance −1)."""
+    t, rate, yaw, qcov0, wcov0 = cdr.imu_numbers(raw)
+    return t * 1e-9, rate if wcov0 != -1.0 else math.nan, yaw if qcov0 != -1.0 else math.nan
 
 
 class _Pairer:
@@ -166,56 +161,53 @@ class _Pairer:
     BLOCK = 4096
 
     def __init__(self) -> None:
-        self.truth: deque[FloatArray] = deque()  # rows t, rate, yaw_unwrapped
+        self.truth = np.empty((0, 3))  # rows t, rate, yaw unwrapped (sorted by t)
         self._truth_buf: list[tuple[float, float, float]] = []
         self._last_yaw: float | None = None
         self._turns = 0.0
-        self.pending: list[cdr.ImuSample] = []
+        self.pending: list[tuple[float, float, float]] = []
         self.unmatched = 0
 
-    def add_truth(self, s: cdr.ImuSample) -> None:
-        yaw = s.yaw
+    def add_truth(self, row: tuple[float, float, float]) -> None:
+        t, rate, yaw = row
         if self._last_yaw is not None:
-            d = yaw - self._last_yaw
-            self._turns -= _TWO_PI * round(d / _TWO_PI)
+            self._turns -= _TWO_PI * round((yaw - self._last_yaw) / _TWO_PI)
         self._last_yaw = yaw
-        self._truth_buf.append((s.stamp_ns * 1e-9, s.angular_velocity[2], yaw + self._turns))
+        self._truth_buf.append((t, rate, yaw + self._turns))
 
     def _truth_array(self) -> FloatArray:
         if self._truth_buf:
-            self.truth.append(np.asarray(self._truth_buf, dtype=np.float64))
+            new = np.asarray(self._truth_buf, dtype=np.float64)
             self._truth_buf = []
-        if len(self.truth) > 1:
-            merged = np.concatenate(list(self.truth))
-            self.truth.clear()
-            self.truth.append(merged)
-        return self.truth[0] if self.truth else np.empty((0, 3))
+            tr = np.concatenate([self.truth, new])
+            if tr.shape[0] > 1 and np.any(np.diff(tr[:, 0]) < 0):
+                tr = tr[np.argsort(tr[:, 0], kind="stable")]
+            self.truth = tr
+        return self.truth
 
     def drain(self, *, final: bool) -> FloatArray | None:
         """Pair what can be paired → rows ``t, est_rate, true_rate, est_yaw, true_yaw``."""
         if not self.pending or (not final and len(self.pending) < self.BLOCK):
             return None
-        est = _imu_rows(self.pending)
+        est = np.asarray(self.pending, dtype=np.float64).reshape(-1, 3)
         tr = self._truth_array()
         if tr.shape[0] == 0:
             if final:
                 self.unmatched += est.shape[0]
                 self.pending = []
             return None
-        order = np.argsort(tr[:, 0], kind="stable")
-        tr = tr[order]
         last = tr[-1, 0]
         ready = est[:, 0] <= last if not final else np.ones(est.shape[0], dtype=bool)
         use = est[ready]
-        self.pending = [p for p, r in zip(self.pending, ready, strict=True) if not r]
+        rest = est[~ready]
+        self.pending = [tuple(r) for r in rest.tolist()]  # type: ignore[misc]
         inside = (use[:, 0] >= tr[0, 0]) & (use[:, 0] <= last)
         self.unmatched += int(np.count_nonzero(~inside))
         use = use[inside]
         # Keep truth from just before the oldest estimate still waiting.
-        keep_from = min((p.stamp_ns * 1e-9 for p in self.pending), default=last)
+        keep_from = float(rest[:, 0].min()) if rest.shape[0] else last
         i = max(int(np.searchsorted(tr[:, 0], keep_from)) - 1, 0)
-        self.truth.clear()
-        self.truth.append(tr[i:])
+        self.truth = tr[i:]
         if use.shape[0] == 0:
             return None
         t = use[:, 0]
@@ -231,6 +223,7 @@ class Series:
     paired: BoundedSeries  # t, est_rate, true_rate, est_yaw, true_yaw, rate_err, angle_err
     allan_input: BoundedSeries  # rate error after settling
     trajectory: deque[tuple[float, float]]
+    raw_states: deque[bytes] = field(default_factory=lambda: deque(maxlen=1))
     ellipses: list[dict[str, float]] = field(default_factory=list)
 
 
@@ -244,31 +237,6 @@ class Analysis:
 
 def _match(topic: str, name: str) -> bool:
     return topic == name or topic.endswith("/" + name)
-
-
-def _find_stiffness(obj: Any) -> dict[str, float] | None:
-    """First mapping in a config holding ``k_xx``, ``k_yy`` (and optionally ``k_xy``)."""
-    if isinstance(obj, dict):
-        if "k_xx" in obj and "k_yy" in obj:
-            try:
-                return {
-                    "k_xx": float(obj["k_xx"]),
-                    "k_yy": float(obj["k_yy"]),
-                    "k_xy": float(obj.get("k_xy", 0.0)),
-                }
-            except (TypeError, ValueError):
-                return None
-        for k, v in obj.items():
-            if k != "recorder":
-                found = _find_stiffness(v)
-                if found is not None:
-                    return found
-    elif isinstance(obj, list):
-        for v in obj:
-            found = _find_stiffness(v)
-            if found is not None:
-                return found
-    return None
 
 
 def read_config(metadata: dict[str, dict[str, str]]) -> dict[str, Any]:
@@ -286,7 +254,7 @@ def _identification_summary(
 ) -> dict[str, Any] | None:
     if last is None:
         return None
-    true = _find_stiffness(cfg)
+    true = true_stiffness(cfg)
     out: dict[str, Any] = {"estimated": last, "true": None, "error": None}
     if true is not None:
         t = dict(true)
@@ -331,6 +299,7 @@ def analyze_file(
         paired=BoundedSeries(7, opts.max_points),
         allan_input=BoundedSeries(2, opts.max_points),
         trajectory=deque(maxlen=opts.trajectory_points),
+        raw_states=deque(maxlen=opts.trajectory_points),
     )
     rate_stats, angle_stats = _ErrorStats(), _ErrorStats()
     counts = {"imu": 0, "imu_truth": 0, "identification": 0, "mass_state": 0}
@@ -360,29 +329,44 @@ def analyze_file(
             series.allan_input.extend(np.column_stack([rows[ok, 0], rate_err[ok]]))
 
         topics_seen: set[str] = set()
+        kinds: dict[int, str] = {}
+        expected = {
+            "imu": "sensor_msgs/msg/Imu",
+            "imu_truth": "sensor_msgs/msg/Imu",
+            "identification": "diagnostic_msgs/msg/DiagnosticArray",
+            "mass_state": "sensor_msgs/msg/JointState",
+            "mass_state_batch": "std_msgs/msg/Float64MultiArray",
+        }
+        has_state = False
+
+        def wanted(topic: str) -> bool:
+            return any(_match(topic, k) for k in expected)
+
         every = max(stream.size // 200, 1)
         next_tick = every
-        for m in stream.messages():
-            topic = m.channel.topic
-            if _match(topic, "imu"):
-                _check_type(m, "sensor_msgs/msg/Imu")
-                pairer.pending.append(_decode(m, cdr.decode_imu))
+        for m in stream.messages(topics=wanted):
+            kind = kinds.get(m.channel.id)
+            if kind is None:
+                kind = next(k for k in expected if _match(m.channel.topic, k))
+                _check_type(m, expected[kind])
+                kinds[m.channel.id] = kind
+                topics_seen.add(kind)
+                # channels of the first chunk are known now (not before the first message)
+                has_state = any(_match(c.topic, "mass_state") for c in stream.channels.values())
+            if kind == "imu":
+                pairer.pending.append(_decode(m, _imu_row))
                 counts["imu"] += 1
-                topics_seen.add("imu")
-                consume(pairer.drain(final=False))
-            elif _match(topic, "imu_truth"):
-                _check_type(m, "sensor_msgs/msg/Imu")
-                s = _decode(m, cdr.decode_imu)
+                if len(pairer.pending) >= pairer.BLOCK:
+                    consume(pairer.drain(final=False))
+            elif kind == "imu_truth":
+                row = _decode(m, _imu_row)
                 if t_first is None:
-                    t_first = s.stamp_ns * 1e-9
-                pairer.add_truth(s)
+                    t_first = row[0]
+                pairer.add_truth(row)
                 counts["imu_truth"] += 1
-                topics_seen.add("imu_truth")
-            elif _match(topic, "identification"):
-                _check_type(m, "diagnostic_msgs/msg/DiagnosticArray")
+            elif kind == "identification":
                 _, statuses = _decode(m, cdr.decode_diagnostic_array)
                 counts["identification"] += 1
-                topics_seen.add("identification")
                 for st in statuses:
                     vals = {}
                     for k in ID_KEYS:
@@ -394,19 +378,24 @@ def analyze_file(
                         if len(series.ellipses) < 1000:
                             series.ellipses.append(vals)
                         last_id = vals
-            elif _match(topic, "mass_state"):
-                _check_type(m, "sensor_msgs/msg/JointState")
-                _, joints = _decode(m, cdr.decode_joint_state)
+            elif kind == "mass_state":
+                # decoded at the end: only the last trajectory_points are plotted
+                series.raw_states.append(m.data)
                 counts["mass_state"] += 1
-                if "x" in joints and "y" in joints:
-                    series.trajectory.append((joints["x"][0], joints["y"][0]))
-            elif _match(topic, "mass_state_batch") and counts["mass_state"] == 0:
-                _check_type(m, "std_msgs/msg/Float64MultiArray")
+            elif not has_state:
                 rows = _decode(m, cdr.decode_mass_state_batch)
                 series.trajectory.extend(zip(rows[:, 1].tolist(), rows[:, 2].tolist(), strict=True))
             if progress is not None and stream.position >= next_tick:
                 next_tick = stream.position + every
                 progress(stream.position / max(stream.size, 1))
+        for raw in series.raw_states:
+            try:
+                _, joints = cdr.decode_joint_state(raw)
+            except cdr.CdrError as exc:
+                raise McapError(f"{path}: a mass_state message does not decode: {exc}") from None
+            if "x" in joints and "y" in joints:
+                series.trajectory.append((joints["x"][0], joints["y"][0]))
+        series.raw_states.clear()
         if t_first is None and pairer.pending:
             raise McapError(f"{path}: has imu but no imu_truth messages: nothing to compare")
         if t_first is not None:
@@ -477,10 +466,10 @@ def write_plots(analysis: Analysis, out_dir: str | os.PathLike[str]) -> list[Pat
     Each file is written under a temporary name and renamed when complete.
     """
     # matplotlib is the optional "plots" extra: imported only when plots are asked for.
-    import matplotlib  # noqa: PLC0415
+    import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

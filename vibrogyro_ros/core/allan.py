@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 
 FloatArray = NDArray[np.float64]
 
@@ -129,8 +129,9 @@ def overlapping_adev(
         avar[i] = float(np.dot(d, d)) / (2.0 * k * k * d.size)
     adev = np.sqrt(avar)
     edf = edf_white_fm(n + 1, ms)
-    lo = adev * np.sqrt(edf / chi2.ppf(0.5 + confidence / 2.0, edf))
-    hi = adev * np.sqrt(edf / chi2.ppf(0.5 - confidence / 2.0, edf))
+    # χ² quantiles: chi2.ppf(p, k) = 2 P⁻¹(k/2, p) (regularized incomplete gamma inverse)
+    lo = adev * np.sqrt(edf / (2.0 * gammaincinv(edf / 2.0, 0.5 + confidence / 2.0)))
+    hi = adev * np.sqrt(edf / (2.0 * gammaincinv(edf / 2.0, 0.5 - confidence / 2.0)))
     return AllanResult(
         tau=ms.astype(np.float64) * tau0,
         adev=adev,

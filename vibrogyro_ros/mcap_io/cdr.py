@@ -12,6 +12,7 @@ encapsulation header, as in the DDS specification.
 
 from __future__ import annotations
 
+import math
 import struct
 from dataclasses import dataclass
 
@@ -118,7 +119,24 @@ class ImuSample:
     def yaw(self) -> float:
         """Rotation about z of the orientation quaternion (rad, in (−π, π])."""
         x, y, z, w = self.orientation
-        return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+_IMU_BODY = struct.Struct("<37d")  # quaternion, cov, angular velocity, cov, accel, cov
+
+
+def imu_numbers(raw: bytes | memoryview) -> tuple[int, float, float, float, float]:
+    """Fast path for the analysis: ``(stamp_ns, Ωz, yaw, qcov[0], wcov[0])`` of an Imu."""
+    c = _Cursor(raw)
+    t = c.stamp_ns()
+    n = c.u32()
+    c._take(n, 1)
+    v = _IMU_BODY.unpack_from(c.buf, c._take(_IMU_BODY.size, 8))
+    if n == 0:
+        raise CdrError("string without its terminating NUL")
+    x, y, z, w = v[0], v[1], v[2], v[3]
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return t, v[15], yaw, v[4], v[16]
 
 
 def decode_imu(raw: bytes | memoryview) -> ImuSample:

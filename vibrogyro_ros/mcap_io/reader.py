@@ -26,7 +26,7 @@ import zlib
 from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO
+from typing import BinaryIO, NamedTuple
 
 import lz4.frame
 import zstandard
@@ -102,9 +102,12 @@ class Channel:
     metadata: dict[str, str]
 
 
-@dataclass(frozen=True, kw_only=True)
-class Message:
-    """One message with its channel (and the channel's schema)."""
+class Message(NamedTuple):
+    """One message with its channel (and the channel's schema).
+
+    A named tuple rather than a frozen dataclass: one is built per message, and its
+    construction cost is what bounds the reader's message rate.
+    """
 
     channel: Channel
     schema: Schema | None
@@ -433,20 +436,29 @@ class McapStream:
         self.complete = True
 
     # -- public ------------------------------------------------------------------------
-    def messages(self, topics: Collection[str] | None = None) -> Iterator[Message]:
+    def messages(
+        self, topics: Collection[str] | Callable[[str], bool] | None = None
+    ) -> Iterator[Message]:
         """Yield messages in file order, optionally only those on ``topics``.
+
+        ``topics`` is a collection of topic names or a predicate on the topic name.
 
         Schema, channel and metadata records update :attr:`schemas`, :attr:`channels` and
         :attr:`metadata` as they are met. Raises :class:`McapError` (strict mode).
         """
-        names = None if topics is None else set(topics)
+        if topics is None:
+            keep: Callable[[str], bool] = lambda _topic: True  # noqa: E731
+        elif callable(topics):
+            keep = topics
+        else:
+            names = set(topics)
+            keep = names.__contains__
         wanted_ids: dict[int, bool] = {}
 
         def wanted(cid: int) -> bool:
             w = wanted_ids.get(cid)
             if w is None:
-                w = names is None or self.channels[cid].topic in names
-                wanted_ids[cid] = w
+                w = wanted_ids[cid] = bool(keep(self.channels[cid].topic))
             return w
 
         try:

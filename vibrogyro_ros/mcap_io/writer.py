@@ -186,7 +186,14 @@ class RecordingWriter:
         )
         self._flush()
 
-    def add_channel(self, topic: str, type_name: str, *, qos: QosSpec | None = None) -> int:
+    def add_channel(
+        self,
+        topic: str,
+        type_name: str,
+        *,
+        qos: QosSpec | None = None,
+        offered_qos: str | None = None,
+    ) -> int:
         """Register ``topic`` (idempotent) with its schema and QoS metadata; return its id."""
         if topic in self._channels:
             if self._types[topic] != normalize_type(type_name):
@@ -200,12 +207,15 @@ class RecordingWriter:
             self._schemas[t] = self._writer.register_schema(
                 name=t, encoding="ros2msg", data=text.encode("utf-8")
             )
-        q = qos or qos_for(topic)
+        # A copied channel (replay) keeps the QoS text it was recorded with.
+        qos_text = (
+            offered_qos if offered_qos is not None else offered_qos_yaml([qos or qos_for(topic)])
+        )
         cid = self._writer.register_channel(
             topic=topic,
             message_encoding="cdr",
             schema_id=self._schemas[t],
-            metadata={"offered_qos_profiles": offered_qos_yaml([q])},
+            metadata={"offered_qos_profiles": qos_text},
         )
         self._channels[topic] = cid
         self._types[topic] = t

@@ -1,0 +1,80 @@
+"""recover(): an interrupted recording becomes a complete, indexed one with the same messages."""
+
+from __future__ import annotations
+
+import random
+import struct
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from vibrogyro_ros.mcap_io.reader import McapError, McapStream
+from vibrogyro_ros.mcap_io.recover import RECOVERY_METADATA_NAME, recover
+
+
+def _msgs(path: Path, *, strict: bool = True) -> list[tuple[str, int, bytes]]:
+    with McapStream(path, strict=strict) as s:
+        return [(m.channel.topic, m.log_time, m.data) for m in s.messages()]
+
+
+def test_recovering_a_complete_file_keeps_everything(
+    make_recording: Callable[..., Path], tmp_path: Path
+) -> None:
+    src = make_recording(compression="zstd")
+    out = tmp_path / "out.mcap"
+    rep = recover(src, out, compression="lz4")
+    assert rep.source_complete and rep.messages == 300 and rep.end_reason is None
+    assert _msgs(out) == _msgs(src)
+    with open(out, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        assert summary.statistics.message_count == 300
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert "vibrogyro" in meta and meta[RECOVERY_METADATA_NAME]["messages"] == "300"
+    with McapStream(out) as s:
+        list(s.messages())
+        qos = [c.metadata["offered_qos_profiles"] for c in s.channels.values()]
+    assert all("reliability: reliable" in q for q in qos)
+
+
+def test_truncated_at_random_points(make_recording: Callable[..., Path], tmp_path: Path) -> None:
+    src = make_recording(chunk_duration=0.1)
+    full = _msgs(src)
+    data = src.read_bytes()
+    summary_start = struct.unpack_from("<Q", data, len(data) - 37 + 9)[0]
+    rng = random.Random(7)
+    for k in range(12):
+        cut = rng.randint(len(data) // 10, len(data) - 1)
+        damaged = tmp_path / f"d{k}.mcap"
+        damaged.write_bytes(data[:cut])
+        out = tmp_path / f"r{k}.mcap"
+        rep = recover(damaged, out)
+        got = _msgs(out)
+        assert not rep.source_complete or cut >= len(data) - 40
+        assert got == full[: len(got)]
+        assert len(got) == len(_msgs(damaged, strict=False))
+        if cut >= summary_start - 13:  # every chunk intact (data-end record is 13 bytes)
+            assert len(got) == len(full)
+        assert not (tmp_path / f"r{k}.mcap.partial").exists()
+
+
+def test_nothing_recoverable_leaves_no_output(
+    make_recording: Callable[..., Path], tmp_path: Path
+) -> None:
+    src = make_recording()
+    damaged = tmp_path / "tiny.mcap"
+    damaged.write_bytes(src.read_bytes()[:300])
+    out = tmp_path / "none.mcap"
+    with pytest.raises(McapError, match="nothing recoverable"):
+        recover(damaged, out)
+    assert not out.exists() and not (tmp_path / "none.mcap.partial").exists()
+    with pytest.raises(McapError, match="must differ"):
+        recover(src, src)
+    bad = tmp_path / "text.mcap"
+    bad.write_text("not mcap")
+    with pytest.raises(McapError, match="not an MCAP"):
+        recover(bad, out)
+    assert not out.exists()

@@ -1,0 +1,53 @@
+"""``vibrogyro replay IN.mcap --out OUT.mcap [--params-file F.yaml]``: offline estimator run.
+
+Re-runs the estimator over the recorded ``mass_state_batch`` messages
+(:func:`vibrogyro_ros.mcap_io.replay.replay`) and writes a new recording with the replayed
+``imu`` / ``identification`` in place of the recorded ones. Estimator parameters come from
+the recording's run configuration, overridden by ``--params-file`` (ROS 2 parameter YAML:
+``/**`` and ``estimator_node`` sections). Prints a JSON report.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from vibrogyro_ros.cli.analyze import ProgressBar
+from vibrogyro_ros.cli.common import CliError, print_json
+from vibrogyro_ros.mcap_io.reader import McapError
+from vibrogyro_ros.mcap_io.replay import replay
+from vibrogyro_ros.mcap_io.runconfig import load_params_file
+from vibrogyro_ros.mcap_io.writer import WriterOptions
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Run the replay; 0 on success, 2 (via CliError) for bad input."""
+    src, dst = Path(args.input), Path(args.out)
+    if dst.exists() and src.exists() and dst.resolve() == src.resolve():
+        raise CliError(f"{dst}: output must differ from the input")
+    overrides = load_params_file(args.params_file) if args.params_file else None
+    try:
+        report = replay(
+            src,
+            dst,
+            overrides=overrides,
+            options=WriterOptions(compression=args.compression),
+            progress=ProgressBar(),
+        )
+    except McapError as exc:
+        raise CliError(str(exc)) from None
+    print_json(report.as_dict())
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``replay`` sub-command."""
+    p = subparsers.add_parser(
+        "replay", help="re-run the estimator offline over a recording", description=__doc__
+    )
+    p.add_argument("input", metavar="IN.mcap")
+    p.add_argument("--out", required=True, metavar="OUT.mcap", help="new recording")
+    p.add_argument("--params-file", metavar="F.yaml", help="estimator parameters to use instead")
+    p.add_argument("--compression", choices=("none", "zstd", "lz4"), default="zstd")
+    p.set_defaults(func=handle)

@@ -1,0 +1,209 @@
+"""Offline replay: run the estimator over a recording's ``mass_state_batch`` messages.
+
+:func:`replay` streams a recording, feeds every batch, in file order, to the same
+:class:`~vibrogyro_ros.core.pipeline.EstimatorCore` that estimator_node runs, turns each
+step into ``imu`` (and ``identification``) messages with the same pure mappings the node
+uses (:func:`vibrogyro_ros.conversions.imu_fields` / ``imu_msg`` and
+:func:`vibrogyro_ros.nodes.estimator_node.identification_statuses`), serializes them with
+rclpy and writes a new recording: every input message except the estimator's outputs,
+plus the replayed outputs, each stamped (and logged) at the simulation time it refers to.
+
+With the recorded estimator parameters, the replayed ``imu`` messages are byte-identical to
+the live ones (same numbers, same stamps); new parameters (a ROS parameter file) give a
+new estimate of the same motion. The output is written to ``OUT.partial`` and renamed
+only when complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from vibrogyro_ros.mcap_io import cdr
+from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message
+from vibrogyro_ros.mcap_io.runconfig import node_parameters
+from vibrogyro_ros.mcap_io.writer import CONFIG_METADATA_NAME, RecordingWriter, WriterOptions
+
+#: Topics estimator_node publishes: replaced, not copied, by a replay.
+ESTIMATOR_OUTPUTS = ("imu", "identification", "estimator_status")
+ESTIMATOR_NODE = "estimator_node"
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReplayReport:
+    """Outcome of :func:`replay`."""
+
+    source: str
+    output: str
+    batches: int
+    rejected_batches: int
+    gaps: int
+    imu_messages: int
+    identification_messages: int
+    copied_messages: int
+    parameters: dict[str, Any]
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-friendly form."""
+        return dict(self.__dict__)
+
+
+def _base(topic: str) -> str:
+    return topic.rsplit("/", 1)[-1]
+
+
+def estimator_values(config: dict[str, Any], overrides: dict[str, Any] | None) -> dict[str, Any]:
+    """Estimator parameters: defaults ← recorded run configuration ← ``overrides`` file."""
+    from vibrogyro_ros.nodes.estimator_node import ESTIMATOR_PARAMS
+
+    names = {p.name for p in ESTIMATOR_PARAMS}
+    values = {p.name: p.default for p in ESTIMATOR_PARAMS}
+    for src in (config, overrides or {}):
+        values.update({k: v for k, v in node_parameters(src, ESTIMATOR_NODE).items() if k in names})
+    return values
+
+
+def _outputs(
+    step: Any, frame_id: str, hardware_id: str, last_t: float
+) -> Iterator[tuple[str, Any, int]]:
+    """(topic base, message, stamp ns) of one estimator step, as estimator_node publishes."""
+    from vibrogyro_ros import conversions as cv
+    from vibrogyro_ros.nodes.estimator_node import identification_statuses
+
+    est = step.estimates
+    for i in range(len(est)):
+        f = cv.imu_fields(
+            t=float(est.t[i]),
+            rate=float(est.rate[i]),
+            angle=float(est.angle[i]),
+            rate_variance=float(est.rate_var[i]),
+            angle_variance=float(est.angle_var[i]),
+        )
+        if f is not None:
+            yield "imu", cv.imu_msg(f, frame_id=frame_id), f.stamp_ns
+    if step.identify is not None:
+        msg = cv.diagnostic_array(
+            t=last_t,
+            statuses=identification_statuses(step.identify.tests, step.identify.result),
+            hardware_id=hardware_id,
+        )
+        yield "identification", msg, cv.seconds_to_ns(last_t)
+
+
+def replay(
+    src: str | os.PathLike[str],
+    dst: str | os.PathLike[str],
+    *,
+    overrides: dict[str, Any] | None = None,
+    options: WriterOptions | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> ReplayReport:
+    """Re-run the estimator over ``src`` and write the new recording ``dst``.
+
+    Raises
+    ------
+    McapError
+        Unreadable input or no ``mass_state_batch`` topic.
+    ValueError
+        Parameters that do not build an estimator configuration (message names the field).
+    """
+    from rclpy.serialization import serialize_message
+
+    from vibrogyro_ros.core.pipeline import EstimatorCore
+    from vibrogyro_ros.nodes.estimator_node import build_config
+
+    writer: RecordingWriter | None = None
+    counts = {"batches": 0, "rejected": 0, "imu": 0, "identification": 0, "copied": 0}
+    core: EstimatorCore | None = None
+    values: dict[str, Any] = {}
+    frame_id = ""
+    out_topics: dict[str, str] = {}
+    try:
+        with McapStream(src) as stream:
+            every = max(stream.size // 200, 1)
+            next_tick = every
+            for m in stream.messages():
+                if writer is None:
+                    cfg = _config(stream.metadata)
+                    values = estimator_values(cfg, overrides)
+                    shell = build_config(values)
+                    core = EstimatorCore(config=shell.core)
+                    frame_id = shell.frame_id
+                    new_cfg = {
+                        **cfg,
+                        ESTIMATOR_NODE: {"ros__parameters": values},
+                        "replayed_from": str(src),
+                    }
+                    writer = RecordingWriter(dst, options=options, config=new_cfg, atomic=True)
+                assert core is not None
+                base = _base(m.channel.topic)
+                if base in ESTIMATOR_OUTPUTS:
+                    continue
+                _copy(writer, m)
+                counts["copied"] += 1
+                if base == "mass_state_batch":
+                    prefix = m.channel.topic[: -len(base)]
+                    counts["batches"] += 1
+                    try:
+                        step = core.feed(cdr.decode_mass_state_batch(m.data))
+                    except (ValueError, cdr.CdrError):
+                        counts["rejected"] += 1  # the live node drops it with a warning too
+                        continue
+                    for out_base, msg, stamp in _outputs(
+                        step, frame_id, ESTIMATOR_NODE, core.last_t
+                    ):
+                        topic = out_topics.get(out_base)
+                        if topic is None:
+                            topic = out_topics[out_base] = prefix + out_base
+                            writer.add_channel(
+                                topic,
+                                "sensor_msgs/msg/Imu"
+                                if out_base == "imu"
+                                else "diagnostic_msgs/msg/DiagnosticArray",
+                            )
+                        writer.write(topic, bytes(serialize_message(msg)), log_time=stamp)
+                        counts[out_base] += 1
+                if progress is not None and stream.position >= next_tick:
+                    next_tick = stream.position + every
+                    progress(stream.position / max(stream.size, 1))
+        if writer is None or counts["batches"] == 0:
+            raise McapError(f"{src}: no mass_state_batch messages to replay")
+        writer.close()
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
+    if progress is not None:
+        progress(1.0)
+    return ReplayReport(
+        source=str(src),
+        output=str(dst),
+        batches=counts["batches"],
+        rejected_batches=counts["rejected"],
+        gaps=core.gaps if core is not None else 0,
+        imu_messages=counts["imu"],
+        identification_messages=counts["identification"],
+        copied_messages=counts["copied"],
+        parameters=values,
+    )
+
+
+def _config(metadata: dict[str, dict[str, str]]) -> dict[str, Any]:
+    try:
+        cfg = json.loads(metadata.get(CONFIG_METADATA_NAME, {}).get("config_json", "{}"))
+    except json.JSONDecodeError:
+        raise McapError("the vibrogyro metadata record holds invalid JSON") from None
+    return cfg if isinstance(cfg, dict) else {}
+
+
+def _copy(writer: RecordingWriter, m: Message) -> None:
+    topic = m.channel.topic
+    if m.schema is None or m.schema.encoding != "ros2msg":
+        raise McapError(f"topic {topic} has no ros2msg schema")
+    writer.add_channel(
+        topic, m.schema.name, offered_qos=m.channel.metadata.get("offered_qos_profiles", "")
+    )
+    writer.write(topic, m.data, log_time=m.log_time, publish_time=m.publish_time)

@@ -1,0 +1,93 @@
+"""Read node parameters out of a recording's run configuration (pure logic).
+
+The ``vibrogyro`` metadata record stores the run configuration as JSON. The parameters of
+a node are looked up the way ``ros2 run --params-file`` applies a parameter file: the
+``/**`` wildcard section first, then the node's own section, each either
+``{"ros__parameters": {...}}`` or a flat mapping; a top-level ``nodes`` mapping is searched
+the same way. Parameter files given on the command line (``--params-file``) use the same
+reader and override the recorded values.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+def _section(obj: Any) -> dict[str, Any]:
+    if not isinstance(obj, dict):
+        return {}
+    inner = obj.get("ros__parameters", obj)
+    return dict(inner) if isinstance(inner, dict) else {}
+
+
+def node_parameters(config: dict[str, Any], node: str) -> dict[str, Any]:
+    """Return the parameters of ``node`` in a run configuration or a parameter-file mapping."""
+    out: dict[str, Any] = {}
+    for scope in (config, config.get("nodes")):
+        if not isinstance(scope, dict):
+            continue
+        out.update(_section(scope.get("/**")))
+        for key in (node, f"/{node}"):
+            out.update(_section(scope.get(key)))
+    return out
+
+
+def load_params_file(path: str | Path) -> dict[str, Any]:
+    """Parse a ROS 2 parameter YAML file (raises ValueError/OSError with a clear message)."""
+    p = Path(path)
+    try:
+        data = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise ValueError(f"params-file: {p} is not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"params-file: {p} must hold a mapping of node sections")
+    return data
+
+
+def true_stiffness(config: dict[str, Any]) -> dict[str, float] | None:
+    """Return the true ``k_xx, k_yy, k_xy`` (per unit mass) of the simulated resonator, if recorded.
+
+    Uses explicit ``k_xx``/``k_yy`` when the configuration has them, else the simulator's
+    ``omega_n``, ``h``, ``k_xy`` parameters (eq. (38): ``k_xx = ωn² + h``, ``k_yy = ωn² − h``).
+    """
+    explicit = _find_explicit(config)
+    if explicit is not None:
+        return explicit
+    sim = node_parameters(config, "sim_node")
+    try:
+        wn = float(sim["omega_n"])
+        h = float(sim.get("h", 0.0))
+        kxy = float(sim.get("k_xy", 0.0))
+    except (KeyError, TypeError, ValueError):
+        return None
+    if not all(math.isfinite(v) for v in (wn, h, kxy)):
+        return None
+    return {"k_xx": wn * wn + h, "k_yy": wn * wn - h, "k_xy": kxy}
+
+
+def _find_explicit(obj: Any) -> dict[str, float] | None:
+    if isinstance(obj, dict):
+        if "k_xx" in obj and "k_yy" in obj:
+            try:
+                return {
+                    "k_xx": float(obj["k_xx"]),
+                    "k_yy": float(obj["k_yy"]),
+                    "k_xy": float(obj.get("k_xy", 0.0)),
+                }
+            except (TypeError, ValueError):
+                return None
+        for k, v in obj.items():
+            if k != "recorder":
+                found = _find_explicit(v)
+                if found is not None:
+                    return found
+    elif isinstance(obj, list):
+        for v in obj:
+            found = _find_explicit(v)
+            if found is not None:
+                return found
+    return None
