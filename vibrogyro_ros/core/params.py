@@ -104,9 +104,7 @@ class ResonatorParams:
         ``k_xx/m = ωn² + h``, ``k_yy/m = ωn² − h``; the ``−ε ẋ`` part of the forcing (28)
         is isotropic damping ``c_xx = c_yy = ε``.
         """
-        return cls(
-            k_xx=omega_n_sq + h, k_yy=omega_n_sq - h, k_xy=k_xy, c_xx=eps, c_yy=eps
-        )
+        return cls(k_xx=omega_n_sq + h, k_yy=omega_n_sq - h, k_xy=k_xy, c_xx=eps, c_yy=eps)
 
     @property
     def omega_n(self) -> float:
@@ -140,9 +138,7 @@ class ResonatorParams:
     @property
     def has_base_extras(self) -> bool:
         """True when Ωx, Ωy or W is non-zero (terms beyond eq. (2))."""
-        return any(
-            v != 0.0 for v in (self.omega_x, self.omega_y, self.accel_x, self.accel_y)
-        )
+        return any(v != 0.0 for v in (self.omega_x, self.omega_y, self.accel_x, self.accel_y))
 
     def check_sample_step(self, dt: float, *, name: str = "dt") -> float:
         """Validate a sample step against the fastest resonance; return it as float."""

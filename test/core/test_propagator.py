@@ -1,0 +1,294 @@
+"""Propagator against DOP853, closed forms of the paper and invariants of the motion."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from _reference import dop853_reference
+from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import strategies as st
+
+from vibrogyro_ros.core.params import Drive, ResonatorParams
+from vibrogyro_ros.core.propagator import Propagator, scan_2x2, scan_constant, scan_linear, simulate
+
+SPP = 32  # samples per period
+# Each example integrates 1000 periods with DOP853 (seconds): few examples, a fixed
+# (derandomized) sequence, and no shrinking, which would re-run the reference many times.
+SLOW_PROPERTY = settings(
+    max_examples=3,
+    deadline=None,
+    derandomize=True,
+    phases=(Phase.explicit, Phase.generate),
+    suppress_health_check=[HealthCheck.too_slow],
+)
+
+
+def _profile(rng: np.random.Generator, *, wn: float, t: np.ndarray, amp: float, knots: int):
+    # Knots on the sample grid: the propagator's profile is linear between samples, so a
+    # knot between samples would be a different profile, not an error of the propagator.
+    idx = np.linspace(0, t.size - 1, knots + 1).round().astype(int)
+    knots_w = amp * wn * rng.uniform(-1.0, 1.0, knots + 1)
+    return t[idx], knots_w
+
+
+def _compare(p, *, drive, state0, periods, amp, seed, knots=12):
+    wn = p.omega_max
+    dt = 2 * math.pi / wn / SPP
+    n = periods * SPP
+    t = np.arange(n + 1) * dt
+    rng = np.random.default_rng(seed)
+    knots_t, knots_w = _profile(rng, wn=wn, t=t, amp=amp, knots=knots)
+    w = np.interp(t, knots_t, knots_w)
+    blk = simulate(p, t=t, omega_z=w, state0=state0, drive=drive)
+    ref = dop853_reference(
+        p, drive=drive, state0=state0, knots_t=knots_t, knots_w=knots_w, t_out=t[1:]
+    )
+    scale = float(np.max(np.abs(ref)))
+    return float(np.max(np.abs(blk.state[1:] - ref))) / scale
+
+
+state_st = st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1)).filter(
+    lambda s: sum(v * v for v in s) > 0.05
+)
+
+
+@SLOW_PROPERTY
+@given(state0=state_st, amp=st.floats(0.0, 0.05), seed=st.integers(0, 2**16))
+def test_undamped_isotropic_matches_dop853_over_1000_periods(state0, amp, seed):
+    p = ResonatorParams.isotropic(omega_n=2 * math.pi)
+    assert Propagator(p, dt=1 / SPP).path == "inertial"
+    # Velocities are scaled by ωn so that position and velocity errors weigh alike.
+    s0 = (state0[0], state0[1], state0[2] * 2 * math.pi, state0[3] * 2 * math.pi)
+    assert _compare(p, drive=None, state0=s0, periods=1000, amp=amp, seed=seed) < 1e-9
+
+
+@SLOW_PROPERTY
+@given(
+    state0=state_st,
+    amp=st.floats(0.0, 0.05),
+    log_q=st.floats(0.5, 4.0),
+    seed=st.integers(0, 2**16),
+)
+def test_damped_isotropic_matches_dop853(state0, amp, log_q, seed):
+    wn = 2 * math.pi
+    p = ResonatorParams.isotropic(omega_n=wn, eps=wn / 10**log_q)
+    assert Propagator(p, dt=1 / SPP).path == "complex"
+    s0 = (state0[0], state0[1], state0[2] * wn, state0[3] * wn)
+    assert _compare(p, drive=None, state0=s0, periods=1000, amp=amp, seed=seed) < 1e-9
+
+
+@SLOW_PROPERTY
+@given(
+    split=st.floats(0.002, 0.05),
+    kxy=st.floats(-0.03, 0.03),
+    cxx=st.floats(0.0, 0.05),
+    cyy=st.floats(0.0, 0.05),
+    amp=st.floats(0.0, 0.05),
+    drive_amp=st.floats(0.0, 1.0),
+    seed=st.integers(0, 2**16),
+)
+def test_general_model_matches_dop853(split, kxy, cxx, cyy, amp, drive_amp, seed):
+    wn = 2 * math.pi
+    w2 = wn * wn
+    p = ResonatorParams(
+        k_xx=w2 * (1 + split), k_yy=w2 * (1 - split), k_xy=kxy * w2, c_xx=cxx, c_yy=cyy
+    )
+    drive = Drive.forced_y(omega=wn, f=drive_amp) if drive_amp > 0.1 else None
+    assert Propagator(p, dt=1 / SPP / 1.1, drive=drive).path == "general"
+    err = _compare(p, drive=drive, state0=(0.5, -0.2, 1.0, 2.0), periods=1000, amp=amp, seed=seed)
+    assert err < 1e-9
+
+
+def test_base_rate_and_acceleration_terms_match_dop853():
+    wn = 2 * math.pi
+    p = ResonatorParams(
+        k_xx=wn**2,
+        k_yy=wn**2 * 1.01,
+        c_xx=0.01,
+        c_yy=0.01,
+        omega_x=0.3,
+        omega_y=-0.2,
+        accel_x=0.5,
+        accel_y=-0.1,
+    )
+    err = _compare(p, drive=None, state0=(0.1, 0.2, 0.0, 0.5), periods=200, amp=0.03, seed=3)
+    assert err < 1e-9
+
+
+def _inertial_invariants(blk):
+    x, y, vx, vy = blk.state.T
+    w = blk.omega_z
+    # Inertial velocity components (digest §3) give the inertial energy and momentum.
+    ix, iy = vx - w * y, vy + w * x
+    return ix, iy, x, y
+
+
+def test_undamped_energy_and_momentum_conserved_over_1e5_periods():
+    wn = 2 * math.pi * 10.0
+    p = ResonatorParams.isotropic(omega_n=wn)
+    dt = 2 * math.pi / wn / SPP
+    prop = Propagator(p, dt=dt, state0=(1.0, 0.3, 0.2 * wn, -0.4 * wn))
+    n_blocks, block = 100, 1000 * SPP
+    e0 = h0 = None
+    worst_e = worst_h = 0.0
+    for _ in range(n_blocks):
+        t = prop.t + dt * np.arange(1, block + 1)
+        w = 0.05 * wn * np.sin(2 * math.pi * 0.37 * t) + 0.01 * wn * np.sign(np.sin(t))
+        blk = prop.step(w)
+        ix, iy, x, y = _inertial_invariants(blk)
+        energy = 0.5 * (ix**2 + iy**2 + wn**2 * (x**2 + y**2))
+        h = x * iy - y * ix
+        if e0 is None:
+            e0, h0 = energy[0], h[0]
+        worst_e = max(worst_e, float(np.max(np.abs(energy / e0 - 1))))
+        worst_h = max(worst_h, float(np.max(np.abs(h / h0 - 1))))
+    assert prop.n_samples == n_blocks * block  # 10^5 periods
+    assert worst_e < 1e-10
+    assert worst_h < 1e-10
+
+
+def test_damped_momentum_obeys_dh_dt_equals_minus_eps_H():
+    # Digest §7: h = H + Ωz r² obeys dh/dt = −ε H for isotropic damping.
+    wn, eps = 2 * math.pi, 0.05
+    p = ResonatorParams.isotropic(omega_n=wn, eps=eps)
+    dt = 1 / 256
+    t = np.arange(0, 20 * 256 + 1) * dt
+    w = 0.2 * np.sin(0.7 * t)
+    blk = simulate(p, t=t, omega_z=w, state0=(1.0, 0.0, 0.0, 1.0))
+    x, y, vx, vy = blk.state.T
+    big_h = x * vy - y * vx
+    h = big_h + w * (x * x + y * y)
+    from scipy.integrate import cumulative_simpson
+
+    predicted = h[0] - eps * cumulative_simpson(big_h, x=t, initial=0.0)
+    assert np.max(np.abs(h - predicted)) < 1e-8 * np.max(np.abs(h))
+
+
+def test_free_decay_follows_exp_minus_eps_t_over_2():
+    wn, eps = 2 * math.pi, 0.1
+    p = ResonatorParams.isotropic(omega_n=wn, eps=eps)
+    t = np.arange(0, 50 * 64 + 1) / 64
+    blk = simulate(p, t=t, omega_z=np.zeros_like(t), state0=(1.0, 0.0, -eps / 2, 0.0))
+    # Exact solution of ẍ + εẋ + ωn² x = 0 with x(0)=1, ẋ(0)=−ε/2.
+    wd = math.sqrt(wn * wn - eps * eps / 4)
+    expected = np.exp(-eps * t / 2) * np.cos(wd * t)
+    assert np.max(np.abs(blk.state[:, 0] - expected)) < 1e-12
+
+
+@pytest.mark.parametrize("omega_z", [0.05, 0.3, -0.3, 0.6])
+def test_forced_steady_state_amplitude_ratio_is_eq_4(omega_z):
+    # Paper eq. (4): A = 2 Ωz C ω / sqrt((ω² + Ωz² − ωn²)² + ε² ω²) for constant Ωz.
+    wn, eps = 2 * math.pi, 0.5
+    w = wn * 1.02
+    p = ResonatorParams.isotropic(omega_n=wn, eps=eps)
+    drive = Drive.forced_y(omega=w, f=1.0)
+    spp = 64
+    dt = 2 * math.pi / w / spp
+    prop = Propagator(p, dt=dt, drive=drive, omega_z0=omega_z)
+    prop.step(np.full(int(60 / dt), omega_z))  # settle: e^{−εt/2} ≈ 1e-13
+    blk = prop.step(np.full(spp * 10, omega_z))
+    x, y = blk.state[:, 0], blk.state[:, 1]
+    ratio = (x.max() - x.min()) / (y.max() - y.min())
+    expected = abs(
+        2 * omega_z * w / math.sqrt((w * w + omega_z**2 - wn * wn) ** 2 + (eps * w) ** 2)
+    )
+    assert ratio == pytest.approx(expected, rel=2e-3)  # peak-picking on 64 samples/period
+
+
+def test_block_splitting_does_not_change_the_result():
+    wn = 2 * math.pi
+    for p in (
+        ResonatorParams.isotropic(omega_n=wn),
+        ResonatorParams.isotropic(omega_n=wn, eps=0.1),
+        ResonatorParams(k_xx=wn**2, k_yy=wn**2 * 1.05, c_xx=0.1, c_yy=0.05),
+    ):
+        dt = 1 / 40
+        t = np.arange(1, 2001) * dt
+        w = 0.2 * np.sin(1.3 * t)
+        whole = Propagator(p, dt=dt, state0=(1, 0, 0, 2)).step(w).state
+        prop = Propagator(p, dt=dt, state0=(1, 0, 0, 2))
+        parts = [prop.step(w[a:b]).state for a, b in ((0, 1), (1, 700), (700, 701), (701, 2000))]
+        assert np.max(np.abs(np.vstack(parts) - whole)) < 1e-11
+
+
+def test_scans_agree_with_a_plain_loop():
+    rng = np.random.default_rng(5)
+    n = 1000
+    m = rng.normal(size=(n, 2, 2)) * 0.3 + np.eye(2) + 1j * rng.normal(size=(n, 2, 2)) * 0.1
+    q0 = np.array([1.0 + 0.5j, -0.3j])
+    expected = np.empty((n, 2), dtype=complex)
+    q = q0
+    for k in range(n):
+        q = m[k] @ q
+        expected[k] = q
+
+    def rel(a):
+        return float(np.max(np.abs(a - expected) / np.abs(expected).max(axis=1)[:, None]))
+
+    assert rel(scan_linear(m, q0)) < 1e-12
+    qa, qb = scan_2x2(m[:, 0, 0], m[:, 0, 1], m[:, 1, 0], m[:, 1, 1], q0=(q0[0], q0[1]))
+    assert rel(np.stack([qa, qb], axis=1)) < 1e-12
+    q = q0
+    for k in range(n):
+        q = m[0] @ q
+        expected[k] = q
+    assert rel(scan_constant(m[0], q0, n)) < 1e-10
+
+
+def test_case_angle_is_exact_integral_of_linear_profile():
+    p = ResonatorParams.isotropic(omega_n=2 * math.pi)
+    prop = Propagator(p, dt=0.01, omega_z0=0.0)
+    blk = prop.step(np.linspace(0.01, 1.0, 100))  # Ωz = t on [0, 1]
+    assert blk.phi[-1] == pytest.approx(0.5, abs=1e-14)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"dt": float("nan")}, "dt"),
+        ({"dt": 0.2}, "dt"),  # 5 samples per period
+        ({"dt": 0.01, "state0": (0, 0, float("inf"), 0)}, "state0"),
+        ({"dt": 0.01, "state0": (0, 0, 0)}, "state0"),
+        ({"dt": 0.01, "omega_z0": 7.0}, "omega_z0"),
+        ({"dt": 0.01, "t0": float("nan")}, "t0"),
+    ],
+)
+def test_bad_construction_names_the_field(kwargs, field):
+    p = ResonatorParams.isotropic(omega_n=2 * math.pi)
+    with pytest.raises(ValueError, match=f"^{field}:"):
+        Propagator(p, **kwargs)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), 6.3, -100.0])
+def test_bad_rate_samples_rejected_and_state_untouched(bad):
+    p = ResonatorParams.isotropic(omega_n=2 * math.pi)
+    prop = Propagator(p, dt=0.01, state0=(1, 0, 0, 0))
+    before = (prop.t, prop.state.copy(), prop.omega_z)
+    with pytest.raises(ValueError, match="^omega_z:"):
+        prop.step([0.1, bad, 0.2])
+    assert prop.t == before[0] and prop.omega_z == before[2]
+    assert np.array_equal(prop.state, before[1])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"k_xx": -1.0, "k_yy": 1.0}, "k_xx"),
+        ({"k_xx": 1.0, "k_yy": 1.0, "k_xy": 1.0}, "k_xy"),
+        ({"k_xx": 1.0, "k_yy": 1.0, "c_xx": -0.1}, "c_xx"),
+        ({"k_xx": 1.0, "k_yy": 1.0, "c_xx": 0.1, "c_yy": 0.1, "c_xy": 0.2}, "c_xy"),
+        ({"k_xx": float("nan"), "k_yy": 1.0}, "k_xx"),
+        ({"k_xx": 1.0, "k_yy": 1.0, "omega_x": float("inf")}, "omega_x"),
+    ],
+)
+def test_bad_parameters_name_the_field(kwargs, field):
+    with pytest.raises(ValueError, match=f"^{field}:"):
+        ResonatorParams(**kwargs)
+
+
+def test_simulate_rejects_non_increasing_grid():
+    p = ResonatorParams.isotropic(omega_n=2 * math.pi)
+    with pytest.raises(ValueError, match="^t:"):
+        simulate(p, t=[0.0, 0.01, 0.01, 0.02], omega_z=[0, 0, 0, 0], state0=(1, 0, 0, 0))
