@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import array
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -107,6 +108,45 @@ def batch_msg(t: ArrayLike, state: ArrayLike, force: ArrayLike | None = None) ->
     # array.array from raw bytes is a memcpy; assigning the ndarray would copy element-wise
     msg.data = array.array("d", rows.tobytes())
     return msg
+
+
+def batch_cdr(t: ArrayLike, state: ArrayLike, force: ArrayLike | None = None) -> bytes:
+    """The serialized (CDR, little endian) ``mass_state_batch`` of :func:`batch_msg`.
+
+    Byte-identical to ``rclpy.serialization.serialize_message(batch_msg(...))`` (a test
+    checks it) and about ten times faster for large batches: the generated message class
+    validates every element of a float64 sequence in Python on assignment, and rclpy then
+    copies it again. ``Publisher.publish`` accepts these bytes as they are.
+    """
+    tt = np.asarray(t, dtype=np.float64).reshape(-1)
+    n = tt.size
+    f = len(BATCH_FIELDS)
+    rows = np.empty((n, f), dtype="<f8")
+    rows[:, 0] = tt
+    rows[:, 1:5] = np.asarray(state, dtype=np.float64).reshape(n, 4)
+    rows[:, 5:7] = 0.0 if force is None else np.asarray(force, dtype=np.float64).reshape(n, 2)
+    head = bytearray(b"\x00\x01\x00\x00")  # CDR little-endian encapsulation
+
+    def u32(v: int) -> None:
+        while (len(head) - 4) % 4:
+            head.append(0)
+        head.extend(struct.pack("<I", v))
+
+    def label(text: str) -> None:
+        raw = text.encode() + b"\x00"
+        u32(len(raw))
+        head.extend(raw)
+
+    u32(2)  # layout.dim: two MultiArrayDimension
+    for name, size, stride in (("samples", n, n * f), (BATCH_LABEL, f, f)):
+        label(name)
+        u32(size)
+        u32(stride)
+    u32(0)  # layout.data_offset
+    u32(n * f)  # data: sequence<float64> length, then 8-byte aligned doubles
+    while (len(head) - 4) % 8:
+        head.append(0)
+    return bytes(head) + rows.tobytes()
 
 
 def batch_rows(msg: Float64MultiArray) -> FloatArray:

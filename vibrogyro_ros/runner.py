@@ -6,9 +6,9 @@
    the package's Fast DDS profile, a random ``ROS_DOMAIN_ID``) unless already set;
 2. starts ``recorder_node`` (with ``--out``) and the mode's nodes (:data:`MODE_NODES`) as
    separate processes (``python -m vibrogyro_ros.nodes.<node> --ros-args --params-file
-   config/<mode>.yaml [--params-file user.yaml] -p ...``), consumers first, each after the
-   previous one is visible on the graph (discovery is waited for, never slept for); the
-   simulator itself waits for its ``mass_state_batch`` subscribers;
+   config/<mode>.yaml [--params-file user.yaml] --params-file overrides``), consumers
+   first, each after the previous one is visible on the graph (discovery is waited for,
+   never slept for); the simulator itself waits for its ``mass_state_batch`` subscribers;
 3. follows the run in simulation time until the estimator has processed the last sample
    (or published the identification solution), then stops the nodes with SIGINT;
 4. returns a summary: rate / angle error of ``imu`` against ``imu_truth``, samples, gaps,
@@ -44,7 +44,7 @@ from sensor_msgs.msg import Imu
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.pipeline import SimConfig
 from vibrogyro_ros.nodes import MODE_NODES, NodeSpec, params_file_name
-from vibrogyro_ros.nodes.common import CLOCK_QOS, LATCHED_QOS, OUTPUT_QOS
+from vibrogyro_ros.nodes.common import LATCHED_QOS, OUTPUT_QOS
 
 CONFIG_DIR = Path(__file__).resolve().parent / "config"
 FASTDDS_PROFILE = CONFIG_DIR / "fastdds_localhost.xml"
@@ -89,18 +89,6 @@ def merged_parameters(files: list[Path], node: str) -> dict[str, Any]:
     return out
 
 
-def _param_arg(name: str, value: Any) -> str:
-    if isinstance(value, bool):
-        text = "true" if value else "false"
-    elif isinstance(value, (list, tuple)):
-        text = "[" + ",".join(repr(float(v)) for v in value) + "]"
-    elif isinstance(value, float):
-        text = repr(value)
-    else:
-        text = str(value)
-    return f"{name}:={text}"
-
-
 @dataclass(frozen=True, kw_only=True)
 class RunOptions:
     """What to run.
@@ -116,7 +104,7 @@ class RunOptions:
     out
         MCAP path: also run recorder_node.
     overrides
-        ``{node name: {parameter: value}}`` applied last (``-p``).
+        ``{node name: {parameter: value}}`` applied last (a node-specific parameter file).
     without
         Node names of the mode not to start (e.g. the profile for a constant-rate bench).
     timeout
@@ -255,7 +243,8 @@ class Runner:
 
         self.node.create_subscription(Imu, "imu", on_imu, OUTPUT_QOS)
         self.node.create_subscription(Imu, "imu_truth", on_truth, OUTPUT_QOS)
-        self.node.create_subscription(Clock, "/clock", on_clock, CLOCK_QOS)
+        # reliable and deep: every tick counts for the real-time factor and the latency
+        self.node.create_subscription(Clock, "/clock", on_clock, OUTPUT_QOS)
         self.node.create_subscription(DiagnosticArray, "estimator_status", on_status, LATCHED_QOS)
         self.node.create_subscription(DiagnosticArray, "identification", on_ident, LATCHED_QOS)
 
@@ -284,8 +273,13 @@ class Runner:
             argv += ["--params-file", str(f)]
         vals = dict(extra)
         vals.update(self.opt.node_overrides(spec.name))
-        for k, v in vals.items():
-            argv += ["-p", _param_arg(k, v)]
+        if vals:
+            # a node-specific block in a last file: in ROS 2 a node-name key beats "/**" and
+            # a later file beats an earlier one, whereas "-p" counts as "/**" and can lose
+            f = self.log_dir / f"{spec.name}.overrides.yaml"
+            plain = {k: list(v) if isinstance(v, tuple) else v for k, v in vals.items()}
+            f.write_text(yaml.safe_dump({spec.name: {"ros__parameters": plain}}))
+            argv += ["--params-file", str(f)]
         p = NodeProcess(spec, argv, self.env, self.log_dir / f"{spec.name}.log")
         self.procs.append(p)
         return p
@@ -345,7 +339,10 @@ class Runner:
                     timeout,
                 )
             elif spec.executable == "sim_node":
-                self._start(spec, {"wait_for_subscribers": batch_readers})
+                self._start(
+                    spec,
+                    {"wait_for_subscribers": batch_readers, "wait_for_monitors": batch_readers},
+                )
                 self._spin_until(
                     lambda: (
                         self._count("pub", "imu_truth") >= 1

@@ -12,12 +12,8 @@
     drive_omega: 0.0
     initial_state: [0.0, 0.0, 0.0, 0.0]
     duration: 3.0
-sim_node:
-  ros__parameters:
     batch_samples: 320
-profile_node:
-  ros__parameters:
     profile: constant
     value: 1.5
-    knot_spacing: 0.01
+    knot_spacing: 0.05
     lookahead: 0.5

@@ -14,6 +14,4 @@
     samples_per_period: 64
     decimation: 64
     initial_state: [0.0, 0.0, 0.0, 0.0]
-sim_node:
-  ros__parameters:
     batch_samples: 1000

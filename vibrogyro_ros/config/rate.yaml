@@ -9,14 +9,10 @@
     decimation: 32
     initial_state: [1.0e-6, 0.0, 0.0, 3.141592653589793e-4]
     duration: 4.0
-sim_node:
-  ros__parameters:
     batch_samples: 320
-profile_node:
-  ros__parameters:
     profile: sine
     amplitude: 2.0
     frequency: 0.5
     offset: 0.0
-    knot_spacing: 0.005
+    knot_spacing: 0.02
     lookahead: 0.5

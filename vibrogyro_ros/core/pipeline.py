@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -188,14 +189,14 @@ class SimConfig:
                 f"omega_z: |Ωz| must be below the lowest natural frequency {params.omega_min:.6g}"
             )
 
-    @property
+    @cached_property
     def params(self) -> ResonatorParams:
         """The resonator of eq. (1)."""
         return ResonatorParams.identification(
             h=self.h, omega_n_sq=self.omega_n**2, k_xy=self.k_xy, eps=self.eps
         )
 
-    @property
+    @cached_property
     def dt(self) -> float:
         """Sample step (s)."""
         return 2.0 * math.pi / (self.params.omega_max * self.samples_per_period)
@@ -209,6 +210,11 @@ class SimConfig:
     def follows_profile(self) -> bool:
         """True when Ωz comes from the ``angular_rate_profile`` topic."""
         return self.mode != "identify" and self.rate_source == "profile"
+
+    @cached_property
+    def tests(self) -> tuple[IdentifyTest, ...]:
+        """Identification tests (identify mode; empty otherwise), computed once."""
+        return self.schedule()
 
     def schedule(self) -> tuple[IdentifyTest, ...]:
         """Identification tests (identify mode; empty otherwise)."""
@@ -235,7 +241,7 @@ class SimConfig:
             )
         return None
 
-    @property
+    @cached_property
     def end_time(self) -> float:
         """Last simulated time (inf when unbounded); identify mode ends after its tests."""
         if self.mode == "identify":
@@ -352,7 +358,7 @@ class SimCore:
     def _last_index(self) -> int | None:
         """Index of the last sample of the current segment (duration or identification test)."""
         cfg = self.config
-        tests = cfg.schedule()
+        tests = cfg.tests
         if tests:
             return round(tests[self._test].t_end(cfg.dt) / cfg.dt)
         if math.isinf(cfg.end_time):
@@ -374,7 +380,7 @@ class SimCore:
         w = self._rate(times)
         if w is None:
             return None
-        tests = cfg.schedule()
+        tests = cfg.tests
         if not self._started:
             self._new_propagator(t0=0.0, omega_z0=float(w[0]), test=tests[0] if tests else None)
         prop = self._prop

@@ -76,7 +76,7 @@ PROFILE_PARAMS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec(
         name="knot_spacing",
-        default=0.005,
+        default=0.02,
         description="Knot grid of the published profile (s, simulation time)",
         lo=1e-9,
         hi=1e6,

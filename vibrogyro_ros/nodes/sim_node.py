@@ -28,6 +28,7 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
@@ -191,6 +192,22 @@ SHELL_PARAMS: tuple[ParamSpec, ...] = (
         lo=0,
         hi=1000,
     ),
+    ParamSpec(
+        name="max_real_time_factor",
+        default=0.0,
+        description="Pace the simulation to at most this many times wall-clock speed; 0 = as "
+        "fast as possible (free-running runs must be bounded by duration or paced)",
+        lo=0.0,
+        hi=1e9,
+    ),
+    ParamSpec(
+        name="wait_for_monitors",
+        default=0,
+        description="Start only when imu_truth (and /clock, if published) have this many "
+        "subscribers",
+        lo=0,
+        hi=1000,
+    ),
 )
 
 ALL_PARAMS = SIM_PARAMS + SHELL_PARAMS
@@ -205,12 +222,18 @@ class SimNodeConfig:
     publish_clock: bool
     frame_id: str
     wait_for_subscribers: int
+    wait_for_monitors: int
+    max_real_time_factor: float
 
     def __post_init__(self) -> None:
         if self.decimation < 1:
             raise ValueError(f"decimation: must be >= 1, got {self.decimation!r}")
         if self.wait_for_subscribers < 0:
             raise ValueError("wait_for_subscribers: must be >= 0")
+        if self.wait_for_monitors < 0:
+            raise ValueError("wait_for_monitors: must be >= 0")
+        if not (math.isfinite(self.max_real_time_factor) and self.max_real_time_factor >= 0.0):
+            raise ValueError("max_real_time_factor: must be finite and >= 0")
 
 
 def build_config(values: dict[str, Any]) -> SimNodeConfig:
@@ -224,6 +247,8 @@ def build_config(values: dict[str, Any]) -> SimNodeConfig:
         publish_clock=bool(values["publish_clock"]),
         frame_id=str(values["frame_id"]),
         wait_for_subscribers=int(values["wait_for_subscribers"]),
+        wait_for_monitors=int(values["wait_for_monitors"]),
+        max_real_time_factor=float(values["max_real_time_factor"]),
     )
 
 
@@ -259,8 +284,10 @@ class SimNode(Node):
                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT),
             )
         self._guard = self.create_guard_condition(self._work)
-        # the only wall-clock element: a slow poll that notices new subscribers
-        self.create_timer(0.05, self._kick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # wall clock: a poll that notices new subscribers and the pacing (never in the data)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._wall0: Time | None = None
+        self.create_timer(0.02, self._kick, clock=self._steady)
         self._finished_logged = False
 
     # -- callbacks: hand the data to the core, then let _work run ----------------------
@@ -292,9 +319,23 @@ class SimNode(Node):
         self._cfg = cfg
 
     # -- the work: one block per trigger ------------------------------------------------
+    def _paced(self) -> bool:
+        # wall clock only limits how fast the simulation may go; it never enters the data
+        rtf = self._cfg.max_real_time_factor
+        if rtf <= 0.0 or self._wall0 is None:
+            return True
+        wall = (self._steady.now() - self._wall0).nanoseconds * 1e-9
+        return self._core.t <= wall * rtf
+
     def _ready(self) -> bool:
-        need = self._cfg.wait_for_subscribers
-        return self._core.samples > 0 or self._batch_pub.get_subscription_count() >= need
+        if self._core.samples > 0:
+            return self._paced()
+        cfg = self._cfg
+        if self._batch_pub.get_subscription_count() < cfg.wait_for_subscribers:
+            return False
+        mon = cfg.wait_for_monitors
+        clock_ok = self._clock_pub is None or self._clock_pub.get_subscription_count() >= mon
+        return clock_ok and self._truth_pub.get_subscription_count() >= mon
 
     def _work(self) -> None:
         if not self._ready():
@@ -307,7 +348,12 @@ class SimNode(Node):
                     f"simulation finished at t={self._core.t!r} s ({self._core.samples} samples)"
                 )
             return
-        self._batch_pub.publish(cv.batch_msg(blk.t, blk.state, blk.force))
+        if self._wall0 is None:
+            self._wall0 = self._steady.now()
+        self._batch_pub.publish(cv.batch_cdr(blk.t, blk.state, blk.force))
+        if self._clock_pub is not None:
+            # right after the batch: the tick marks when these states were published
+            self._clock_pub.publish(cv.clock_msg(float(blk.t[-1])))
         k0 = self._core.samples - blk.t.size
         cfg = self._cfg
         for i in output_indices(k0=k0, n=blk.t.size, decimation=cfg.decimation):
@@ -318,8 +364,6 @@ class SimNode(Node):
                     t=t, omega=blk.omega[i], phi=float(blk.phi[i]), frame_id=cfg.frame_id
                 )
             )
-        if self._clock_pub is not None:
-            self._clock_pub.publish(cv.clock_msg(float(blk.t[-1])))
         self._guard.trigger()
 
 

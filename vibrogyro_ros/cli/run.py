@@ -1,0 +1,87 @@
+"""``vibrogyro run``: the nodes of one operating mode as separate processes over DDS.
+
+See :mod:`vibrogyro_ros.runner`: DDS on loopback, discovery waited for, the run followed in
+simulation time, SIGINT at the end, a summary of the estimates against ``imu_truth``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from typing import Any
+
+from vibrogyro_ros.cli.common import CliError, print_json
+from vibrogyro_ros.nodes import MODES
+
+DESCRIPTION = """\
+Run the simulated gyroscope as ROS 2 nodes in separate processes (profile_node -> sim_node ->
+estimator_node, plus recorder_node with --out), over Fast DDS confined to this machine, for
+--duration seconds of SIMULATION time, then stop them with SIGINT and print a summary:
+rate and angle error of the estimator's imu against imu_truth, samples received, dropped
+batches, real-time factor.
+
+Modes: rate  - free oscillation, time-varying rate by eq. (22)
+       angle - free line oscillation, rotation angle by eq. (8)
+       forced - y driven at the resonance, rate from the x/y amplitude ratio (eqs. 3-5)
+       identify - forcing (28), stiffness identification (paper's case 1, omega = 3, 4)
+Parameters come from the package's config/<mode>.yaml, then --params-file (standard
+ROS 2 YAML, e.g. '/**: {ros__parameters: {eps: 5.0}}'), then --duration.
+"""
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not v > 0.0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
+    return v
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``run`` sub-command."""
+    p = subparsers.add_parser(
+        "run",
+        help="run the ROS 2 nodes of a mode over DDS and print a summary",
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--mode", choices=MODES, default="rate", help="operating mode (default rate)")
+    p.add_argument(
+        "--duration", type=_positive, default=None, help="simulated seconds (default: the mode's)"
+    )
+    p.add_argument("--params-file", default=None, help="ROS 2 parameter YAML applied last")
+    p.add_argument("--out", default=None, help="also record the topics to this MCAP file")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument(
+        "--timeout", type=_positive, default=600.0, help="wall-clock limit in seconds (600)"
+    )
+    p.set_defaults(func=handle)
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Run and print the summary; exit 1 if the run failed or lost batches."""
+    if args.out and importlib.util.find_spec("vibrogyro_ros.nodes.recorder_node") is None:
+        raise CliError("--out: recorder_node is not part of this build")
+    from vibrogyro_ros.runner import RunError, RunOptions, format_summary, run
+
+    opts = RunOptions(
+        mode=args.mode,
+        duration=args.duration,
+        params_file=args.params_file,
+        out=args.out,
+        timeout=args.timeout,
+    )
+    try:
+        summary = run(opts)
+    except RunError as exc:
+        sys.stderr.write(f"vibrogyro run: failed: {exc}\n")
+        return 1
+    if args.json:
+        print_json(summary)
+    else:
+        sys.stdout.write(format_summary(summary) + "\n")
+    bad_exit = any(code not in (0, -2) for code in summary["exit_codes"].values())
+    return 1 if summary["dropped_batches"] or bad_exit else 0
