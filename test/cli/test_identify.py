@@ -105,6 +105,16 @@ def test_other_suspension_three_frequencies():
     assert ls["n_equations"] == 12
 
 
+def test_slow_drive_gets_a_fine_enough_grid():
+    # omega = 0.5 against a fastest resonance of 3.34 rad/s: 64 samples per drive period are
+    # too coarse for the simulator (8 per resonance period need 54), the default adapts.
+    out = _json("--omega", "0.5", "3", "--periods", "30")
+    assert out["simulated"]["samples_per_period"][0] >= 54
+    assert out["solution"]["status"] == "ok"
+    sol = out["solution"]
+    assert (sol["k_xx"], sol["k_yy"], sol["k_xy"]) == pytest.approx((10.95, 9.95, 0.5), abs=1e-8)
+
+
 def test_tables_without_json():
     proc = _run()
     assert proc.returncode == 0, proc.stderr
@@ -159,6 +169,7 @@ def test_help_explains_units_and_model():
         (("--periods", "0"), "--periods"),
         (("--periods", "2.5"), "--periods"),
         (("--samples-per-period", "4"), "--samples-per-period"),
+        (("--omega", "0.5", "3", "--samples-per-period", "32"), "--samples-per-period"),
         (("--demod-periods", "31"), "--demod-periods"),
         (("--tol", "0"), "--tol"),
         (("--k-xx", "abc"), "--k-xx"),

@@ -195,6 +195,13 @@ def test_simulator_rejects_bad_arguments():
         ident.simulate_forced(params, drive=drive, periods=2.5)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"^samples_per_period"):
         ident.simulate_forced(params, drive=drive, periods=3, samples_per_period=2)
+    # the fastest resonance, sqrt(10.45 + hypot(0.5, 0.5)) = 3.3402 rad/s, needs 8 samples per its
+    # period: at a drive of 1 rad/s that is ceil(8 * 3.3402 / 1) = 27 per drive period
+    slow = Drive.identification(omega=1.0, f=1.0)
+    assert ident.min_samples_per_period(params, omega=1.0) == 27
+    with pytest.raises(ValueError, match=r"^samples_per_period: must be a whole number >= 27"):
+        ident.simulate_forced(params, drive=slow, periods=3, samples_per_period=26)
+    assert ident.simulate_forced(params, drive=slow, periods=3, samples_per_period=27).t.size == 82
     with pytest.raises(ValueError, match=r"^params"):
         ident.simulate_forced(
             ResonatorParams(k_xx=10.0, k_yy=10.0, omega_x=0.1), drive=drive, periods=3
@@ -571,8 +578,12 @@ def test_random_suspensions_recovered(*, h, wn2, kxy, eps, f, omega1, ratio):
     for w in omegas:
         # free motion decays as e^{-eps t / 2}: settle to e^{-36}
         periods = math.ceil(72.0 / eps * w / (2 * math.pi))
+        spp = max(8, ident.min_samples_per_period(params, omega=w))
         run = ident.simulate_forced(
-            params, drive=Drive.identification(omega=w, f=f), periods=periods, samples_per_period=8
+            params,
+            drive=Drive.identification(omega=w, f=f),
+            periods=periods,
+            samples_per_period=spp,
         )
         states.append(run.state[-1])
         t, s = run.last_periods(2)

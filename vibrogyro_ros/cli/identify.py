@@ -30,7 +30,7 @@ the forcing of eq. (28)
 from rest (zero initial state) for --periods whole periods of the drive, once for each
 --omega. All quantities are per unit mass: stiffness k in rad^2/s^2 (k/m; a natural frequency
 w has k = w^2), eps in 1/s, f in m/s^2 (x, y in m), omega in rad/s. The linear model is
-integrated exactly, so --samples-per-period only sets the sample grid.
+integrated exactly (matrix exponential), so --samples-per-period only sets the sample grid.
 
 Then two identifications of (k_xx, k_yy, k_xy) from the simulated motion:
   * the paper's procedure: from the state (x, y, x', y') at the end of each run, the ellipse
@@ -131,9 +131,11 @@ def register(subparsers: Any) -> None:
     d.add_argument(
         "--samples-per-period",
         type=_whole,
-        default=64,
+        default=None,
         metavar="N",
-        help="sample grid, samples per drive period, >= 8 (default 64)",
+        help="sample grid, samples per drive period (default 64, or more when a drive is "
+        "much slower than the resonance: the simulator needs >= 8 samples per period of the "
+        "fastest natural frequency)",
     )
     m = p.add_argument_group("identification")
     m.add_argument(
@@ -177,7 +179,7 @@ def _check(args: argparse.Namespace) -> None:
         raise CliError(f"--omega: frequencies must be distinct, got {args.omega}")
     if args.periods < 1:
         raise CliError(f"--periods: must be >= 1, got {args.periods}")
-    if args.samples_per_period < 8:
+    if args.samples_per_period is not None and args.samples_per_period < 8:
         raise CliError(f"--samples-per-period: must be >= 8, got {args.samples_per_period}")
     if args.demod_periods is not None and not 1 <= args.demod_periods <= args.periods:
         raise CliError(
@@ -232,12 +234,21 @@ def identify(args: argparse.Namespace) -> dict[str, Any]:
     demod = args.demod_periods or max(1, args.periods // 2)
     states = []
     responses = []
+    grids = []
     for w in args.omega:
+        need = ident.min_samples_per_period(params, omega=w)
+        spp = args.samples_per_period or max(64, need)
+        if spp < need:
+            raise CliError(
+                f"--samples-per-period: {spp} is too coarse at omega={w:g}: the fastest "
+                f"natural frequency ({params.omega_max:.6g} rad/s) needs at least {need}"
+            )
+        grids.append(spp)
         run_ = ident.simulate_forced(
             params,
             drive=Drive.identification(omega=w, f=args.f),
             periods=args.periods,
-            samples_per_period=args.samples_per_period,
+            samples_per_period=spp,
         )
         states.append(run_.state[-1])
         t, s = run_.last_periods(demod)
@@ -286,7 +297,7 @@ def identify(args: argparse.Namespace) -> dict[str, Any]:
             "f": args.f,
             "omega": list(args.omega),
             "periods": args.periods,
-            "samples_per_period": args.samples_per_period,
+            "samples_per_period": grids,
             "initial_state": [0.0, 0.0, 0.0, 0.0],
         },
         "tests": tests,

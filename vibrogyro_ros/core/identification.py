@@ -27,8 +27,8 @@ Failures of the data (no real root of (40), no triple common to the tests, a deg
 line-shaped ellipse, a rank-deficient least-squares problem) are *results* with a ``status``
 and a ``message``, not exceptions; exceptions are reserved for invalid arguments.
 
-A simulator of the test run, :func:`simulate_forced`, integrates the constant-coefficient
-linear system exactly (matrix exponential of the system augmented with the drive oscillator).
+A simulator of the test run, :func:`simulate_forced`, runs the general model through the
+propagator (exact matrix exponential for these constant coefficients).
 """
 
 from __future__ import annotations
@@ -38,10 +38,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from vibrogyro_ros.core.params import Drive, ResonatorParams, check_state
+from vibrogyro_ros.core.params import (
+    MIN_SAMPLES_PER_PERIOD,
+    Drive,
+    ResonatorParams,
+    check_state,
+)
+from vibrogyro_ros.core.propagator import simulate
 
 #: Family label of the triples from parametrization (30), eqs. (39)/(40) (``h >= 0``).
 FAMILY_30 = 1
@@ -843,19 +848,14 @@ class ForcedRun:
         return self.t[-count - 1 : -1], self.state[-count - 1 : -1]
 
 
-def _augmented_matrix(params: ResonatorParams, drive: Drive) -> NDArray[np.float64]:
-    """System matrix of (x, y, ẋ, ẏ, sin ωt, cos ωt): the drive as an exact oscillator."""
-    w = drive.omega
-    A = np.zeros((6, 6))
-    A[0, 2] = A[1, 3] = 1.0
-    A[2, :4] = (-params.k_xx, -params.k_xy, -params.c_xx, -params.c_xy)
-    A[3, :4] = (-params.k_xy, -params.k_yy, -params.c_xy, -params.c_yy)
-    # a sin(ωt + p) = a cos p · sin ωt + a sin p · cos ωt
-    A[2, 4:] = (drive.amp_x * math.cos(drive.phase_x), drive.amp_x * math.sin(drive.phase_x))
-    A[3, 4:] = (drive.amp_y * math.cos(drive.phase_y), drive.amp_y * math.sin(drive.phase_y))
-    A[4, 5] = w
-    A[5, 4] = -w
-    return A
+def min_samples_per_period(params: ResonatorParams, *, omega: float) -> int:
+    """Fewest samples per drive period the propagator accepts for this suspension.
+
+    The propagator needs at least :data:`MIN_SAMPLES_PER_PERIOD` samples per period of the
+    fastest resonance ``ω_max``; a drive slower than the resonance needs proportionally more.
+    """
+    w = _positive("omega", omega)
+    return max(3, math.ceil(MIN_SAMPLES_PER_PERIOD * params.omega_max / w * (1.0 + 1e-12)))
 
 
 def simulate_forced(
@@ -866,11 +866,11 @@ def simulate_forced(
     samples_per_period: int = 64,
     state0: ArrayLike = (0.0, 0.0, 0.0, 0.0),
 ) -> ForcedRun:
-    """Exact samples of the linear constant-coefficient model (27)/(28), base at rest.
+    """Simulate one identification test, the model (27)/(28), base at rest (Ωz = 0).
 
-    The drive is appended to the state as the oscillator ``(sin ωt, cos ωt)``, so one
-    matrix exponential over a sample step propagates everything exactly (round-off grows
-    only linearly with the number of steps).
+    Runs the general model through :func:`vibrogyro_ros.core.propagator.simulate`; with
+    constant coefficients its step is the exact matrix exponential of the system augmented
+    with the drive oscillator, so the grid only sets where the state is reported.
 
     Parameters
     ----------
@@ -882,7 +882,7 @@ def simulate_forced(
     periods
         Whole drive periods to simulate, >= 1.
     samples_per_period
-        Sample grid, >= 3 (exact at any step; it only sets where the state is reported).
+        Samples per drive period, at least :func:`min_samples_per_period`.
     state0
         Initial ``(x, y, ẋ, ẏ)`` (the paper: zero).
     """
@@ -890,35 +890,23 @@ def simulate_forced(
         raise ValueError("params: the identification test needs the base at rest (Ωx=Ωy=W=0)")
     if isinstance(periods, bool) or int(periods) != periods or periods < 1:
         raise ValueError(f"periods: must be a whole number >= 1, got {periods!r}")
+    w = _positive("drive.omega", drive.omega)
+    need = min_samples_per_period(params, omega=w)
     if (
         isinstance(samples_per_period, bool)
         or int(samples_per_period) != samples_per_period
-        or samples_per_period < 3
+        or samples_per_period < need
     ):
         raise ValueError(
-            f"samples_per_period: must be a whole number >= 3, got {samples_per_period!r}"
+            f"samples_per_period: must be a whole number >= {need} (at least "
+            f"{MIN_SAMPLES_PER_PERIOD:g} per period of the fastest resonance, "
+            f"{params.omega_max:.6g} rad/s, at the drive {w:.6g} rad/s), "
+            f"got {samples_per_period!r}"
         )
-    w = _positive("drive.omega", drive.omega)
     s0 = check_state(state0)
-    n = int(periods) * int(samples_per_period)
-    dt = 2.0 * math.pi / w / samples_per_period
     m = int(samples_per_period)
-    A = _augmented_matrix(params, drive)
-    # Propagators over 1..m steps, each its own exponential; one period is then one batched
-    # product, and the error grows per period, not per sample.
-    powers = np.stack([scipy.linalg.expm(A * (j * dt)) for j in range(1, m + 1)])
-    phase = w * dt * np.arange(1, m + 1)
-    z = np.empty((n + 1, 6))
-    z[0, :4] = s0
-    z[0, 4:] = (0.0, 1.0)
-    for k in range(int(periods)):
-        block = powers @ z[k * m]
-        # The drive's own state is known exactly: resetting it keeps its phase from drifting.
-        block[:, 4] = np.sin(phase)
-        block[:, 5] = np.cos(phase)
-        block[-1, 4:] = (0.0, 1.0)
-        z[k * m + 1 : (k + 1) * m + 1] = block
-    t = np.arange(n + 1, dtype=np.float64) * dt
-    return ForcedRun(
-        t=t, state=z[:, :4].copy(), omega=w, samples_per_period=int(samples_per_period)
-    )
+    n = int(periods) * m
+    # Integer multiples of one step: every period ends exactly on a whole period.
+    t = np.arange(n + 1, dtype=np.float64) * (2.0 * math.pi / w / m)
+    blk = simulate(params, t=t, omega_z=np.zeros(n + 1), state0=s0, drive=drive)
+    return ForcedRun(t=blk.t, state=blk.state, omega=w, samples_per_period=m)
