@@ -17,11 +17,18 @@ damping ``ε`` applied as part of the forcing, drive ``f sin ωt`` on both axes)
   over one or several frequencies and reports residual, rank and condition number.
 
 Every formula printed in section 6 ((32), (34), (36), (37), (39), (40), (42), (43)) was checked
-numerically against the exact steady state and found correct as printed. Two facts found
-here and used only as documented extras: ``b = |H|/(ω a)`` is the same quantity as the
-printed ``b`` of (32) without its cancellation for thin ellipses, and the sign of ``H``
-tells which parametrization is the physical one ((30) with ``b > 0`` has ``H = +ωab``,
-(41) has ``H = −ωab``), see :attr:`CandidateSet.preferred_family`.
+numerically against the exact steady state and found correct as printed. Facts found here
+(not in the paper), each covered by a test:
+
+* ``b = |H|/(ω a)`` is the printed ``b`` of (32) without its cancellation for thin ellipses;
+* the sign of ``H`` tells which parametrization is the physical one ((30) with ``b > 0`` has
+  ``H = +ωab``, (41) has ``H = −ωab``); since (39) gives ``h >= 0`` and (43) ``h <= 0``, the
+  measured ``sign H`` is ``sign h`` (see :attr:`CandidateSet.preferred_family`);
+* with ``h = 0`` the drive direction (1, 1) is an eigenvector of the stiffness, the mass moves
+  on a line (``b = 0``) and neither method can identify the suspension from this drive
+  (reported as ``"degenerate"`` / rank-deficient, see :data:`DEGENERATE_RATIO`);
+* floating point makes the formulas scale-free: a 10 kHz device is identified to ~1e-15
+  relative without the dimensionless time the paper recommends.
 
 Failures of the data (no real root of (40), no triple common to the tests, a degenerate
 line-shaped ellipse, a rank-deficient least-squares problem) are *results* with a ``status``
