@@ -594,6 +594,7 @@ def test_random_suspensions_recovered(*, h, wn2, kxy, eps, f, omega1, ratio):
     assert sol is not None
     assert (sol.k_xx, sol.k_yy, sol.k_xy) == pytest.approx((wn2 + h, wn2 - h, kxy), abs=1e-6)
     assert all(t.preferred_family == sol.family for t in res.tests)
+    assert all(t.preferred_family == (1 if h > 0 else -1) for t in res.tests)  # sign H = sign h
     ls = ident.identify_least_squares(responses, f=f, eps=eps)
     assert ls.status == "ok"
     assert (ls.k_xx, ls.k_yy, ls.k_xy) == pytest.approx((wn2 + h, wn2 - h, kxy), abs=1e-6)
