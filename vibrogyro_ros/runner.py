@@ -152,6 +152,7 @@ class _Monitor:
     status: dict[str, str] = field(default_factory=dict)
     identification: dict[str, dict[str, str]] = field(default_factory=dict)
     last_msg_wall: float = 0.0
+    imu_msgs: list[Any] = field(default_factory=list)  # raw Imu, when keep_messages
 
 
 class NodeProcess:
@@ -199,8 +200,9 @@ class RunError(RuntimeError):
 class Runner:
     """Runs one mode's node set and monitors it (see the module docstring)."""
 
-    def __init__(self, options: RunOptions) -> None:
+    def __init__(self, options: RunOptions, *, keep_messages: bool = False) -> None:
         self.opt = options
+        self.keep_messages = keep_messages
         self.env = loopback_env()
         # the runner's own participant must use the same loopback set-up as the children
         for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTDDS_DEFAULT_PROFILES_FILE"):
@@ -225,6 +227,8 @@ class Runner:
             ns, w, a = cv.imu_rate_angle(m)
             mon.last_msg_wall = time.monotonic()
             mon.imu.append((ns, w, a, mon.last_msg_wall))
+            if self.keep_messages:
+                mon.imu_msgs.append(m)
 
         def on_truth(m: Imu) -> None:
             ns, w, a = cv.imu_rate_angle(m)
