@@ -555,7 +555,7 @@ def test_least_squares_residual_flags_inconsistent_data():
 
 
 @settings(
-    max_examples=40,
+    max_examples=100,
     deadline=None,
     derandomize=True,
     suppress_health_check=[HealthCheck.filter_too_much],
