@@ -418,6 +418,45 @@ class _Grid:
 # --- free oscillation: eqs. (8) and (22) -----------------------------------------------------
 
 
+def _solve_spd(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Solve many small SPD systems ``a[k] x = b[k]`` by Cholesky, row by row of the batch.
+
+    Written out (loops over the matrix order, not the batch) so that each system's result
+    depends only on its own numbers: block-split invariance down to the last bit.
+    """
+    n = a.shape[1]
+    low = np.zeros_like(a)
+    for j in range(n):
+        diag = a[:, j, j] - np.sum(low[:, j, :j] ** 2, axis=1)
+        low[:, j, j] = np.sqrt(np.maximum(diag, 1e-300))
+        for i in range(j + 1, n):
+            low[:, i, j] = (a[:, i, j] - np.sum(low[:, i, :j] * low[:, j, :j], axis=1)) / low[
+                :, j, j
+            ]
+    z = np.empty_like(b)
+    for i in range(n):
+        z[:, i] = (b[:, i] - np.sum(low[:, i, :i, None] * z[:, :i], axis=1)) / low[:, i, i, None]
+    x = np.empty_like(b)
+    for i in reversed(range(n)):
+        x[:, i] = (z[:, i] - np.sum(low[:, i + 1 :, i, None] * x[:, i + 1 :], axis=1)) / low[
+            :, i, i, None
+        ]
+    return x
+
+
+def _transpose_into(dst: FloatArray, src: FloatArray) -> None:
+    """``dst[:] = src.T`` in cache-sized pieces (a strided copy is slow in one go)."""
+    for a in range(0, src.shape[0], _T_CHUNK):
+        dst[:, a : a + _T_CHUNK] = src[a : a + _T_CHUNK].T
+
+
+_ROWS = ("t", "x", "y", "vx", "vy", "fx", "fy")
+#: Samples per internal chunk of intervals (per-sample passes in cache, few Python calls).
+_CHUNK = 65536
+#: Rows per piece of a transposing copy.
+_T_CHUNK = 8192
+
+
 class FreeOscillationEstimator:
     """Rate by eq. (22) and angle by eq. (8) from free (or known-forced) oscillation.
 
@@ -431,17 +470,20 @@ class FreeOscillationEstimator:
             raise ValueError("config: must be a FreeEstimatorConfig")
         self.config = config
         p = config.params
-        m, d = config.decimation, config.poly_degree
+        m = config.decimation
         self._ref = m // 2
         # Local time τ in half-interval units, 0 at the reference sample: well-scaled basis.
         half = 0.5 * m
-        tau = (np.arange(m) - self._ref) / half
-        self._basis = np.vander(tau, 2 * d + 1, increasing=True)  # (M, 2d+1) moments
-        self._fit_basis = np.ascontiguousarray(self._basis[:, : d + 1])
-        # Antiderivative basis: ∫_0^τ p dτ' in seconds, for the angle residuals.
-        self._int_basis = np.stack(
-            [tau ** (j + 1) / (j + 1) * half * config.dt for j in range(d + 1)], axis=1
-        )
+        self._tau = (np.arange(m) - self._ref) / half
+        # The pattern angle is evaluated on a sub-grid that contains the reference sample,
+        # at most a quarter period apart (safe unwrapping for |Ωz| < ωn/2), ~8 per interval.
+        quarter = int(0.25 * 2.0 * math.pi / p.omega_max / config.dt)
+        stride = max(1, min(m // 8, quarter))
+        self._pos = slice(self._ref % stride, m, stride)  # a view, not a copy
+        self._iref = self._ref // stride
+        self._tau_p = self._tau[self._pos]
+        self._n_pos = self._tau_p.size
+        self._half_dt = half * config.dt
         eps = 0.5 * (p.c_xx + p.c_yy)
         self._half_eps = 0.5 * eps
         self._wd2 = p.omega_n**2 - 0.25 * eps * eps
@@ -454,32 +496,33 @@ class FreeOscillationEstimator:
         self._n = 0  # samples received
         self._s = 0  # global index of the first sample of the pending interval
         self._b = 0  # global index of the first buffered sample (s - min(3, s))
-        self._buf_t = np.empty(0)
-        self._buf_s = np.empty((0, 4))
-        self._buf_f = np.empty((0, 2))
+        self._buf = np.empty((len(_ROWS), 0))  # rows t, x, y, vx, vy, fx, fy
+        self._forced = False  # a force has been given (else its torque is skipped)
         self._h_s = 0.0  # h at global sample s
         self._theta_ref = 0.0  # 2θ at the first sample (wrapped)
-        self._theta_last = 0.0  # wrapped 2θ at sample s - 1
-        self._turns = 0  # 2π turns of 2θ at sample s - 1
+        self._theta_last = 0.0  # wrapped 2θ at the last sub-grid sample before s
+        self._turns = 0.0  # 2π turns of 2θ there (an integer, exact in a float)
 
     # -- per-sample quantities --
-    def _torque(self, s: FloatArray, f: FloatArray) -> FloatArray:
+    def _torque(self, rows: FloatArray, big_h: FloatArray) -> FloatArray:
         """dh/dt: torque per unit mass of damping, suspension and drive (no Ωz needed)."""
         p = self.config.params
-        x, y, vx, vy = s[:, 0], s[:, 1], s[:, 2], s[:, 3]
-        q = x * f[:, 1] - y * f[:, 0]
+        x, y, vx, vy = rows[1], rows[2], rows[3], rows[4]
         if p.c_xx == p.c_yy and p.c_xy == 0.0:
-            if p.c_xx != 0.0:
-                q -= p.c_xx * (x * vy - y * vx)
+            q = -p.c_xx * big_h  # isotropic: −ε H
         else:
-            q += p.c_xx * y * vx - p.c_yy * x * vy - p.c_xy * (x * vx - y * vy)
+            q = p.c_xx * y * vx - p.c_yy * x * vy - p.c_xy * (x * vx - y * vy)
+        if self._forced:
+            q = q + (x * rows[6] - y * rows[5])
         if p.k_xy != 0.0:
-            q -= p.k_xy * (x * x - y * y)
+            q = q - p.k_xy * (x * x - y * y)
         if p.k_xx != p.k_yy:
-            q += (p.k_xx - p.k_yy) * x * y
-        return q
+            q = q + (p.k_xx - p.k_yy) * x * y
+        return np.asarray(q)
 
-    def _pattern(self, s: FloatArray, w: FloatArray | np.float64) -> tuple[FloatArray, FloatArray]:
+    def _pattern(
+        self, x: FloatArray, y: FloatArray, vx: FloatArray, vy: FloatArray, w: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
         """Doubled pattern angle 2θ (wrapped) and ellipticity, eq. (8) generalised.
 
         In the inertial complex form (digest §7), ζ = e^{−εt/2} ψ with ψ̈ + σ² ψ = 0,
@@ -489,22 +532,30 @@ class FreeOscillationEstimator:
         ``w = ż + iΩz z + (ε/2) z`` (inertial, decay-free velocity), and ``arg(P N) =
         arg(p n) + arg σ``: so ``2θ = arg(σ² z² + w²) − ½ arg σ²``. Without the WKB factor
         a varying Ωz leaves an error ¼ εΔΩz/ωd² in θ. For ε = 0 this is exactly (8) with
-        inertial velocities.
-        Ellipticity ``(a² − b²)/(a² + b²) = |σ² z² + w²| / (|w|² + |σ²| r²)``.
+        inertial velocities. Ellipticity ``(a² − b²)/(a² + b²) = |σ² z² + w²| / (|w|² +
+        |σ²| r²)``.
         """
-        x, y = s[..., 0], s[..., 1]
-        ux = s[..., 2] - w * y + self._half_eps * x
-        uy = s[..., 3] + w * x + self._half_eps * y
+        he = self._half_eps
+        ux = vx - w * y
+        uy = vy + w * x
+        if he != 0.0:
+            ux = ux + he * x
+            uy = uy + he * y
         a = self._wd2
-        b = 2.0 * self._half_eps * w  # ε Ωz
         xx, xy2 = x * x - y * y, 2.0 * x * y
-        num = a * xy2 - b * xx + 2.0 * ux * uy
-        den = a * xx + b * xy2 + ux * ux - uy * uy
+        num = a * xy2 + 2.0 * ux * uy
+        den = a * xx + ux * ux - uy * uy
+        if he != 0.0:
+            b = 2.0 * he * w  # ε Ωz
+            num = num - b * xx
+            den = den + b * xy2
         theta2 = np.arctan2(num, den)
-        if self._half_eps != 0.0:
-            theta2 = theta2 + 0.5 * np.arctan2(b, a)
+        if he != 0.0:
+            # ½ arctan(b/a) by its series: b/a ≤ (ε/ωn)(|Ωz|/ωn), error (b/a)⁵/10.
+            r = b / a
+            theta2 = theta2 + 0.5 * r * (1.0 - r * r * (1.0 / 3.0 - 0.2 * r * r))
         mod = np.hypot(num, den)
-        norm = ux * ux + uy * uy + np.hypot(a, b) * (x * x + y * y)
+        norm = ux * ux + uy * uy + math.hypot(a, 0.0) * (x * x + y * y)
         ellip = mod / np.where(norm > 0.0, norm, 1.0)
         return np.asarray(theta2), np.asarray(ellip)
 
@@ -525,28 +576,56 @@ class FreeOscillationEstimator:
         n_new = tt.shape[0]
         if n_new == 0:
             return Estimates.empty()
-        if ff is None:
-            ff = np.zeros((n_new, 2))
         cfg = self.config
         if self._n == 0:
-            x0, y0, vx0, vy0 = ss[0]
-            r0 = x0 * x0 + y0 * y0
-            self._h_s = x0 * vy0 - y0 * vx0 + cfg.omega_z0 * r0
-            self._theta_ref = float(self._pattern(ss[0], np.float64(cfg.omega_z0))[0])
+            x0, y0, vx0, vy0 = (float(v) for v in ss[0])
+            w0 = cfg.omega_z0
+            self._h_s = x0 * vy0 - y0 * vx0 + w0 * (x0 * x0 + y0 * y0)
+            th0, _ = self._pattern(*(np.asarray(v) for v in (x0, y0, vx0, vy0, w0)))
+            self._theta_ref = float(th0)
             self._theta_last = self._theta_ref
-        self._buf_t = np.concatenate([self._buf_t, tt])
-        self._buf_s = np.concatenate([self._buf_s, ss])
-        self._buf_f = np.concatenate([self._buf_f, ff])
+        old = self._buf.shape[1]
+        buf = np.empty((len(_ROWS), old + n_new))
+        buf[:, :old] = self._buf
+        buf[0, old:] = tt
+        _transpose_into(buf[1:5, old:], ss)
+        if ff is None or not np.any(ff):
+            # A zero force adds exactly ±0 to the torque: skipping it changes no bit.
+            buf[5:7, old:] = 0.0
+        else:
+            _transpose_into(buf[5:7, old:], ff)
+            self._forced = True
+        self._buf = buf
         self._n += n_new
 
         m = cfg.decimation
-        s0, b = self._s, self._b
-        k = (self._n - _Q_HALF - s0) // m if self._n >= 8 else 0
-        if k <= 0:
+        k_all = (self._n - _Q_HALF - self._s) // m if self._n >= 8 else 0
+        if k_all <= 0:
             return Estimates.empty()
+        # Work through cache-sized chunks of whole intervals: the per-sample passes are
+        # memory-bound on long blocks, and the result does not depend on the chunking.
+        per = max(1, _CHUNK // m)
+        parts = []
+        b = self._b
+        for k0 in range(0, k_all, per):
+            parts.append(self._intervals(buf, b, min(per, k_all - k0)))
+        # Keep 3 samples of look-back for the centred rule.
+        new_b = self._s - min(3, self._s)
+        self._buf = buf[:, new_b - b :].copy()
+        self._b = new_b
+        return parts[0] if len(parts) == 1 else Estimates.concat(parts)
+
+    def _intervals(self, buf: FloatArray, b: int, k: int) -> Estimates:
+        """Estimate over the next k intervals (buffer ``buf`` starts at global sample b)."""
+        cfg = self.config
+        m = cfg.decimation
+        s0 = self._s
         n_use = k * m
+        lb = s0 - min(3, s0)  # look-back start (global)
         hi = s0 + n_use + _Q_HALF  # exclusive global end of the samples the steps need
-        q = self._torque(self._buf_s[: hi - b], self._buf_f[: hi - b])
+        rows = buf[:, lb - b : hi - b]
+        big_h = rows[1] * rows[4] - rows[2] * rows[3]  # H = x ẏ − y ẋ, eq. (19)
+        q = self._torque(rows, big_h)
 
         # Steps s0 .. s0+n_use-1 of the cumulative integral of q (8th order).
         inc = np.empty(n_use)
@@ -554,58 +633,78 @@ class FreeOscillationEstimator:
         for i in range(s0, min(3, s0 + n_use)):  # stream start: one-sided rules
             inc[i - s0] = cfg.dt * float(_W_START[i] @ q[0:8])
         if first_mid < s0 + n_use:
-            qq = q[first_mid - 3 - b : hi - b]
+            qq = q[first_mid - 3 - lb :]
             inc[first_mid - s0 :] = cfg.dt * np.correlate(qq, _W_MID, mode="valid")
         h_all = np.cumsum(np.concatenate([[self._h_s], inc]))
-        h = h_all[:-1].reshape(k, m)
 
-        lo = s0 - b
-        sv = self._buf_s[lo : lo + n_use].reshape(k, m, 4)
-        tv = self._buf_t[lo : lo + n_use].reshape(k, m)
-        x, y, vx, vy = sv[..., 0], sv[..., 1], sv[..., 2], sv[..., 3]
+        lo = s0 - lb
+        sl = slice(lo, lo + n_use)
+        x, y = rows[1, sl].reshape(k, m), rows[2, sl].reshape(k, m)
         r2 = x * x + y * y
-        g = h - (x * vy - y * vx)  # = r² Ωz, eq. (22) multiplied out
+        g = h_all[:-1].reshape(k, m) - big_h[sl].reshape(k, m)  # = r² Ωz, eq. (22)
 
-        # Weighted least squares of r² p(τ) = g: normal equations from the moment basis.
+        # Weighted least squares of r² p(τ) = g over each interval, via normal equations.
         d = cfg.poly_degree
-        mom = np.einsum("km,mj->kj", r2 * r2, self._basis)  # (K, 2d+1)
+        tau = self._tau
+        w4 = r2 * r2
+        wg = r2 * g
+        mom = np.empty((k, 2 * d + 1))
+        rhs = np.empty((k, d + 1, 2))
+        mom[:, 0] = w4.sum(axis=1)
+        rhs[:, 0, 0] = wg.sum(axis=1)
+        for j in range(1, 2 * d + 1):
+            w4 = w4 * tau
+            mom[:, j] = w4.sum(axis=1)
+            if j <= d:
+                wg = wg * tau
+                rhs[:, j, 0] = wg.sum(axis=1)
+        gg = np.einsum("km,km->k", g, g)
         idx = np.arange(d + 1)
         normal = mom[:, idx[:, None] + idx[None, :]]  # Hankel (K, d+1, d+1)
-        rhs = np.einsum("km,mj->kj", r2 * g, self._fit_basis)  # (K, d+1)
-        scale = np.mean(r2 + (vx * vx + vy * vy) / self._wd2, axis=1)  # ~ a² + b²
-        ill = (mom[:, 0] <= 1e-8 * m * scale * scale) | ~(scale > 0.0)
+        pos = self._pos
+        xp, yp = x[:, pos], y[:, pos]
+        vxp = rows[3, sl].reshape(k, m)[:, pos]
+        vyp = rows[4, sl].reshape(k, m)[:, pos]
+        scale = np.mean(xp * xp + yp * yp + (vxp * vxp + vyp * vyp) / self._wd2, axis=1)
+        ill = ~(mom[:, 0] > 1e-8 * m * scale * scale)
         normal[ill] = np.eye(d + 1)
-        rhs[ill] = 0.0
-        e0 = np.zeros((k, d + 1, 1))
-        e0[:, 0, 0] = 1.0
-        sol = np.linalg.solve(normal, np.concatenate([rhs[..., None], e0], axis=2))
-        coef = sol[..., 0]  # (K, d+1)
-        inv00 = sol[:, 0, 1]
-        w_all = np.einsum("kj,mj->km", coef, self._fit_basis)  # fitted Ωz, every sample
-        res = r2 * w_all - g
-        sigma2 = np.sum(res * res, axis=1) / (m - d - 1)
+        rhs[ill, :, 0] = 0.0
+        rhs[:, :, 1] = 0.0
+        rhs[:, 0, 1] = 1.0
+        sol = _solve_spd(normal, rhs)
+        coef = sol[:, :, 0]  # (K, d+1)
+        # Σ res² = Σ g² − cᵀ b at the least-squares solution.
+        sse = np.maximum(gg - np.sum(coef * rhs[:, :, 0], axis=1), 0.0)
         rate = coef[:, 0].copy()
-        rate_var = sigma2 * inv00
+        rate_var = sse / (m - d - 1) * sol[:, 0, 1]
         rate[ill] = np.nan
         rate_var[ill] = np.nan
 
+        # Fitted Ωz and its integral on the sub-grid (Horner).
+        tp = self._tau_p
+        w_p = np.repeat(coef[:, d : d + 1], self._n_pos, axis=1)
+        i_p = w_p / (d + 1)
+        for j in range(d - 1, -1, -1):
+            w_p = w_p * tp + coef[:, j : j + 1]
+            i_p = i_p * tp + coef[:, j : j + 1] / (j + 1)
+        i_p = i_p * (tp * self._half_dt)
+        w_p[ill] = 0.0
+
         # Pattern angle, eq. (8), unwrapped with an integer turn count.
-        th2, ellip_all = self._pattern(sv, np.where(ill[:, None], 0.0, w_all))
+        th2, ellip_p = self._pattern(xp, yp, vxp, vyp, w_p)
         th = th2.reshape(-1)
-        prev = np.empty_like(th)
-        prev[0] = self._theta_last
-        prev[1:] = th[:-1]
-        turns = self._turns + np.cumsum(np.rint((prev - th) / (2.0 * np.pi)).astype(np.int64))
-        th_u = th + 2.0 * np.pi * turns
+        dth = np.diff(th, prepend=self._theta_last)
+        turns = self._turns + np.cumsum(np.rint(dth * (-0.5 / np.pi)))
+        th_u = th + (2.0 * np.pi) * turns
         self._theta_last = float(th[-1])
-        self._turns = int(turns[-1])
-        phi = (cfg.phi0 - 0.5 * (th_u - self._theta_ref)).reshape(k, m)
-        ref = self._ref
-        ares = phi - phi[:, ref : ref + 1] - np.einsum("kj,mj->km", coef, self._int_basis)
-        angle_var = np.sum(ares * ares, axis=1) / (m - 1)
+        self._turns = float(turns[-1])
+        phi = (cfg.phi0 - 0.5 * (th_u - self._theta_ref)).reshape(k, self._n_pos)
+        ir = self._iref
+        ares = phi - phi[:, ir : ir + 1] - i_p
+        angle_var = np.sum(ares * ares, axis=1) / max(self._n_pos - 1, 1)
 
         # Flags.
-        ellip = ellip_all[:, ref]
+        ellip = ellip_p[:, ir]
         flags = np.zeros(k, dtype=np.uint8)
         flags[ill] |= np.uint8(Flag.ILL_CONDITIONED)
         flags[~(ellip >= cfg.min_ellipticity)] |= np.uint8(Flag.NEAR_CIRCULAR)
@@ -616,22 +715,15 @@ class FreeOscillationEstimator:
                 flags[np.abs(rate) < lock] |= np.uint8(Flag.LOCK_IN)
 
         out = Estimates(
-            t=tv[:, ref].copy(),
+            t=rows[0, sl].reshape(k, m)[:, self._ref].copy(),
             rate=rate,
-            angle=phi[:, ref].copy(),
+            angle=phi[:, ir].copy(),
             rate_var=rate_var,
             angle_var=angle_var,
             flags=flags,
         )
-        # Advance: keep 3 samples of look-back for the centred rule.
         self._h_s = float(h_all[-1])
         self._s = s0 + n_use
-        new_b = self._s - min(3, self._s)
-        cut = new_b - b
-        self._buf_t = self._buf_t[cut:]
-        self._buf_s = self._buf_s[cut:]
-        self._buf_f = self._buf_f[cut:]
-        self._b = new_b
         return out
 
 
