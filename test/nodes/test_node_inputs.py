@@ -1,0 +1,235 @@
+"""Node level: bad input is rejected and never reaches the core; bad parameters are refused.
+
+Every test runs real rclpy nodes in this process with their own Context (DDS on loopback,
+see conftest.py) and talks to them through topics and the parameter API.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64MultiArray
+
+from vibrogyro_ros import conversions as cv
+from vibrogyro_ros.core.pipeline import SimConfig, SimCore
+from vibrogyro_ros.nodes.common import LATCHED_QOS, OUTPUT_QOS, STREAM_QOS
+from vibrogyro_ros.nodes.estimator_node import EstimatorNode
+from vibrogyro_ros.nodes.profile_node import ProfileNode
+from vibrogyro_ros.nodes.sim_node import SimNode
+
+pytestmark = pytest.mark.timeout(120)
+
+
+@pytest.fixture
+def ctx() -> Iterator[Context]:
+    c = Context()
+    rclpy.init(context=c, args=[])
+    yield c
+    c.try_shutdown()
+
+
+def _spin_until(
+    ex: SingleThreadedExecutor, pred: Callable[[], bool], timeout: float = 30.0
+) -> None:
+    deadline = time.monotonic() + timeout
+    while not pred():
+        assert time.monotonic() < deadline, "condition not reached"
+        ex.spin_once(timeout_sec=0.05)
+
+
+def _executor(ctx: Context, *nodes: Node) -> SingleThreadedExecutor:
+    ex = SingleThreadedExecutor(context=ctx)
+    for n in nodes:
+        ex.add_node(n)
+    return ex
+
+
+def test_sim_rejects_bad_profile_samples_and_keeps_running(
+    ctx: Context, capfd: pytest.CaptureFixture[str]
+) -> None:
+    sim = SimNode(
+        context=ctx,
+        parameter_overrides=[
+            Parameter("duration", value=0.2),
+            Parameter("wait_for_monitors", value=1),
+        ],
+    )
+    probe = Node("probe", context=ctx)
+    pub = probe.create_publisher(Vector3Stamped, "angular_rate_profile", STREAM_QOS)
+    truth: list[tuple[int, float, float]] = []
+    probe.create_subscription(
+        Imu, "imu_truth", lambda m: truth.append(cv.imu_rate_angle(m)), OUTPUT_QOS
+    )
+    # the sim starts once its monitors (imu_truth and /clock readers) are there
+    probe.create_subscription(Clock, "/clock", lambda m: None, OUTPUT_QOS)
+    ex = _executor(ctx, sim, probe)
+    _spin_until(ex, lambda: pub.get_subscription_count() >= 1)
+    omega_n = SimConfig().omega_n
+    knots = [
+        (0.0, 0.0),
+        (0.1, 0.1),
+        (0.15, math.nan),  # not finite
+        (0.15, math.inf),
+        (0.15, 1.01 * omega_n),  # |Ωz| >= ωn: outside the model
+        (0.05, 0.0),  # stamp going backwards
+        (0.3, 0.2),
+    ]
+    for t, w in knots:
+        pub.publish(cv.rate_msg(t, (0.0, 0.0, w)))
+    _spin_until(ex, lambda: sim._core.done)
+    _spin_until(ex, lambda: len(truth) >= 20)
+    rates = np.array([w for _, w, _ in truth])
+    # only the accepted knots (0,0) (0.1,0.1) (0.3,0.2) were integrated
+    assert np.all(np.isfinite(rates))
+    t_s = np.array([ns for ns, _, _ in truth]) * 1e-9
+    assert rates == pytest.approx(np.interp(t_s, [0.0, 0.1, 0.3], [0.0, 0.1, 0.2]), abs=1e-12)
+    err = capfd.readouterr().err
+    n_warn = err.count("angular_rate_profile sample rejected")
+    # four bad samples, one warning: rate-limited
+    assert 1 <= n_warn < 4
+    sim.destroy_node()
+    probe.destroy_node()
+
+
+def test_sim_waits_for_knots_and_never_extrapolates(ctx: Context) -> None:
+    sim = SimNode(
+        context=ctx,
+        parameter_overrides=[
+            Parameter("duration", value=1.0),
+            Parameter("batch_samples", value=320),
+        ],
+    )
+    probe = Node("probe", context=ctx)
+    pub = probe.create_publisher(Vector3Stamped, "angular_rate_profile", STREAM_QOS)
+    batches: list[np.ndarray] = []
+    probe.create_subscription(
+        Float64MultiArray,
+        "mass_state_batch",
+        lambda m: batches.append(cv.batch_rows(m).copy()),
+        STREAM_QOS,
+    )
+    ex = _executor(ctx, sim, probe)
+    _spin_until(ex, lambda: pub.get_subscription_count() >= 1)
+    _spin_until(ex, lambda: sim._batch_pub.get_subscription_count() >= 1)
+    for t in (0.0, 0.25):
+        pub.publish(cv.rate_msg(t, (0.0, 0.0, 0.5)))
+    _spin_until(ex, lambda: sim._core.samples > 0)
+    # give the node the chance to run ahead: it must stop at the last block covered by 0.25 s
+    deadline = time.monotonic() + 1.0
+    while time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.05)
+    dt = sim._core.config.dt
+    last_t = max(float(b[-1, 0]) for b in batches) if batches else 0.0
+    assert 0.0 < last_t <= 0.25 + 1e-12
+    assert last_t > 0.25 - 320 * dt
+    sim.destroy_node()
+    probe.destroy_node()
+
+
+def test_parameter_updates_refused_with_reason(ctx: Context) -> None:
+    sim = SimNode(
+        context=ctx,
+        parameter_overrides=[Parameter("mode", value="forced"), Parameter("eps", value=10.0)],
+    )
+    est = EstimatorNode(context=ctx)
+    prof = ProfileNode(context=ctx)
+    # out of the declared range (FloatingPointRange)
+    r = sim.set_parameters([Parameter("eps", value=-1.0)])[0]
+    assert not r.successful and r.reason
+    # in range, but the configuration's own validator refuses it: forced mode needs ε > 0
+    r = sim.set_parameters([Parameter("eps", value=0.0)])[0]
+    assert not r.successful and r.reason.startswith("eps:")
+    # read-only: the time grid cannot change while running
+    r = sim.set_parameters([Parameter("omega_n", value=100.0)])[0]
+    assert not r.successful
+    # a valid update is accepted and applied
+    r = sim.set_parameters([Parameter("eps", value=5.0)])[0]
+    assert r.successful
+    assert sim._cfg.sim.eps == 5.0
+    r = est.set_parameters([Parameter("decimation", value=4)])[0]
+    assert not r.successful and r.reason.startswith("decimation:")
+    r = prof.set_parameters([Parameter("profile", value="square")])[0]
+    assert not r.successful and r.reason.startswith("profile:")
+    r = prof.set_parameters([Parameter("frequency", value=0.0)])[0]
+    assert not r.successful
+    for n in (sim, est, prof):
+        n.destroy_node()
+
+
+def _batches(n_batches: int) -> list[bytes]:
+    core = SimCore(
+        config=SimConfig(
+            rate_source="parameter",
+            omega_z=0.5,
+            duration=1.0,
+            initial_state=(1e-6, 0.0, 0.0, 3e-4),
+        )
+    )
+    out = []
+    for _ in range(n_batches):
+        b = core.next_block()
+        assert b is not None
+        out.append(cv.batch_cdr(b.t, b.state, b.force))
+    return out
+
+
+def test_estimator_detects_gap_and_rejects_malformed_batches(
+    ctx: Context, capfd: pytest.CaptureFixture[str]
+) -> None:
+    est = EstimatorNode(context=ctx, parameter_overrides=[Parameter("omega_z0", value=0.5)])
+    probe = Node("probe", context=ctx)
+    pub = probe.create_publisher(Float64MultiArray, "mass_state_batch", STREAM_QOS)
+    status: list[dict[str, str]] = []
+    probe.create_subscription(
+        DiagnosticArray,
+        "estimator_status",
+        lambda m: status.append(cv.diagnostic_values(m.status[0])),
+        LATCHED_QOS,
+    )
+    imu: list[tuple[int, float, float]] = []
+    probe.create_subscription(Imu, "imu", lambda m: imu.append(cv.imu_rate_angle(m)), OUTPUT_QOS)
+    ex = _executor(ctx, est, probe)
+    _spin_until(ex, lambda: pub.get_subscription_count() >= 1)
+    b = _batches(4)
+    pub.publish(b[0])
+    pub.publish(b[1])
+    _spin_until(ex, lambda: len(status) >= 2)
+    assert status[-1]["gaps"] == "0"
+    pub.publish(b[3])  # batch 2 lost
+    _spin_until(ex, lambda: len(status) >= 3)
+    assert status[-1]["gaps"] == "1"
+    assert status[-1]["missing_samples"] == "320"
+    # malformed: wrong layout label, and a NaN inside
+    bad = Float64MultiArray()
+    bad.data = [1.0, 2.0]
+    pub.publish(bad)
+    rows = cv.batch_rows(cv.batch_msg(np.array([2.0]), np.full((1, 4), math.nan)))
+    pub.publish(cv.batch_cdr(rows[:, 0], rows[:, 1:5], rows[:, 5:7]))
+    # one more good batch after the bad ones: the node is alive and processed it
+    pub.publish(_batches(5)[4])
+    _spin_until(ex, lambda: len(status) >= 4)
+    err = capfd.readouterr().err
+    assert "gap in mass_state_batch" in err
+    assert "mass_state_batch rejected" in err
+    # the malformed batches changed nothing: only the good one counted
+    assert status[-1]["batches"] == "4" and status[-1]["gaps"] == "1"
+    # the estimates after the gap are still right (re-initialized from the last rate)
+    # 640 samples before the gap, 640 after: 19 outputs of 32 samples each side
+    _spin_until(ex, lambda: len(imu) >= 38)
+    rates = np.array([w for _, w, _ in imu])
+    assert np.all(np.abs(rates - 0.5) < 1e-6)
+    est.destroy_node()
+    probe.destroy_node()
