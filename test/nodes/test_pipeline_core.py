@@ -1,0 +1,127 @@
+"""The pure stream logic behind sim_node and estimator_node (no DDS)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vibrogyro_ros.core.pipeline import (
+    EstimatorCore,
+    EstimatorNodeConfig,
+    SimConfig,
+    SimCore,
+    identify_schedule,
+    output_indices,
+)
+
+
+def _drain(core: SimCore) -> list:  # type: ignore[type-arg]
+    out = []
+    while (b := core.next_block()) is not None:
+        out.append(b)
+    return out
+
+
+def test_blocks_join_without_gaps_and_stop_at_duration() -> None:
+    cfg = SimConfig(rate_source="parameter", omega_z=0.7, duration=0.1, batch_samples=100)
+    blocks = _drain(SimCore(config=cfg))
+    t = np.concatenate([b.t for b in blocks])
+    assert t[0] == 0.0 and t[-1] == pytest.approx(0.1)
+    assert np.allclose(np.diff(t), cfg.dt, rtol=0, atol=1e-15)
+    assert len(t) == round(0.1 / cfg.dt) + 1
+    assert all(len(b.t) == 100 for b in blocks[:-1])
+    # initial state published first, exactly
+    assert blocks[0].state[0].tolist() == list(cfg.initial_state)
+    assert np.all(blocks[0].omega[:, 2] == 0.7)
+
+
+def test_blocks_wait_for_covering_knots_and_are_independent_of_their_arrival() -> None:
+    cfg = SimConfig(duration=0.2, batch_samples=64)
+    knots = [(k * 0.01, 0.3 * math.sin(k * 0.1)) for k in range(25)]
+    early = SimCore(config=cfg)
+    for t, w in knots:
+        assert early.push_knot(t, w) is None
+    ref = _drain(early)
+    late = SimCore(config=cfg)
+    got = []
+    for t, w in knots:  # one knot at a time: blocks come out only when covered
+        late.push_knot(t, w)
+        while (b := late.next_block()) is not None:
+            assert b.t[-1] <= t
+            got.append(b)
+    assert len(got) == len(ref)
+    for a, b in zip(got, ref, strict=True):
+        assert np.array_equal(a.state, b.state) and np.array_equal(a.t, b.t)
+
+
+def test_identify_schedule_and_forcing_restart() -> None:
+    tests = identify_schedule(omegas=(3.0, 4.0), periods=30.0, dt=0.01)
+    assert tests[0].t_start == 0.0
+    assert tests[0].n_samples == math.ceil(30 * 2 * math.pi / 3.0 / 0.01)
+    assert tests[1].t_start == pytest.approx(tests[0].n_samples * 0.01)
+    cfg = SimConfig(
+        mode="identify",
+        omega_n=math.sqrt(10.45),
+        h=0.5,
+        k_xy=0.5,
+        eps=2.0,
+        drive_amplitude=1.0,
+        samples_per_period=16,
+        batch_samples=500,
+        initial_state=(0.0, 0.0, 0.0, 0.0),
+    )
+    blocks = _drain(SimCore(config=cfg))
+    t = np.concatenate([b.t for b in blocks])
+    f = np.concatenate([b.force for b in blocks])
+    k1 = round(cfg.tests[1].t_start / cfg.dt)
+    # no block straddles the switch; the drive restarts at phase 0: f sin ω(t - t1)
+    assert any(b.t[-1] == t[k1] for b in blocks)
+    assert f[k1 + 1, 0] == pytest.approx(math.sin(4.0 * cfg.dt), rel=1e-9)
+
+
+def test_output_indices_pick_the_estimator_reference_samples() -> None:
+    idx = output_indices(k0=0, n=100, decimation=32)
+    assert idx.tolist() == [16, 48, 80]
+    # the same samples whatever the block boundaries
+    got = [k0 + i for k0 in range(0, 100, 7) for i in output_indices(k0=k0, n=7, decimation=32)]
+    assert got == [16, 48, 80]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"mode": "spin"}, "mode"),
+        ({"mode": "forced", "eps": 0.0}, "eps"),
+        ({"samples_per_period": 4}, "samples_per_period"),
+        ({"omega_z": 1e4}, "omega_z"),
+        ({"h": 1e9}, "h"),
+        ({"initial_state": (1.0, 2.0, 3.0)}, "initial_state"),
+        ({"rate_source": "imu"}, "rate_source"),
+    ],
+)
+def test_sim_config_validates(kwargs: dict, field: str) -> None:  # type: ignore[type-arg]
+    with pytest.raises(ValueError, match=rf"^{field}"):
+        SimConfig(**kwargs)
+
+
+def test_estimator_core_gap_reinitializes_and_counts() -> None:
+    cfg = SimConfig(
+        rate_source="parameter", omega_z=0.5, duration=0.5, initial_state=(1e-6, 0, 0, 3e-4)
+    )
+    blocks = _drain(SimCore(config=cfg))
+    est = EstimatorCore(config=EstimatorNodeConfig(omega_z0=0.5))
+    rows = [np.column_stack((b.t, b.state, b.force)) for b in blocks]
+    rates = []
+    for i, r in enumerate(rows):
+        if i == 2:
+            continue  # lost
+        step = est.feed(r)
+        assert (step.gap is not None) == (i == 3)
+        rates.append(step.estimates.rate)
+    assert est.gaps == 1 and est.missing_samples == len(rows[2])
+    all_rates = np.concatenate(rates)
+    assert np.all(np.abs(all_rates - 0.5) < 1e-9)
+    with pytest.raises(ValueError, match="^rows"):
+        est.feed(np.full((3, 7), np.nan))
