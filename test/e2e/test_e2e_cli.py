@@ -1,0 +1,68 @@
+"""``vibrogyro run`` and ``vibrogyro bench pipeline`` as a user runs them (subprocesses)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(300)]
+
+VIBROGYRO = [sys.executable, "-m", "vibrogyro_ros.cli.main"]
+
+
+def _cli(*args: str, timeout: float = 240.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*VIBROGYRO, *args], capture_output=True, text=True, timeout=timeout, check=False
+    )
+
+
+def test_run_prints_summary_and_records(tmp_path: Path) -> None:
+    out = tmp_path / "run.mcap"
+    p = _cli("run", "--mode", "rate", "--duration", "1.0", f"--out={out}")
+    assert p.returncode == 0, p.stdout + p.stderr
+    text = p.stdout
+    assert "mode rate" in text and "real-time factor" in text
+    assert "dropped batches: 0" in text
+    assert "rate  error vs imu_truth" in text and "angle error vs imu_truth" in text
+    assert f"recording: {out}" in text
+    assert out.is_file() and out.stat().st_size > 10_000
+    assert out.read_bytes()[:8] == b"\x89MCAP0\r\n"
+
+
+def test_run_json_identify() -> None:
+    p = _cli("run", "--mode", "identify", "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    sol = s["identification"]["identification/solution"]
+    assert sol["status"] == "ok"
+    assert float(sol["k_xx"]) == pytest.approx(10.95, abs=1e-9)
+    assert s["dropped_batches"] == 0
+
+
+@pytest.mark.parametrize(
+    ("args", "word"),
+    [
+        (["run", "--duration", "-1"], "duration"),
+        (["run", "--params-file", "/nonexistent.yaml"], "params_file"),
+        (["run", "--mode", "spin"], "mode"),
+    ],
+)
+def test_run_bad_arguments_exit_2(args: list[str], word: str) -> None:
+    p = _cli(*args, timeout=60)
+    assert p.returncode == 2
+    assert word in p.stderr and "Traceback" not in p.stderr
+
+
+def test_bench_pipeline_json() -> None:
+    p = _cli("bench", "pipeline", "--duration", "0.5")
+    assert p.returncode == 0, p.stdout + p.stderr
+    b = json.loads(p.stdout)
+    assert b["omega_n_hz"] == 10000.0 and b["samples_per_period"] == 32
+    assert b["samples_expected"] == round(0.5 / b["dt"]) + 1
+    assert b["every_sample_delivered"] is True and b["batches_dropped"] == 0
+    assert b["real_time_factor"] > 0.0
+    assert b["imu_latency_median_s"] is not None and b["imu_latency_p99_s"] >= 0.0
