@@ -390,7 +390,7 @@ _T_PROP = grid(12.0)
 _PROF_PROP = Profile(c=0.01 * WN, amp=0.03 * WN, nu=WN / 40, steps=((6.0, 0.01 * WN),))
 
 
-@settings(max_examples=25, deadline=None, derandomize=True)
+@settings(max_examples=50, deadline=None, derandomize=True)
 @given(
     cuts=st.lists(st.integers(min_value=1, max_value=_T_PROP.size - 1), max_size=8),
     m=st.integers(min_value=16, max_value=64),

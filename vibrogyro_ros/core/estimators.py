@@ -279,7 +279,7 @@ class ForcedEstimatorConfig:
         Base angle at the first sample (rad), start of the integrated angle.
     settle_time
         Outputs earlier than this after the first sample are flagged UNSETTLED; default
-        ``2 ln(1e5)/ε`` (transient down to 1e-5).
+        ``2u/ε`` with ``(1 + u) e^{−u} = 1e-5`` (u ≈ 14.0: the transient down to 1e-5).
     """
 
     params: ResonatorParams
@@ -326,7 +326,12 @@ class ForcedEstimatorConfig:
         """Time after which outputs are considered settled (s)."""
         if self.settle_time is not None:
             return float(self.settle_time)
-        return 2.0 * math.log(1e5) / self.eps
+        # At resonance the sense transient of the degenerate pair is (1 + u) e^{−u},
+        # u = εt/2: solve (1 + u) e^{−u} = 1e-5 by fixed-point iteration.
+        u = math.log(1e5)
+        for _ in range(50):
+            u = math.log(1e5 * (1.0 + u))
+        return 2.0 * u / self.eps
 
     @property
     def bandwidth_hz(self) -> float:
@@ -419,28 +424,39 @@ class _Grid:
 
 
 def _solve_spd(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Solve many small SPD systems ``a[k] x = b[k]`` by Cholesky, row by row of the batch.
+    """Solve many small SPD systems ``a[k] x = b[k]`` by Cholesky, across the batch.
 
-    Written out (loops over the matrix order, not the batch) so that each system's result
-    depends only on its own numbers: block-split invariance down to the last bit.
+    Written out over the matrix order (loops of at most 5), each operation on a contiguous
+    batch vector, so that each system's result depends only on its own numbers:
+    block-split invariance down to the last bit.
     """
-    n = a.shape[1]
-    low = np.zeros_like(a)
+    n, r = a.shape[1], b.shape[2]
+    aa = [[np.ascontiguousarray(a[:, i, j]) for j in range(n)] for i in range(n)]
+    low: list[list[FloatArray]] = [[] for _ in range(n)]
     for j in range(n):
-        diag = a[:, j, j] - np.sum(low[:, j, :j] ** 2, axis=1)
-        low[:, j, j] = np.sqrt(np.maximum(diag, 1e-300))
+        diag = aa[j][j]
+        for c in range(j):
+            diag = diag - low[j][c] * low[j][c]
+        ljj = np.sqrt(np.maximum(diag, 1e-300))
         for i in range(j + 1, n):
-            low[:, i, j] = (a[:, i, j] - np.sum(low[:, i, :j] * low[:, j, :j], axis=1)) / low[
-                :, j, j
-            ]
-    z = np.empty_like(b)
-    for i in range(n):
-        z[:, i] = (b[:, i] - np.sum(low[:, i, :i, None] * z[:, :i], axis=1)) / low[:, i, i, None]
+            v = aa[i][j]
+            for c in range(j):
+                v = v - low[i][c] * low[j][c]
+            low[i].append(v / ljj)
+        low[j].append(ljj)
     x = np.empty_like(b)
-    for i in reversed(range(n)):
-        x[:, i] = (z[:, i] - np.sum(low[:, i + 1 :, i, None] * x[:, i + 1 :], axis=1)) / low[
-            :, i, i, None
-        ]
+    for col in range(r):
+        z: list[FloatArray] = []
+        for i in range(n):
+            v = np.ascontiguousarray(b[:, i, col])
+            for c in range(i):
+                v = v - low[i][c] * z[c]
+            z.append(v / low[i][i])
+        for i in reversed(range(n)):
+            v = z[i]
+            for c in range(i + 1, n):
+                v = v - low[c][i] * x[:, c, col]
+            x[:, i, col] = v / low[i][i]
     return x
 
 
@@ -475,10 +491,11 @@ class FreeOscillationEstimator:
         # Local time τ in half-interval units, 0 at the reference sample: well-scaled basis.
         half = 0.5 * m
         self._tau = (np.arange(m) - self._ref) / half
+        self._tau_pow = [self._tau**j for j in range(2 * config.poly_degree + 1)]
         # The pattern angle is evaluated on a sub-grid that contains the reference sample,
-        # at most a quarter period apart (safe unwrapping for |Ωz| < ωn/2), ~8 per interval.
+        # at most a quarter period apart (safe unwrapping for |Ωz| < ωn/2), >= 4 per interval.
         quarter = int(0.25 * 2.0 * math.pi / p.omega_max / config.dt)
-        stride = max(1, min(m // 8, quarter))
+        stride = max(1, min(m // 4, quarter))
         self._pos = slice(self._ref % stride, m, stride)  # a view, not a copy
         self._iref = self._ref // stride
         self._tau_p = self._tau[self._pos]
@@ -521,8 +538,15 @@ class FreeOscillationEstimator:
         return np.asarray(q)
 
     def _pattern(
-        self, x: FloatArray, y: FloatArray, vx: FloatArray, vy: FloatArray, w: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
+        self,
+        x: FloatArray,
+        y: FloatArray,
+        vx: FloatArray,
+        vy: FloatArray,
+        w: FloatArray,
+        *,
+        with_ellipticity: bool = False,
+    ) -> tuple[FloatArray, FloatArray | None]:
         """Doubled pattern angle 2θ (wrapped) and ellipticity, eq. (8) generalised.
 
         In the inertial complex form (digest §7), ζ = e^{−εt/2} ψ with ψ̈ + σ² ψ = 0,
@@ -554,8 +578,11 @@ class FreeOscillationEstimator:
             # ½ arctan(b/a) by its series: b/a ≤ (ε/ωn)(|Ωz|/ωn), error (b/a)⁵/10.
             r = b / a
             theta2 = theta2 + 0.5 * r * (1.0 - r * r * (1.0 / 3.0 - 0.2 * r * r))
+        if not with_ellipticity:
+            return np.asarray(theta2), None
         mod = np.hypot(num, den)
-        norm = ux * ux + uy * uy + math.hypot(a, 0.0) * (x * x + y * y)
+        sig2 = np.hypot(a, 2.0 * he * w)  # |σ²|
+        norm = ux * ux + uy * uy + sig2 * (x * x + y * y)
         ellip = mod / np.where(norm > 0.0, norm, 1.0)
         return np.asarray(theta2), np.asarray(ellip)
 
@@ -645,66 +672,75 @@ class FreeOscillationEstimator:
 
         # Weighted least squares of r² p(τ) = g over each interval, via normal equations.
         d = cfg.poly_degree
-        tau = self._tau
+        # One fused product-and-sum per moment ('km,m->k' reduces row by row, so the result
+        # does not depend on the batch; a BLAS matmul would, in the last bit).
         w4 = r2 * r2
         wg = r2 * g
         mom = np.empty((k, 2 * d + 1))
         rhs = np.empty((k, d + 1, 2))
-        mom[:, 0] = w4.sum(axis=1)
-        rhs[:, 0, 0] = wg.sum(axis=1)
-        for j in range(1, 2 * d + 1):
-            w4 = w4 * tau
-            mom[:, j] = w4.sum(axis=1)
-            if j <= d:
-                wg = wg * tau
-                rhs[:, j, 0] = wg.sum(axis=1)
+        for j in range(2 * d + 1):
+            mom[:, j] = np.einsum("km,m->k", w4, self._tau_pow[j])
+        for j in range(d + 1):
+            rhs[:, j, 0] = np.einsum("km,m->k", wg, self._tau_pow[j])
         gg = np.einsum("km,km->k", g, g)
         idx = np.arange(d + 1)
         normal = mom[:, idx[:, None] + idx[None, :]]  # Hankel (K, d+1, d+1)
+        # Sub-grid samples laid out (P, K): the long axis innermost for every pass.
         pos = self._pos
-        xp, yp = x[:, pos], y[:, pos]
-        vxp = rows[3, sl].reshape(k, m)[:, pos]
-        vyp = rows[4, sl].reshape(k, m)[:, pos]
-        scale = np.mean(xp * xp + yp * yp + (vxp * vxp + vyp * vyp) / self._wd2, axis=1)
+
+        def sub(row: int) -> FloatArray:
+            return np.ascontiguousarray(rows[row, sl].reshape(k, m)[:, pos].T)
+
+        xp, yp, vxp, vyp = sub(1), sub(2), sub(3), sub(4)
+        scale = np.mean(xp * xp + yp * yp + (vxp * vxp + vyp * vyp) / self._wd2, axis=0)
         ill = ~(mom[:, 0] > 1e-8 * m * scale * scale)
         normal[ill] = np.eye(d + 1)
         rhs[ill, :, 0] = 0.0
         rhs[:, :, 1] = 0.0
         rhs[:, 0, 1] = 1.0
         sol = _solve_spd(normal, rhs)
-        coef = sol[:, :, 0]  # (K, d+1)
+        coef = np.ascontiguousarray(sol[:, :, 0].T)  # (d+1, K)
         # Σ res² = Σ g² − cᵀ b at the least-squares solution.
-        sse = np.maximum(gg - np.sum(coef * rhs[:, :, 0], axis=1), 0.0)
-        rate = coef[:, 0].copy()
+        sse = gg.copy()
+        for j in range(d + 1):
+            sse -= coef[j] * rhs[:, j, 0]
+        sse = np.maximum(sse, 0.0)
+        rate = coef[0].copy()
         rate_var = sse / (m - d - 1) * sol[:, 0, 1]
         rate[ill] = np.nan
         rate_var[ill] = np.nan
 
-        # Fitted Ωz and its integral on the sub-grid (Horner).
-        tp = self._tau_p
-        w_p = np.repeat(coef[:, d : d + 1], self._n_pos, axis=1)
+        # Fitted Ωz and its integral on the sub-grid (Horner), (P, K).
+        tp = self._tau_p[:, None]
+        w_p = np.repeat(coef[d][None, :], self._n_pos, axis=0)
         i_p = w_p / (d + 1)
         for j in range(d - 1, -1, -1):
-            w_p = w_p * tp + coef[:, j : j + 1]
-            i_p = i_p * tp + coef[:, j : j + 1] / (j + 1)
+            w_p = w_p * tp + coef[j]
+            i_p = i_p * tp + coef[j] / (j + 1)
         i_p = i_p * (tp * self._half_dt)
-        w_p[ill] = 0.0
+        w_p[:, ill] = 0.0
 
-        # Pattern angle, eq. (8), unwrapped with an integer turn count.
-        th2, ellip_p = self._pattern(xp, yp, vxp, vyp, w_p)
-        th = th2.reshape(-1)
+        # Pattern angle, eq. (8), unwrapped (in time order) with an integer turn count.
+        th2, _ = self._pattern(xp, yp, vxp, vyp, w_p)
+        th = th2.T.reshape(-1)
         dth = np.diff(th, prepend=self._theta_last)
         turns = self._turns + np.cumsum(np.rint(dth * (-0.5 / np.pi)))
         th_u = th + (2.0 * np.pi) * turns
         self._theta_last = float(th[-1])
         self._turns = float(turns[-1])
-        phi = (cfg.phi0 - 0.5 * (th_u - self._theta_ref)).reshape(k, self._n_pos)
+        phi = np.ascontiguousarray(
+            (cfg.phi0 - 0.5 * (th_u - self._theta_ref)).reshape(k, self._n_pos).T
+        )
         ir = self._iref
-        ares = phi - phi[:, ir : ir + 1] - i_p
-        angle_var = np.sum(ares * ares, axis=1) / max(self._n_pos - 1, 1)
+        ares = phi - phi[ir] - i_p
+        sq = ares * ares
+        angle_var = sq.sum(axis=0) / max(self._n_pos - 1, 1)  # row by row: exact order
 
         # Flags.
-        ellip = ellip_p[:, ir]
+        _, ellip_or_none = self._pattern(
+            xp[ir], yp[ir], vxp[ir], vyp[ir], w_p[ir], with_ellipticity=True
+        )
+        ellip = np.zeros(k) if ellip_or_none is None else ellip_or_none
         flags = np.zeros(k, dtype=np.uint8)
         flags[ill] |= np.uint8(Flag.ILL_CONDITIONED)
         flags[~(ellip >= cfg.min_ellipticity)] |= np.uint8(Flag.NEAR_CIRCULAR)
@@ -717,7 +753,7 @@ class FreeOscillationEstimator:
         out = Estimates(
             t=rows[0, sl].reshape(k, m)[:, self._ref].copy(),
             rate=rate,
-            angle=phi[:, ir].copy(),
+            angle=phi[ir].copy(),
             rate_var=rate_var,
             angle_var=angle_var,
             flags=flags,
@@ -745,9 +781,11 @@ class ForcedOscillationEstimator:
         tau = (np.arange(m) - 0.5 * (m - 1)) * config.dt
         basis = np.stack([np.cos(config.omega * tau), np.sin(config.omega * tau)], axis=1)
         # Least-squares projector: exact I/Q for any window length (no leakage).
-        self._proj = np.ascontiguousarray(np.linalg.pinv(basis).T)  # (M, 2)
-        self._basis_t = np.ascontiguousarray(basis.T)  # (2, M)
-        cov = np.linalg.inv(basis.T @ basis)
+        proj = np.linalg.pinv(basis)  # (2, M)
+        self._proj0 = np.ascontiguousarray(proj[0])
+        self._proj1 = np.ascontiguousarray(proj[1])
+        self._gram = basis.T @ basis
+        cov = np.linalg.inv(self._gram)
         self._coef_var = float(np.trace(cov)) / 2.0  # per unit residual variance, per axis
         self.reset()
 
@@ -755,8 +793,7 @@ class ForcedOscillationEstimator:
         """Forget the stream."""
         self._grid = _Grid(self.config.dt)
         self._t_first: float | None = None
-        self._buf_t = np.empty(0)
-        self._buf_xy = np.empty((0, 2))
+        self._buf = np.empty((3, 0))  # rows t, x, y of the incomplete interval
         self._angle = self.config.phi0
         self._angle_var = 0.0
         self._last: tuple[float, float] | None = None  # (t, rate) of the last output
@@ -801,60 +838,74 @@ class ForcedOscillationEstimator:
         """
         tt, ss, _ = _as_block(t, state, force)
         self._grid.check(tt)
-        if tt.size == 0:
+        n_new = tt.size
+        if n_new == 0:
             return Estimates.empty()
-        cfg = self.config
         if self._t_first is None:
             self._t_first = float(tt[0])
-        self._buf_t = np.concatenate([self._buf_t, tt])
-        self._buf_xy = np.concatenate([self._buf_xy, ss[:, :2]])
-        m = cfg.decimation
-        k = self._buf_t.size // m
-        if k == 0:
+        old = self._buf.shape[1]
+        buf = np.empty((3, old + n_new))
+        buf[:, :old] = self._buf
+        buf[0, old:] = tt
+        _transpose_into(buf[1:3, old:], ss[:, :2])
+        m = self.config.decimation
+        k_all = buf.shape[1] // m
+        per = max(1, _CHUNK // m)
+        parts = [
+            self._intervals(buf[:, k0 * m : (k0 + min(per, k_all - k0)) * m])
+            for k0 in range(0, k_all, per)
+        ]
+        self._buf = buf[:, k_all * m :].copy()
+        if not parts:
             return Estimates.empty()
-        n_use = k * m
-        xy = self._buf_xy[:n_use].reshape(k, m, 2)
-        tc = self._buf_t[:n_use].reshape(k, m).mean(axis=1)
-        xs = np.ascontiguousarray(xy[..., 0])
-        ys = np.ascontiguousarray(xy[..., 1])
-        cx = xs @ self._proj  # (K, 2): a, b of a cos ωτ + b sin ωτ
-        cy = ys @ self._proj
-        big_x = cx[:, 0] - 1j * cx[:, 1]
-        big_y = cy[:, 0] - 1j * cy[:, 1]
+        return parts[0] if len(parts) == 1 else Estimates.concat(parts)
+
+    def _intervals(self, rows: FloatArray) -> Estimates:
+        """Estimate over whole intervals ``rows`` (t, x, y rows; a multiple of M samples)."""
+        cfg = self.config
+        m = cfg.decimation
+        k = rows.shape[1] // m
+        tv = rows[0].reshape(k, m)
+        tc = 0.5 * (tv[:, 0] + tv[:, -1])
+        p0, p1 = self._proj0, self._proj1
+        gram = self._gram
+
+        def demod(v: FloatArray) -> tuple[NDArray[np.complex128], FloatArray]:
+            a = np.einsum("km,m->k", v, p0)
+            b = np.einsum("km,m->k", v, p1)
+            # Σ res² = Σ v² − cᵀ G c at the least-squares solution c = (a, b).
+            fit = gram[0, 0] * a * a + 2.0 * gram[0, 1] * a * b + gram[1, 1] * b * b
+            sse = np.maximum(np.einsum("km,km->k", v, v) - fit, 0.0)
+            return a - 1j * b, sse / (m - 2) * self._coef_var
+
+        big_x, var_x = demod(rows[1].reshape(k, m))
+        big_y, var_y = demod(rows[2].reshape(k, m))
         ry = (big_y * big_y.conjugate()).real
         dead = ~(ry > 0.0)
         ratio = big_x / np.where(dead, 1.0, big_y)
         rate, w_phase, out = self.invert(ratio)
 
-        # Residual-based variance, propagated to first order through the inversion.
-        rx = xs - cx @ self._basis_t
-        rsy = ys - cy @ self._basis_t
-        var_x = np.sum(rx * rx, axis=1) / (m - 2) * self._coef_var
-        var_y = np.sum(rsy * rsy, axis=1) / (m - 2) * self._coef_var
+        # Residual-based variance, propagated to first order through the inversion of (4):
+        # dΩ/dρ = Q^{3/2} / (2ω (Δ² + ε²ω² − Ω⁴)), Q = (Δ − Ω²)² + ε²ω².
         w, eps = cfg.omega, cfg.eps
         delta = cfg.params.omega_n**2 - w * w
-        s = rate * rate
-        qd = (delta - s) ** 2 + (eps * w) ** 2
-        slope = qd**1.5 / (
-            2.0 * w * np.maximum(np.abs(delta * delta + (eps * w) ** 2 - s * s), 1e-300)
-        )
+        s2 = rate * rate
+        qd = (delta - s2) ** 2 + (eps * w) ** 2
+        den = np.maximum(np.abs(delta * delta + (eps * w) ** 2 - s2 * s2), 1e-300)
+        slope = qd**1.5 / (2.0 * w * den)
         rho2 = (ratio * ratio.conjugate()).real
         rx2 = (big_x * big_x.conjugate()).real
-        rel = var_y / np.where(dead, 1.0, ry) + np.where(
-            rx2 > 0.0, var_x / np.where(rx2 > 0.0, rx2, 1.0), 0.0
-        )
+        rel = var_y / np.where(dead, 1.0, ry) + var_x / np.where(rx2 > 0.0, rx2, np.inf)
         rate_var = slope * slope * rho2 * rel + (rate - w_phase) ** 2
         rate = np.where(dead, np.nan, rate)
         rate_var = np.where(dead, np.nan, rate_var)
 
         # Angle: trapezoidal integral of the outputs, carried between blocks; its variance
         # accumulates the per-output rate variances as a random walk.
-        if self._last is None:
-            t_prev = np.concatenate([[self._t_first], tc[:-1]])
-            r_prev = np.concatenate([[rate[0]], rate[:-1]])
-        else:
-            t_prev = np.concatenate([[self._last[0]], tc[:-1]])
-            r_prev = np.concatenate([[self._last[1]], rate[:-1]])
+        t_first = float(self._t_first) if self._t_first is not None else float(tc[0])
+        last = self._last if self._last is not None else (t_first, float(rate[0]))
+        t_prev = np.concatenate([[last[0]], tc[:-1]])
+        r_prev = np.concatenate([[last[1]], rate[:-1]])
         steps = 0.5 * (tc - t_prev) * (r_prev + rate)
         angle = np.cumsum(np.concatenate([[self._angle], steps]))[1:]
         angle_var = np.cumsum(np.concatenate([[self._angle_var], (tc - t_prev) ** 2 * rate_var]))[
@@ -867,9 +918,7 @@ class ForcedOscillationEstimator:
         flags = np.zeros(k, dtype=np.uint8)
         flags[dead] |= np.uint8(Flag.ILL_CONDITIONED)
         flags[out > 0.0] |= np.uint8(Flag.OUT_OF_RANGE)
-        flags[tc - self._t_first < cfg.settling_time] |= np.uint8(Flag.UNSETTLED)
-        self._buf_t = self._buf_t[n_use:]
-        self._buf_xy = self._buf_xy[n_use:]
+        flags[tc - t_first < cfg.settling_time] |= np.uint8(Flag.UNSETTLED)
         return Estimates(
             t=tc,
             rate=rate,
