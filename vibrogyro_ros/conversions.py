@@ -168,6 +168,51 @@ def batch_rows(msg: Float64MultiArray) -> FloatArray:
     return data.reshape(n, f)
 
 
+def batch_rows_cdr(raw: bytes | memoryview) -> FloatArray:
+    """Decode a serialized ``mass_state_batch`` (CDR, little endian) straight to its rows.
+
+    The inverse of :func:`batch_cdr` for any serializer's output (padding is skipped, not
+    read): a read-only ``N × 7`` view on ``raw``, no Python message built in between.
+
+    Raises
+    ------
+    ValueError
+        Truncated data, big-endian encapsulation or not the ``mass_state_batch`` layout.
+    """
+    buf = memoryview(raw).cast("B")
+    if len(buf) < 8 or bytes(buf[:2]) != b"\x00\x01":
+        raise ValueError("layout: not a little-endian CDR Float64MultiArray")
+    pos = 4
+
+    def u32() -> int:
+        nonlocal pos
+        pos += (-(pos - 4)) % 4
+        if pos + 4 > len(buf):
+            raise ValueError("layout: truncated batch")
+        (v,) = struct.unpack_from("<I", buf, pos)
+        pos += 4
+        return int(v)
+
+    dims = []
+    for _ in range(u32()):
+        n_label = u32()
+        if n_label < 1 or pos + n_label > len(buf):
+            raise ValueError("layout: truncated batch")
+        label = bytes(buf[pos : pos + n_label - 1]).decode(errors="replace")
+        pos += n_label
+        dims.append((label, u32(), u32()))
+    offset = u32()
+    count = u32()
+    pos += (-(pos - 4)) % 8
+    f = len(BATCH_FIELDS)
+    if len(dims) != 2 or dims[1][0] != BATCH_LABEL or dims[1][1] != f or offset != 0:
+        raise ValueError(f"layout: expected dims (samples, {BATCH_LABEL!r}) in a batch")
+    n = dims[0][1]
+    if count != n * f or pos + 8 * count > len(buf):
+        raise ValueError(f"layout: {n} samples × {f} fields but {count} values")
+    return np.frombuffer(buf, dtype="<f8", count=count, offset=pos).reshape(n, f)
+
+
 def joint_state_msg(t: float, state: ArrayLike, force: ArrayLike) -> JointState:
     """``mass_state``: positions, velocities and force per unit mass of the proof mass."""
     s = np.asarray(state, dtype=np.float64).reshape(4)

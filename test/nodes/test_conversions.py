@@ -35,6 +35,9 @@ def test_batch_cdr_is_the_serialized_batch_message(n: int) -> None:
     ref = deserialize_message(serialize_message(cv.batch_msg(t, s, f)), Float64MultiArray)
     assert mine == ref
     rows = cv.batch_rows(mine)
+    # the raw decoder reads the same rows from either serializer's bytes
+    assert np.array_equal(cv.batch_rows_cdr(raw), rows)
+    assert np.array_equal(cv.batch_rows_cdr(serialize_message(cv.batch_msg(t, s, f))), rows)
     assert rows.shape == (n, 7)
     assert np.array_equal(rows[:, 0], t)
     assert np.array_equal(rows[:, 1:5], s)
@@ -48,10 +51,17 @@ def test_batch_rows_rejects_other_layouts() -> None:
     m.data = [1.0, 2.0]
     with pytest.raises(ValueError, match="^layout"):
         cv.batch_rows(m)
+    with pytest.raises(ValueError, match="^layout"):
+        cv.batch_rows_cdr(serialize_message(m))
     good = cv.batch_msg(np.zeros(2), np.zeros((2, 4)))
+    raw = cv.batch_cdr(np.zeros(2), np.zeros((2, 4)))
+    with pytest.raises(ValueError, match="^layout"):
+        cv.batch_rows_cdr(raw[:-8])  # truncated
     good.layout.dim[0].size = 3
     with pytest.raises(ValueError, match="^layout"):
         cv.batch_rows(good)
+    with pytest.raises(ValueError, match="^layout"):
+        cv.batch_rows_cdr(serialize_message(good))
 
 
 def test_imu_fields_rep145() -> None:

@@ -139,16 +139,19 @@ class EstimatorNode(Node):
         self._imu_pub = self.create_publisher(Imu, "imu", OUTPUT_QOS)
         self._id_pub = self.create_publisher(DiagnosticArray, "identification", LATCHED_QOS)
         self._status_pub = self.create_publisher(DiagnosticArray, "estimator_status", LATCHED_QOS)
-        self.create_subscription(Float64MultiArray, "mass_state_batch", self._on_batch, STREAM_QOS)
+        # raw: the CDR bytes are decoded straight into a numpy view (no Python message)
+        self.create_subscription(
+            Float64MultiArray, "mass_state_batch", self._on_batch, STREAM_QOS, raw=True
+        )
 
     def _apply(self, cfg: object) -> None:
         assert isinstance(cfg, EstimatorShellConfig)
         self._cfg = cfg
         self._core.reconfigure(cfg.core)
 
-    def _on_batch(self, msg: Float64MultiArray) -> None:
+    def _on_batch(self, raw: bytes) -> None:
         try:
-            step = self._core.feed(cv.batch_rows(msg))
+            step = self._core.feed(cv.batch_rows_cdr(raw))
         except ValueError as exc:
             self.get_logger().warning(
                 f"mass_state_batch rejected: {exc}", throttle_duration_sec=WARN_THROTTLE_S
