@@ -233,3 +233,44 @@ def test_estimator_detects_gap_and_rejects_malformed_batches(
     assert np.all(np.abs(rates - 0.5) < 1e-6)
     est.destroy_node()
     probe.destroy_node()
+
+
+def test_sim_follows_an_external_clock(ctx: Context) -> None:
+    # inside a larger stack (e.g. Gazebo) the simulator never runs ahead of its /clock
+    sim = SimNode(
+        context=ctx,
+        parameter_overrides=[
+            Parameter("use_sim_time", value=True),
+            Parameter("publish_clock", value=False),
+            Parameter("rate_source", value="parameter"),
+            Parameter("omega_z", value=0.2),
+            Parameter("batch_samples", value=32),
+        ],
+    )
+    probe = Node("probe", context=ctx)
+    clock_pub = probe.create_publisher(Clock, "/clock", 10)
+    last: list[float] = []
+    probe.create_subscription(
+        Float64MultiArray,
+        "mass_state_batch",
+        lambda m: last.append(float(cv.batch_rows(m)[-1, 0])),
+        STREAM_QOS,
+    )
+    ex = _executor(ctx, sim, probe)
+    _spin_until(
+        ex,
+        lambda: (
+            clock_pub.get_subscription_count() >= 1 and sim._batch_pub.get_subscription_count() >= 1
+        ),
+    )
+    dt = sim._core.config.dt
+    for horizon in (0.05, 0.2):
+        clock_pub.publish(cv.clock_msg(horizon))
+        # it reaches the last whole block before the clock, and no further
+        _spin_until(ex, lambda h=horizon: bool(last) and last[-1] > h - 32 * dt)
+        deadline = time.monotonic() + 0.5
+        while time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert last[-1] <= horizon
+    sim.destroy_node()
+    probe.destroy_node()
