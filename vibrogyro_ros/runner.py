@@ -301,6 +301,12 @@ class Runner:
             if k in sim_kwargs:
                 sim_kwargs[k] = tuple(float(v) for v in sim_kwargs[k])
         sim_cfg = SimConfig(**sim_kwargs)
+        if sim_cfg.mode != self.opt.mode:
+            # the node set follows --mode; a parameter file must not switch the sim's mode
+            raise ValueError(
+                f"mode: the parameter files set mode {sim_cfg.mode!r} but the run is "
+                f"{self.opt.mode!r} (choose the mode with --mode)"
+            )
         if math.isinf(sim_cfg.end_time):
             raise ValueError("duration: a run needs a finite duration (--duration)")
         self._open()
