@@ -164,7 +164,7 @@ def dop853_forced(t: np.ndarray, rate: float, omega: float, phase: float) -> np.
 )
 def test_settling_from_rest_dop853(detune: float, rate: float) -> None:
     cfg = config(drive_omega=detune * WN)
-    assert cfg.settling_time == pytest.approx(2 * 14.0 / EPS, rel=0.02)
+    assert cfg.settling_time == pytest.approx(28.47 / EPS, rel=1e-3)  # (1 + u) e^-u = 1e-5
     t = grid(cfg.settling_time + 15.0)
     s = dop853_forced(t, rate, cfg.omega, phase=0.9)
     e = ForcedOscillationEstimator(cfg).update(t, s)

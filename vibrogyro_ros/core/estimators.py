@@ -3,8 +3,9 @@
 Two estimators, each built from a frozen config and fed successive blocks of samples with
 ``update(t, state, force=None) -> Estimates`` (``t`` (N,), ``state`` (N, 4) case-frame
 ``x, y, ẋ, ẏ``, ``force`` (N, 2) per unit mass). They keep everything they need between
-blocks, so the output does not depend on how a stream is cut into blocks; ``reset()``
-starts over. The time grid must be uniform with the configured step ``dt``.
+blocks, and every reduction is done row by row (no BLAS, whose last bit depends on the batch
+shape), so the outputs are bit-for-bit the same however a stream is cut into blocks;
+``reset()`` starts over. The time grid must be uniform with the configured step ``dt``.
 
 :class:`FreeOscillationEstimator` — free (or known-forced) oscillation, Bugrov (2005) §3–4.
     *Rate*, eq. (22) in its correct general form (digest §4)::
@@ -17,20 +18,22 @@ starts over. The time grid must be uniform with the configured step ``dt``.
     through every known torque, ``dh/dt = x Fy − y Fx`` (drive) ``− (C v)``-torque (damping
     on case-frame velocities; ``−ε H`` when isotropic) ``− k_xy (x² − y²) + (k_xx − k_yy) x
     y`` (anisotropic suspension); that right-hand side needs no Ωz, so it is integrated by
-    an 8-point (8th-order) cumulative Newton–Cotes rule of the sampled integrand. Because
-    ``r² → 0`` twice a period for a line oscillation, the rate is never divided out sample
-    by sample: over each output interval of ``decimation`` samples a polynomial Ωz(t) of
-    degree ``poly_degree`` is fitted by least squares to ``r_i² Ωz(t_i) = h_i − H_i`` (the
-    equation itself, weight ``r⁴`` on Ωz), and evaluated at the interval's reference sample
-    ``decimation // 2``. Its residuals give ``rate_var``.
+    an 8-point (8th-order) cumulative Newton–Cotes rule of the sampled integrand (3 samples
+    of look-ahead). Because ``r² → 0`` twice a period for a line oscillation, the rate is
+    never divided out sample by sample: over each output interval of ``decimation`` samples
+    a polynomial Ωz(t) of degree ``poly_degree`` is fitted by least squares to ``r_i²
+    Ωz(t_i) = h_i − H_i`` (the equation itself, weight ``r⁴`` on Ωz), and evaluated at the
+    interval's reference sample ``decimation // 2`` (the output time). Its residuals give
+    ``rate_var``.
 
-    *Angle*, eq. (8) with atan2, unwrapped sample by sample (an integer turn count is
-    carried between blocks, so any number of turns is followed); base angle ``φ = phi0 −
-    (θ − θ0)``, θ the pattern angle. The velocities in (8) are the inertial ones, ``ẋ − Ωz
-    y, ẏ + Ωz x``, with the fitted Ωz (digest §3: removes the O(Ωz/ωn) error). With
-    damping ε the decay part ``−ε/2 · r`` is removed from the velocity and ``ωd² = ωn² −
-    ε²/4`` replaces ωn². ``angle_var`` is the scatter of the per-sample angle about the
-    integral of the fitted rate within the interval.
+    *Angle*, eq. (8) with atan2 at the reference sample, unwrapped on a sub-grid (at most a
+    quarter period apart; an integer turn count is carried between blocks, so any number of
+    turns is followed); base angle ``φ = phi0 − (θ − θ0)``, θ the pattern angle. The
+    velocities in (8) are the inertial ones, ``ẋ − Ωz y, ẏ + Ωz x``, with the fitted Ωz
+    (digest §3: removes the O(Ωz/ωn) error). With damping, (8) is generalised exactly for
+    the complex inertial form (digest §7) with a WKB factor: see
+    :meth:`FreeOscillationEstimator._pattern`. ``angle_var`` is the scatter of the sub-grid
+    angles about the integral of the fitted rate within the interval.
 
     *Reported, not hidden* (digest §7): :attr:`Flag.NEAR_CIRCULAR` when the pattern
     ellipticity ``(a² − b²)/(a² + b²)`` is below ``min_ellipticity`` (θ ill-defined);
@@ -38,6 +41,21 @@ starts over. The time grid must be uniform with the configured step ``dt``.
     (the pattern then drifts by up to ``FreeEstimatorConfig.drift_rate_bound`` rad/s and
     (8) with the mean ωn carries an error); :attr:`Flag.LOCK_IN` when ``|Ωz|`` is below
     ``FreeEstimatorConfig.lock_in_rate = Δω/2`` (a frequency split locks the pattern).
+
+    *Accuracy* (noise-free, 32 samples/period, decimation = half a period, degree 2,
+    profiles up to 5 % of ωn; ``test/core/test_estimators_free.py``): rate ≤ 1e-6 of the
+    peak |Ωz| (2e-8 undamped, 3e-8 at Q = 100 on smooth profiles) except in the one output
+    interval that contains a step (the polynomial cannot follow it; its ``rate_var`` and
+    ``angle_var`` rise by > 1e3 there); angle ≤ 1e-10 rad after ten turns undamped, ≤ 1e-7
+    rad with damping.
+    *Known limits*: (i) with damping, a rate *step* ΔΩ makes the integrand −εH kink and
+    leaves an offset in h of the quadrature's order, a rate error ≈ 1e-2·ε·dt·ΔΩ that
+    persists (measured, relative to the peak: 1.2e-5 at Q = 100, 1.1e-6 at Q = 300, 2.5e-7
+    at Q = 1000, 3.5e-8 at Q = 1e4); smooth profiles are not affected. (ii) With damping a
+    sudden step also moves the pattern itself, by up to ~εΔΩ/ωn² rad (non-adiabatic change
+    of σ² = ωd² − iεΩz; the DOP853 reference shows the same): physics, not estimator error.
+    (iii) Below ~32 samples/period the 8th-order rule degrades (3e-6 of the peak at 16
+    samples/period, Q = 100).
 
 :class:`ForcedOscillationEstimator` — forced mode, eqs. (3)–(5).
     y is driven at ω (default ωn) with ε > 0. Over each output interval x and y are fitted
@@ -47,24 +65,30 @@ starts over. The time grid must be uniform with the configured step ``dt``.
     works. With ``Δ = ωn² − ω²`` the steady state (4) is ``X/Y = 2iωΩz / (Δ − Ωz² + iεω)``.
     Its modulus ρ gives the quadratic ``ρ² s² − (2ρ²Δ + 4ω²) s + ρ²(Δ² + ε²ω²) = 0`` in
     ``s = Ωz²`` (for ω = ωn the digest's ``Ωz² = (2ωn² − ωn sqrt(4ωn² − ρ⁴ε²))/ρ²``); the
-    small root is the branch ``Ωz² < sqrt(Δ² + ε²ω²)`` (``|Ωz| < sqrt(ε ωn)`` at ω = ωn).
-    The sign is that of ``Re(X Ȳ)`` (the in-phase part of x against y). The phase of (4)
-    gives independently ``Ωz = ε / (2 Re(Y/X))``; when that points to the upper branch the
-    upper root is returned and :attr:`Flag.OUT_OF_RANGE` is set (also when ρ exceeds its
-    maximum). ``rate_var`` = propagated fit residuals + (amplitude − phase inversion)², so it
-    grows while the transient has not settled. ``angle`` is the trapezoidal integral of the
-    rate outputs (low accuracy; the free mode measures the angle directly).
+    small root is the branch ``Ωz² < sqrt(Δ² + ε²ω²)`` (``|Ωz| < sqrt(ε ωn)`` at ω = ωn,
+    :attr:`ForcedEstimatorConfig.max_rate`). The sign is that of ``Re(X Ȳ)`` (the in-phase
+    part of x against y). The phase of (4) gives independently ``Ωz = ε / (2 Re(Y/X))``;
+    when that points to the upper branch the upper root is returned and
+    :attr:`Flag.OUT_OF_RANGE` is set (also when ρ exceeds its maximum). ``rate_var`` =
+    propagated fit residuals + (amplitude − phase inversion)², so it is large while the
+    transient has not settled. ``angle`` is the trapezoidal integral of the rate outputs
+    (low accuracy; the free mode measures the angle directly).
 
-    *Settling and bandwidth*: the free transient decays as ``e^{−εt/2}``, so after a start
-    or a rate change the estimate settles to a relative ``δ`` in ``2 ln(1/δ)/ε`` (≈ 18.4/ε
-    for 1e-4; :attr:`ForcedEstimatorConfig.settle_time`, default for 1e-5). The sense
-    envelope is a first-order lag of time constant 2/ε, i.e. a rate bandwidth of about
-    ``ε/2`` rad/s = ``ε/(4π)`` Hz (``ForcedEstimatorConfig.bandwidth_hz``). Outputs before
-    ``settle_time`` after the start are flagged :attr:`Flag.UNSETTLED`.
+    *Settling and bandwidth*: the free transient decays as ``e^{−εt/2}``; at resonance the
+    degenerate sense/drive pair makes the envelope ``(1 + εt/2) e^{−εt/2}``, so after a start
+    or a rate change the estimate settles to a relative δ when ``(1 + u) e^{−u} = δ``,
+    ``u = εt/2`` (u ≈ 11.8 for 1e-4, 14.2 for 1e-5: :attr:`ForcedEstimatorConfig.
+    settling_time` ≈ 28.5/ε by default). The sense envelope is a first-order lag of time
+    constant 2/ε, i.e. a rate bandwidth of about ``ε/2`` rad/s = ``ε/(4π)`` Hz
+    (:attr:`ForcedEstimatorConfig.bandwidth_hz`). Outputs earlier than the settling time
+    after the start are flagged :attr:`Flag.UNSETTLED`. Accuracy after settling: relative
+    error ≤ 1e-5 from rest (DOP853 and the propagator), 1e-9 on an exact steady state, for
+    ω = ωn and ω ≠ ωn, whole or fractional drive periods per interval.
 
-Measured (2-core shared machine, numpy 2.4, 10⁶-sample blocks, 32 samples/period):
-free estimator ≈ 12 million samples/s (decimation 32), forced estimator ≈ 40 million
-samples/s; see ``test/core/test_estimators.py`` for the accuracy figures.
+Measured throughput (one ``update`` of 10⁶ samples, 32 samples/period, ωn = 2π·10 kHz, on
+this shared 2-core machine while a numpy sin+cos floor ran at 26–36 million samples/s):
+free estimator 12–15 million samples/s (decimation 32 to 320, with or without damping),
+forced estimator 29–41 million samples/s.
 """
 
 from __future__ import annotations
@@ -279,7 +303,7 @@ class ForcedEstimatorConfig:
         Base angle at the first sample (rad), start of the integrated angle.
     settle_time
         Outputs earlier than this after the first sample are flagged UNSETTLED; default
-        ``2u/ε`` with ``(1 + u) e^{−u} = 1e-5`` (u ≈ 14.0: the transient down to 1e-5).
+        ``2u/ε`` with ``(1 + u) e^{−u} = 1e-5`` (u ≈ 14.2: the transient down to 1e-5).
     """
 
     params: ResonatorParams
