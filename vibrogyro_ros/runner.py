@@ -19,6 +19,7 @@ The monitor in this process is an ordinary subscriber with its own rclpy Context
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 import random
@@ -155,6 +156,17 @@ class _Monitor:
     imu_msgs: list[Any] = field(default_factory=list)  # raw Imu, when keep_messages
 
 
+# resolved here, in the parent: between fork and exec the child only makes this one call
+_PRCTL = ctypes.CDLL(None).prctl if sys.platform.startswith("linux") else None
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """In the child: get SIGINT when the runner dies, so no node outlives a killed run."""
+    if _PRCTL is not None:
+        _PRCTL(_PR_SET_PDEATHSIG, int(signal.SIGINT))
+
+
 class NodeProcess:
     """One node as a child process, its output in a log file."""
 
@@ -168,6 +180,8 @@ class NodeProcess:
             stdout=self._fh,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
+            # one pre-resolved prctl call, no lock taken: safe although rclpy has threads
+            preexec_fn=_die_with_parent,  # noqa: PLW1509
         )
 
     def alive(self) -> bool:
@@ -257,8 +271,26 @@ class Runner:
         self.node.destroy_node()
         self._ctx.try_shutdown()
 
+    def _progress(self) -> tuple[int, int, int]:
+        return (len(self.mon.clock), len(self.mon.imu), len(self.mon.truth))
+
+    def _state(self) -> str:
+        st = self.mon.status
+        last_tick = self.mon.clock[-1][0] if self.mon.clock else None
+        return (
+            f"clock ticks {len(self.mon.clock)} (last t={last_tick}), "
+            f"estimator at t={st.get('last_t')} after {st.get('batches')} batches; "
+            f"subscribers: mass_state_batch {self._count('sub', 'mass_state_batch')}, "
+            f"imu_truth {self._count('sub', 'imu_truth')}, /clock {self._count('sub', '/clock')}, "
+            f"angular_rate_profile {self._count('sub', 'angular_rate_profile')}; "
+            f"publishers: angular_rate_profile {self._count('pub', 'angular_rate_profile')}"
+        )
+
     def _spin_until(self, pred: Callable[[], bool], what: str, timeout: float) -> None:
         deadline = time.monotonic() + timeout
+        # a run that stops moving is reported long before the overall timeout
+        stall_limit = max(60.0, 0.1 * timeout)
+        seen, moved = self._progress(), time.monotonic()
         while not pred():
             for p in self.procs:
                 if not p.alive():
@@ -266,8 +298,18 @@ class Runner:
                         f"{p.spec.name} exited ({p.proc.returncode}) while waiting for {what}:\n"
                         + p.tail()
                     )
-            if time.monotonic() > deadline:
-                raise RunError(f"timed out waiting for {what} (logs in {self.log_dir})")
+            now = time.monotonic()
+            if now > deadline:
+                raise RunError(
+                    f"timed out waiting for {what}: {self._state()} (logs in {self.log_dir})"
+                )
+            if self._progress() != seen:
+                seen, moved = self._progress(), now
+            elif now - moved > stall_limit:
+                raise RunError(
+                    f"no progress for {stall_limit:g} s while waiting for {what}: "
+                    f"{self._state()} (logs in {self.log_dir})"
+                )
             self.exec.spin_once(timeout_sec=0.05)
 
     # -- processes -----------------------------------------------------------------------
