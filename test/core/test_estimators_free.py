@@ -396,12 +396,15 @@ _PROF_PROP = Profile(c=0.01 * WN, amp=0.03 * WN, nu=WN / 40, steps=((6.0, 0.01 *
     m=st.integers(min_value=16, max_value=64),
     deg=st.integers(min_value=0, max_value=3),
     eps=st.sampled_from([0.0, 0.05]),
+    start=st.sampled_from([1, 7, 100]),
 )
-def test_block_split_invariance(cuts: list[int], m: int, deg: int, eps: float) -> None:
+def test_block_split_invariance(cuts: list[int], m: int, deg: int, eps: float, start: int) -> None:
     params = ResonatorParams.isotropic(omega_n=WN, eps=eps)
     s = exact_undamped(_T_PROP, INITIAL["h0"], _PROF_PROP)  # any data will do here
     f = 0.1 * np.stack([np.sin(_T_PROP), np.cos(2 * _T_PROP)], axis=1)
-    cfg = FreeEstimatorConfig(params=params, dt=DT, decimation=m, poly_degree=deg)
+    cfg = FreeEstimatorConfig(
+        params=params, dt=DT, decimation=m, poly_degree=deg, start_window=start
+    )
     whole = _stream(cfg, _T_PROP, s, f, [])
     split = _stream(cfg, _T_PROP, s, f, cuts)
     for name in ("t", "rate", "angle", "rate_var", "angle_var", "flags"):
@@ -482,6 +485,7 @@ def test_bad_samples() -> None:
         ({"omega_z0": float("inf")}, "omega_z0"),
         ({"phi0": float("nan")}, "phi0"),
         ({"min_ellipticity": 1.0}, "min_ellipticity"),
+        ({"start_window": 0}, "start_window"),
         ({"params": "not params"}, "params"),
         ({"params": ResonatorParams(k_xx=WN**2, k_yy=WN**2, accel_x=1.0)}, "params"),
     ],
@@ -495,3 +499,39 @@ def test_bad_config(kw: dict[str, object], field_name: str) -> None:
     base.update(kw)
     with pytest.raises(ValueError, match=rf"^{field_name}"):
         FreeEstimatorConfig(**base)  # type: ignore[arg-type]
+
+
+# --- measurement noise: calibrated variances, start window ------------------------------------
+
+
+@pytest.mark.parametrize("ic", ["line", "ellipse"])
+def test_noise_variances_and_start_window(ic: str) -> None:
+    """Variances match the actual scatter; averaging h0, θ0 removes the start bias."""
+    prof = Profile(c=0.01 * WN, amp=0.0, nu=1.0)  # base turning steadily from the start
+    t = grid(200.0)
+    rng = np.random.default_rng(7)
+    sigma = 1e-4
+    s = exact_undamped(t, INITIAL[ic], prof)
+    s = s + sigma * rng.standard_normal(s.shape) * np.array([1.0, 1.0, WN, WN])
+    params = ResonatorParams.isotropic(omega_n=WN)
+    w0 = float(prof.omega(0.0))
+    one = run(FreeEstimatorConfig(params=params, dt=DT, decimation=16, omega_z0=w0), t, s)
+    avg = run(
+        FreeEstimatorConfig(params=params, dt=DT, decimation=16, omega_z0=w0, start_window=320),
+        t,
+        s,
+    )
+    for e in (one, avg):
+        er = e.rate - prof.omega(e.t)
+        assert 0.5 < np.var(er) / np.mean(e.rate_var) < 2.0
+        # The angle variance is the sub-grid scatter: conservative where the pattern's noise
+        # depends on the oscillation phase (a line), never optimistic.
+        ea = e.angle - prof.phi(e.t)
+        assert 0.1 < np.var(ea) / np.mean(e.angle_var) < 1.5
+    bias_one = abs(np.mean(one.rate - prof.omega(one.t)))
+    bias_avg = abs(np.mean(avg.rate - prof.omega(avg.t)))
+    # h0 from one noisy sample biases every later rate by δh0/r²; averaged over 320
+    # samples the bias shrinks by ~sqrt(320) (a random draw: allow a factor 4 of that).
+    assert bias_avg < 4.0 * bias_one / math.sqrt(320) + 3.0 * np.sqrt(
+        np.mean(avg.rate_var) / len(avg)
+    )

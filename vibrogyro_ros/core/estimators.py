@@ -242,6 +242,11 @@ class FreeEstimatorConfig:
         Degree (0–4) of the local polynomial model of Ωz(t) over an interval.
     min_ellipticity
         Threshold on ``(a² − b²)/(a² + b²)`` below which :attr:`Flag.NEAR_CIRCULAR` is set.
+    start_window
+        Samples at the start over which Ωz is known to stay ``omega_z0`` (base still). ``h0``
+        and the reference pattern angle θ0 are averaged over them: with noisy samples a
+        single-sample ``h0`` biases every later rate by ``δh0/r²`` (and θ0 every angle).
+        Default 1: the exact single-sample definition. The first outputs wait for it.
     """
 
     params: ResonatorParams
@@ -251,6 +256,7 @@ class FreeEstimatorConfig:
     phi0: float = 0.0
     poly_degree: int = 2
     min_ellipticity: float = 1e-2
+    start_window: int = 1
 
     def __post_init__(self) -> None:
         p = _check_params(self.params)
@@ -272,6 +278,7 @@ class FreeEstimatorConfig:
         e = _finite("min_ellipticity", self.min_ellipticity)
         if not 0.0 <= e < 1.0:
             raise ValueError(f"min_ellipticity: must be in [0, 1), got {e!r}")
+        _check_int("start_window", self.start_window, 1)
 
     @property
     def lock_in_rate(self) -> float:
@@ -628,13 +635,6 @@ class FreeOscillationEstimator:
         if n_new == 0:
             return Estimates.empty()
         cfg = self.config
-        if self._n == 0:
-            x0, y0, vx0, vy0 = (float(v) for v in ss[0])
-            w0 = cfg.omega_z0
-            self._h_s = x0 * vy0 - y0 * vx0 + w0 * (x0 * x0 + y0 * y0)
-            th0, _ = self._pattern(*(np.asarray(v) for v in (x0, y0, vx0, vy0, w0)))
-            self._theta_ref = float(th0)
-            self._theta_last = self._theta_ref
         old = self._buf.shape[1]
         buf = np.empty((len(_ROWS), old + n_new))
         buf[:, :old] = self._buf
@@ -651,20 +651,40 @@ class FreeOscillationEstimator:
 
         m = cfg.decimation
         k_all = (self._n - _Q_HALF - self._s) // m if self._n >= 8 else 0
-        if k_all <= 0:
+        first = -(-cfg.start_window // m) if self._s == 0 else 1  # intervals h0 needs
+        if k_all < first:
             return Estimates.empty()
         # Work through cache-sized chunks of whole intervals: the per-sample passes are
         # memory-bound on long blocks, and the result does not depend on the chunking.
         per = max(1, _CHUNK // m)
         parts = []
         b = self._b
-        for k0 in range(0, k_all, per):
-            parts.append(self._intervals(buf, b, min(per, k_all - k0)))
+        k0 = 0
+        while k0 < k_all:
+            kc = min(max(per, first), k_all - k0)
+            parts.append(self._intervals(buf, b, kc))
+            k0 += kc
+            first = 1
         # Keep 3 samples of look-back for the centred rule.
         new_b = self._s - min(3, self._s)
         self._buf = buf[:, new_b - b :].copy()
         self._b = new_b
         return parts[0] if len(parts) == 1 else Estimates.concat(parts)
+
+    def _start(self, rows: FloatArray, big_h: FloatArray, inc: FloatArray) -> None:
+        """Set h0 and θ0 from the first ``start_window`` samples (Ωz = omega_z0 there)."""
+        cfg = self.config
+        n0, w0 = cfg.start_window, cfg.omega_z0
+        x, y, vx, vy = rows[1, :n0], rows[2, :n0], rows[3, :n0], rows[4, :n0]
+        # h_i − ∫_0^{t_i} q = h0 for every i: h_i = H_i + Ωz(0) r_i² while the base is still.
+        drift = np.cumsum(np.concatenate([[0.0], inc[: n0 - 1]]))
+        self._h_s = float(np.mean(big_h[:n0] + w0 * (x * x + y * y) - drift))
+        # The pattern turns at −Ωz(0) in the case frame: undo that before averaging 2θ.
+        th, _ = self._pattern(x, y, vx, vy, np.full(n0, w0))
+        th0 = float(th[0])
+        lag = 2.0 * w0 * cfg.dt * np.arange(n0)
+        self._theta_ref = float(np.mean(np.unwrap(th) + lag))
+        self._theta_last = th0
 
     def _intervals(self, buf: FloatArray, b: int, k: int) -> Estimates:
         """Estimate over the next k intervals (buffer ``buf`` starts at global sample b)."""
@@ -686,6 +706,8 @@ class FreeOscillationEstimator:
         if first_mid < s0 + n_use:
             qq = q[first_mid - 3 - lb :]
             inc[first_mid - s0 :] = cfg.dt * np.correlate(qq, _W_MID, mode="valid")
+        if s0 == 0:
+            self._start(rows, big_h, inc)
         h_all = np.cumsum(np.concatenate([[self._h_s], inc]))
 
         lo = s0 - lb
@@ -757,8 +779,9 @@ class FreeOscillationEstimator:
         )
         ir = self._iref
         ares = phi - phi[ir] - i_p
+        # ares pairs each sample's error with the reference sample's: var(ares) ≈ 2σ².
         sq = ares * ares
-        angle_var = sq.sum(axis=0) / max(self._n_pos - 1, 1)  # row by row: exact order
+        angle_var = sq.sum(axis=0) / (2.0 * max(self._n_pos - 1, 1))  # rows: exact order
 
         # Flags.
         _, ellip_or_none = self._pattern(
