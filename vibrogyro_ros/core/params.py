@@ -20,6 +20,9 @@ from numpy.typing import ArrayLike, NDArray
 #: Fewest samples per resonance period accepted by the propagator and the estimators.
 MIN_SAMPLES_PER_PERIOD = 8.0
 
+#: Boltzmann constant (J/K), exact in the 2019 SI.
+BOLTZMANN = 1.380649e-23
+
 
 def _finite(name: str, value: float) -> float:
     v = float(value)
@@ -205,6 +208,40 @@ class Drive:
         out[..., 0] = self.amp_x * np.sin(self.omega * tt + self.phase_x)
         out[..., 1] = self.amp_y * np.sin(self.omega * tt + self.phase_y)
         return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class ThermalNoise:
+    """Thermomechanical (Brownian) force noise from the fluctuation–dissipation theorem.
+
+    The viscous force ``r v`` of the suspension comes with a random force whose one-sided
+    PSD is ``4 k_B T r``; per unit mass, with the damping ``c = r/m`` of
+    :class:`ResonatorParams`, the force noise per unit mass has the one-sided PSD
+    ``4 k_B T c / m`` ((m/s²)²/Hz), i.e. the two-sided white level ``2 k_B T c / m``.
+    With a damping matrix ``C`` the noise covariance density is ``2 k_B T C / m``.
+
+    Parameters
+    ----------
+    temperature
+        Absolute temperature (K), > 0.
+    mass
+        Proof mass (kg), > 0.
+    """
+
+    temperature: float
+    mass: float
+
+    def __post_init__(self) -> None:
+        _positive("temperature", self.temperature)
+        _positive("mass", self.mass)
+
+    def two_sided_density(self, damping: float) -> float:
+        """Two-sided white PSD ``2 k_B T c / m`` of the force per unit mass for damping ``c``."""
+        return 2.0 * BOLTZMANN * self.temperature * float(damping) / self.mass
+
+    def one_sided_density(self, damping: float) -> float:
+        """One-sided PSD ``4 k_B T c / m`` ((m/s²)²/Hz) for damping ``c``."""
+        return 2.0 * self.two_sided_density(damping)
 
 
 def check_state(state: ArrayLike, *, name: str = "state0") -> NDArray[np.float64]:

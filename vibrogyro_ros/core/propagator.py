@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import scipy.linalg
@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 from vibrogyro_ros.core.params import (
     Drive,
     ResonatorParams,
+    ThermalNoise,
     check_state,
     check_time_grid,
 )
@@ -156,12 +157,14 @@ def scan_2x2(
     m11: ComplexArray,
     *,
     q0: tuple[complex, complex],
+    add: tuple[ComplexArray, ComplexArray] | None = None,
     length: int = 16,
 ) -> tuple[ComplexArray, ComplexArray]:
     """:func:`scan_linear` for 2×2 complex matrices given entry-wise (the hot path).
 
-    Entry-wise products on contiguous ``(L, C)`` arrays avoid numpy's slow stacked
-    ``matmul`` for tiny matrices; the chunk totals are chained by recursion.
+    Solves ``q[k+1] = M[k] q[k] (+ add[k])``. Entry-wise products on contiguous ``(L, C)``
+    arrays avoid numpy's slow stacked ``matmul`` for tiny matrices; the chunk totals
+    (and, with ``add``, the chunks' particular solutions) are chained by recursion.
     """
     n = int(m00.shape[0])
     if n <= 2 * length:
@@ -170,6 +173,9 @@ def scan_2x2(
         a, b = complex(q0[0]), complex(q0[1])
         for k in range(n):
             a, b = m00[k] * a + m01[k] * b, m10[k] * a + m11[k] * b
+            if add is not None:
+                a += add[0][k]
+                b += add[1][k]
             qa[k] = a
             qb[k] = b
         return qa, qb
@@ -191,12 +197,68 @@ def scan_2x2(
         p01[j] = a00 * b01 + a01 * b11
         p10[j] = a10 * b00 + a11 * b10
         p11[j] = a10 * b01 + a11 * b11
-    sa, sb = scan_2x2(p00[-1], p01[-1], p10[-1], p11[-1], q0=q0, length=length)
+    chain: tuple[ComplexArray, ComplexArray] | None = None
+    if add is not None:
+        # Particular solution of each chunk from a zero start: v[j] = M[j] v[j-1] + n[j].
+        n0, n1 = lay(add[0], 0.0), lay(add[1], 0.0)
+        v0 = np.empty((length, chunks), dtype=np.complex128)
+        v1 = np.empty((length, chunks), dtype=np.complex128)
+        v0[0], v1[0] = n0[0], n1[0]
+        for j in range(1, length):
+            v0[j] = x00[j] * v0[j - 1] + x01[j] * v1[j - 1] + n0[j]
+            v1[j] = x10[j] * v0[j - 1] + x11[j] * v1[j - 1] + n1[j]
+        chain = (v0[-1], v1[-1])
+    sa, sb = scan_2x2(p00[-1], p01[-1], p10[-1], p11[-1], q0=q0, add=chain, length=length)
     sa = np.concatenate(([q0[0]], sa[:-1]))[None, :]
     sb = np.concatenate(([q0[1]], sb[:-1]))[None, :]
-    qa = (p00 * sa + p01 * sb).T.reshape(-1)[:n]
-    qb = (p10 * sa + p11 * sb).T.reshape(-1)[:n]
-    return qa, qb
+    ra = p00 * sa + p01 * sb
+    rb = p10 * sa + p11 * sb
+    if add is not None:
+        ra += v0
+        rb += v1
+    return ra.T.reshape(-1)[:n], rb.T.reshape(-1)[:n]
+
+
+def scan_affine(
+    m: NDArray[np.generic], add: NDArray[np.generic], q0: NDArray[np.generic]
+) -> NDArray[np.generic]:
+    """Solve ``q[k+1] = m[k] @ q[k] + add[k]``; return ``q[1..N]`` (via a homogeneous lift)."""
+    n, d, _ = m.shape
+    dtype = np.result_type(m, add, q0)
+    lift = np.zeros((n, d + 1, d + 1), dtype=dtype)
+    lift[:, :d, :d] = m
+    lift[:, :d, d] = add
+    lift[:, d, d] = 1.0
+    q = scan_linear(lift, np.concatenate([np.asarray(q0, dtype=dtype), [1.0]]))
+    return q[:, :d]
+
+
+def noise_covariance(
+    a: NDArray[Any], b: NDArray[Any], density: NDArray[Any], h: float
+) -> NDArray[Any]:
+    """Exact covariance ``∫₀ʰ e^{Aτ} B S Bᴴ e^{Aᴴτ} dτ`` of white noise integrated over a step.
+
+    This is the discrete-time noise of ``q̇ = A q + B w`` with ``E[w(t) w(s)ᴴ] = S δ(t−s)``:
+    drawing it per step (rather than a white sample per step scaled by √dt) is what makes
+    the simulated noise right for any step. The smooth integrand is integrated by 16-point
+    Gauss–Legendre quadrature (``|A| h`` ≤ about 0.8 here, so the rule is exact to rounding).
+    """
+    nodes, weights = np.polynomial.legendre.leggauss(16)
+    tau = 0.5 * h * (nodes + 1.0)
+    bsb = b @ density @ b.conj().T
+    total: NDArray[Any] = np.zeros_like(bsb, dtype=np.result_type(a, bsb))
+    for tk, wk in zip(tau, weights, strict=True):
+        e: NDArray[Any] = scipy.linalg.expm(a * tk)
+        total = total + (0.5 * h * wk) * (e @ bsb @ e.conj().T)
+    sym: NDArray[Any] = 0.5 * (total + total.conj().T)
+    return sym
+
+
+def _sqrt_psd(cov: NDArray[Any]) -> NDArray[Any]:
+    """A factor ``L`` with ``L Lᴴ = cov`` for a positive semi-definite ``cov``."""
+    vals, vecs = np.linalg.eigh(cov)
+    root: NDArray[Any] = vecs * np.sqrt(np.clip(vals, 0.0, None))[None, :]
+    return root
 
 
 def expm_batched(x: FloatArray) -> FloatArray:
@@ -257,6 +319,11 @@ class Propagator:
         Case rotation angle at ``t0`` (rad).
     drive
         Sinusoidal external force per unit mass, or ``None``.
+    thermal
+        Thermomechanical force noise (fluctuation–dissipation), or ``None``. It needs
+        damping (undamped resonators are noise-free) and an ``rng``.
+    rng
+        Random generator for the noise; required with ``thermal`` (no hidden seeds).
     rtol
         Target local relative error of the Magnus steps (``complex``/``general`` paths
         with varying Ωz); the ``inertial`` path and constant-Ωz blocks are exact.
@@ -272,6 +339,8 @@ class Propagator:
         omega_z0: float = 0.0,
         phi0: float = 0.0,
         drive: Drive | None = None,
+        thermal: ThermalNoise | None = None,
+        rng: np.random.Generator | None = None,
         rtol: float = 1e-13,
     ) -> None:
         self.params = params
@@ -288,6 +357,10 @@ class Propagator:
         self.phi = float(phi0)
         if not math.isfinite(self.phi):
             raise ValueError(f"phi0: must be finite, got {phi0!r}")
+        self.thermal = thermal
+        if thermal is not None and rng is None:
+            raise ValueError("rng: a numpy.random.Generator is required with thermal noise")
+        self.rng = rng
         self.n_samples = 0
         self.path: Path = self._select_path()
 
@@ -409,18 +482,52 @@ class Propagator:
         sa = sh * a
         return ch + sa, sh * h, sh * cl, ch - sa
 
+    def _complex_noise(self, w: FloatArray, n: int) -> tuple[ComplexArray, ComplexArray] | None:
+        """Per-sample thermal noise increments of ``(ζ, ζ̇)`` for this block, or ``None``.
+
+        Isotropic white force noise is invariant under rotation, so in the inertial frame it
+        is the same circular white noise; its covariance over a step uses the block's mean
+        rate in ``A`` (the rate enters only through the small ``iεΩz`` term).
+        """
+        if self.thermal is None or self.rng is None or self.params.c_xx == 0.0:
+            return None
+        eps = self.params.c_xx
+        kappa = self.params.omega_n**2 - 1j * eps * float(np.mean(w))
+        a = np.array([[0.0, 1.0], [-kappa, -eps]], dtype=np.complex128)
+        b = np.array([[0.0], [1.0]], dtype=np.complex128)
+        # w = wx + i wy with independent axes: E[w w*] = 2 S, S the two-sided level.
+        density = np.array([[2.0 * self.thermal.two_sided_density(eps)]], dtype=np.complex128)
+        root = _sqrt_psd(noise_covariance(a, b, density, self.dt))
+        g = self.rng.standard_normal((n, 4))
+        u0 = (g[:, 0] + 1j * g[:, 1]) * math.sqrt(0.5)
+        u1 = (g[:, 2] + 1j * g[:, 3]) * math.sqrt(0.5)
+        return root[0, 0] * u0 + root[0, 1] * u1, root[1, 0] * u0 + root[1, 1] * u1
+
     def _step_complex(self, w: FloatArray, phi: FloatArray) -> FloatArray:
         zeta0, zeta_dot0 = self._inertial_start()
         n = int(w.shape[0] - 1)
+        noise = self._complex_noise(w, n)
         if np.all(w == w[0]):
-            m = np.array(self._complex_matrices(w[:2], 1)).reshape(2, 2)
-            q = scan_constant(m, np.array([zeta0, zeta_dot0]), n).astype(np.complex128)
-            qa, qb = q[:, 0], q[:, 1]
+            entries = self._complex_matrices(w[:2], 1)
+            if noise is None:
+                m = np.array(entries).reshape(2, 2)
+                q = scan_constant(m, np.array([zeta0, zeta_dot0]), n).astype(np.complex128)
+                qa, qb = q[:, 0], q[:, 1]
+            else:
+                full = tuple(np.full(n, e[0], dtype=np.complex128) for e in entries)
+                qa, qb = scan_2x2(*full, q0=(zeta0, zeta_dot0), add=noise)
         else:
             dwdt = float(np.max(np.abs(np.diff(w)))) / self.dt
             # Magnus-4 local error ~ h^5 ωn² ε |Ω̇z| / 720 (nested commutators).
             sub = self._substeps(scale=self.params.omega_n**2 * self.params.c_xx * dwdt)
-            qa, qb = scan_2x2(*self._complex_matrices(w, sub), q0=(zeta0, zeta_dot0))
+            mats = self._complex_matrices(w, sub)
+            if noise is not None and sub > 1:
+                # Noise enters once per sample, at the last sub-step of each sample.
+                fine = [np.zeros(n * sub, dtype=np.complex128) for _ in range(2)]
+                fine[0][sub - 1 :: sub] = noise[0]
+                fine[1][sub - 1 :: sub] = noise[1]
+                noise = (fine[0], fine[1])
+            qa, qb = scan_2x2(*mats, q0=(zeta0, zeta_dot0), add=noise)
             if sub > 1:
                 qa, qb = qa[sub - 1 :: sub], qb[sub - 1 :: sub]
         return self._to_case(qa, qb, w[1:], phi)
@@ -494,13 +601,36 @@ class Propagator:
             q0[col] = 1.0
         return q0
 
+    def _general_noise(self, w: FloatArray, n: int) -> FloatArray | None:
+        """Per-sample thermal noise increments of the augmented state, or ``None``."""
+        p = self.params
+        if self.thermal is None or self.rng is None or (p.c_xx == 0.0 and p.c_yy == 0.0):
+            return None
+        d = self._general_layout()[0]
+        mean = float(np.mean(w))
+        slope = float(w[-1] - w[0]) / (self.dt * max(1, w.shape[0] - 1))
+        a = self._general_matrix(np.array([mean]), np.array([slope]))[0][:4, :4]
+        b = np.zeros((4, 2))
+        b[2, 0] = b[3, 1] = 1.0
+        # Fluctuation–dissipation with a damping matrix: covariance density 2 k_B T C / m.
+        damping = np.array([[p.c_xx, p.c_xy], [p.c_xy, p.c_yy]])
+        density = self.thermal.two_sided_density(1.0) * damping
+        root = _sqrt_psd(noise_covariance(a, b, density, self.dt)).real
+        out = np.zeros((n, d))
+        out[:, :4] = self.rng.standard_normal((n, 4)) @ root.T
+        return out
+
     def _step_general(self, w: FloatArray, t: FloatArray) -> FloatArray:
         q0 = self._general_start()
         n = int(w.shape[0] - 1)
+        noise = self._general_noise(w, n)
         if np.all(w == w[0]):
             a = self._general_matrix(w[:1], np.zeros(1))[0]
             m = scipy.linalg.expm(a * self.dt)
-            q = scan_constant(m, q0, n)
+            if noise is None:
+                q = scan_constant(m, q0, n)
+            else:
+                q = scan_affine(np.broadcast_to(m, (n, *m.shape)), noise, q0)
         else:
             w0, w1 = w[:-1], w[1:]
             slope = (w1 - w0) / self.dt
@@ -516,7 +646,13 @@ class Propagator:
             a2 = self._general_matrix(lo + _GL2 * dw, sl)
             comm = np.matmul(a2, a1) - np.matmul(a1, a2)
             omega = 0.5 * h * (a1 + a2) + (_SQRT3 * h * h / 12.0) * comm
-            q = scan_linear(expm_batched(omega), q0)
+            steps = expm_batched(omega)
+            if noise is None:
+                q = scan_linear(steps, q0)
+            else:
+                fine = np.zeros((n * sub, q0.shape[0]))
+                fine[sub - 1 :: sub] = noise
+                q = scan_affine(steps, fine, q0)
             if sub > 1:
                 q = q[sub - 1 :: sub]
         return np.ascontiguousarray(q[:, :4])
