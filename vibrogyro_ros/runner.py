@@ -49,6 +49,9 @@ from vibrogyro_ros.nodes.common import LATCHED_QOS, OUTPUT_QOS
 
 CONFIG_DIR = Path(__file__).resolve().parent / "config"
 FASTDDS_PROFILE = CONFIG_DIR / "fastdds_localhost.xml"
+#: Flow control of runs: sim_node stays this many batches ahead of the estimator at most
+#: (bounded memory in DDS, and the Imu latency then measures the pipeline, not a backlog).
+LEAD_BATCHES = 8
 #: Topics the runner asks recorder_node to record (the topic contract).
 RECORD_TOPICS = (
     "angular_rate_profile",
@@ -393,7 +396,12 @@ class Runner:
             elif spec.executable == "sim_node":
                 self._start(
                     spec,
-                    {"wait_for_subscribers": batch_readers, "wait_for_monitors": batch_readers},
+                    {
+                        "wait_for_subscribers": batch_readers,
+                        "wait_for_monitors": batch_readers,
+                        # flow control: at most LEAD_BATCHES batches in flight to the estimator
+                        "max_lead": LEAD_BATCHES * sim_cfg.batch_samples * sim_cfg.dt,
+                    },
                 )
                 self._spin_until(
                     lambda: (

@@ -33,15 +33,16 @@ def register(subparsers: Any) -> None:
         "pipeline",
         help="sim_node -> estimator_node over DDS at 10 kHz: real-time factor, drops, latency",
     )
-    pp.add_argument("--duration", type=float, default=5.0, help="simulated seconds (5)")
+    pp.add_argument("--duration", type=float, default=20.0, help="simulated seconds (20)")
     pp.add_argument(
         "--batch-samples", type=int, default=32000, help="samples per batch message (32000)"
     )
     pp.add_argument(
         "--decimation",
         type=int,
-        default=3200,
-        help="samples per Imu output (3200 = 100 Hz); every sample still reaches the estimator",
+        default=32000,
+        help="samples per Imu output (32000 = 10 Hz, keeping the monitor's own load small); "
+        "every sample still reaches the estimator",
     )
     pp.add_argument("--omega-z", type=float, default=1.0, help="constant base rate, rad/s (1)")
     pp.add_argument("--timeout", type=float, default=600.0, help="wall-clock limit, s (600)")

@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -36,6 +37,7 @@ from std_msgs.msg import Float64MultiArray
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.pipeline import SimConfig, SimCore, output_indices
 from vibrogyro_ros.nodes.common import (
+    LATCHED_QOS,
     OUTPUT_QOS,
     STREAM_QOS,
     WARN_THROTTLE_S,
@@ -201,6 +203,14 @@ SHELL_PARAMS: tuple[ParamSpec, ...] = (
         hi=1e9,
     ),
     ParamSpec(
+        name="max_lead",
+        default=0.0,
+        description="Flow control: stay at most this far (s, simulation time) ahead of the "
+        "last sample estimator_status reports; 0 = off",
+        lo=0.0,
+        hi=1e9,
+    ),
+    ParamSpec(
         name="wait_for_monitors",
         default=0,
         description="Start only when imu_truth (and /clock, if published) have this many "
@@ -224,6 +234,7 @@ class SimNodeConfig:
     wait_for_subscribers: int
     wait_for_monitors: int
     max_real_time_factor: float
+    max_lead: float
 
     def __post_init__(self) -> None:
         if self.decimation < 1:
@@ -234,6 +245,8 @@ class SimNodeConfig:
             raise ValueError("wait_for_monitors: must be >= 0")
         if not (math.isfinite(self.max_real_time_factor) and self.max_real_time_factor >= 0.0):
             raise ValueError("max_real_time_factor: must be finite and >= 0")
+        if not (math.isfinite(self.max_lead) and self.max_lead >= 0.0):
+            raise ValueError("max_lead: must be finite and >= 0")
 
 
 def build_config(values: dict[str, Any]) -> SimNodeConfig:
@@ -249,6 +262,7 @@ def build_config(values: dict[str, Any]) -> SimNodeConfig:
         wait_for_subscribers=int(values["wait_for_subscribers"]),
         wait_for_monitors=int(values["wait_for_monitors"]),
         max_real_time_factor=float(values["max_real_time_factor"]),
+        max_lead=float(values["max_lead"]),
     )
 
 
@@ -283,6 +297,11 @@ class SimNode(Node):
                 self._on_clock,
                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT),
             )
+        # flow control: the consumer's progress, from its status (DiagnosticArray key last_t)
+        self._consumer_t: float | None = None
+        self.create_subscription(
+            DiagnosticArray, "estimator_status", self._on_consumer, LATCHED_QOS
+        )
         self._guard = self.create_guard_condition(self._work)
         # wall clock: a poll that notices new subscribers and the pacing (never in the data)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -306,6 +325,13 @@ class SimNode(Node):
             return
         self._guard.trigger()
 
+    def _on_consumer(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            t = cv.diagnostic_values(st).get("last_t")
+            if t is not None:
+                self._consumer_t = float(t)
+        self._guard.trigger()
+
     def _on_clock(self, msg: ClockMsg) -> None:
         self._core.clock_limit = cv.stamp_seconds(msg.clock)
         self._guard.trigger()
@@ -327,9 +353,16 @@ class SimNode(Node):
         wall = (self._steady.now() - self._wall0).nanoseconds * 1e-9
         return self._core.t <= wall * rtf
 
+    def _within_lead(self) -> bool:
+        lead = self._cfg.max_lead
+        if lead <= 0.0:
+            return True
+        consumer = 0.0 if self._consumer_t is None else self._consumer_t
+        return self._core.t - consumer <= lead
+
     def _ready(self) -> bool:
         if self._core.samples > 0:
-            return self._paced()
+            return self._paced() and self._within_lead()
         cfg = self._cfg
         if self._batch_pub.get_subscription_count() < cfg.wait_for_subscribers:
             return False
