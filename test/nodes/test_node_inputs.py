@@ -274,3 +274,44 @@ def test_sim_follows_an_external_clock(ctx: Context) -> None:
         assert last[-1] <= horizon
     sim.destroy_node()
     probe.destroy_node()
+
+
+def test_sim_flow_control_stays_within_max_lead(ctx: Context) -> None:
+    sim = SimNode(
+        context=ctx,
+        parameter_overrides=[
+            Parameter("rate_source", value="parameter"),
+            Parameter("batch_samples", value=32),
+            Parameter("max_lead", value=0.05),
+        ],
+    )
+    probe = Node("probe", context=ctx)
+    status_pub = probe.create_publisher(DiagnosticArray, "estimator_status", LATCHED_QOS)
+    last: list[float] = []
+    probe.create_subscription(
+        Float64MultiArray,
+        "mass_state_batch",
+        lambda m: last.append(float(cv.batch_rows(m)[-1, 0])),
+        STREAM_QOS,
+    )
+    ex = _executor(ctx, sim, probe)
+    _spin_until(ex, lambda: status_pub.get_subscription_count() >= 1)
+    dt = sim._core.config.dt
+    for consumer_t in (None, 0.2):
+        if consumer_t is not None:
+            status_pub.publish(
+                cv.diagnostic_array(
+                    t=consumer_t,
+                    statuses=[("estimator_status", "rate", {"last_t": consumer_t})],
+                    hardware_id="probe",
+                )
+            )
+        limit = (0.0 if consumer_t is None else consumer_t) + 0.05
+        # it runs up to the lead (one block beyond at most) and waits there
+        _spin_until(ex, lambda lim=limit: bool(last) and last[-1] > lim)
+        deadline = time.monotonic() + 0.5
+        while time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert last[-1] <= limit + 32 * dt
+    sim.destroy_node()
+    probe.destroy_node()
