@@ -412,7 +412,9 @@ class Runner:
                     timeout,
                 )
             else:
-                self._start(spec, {"wait_for_subscribers": 1})
+                # the profile's readers: sim_node, and recorder_node with --out (it must not
+                # start on the recorder alone: the sim would miss the first knots)
+                self._start(spec, {"wait_for_subscribers": batch_readers})
         t_start = time.monotonic()
         end_t = float(sim_cfg.end_time)
         dt = float(sim_cfg.dt)
