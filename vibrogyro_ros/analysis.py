@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from vibrogyro_ros.core.allan import noise_terms, overlapping_adev
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message, read_statistics
-from vibrogyro_ros.mcap_io.runconfig import true_stiffness
+from vibrogyro_ros.mcap_io.runconfig import node_parameters, true_stiffness
 from vibrogyro_ros.mcap_io.writer import CONFIG_METADATA_NAME
 
 FloatArray = NDArray[np.float64]
@@ -309,12 +309,15 @@ def analyze_file(
     span: tuple[float, float] | None = None
     with McapStream(path) as stream:
         span = _time_span(path)
-        if settle is None:
-            settle = 0.1 * (span[1] - span[0]) if span else 0.0
 
         def consume(rows: FloatArray | None) -> None:
+            nonlocal settle
             if rows is None:
                 return
+            if settle is None:
+                # decided at the first pair: the metadata record precedes every message
+                forced = default_settle(read_config(stream.metadata)) or 0.0
+                settle = max(0.1 * (span[1] - span[0]) if span else 0.0, forced)
             rate_err = rows[:, 1] - rows[:, 2]
             angle_err = _wrap(rows[:, 3] - rows[:, 4])
             full = np.column_stack([rows, rate_err, angle_err])
@@ -422,6 +425,21 @@ def analyze_file(
         "config": cfg,
     }
     return Analysis(summary=summary, series=series)
+
+
+def default_settle(config: dict[str, Any]) -> float | None:
+    """Settling time a recorded configuration implies (forced mode: ``2 ln(1e5)/ε``), or None.
+
+    The forced estimator's transient decays as ``e^{−εt/2}``; 2 ln(1e5)/ε is the time to a
+    relative 1e-5, the same figure ``vibrogyro run`` uses.
+    """
+    p = {**node_parameters(config, "sim_node"), **node_parameters(config, "estimator_node")}
+    try:
+        if p.get("mode") == "forced" and float(p["eps"]) > 0.0:
+            return 2.0 * math.log(1e5) / float(p["eps"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    return None
 
 
 def _allan_summary(s: BoundedSeries) -> dict[str, Any] | None:

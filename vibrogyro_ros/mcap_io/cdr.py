@@ -43,10 +43,15 @@ class _Cursor:
 
     def _take(self, size: int, align: int) -> int:
         pos = self.pos + (-self.pos % align)
+        if pos != self.pos:
+            self._pad(self.pos, pos)
         if size < 0 or pos + size > self.end:
             raise CdrError(f"message truncated: needs {size} bytes at offset {pos}, has {self.end}")
         self.pos = pos + size
         return pos
+
+    def _pad(self, start: int, end: int) -> None:
+        """Alignment bytes ``[start, end)`` were skipped (hook for :func:`zero_padding`)."""
 
     def u8(self) -> int:
         return int(self.buf[self._take(1, 1)])
@@ -95,6 +100,39 @@ class _Cursor:
         return sec * _NS + nsec
 
 
+class _PadCursor(_Cursor):
+    """A cursor that remembers where the alignment padding is."""
+
+    __slots__ = ("pads",)
+
+    def __init__(self, raw: bytes | memoryview) -> None:
+        super().__init__(raw)
+        self.pads: list[tuple[int, int]] = []
+
+    def _pad(self, start: int, end: int) -> None:
+        self.pads.append((start, end))
+
+
+def zero_padding(raw: bytes, type_name: str) -> bytes:
+    """Return ``raw`` with every CDR alignment byte set to 0.
+
+    ``rclpy.serialization.serialize_message`` leaves alignment bytes uninitialized, while
+    the bytes a publisher puts on the wire (and the recorder stores) have them zeroed; the
+    replay zeroes them so that replayed messages are byte-identical to live ones.
+    Supported: ``sensor_msgs/msg/Imu``, ``diagnostic_msgs/msg/DiagnosticArray``.
+    """
+    walk = {
+        "sensor_msgs/msg/Imu": _walk_imu,
+        "diagnostic_msgs/msg/DiagnosticArray": _walk_diagnostic_array,
+    }[type_name]
+    c = _PadCursor(raw)
+    walk(c)
+    out = bytearray(raw)
+    for a, b in c.pads:
+        out[4 + a : 4 + b] = bytes(b - a)
+    return bytes(out)
+
+
 def stamp_ns(raw: bytes | memoryview) -> int:
     """Time of a message that starts with a ``Header`` or a ``Time`` (Clock), in ns."""
     return _Cursor(raw).stamp_ns()
@@ -141,7 +179,10 @@ def imu_numbers(raw: bytes | memoryview) -> tuple[int, float, float, float, floa
 
 def decode_imu(raw: bytes | memoryview) -> ImuSample:
     """Decode a ``sensor_msgs/msg/Imu``."""
-    c = _Cursor(raw)
+    return _walk_imu(_Cursor(raw))
+
+
+def _walk_imu(c: _Cursor) -> ImuSample:
     t = c.stamp_ns()
     frame = c.string()
     q = c.f64s(4)
@@ -224,7 +265,10 @@ class DiagnosticStatus:
 
 def decode_diagnostic_array(raw: bytes | memoryview) -> tuple[int, list[DiagnosticStatus]]:
     """Decode a ``diagnostic_msgs/msg/DiagnosticArray`` → ``(stamp_ns, statuses)``."""
-    c = _Cursor(raw)
+    return _walk_diagnostic_array(_Cursor(raw))
+
+
+def _walk_diagnostic_array(c: _Cursor) -> tuple[int, list[DiagnosticStatus]]:
     t = c.stamp_ns()
     c.string()
     out = []

@@ -164,7 +164,9 @@ def replay(
                                 if out_base == "imu"
                                 else "diagnostic_msgs/msg/DiagnosticArray",
                             )
-                        writer.write(topic, bytes(serialize_message(msg)), log_time=stamp)
+                        type_name = writer.channel_type(topic)
+                        raw = cdr.zero_padding(bytes(serialize_message(msg)), type_name)
+                        writer.write(topic, raw, log_time=stamp)
                         counts[out_base] += 1
                 if progress is not None and stream.position >= next_tick:
                     next_tick = stream.position + every

@@ -221,6 +221,10 @@ class RecordingWriter:
         self._types[topic] = t
         return cid
 
+    def channel_type(self, topic: str) -> str:
+        """Type (``pkg/msg/Type``) of a registered topic."""
+        return self._types[topic]
+
     def write(
         self,
         topic: str,

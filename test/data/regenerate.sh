@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Regenerate the committed MCAP fixtures with the project's own pipeline (vibrogyro run:
+# profile_node -> sim_node -> estimator_node + recorder_node over loopback DDS).
+#   VIRTUAL_ENV=/work/venv test/data/regenerate.sh [MODE ...]     (default: all four modes)
+# Each fixture is written to a temporary file and moved into place only when the run and
+# its analysis succeeded. Review the diff of test/data/*.summary.json afterwards: it shows
+# how the estimates moved.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+root="$(cd "$here/../.." && pwd)"
+# shellcheck source=/dev/null
+source "$root/scripts/ros_env.sh"
+py="${VIRTUAL_ENV:-/work/venv}/bin/python"
+# simulated seconds per mode (empty = the mode's own duration); keep each file < 1 MB
+declare -A duration=([rate]=1.5 [angle]=1.5 [forced]=2.5 [identify]=)
+modes=("$@")
+[ ${#modes[@]} -eq 0 ] && modes=(rate angle forced identify)
+cd "$here"
+for mode in "${modes[@]}"; do
+  dur="${duration[$mode]}"
+  tmp="$mode.tmp.mcap"
+  rm -f "$tmp"
+  "$py" -m vibrogyro_ros.cli.main run --mode "$mode" ${dur:+--duration "$dur"} --out "$tmp" \
+    --json > "$mode.run.json.tmp"
+  mv "$tmp" "$mode.mcap"
+  mv "$mode.run.json.tmp" "$mode.run.json"
+  "$py" -m vibrogyro_ros.cli.main analyze "$mode.mcap" --json > "$mode.summary.json"
+  echo "$mode: $(stat -c %s "$mode.mcap") bytes"
+done

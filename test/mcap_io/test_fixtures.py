@@ -1,0 +1,150 @@
+"""MCAP replay tests on the committed recordings of the real pipeline (test/data/*.mcap).
+
+For each operating mode: the recording opens in rosbags and mcap_ros2 (every message
+deserialized), replaying it reproduces the committed live ``imu`` / ``identification``
+messages byte for byte (a change in the estimator shows up here — regenerate the fixtures
+with ``test/data/regenerate.sh`` when it is intended), the replayed estimates agree with the
+recorded truth, and ``vibrogyro analyze`` still gives the committed summary.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.rosbag2.storage_mcap import McapReader
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from vibrogyro_ros.analysis import analyze_file
+from vibrogyro_ros.mcap_io import cdr
+from vibrogyro_ros.mcap_io.reader import McapStream, read_statistics
+from vibrogyro_ros.mcap_io.replay import replay
+from vibrogyro_ros.mcap_io.runconfig import load_params_file, true_stiffness
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+CONFIG = Path(__file__).resolve().parents[2] / "vibrogyro_ros" / "config"
+MODES = ("rate", "angle", "forced", "identify")
+SEP = "\n" + "=" * 80 + "\n"
+
+
+def _fixture(mode: str) -> Path:
+    p = DATA / f"{mode}.mcap"
+    if not p.exists():
+        pytest.fail(f"missing fixture {p}: run test/data/regenerate.sh")
+    return p
+
+
+def _by_topic(path: Path, topic: str) -> list[tuple[int, bytes]]:
+    with McapStream(path) as s:
+        return [(m.log_time, m.data) for m in s.messages(topics={topic})]
+
+
+def _overrides(path: Path, mode: str) -> dict[str, object] | None:
+    # Recordings made before the run configuration was stored need the mode's file.
+    with McapStream(path) as s:
+        for _ in s.messages():
+            break
+        cfg = json.loads(s.metadata.get("vibrogyro", {}).get("config_json", "{}"))
+    has = any(k in cfg for k in ("estimator_node", "/**", "nodes"))
+    return None if has else load_params_file(CONFIG / f"{mode}.yaml")
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_fixture_is_small_complete_and_opens_everywhere(mode: str) -> None:
+    path = _fixture(mode)
+    assert path.stat().st_size < 1_000_000
+    assert read_statistics(path) is not None
+    reader = McapReader(path)
+    reader.open()
+    try:
+        store = get_typestore(Stores.EMPTY)
+        for c in reader.connections:
+            head, *deps = c.msgdef.data.split(SEP)
+            types = get_types_from_msg(head, c.msgtype)
+            for d in deps:
+                name, _, body = d.partition("\n")
+                types.update(get_types_from_msg(body, name.removeprefix("MSG: ")))
+            store.register(types)
+        n = sum(
+            1
+            for conn, _t, data in reader.messages(reader.connections)
+            if store.deserialize_cdr(data, conn.msgtype) is not None
+        )
+    finally:
+        reader.close()
+    with open(path, "rb") as f:
+        decoded = sum(
+            1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages()
+        )
+    assert n == decoded > 0
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_replay_reproduces_the_live_estimates_exactly(mode: str, tmp_path: Path) -> None:
+    path = _fixture(mode)
+    out = tmp_path / f"{mode}_replay.mcap"
+    report = replay(path, out, overrides=_overrides(path, mode))
+    assert report.rejected_batches == 0 and report.gaps == 0
+    for topic in ("/imu", "/identification"):
+        live = _by_topic(path, topic)
+        again = _by_topic(out, topic)
+        if topic == "/identification":
+            # values and stamps; DDS adds no padding difference here but keep it semantic
+            live_v = [cdr.decode_diagnostic_array(d) for _, d in live]
+            again_v = [cdr.decode_diagnostic_array(d) for _, d in again]
+            assert again_v == live_v, "identification changed: regenerate fixtures if intended"
+        else:
+            assert len(again) == len(live)
+            assert again == live, "imu changed: regenerate test/data with regenerate.sh if intended"
+    # everything else was copied untouched
+    assert _by_topic(out, "/mass_state_batch") == _by_topic(path, "/mass_state_batch")
+
+
+# Accuracy of the estimates against the recorded truth, per mode (after settling).
+TOLERANCE = {"rate": (1e-9, 1e-9), "angle": (1e-9, 1e-9), "forced": (1e-3, None)}
+SETTLE = {"rate": None, "angle": None, "forced": 1.2}
+
+
+@pytest.mark.parametrize("mode", ["rate", "angle", "forced"])
+def test_estimates_agree_with_the_recorded_truth(mode: str) -> None:
+    from vibrogyro_ros.analysis import AnalysisOptions
+
+    res = analyze_file(_fixture(mode), options=AnalysisOptions(settle=SETTLE[mode])).summary
+    rate_tol, angle_tol = TOLERANCE[mode]
+    assert res["counts"]["paired"] >= 20
+    assert res["rate_error"]["rms"] < rate_tol
+    if angle_tol is not None:
+        assert res["angle_error"]["max_abs"] < angle_tol
+
+
+def test_identification_finds_the_configured_stiffness() -> None:
+    res = analyze_file(_fixture("identify")).summary
+    est = res["identification"]["estimated"]
+    true = true_stiffness(load_params_file(CONFIG / "identify.yaml"))
+    assert true is not None
+    for k in ("k_xx", "k_yy", "k_xy"):
+        assert est[k] == pytest.approx(true[k], abs=1e-9)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_analysis_matches_the_committed_summary(mode: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(DATA)
+    want = json.loads((DATA / f"{mode}.summary.json").read_text())
+    got = json.loads(json.dumps(analyze_file(f"{mode}.mcap").summary, allow_nan=True))
+    got = json.loads(json.dumps(got).replace("NaN", "null"))
+    assert got.keys() == want.keys()
+    for key in want:
+        assert got[key] == _approx(want[key]), key
+
+
+def _approx(v: object) -> object:
+    if isinstance(v, float):
+        return pytest.approx(v, rel=1e-9, abs=1e-300)
+    if isinstance(v, dict):
+        return {k: _approx(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_approx(x) for x in v]
+    return v
