@@ -42,7 +42,11 @@ def load_params_file(path: str | Path) -> dict[str, Any]:
     try:
         data = yaml.safe_load(p.read_text(encoding="utf-8"))
     except yaml.YAMLError as exc:
-        raise ValueError(f"params-file: {p} is not valid YAML: {exc}") from None
+        # one line: the problem and where, not PyYAML's multi-line rendering
+        where = getattr(exc, "problem_mark", None)
+        at = f" at line {where.line + 1}, column {where.column + 1}" if where else ""
+        problem = getattr(exc, "problem", None) or type(exc).__name__
+        raise ValueError(f"params-file: {p} is not valid YAML{at}: {problem}") from None
     if not isinstance(data, dict):
         raise ValueError(f"params-file: {p} must hold a mapping of node sections")
     return data

@@ -1,0 +1,70 @@
+"""``vibrogyro analyze``: JSON keys, plots, progress bar only on a TTY, clean errors."""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+from conftest import DATA, assert_clean_error
+
+from vibrogyro_ros.cli.analyze import ProgressBar
+
+KEYS = {
+    "file",
+    "package_version",
+    "time_span_s",
+    "settle_s",
+    "counts",
+    "rate_error",
+    "angle_error",
+    "allan",
+    "identification",
+    "config",
+}
+
+
+def test_json_and_plots(vibrogyro, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    proc = vibrogyro("analyze", str(DATA / "rate.mcap"), "--json", "--plots", str(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert set(out) == KEYS
+    assert out["rate_error"]["rms"] < 1e-9
+    assert {"arw", "bias_instability", "rrw", "tau_s", "adev", "lo", "hi"} <= set(out["allan"])
+    assert {p.name for p in tmp_path.glob("*.png")} >= {"rate.png", "allan.png", "error.png"}
+    assert proc.stderr == ""  # not a terminal: no progress bar
+
+
+def test_human_summary(vibrogyro) -> None:  # type: ignore[no-untyped-def]
+    proc = vibrogyro("analyze", str(DATA / "identify.mcap"))
+    assert proc.returncode == 0, proc.stderr
+    assert "identification: " in proc.stdout and "k_xx=" in proc.stdout
+
+
+def test_bad_inputs(vibrogyro, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    assert_clean_error(vibrogyro("analyze", str(tmp_path / "none.mcap")), "no such file")
+    text = tmp_path / "text.mcap"
+    text.write_text("hello")
+    assert_clean_error(vibrogyro("analyze", str(text)), "not an MCAP file")
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes((DATA / "rate.mcap").read_bytes()[:50_000])
+    assert_clean_error(vibrogyro("analyze", str(cut)), "truncated.*recover")
+    plots = tmp_path / "plots"
+    assert_clean_error(vibrogyro("analyze", str(cut), "--plots", str(plots)), "truncated")
+    assert not plots.exists()  # nothing written for a bad input
+    assert_clean_error(vibrogyro("analyze", str(tmp_path)), "is a directory")
+
+
+def test_progress_bar_only_on_a_terminal() -> None:
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    quiet = io.StringIO()
+    ProgressBar(quiet)(0.5)
+    assert quiet.getvalue() == ""
+    tty = Tty()
+    bar = ProgressBar(tty, width=10)
+    bar(0.5)
+    bar(1.0)
+    assert tty.getvalue() == "\r[#####.....]  50%\r[##########] 100%\n"

@@ -1,0 +1,153 @@
+"""analysis.analyze_file on synthetic recordings with known errors; plots; bad input."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.serialization import serialize_message
+
+from vibrogyro_ros import conversions as cv
+from vibrogyro_ros.analysis import AnalysisOptions, BoundedSeries, analyze_file, write_plots
+from vibrogyro_ros.mcap_io.reader import McapError
+from vibrogyro_ros.mcap_io.writer import RecordingWriter
+
+
+def _imu(t: float, rate: float, yaw: float) -> bytes:
+    msg = cv.imu_truth_msg(t=t, omega=(0.0, 0.0, rate), phi=yaw, frame_id="g")
+    return bytes(serialize_message(msg))
+
+
+def _record(
+    path: Path,
+    *,
+    n: int = 4000,
+    dt: float = 0.01,
+    sigma: float = 2e-3,
+    angle_bias: float = 1e-3,
+    truth_every: int = 1,
+    config: dict[str, object] | None = None,
+    with_imu: bool = True,
+    with_truth: bool = True,
+) -> Path:
+    rng = np.random.default_rng(11)
+    with RecordingWriter(path, config=config or {}) as w:
+        w.add_channel("/gyro/imu", "sensor_msgs/msg/Imu")
+        w.add_channel("/gyro/imu_truth", "sensor_msgs/msg/Imu")
+        w.add_channel("/gyro/mass_state", "sensor_msgs/msg/JointState")
+        for k in range(n):
+            t = k * dt
+            true_rate = 1.5 + math.sin(0.3 * t)  # angle = 1.5 t + (1 - cos 0.3 t)/0.3
+            true_yaw = 1.5 * t + (1 - math.cos(0.3 * t)) / 0.3
+            if with_truth and k % truth_every == 0:
+                w.write("/gyro/imu_truth", _imu(t, true_rate, true_yaw))
+            if with_imu:
+                w.write(
+                    "/gyro/imu",
+                    _imu(t, true_rate + sigma * rng.standard_normal(), true_yaw + angle_bias),
+                )
+            state = (math.cos(7 * t), 0.3 * math.sin(7 * t), 0.0, 0.0)
+            js = cv.joint_state_msg(t, state, (0.0, 0.0))
+            w.write("/gyro/mass_state", bytes(serialize_message(js)))
+    return path
+
+
+def test_errors_and_allan_of_a_known_noise(tmp_path: Path) -> None:
+    res = analyze_file(_record(tmp_path / "a.mcap"), options=AnalysisOptions(settle=5.0))
+    s = res.summary
+    assert s["counts"]["imu"] == 4000 and s["counts"]["unmatched"] == 0
+    assert s["counts"]["paired"] == 4000 - 500  # t < 5 s excluded
+    assert s["rate_error"]["rms"] == pytest.approx(2e-3, rel=0.05)
+    # the angle keeps growing past ±π: compared modulo 2π, the error is the bias
+    assert s["angle_error"]["mean"] == pytest.approx(1e-3, abs=1e-9)
+    assert s["angle_error"]["max_abs"] == pytest.approx(1e-3, abs=1e-9)
+    arw = s["allan"]["arw"]
+    assert arw["value"] == pytest.approx(2e-3 * math.sqrt(0.01), rel=0.1)
+    assert arw["lo"] < arw["value"] < arw["hi"]
+    assert s["allan"]["gaps"] == 0
+    assert len(res.series.trajectory) == 4000
+
+
+def test_truth_at_a_lower_rate_is_interpolated(tmp_path: Path) -> None:
+    s = analyze_file(
+        _record(tmp_path / "b.mcap", sigma=0.0, angle_bias=0.0, truth_every=5),
+        options=AnalysisOptions(settle=1.0),
+    ).summary
+    # linear interpolation of a smooth truth over 0.05 s: error of order (0.05²/8)·|Ω''|
+    assert s["rate_error"]["max_abs"] < 0.05**2 / 8 * 0.09 * 1.01
+    assert s["counts"]["unmatched"] <= 4  # estimates after the last truth sample
+
+
+def test_identification_against_the_recorded_stiffness(tmp_path: Path) -> None:
+    path = tmp_path / "id.mcap"
+    cfg = {"sim_node": {"ros__parameters": {"omega_n": 2.0, "h": 0.5, "k_xy": 0.25}}}
+    with RecordingWriter(path, config=cfg) as w:
+        w.add_channel("/identification", "diagnostic_msgs/msg/DiagnosticArray")
+        msg = cv.diagnostic_array(
+            t=3.0,
+            statuses=[
+                ("identification/omega=3/ellipse", "ok", {"a": 1.0, "b": 0.5, "phi": 0.3}),
+                (
+                    "identification/solution",
+                    "ok",
+                    {"h": 0.5, "omega_n_sq": 4.0, "k_xy": 0.25, "k_xx": 4.5, "k_yy": 3.5001},
+                ),
+            ],
+            hardware_id="est",
+        )
+        w.write("/identification", bytes(serialize_message(msg)))
+    res = analyze_file(path)
+    ident = res.summary["identification"]
+    assert ident["true"] == {"k_xx": 4.5, "k_yy": 3.5, "k_xy": 0.25, "h": 0.5, "omega_n_sq": 4.0}
+    assert ident["error"]["k_yy"] == pytest.approx(1e-4)
+    assert res.series.ellipses[0] == {"a": 1.0, "b": 0.5, "phi": 0.3}
+    assert res.summary["allan"] is None and res.summary["rate_error"]["n"] == 0
+
+
+def test_plots_are_written_completely(tmp_path: Path) -> None:
+    res = analyze_file(_record(tmp_path / "p.mcap", n=1500), options=AnalysisOptions(settle=1.0))
+    res.series.ellipses.append({"a": 1.0, "b": 0.3, "phi": 0.2})
+    files = write_plots(res, tmp_path / "plots")
+    names = sorted(f.name for f in files)
+    assert names == [
+        "allan.png",
+        "angle.png",
+        "error.png",
+        "identification.png",
+        "rate.png",
+        "trajectory.png",
+    ]
+    for f in files:
+        assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list((tmp_path / "plots").glob("*.partial*"))
+
+
+def test_missing_topics_are_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(McapError, match="no imu_truth messages"):
+        analyze_file(_record(tmp_path / "c.mcap", n=50, with_truth=False))
+    with pytest.raises(McapError, match="nothing to analyze"):
+        analyze_file(_record(tmp_path / "d.mcap", n=50, with_imu=False, with_truth=False))
+
+
+def test_wrong_type_on_a_contract_topic(tmp_path: Path) -> None:
+    path = tmp_path / "t.mcap"
+    with RecordingWriter(path) as w:
+        w.add_channel("/imu", "sensor_msgs/msg/JointState")
+        js = cv.joint_state_msg(0.0, (0, 0, 0, 0), (0, 0))
+        w.write("/imu", bytes(serialize_message(js)))
+    with pytest.raises(McapError, match="expected 'sensor_msgs/msg/Imu'"):
+        analyze_file(path)
+
+
+def test_bounded_series_keeps_the_mean_and_its_cap() -> None:
+    s = BoundedSeries(2, 64)
+    data = np.column_stack([np.arange(1000.0), np.arange(1000.0) ** 2])
+    for chunk in np.array_split(data, 37):
+        s.extend(chunk)
+    a = s.array()
+    assert a.shape[0] <= 64 and s.factor == 16
+    # each kept row is the mean of `factor` consecutive raw rows
+    assert a[0, 0] == pytest.approx(np.mean(np.arange(16.0)))
+    assert a[1, 1] == pytest.approx(np.mean(np.arange(16.0, 32.0) ** 2))
