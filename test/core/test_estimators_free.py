@@ -192,21 +192,27 @@ def test_misprinted_identity_would_fail() -> None:
 
 @pytest.mark.parametrize("ic", sorted(INITIAL))
 @pytest.mark.parametrize(
-    ("q", "prof"),
+    ("q", "prof", "kink"),
     [
-        (100.0, Profile(c=0.005 * WN, amp=0.045 * WN, nu=WN / 150)),
-        (1e4, SINE_STEPS),
+        (100.0, Profile(c=0.005 * WN, amp=0.045 * WN, nu=WN / 150), False),
+        (1e4, SINE_STEPS, True),
     ],
-    ids=["Q100-sine", "Q1e4-sine-steps"],
+    ids=["Q100-smooth-sine", "Q1e4-sine-steps"],
 )
-def test_rate_damped_dop853(ic: str, q: float, prof: Profile) -> None:
-    """Track h through the damping torque −εH by quadrature (no Ωz needed)."""
+def test_rate_damped_dop853(ic: str, q: float, prof: Profile, kink: bool) -> None:
+    """Track h through the damping torque −εH by quadrature (no Ωz needed).
+
+    DOP853 integrates the *smooth* sine, for which the kink correction (built for an Ωz
+    linear between samples) is switched off at heavy damping, as documented.
+    """
     eps = WN / q
     params = ResonatorParams.isotropic(omega_n=WN, eps=eps)
     t = grid(60.0)
     s = dop853(t, INITIAL[ic], prof, params=params)
     m = 16
-    cfg = FreeEstimatorConfig(params=params, dt=DT, decimation=m, omega_z0=float(prof.omega(0.0)))
+    cfg = FreeEstimatorConfig(
+        params=params, dt=DT, decimation=m, omega_z0=float(prof.omega(0.0)), kink_correction=kink
+    )
     e = run(cfg, t, s)
     near = near_kinks(e, prof, m)
     err = np.abs(e.rate - prof.omega(e.t)) / prof.peak
@@ -221,6 +227,31 @@ def test_rate_damped_dop853(ic: str, q: float, prof: Profile) -> None:
     )
     e0 = run(cfg0, t, s)
     assert np.nanmax(np.abs(e0.rate - prof.omega(e0.t))[~near]) / prof.peak > 1e-4
+
+
+@pytest.mark.parametrize("ic", sorted(INITIAL))
+@pytest.mark.parametrize(("q", "bound"), [(100.0, 2e-6), (300.0, 1e-7)])
+def test_kink_correction_at_rate_steps(ic: str, q: float, bound: float) -> None:
+    """With damping, rate steps kink −εH; the exact piecewise-linear step removes the offset.
+
+    Data from the propagator, whose Ωz is exactly linear between samples.
+    """
+    prop_mod = pytest.importorskip("vibrogyro_ros.core.propagator")
+    params = ResonatorParams.isotropic(omega_n=WN, eps=WN / q)
+    prof, t = SINE_STEPS, grid(60.0)
+    w = prof.omega(t)
+    blk = prop_mod.simulate(params, t=t, omega_z=w, state0=INITIAL[ic])
+    errs = []
+    for kink in (True, False):
+        cfg = FreeEstimatorConfig(
+            params=params, dt=DT, decimation=16, omega_z0=float(w[0]), kink_correction=kink
+        )
+        e = run(cfg, t, blk.state)
+        idx = np.rint(e.t / DT).astype(int)
+        near = near_kinks(e, prof, 16)
+        errs.append(np.abs(e.rate - blk.omega_z[idx])[~near].max() / prof.peak)
+    assert errs[0] <= bound
+    assert errs[1] > 5 * errs[0]
 
 
 def test_rate_anisotropic_and_forced_dop853() -> None:

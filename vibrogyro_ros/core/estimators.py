@@ -42,20 +42,34 @@ shape), so the outputs are bit-for-bit the same however a stream is cut into blo
     (8) with the mean ωn carries an error); :attr:`Flag.LOCK_IN` when ``|Ωz|`` is below
     ``FreeEstimatorConfig.lock_in_rate = Δω/2`` (a frequency split locks the pattern).
 
+    *Rate steps with damping*: Ωz linear between samples (the propagator's convention)
+    kinks the damping torque at every rate step, and any polynomial rule across a kink
+    leaves a persistent offset in h (≈ 1e-2·ε·dt·ΔΩ·r²). ``kink_correction`` (default on)
+    integrates the Ωz-dependent part of the damping torque exactly for piecewise-linear
+    Ωz, from a first-pass h carried as a chain of its own (see
+    :meth:`FreeOscillationEstimator._kink_correction`).
+
+    *Noise*: ``rate_var`` is the fit's residual variance propagated to the value, plus,
+    with damping, the random walk that noise in H makes in h through the damping torque;
+    it matches the actual scatter (to ~2× late in a long damped run, where the amplitude
+    has decayed). ``start_window`` averages h0 and θ0 over a still start: a single noisy
+    first sample otherwise biases every later rate by δh0/r².
+
     *Accuracy* (noise-free, 32 samples/period, decimation = half a period, degree 2,
-    profiles up to 5 % of ωn; ``test/core/test_estimators_free.py``): rate ≤ 1e-6 of the
-    peak |Ωz| (2e-8 undamped, 3e-8 at Q = 100 on smooth profiles) except in the one output
-    interval that contains a step (the polynomial cannot follow it; its ``rate_var`` and
-    ``angle_var`` rise by > 1e3 there); angle ≤ 1e-10 rad after ten turns undamped, ≤ 1e-7
-    rad with damping.
-    *Known limits*: (i) with damping, a rate *step* ΔΩ makes the integrand −εH kink and
-    leaves an offset in h of the quadrature's order, a rate error ≈ 1e-2·ε·dt·ΔΩ that
-    persists (measured, relative to the peak: 1.2e-5 at Q = 100, 1.1e-6 at Q = 300, 2.5e-7
-    at Q = 1000, 3.5e-8 at Q = 1e4); smooth profiles are not affected. (ii) With damping a
-    sudden step also moves the pattern itself, by up to ~εΔΩ/ωn² rad (non-adiabatic change
-    of σ² = ωd² − iεΩz; the DOP853 reference shows the same): physics, not estimator error.
-    (iii) Below ~32 samples/period the 8th-order rule degrades (3e-6 of the peak at 16
-    samples/period, Q = 100).
+    profiles up to 5 % of ωn, sine plus steps; ``test/core/test_estimators_free.py``):
+    rate error / peak |Ωz| ≤ 2e-8 undamped; with damping on propagator data ≤ 4e-8 for
+    Q ≥ 300 and ≤ 1.4e-6 at Q = 100 (without the kink correction: 1.6e-5 at Q = 100,
+    3e-6 at Q = 300, 7e-7 at Q = 1000); on DOP853 data with a smooth sine ≤ 3e-8 at Q = 100
+    with the correction off (with it on, its second-order term ε Ω̈z dt²/12 gives 8e-7) —
+    except in the one output interval that contains a step (the polynomial cannot follow
+    it; its ``rate_var`` and ``angle_var`` rise by > 1e3 there). Angle ≤ 1e-10 rad after
+    ten turns undamped, ≤ 1e-7 rad with damping on smooth profiles.
+    *Known limits*: (i) with damping a sudden step also moves the pattern itself, by up to
+    ~εΔΩ/ωn² rad (non-adiabatic change of σ² = ωd² − iεΩz; the DOP853 reference shows the
+    same): physics, not estimator error. (ii) Below ~32 samples/period the 8th-order rule
+    degrades (3e-6 of the peak at 16 samples/period, Q = 100). (iii) With damping and
+    noise, h random-walks (see *Noise*) and the amplitude decays: the free mode must be
+    re-excited eventually.
 
 :class:`ForcedOscillationEstimator` — forced mode, eqs. (3)–(5).
     y is driven at ω (default ωn) with ε > 0. Over each output interval x and y are fitted
@@ -86,9 +100,9 @@ shape), so the outputs are bit-for-bit the same however a stream is cut into blo
     ω = ωn and ω ≠ ωn, whole or fractional drive periods per interval.
 
 Measured throughput (one ``update`` of 10⁶ samples, 32 samples/period, ωn = 2π·10 kHz, on
-this shared 2-core machine while a numpy sin+cos floor ran at 26–36 million samples/s):
-free estimator 12–15 million samples/s (decimation 32 to 320, with or without damping),
-forced estimator 29–41 million samples/s.
+this shared 2-core machine while a numpy sin+cos floor ran at 35–42 million samples/s):
+free estimator 13–14 million samples/s undamped, 8–11 million samples/s with damping (the
+kink correction; decimation 32 to 320), forced estimator 33–50 million samples/s.
 """
 
 from __future__ import annotations
@@ -247,6 +261,11 @@ class FreeEstimatorConfig:
         and the reference pattern angle θ0 are averaged over them: with noisy samples a
         single-sample ``h0`` biases every later rate by ``δh0/r²`` (and θ0 every angle).
         Default 1: the exact single-sample definition. The first outputs wait for it.
+    kink_correction
+        Integrate the damping torque exactly for an Ωz that is linear between samples (the
+        propagator's convention), which removes the h offset a rate step leaves with
+        damping. For a rate that is smooth between samples it costs a second-order term
+        ``ε Ω̈z dt²/12`` in dh/dt: switch it off for smooth data at heavy damping.
     """
 
     params: ResonatorParams
@@ -257,6 +276,7 @@ class FreeEstimatorConfig:
     poly_degree: int = 2
     min_ellipticity: float = 1e-2
     start_window: int = 1
+    kink_correction: bool = True
 
     def __post_init__(self) -> None:
         p = _check_params(self.params)
@@ -279,6 +299,8 @@ class FreeEstimatorConfig:
         if not 0.0 <= e < 1.0:
             raise ValueError(f"min_ellipticity: must be in [0, 1), got {e!r}")
         _check_int("start_window", self.start_window, 1)
+        if not isinstance(self.kink_correction, bool):
+            raise ValueError(f"kink_correction: must be a bool, got {self.kink_correction!r}")
 
     @property
     def lock_in_rate(self) -> float:
@@ -379,14 +401,10 @@ class ForcedEstimatorConfig:
 # --- shared helpers ----------------------------------------------------------------------
 
 
-def _lagrange_integral_weights(nodes: list[int], a: int) -> list[Fraction]:
-    """Exact weights w_k with Σ w_k f(nodes_k) = ∫_a^{a+1} f for polynomials of degree < n."""
+def _lagrange_weights(nodes: list[int], moments: list[Fraction]) -> list[Fraction]:
+    """Exact weights w_k with Σ_k w_k node_k^p = moments[p] (p < n), by Gaussian elimination."""
     n = len(nodes)
-    # Solve Σ_k w_k node_k^p = ∫_a^{a+1} s^p ds (p < n) by exact Gaussian elimination.
-    rows = [
-        [Fraction(k) ** p for k in nodes] + [Fraction((a + 1) ** (p + 1) - a ** (p + 1), p + 1)]
-        for p in range(n)
-    ]
+    rows = [[Fraction(k) ** p for k in nodes] + [moments[p]] for p in range(n)]
     for c in range(n):
         piv = next(r for r in range(c, n) if rows[r][c] != 0)
         rows[c], rows[piv] = rows[piv], rows[c]
@@ -397,13 +415,47 @@ def _lagrange_integral_weights(nodes: list[int], a: int) -> list[Fraction]:
     return [rows[k][n] / rows[k][k] for k in range(n)]
 
 
-_Q_HALF = 4  # the centred rule uses samples i-3 .. i+4 for the step i -> i+1
-#: Centred 8-point rule for ∫ over [t_i, t_{i+1}] (in units of dt).
-_W_MID = np.array([float(w) for w in _lagrange_integral_weights(list(range(-3, 5)), 0)])
+def _step_rules(nodes: list[int], a: int) -> tuple[list[float], list[float]]:
+    """Rules for ∫_a^{a+1} f and ∫_a^{a+1} (s − a) f on the given nodes (exact to degree 7)."""
+
+    def mom(p: int) -> Fraction:
+        return Fraction((a + 1) ** (p + 1) - a ** (p + 1), p + 1)
+
+    n = len(nodes)
+    w = _lagrange_weights(nodes, [mom(p) for p in range(n)])
+    beta = _lagrange_weights(nodes, [mom(p + 1) - a * mom(p) for p in range(n)])
+    return [float(v) for v in w], [float(v) for v in beta]
+
+
+_Q_BACK = 3  # the centred rule uses samples i-3 .. i+4 for the step i -> i+1
+#: Samples needed beyond the last one used: the kink correction needs the first-pass h up to
+#: 3 samples ahead, which needs the centred rule 4 samples further.
+_Q_AHEAD = 7
+_MID = _step_rules(list(range(-3, 5)), 0)
+_START = [_step_rules(list(range(8)), a) for a in range(3)]
+#: Centred 8-point rule for ∫ f over [t_i, t_{i+1}] (units of dt), and for ∫ s f (s = (t−t_i)/dt).
+_W_MID, _B_MID = np.array(_MID[0]), np.array(_MID[1])
 #: One-sided 8-point rules for the first three steps of a stream (samples 0..7).
-_W_START = np.array(
-    [[float(w) for w in _lagrange_integral_weights(list(range(8)), a)] for a in range(3)]
-)
+_W_START = np.array([r[0] for r in _START])
+_B_START = np.array([r[1] for r in _START])
+
+
+def _stencil(
+    v: FloatArray, lb: int, s0: int, count: int, mid: FloatArray, start: FloatArray
+) -> FloatArray:
+    """Σ_j weight_j v[i + j] for the steps i ∈ [s0, s0 + count); ``v[0]`` is global sample lb.
+
+    The centred weights (samples i−3..i+4) everywhere except the first three steps of the
+    stream, which use the one-sided rules on samples 0..7.
+    """
+    out = np.empty(count)
+    for i in range(s0, min(3, s0 + count)):
+        out[i - s0] = float(start[i] @ v[0:8])
+    first = max(s0, 3)
+    if first < s0 + count:
+        vv = v[first - 3 - lb : s0 + count + 4 - lb]
+        out[first - s0 :] = np.correlate(vv, mid, mode="valid")
+    return out
 
 
 def _as_block(
@@ -536,6 +588,10 @@ class FreeOscillationEstimator:
         self._half_eps = 0.5 * eps
         self._wd2 = p.omega_n**2 - 0.25 * eps * eps
         self._imperfect = not (p.is_isotropic_stiffness and p.is_isotropic_damping)
+        damped = p.c_xx != 0.0 or p.c_yy != 0.0 or p.c_xy != 0.0
+        self._damped = damped and config.kink_correction
+        # Largest principal damping rate: the gain from noise in H to h.
+        self._c_eff = 0.5 * (p.c_xx + p.c_yy) + 0.5 * _damping_split(p)
         self.reset()
 
     def reset(self) -> None:
@@ -547,6 +603,9 @@ class FreeOscillationEstimator:
         self._buf = np.empty((len(_ROWS), 0))  # rows t, x, y, vx, vy, fx, fy
         self._forced = False  # a force has been given (else its torque is skipped)
         self._h_s = 0.0  # h at global sample s
+        self._h0_s = 0.0  # first-pass (uncorrected) h at global sample s
+        self._h0_back = np.empty(0)  # first-pass h at the look-back samples before s
+        self._var_h = 0.0  # variance of h accumulated from noise through the damping torque
         self._theta_ref = 0.0  # 2θ at the first sample (wrapped)
         self._theta_last = 0.0  # wrapped 2θ at the last sub-grid sample before s
         self._turns = 0.0  # 2π turns of 2θ there (an integer, exact in a float)
@@ -650,7 +709,7 @@ class FreeOscillationEstimator:
         self._n += n_new
 
         m = cfg.decimation
-        k_all = (self._n - _Q_HALF - self._s) // m if self._n >= 8 else 0
+        k_all = (self._n - _Q_AHEAD - self._s) // m
         first = -(-cfg.start_window // m) if self._s == 0 else 1  # intervals h0 needs
         if k_all < first:
             return Estimates.empty()
@@ -671,6 +730,73 @@ class FreeOscillationEstimator:
         self._b = new_b
         return parts[0] if len(parts) == 1 else Estimates.concat(parts)
 
+    def _kink_correction(
+        self,
+        rows: FloatArray,
+        big_h: FloatArray,
+        plain: FloatArray,
+        s0: int,
+        lb: int,
+        n_use: int,
+    ) -> FloatArray:
+        """Correct the damping-torque steps where Ωz(t) has kinks (rate steps, ramps).
+
+        With v = u − Ωz J r (u the inertial velocity), the damping torque is smooth part
+        ``+ Ωz B(r)``, ``B = c_xx y² + c_yy x² − 2 c_xy x y`` (isotropic: ε r²). Ωz is
+        piecewise linear between samples (the propagator's convention), so its kinks make
+        the sampled torque kink, and a polynomial rule across a kink errs by O(ε ΔΩ dt r²) —
+        an offset in h that persists. Here ∫ Ωz B over each step is done exactly for linear
+        Ωz, ``Ωz_i ∫(1−s)B + Ωz_{i+1} ∫ s B`` (B by the same smooth rule), replacing the
+        rule's ``Σ w_j Ωz B``. Ωz_i from the first-pass h: ``g/r²`` where r² is not small
+        against the amplitude, else a 3-sample least-squares value (no division near the
+        origin).
+        """
+        p = self.config.params
+        h0c = np.cumsum(np.concatenate([[self._h0_s], plain]))  # s0 .. s0+n_use+3
+        h0 = np.concatenate([self._h0_back, h0c])  # lb .. s0+n_use+3
+        nl = h0.size
+        x, y = rows[1, :nl], rows[2, :nl]
+        r2 = x * x + y * y
+        g0 = h0 - big_h[:nl]
+        # Ωz at the step ends s0 .. s0+n_use (local o .. o+n_use): g/r² unless r² is small
+        # against the samples two steps away (the mass passing the origin), then the
+        # least-squares value over the sample and its two neighbours.
+        o = s0 - lb
+        sel = slice(o, o + n_use + 1)
+        r2s, g0s = r2[sel], g0[sel]
+        near = r2s.copy()
+        for sh in (-3, -2, -1, 1, 2, 3):
+            a0 = max(o + sh, 0)
+            near[a0 - (o + sh) :] = np.maximum(near[a0 - (o + sh) :], r2[a0 : o + sh + n_use + 1])
+        direct = r2s >= 1e-2 * near
+        w_end = g0s / np.where(direct, r2s, 1.0)
+        if not np.all(direct):
+            r2g, r4 = r2 * g0, r2 * r2
+            lo_ = max(o - 1, 0)
+            pad = lo_ - (o - 1)  # 1 at the stream start (no sample before 0)
+            num = r2g[sel].copy()
+            den = r4[sel].copy()
+            num[pad:] += r2g[lo_ : o + n_use]
+            den[pad:] += r4[lo_ : o + n_use]
+            num += r2g[o + 1 : o + n_use + 2]
+            den += r4[o + 1 : o + n_use + 2]
+            w_end = np.where(direct, w_end, num / np.where(den > 0.0, den, 1.0))
+        if p.c_xx == p.c_yy and p.c_xy == 0.0:
+            bv, eg, scale = r2, g0, p.c_xx  # B = ε r², Ωz B = ε g
+        else:
+            bv = p.c_xx * y * y + p.c_yy * x * x - 2.0 * p.c_xy * x * y
+            eg = g0 * (bv / np.where(r2 > 0.0, r2, 1.0))
+            scale = 1.0
+        bw = _stencil(bv, lb, s0, n_use, _W_MID, _W_START)
+        bb = _stencil(bv, lb, s0, n_use, _B_MID, _B_START)
+        ew = _stencil(eg, lb, s0, n_use, _W_MID, _W_START)
+        corr = (self.config.dt * scale) * (w_end[:-1] * (bw - bb) + w_end[1:] * bb - ew)
+        # Carry the first-pass chain: its value at the next start and 3 samples before it.
+        nxt = s0 + n_use
+        self._h0_s = float(h0c[n_use])
+        self._h0_back = h0[nxt - min(_Q_BACK, nxt) - lb : nxt - lb].copy()
+        return corr
+
     def _start(self, rows: FloatArray, big_h: FloatArray, inc: FloatArray) -> None:
         """Set h0 and θ0 from the first ``start_window`` samples (Ωz = omega_z0 there)."""
         cfg = self.config
@@ -679,6 +805,7 @@ class FreeOscillationEstimator:
         # h_i − ∫_0^{t_i} q = h0 for every i: h_i = H_i + Ωz(0) r_i² while the base is still.
         drift = np.cumsum(np.concatenate([[0.0], inc[: n0 - 1]]))
         self._h_s = float(np.mean(big_h[:n0] + w0 * (x * x + y * y) - drift))
+        self._h0_s = self._h_s
         # The pattern turns at −Ωz(0) in the case frame: undo that before averaging 2θ.
         th, _ = self._pattern(x, y, vx, vy, np.full(n0, w0))
         th0 = float(th[0])
@@ -692,22 +819,21 @@ class FreeOscillationEstimator:
         m = cfg.decimation
         s0 = self._s
         n_use = k * m
-        lb = s0 - min(3, s0)  # look-back start (global)
-        hi = s0 + n_use + _Q_HALF  # exclusive global end of the samples the steps need
+        lb = s0 - min(_Q_BACK, s0)  # look-back start (global)
+        hi = s0 + n_use + _Q_AHEAD  # exclusive global end of the samples the steps need
         rows = buf[:, lb - b : hi - b]
         big_h = rows[1] * rows[4] - rows[2] * rows[3]  # H = x ẏ − y ẋ, eq. (19)
         q = self._torque(rows, big_h)
+        dt = cfg.dt
 
-        # Steps s0 .. s0+n_use-1 of the cumulative integral of q (8th order).
-        inc = np.empty(n_use)
-        first_mid = max(s0, 3)
-        for i in range(s0, min(3, s0 + n_use)):  # stream start: one-sided rules
-            inc[i - s0] = cfg.dt * float(_W_START[i] @ q[0:8])
-        if first_mid < s0 + n_use:
-            qq = q[first_mid - 3 - lb :]
-            inc[first_mid - s0 :] = cfg.dt * np.correlate(qq, _W_MID, mode="valid")
+        # First pass: steps of ∫q by the 8th-order rule, 3 steps beyond the interval, as a
+        # chain of its own (carried between calls, so it is the same however cut).
+        plain = dt * _stencil(q, lb, s0, n_use + 3, _W_MID, _W_START)
         if s0 == 0:
-            self._start(rows, big_h, inc)
+            self._start(rows, big_h, plain)
+        inc = plain[:n_use]
+        if self._damped:
+            inc = inc + self._kink_correction(rows, big_h, plain, s0, lb, n_use)
         h_all = np.cumsum(np.concatenate([[self._h_s], inc]))
 
         lo = s0 - lb
@@ -752,7 +878,17 @@ class FreeOscillationEstimator:
             sse -= coef[j] * rhs[:, j, 0]
         sse = np.maximum(sse, 0.0)
         rate = coef[0].copy()
-        rate_var = sse / (m - d - 1) * sol[:, 0, 1]
+        sigma2 = sse / (m - d - 1)
+        rate_var = sigma2 * sol[:, 0, 1]
+        if self._c_eff > 0.0:
+            # Noise in H is integrated into h by the damping torque: a random walk of
+            # variance (c dt)² Σ σ_H² (σ_H² ≈ the fit's residual variance), which moves the
+            # rate by δh Σr²/Σr⁴ and does not average out.
+            step_var = (self._c_eff * cfg.dt) ** 2 * m * sigma2
+            var_h = np.cumsum(np.concatenate([[self._var_h], step_var]))[1:]
+            self._var_h = float(var_h[-1])
+            lever = r2.sum(axis=1) / np.where(mom[:, 0] > 0.0, mom[:, 0], np.inf)
+            rate_var = rate_var + var_h * lever * lever
         rate[ill] = np.nan
         rate_var[ill] = np.nan
 
