@@ -438,6 +438,8 @@ _W_MID, _B_MID = np.array(_MID[0]), np.array(_MID[1])
 #: One-sided 8-point rules for the first three steps of a stream (samples 0..7).
 _W_START = np.array([r[0] for r in _START])
 _B_START = np.array([r[1] for r in _START])
+#: The same for ∫ (1 − s) f.
+_A_MID, _A_START = _W_MID - _B_MID, _W_START - _B_START
 
 
 def _stencil(
@@ -734,6 +736,7 @@ class FreeOscillationEstimator:
         self,
         rows: FloatArray,
         big_h: FloatArray,
+        r2_all: FloatArray,
         plain: FloatArray,
         s0: int,
         lb: int,
@@ -756,7 +759,7 @@ class FreeOscillationEstimator:
         h0 = np.concatenate([self._h0_back, h0c])  # lb .. s0+n_use+3
         nl = h0.size
         x, y = rows[1, :nl], rows[2, :nl]
-        r2 = x * x + y * y
+        r2 = r2_all[:nl]
         g0 = h0 - big_h[:nl]
         # Ωz at the step ends s0 .. s0+n_use (local o .. o+n_use): g/r² unless r² is small
         # against the samples two steps away (the mass passing the origin), then the
@@ -764,10 +767,10 @@ class FreeOscillationEstimator:
         o = s0 - lb
         sel = slice(o, o + n_use + 1)
         r2s, g0s = r2[sel], g0[sel]
-        near = r2s.copy()
-        for sh in (-3, -2, -1, 1, 2, 3):
-            a0 = max(o + sh, 0)
-            near[a0 - (o + sh) :] = np.maximum(near[a0 - (o + sh) :], r2[a0 : o + sh + n_use + 1])
+        # r² is smooth: its maximum over the samples ±3 away is at an end of the window.
+        near = np.maximum(r2s, r2[o + 3 : o + n_use + 4])
+        lo3 = max(o - 3, 0)
+        near[lo3 - (o - 3) :] = np.maximum(near[lo3 - (o - 3) :], r2[lo3 : o + n_use - 2])
         direct = r2s >= 1e-2 * near
         w_end = g0s / np.where(direct, r2s, 1.0)
         if not np.all(direct):
@@ -787,10 +790,10 @@ class FreeOscillationEstimator:
             bv = p.c_xx * y * y + p.c_yy * x * x - 2.0 * p.c_xy * x * y
             eg = g0 * (bv / np.where(r2 > 0.0, r2, 1.0))
             scale = 1.0
-        bw = _stencil(bv, lb, s0, n_use, _W_MID, _W_START)
-        bb = _stencil(bv, lb, s0, n_use, _B_MID, _B_START)
-        ew = _stencil(eg, lb, s0, n_use, _W_MID, _W_START)
-        corr = (self.config.dt * scale) * (w_end[:-1] * (bw - bb) + w_end[1:] * bb - ew)
+        ba = _stencil(bv, lb, s0, n_use, _A_MID, _A_START)  # ∫ (1 − s) B
+        bb = _stencil(bv, lb, s0, n_use, _B_MID, _B_START)  # ∫ s B
+        ew = _stencil(eg, lb, s0, n_use, _W_MID, _W_START)  # the rule's Σ w Ωz B
+        corr = (self.config.dt * scale) * (w_end[:-1] * ba + w_end[1:] * bb - ew)
         # Carry the first-pass chain: its value at the next start and 3 samples before it.
         nxt = s0 + n_use
         self._h0_s = float(h0c[n_use])
@@ -823,6 +826,7 @@ class FreeOscillationEstimator:
         hi = s0 + n_use + _Q_AHEAD  # exclusive global end of the samples the steps need
         rows = buf[:, lb - b : hi - b]
         big_h = rows[1] * rows[4] - rows[2] * rows[3]  # H = x ẏ − y ẋ, eq. (19)
+        r2_all = rows[1] * rows[1] + rows[2] * rows[2]
         q = self._torque(rows, big_h)
         dt = cfg.dt
 
@@ -833,13 +837,12 @@ class FreeOscillationEstimator:
             self._start(rows, big_h, plain)
         inc = plain[:n_use]
         if self._damped:
-            inc = inc + self._kink_correction(rows, big_h, plain, s0, lb, n_use)
+            inc = inc + self._kink_correction(rows, big_h, r2_all, plain, s0, lb, n_use)
         h_all = np.cumsum(np.concatenate([[self._h_s], inc]))
 
         lo = s0 - lb
         sl = slice(lo, lo + n_use)
-        x, y = rows[1, sl].reshape(k, m), rows[2, sl].reshape(k, m)
-        r2 = x * x + y * y
+        r2 = r2_all[sl].reshape(k, m)
         g = h_all[:-1].reshape(k, m) - big_h[sl].reshape(k, m)  # = r² Ωz, eq. (22)
 
         # Weighted least squares of r² p(τ) = g over each interval, via normal equations.
