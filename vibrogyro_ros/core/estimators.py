@@ -140,7 +140,7 @@ class Flag(enum.IntFlag):
     LOCK_IN = 4
     #: Anisotropic stiffness or damping: whole-angle imperfections affect the angle.
     IMPERFECT = 8
-    #: Forced mode: less than ``settle_time`` since the start.
+    #: Forced mode: less than ``ForcedEstimatorConfig.settling_time`` since the start.
     UNSETTLED = 16
     #: Forced mode: amplitude ratio outside the invertible branch of eq. (4).
     OUT_OF_RANGE = 32
@@ -562,8 +562,8 @@ class FreeOscillationEstimator:
     """Rate by eq. (22) and angle by eq. (8) from free (or known-forced) oscillation.
 
     See the module docstring for the method. Outputs appear once ``decimation`` samples of
-    an interval and 3 more (quadrature look-ahead) have arrived; the output time is the
-    interval's sample ``decimation // 2``.
+    an interval and 7 more (quadrature and kink-correction look-ahead) have arrived; the
+    output time is the interval's sample ``decimation // 2``.
     """
 
     def __init__(self, config: FreeEstimatorConfig) -> None:
@@ -591,7 +591,7 @@ class FreeOscillationEstimator:
         self._wd2 = p.omega_n**2 - 0.25 * eps * eps
         self._imperfect = not (p.is_isotropic_stiffness and p.is_isotropic_damping)
         damped = p.c_xx != 0.0 or p.c_yy != 0.0 or p.c_xy != 0.0
-        self._damped = damped and config.kink_correction
+        self._kink = damped and config.kink_correction
         # Largest principal damping rate: the gain from noise in H to h.
         self._c_eff = 0.5 * (p.c_xx + p.c_yy) + 0.5 * _damping_split(p)
         self.reset()
@@ -601,7 +601,7 @@ class FreeOscillationEstimator:
         self._grid = _Grid(self.config.dt)
         self._n = 0  # samples received
         self._s = 0  # global index of the first sample of the pending interval
-        self._b = 0  # global index of the first buffered sample (s - min(3, s))
+        self._b = 0  # global index of the first buffered sample (s − min(3, s))
         self._buf = np.empty((len(_ROWS), 0))  # rows t, x, y, vx, vy, fx, fy
         self._forced = False  # a force has been given (else its torque is skipped)
         self._h_s = 0.0  # h at global sample s
@@ -727,7 +727,7 @@ class FreeOscillationEstimator:
             k0 += kc
             first = 1
         # Keep 3 samples of look-back for the centred rule.
-        new_b = self._s - min(3, self._s)
+        new_b = self._s - min(_Q_BACK, self._s)
         self._buf = buf[:, new_b - b :].copy()
         self._b = new_b
         return parts[0] if len(parts) == 1 else Estimates.concat(parts)
@@ -750,9 +750,9 @@ class FreeOscillationEstimator:
         the sampled torque kink, and a polynomial rule across a kink errs by O(ε ΔΩ dt r²) —
         an offset in h that persists. Here ∫ Ωz B over each step is done exactly for linear
         Ωz, ``Ωz_i ∫(1−s)B + Ωz_{i+1} ∫ s B`` (B by the same smooth rule), replacing the
-        rule's ``Σ w_j Ωz B``. Ωz_i from the first-pass h: ``g/r²`` where r² is not small
-        against the amplitude, else a 3-sample least-squares value (no division near the
-        origin).
+        rule's ``Σ w_j Ωz B``. Ωz_i from the first-pass h: ``g/r²``, except where r² is
+        below 1 % of its value 3 samples away (the mass passing the origin): there the
+        least-squares value over the sample and its two neighbours (no division by r² → 0).
         """
         p = self.config.params
         h0c = np.cumsum(np.concatenate([[self._h0_s], plain]))  # s0 .. s0+n_use+3
@@ -836,7 +836,7 @@ class FreeOscillationEstimator:
         if s0 == 0:
             self._start(rows, big_h, plain)
         inc = plain[:n_use]
-        if self._damped:
+        if self._kink:
             inc = inc + self._kink_correction(rows, big_h, r2_all, plain, s0, lb, n_use)
         h_all = np.cumsum(np.concatenate([[self._h_s], inc]))
 
