@@ -1,0 +1,364 @@
+r"""Theoretical noise limits of the vibratory gyroscope: thermomechanical ARW and Cramér–Rao bounds.
+
+Conventions
+-----------
+* Angle random walk N (rad/√s) is the IEEE Std 952 coefficient: the Allan deviation of a
+  white rate noise is ``σ(τ) = N/√τ``, and N² is the **two-sided** PSD of the rate noise
+  ((rad/s)²/Hz): the mean of the rate over τ has variance ``N²/τ``, the Allan variance
+  ``½ E[(ȳ₂ − ȳ₁)²] = N²/τ``. In customary units ``N [°/√h] = N [rad/√s] · (180/π) · 60``.
+* Noise densities of the pick-offs are two-sided too (:mod:`vibrogyro_ros.core.noise`):
+  per-sample ``σ = n/√dt``.
+* Thermal force noise (fluctuation–dissipation): a viscous force ``r v`` comes with a
+  random force of **one-sided** PSD ``4 k_B T r``; per unit mass, with ``ε = r/m``, the
+  one-sided PSD is ``S_f = 4 k_B T ε / m`` (two-sided ``2 k_B T ε/m``), on each axis.
+
+Derivation of the thermomechanical ARW (open loop, mode matched, forced mode (3)–(5))
+------------------------------------------------------------------------------------
+y is driven at ω = ωn to the displacement amplitude A, ``y = A cos ωt``. The Coriolis force
+on x is ``2 Ωz ẏ = −2 Ωz A ω sin ωt``: a sinusoid of amplitude ``F_c = 2 A ω Ωz`` in a known
+phase. The x thermal force noise ``f_x(t)`` enters the x equation at the *same point* as the
+Coriolis force, so the resonator filters both alike and the rate error at low frequency is
+the Coriolis-phase component of ``f_x`` divided by ``2 A ω``. Write the narrow-band part of
+``f_x`` near ω as ``f_x = a(t) cos ωt − b(t) sin ωt``; for a white ``f_x`` of one-sided PSD
+``S_f``, each quadrature (a, b) is a baseband white noise of **two-sided** PSD ``S_f``
+(check: ``var f_x = ½(var a + var b) = var a``, and ``a`` fills the band ±B/2 that ``f_x``
+fills at ω ± B/2). The rate error ``b/(2Aω)`` therefore has the two-sided PSD
+
+.. math:: N^2 = \frac{S_f}{4 A^2 \omega^2} = \frac{4 k_B T \varepsilon / m}{4 A^2 \omega^2}
+          = \frac{k_B T\,\varepsilon}{m A^2 \omega^2} = \frac{k_B T}{m A^2 \omega Q},
+          \qquad Q = \omega/\varepsilon ,
+
+i.e. ``N = sqrt(k_B T / (m A² ω Q))`` rad/√s, the issue's formula, as an Allan deviation
+at τ = 1 s. The factor trap: using the one-sided ``S_f`` as if it were the two-sided level of
+the quadratures (or reading N as a one-sided density) gives a result off by √2.
+Exact version of the same argument (any Q): the long average of the demodulated x
+picks the x PSD at ω, ``S_x(ω) = S_f |H(ω)|² = S_f/(εω)²``, and the signal is
+``2 Ωz A/ε``: the same N. The y thermal noise does not enter at low frequency: it moves Y,
+and through the Coriolis coupling X by ``R·δY``, so the ratio X/Y the estimator inverts
+is unchanged.
+
+Time scale: the sense envelope is a first-order lag of time constant ``T_c = 2/ε``
+(:func:`thermal_correlation_time`), so the rate noise is exponentially correlated
+(Gauss–Markov) with white level N²; its Allan variance is (IEEE Std 952 Annex C)
+
+.. math:: \sigma^2(\tau) = \frac{N^2}{\tau}\left[1 - \frac{T_c}{2\tau}
+          \left(3 - 4 e^{-\tau/T_c} + e^{-2\tau/T_c}\right)\right]
+
+(:func:`adev_thermal`), → ``N/√τ`` for τ ≫ T_c. For τ ≪ T_c the curve rises as √τ: an
+open-loop high-Q gyro shows its thermal ARW only beyond ``2Q/ω``. Numerically checked in
+``test/core/test_limits.py`` (this formula against the PSD integral; and the propagator's
+thermal noise through the forced estimator and :mod:`vibrogyro_ros.core.allan` against
+:func:`thermal_arw`).
+
+Cramér–Rao bounds for pick-off-noise-limited estimation
+------------------------------------------------------
+*Forced mode* (:func:`forced_crb_arw`): over a record of n samples the demodulated complex
+amplitudes X, Y of x and y have circular Gaussian errors of variance ``2σ²/n`` per real
+component (least-squares fit of ``a cos + b sin``). The steady state (4) is ``X = R(Ωz) Y``,
+``R = 2iωΩz / (Δ − Ωz² + iεω)``, ``Δ = ωn² − ω²``. Linearising ``X − R Y`` (noise
+``n_x − R n_y``, sensitivity ``−R' Y``) gives the Fisher information ``|R'|² |Y|² /
+(2 (σ_x² + |R|² σ_y²)/n)`` and, per unit time, the ARW bound
+
+.. math:: N_{CRB}^2 = \frac{2 (n_x^2 + |R|^2 n_y^2)}{A^2 |R'(\Omega_z)|^2}, \qquad
+          R' = \frac{2 i \omega (\Delta + \Omega_z^2 + i\varepsilon\omega)}
+          {(\Delta - \Omega_z^2 + i\varepsilon\omega)^2},
+
+→ ``ε n_x / (√2 A)`` at ω = ωn, small Ωz. This is the bound for estimators that use the
+position pick-offs (as :class:`~vibrogyro_ros.core.estimators.ForcedOscillationEstimator`
+does). Pick-off noise, unlike force noise, is white at every τ (it does not pass the
+resonator), so ``σ(τ) = N_CRB/√τ`` from the first output on.
+
+*Free mode, angle* (:func:`free_angle_crb`): the pattern (ellipse of semi-axes a ≥ b at
+angle θ, phase γ, known ω) observed on whole periods with white noise σ_p on x, y and σ_v
+on ẋ, ẏ. Per sample, the Fisher matrix of (θ, γ) averaged over a period is
+``(1/σ_p² + ω²/σ_v²) [[(a²+b²)/2, ab], [ab, (a²+b²)/2]]`` (a and b decouple over whole
+periods), hence
+
+.. math:: \operatorname{var}\hat\theta \ge \frac{2 (a^2 + b^2)}{n (a^2 - b^2)^2
+          (1/\sigma_p^2 + \omega^2/\sigma_v^2)},
+
+``2/(n a² (1/σ_p² + ω²/σ_v²))`` for a line oscillation, infinite for a circle.
+
+*Free mode, rate* (:func:`free_rate_crb`): the same pattern in a case frame turning at a
+constant Ωz over the window, ``z = e^{−iΩz t} ζ(t)``, ``ż = e^{−iΩz t}(ζ̇ − iΩz ζ)``; the
+5×5 Fisher matrix of (Ωz, θ, γ, a, b) is summed over the window's samples from the exact
+analytic derivatives, and the bound is the (Ωz, Ωz) element of its inverse. The velocity
+pick-offs carry Ωz instantly (``ż`` contains ``−iΩz z``: eq. (22)'s ``Ωz r² = h − H``),
+the positions only through the pattern's turning.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vibrogyro_ros.core.params import BOLTZMANN
+
+FloatArray = NDArray[np.float64]
+
+__all__ = [
+    "BOLTZMANN",
+    "DEG_PER_SQRT_H",
+    "adev_thermal",
+    "adev_white",
+    "arw_to_deg_per_sqrt_h",
+    "forced_crb_arw",
+    "free_angle_crb",
+    "free_rate_crb",
+    "thermal_arw",
+    "thermal_correlation_time",
+    "thermal_force_psd",
+]
+
+#: One rad/√s in °/√h: (180/π) · √3600.
+DEG_PER_SQRT_H = 180.0 / math.pi * 60.0
+
+
+def _pos(name: str, value: float) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v > 0.0):
+        raise ValueError(f"{name}: must be finite and > 0, got {value!r}")
+    return v
+
+
+def _nonneg(name: str, value: float) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v >= 0.0):
+        raise ValueError(f"{name}: must be finite and >= 0, got {value!r}")
+    return v
+
+
+def arw_to_deg_per_sqrt_h(arw: float) -> float:
+    """ARW in rad/√s → °/√h."""
+    return float(arw) * DEG_PER_SQRT_H
+
+
+def thermal_force_psd(*, temperature: float, mass: float, eps: float) -> float:
+    """One-sided PSD ``4 k_B T ε / m`` of the thermal force per unit mass ((m/s²)²/Hz)."""
+    return (
+        4.0
+        * BOLTZMANN
+        * _pos("temperature", temperature)
+        * _nonneg("eps", eps)
+        / _pos("mass", mass)
+    )
+
+
+def thermal_arw(
+    *, temperature: float, mass: float, amplitude: float, omega: float, quality: float
+) -> float:
+    """Thermomechanical ARW ``N = sqrt(k_B T / (m A² ω Q))`` (rad/√s), see module docstring.
+
+    Parameters
+    ----------
+    temperature
+        T (K).
+    mass
+        Proof mass m (kg).
+    amplitude
+        Drive displacement amplitude A (m).
+    omega
+        Drive (= natural) frequency ω (rad/s).
+    quality
+        Q = ω/ε of the sense mode.
+    """
+    t = _pos("temperature", temperature)
+    m = _pos("mass", mass)
+    a = _pos("amplitude", amplitude)
+    w = _pos("omega", omega)
+    q = _pos("quality", quality)
+    return math.sqrt(BOLTZMANN * t / (m * a * a * w * q))
+
+
+def thermal_correlation_time(*, eps: float) -> float:
+    """Time constant ``2/ε`` (s) of the sense envelope: the thermal rate noise's correlation."""
+    return 2.0 / _pos("eps", eps)
+
+
+def adev_white(tau: ArrayLike, *, arw: float) -> FloatArray:
+    """Allan deviation ``N/√τ`` of white rate noise (IEEE convention)."""
+    t = np.asarray(tau, dtype=np.float64)
+    return np.asarray(_nonneg("arw", arw) / np.sqrt(t), dtype=np.float64)
+
+
+def adev_thermal(tau: ArrayLike, *, arw: float, eps: float) -> FloatArray:
+    """Allan deviation of the thermal rate noise: white level N² through the lag ``2/ε``.
+
+    The exponentially correlated (Gauss–Markov) curve of the module docstring; it tends to
+    ``N/√τ`` for ``τ ≫ 2/ε`` and to ``N √(τ/3) / T_c`` (a √τ rise) for ``τ ≪ 2/ε``.
+    """
+    tc = thermal_correlation_time(eps=eps)
+    t = np.asarray(tau, dtype=np.float64)
+    u = t / tc
+    # 1 − (3 − 4e^{−u} + e^{−2u})/(2u), by its series for small u (the difference cancels).
+    with np.errstate(divide="ignore", invalid="ignore"):
+        em = np.expm1(-u)
+        bracket = 1.0 - (-4.0 * em + np.expm1(-2.0 * u)) / (2.0 * u)
+        small = u * u * (1.0 / 3.0 - u / 4.0 + 7.0 * u * u / 60.0 - u**3 / 24.0)
+    g = np.where(u < 1e-2, small, bracket)
+    return np.asarray(_nonneg("arw", arw) * np.sqrt(g / t), dtype=np.float64)
+
+
+def forced_crb_arw(
+    *,
+    omega_n: float,
+    eps: float,
+    amplitude: float,
+    position_density: float,
+    y_position_density: float | None = None,
+    rate: float = 0.0,
+    omega: float | None = None,
+) -> float:
+    """Cramér–Rao ARW bound (rad/√s) of the forced mode from the position pick-offs.
+
+    Parameters
+    ----------
+    omega_n, eps
+        Natural frequency (rad/s) and damping per unit mass (1/s).
+    amplitude
+        Displacement amplitude A of the driven (y) axis (m).
+    position_density, y_position_density
+        Two-sided white densities of the x and y pick-offs (m/√Hz); y defaults to x.
+    rate
+        The true Ωz (rad/s) about which the bound is evaluated.
+    omega
+        Drive frequency (default ωn).
+    """
+    wn = _pos("omega_n", omega_n)
+    e = _pos("eps", eps)
+    a = _pos("amplitude", amplitude)
+    nx = _nonneg("position_density", position_density)
+    ny = nx if y_position_density is None else _nonneg("y_position_density", y_position_density)
+    w = wn if omega is None else _pos("omega", omega)
+    r = float(rate)
+    if not math.isfinite(r):
+        raise ValueError(f"rate: must be finite, got {rate!r}")
+    delta = wn * wn - w * w
+    den = complex(delta - r * r, e * w)
+    big_r = 2j * w * r / den
+    big_r1 = 2j * w * complex(delta + r * r, e * w) / (den * den)
+    return math.sqrt(2.0 * (nx * nx + abs(big_r) ** 2 * ny * ny) / (a * a * abs(big_r1) ** 2))
+
+
+def free_angle_crb(
+    *,
+    a: float,
+    b: float,
+    omega: float,
+    n_samples: int,
+    position_sigma: float,
+    velocity_sigma: float = math.inf,
+) -> float:
+    """Cramér–Rao bound on the standard deviation (rad) of the pattern angle θ.
+
+    Closed form for whole periods (module docstring). ``position_sigma`` and
+    ``velocity_sigma`` are per-sample standard deviations (``inf``: channel not used).
+    """
+    aa = _pos("a", a)
+    bb = _nonneg("b", b)
+    if bb >= aa:
+        return math.inf
+    w = _pos("omega", omega)
+    if n_samples < 1:
+        raise ValueError(f"n_samples: must be >= 1, got {n_samples!r}")
+    sp = float(position_sigma)
+    sv = float(velocity_sigma)
+    if not (sp > 0.0 and sv > 0.0) or math.isnan(sp) or math.isnan(sv):
+        raise ValueError("position_sigma: and velocity_sigma must be > 0 (inf = unused)")
+    info = 1.0 / (sp * sp) + w * w / (sv * sv)
+    if info == 0.0:
+        return math.inf
+    var = 2.0 * (aa * aa + bb * bb) / (n_samples * (aa * aa - bb * bb) ** 2 * info)
+    return math.sqrt(var)
+
+
+def _fisher_free(
+    *,
+    omega: float,
+    a: float,
+    b: float,
+    theta: float,
+    rate: float,
+    t: FloatArray,
+    position_sigma: float,
+    velocity_sigma: float,
+) -> FloatArray:
+    """5×5 Fisher matrix of (Ωz, θ, γ, a, b) for the case-frame samples at times ``t``."""
+    w = omega
+    psi = w * t  # γ = 0 at t = 0 (the window centre)
+    c, s = np.cos(psi), np.sin(psi)
+    rot = np.exp(1j * theta)
+    zeta = rot * (a * c + 1j * b * s)
+    zeta_d = rot * w * (-a * s + 1j * b * c)
+    zeta_dd = -w * w * zeta
+    back = np.exp(-1j * rate * t)
+    z = back * zeta
+    zd = back * (zeta_d - 1j * rate * zeta)
+    # Derivatives of (z, ż) with respect to each parameter.
+    dz = np.empty((5, t.size), dtype=np.complex128)
+    dzd = np.empty((5, t.size), dtype=np.complex128)
+    dz[0] = -1j * t * z
+    dzd[0] = -1j * t * zd - 1j * z
+    dz[1] = 1j * z
+    dzd[1] = 1j * zd
+    dz[2] = back * zeta_d / w
+    dzd[2] = back * (zeta_dd - 1j * rate * zeta_d) / w
+    ua = rot * c
+    ub = rot * 1j * s
+    dz[3] = back * ua
+    dzd[3] = back * (rot * (-w * s) - 1j * rate * ua)
+    dz[4] = back * ub
+    dzd[4] = back * (rot * (1j * w * c) - 1j * rate * ub)
+    wp = 0.0 if math.isinf(position_sigma) else 1.0 / position_sigma**2
+    wv = 0.0 if math.isinf(velocity_sigma) else 1.0 / velocity_sigma**2
+    # Re(u v̄) sums the x and y channel products.
+    fp = (dz[:, None, :] * dz.conj()[None, :, :]).real.sum(axis=-1)
+    fv = (dzd[:, None, :] * dzd.conj()[None, :, :]).real.sum(axis=-1)
+    return np.asarray(wp * fp + wv * fv, dtype=np.float64)
+
+
+def free_rate_crb(
+    *,
+    omega: float,
+    a: float,
+    b: float,
+    n_samples: int,
+    dt: float,
+    position_sigma: float,
+    velocity_sigma: float,
+    theta: float = 0.0,
+    rate: float = 0.0,
+) -> float:
+    """Cramér–Rao bound on the standard deviation (rad/s) of a constant Ωz over one window.
+
+    The window is ``n_samples`` samples ``dt`` apart, centred on t = 0; the pattern
+    (a, b, θ, phase γ) is unknown, ω known; ``*_sigma`` are per-sample standard deviations
+    (``inf``: channel not used). Numerical inverse of the exact 5×5 Fisher matrix.
+    """
+    w = _pos("omega", omega)
+    aa = _pos("a", a)
+    bb = _nonneg("b", b)
+    step = _pos("dt", dt)
+    if n_samples < 3:
+        raise ValueError(f"n_samples: must be >= 3, got {n_samples!r}")
+    sp, sv = float(position_sigma), float(velocity_sigma)
+    if not (sp > 0.0 and sv > 0.0) or math.isnan(sp) or math.isnan(sv):
+        raise ValueError("position_sigma: and velocity_sigma must be > 0 (inf = unused)")
+    t = np.asarray((np.arange(n_samples) - 0.5 * (n_samples - 1)) * step, dtype=np.float64)
+    fisher = _fisher_free(
+        omega=w,
+        a=aa,
+        b=bb,
+        theta=float(theta),
+        rate=float(rate),
+        t=t,
+        position_sigma=sp,
+        velocity_sigma=sv,
+    )
+    try:
+        cov = np.linalg.inv(fisher)
+    except np.linalg.LinAlgError:
+        return math.inf  # e.g. a circle: θ and γ cannot be told apart
+    return float(math.sqrt(cov[0, 0])) if cov[0, 0] > 0.0 else math.inf

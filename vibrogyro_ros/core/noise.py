@@ -1,0 +1,723 @@
+"""Measurement, drive and temperature error sources of the simulated gyroscope (issue 5).
+
+The thermomechanical (Brownian) force noise lives in the propagator itself
+(:class:`vibrogyro_ros.core.params.ThermalNoise`, exact discrete covariance over each step).
+This module adds everything that acts *outside* the resonator dynamics, each a frozen,
+validated, keyword-only dataclass that is off by default, plus pure functions that take an
+injected :class:`numpy.random.Generator` (no hidden seeds, no global state):
+
+:class:`PickoffNoise`
+    White measurement noise on the four pick-offs x, y, ẋ, ẏ, given as a noise *density*
+    (m/√Hz, m/s/√Hz). Convention (the same as the IEEE 952 angle-random-walk coefficient and
+    as the ROS/Gazebo/Kalibr IMU noise densities): the density ``n`` is the square root of
+    the **two-sided** white PSD, so a sample taken every ``dt`` (sample rate ``fs = 1/dt``,
+    the noise band-limited to the Nyquist band by the ideal anti-alias filter) has
+    ``σ = n √fs = n / √dt``, and the average of ``M`` samples has variance ``n² / (M dt)``.
+    (With a one-sided density ``n₁`` the same noise is ``n = n₁ / √2``.)
+:class:`Quantizer`
+    The ADC of the measured state: mid-tread rounding to a step (LSB) and saturation at a
+    full-scale value, per channel kind (positions, velocities).
+:class:`DriveNoise`
+    Amplitude and phase noise of the drive ``F/m = f (1 + α) sin(ω t + p + β)``. To first
+    order this is the force noise ``f α sin(ωt + p) + f β cos(ωt + p)``: a white α (β)
+    modulates the drive carrier, so its force PSD sits at ±ω around the carrier, in phase
+    (in quadrature) with the drive. The propagator takes a sinusoidal :class:`Drive` only,
+    so here α and β are held constant over ``hold`` samples (a zero-order hold: white up to
+    ``1/(2·hold·dt)``, same two-sided density) and the record is simulated as a chain of
+    propagators, one per hold interval, each continuing the previous state exactly. (A
+    per-sample extra force input of the propagator would make this exact per sample; see
+    docs/noise.md.)
+:class:`TemperatureModel`
+    The paper (section 5) names temperature as the main accuracy driver but gives no model.
+    Here ``ωn(T) = ωn(T0) (1 + a_ω (T − T0))`` (every stiffness term scales by the square,
+    so the relative frequency split is kept) and ``ε(T) = ε(T0) (1 + a_ε (T − T0))`` (every
+    damping term scaled): documented linear coefficients, :meth:`TemperatureModel.params_at`.
+    Typical silicon values: a_ω ≈ −30 ppm/K (Young's-modulus TCE ≈ −60 ppm/K; Hopcroft,
+    Nix & Kenny, "What is the Young's modulus of silicon?", JMEMS 19(2) 2010), and a damping
+    coefficient of the order of +1e-3/K for gas/anchor damping (Q falling with T).
+
+:class:`NoiseConfig` groups them with the thermal source, :func:`simulate_record` runs a
+noisy record (true and measured state), and :func:`bench` measures the throughput with all
+sources on against the noise-free simulator.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+from vibrogyro_ros.core.params import Drive, ResonatorParams, ThermalNoise, check_state
+from vibrogyro_ros.core.propagator import Propagator
+
+FloatArray = NDArray[np.float64]
+
+__all__ = [
+    "DriveNoise",
+    "NoiseConfig",
+    "NoisyRecord",
+    "PickoffNoise",
+    "Quantizer",
+    "TemperatureModel",
+    "add_pickoff_noise",
+    "bench",
+    "drive_perturbations",
+    "forced_steady_state",
+    "measure",
+    "quantize",
+    "simulate_record",
+    "thermal_covariance",
+    "thermal_state",
+]
+
+
+def _finite(name: str, value: float) -> float:
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: must be finite, got {value!r}")
+    return v
+
+
+def _nonneg(name: str, value: float) -> float:
+    v = _finite(name, value)
+    if v < 0.0:
+        raise ValueError(f"{name}: must be >= 0, got {value!r}")
+    return v
+
+
+def _positive_or_inf(name: str, value: float) -> float:
+    v = float(value)
+    if math.isnan(v) or v <= 0.0:
+        raise ValueError(f"{name}: must be > 0 (inf = no saturation), got {value!r}")
+    return v
+
+
+def _check_generator(rng: object) -> np.random.Generator:
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng: must be a numpy.random.Generator, got {type(rng).__name__}")
+    return rng
+
+
+def _check_dt(dt: float) -> float:
+    v = _finite("dt", dt)
+    if v <= 0.0:
+        raise ValueError(f"dt: must be > 0, got {dt!r}")
+    return v
+
+
+def _as_states(state: ArrayLike) -> FloatArray:
+    s = np.asarray(state, dtype=np.float64)
+    if s.ndim != 2 or s.shape[1] != 4:
+        raise ValueError(f"state: must have shape (N, 4) (x, y, vx, vy), got {s.shape}")
+    return s
+
+
+# --- pick-off noise ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class PickoffNoise:
+    """White pick-off (measurement) noise on the case-frame state, as two-sided densities.
+
+    Parameters
+    ----------
+    position_density
+        Density on x and y (m/√Hz; model units/√Hz); 0 = off.
+    velocity_density
+        Density on ẋ and ẏ (m/s/√Hz); 0 = off.
+    y_position_density, y_velocity_density
+        Optional different densities for the y channels (``None``: same as x).
+    """
+
+    position_density: float = 0.0
+    velocity_density: float = 0.0
+    y_position_density: float | None = None
+    y_velocity_density: float | None = None
+
+    def __post_init__(self) -> None:
+        _nonneg("position_density", self.position_density)
+        _nonneg("velocity_density", self.velocity_density)
+        if self.y_position_density is not None:
+            _nonneg("y_position_density", self.y_position_density)
+        if self.y_velocity_density is not None:
+            _nonneg("y_velocity_density", self.y_velocity_density)
+
+    @property
+    def densities(self) -> FloatArray:
+        """Densities of (x, y, ẋ, ẏ), shape (4,)."""
+        py = self.position_density if self.y_position_density is None else self.y_position_density
+        vy = self.velocity_density if self.y_velocity_density is None else self.y_velocity_density
+        return np.array([self.position_density, py, self.velocity_density, vy])
+
+    @property
+    def is_zero(self) -> bool:
+        """True when every channel is noise-free."""
+        return not bool(np.any(self.densities > 0.0))
+
+    def sigmas(self, *, dt: float) -> FloatArray:
+        """Per-sample standard deviations ``n √fs = n / √dt`` of (x, y, ẋ, ẏ), shape (4,)."""
+        return self.densities / math.sqrt(_check_dt(dt))
+
+
+def add_pickoff_noise(
+    state: ArrayLike, noise: PickoffNoise, *, dt: float, rng: np.random.Generator
+) -> FloatArray:
+    """Measured state: ``state`` (N, 4) plus white pick-off noise of the given densities.
+
+    Only the noisy channels draw random numbers (a channel at density 0 is copied exactly).
+    """
+    s = _as_states(state)
+    _check_generator(rng)
+    out = np.array(s, dtype=np.float64, copy=True)
+    sig = noise.sigmas(dt=dt)
+    cols = [j for j in range(4) if sig[j] > 0.0]
+    if cols and s.shape[0]:
+        g = rng.standard_normal((s.shape[0], len(cols)))
+        g *= sig[cols]
+        out[:, cols] += g
+    return out
+
+
+# --- ADC quantization ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class Quantizer:
+    """ADC of the measured state: mid-tread rounding to ``lsb`` and saturation at ±full scale.
+
+    Parameters
+    ----------
+    position_lsb, velocity_lsb
+        Quantization step of x, y (m) and of ẋ, ẏ (m/s); 0 = not quantized. A step ``q``
+        adds (for a busy signal) a uniform error of variance ``q²/12`` (Widrow).
+    position_full_scale, velocity_full_scale
+        Saturation levels (the ADC clips to ±full scale); ``inf`` = none.
+    """
+
+    position_lsb: float = 0.0
+    velocity_lsb: float = 0.0
+    position_full_scale: float = math.inf
+    velocity_full_scale: float = math.inf
+
+    def __post_init__(self) -> None:
+        _nonneg("position_lsb", self.position_lsb)
+        _nonneg("velocity_lsb", self.velocity_lsb)
+        _positive_or_inf("position_full_scale", self.position_full_scale)
+        _positive_or_inf("velocity_full_scale", self.velocity_full_scale)
+        for kind in ("position", "velocity"):
+            lsb = getattr(self, f"{kind}_lsb")
+            fs = getattr(self, f"{kind}_full_scale")
+            if lsb > 0.0 and lsb > fs:
+                raise ValueError(f"{kind}_lsb: larger than {kind}_full_scale ({lsb!r} > {fs!r})")
+
+    @property
+    def is_identity(self) -> bool:
+        """True when the ADC neither rounds nor clips."""
+        return (
+            self.position_lsb == 0.0
+            and self.velocity_lsb == 0.0
+            and math.isinf(self.position_full_scale)
+            and math.isinf(self.velocity_full_scale)
+        )
+
+
+def quantize(state: ArrayLike, adc: Quantizer) -> FloatArray:
+    """The ADC output for an analog state (N, 4): rounded to the LSB, clipped to full scale."""
+    s = _as_states(state)
+    out = np.array(s, dtype=np.float64, copy=True)
+    for cols, lsb, fs in (
+        (slice(0, 2), adc.position_lsb, adc.position_full_scale),
+        (slice(2, 4), adc.velocity_lsb, adc.velocity_full_scale),
+    ):
+        v = out[:, cols]
+        if lsb > 0.0:
+            np.rint(v / lsb, out=v)
+            v *= lsb
+        if math.isfinite(fs):
+            np.clip(v, -fs, fs, out=v)
+    return out
+
+
+# --- drive amplitude / phase noise ------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class DriveNoise:
+    """Relative amplitude and phase noise of the drive, as two-sided white densities.
+
+    ``F/m = f (1 + α(t)) sin(ω t + p + β(t))`` with α (1/√Hz) and β (rad/√Hz) white,
+    held over ``hold`` samples (zero-order hold: per-hold σ = density / √(hold·dt)).
+
+    Parameters
+    ----------
+    amplitude_density
+        Density of α (1/√Hz); 0 = off.
+    phase_density
+        Density of β (rad/√Hz); 0 = off.
+    hold
+        Samples per hold interval (≥ 1); the noise is white up to ``1/(2·hold·dt)`` Hz.
+    """
+
+    amplitude_density: float = 0.0
+    phase_density: float = 0.0
+    hold: int = 256
+
+    def __post_init__(self) -> None:
+        _nonneg("amplitude_density", self.amplitude_density)
+        _nonneg("phase_density", self.phase_density)
+        if isinstance(self.hold, bool) or not isinstance(self.hold, int) or self.hold < 1:
+            raise ValueError(f"hold: must be an integer >= 1, got {self.hold!r}")
+
+    @property
+    def is_zero(self) -> bool:
+        """True when the drive is noise-free."""
+        return self.amplitude_density == 0.0 and self.phase_density == 0.0
+
+
+def drive_perturbations(
+    noise: DriveNoise, *, n_holds: int, dt: float, rng: np.random.Generator
+) -> tuple[FloatArray, FloatArray]:
+    """Held relative amplitude errors α and phase errors β (rad), each of shape (n_holds,)."""
+    _check_generator(rng)
+    if n_holds < 0:
+        raise ValueError(f"n_holds: must be >= 0, got {n_holds!r}")
+    scale = 1.0 / math.sqrt(noise.hold * _check_dt(dt))
+    alpha = np.zeros(n_holds)
+    beta = np.zeros(n_holds)
+    if noise.amplitude_density > 0.0:
+        alpha = noise.amplitude_density * scale * rng.standard_normal(n_holds)
+    if noise.phase_density > 0.0:
+        beta = noise.phase_density * scale * rng.standard_normal(n_holds)
+    return alpha, beta
+
+
+def _perturbed(drive: Drive, alpha: float, beta: float) -> Drive:
+    return replace(
+        drive,
+        amp_x=drive.amp_x * (1.0 + alpha),
+        amp_y=drive.amp_y * (1.0 + alpha),
+        phase_x=drive.phase_x + beta,
+        phase_y=drive.phase_y + beta,
+    )
+
+
+# --- temperature -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class TemperatureModel:
+    """Linear temperature dependence of the natural frequency and of the damping.
+
+    Parameters
+    ----------
+    reference_temperature
+        T0 (K) at which the nominal :class:`ResonatorParams` hold.
+    omega_n_coefficient
+        a_ω (1/K): ``ωn(T) = ωn(T0) (1 + a_ω (T − T0))``; silicon ≈ −30e-6.
+    eps_coefficient
+        a_ε (1/K): ``ε(T) = ε(T0) (1 + a_ε (T − T0))``.
+    """
+
+    reference_temperature: float = 300.0
+    omega_n_coefficient: float = 0.0
+    eps_coefficient: float = 0.0
+
+    def __post_init__(self) -> None:
+        t0 = _finite("reference_temperature", self.reference_temperature)
+        if t0 <= 0.0:
+            raise ValueError(f"reference_temperature: must be > 0 K, got {t0!r}")
+        _finite("omega_n_coefficient", self.omega_n_coefficient)
+        _finite("eps_coefficient", self.eps_coefficient)
+
+    def factors(self, temperature: float) -> tuple[float, float]:
+        """(ωn(T)/ωn(T0), ε(T)/ε(T0)); both must stay positive."""
+        t = _finite("temperature", temperature)
+        if t <= 0.0:
+            raise ValueError(f"temperature: must be > 0 K, got {temperature!r}")
+        d = t - self.reference_temperature
+        fw = 1.0 + self.omega_n_coefficient * d
+        fe = 1.0 + self.eps_coefficient * d
+        if fw <= 0.0:
+            raise ValueError(f"temperature: {t!r} K drives ωn to <= 0 with this coefficient")
+        if fe < 0.0:
+            raise ValueError(f"temperature: {t!r} K drives the damping below 0")
+        return fw, fe
+
+    def params_at(self, params: ResonatorParams, *, temperature: float) -> ResonatorParams:
+        """The resonator at ``temperature``: stiffness × (ωn ratio)², damping × ε ratio."""
+        fw, fe = self.factors(temperature)
+        k = fw * fw
+        return replace(
+            params,
+            k_xx=params.k_xx * k,
+            k_yy=params.k_yy * k,
+            k_xy=params.k_xy * k,
+            c_xx=params.c_xx * fe,
+            c_yy=params.c_yy * fe,
+            c_xy=params.c_xy * fe,
+        )
+
+
+# --- stationary starts (no settling transient) ---------------------------------------------
+
+
+def _case_matrices(params: ResonatorParams, omega_z: float) -> tuple[FloatArray, FloatArray]:
+    """Stiffness and damping-plus-gyroscopic matrices of eq. (1) at constant Ωz (Ω̇z = 0)."""
+    p = params
+    w = float(omega_z)
+    cross = p.k_xy + p.omega_x * p.omega_y
+    k = np.array([[p.k_xx - p.omega_y**2 - w * w, cross], [cross, p.k_yy - p.omega_x**2 - w * w]])
+    g = np.array([[p.c_xx, p.c_xy - 2.0 * w], [p.c_xy + 2.0 * w, p.c_yy]])
+    return k, g
+
+
+def forced_steady_state(
+    params: ResonatorParams, *, drive: Drive, omega_z: float, t: float = 0.0
+) -> FloatArray:
+    """The exact periodic steady state ``(x, y, ẋ, ẏ)`` at time ``t`` under ``drive``.
+
+    Constant Ωz, no W: solve ``(K − ω² I + iω G) Z = F`` for the complex amplitudes of
+    ``x = Re(Z e^{iωt})`` (eq. (1); with ω = ωn and isotropic damping this is (4) with
+    the drive-axis back-reaction included). Starting a forced record there removes the
+    settling transient ``(1 + εt/2) e^{−εt/2}`` of the estimator's docstring.
+    """
+    if params.accel_x != 0.0 or params.accel_y != 0.0:
+        raise ValueError("params: W must be zero for a periodic steady state")
+    k, g = _case_matrices(params, omega_z)
+    w = drive.omega
+    m = k.astype(np.complex128) - w * w * np.eye(2) + 1j * w * g
+    # a sin(ωt + p) = Re(−i a e^{ip} e^{iωt})
+    f = np.array(
+        [
+            -1j * drive.amp_x * np.exp(1j * drive.phase_x),
+            -1j * drive.amp_y * np.exp(1j * drive.phase_y),
+        ]
+    )
+    z = np.linalg.solve(m, f)
+    rot = np.exp(1j * w * float(t))
+    pos = z * rot
+    vel = 1j * w * z * rot
+    return np.array([pos[0].real, pos[1].real, vel[0].real, vel[1].real])
+
+
+def thermal_covariance(
+    params: ResonatorParams, *, omega_z: float, thermal: ThermalNoise
+) -> FloatArray:
+    """Stationary covariance (4×4) of the thermal motion about the deterministic motion.
+
+    Solves the Lyapunov equation ``A P + P Aᵀ + B D Bᵀ = 0`` of the case-frame system at
+    constant Ωz, with the two-sided force density ``D = 2 k_B T C / m`` (FDT). At Ωz = 0
+    and isotropic damping it is equipartition: ``⟨x²⟩ = k_B T/(m ωn²)``, ``⟨ẋ²⟩ = k_B T/m``.
+    """
+    k, g = _case_matrices(params, omega_z)
+    a = np.zeros((4, 4))
+    a[0, 2] = a[1, 3] = 1.0
+    a[2:, :2] = -k
+    a[2:, 2:] = -g
+    damping = np.array([[params.c_xx, params.c_xy], [params.c_xy, params.c_yy]])
+    q = np.zeros((4, 4))
+    q[2:, 2:] = thermal.two_sided_density(1.0) * damping
+    p = scipy.linalg.solve_continuous_lyapunov(a, -q)
+    return np.asarray(0.5 * (p + p.T), dtype=np.float64)
+
+
+def thermal_state(
+    params: ResonatorParams,
+    *,
+    omega_z: float,
+    thermal: ThermalNoise,
+    rng: np.random.Generator,
+) -> FloatArray:
+    """A random thermal displacement (4,) drawn from :func:`thermal_covariance`.
+
+    Added to a deterministic start (e.g. :func:`forced_steady_state`), it makes a record
+    stationary from its first sample.
+    """
+    _check_generator(rng)
+    cov = thermal_covariance(params, omega_z=omega_z, thermal=thermal)
+    vals, vecs = np.linalg.eigh(cov)
+    root = vecs * np.sqrt(np.maximum(vals, 0.0))
+    return np.asarray(root @ rng.standard_normal(4), dtype=np.float64)
+
+
+# --- a noisy record ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class NoiseConfig:
+    """Every error source of a simulated record (all off by default).
+
+    Parameters
+    ----------
+    thermal
+        Thermomechanical force noise at ``temperature`` for ``mass`` (in the propagator).
+    temperature
+        Device temperature (K): sets the thermal noise and, through ``temperature_model``,
+        ωn and ε.
+    mass
+        Proof mass (kg), > 0; only the thermal noise needs it.
+    pickoff, adc, drive
+        Pick-off noise, ADC, drive amplitude/phase noise.
+    temperature_model
+        Linear ωn(T), ε(T).
+    """
+
+    thermal: bool = False
+    temperature: float = 300.0
+    mass: float = 1e-9
+    pickoff: PickoffNoise = field(default_factory=PickoffNoise)
+    adc: Quantizer = field(default_factory=Quantizer)
+    drive: DriveNoise = field(default_factory=DriveNoise)
+    temperature_model: TemperatureModel = field(default_factory=TemperatureModel)
+
+    def __post_init__(self) -> None:
+        t = _finite("temperature", self.temperature)
+        if t <= 0.0:
+            raise ValueError(f"temperature: must be > 0 K, got {self.temperature!r}")
+        m = _finite("mass", self.mass)
+        if m <= 0.0:
+            raise ValueError(f"mass: must be > 0 kg, got {self.mass!r}")
+        for name, kind in (
+            ("pickoff", PickoffNoise),
+            ("adc", Quantizer),
+            ("drive", DriveNoise),
+            ("temperature_model", TemperatureModel),
+        ):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"{name}: must be a {kind.__name__}")
+
+    @property
+    def thermal_noise(self) -> ThermalNoise | None:
+        """The propagator's thermal source, or ``None`` when off."""
+        return ThermalNoise(temperature=self.temperature, mass=self.mass) if self.thermal else None
+
+    def params_at_temperature(self, params: ResonatorParams) -> ResonatorParams:
+        """``params`` moved to :attr:`temperature` by :attr:`temperature_model`."""
+        return self.temperature_model.params_at(params, temperature=self.temperature)
+
+    def describe(self) -> dict[str, object]:
+        """Flat JSON-able description (for reports and recordings)."""
+        out: dict[str, object] = {
+            "thermal": self.thermal,
+            "temperature": self.temperature,
+            "mass": self.mass,
+        }
+        for name in ("pickoff", "adc", "drive", "temperature_model"):
+            obj = getattr(self, name)
+            out[name] = {f.name: getattr(obj, f.name) for f in fields(obj)}
+        return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class NoisyRecord:
+    """A simulated record: the true motion and what the pick-offs and ADC deliver.
+
+    Attributes
+    ----------
+    t
+        Sample times (s), (N,).
+    state
+        True case-frame state (N, 4) (with thermal motion, without measurement errors).
+    measured
+        Measured state (N, 4): ``quantize(state + pick-off noise)``.
+    force
+        Drive force per unit mass actually applied (N, 2) (with drive noise).
+    omega_z, phi
+        True rate and angle (N,).
+    params
+        The resonator actually simulated (at the record's temperature).
+    """
+
+    t: FloatArray
+    state: FloatArray
+    measured: FloatArray
+    force: FloatArray
+    omega_z: FloatArray
+    phi: FloatArray
+    params: ResonatorParams
+
+
+def measure(
+    state: ArrayLike,
+    noise: NoiseConfig,
+    *,
+    dt: float,
+    rng: np.random.Generator,
+) -> FloatArray:
+    """What the instrument reads for a true state (N, 4): pick-off noise, then the ADC."""
+    s = _as_states(state)
+    out = add_pickoff_noise(s, noise.pickoff, dt=dt, rng=rng) if not noise.pickoff.is_zero else s
+    return quantize(out, noise.adc) if not noise.adc.is_identity else np.array(out, copy=True)
+
+
+def simulate_record(
+    params: ResonatorParams,
+    *,
+    dt: float,
+    omega_z: ArrayLike,
+    state0: ArrayLike,
+    noise: NoiseConfig,
+    rng: np.random.Generator,
+    drive: Drive | None = None,
+    omega_z0: float | None = None,
+    block: int = 65536,
+) -> NoisyRecord:
+    """Simulate ``len(omega_z)`` samples after ``state0`` with every configured error source.
+
+    Parameters
+    ----------
+    params
+        Nominal resonator at the temperature model's reference temperature.
+    dt
+        Sample step (s).
+    omega_z
+        Ωz at the samples ``t = (k+1) dt``, k = 0..N−1 (rad/s).
+    state0
+        Initial case-frame state at t = 0 (true, not measured).
+    noise
+        The error sources.
+    rng
+        The one source of randomness (thermal noise, pick-offs, drive noise, in that order
+        per block).
+    drive
+        Nominal drive (``None``: free oscillation).
+    omega_z0
+        Ωz at t = 0 (default: the first sample, so a constant profile stays constant).
+    block
+        Samples per propagator step (a multiple of the drive hold when drive noise is on).
+    """
+    _check_generator(rng)
+    step = _check_dt(dt)
+    w = np.asarray(omega_z, dtype=np.float64).reshape(-1)
+    n = int(w.shape[0])
+    if block < 1:
+        raise ValueError(f"block: must be >= 1, got {block!r}")
+    p = noise.params_at_temperature(params)
+    w0 = float(w[0]) if omega_z0 is None and n else float(omega_z0 or 0.0)
+    noisy_drive = drive is not None and not drive.is_zero and not noise.drive.is_zero
+    hold = noise.drive.hold if noisy_drive else block
+    per = max(1, block // hold) * hold
+    prop = Propagator(
+        p,
+        dt=step,
+        state0=check_state(state0),
+        omega_z0=w0,
+        drive=drive,
+        thermal=noise.thermal_noise,
+        rng=rng,
+    )
+    parts_t, parts_s, parts_f, parts_w, parts_p = [], [], [], [], []
+    k = 0
+    while k < n:
+        kk = min(per, n - k)
+        if noisy_drive:
+            assert drive is not None
+            n_h = -(-kk // hold)
+            alpha, beta = drive_perturbations(noise.drive, n_holds=n_h, dt=step, rng=rng)
+            for j in range(n_h):
+                # A new propagator per hold continues the previous one exactly (state, time,
+                # Ωz, φ); only the drive's amplitude and phase change.
+                prop = Propagator(
+                    p,
+                    dt=step,
+                    state0=prop.state,
+                    t0=prop.t,
+                    omega_z0=prop.omega_z,
+                    phi0=prop.phi,
+                    drive=_perturbed(drive, float(alpha[j]), float(beta[j])),
+                    thermal=noise.thermal_noise,
+                    rng=rng,
+                )
+                a, b = k + j * hold, min(k + (j + 1) * hold, k + kk)
+                blk = prop.step(w[a:b])
+                parts_t.append(blk.t)
+                parts_s.append(blk.state)
+                parts_f.append(blk.force)
+                parts_w.append(blk.omega_z)
+                parts_p.append(blk.phi)
+        else:
+            blk = prop.step(w[k : k + kk])
+            parts_t.append(blk.t)
+            parts_s.append(blk.state)
+            parts_f.append(blk.force)
+            parts_w.append(blk.omega_z)
+            parts_p.append(blk.phi)
+        k += kk
+    if n:
+        t = np.concatenate(parts_t)
+        state = np.concatenate(parts_s)
+        force = np.concatenate(parts_f)
+        wz = np.concatenate(parts_w)
+        phi = np.concatenate(parts_p)
+    else:
+        t, state, force = np.empty(0), np.empty((0, 4)), np.empty((0, 2))
+        wz, phi = np.empty(0), np.empty(0)
+    measured = measure(state, noise, dt=step, rng=rng)
+    return NoisyRecord(
+        t=t, state=state, measured=measured, force=force, omega_z=wz, phi=phi, params=p
+    )
+
+
+# --- benchmark -----------------------------------------------------------------------------
+
+
+def bench(
+    *,
+    n_samples: int = 1_000_000,
+    repeats: int = 3,
+    omega_n: float = 2.0 * math.pi * 10e3,
+    quality: float = 5000.0,
+    samples_per_period: int = 32,
+    seed: int = 0,
+) -> dict[str, float]:
+    """Throughput of :func:`simulate_record`, all sources on vs none (medians of repeats).
+
+    The forced mode of a 10 kHz device (drive on y, constant Ωz), ``n_samples`` per run.
+    Returns samples/s of both, their ratio (issue 5 target ≥ 0.5) and the set-up.
+    """
+    if n_samples < 1 or repeats < 1:
+        raise ValueError("n_samples: and repeats must be >= 1")
+    eps = omega_n / quality
+    p = ResonatorParams.isotropic(omega_n=omega_n, eps=eps)
+    dt = 2.0 * math.pi / omega_n / samples_per_period
+    amp = 1e-6
+    drive = Drive.forced_y(omega=omega_n, f=amp * eps * omega_n)
+    w = np.full(n_samples, 1.0)
+    all_on = NoiseConfig(
+        thermal=True,
+        temperature=310.0,
+        mass=2e-9,
+        pickoff=PickoffNoise(position_density=1e-14, velocity_density=1e-14 * omega_n),
+        adc=Quantizer(position_lsb=1e-12, velocity_lsb=1e-12 * omega_n),
+        drive=DriveNoise(amplitude_density=1e-6, phase_density=1e-6, hold=4096),
+        temperature_model=TemperatureModel(
+            reference_temperature=300.0, omega_n_coefficient=-30e-6, eps_coefficient=1e-3
+        ),
+    )
+    out: dict[str, float] = {}
+    for name, cfg in (("noise_free", NoiseConfig()), ("all_noise", all_on)):
+        rates = []
+        for r in range(repeats):
+            rng = np.random.default_rng(seed + r)
+            t0 = time.perf_counter()
+            simulate_record(
+                p,
+                dt=dt,
+                omega_z=w,
+                state0=(0.0, -amp, 0.0, 0.0),
+                noise=cfg,
+                rng=rng,
+                drive=drive,
+            )
+            rates.append(n_samples / (time.perf_counter() - t0))
+        out[f"{name}_samples_per_s"] = float(np.median(rates))
+    out["ratio"] = out["all_noise_samples_per_s"] / out["noise_free_samples_per_s"]
+    out["target_ratio"] = 0.5
+    out["n_samples"] = float(n_samples)
+    out["omega_n"] = omega_n
+    out["samples_per_period"] = float(samples_per_period)
+    return out
