@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from vibrogyro_ros.cli.common import CliError
 
 #: Sub-command modules under ``vibrogyro_ros.cli``, in help order.
-SUBCOMMANDS = ("run", "identify", "replay", "analyze", "mcap_tools", "bench")
+SUBCOMMANDS = ("run", "identify", "replay", "analyze", "mcap_tools", "noise", "bench")
 
 
 class _Parser(argparse.ArgumentParser):
