@@ -99,6 +99,14 @@ shape), so the outputs are bit-for-bit the same however a stream is cut into blo
     error ≤ 1e-5 from rest (DOP853 and the propagator), 1e-9 on an exact steady state, for
     ω = ωn and ω ≠ ωn, whole or fractional drive periods per interval.
 
+Usage::
+
+    cfg = FreeEstimatorConfig(params=params, dt=dt, decimation=32, omega_z0=0.0)
+    est = FreeOscillationEstimator(cfg)
+    for blk in blocks:                       # e.g. Propagator.step(...) results
+        out = est.update(blk.t, blk.state, blk.force)
+        out.t, out.rate, out.angle, out.rate_var, out.angle_var, out.flags
+
 Measured throughput (one ``update`` of 10⁶ samples, 32 samples/period, ωn = 2π·10 kHz, on
 this shared 2-core machine while a numpy sin+cos floor ran at 35–42 million samples/s):
 free estimator 13–14 million samples/s undamped, 8–11 million samples/s with damping (the
