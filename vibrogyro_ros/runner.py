@@ -20,6 +20,7 @@ The monitor in this process is an ordinary subscriber with its own rclpy Context
 from __future__ import annotations
 
 import ctypes
+import json
 import math
 import os
 import random
@@ -42,6 +43,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
+from vibrogyro_ros import __version__
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.pipeline import SimConfig
 from vibrogyro_ros.nodes import MODE_NODES, NodeSpec, params_file_name
@@ -333,6 +335,26 @@ class Runner:
         self.procs.append(p)
         return p
 
+    def run_config(self) -> dict[str, Any]:
+        """The run's full configuration, in parameter-file form, for the recording's metadata.
+
+        Every node's merged parameters (mode file, user file, runner overrides) under its
+        name, so ``vibrogyro replay`` and ``vibrogyro analyze`` can rebuild the estimator and
+        the true resonator, and a recording documents how to reproduce itself.
+        """
+        opt = self.opt
+        nodes = {}
+        for spec in MODE_NODES[opt.mode]:
+            merged = merged_parameters(opt.files(), spec.name)
+            merged.update(opt.node_overrides(spec.name))
+            nodes[spec.name] = {"ros__parameters": merged}
+        return {
+            "mode": opt.mode,
+            "params_files": [str(f) for f in opt.files()],
+            "package_version": __version__,
+            **nodes,
+        }
+
     def _count(self, kind: str, topic: str) -> int:
         if kind == "sub":
             return int(self.node.count_subscribers(topic))
@@ -372,7 +394,14 @@ class Runner:
         batch_readers = 1
         if opt.out:
             rec = NodeSpec(executable="recorder_node", name="recorder_node")
-            self._start(rec, {"output": str(Path(opt.out).resolve()), "topics": RECORD_TOPICS})
+            self._start(
+                rec,
+                {
+                    "output": str(Path(opt.out).resolve()),
+                    "topics": RECORD_TOPICS,
+                    "config_json": json.dumps(self.run_config(), sort_keys=True),
+                },
+            )
             self._spin_until(
                 lambda: (
                     self._count("sub", "mass_state_batch") >= 1 and self._count("sub", "imu") >= 2
