@@ -94,6 +94,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vibrogyro_ros.core.allan import AllanResult
 from vibrogyro_ros.core.params import BOLTZMANN
 
 FloatArray = NDArray[np.float64]
@@ -103,6 +104,7 @@ __all__ = [
     "DEG_PER_SQRT_H",
     "adev_thermal",
     "adev_white",
+    "allan_ratio",
     "arw_to_deg_per_sqrt_h",
     "forced_crb_arw",
     "free_angle_crb",
@@ -362,3 +364,30 @@ def free_rate_crb(
     except np.linalg.LinAlgError:
         return math.inf  # e.g. a circle: θ and γ cannot be told apart
     return float(math.sqrt(cov[0, 0])) if cov[0, 0] > 0.0 else math.inf
+
+
+def allan_ratio(
+    res: AllanResult,
+    theory: ArrayLike,
+    *,
+    min_spans: float = 100.0,
+    tau_min: float = 0.0,
+    tau_max: float = math.inf,
+) -> float:
+    """Measured over theoretical Allan deviation, combined over the usable cluster times.
+
+    Uses the points with ``tau_min <= τ <= tau_max`` and at least ``min_spans`` record
+    lengths τ in the record (``T/τ >= min_spans``, so each point has ~1.5·T/τ degrees of
+    freedom); returns ``sqrt(Σ w σ̂²/σ² / Σ w)`` with weights ``w = T/τ`` (each squared ratio
+    is an unbiased estimate of 1 when the theory is right). NaN when no point qualifies.
+    """
+    th = np.asarray(theory, dtype=np.float64)
+    if th.shape != res.tau.shape:
+        raise ValueError(f"theory: needs one value per τ ({res.tau.size}), got {th.size}")
+    total = res.n_samples * res.tau0
+    ok = (res.tau >= tau_min) & (res.tau <= tau_max) & (total / res.tau >= min_spans) & (th > 0.0)
+    if not np.any(ok):
+        return math.nan
+    w = total / res.tau[ok]
+    r2 = (res.adev[ok] / th[ok]) ** 2
+    return float(math.sqrt(float(np.sum(w * r2) / np.sum(w))))
