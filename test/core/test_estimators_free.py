@@ -236,7 +236,7 @@ def test_kink_correction_at_rate_steps(ic: str, q: float, bound: float) -> None:
 
     Data from the propagator, whose Ωz is exactly linear between samples.
     """
-    prop_mod = pytest.importorskip("vibrogyro_ros.core.propagator")
+    import vibrogyro_ros.core.propagator as prop_mod
     params = ResonatorParams.isotropic(omega_n=WN, eps=WN / q)
     prof, t = SINE_STEPS, grid(60.0)
     w = prof.omega(t)
@@ -366,7 +366,7 @@ def test_mass_at_rest_is_ill_conditioned() -> None:
 
 
 def test_propagator_stream() -> None:
-    prop_mod = pytest.importorskip("vibrogyro_ros.core.propagator")
+    import vibrogyro_ros.core.propagator as prop_mod
     params = ResonatorParams.isotropic(omega_n=WN, eps=WN / 1000)
     prof = SINE_STEPS
     t = grid(60.0)
