@@ -4,7 +4,7 @@ Keeping it in one module is what lets the offline MCAP replay reproduce the live
 stream bit for bit: the live estimator_node and the replay both turn estimator outputs into
 Imu numbers with :func:`imu_fields`.
 
-Layouts (see docs/ros.md):
+Layouts (see the README, "ROS 2 interface"):
 
 * ``mass_state_batch`` — ``std_msgs/Float64MultiArray``, ``dim[0] = ("samples", N, 7N)``,
   ``dim[1] = ("t,x,y,vx,vy,fx,fy", 7, 7)``, data row-major ``N × 7``. Chosen over a custom or

@@ -6,7 +6,7 @@ computed, and publishes what comes out. Everything that decides *what* is simula
 here, so that it is unit-tested without DDS and the simulation is a pure function of the
 parameters and of the accepted profile knots.
 
-Time rules (see docs/ros.md):
+Time rules (see the README, "ROS 2 interface"):
 
 * The simulation advances in fixed blocks of ``batch_samples`` samples of ``dt``; a block is
   computed only when Ωz is known over all of it: with ``rate_source="profile"`` the profile
