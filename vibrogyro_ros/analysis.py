@@ -14,7 +14,8 @@
 Memory does not grow with the file: the error series kept for the Allan deviation is
 halved by averaging adjacent pairs whenever it exceeds ``max_points`` (the base cluster
 time doubles; the curve at τ ≥ the new τ0 is still the overlapping estimate, on fewer
-overlaps), plot series are decimated the same way, the trajectory keeps its last samples.
+overlaps), the plot series (``plot_points``) likewise, the trajectory keeps its last
+samples; error statistics are exact running sums.
 The JSON keys are documented in ``docs/mcap.md``.
 """
 
@@ -55,13 +56,16 @@ class AnalysisOptions:
         Seconds after the first truth sample excluded from the error statistics and the
         Allan deviation; ``None``: 10 % of the recording.
     max_points
-        Cap of every kept series (memory bound).
+        Cap of the rate-error series kept for the Allan deviation (memory bound).
+    plot_points
+        Cap of the series kept for the time plots.
     trajectory_points
         Last mass positions kept for the x–y plot.
     """
 
     settle: float | None = None
     max_points: int = 1 << 20
+    plot_points: int = 20_000
     trajectory_points: int = 20_000
 
     def __post_init__(self) -> None:
@@ -69,6 +73,8 @@ class AnalysisOptions:
             raise ValueError(f"settle: must be finite and >= 0, got {self.settle!r}")
         if self.max_points < 16:
             raise ValueError(f"max_points: must be >= 16, got {self.max_points!r}")
+        if self.plot_points < 16:
+            raise ValueError(f"plot_points: must be >= 16, got {self.plot_points!r}")
         if self.trajectory_points < 1:
             raise ValueError(f"trajectory_points: must be >= 1, got {self.trajectory_points!r}")
 
@@ -296,7 +302,7 @@ def analyze_file(
     opts = options or AnalysisOptions()
     pairer = _Pairer()
     series = Series(
-        paired=BoundedSeries(7, opts.max_points),
+        paired=BoundedSeries(7, opts.plot_points),
         allan_input=BoundedSeries(2, opts.max_points),
         trajectory=deque(maxlen=opts.trajectory_points),
         raw_states=deque(maxlen=opts.trajectory_points),
@@ -320,7 +326,11 @@ def analyze_file(
                 settle = max(0.1 * (span[1] - span[0]) if span else 0.0, forced)
             rate_err = rows[:, 1] - rows[:, 2]
             angle_err = _wrap(rows[:, 3] - rows[:, 4])
-            full = np.column_stack([rows, rate_err, angle_err])
+            # the plotted estimate angle is continuous (truth + wrapped error), so that
+            # pair-averaging the plot series never mixes values across a ±π wrap
+            full = np.column_stack(
+                [rows[:, :3], rows[:, 4] + angle_err, rows[:, 4:], rate_err, angle_err]
+            )
             series.paired.extend(full)
             assert t_first is not None and settle is not None
             after = rows[:, 0] >= t_first + settle

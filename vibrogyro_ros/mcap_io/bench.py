@@ -233,4 +233,8 @@ def run(args: Any) -> dict[str, Any]:
         return result
     finally:
         if not keep:
-            shutil.rmtree(tmp, ignore_errors=True)
+            # only what the bench wrote: a user's --out-dir is never removed wholesale
+            for f in tmp.glob("bench_*.mcap*"):
+                f.unlink(missing_ok=True)
+            if not out_dir:
+                shutil.rmtree(tmp, ignore_errors=True)

@@ -4,8 +4,9 @@ A thin shell: it subscribes to each configured topic *raw* (the serialized CDR b
 publisher sent, never re-serialized) and hands them to a
 :class:`~vibrogyro_ros.mcap_io.writer.RecordingWriter`. On SIGINT/SIGTERM the spin ends
 and :meth:`RecorderNode.close` finishes the file (last chunk, index, summary, footer) with
-every message received; after a SIGKILL the chunks already closed are on disk (see
-docs/mcap.md for recovery).
+every message received — including those still queued in the subscriptions when the
+signal came, which are taken first; after a SIGKILL the chunks already closed are on disk
+(see docs/mcap.md for recovery).
 
 Parameters
 ----------
@@ -23,14 +24,18 @@ config_json : string
 
 from __future__ import annotations
 
+import contextlib
 import json
+import signal
 import sys
+import time
 from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -38,6 +43,7 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
+from rclpy.signals import SignalHandlerOptions
 
 from vibrogyro_ros.mcap_io.schema import DEFAULT_TOPICS, QosSpec
 from vibrogyro_ros.mcap_io.topics import message_class, parse_topics
@@ -144,21 +150,64 @@ class RecorderNode(Node):
         self._writer.close()
 
 
+class _StopRequestedError(Exception):
+    """Raised between callbacks once SIGINT/SIGTERM was received."""
+
+
+#: Wall-clock period at which a pending stop request is noticed (s).
+STOP_POLL_S = 0.1
+#: Longest time spent taking the messages still queued after a stop request (s).
+DRAIN_LIMIT_S = 5.0
+
+
+def _drain(executor: SingleThreadedExecutor, node: RecorderNode) -> None:
+    """Take what the subscriptions still hold: a stop must not lose received messages."""
+    deadline = time.monotonic() + DRAIN_LIMIT_S
+    idle = 0
+    while idle < 3 and time.monotonic() < deadline:
+        before = node.message_count
+        executor.spin_once(timeout_sec=0.02)
+        idle = idle + 1 if node.message_count == before else 0
+
+
 def main(args: list[str] | None = None) -> int:
-    """Run the recorder until SIGINT/SIGTERM, then finish the file."""
-    rclpy.init(args=args)
+    """Run the recorder until SIGINT/SIGTERM, take the queued messages, finish the file.
+
+    rclpy's own signal handlers are not installed: they would shut the context down (and
+    raise out of a callback) before the messages already queued in the subscriptions are
+    taken. Here a signal only sets a flag; a steady timer raises
+    :class:`_StopRequestedError` between callbacks, the queues are drained, then the file
+    is finished.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = {"requested": False}
+
+    def on_signal(signum: int, frame: object) -> None:
+        stop["requested"] = True
+
     node: RecorderNode | None = None
+    executor = SingleThreadedExecutor()
     try:
         node = RecorderNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+
+        def check_stop() -> None:
+            if stop["requested"]:
+                raise _StopRequestedError
+
+        node.create_timer(STOP_POLL_S, check_stop, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        signal.signal(signal.SIGINT, on_signal)
+        signal.signal(signal.SIGTERM, on_signal)
+        executor.add_node(node)
+        with contextlib.suppress(_StopRequestedError, KeyboardInterrupt, ExternalShutdownException):
+            executor.spin()
+        _drain(executor, node)
     except ValueError as exc:
         sys.stderr.write(f"recorder_node: error: {exc}\n")
         return 2
     finally:
         if node is not None:
             node.close()
+            executor.shutdown(timeout_sec=1.0)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
