@@ -16,7 +16,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from vibrogyro_ros.conversions import clock_msg, imu_truth_msg
 from vibrogyro_ros.mcap_io import cdr
@@ -24,6 +24,10 @@ from vibrogyro_ros.mcap_io.reader import McapStream
 from vibrogyro_ros.mcap_io.recover import recover
 
 pytestmark = pytest.mark.timeout(120)
+
+STATUS_QOS_FOR_TEST = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 
 
 @pytest.fixture
@@ -75,8 +79,23 @@ def test_in_process_recorder_writes_every_message(ctx: Context, tmp_path: Path) 
         ex.spin_once(timeout_sec=0)
     while rec.message_count < n and time.monotonic() < deadline:
         ex.spin_once(timeout_sec=0.05)
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    status: list[DiagnosticArray] = []
+    pub_node.create_subscription(
+        DiagnosticArray, "recorder_status", status.append, STATUS_QOS_FOR_TEST
+    )
+
+    def latest() -> dict[str, str]:
+        return {kv.key: kv.value for kv in status[-1].status[0].values} if status else {}
+
+    while latest().get("messages") != str(n) and time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.05)
     rec.close()
     ex.shutdown()
+    values = latest()
+    assert values[f"count:/{ns}/imu_truth"] == str(n)
+    assert float(values[f"last_t:/{ns}/imu_truth"]) == pytest.approx(0.01 * (n - 1))
     got = _stamps(out, strict=True)
     assert got == {f"/{ns}/imu_truth": [round(0.01 * k * 1e9) for k in range(n)]}
 

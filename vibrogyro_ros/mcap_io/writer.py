@@ -175,6 +175,7 @@ class RecordingWriter:
         self._chunk_bytes = 0
         self._last_time = 0
         self.message_count = 0
+        self._stats: dict[str, tuple[int, int]] = {}
         self._closed = False
         self._writer.add_metadata(
             CONFIG_METADATA_NAME,
@@ -221,6 +222,10 @@ class RecordingWriter:
         self._types[topic] = t
         return cid
 
+    def topic_stats(self) -> dict[str, tuple[int, int]]:
+        """``{topic: (messages written, latest log time ns)}`` so far."""
+        return dict(self._stats)
+
     def channel_type(self, topic: str) -> str:
         """Type (``pkg/msg/Type``) of a registered topic."""
         return self._types[topic]
@@ -258,6 +263,8 @@ class RecordingWriter:
             sequence=sequence,
         )
         self.message_count += 1
+        n, last = self._stats.get(topic, (0, log_time))
+        self._stats[topic] = (n + 1, max(last, log_time))
         self._last_time = max(self._last_time, log_time)
         if self._chunk_start is None:
             self._chunk_start = log_time

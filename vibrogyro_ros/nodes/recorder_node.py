@@ -20,6 +20,10 @@ chunk_duration : double
     Simulation seconds per chunk (bounds what a crash can lose).
 config_json : string
     JSON object stored in the recording's ``vibrogyro`` metadata record.
+
+Publishes ``recorder_status`` (diagnostic_msgs/DiagnosticArray, reliable transient-local,
+at most every 0.2 s wall time when something new was written): ``messages`` and, per
+topic, ``count:<topic>`` and ``last_t:<topic>`` (latest log time, simulation seconds).
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ import time
 from typing import Any
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
@@ -51,6 +56,15 @@ from vibrogyro_ros.mcap_io.writer import RecordingWriter, WriterOptions
 
 #: Subscription queue depth: deep enough that a burst of batches is not dropped.
 QUEUE_DEPTH = 1000
+#: Wall-clock period of ``recorder_status`` (published only when something was written).
+STATUS_PERIOD_S = 0.2
+#: ``recorder_status`` is latched: a late runner still gets the latest counts.
+STATUS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 
 def subscription_qos(spec: QosSpec) -> QoSProfile:
@@ -65,6 +79,21 @@ def subscription_qos(spec: QosSpec) -> QoSProfile:
         if spec.durability == "transient_local"
         else DurabilityPolicy.VOLATILE,
     )
+
+
+def status_message(stats: dict[str, tuple[int, int]], name: str) -> DiagnosticArray:
+    """``recorder_status``: per topic ``count:<topic>`` and ``last_t:<topic>`` (sim s)."""
+    values = [KeyValue(key="messages", value=str(sum(n for n, _ in stats.values())))]
+    for topic, (n, last) in sorted(stats.items()):
+        values.append(KeyValue(key=f"count:{topic}", value=str(n)))
+        values.append(KeyValue(key=f"last_t:{topic}", value=repr(last * 1e-9)))
+    msg = DiagnosticArray()
+    msg.status = [
+        DiagnosticStatus(
+            level=DiagnosticStatus.OK, name="recorder", hardware_id=name, values=values
+        )
+    ]
+    return msg
 
 
 class RecorderNode(Node):
@@ -121,6 +150,13 @@ class RecorderNode(Node):
             },
         }
         self._writer = RecordingWriter(p, options=options, config=config)
+        # What has been written, for a runner that must not stop the producers before the
+        # recorder has caught up (reliable repairs die with the publisher's process).
+        self._status_pub = self.create_publisher(DiagnosticArray, "recorder_status", STATUS_QOS)
+        self._status_sent: int | None = None
+        self.create_timer(
+            STATUS_PERIOD_S, self._publish_status, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
         for spec in specs:
             resolved = self.resolve_topic_name(spec.name)
             self._writer.add_channel(resolved, spec.type_name, qos=spec.qos)
@@ -139,6 +175,12 @@ class RecorderNode(Node):
             write(topic, data)
 
         return on_message
+
+    def _publish_status(self) -> None:
+        if self._status_sent == self._writer.message_count:
+            return
+        self._status_sent = self._writer.message_count
+        self._status_pub.publish(status_message(self._writer.topic_stats(), self.get_name()))
 
     @property
     def message_count(self) -> int:
