@@ -1,0 +1,520 @@
+"""``vibrogyro noise``: a device preset with chosen error sources, its Allan deviation and limits.
+
+Runs an open-loop, mode-matched forced-mode record (and, with ``--free``, a free-oscillation
+record) of a device preset (``vibrogyro_ros/config/presets/*.yaml``, standard ROS 2 parameter
+files) with the selected noise sources, estimates the rate with the project's estimators,
+computes the overlapping Allan deviation (:mod:`vibrogyro_ros.core.allan`) and reports the
+angle random walk, bias instability and rate random walk beside the theoretical limits of
+:mod:`vibrogyro_ros.core.limits` and their ratios. ``--bench`` prints the simulator
+throughput with all sources on against the noise-free one (:func:`~vibrogyro_ros.core.noise.bench`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from vibrogyro_ros.cli.common import CliError, print_json
+from vibrogyro_ros.core import limits as lim
+from vibrogyro_ros.core.allan import noise_terms, overlapping_adev
+from vibrogyro_ros.core.noise import (
+    DriveNoise,
+    ForcedExperiment,
+    FreeExperiment,
+    NoiseConfig,
+    PickoffNoise,
+    Quantizer,
+    TemperatureModel,
+    bench,
+    run_forced,
+    run_free,
+)
+from vibrogyro_ros.core.params import ResonatorParams
+
+PRESET_DIR = Path(__file__).resolve().parents[1] / "config" / "presets"
+#: Parameters the presets add to sim_node's (proposed names for the ROS side, issue 5).
+NOISE_PARAMS = (
+    "temperature",  # K
+    "mass",  # kg
+    "thermal_noise",  # bool
+    "noise_seed",  # int
+    "pickoff_position_density",  # m/√Hz, two-sided
+    "pickoff_velocity_density",  # m/s/√Hz, two-sided
+    "adc_position_lsb",  # m, 0 = off
+    "adc_velocity_lsb",  # m/s, 0 = off
+    "adc_position_full_scale",  # m, 0 = no saturation
+    "adc_velocity_full_scale",  # m/s, 0 = no saturation
+    "drive_amplitude_noise",  # 1/√Hz
+    "drive_phase_noise",  # rad/√Hz
+    "drive_noise_hold",  # samples
+    "reference_temperature",  # K
+    "temperature_coeff_omega_n",  # 1/K
+    "temperature_coeff_eps",  # 1/K
+)
+#: Error sources selectable with --sources.
+SOURCES = ("thermal", "pickoff", "adc", "drive", "temperature")
+
+DESCRIPTION = """\
+Simulate a device preset with the selected error sources and compare the Allan deviation of
+the estimated rate with the theoretical limits.
+
+What is simulated: the forced mode of Bugrov (2005), eqs. (3)-(5): y driven at omega_n to the
+displacement amplitude A = drive_amplitude / (eps omega_n), constant base rate omega_z, open
+loop, mode matched, started on its exact steady state (no settling transient). Sources:
+  thermal      Brownian force noise, one-sided PSD 4 k_B T eps / m per axis (in the propagator)
+  pickoff      white noise on x, y, x', y' (two-sided densities, units/sqrt(Hz))
+  adc          quantization (LSB) and saturation of the measured state
+  drive        drive amplitude / phase noise (held over drive_noise_hold samples)
+  temperature  omega_n and eps moved to --temperature by the preset's linear coefficients
+               (the estimator keeps the nominal values: an uncompensated instrument)
+
+Reported: the IEEE Std 952 reading of the Allan curve (ARW N at tau = 1 s on the -1/2 slope,
+bias instability at the flat minimum, rate random walk on the +1/2 slope; rad and deg units),
+the limits (thermal ARW sqrt(k_B T/(m A^2 omega Q)), Cramer-Rao ARW of the pick-offs, their
+root sum square) and the ratio of the measured Allan curve to the theoretical one (thermal
+Gauss-Markov curve of correlation time 2/eps plus white pick-off noise), combined over the
+cluster times with at least 100 independent spans in the record. A high-Q device shows its
+thermal ARW only at tau >> 2Q/omega; below that its curve rises as sqrt(tau) and the ARW term
+is read as absent, but the ratio to the curve still checks the same limit.
+"""
+
+EPILOG = """\
+examples:
+  vibrogyro noise --preset consumer_mems --sources thermal --json
+  vibrogyro noise --preset tactical_high_q --sources thermal,pickoff --periods 50000
+  vibrogyro noise --preset paper_model --sources pickoff --free
+  vibrogyro noise --bench
+presets: paper_model, consumer_mems, tactical_high_q (or a path to a parameter file)
+"""
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return v
+
+
+def _finite_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return v
+
+
+def _sources(text: str) -> tuple[str, ...]:
+    if text == "all":
+        return SOURCES
+    if text == "none":
+        return ()
+    items = tuple(s.strip() for s in text.split(",") if s.strip())
+    bad = [s for s in items if s not in SOURCES]
+    if bad:
+        raise argparse.ArgumentTypeError(
+            f"unknown source {bad[0]!r} (choose from {', '.join(SOURCES)}, all, none)"
+        )
+    return items
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``noise`` sub-command to the ``vibrogyro`` parser."""
+    p = subparsers.add_parser(
+        "noise",
+        help="simulate a device preset with noise sources; Allan deviation vs theoretical limits",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_arguments(p)
+    p.set_defaults(func=run)
+
+
+def _add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--preset",
+        default="consumer_mems",
+        help="preset name (config/presets/NAME.yaml) or a parameter-file path "
+        "(default: consumer_mems)",
+    )
+    p.add_argument(
+        "--sources",
+        type=_sources,
+        default=("thermal",),
+        help=f"comma-separated error sources: {', '.join(SOURCES)}, or all / none "
+        "(default: thermal)",
+    )
+    p.add_argument(
+        "--periods",
+        type=_positive_int,
+        default=20000,
+        help="record length in resonance periods (default: 20000)",
+    )
+    p.add_argument(
+        "--samples-per-period",
+        type=_positive_int,
+        default=None,
+        help="samples per period (>= 8; default: the preset's)",
+    )
+    p.add_argument(
+        "--rate", type=_finite_float, default=None, help="base rate omega_z (rad/s; preset's)"
+    )
+    p.add_argument(
+        "--temperature", type=_finite_float, default=None, help="device temperature (K; preset's)"
+    )
+    p.add_argument("--seed", type=int, default=None, help="random seed (default: noise_seed)")
+    p.add_argument("--free", action="store_true", help="also run the free-oscillation modes")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--bench",
+        action="store_true",
+        help="print the simulator throughput with all sources on vs none (JSON) and exit",
+    )
+    p.add_argument(
+        "--bench-samples",
+        type=_positive_int,
+        default=1_000_000,
+        help="samples per benchmark run (default: 1000000)",
+    )
+
+
+# --- presets --------------------------------------------------------------------------------
+
+
+def preset_path(name: str) -> Path:
+    """The parameter file of a preset name, or ``name`` itself when it is a path."""
+    path = Path(name)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        return path
+    return PRESET_DIR / f"{name}.yaml"
+
+
+def load_preset(name: str) -> dict[str, Any]:
+    """The ``ros__parameters`` of a preset file (``/**`` or the first node's section)."""
+    path = preset_path(name)
+    try:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        names = sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
+        raise CliError(f"no preset {name!r} (known: {', '.join(names) or 'none'})") from None
+    except yaml.YAMLError as exc:
+        raise CliError(f"{path}: not valid YAML ({exc.__class__.__name__})") from None
+    if not isinstance(doc, dict) or not doc:
+        raise CliError(f"{path}: not a ROS 2 parameter file")
+    section = doc.get("/**", next(iter(doc.values())))
+    params = section.get("ros__parameters") if isinstance(section, dict) else None
+    if not isinstance(params, dict):
+        raise CliError(f"{path}: no ros__parameters section")
+    if params.get("mode", "forced") != "forced":
+        raise CliError(f"{path}: mode {params.get('mode')!r}: noise presets use mode forced")
+    return params
+
+
+def _get(params: dict[str, Any], key: str, default: Any = None) -> Any:
+    if key in params:
+        return params[key]
+    if default is None:
+        raise CliError(f"preset: missing parameter {key!r}")
+    return default
+
+
+def _fs(v: float) -> float:
+    """ROS parameters cannot hold inf: a full scale of 0 means no saturation."""
+    return math.inf if float(v) == 0.0 else float(v)
+
+
+def build(
+    params: dict[str, Any],
+    *,
+    sources: Sequence[str],
+    periods: int,
+    samples_per_period: int | None = None,
+    rate: float | None = None,
+    temperature: float | None = None,
+) -> tuple[ForcedExperiment, NoiseConfig]:
+    """The forced experiment and the noise configuration of a preset and selected sources."""
+    wn = float(_get(params, "omega_n"))
+    eps = float(_get(params, "eps"))
+    if float(params.get("h", 0.0)) != 0.0 or float(params.get("k_xy", 0.0)) != 0.0:
+        raise CliError("preset: the forced mode needs h = 0 and k_xy = 0 (ideal suspension)")
+    drive_omega = float(params.get("drive_omega", 0.0))
+    if drive_omega not in (0.0, wn):
+        raise CliError("preset: drive_omega must be 0 (= omega_n): mode-matched forced mode")
+    res = ResonatorParams.isotropic(omega_n=wn, eps=eps)
+    spp = int(samples_per_period or _get(params, "samples_per_period", 32))
+    exp = ForcedExperiment(
+        params=res,
+        amplitude=float(_get(params, "drive_amplitude")) / (eps * wn),
+        rate=float(_get(params, "omega_z") if rate is None else rate),
+        samples_per_period=spp,
+        periods=periods,
+    )
+    t_ref = float(params.get("reference_temperature", 300.0))
+    temp = float(_get(params, "temperature", 300.0) if temperature is None else temperature)
+    noise = NoiseConfig(
+        thermal="thermal" in sources,
+        temperature=temp,
+        mass=float(_get(params, "mass")),
+        pickoff=PickoffNoise(
+            position_density=float(params.get("pickoff_position_density", 0.0)),
+            velocity_density=float(params.get("pickoff_velocity_density", 0.0)),
+        )
+        if "pickoff" in sources
+        else PickoffNoise(),
+        adc=Quantizer(
+            position_lsb=float(params.get("adc_position_lsb", 0.0)),
+            velocity_lsb=float(params.get("adc_velocity_lsb", 0.0)),
+            position_full_scale=_fs(params.get("adc_position_full_scale", 0.0)),
+            velocity_full_scale=_fs(params.get("adc_velocity_full_scale", 0.0)),
+        )
+        if "adc" in sources
+        else Quantizer(),
+        drive=DriveNoise(
+            amplitude_density=float(params.get("drive_amplitude_noise", 0.0)),
+            phase_density=float(params.get("drive_phase_noise", 0.0)),
+            hold=int(params.get("drive_noise_hold", 256)),
+        )
+        if "drive" in sources
+        else DriveNoise(),
+        temperature_model=TemperatureModel(
+            reference_temperature=t_ref,
+            omega_n_coefficient=float(params.get("temperature_coeff_omega_n", 0.0)),
+            eps_coefficient=float(params.get("temperature_coeff_eps", 0.0)),
+        )
+        if "temperature" in sources
+        else TemperatureModel(reference_temperature=t_ref),
+    )
+    return exp, noise
+
+
+# --- analysis -------------------------------------------------------------------------------
+
+
+def _terms_json(terms: Any) -> dict[str, Any]:
+    out: dict[str, Any] = terms.as_dict()
+    return out
+
+
+def forced_report(
+    exp: ForcedExperiment, noise: NoiseConfig, rng: np.random.Generator
+) -> dict[str, Any]:
+    """Run the forced record and compare its Allan deviation with the limits."""
+    est = run_forced(exp, noise, rng)
+    rate = est.rate[np.isfinite(est.rate)]
+    if rate.size < 8:
+        raise CliError("record too short for an Allan deviation (raise --periods)")
+    tau0 = exp.output_step * exp.dt
+    res = overlapping_adev(rate, tau0=tau0)
+    terms = noise_terms(res)
+    limits = exp.limits(noise)
+    thermal_curve = (
+        lim.adev_thermal(res.tau, arw=limits["thermal_arw"], eps=exp.eps)
+        if limits["thermal_arw"] > 0.0
+        else np.zeros_like(res.tau)
+    )
+    white = lim.adev_white(res.tau, arw=limits["crb_arw"])
+    theory = np.sqrt(thermal_curve**2 + white**2)
+    ratio = lim.allan_ratio(res, theory) if np.any(theory > 0.0) else math.nan
+    # The ARW term is read on the −1/2 run of the curve; compare it with the theoretical
+    # curve's N over the same τ run (log-mean of σ√τ, as noise_terms fits it), not with the
+    # white-region level: a high-Q device's thermal part is not white there.
+    arw_ratio = None
+    if terms.arw is not None:
+        run_ = (res.tau >= terms.arw.tau_min) & (res.tau <= terms.arw.tau_max) & (theory > 0.0)
+        if np.any(run_):
+            n_eff = float(np.exp(np.mean(np.log(theory[run_] * np.sqrt(res.tau[run_])))))
+            arw_ratio = terms.arw.value / n_eff
+    return {
+        "samples": exp.n_samples,
+        "outputs": int(rate.size),
+        "output_interval": tau0,
+        "record_duration": exp.n_samples * exp.dt,
+        "mean_rate": float(np.mean(rate)),
+        "true_rate": exp.rate,
+        "scale_factor_error": float(np.mean(rate)) / exp.rate - 1.0 if exp.rate else None,
+        "terms": _terms_json(terms),
+        "limits": {
+            **limits,
+            # τ ≪ 2/ε: σ = N √(τ/3)/T_c, the IEEE rate-random-walk form with K = N/T_c.
+            "thermal_rrw_short_tau": limits["thermal_arw"] / limits["correlation_time"],
+            "thermal_arw_deg_per_sqrt_h": lim.arw_to_deg_per_sqrt_h(limits["thermal_arw"]),
+            "crb_arw_deg_per_sqrt_h": lim.arw_to_deg_per_sqrt_h(limits["crb_arw"]),
+            "total_arw_deg_per_sqrt_h": lim.arw_to_deg_per_sqrt_h(limits["total_arw"]),
+        },
+        "allan_ratio": ratio,
+        "arw_ratio": arw_ratio,
+        "allan": {
+            "tau": res.tau.tolist(),
+            "adev": res.adev.tolist(),
+            "theory": theory.tolist(),
+        },
+    }
+
+
+def free_report(
+    exp: ForcedExperiment, noise: NoiseConfig, rng: np.random.Generator
+) -> dict[str, Any]:
+    """A free-oscillation record of the same device: per-output scatter vs the CRB."""
+    q = exp.quality
+    # The free oscillation decays as e^{−εt/2}: keep the record within ~2/ε.
+    periods = int(max(64, min(exp.periods, math.ceil(q / math.pi))))
+    free = FreeExperiment(
+        params=exp.params,
+        a=exp.amplitude,
+        b=0.2 * exp.amplitude,
+        rate=exp.rate,
+        samples_per_period=max(32, exp.samples_per_period),
+        periods=periods,
+        still_periods=16,
+    )
+    est = run_free(free, noise, rng)
+    t_move = (free.still_periods + 2) * 2.0 * math.pi / exp.params.omega_n
+    sel = (est.t > t_move) & np.isfinite(est.rate)
+    if int(np.sum(sel)) < 8:
+        raise CliError("free record too short (raise --periods)")
+    rate = est.rate[sel]
+    ang = est.angle[sel] + exp.rate * (est.t[sel] - free.still_periods * 2.0 * math.pi / exp.omega)
+    bounds = free.limits(noise)
+    rate_std = float(np.std(rate))
+    angle_std = float(np.std(np.diff(ang))) / math.sqrt(2.0)
+    return {
+        "periods": periods,
+        "outputs": int(rate.size),
+        "rate_bias": float(np.mean(rate)) - exp.rate,
+        "rate_std": rate_std,
+        "angle_std": angle_std,
+        "crb": bounds,
+        "rate_std_ratio": rate_std / bounds["rate_std"] if bounds["rate_std"] > 0.0 else None,
+        "angle_std_ratio": angle_std / bounds["angle_std"] if bounds["angle_std"] > 0.0 else None,
+        "note": "per-output scatter; the Cramér–Rao bounds count pick-off and ADC noise only",
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``vibrogyro noise``."""
+    if args.bench:
+        print_json(bench(n_samples=args.bench_samples))
+        return 0
+    params = load_preset(args.preset)
+    if args.samples_per_period is not None and args.samples_per_period < 8:
+        raise CliError("--samples-per-period: must be >= 8")
+    exp, noise = build(
+        params,
+        sources=args.sources,
+        periods=args.periods,
+        samples_per_period=args.samples_per_period,
+        rate=args.rate,
+        temperature=args.temperature,
+    )
+    seed = int(params.get("noise_seed", 0)) if args.seed is None else args.seed
+    rng = np.random.default_rng(seed)
+    out: dict[str, Any] = {
+        "preset": args.preset,
+        "sources": list(args.sources),
+        "seed": seed,
+        "device": {
+            "omega_n": exp.omega,
+            "eps": exp.eps,
+            "quality": exp.quality,
+            "amplitude": exp.amplitude,
+            "rate": exp.rate,
+            "mass": noise.mass,
+            "temperature": noise.temperature,
+            "samples_per_period": exp.samples_per_period,
+        },
+        "noise": noise.describe(),
+        "forced": forced_report(exp, noise, rng),
+    }
+    if args.free:
+        out["free"] = free_report(exp, noise, rng)
+    if args.json:
+        print_json(out)
+    else:
+        _print_text(out)
+    return 0
+
+
+def _fmt(v: Any, unit: str = "") -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{v:.4g}{unit}"
+
+
+def _print_text(out: dict[str, Any]) -> None:
+    d, f = out["device"], out["forced"]
+    lines = [
+        f"preset {out['preset']}: omega_n {d['omega_n']:.6g} rad/s, Q {d['quality']:.4g}, "
+        f"A {d['amplitude']:.4g} m, m {d['mass']:.4g} kg, T {d['temperature']:.4g} K, "
+        f"rate {d['rate']:.4g} rad/s",
+        f"sources: {', '.join(out['sources']) or 'none'} (seed {out['seed']})",
+        f"forced mode: {f['samples']} samples, {f['outputs']} outputs every "
+        f"{f['output_interval']:.4g} s, scale-factor error {_fmt(f['scale_factor_error'])}",
+    ]
+    lim_ = f["limits"]
+    lines.append(
+        f"  limits: thermal ARW {_fmt(lim_['thermal_arw'])} rad/√s "
+        f"({_fmt(lim_['thermal_arw_deg_per_sqrt_h'])} °/√h), Cramér–Rao "
+        f"{_fmt(lim_['crb_arw'])} rad/√s ({_fmt(lim_['crb_arw_deg_per_sqrt_h'])} °/√h), "
+        f"correlation time 2/eps = {_fmt(lim_['correlation_time'])} s"
+    )
+    for name, label, unit in (
+        ("arw", "ARW", "deg_per_sqrt_h"),
+        ("bias_instability", "bias instability", "deg_per_h"),
+        ("rrw", "rate random walk", "deg_per_h_sqrt_h"),
+    ):
+        term = f["terms"][name]
+        if term is None:
+            lines.append(f"  {label}: not present in the curve")
+        else:
+            lines.append(
+                f"  {label}: {term['value']:.4g} [{term['lo']:.4g}, {term['hi']:.4g}] "
+                f"({term[unit]:.4g} {unit.replace('_', ' ')}), tau {term['tau_min']:.3g}"
+                f"–{term['tau_max']:.3g} s"
+            )
+    lines.append(
+        f"  measured / theoretical Allan deviation: {_fmt(f['allan_ratio'])}; "
+        f"ARW / limit: {_fmt(f['arw_ratio'])}"
+    )
+    if "free" in out:
+        fr = out["free"]
+        lines.append(
+            f"free mode: {fr['outputs']} outputs, rate std {_fmt(fr['rate_std'])} rad/s "
+            f"({_fmt(fr['rate_std_ratio'])}× CRB), angle std {_fmt(fr['angle_std'])} rad "
+            f"({_fmt(fr['angle_std_ratio'])}× CRB)"
+        )
+    sys.stdout.write("\n".join(lines) + "\n")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``noise`` on its own (``python -m vibrogyro_ros.cli.noise``), as ``vibrogyro noise``."""
+    from vibrogyro_ros.cli.main import _Parser
+
+    parser = _Parser(
+        prog="vibrogyro noise",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except (CliError, ValueError, OSError) as exc:
+        sys.stderr.write(f"vibrogyro noise: error: {exc}\n")
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
