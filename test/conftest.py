@@ -19,3 +19,11 @@ os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(PROFILE)
 # A fresh domain each session: parallel sessions on one machine must not cross-talk.
 os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 100))
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+
+# Property tests draw a fixed, reproducible sequence of examples: a CI run must not pass or
+# fail by the luck of the draw (run with --hypothesis-profile=explore to search afresh).
+from hypothesis import settings  # noqa: E402
+
+settings.register_profile("deterministic", derandomize=True, deadline=None, print_blob=True)
+settings.register_profile("explore", deadline=None, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
