@@ -20,8 +20,22 @@ for mode in "${modes[@]}"; do
   dur="${duration[$mode]}"
   tmp="$mode.tmp.mcap"
   rm -f "$tmp"
-  "$py" -m vibrogyro_ros.cli.main run --mode "$mode" ${dur:+--duration "$dur"} --out "$tmp" \
-    --json > "$mode.run.json.tmp"
+  for attempt in 1 2 3; do
+    "$py" -m vibrogyro_ros.cli.main run --mode "$mode" ${dur:+--duration "$dur"} --out "$tmp" \
+      --json > "$mode.run.json.tmp"
+    # the recording must hold every imu the run itself saw (a lagging recorder loses its tail)
+    if "$py" - "$tmp" "$mode.run.json.tmp" <<'PY'
+import json, sys
+from vibrogyro_ros.mcap_io.reader import scan
+rec = {t.rsplit("/", 1)[-1]: i.count for t, i in scan(sys.argv[1]).topics.items()}
+run = json.load(open(sys.argv[2]))
+ok = rec.get("imu", 0) == run["imu_messages"] and rec.get("mass_state_batch", 0) == run["batches"]
+sys.exit(0 if ok else 1)
+PY
+    then break; fi
+    echo "$mode: recording incomplete (attempt $attempt), running again" >&2
+    [ "$attempt" = 3 ] && exit 1
+  done
   mv "$tmp" "$mode.mcap"
   mv "$mode.run.json.tmp" "$mode.run.json"
   "$py" -m vibrogyro_ros.cli.main analyze "$mode.mcap" --json > "$mode.summary.json"
