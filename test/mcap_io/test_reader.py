@@ -122,7 +122,8 @@ def test_decompression_bomb_is_capped(tmp_path: Path) -> None:
     # 64 MiB of zeros compress to a few kB; the chunk claims 1 kB uncompressed.
     bomb = zstandard.ZstdCompressor().compress(b"\0" * (64 << 20))
     p = tmp_path / "bomb.mcap"
-    p.write_bytes(_with_footer(_header() + _chunk(b"", declared=1024, compression="zstd", payload=bomb)))
+    chunk = _chunk(b"", declared=1024, compression="zstd", payload=bomb)
+    p.write_bytes(_with_footer(_header() + chunk))
     with pytest.raises(McapError, match="after decompression"):
         _all(p)
     # ... and a chunk declaring more than the limit is refused outright.
@@ -135,7 +136,8 @@ def test_decompression_bomb_is_capped(tmp_path: Path) -> None:
 
 def test_unknown_compression_and_crc(tmp_path: Path, make_recording: Callable[..., Path]) -> None:
     p = tmp_path / "lzma.mcap"
-    p.write_bytes(_with_footer(_header() + _chunk(b"", declared=3, compression="xz", payload=b"abc")))
+    chunk = _chunk(b"", declared=3, compression="xz", payload=b"abc")
+    p.write_bytes(_with_footer(_header() + chunk))
     with pytest.raises(McapError, match="unsupported compression 'xz'"):
         _all(p)
     path = make_recording()

@@ -78,6 +78,7 @@ def test_topic_parameter() -> None:
         "std_msgs/msg/String",
     ]
     assert contract_type("/a/b/identification") == "diagnostic_msgs/msg/DiagnosticArray"
-    for bad, msg in (([], "at least one"), (["chatter"], "not a contract"), (["imu", "imu"], "twice")):
+    cases = (([], "at least one"), (["chatter"], "not a contract"), (["imu", "imu"], "twice"))
+    for bad, msg in cases:
         with pytest.raises(ValueError, match=f"^topics: .*{msg}"):
             parse_topics(bad)
