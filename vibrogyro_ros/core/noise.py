@@ -191,9 +191,15 @@ def add_pickoff_noise(
     """
     s = _as_states(state)
     _check_generator(rng)
-    out = np.array(s, dtype=np.float64, copy=True)
     sig = noise.sigmas(dt=dt)
     cols = [j for j in range(4) if sig[j] > 0.0]
+    if len(cols) == 4 and s.shape[0]:
+        # All four channels: one draw, scaled and shifted in place (no scatter copy).
+        out = rng.standard_normal(s.shape)
+        out *= sig
+        out += s
+        return out
+    out = np.array(s, dtype=np.float64, copy=True)
     if cols and s.shape[0]:
         g = rng.standard_normal((s.shape[0], len(cols)))
         g *= sig[cols]
@@ -244,10 +250,13 @@ class Quantizer:
         )
 
 
-def quantize(state: ArrayLike, adc: Quantizer) -> FloatArray:
-    """The ADC output for an analog state (N, 4): rounded to the LSB, clipped to full scale."""
+def quantize(state: ArrayLike, adc: Quantizer, *, in_place: bool = False) -> FloatArray:
+    """The ADC output for an analog state (N, 4): rounded to the LSB, clipped to full scale.
+
+    With ``in_place`` a float64 array argument is overwritten (no copy).
+    """
     s = _as_states(state)
-    out = np.array(s, dtype=np.float64, copy=True)
+    out = s if in_place and s.flags.writeable else np.array(s, dtype=np.float64, copy=True)
     for cols, lsb, fs in (
         (slice(0, 2), adc.position_lsb, adc.position_full_scale),
         (slice(2, 4), adc.velocity_lsb, adc.velocity_full_scale),
@@ -582,8 +591,10 @@ def measure(
 ) -> FloatArray:
     """What the instrument reads for a true state (N, 4): pick-off noise, then the ADC."""
     s = _as_states(state)
-    out = add_pickoff_noise(s, noise.pickoff, dt=dt, rng=rng) if not noise.pickoff.is_zero else s
-    return quantize(out, noise.adc) if not noise.adc.is_identity else np.array(out, copy=True)
+    if noise.pickoff.is_zero:
+        return quantize(s, noise.adc) if not noise.adc.is_identity else np.array(s, copy=True)
+    out = add_pickoff_noise(s, noise.pickoff, dt=dt, rng=rng)  # a new array
+    return quantize(out, noise.adc, in_place=True) if not noise.adc.is_identity else out
 
 
 def simulate_record(
@@ -596,7 +607,7 @@ def simulate_record(
     rng: np.random.Generator,
     drive: Drive | None = None,
     omega_z0: float | None = None,
-    block: int = 65536,
+    block: int = 1 << 18,
 ) -> NoisyRecord:
     """Simulate ``len(omega_z)`` samples after ``state0`` with every configured error source.
 
@@ -1011,7 +1022,9 @@ def bench(
         mass=2e-9,
         pickoff=PickoffNoise(position_density=1e-14, velocity_density=1e-14 * omega_n),
         adc=Quantizer(position_lsb=1e-12, velocity_lsb=1e-12 * omega_n),
-        drive=DriveNoise(amplitude_density=1e-6, phase_density=1e-6, hold=4096),
+        # Held over 16384 samples (Nyquist 10 Hz): white over the resonator's rate
+        # bandwidth ε/(4π) ≈ 1 Hz, which is all the drive noise can reach.
+        drive=DriveNoise(amplitude_density=1e-6, phase_density=1e-6, hold=16384),
         temperature_model=TemperatureModel(
             reference_temperature=300.0, omega_n_coefficient=-30e-6, eps_coefficient=1e-3
         ),
