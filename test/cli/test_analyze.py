@@ -6,7 +6,7 @@ import io
 import json
 from pathlib import Path
 
-from conftest import DATA, assert_clean_error
+from mcap_cli_helpers import DATA, assert_clean_error, vibrogyro
 
 from vibrogyro_ros.cli.analyze import ProgressBar
 
@@ -24,7 +24,7 @@ KEYS = {
 }
 
 
-def test_json_and_plots(vibrogyro, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_json_and_plots(tmp_path: Path) -> None:
     proc = vibrogyro("analyze", str(DATA / "rate.mcap"), "--json", "--plots", str(tmp_path))
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
@@ -35,13 +35,13 @@ def test_json_and_plots(vibrogyro, tmp_path: Path) -> None:  # type: ignore[no-u
     assert proc.stderr == ""  # not a terminal: no progress bar
 
 
-def test_human_summary(vibrogyro) -> None:  # type: ignore[no-untyped-def]
+def test_human_summary() -> None:
     proc = vibrogyro("analyze", str(DATA / "identify.mcap"))
     assert proc.returncode == 0, proc.stderr
     assert "identification: " in proc.stdout and "k_xx=" in proc.stdout
 
 
-def test_bad_inputs(vibrogyro, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_bad_inputs(tmp_path: Path) -> None:
     assert_clean_error(vibrogyro("analyze", str(tmp_path / "none.mcap")), "no such file")
     text = tmp_path / "text.mcap"
     text.write_text("hello")

@@ -5,10 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from conftest import DATA, assert_clean_error
+from mcap_cli_helpers import DATA, assert_clean_error, vibrogyro
 
 
-def test_info(vibrogyro) -> None:  # type: ignore[no-untyped-def]
+def test_info() -> None:
     proc = vibrogyro("mcap", "info", str(DATA / "rate.mcap"))
     assert proc.returncode == 0, proc.stderr
     info = json.loads(proc.stdout)
@@ -18,7 +18,7 @@ def test_info(vibrogyro) -> None:  # type: ignore[no-untyped-def]
     assert "vibrogyro" in info["metadata"]
 
 
-def test_recover_an_interrupted_file(vibrogyro, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_recover_an_interrupted_file(tmp_path: Path) -> None:
     data = (DATA / "rate.mcap").read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) * 2 // 3])
@@ -34,7 +34,7 @@ def test_recover_an_interrupted_file(vibrogyro, tmp_path: Path) -> None:  # type
     assert info["complete"] and info["message_count"] == rep["messages"]
 
 
-def test_recover_errors(vibrogyro, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_recover_errors(tmp_path: Path) -> None:
     text = tmp_path / "t.mcap"
     text.write_text("x" * 100)
     out = tmp_path / "o.mcap"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from conftest import DATA, assert_clean_error
+from mcap_cli_helpers import DATA, assert_clean_error, vibrogyro
 
 from vibrogyro_ros.mcap_io.reader import McapStream
 
@@ -17,7 +17,7 @@ def _imu(path: Path) -> list[bytes]:
         return [m.data for m in s.messages(topics={"/imu"})]
 
 
-def test_replay_writes_a_new_recording(vibrogyro, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_replay_writes_a_new_recording(tmp_path: Path) -> None:
     out = tmp_path / "replayed.mcap"
     args = ["replay", str(DATA / "rate.mcap"), "--out", str(out)]
     proc = vibrogyro(*args, "--params-file", str(CONFIG / "rate.yaml"))
@@ -39,7 +39,7 @@ def test_replay_writes_a_new_recording(vibrogyro, tmp_path: Path) -> None:  # ty
     assert abs(n_coarse - n_live / 2) <= 1
 
 
-def test_replay_errors(vibrogyro, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_replay_errors(tmp_path: Path) -> None:
     out = tmp_path / "o.mcap"
     bad = tmp_path / "bad.yaml"
     bad.write_text("estimator_node:\n  ros__parameters:\n    decimation: 0\n")
