@@ -64,7 +64,7 @@ class AnalysisOptions:
     """
 
     settle: float | None = None
-    max_points: int = 1 << 20
+    max_points: int = 1 << 18
     plot_points: int = 20_000
     trajectory_points: int = 20_000
 

@@ -67,7 +67,7 @@ class _ImuEncoder:
         return bytes(b)
 
 
-def _messages(seconds: float, seed: int) -> Iterator[tuple[str, bytes, int]]:
+def _messages(seconds: float, seed: int, spp: int) -> Iterator[tuple[str, bytes, int]]:
     """Yield ``(topic, bytes, stamp_ns)`` of the synthetic run, in publication order."""
     from rclpy.serialization import serialize_message
 
@@ -75,7 +75,7 @@ def _messages(seconds: float, seed: int) -> Iterator[tuple[str, bytes, int]]:
 
     rng = np.random.default_rng(seed)
     enc = _ImuEncoder("gyro_link")
-    dt = 2.0 * math.pi / OMEGA_N / SAMPLES_PER_PERIOD
+    dt = 2.0 * math.pi / OMEGA_N / spp
     n_batches = round(seconds / (BATCH * dt))
     k = np.arange(BATCH)
     for j in range(n_batches):
@@ -111,13 +111,11 @@ def _peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _record(path: str, seconds: float, compression: str) -> dict[str, Any]:
+def _record(path: str, seconds: float, compression: str, spp: int) -> dict[str, Any]:
     from vibrogyro_ros.mcap_io.writer import RecordingWriter, WriterOptions
 
     config = {
-        "sim_node": {
-            "ros__parameters": {"omega_n": OMEGA_N, "samples_per_period": SAMPLES_PER_PERIOD}
-        },
+        "sim_node": {"ros__parameters": {"omega_n": OMEGA_N, "samples_per_period": spp}},
         "bench": True,
     }
     spent = 0.0
@@ -127,7 +125,7 @@ def _record(path: str, seconds: float, compression: str) -> dict[str, Any]:
     for topic, type_name in _TOPICS.items():
         w.add_channel(topic, type_name)
     clock = time.perf_counter
-    for topic, data, _stamp in _messages(seconds, seed=1):
+    for topic, data, _stamp in _messages(seconds, seed=1, spp=spp):
         t0 = clock()
         w.write(topic, data)
         spent += clock() - t0
@@ -194,6 +192,27 @@ def _in_subprocess(fn: str, **kwargs: Any) -> dict[str, Any]:
     return dict(value)
 
 
+def add_arguments(parser: Any) -> None:
+    """Options of ``vibrogyro bench mcap``."""
+    parser.add_argument("--duration", type=float, default=600.0, help="simulated seconds (600)")
+    parser.add_argument(
+        "--record-seconds",
+        dest="record_seconds",
+        type=float,
+        default=60.0,
+        help="simulated seconds of the compressed recordings and the short analysis (60)",
+    )
+    parser.add_argument(
+        "--samples-per-period",
+        dest="samples_per_period",
+        type=int,
+        default=SAMPLES_PER_PERIOD,
+        help=f"integration samples per resonance period ({SAMPLES_PER_PERIOD})",
+    )
+    parser.add_argument("--out-dir", dest="out_dir", default=None, help="where to write files")
+    parser.add_argument("--keep", action="store_true", help="keep the generated recordings")
+
+
 def run(args: Any) -> dict[str, Any]:
     """Run the benchmark (``args``: ``duration``, ``record_seconds``, ``out_dir``, ``keep``).
 
@@ -208,22 +227,29 @@ def run(args: Any) -> dict[str, Any]:
     tmp = Path(out_dir) if out_dir else Path(tempfile.mkdtemp(prefix="vibrogyro_bench_"))
     tmp.mkdir(parents=True, exist_ok=True)
     keep = bool(getattr(args, "keep", False))
+    spp = int(getattr(args, "samples_per_period", None) or SAMPLES_PER_PERIOD)
+    if spp < 8:
+        raise ValueError(f"samples_per_period: must be >= 8, got {spp!r}")
     try:
         long_path = str(tmp / "bench_long.mcap")
         result: dict[str, Any] = {
             "benchmark": "mcap",
             "omega_n": OMEGA_N,
-            "sample_rate_hz": OMEGA_N / (2 * math.pi) * SAMPLES_PER_PERIOD,
+            "sample_rate_hz": OMEGA_N / (2 * math.pi) * spp,
             "batch_samples": BATCH,
-            "imu_rate_hz": OMEGA_N / (2 * math.pi) * SAMPLES_PER_PERIOD / DECIMATION,
+            "imu_rate_hz": OMEGA_N / (2 * math.pi) * spp / DECIMATION,
             "duration_s": duration,
         }
         result["record_none"] = _in_subprocess(
-            "record", path=long_path, seconds=duration, compression="none"
+            "record", path=long_path, seconds=duration, compression="none", spp=spp
         )
         for comp in ("zstd", "lz4"):
             result[f"record_{comp}"] = _in_subprocess(
-                "record", path=str(tmp / f"bench_{comp}.mcap"), seconds=short, compression=comp
+                "record",
+                path=str(tmp / f"bench_{comp}.mcap"),
+                seconds=short,
+                compression=comp,
+                spp=spp,
             )
         result["analyze_long"] = _in_subprocess("analyze", path=long_path, duration=duration)
         result["analyze_short"] = _in_subprocess(
