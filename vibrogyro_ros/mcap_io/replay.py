@@ -112,6 +112,7 @@ def replay(
     """
     from rclpy.serialization import serialize_message
 
+    from vibrogyro_ros.conversions import batch_rows_cdr
     from vibrogyro_ros.core.pipeline import EstimatorCore
     from vibrogyro_ros.nodes.estimator_node import build_config
 
@@ -148,7 +149,8 @@ def replay(
                     prefix = m.channel.topic[: -len(base)]
                     counts["batches"] += 1
                     try:
-                        step = core.feed(cdr.decode_mass_state_batch(m.data))
+                        # the live node's own decoding of the raw batch bytes
+                        step = core.feed(batch_rows_cdr(m.data))
                     except (ValueError, cdr.CdrError):
                         counts["rejected"] += 1  # the live node drops it with a warning too
                         continue
