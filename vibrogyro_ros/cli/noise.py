@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import subprocess
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -333,9 +335,14 @@ def forced_report(
     arw_ratio = None
     if terms.arw is not None:
         run_ = (res.tau >= terms.arw.tau_min) & (res.tau <= terms.arw.tau_max) & (theory > 0.0)
-        if np.any(run_):
-            n_eff = float(np.exp(np.mean(np.log(theory[run_] * np.sqrt(res.tau[run_])))))
-            arw_ratio = terms.arw.value / n_eff
+        if int(np.sum(run_)) >= 2:
+            lt, ls = np.log(res.tau[run_]), np.log(theory[run_])
+            slope = float((ls[-1] - ls[0]) / (lt[-1] - lt[0]))
+            # Only where the theory itself is white there (a −1/2 run read off a √τ rise
+            # is a statistical accident, not an ARW).
+            if abs(slope + 0.5) <= 0.15:
+                n_eff = float(np.exp(np.mean(ls + 0.5 * lt)))
+                arw_ratio = terms.arw.value / n_eff
     return {
         "samples": exp.n_samples,
         "outputs": int(rate.size),
@@ -405,7 +412,21 @@ def free_report(
 def run(args: argparse.Namespace) -> int:
     """Execute ``vibrogyro noise``."""
     if args.bench:
-        print_json(bench(n_samples=args.bench_samples))
+        if os.environ.get("OPENBLAS_NUM_THREADS") != "1":
+            # Multi-threaded BLAS makes each small scipy expm ~8 ms instead of ~0.03 ms on a
+            # shared 2-core machine: measure on one core, in a child with that set before
+            # numpy loads (it cannot be changed once numpy is imported).
+            env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+            cmd = [sys.executable, "-m", "vibrogyro_ros.cli.noise", "--bench"]
+            cmd += ["--bench-samples", str(args.bench_samples)]
+            proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+            if proc.returncode != 0:
+                raise CliError(f"benchmark child failed: {proc.stderr.strip()[-200:]}")
+            sys.stdout.write(proc.stdout)
+            return 0
+        result: dict[str, Any] = dict(bench(n_samples=args.bench_samples))
+        result["blas_threads"] = 1
+        print_json(result)
         return 0
     params = load_preset(args.preset)
     if args.samples_per_period is not None and args.samples_per_period < 8:
