@@ -375,10 +375,15 @@ def free_report(
 ) -> dict[str, Any]:
     """A free-oscillation record of the same device: per-output scatter vs the CRB."""
     q = exp.quality
-    # The free oscillation decays as e^{−εt/2}: keep the record within ~2/ε.
-    periods = int(max(64, min(exp.periods, math.ceil(q / math.pi))))
+    # The free oscillation decays as e^{−εt/2}: keep the record within ~2/ε (Q/π periods).
+    # Below Q = 100 that is too short for a free record: use the paper's free modes (§3–4,
+    # ε = 0, so no thermal noise either: no dissipation, no fluctuation).
+    undamped = q < 100.0
+    params = ResonatorParams.isotropic(omega_n=exp.omega) if undamped else exp.params
+    cap = exp.periods if undamped else math.ceil(q / math.pi)
+    periods = int(max(64, min(exp.periods, cap)))
     free = FreeExperiment(
-        params=exp.params,
+        params=params,
         a=exp.amplitude,
         b=0.2 * exp.amplitude,
         rate=exp.rate,
@@ -398,6 +403,7 @@ def free_report(
     angle_std = float(np.std(np.diff(ang))) / math.sqrt(2.0)
     return {
         "periods": periods,
+        "damping": 0.0 if undamped else exp.eps,
         "outputs": int(rate.size),
         "rate_bias": float(np.mean(rate)) - exp.rate,
         "rate_std": rate_std,
