@@ -373,3 +373,31 @@ def test_bench_reports_both_throughputs() -> None:
     assert out["ratio"] == pytest.approx(
         out["all_noise_samples_per_s"] / out["noise_free_samples_per_s"]
     )
+
+
+def test_temperature_ramp_follows_the_detuning_scale_factor() -> None:
+    # A temperature input T(t) = T0 + r t, slow against the envelope time 2/ε: the estimate
+    # follows the quasi-static Ω̂/Ω = ε ω / |Δ'(T(t)) + i ε'(T(t)) ω| of eq. (4) (an
+    # exaggerated a_ω so that the detuning reaches 2δω/ε ≈ 1 over the run).
+    eps = WN / 50.0
+    tm = TemperatureModel(reference_temperature=300.0, omega_n_coefficient=-1e-3,
+                          eps_coefficient=2e-3)  # fmt: skip
+    exp = ForcedExperiment(
+        params=ResonatorParams.isotropic(omega_n=WN, eps=eps),
+        amplitude=1.0,
+        rate=1e-3 * eps,
+        samples_per_period=8,
+        periods=4000,
+    )
+    ramp = 0.0025  # K/s: 10 K over the run
+    noise = NoiseConfig(
+        temperature=300.0, temperature_model=tm, temperature_ramp=ramp, temperature_hold=64
+    )
+    est = run_forced(exp, noise, np.random.default_rng(0))
+    fw = 1.0 - 1e-3 * ramp * est.t
+    fe = 1.0 + 2e-3 * ramp * est.t
+    predicted = eps * WN / np.abs((WN * fw) ** 2 - WN**2 + 1j * eps * fe * WN)
+    late = est.t > 100.0
+    assert float(predicted[-1]) < 0.75  # the scale factor moved a lot
+    # Measured 4.5e-3: the envelope's lag 2/ε behind the quasi-static value (∝ the ramp).
+    assert np.max(np.abs(est.rate[late] / exp.rate - predicted[late])) < 0.01

@@ -26,6 +26,7 @@ import yaml
 from vibrogyro_ros.cli.common import CliError, print_json
 from vibrogyro_ros.core import limits as lim
 from vibrogyro_ros.core.allan import noise_terms, overlapping_adev
+from vibrogyro_ros.core.estimators import Flag
 from vibrogyro_ros.core.noise import (
     DriveNoise,
     ForcedExperiment,
@@ -176,6 +177,13 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--temperature", type=_finite_float, default=None, help="device temperature (K; preset's)"
     )
+    p.add_argument(
+        "--temperature-ramp",
+        type=_finite_float,
+        default=0.0,
+        help="temperature input dT/dt (K/s) from --temperature on; with the 'temperature' "
+        "source it moves omega_n and eps during the run (default: 0)",
+    )
     p.add_argument("--seed", type=int, default=None, help="random seed (default: noise_seed)")
     p.add_argument("--free", action="store_true", help="also run the free-oscillation modes")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -245,6 +253,7 @@ def build(
     samples_per_period: int | None = None,
     rate: float | None = None,
     temperature: float | None = None,
+    temperature_ramp: float = 0.0,
 ) -> tuple[ForcedExperiment, NoiseConfig]:
     """The forced experiment and the noise configuration of a preset and selected sources."""
     wn = float(_get(params, "omega_n"))
@@ -297,6 +306,7 @@ def build(
         )
         if "temperature" in sources
         else TemperatureModel(reference_temperature=t_ref),
+        temperature_ramp=temperature_ramp,
     )
     return exp, noise
 
@@ -314,6 +324,7 @@ def forced_report(
 ) -> dict[str, Any]:
     """Run the forced record and compare its Allan deviation with the limits."""
     est = run_forced(exp, noise, rng)
+    out_of_range = int(np.sum((est.flags & np.uint8(Flag.OUT_OF_RANGE)) != 0))
     rate = est.rate[np.isfinite(est.rate)]
     if rate.size < 8:
         raise CliError("record too short for an Allan deviation (raise --periods)")
@@ -351,6 +362,8 @@ def forced_report(
         "mean_rate": float(np.mean(rate)),
         "true_rate": exp.rate,
         "scale_factor_error": float(np.mean(rate)) / exp.rate - 1.0 if exp.rate else None,
+        # Outputs on the wrong branch of (4) (e.g. a detuned, uncompensated device).
+        "out_of_range_outputs": out_of_range,
         "terms": _terms_json(terms),
         "limits": {
             **limits,
@@ -444,6 +457,7 @@ def run(args: argparse.Namespace) -> int:
         samples_per_period=args.samples_per_period,
         rate=args.rate,
         temperature=args.temperature,
+        temperature_ramp=args.temperature_ramp,
     )
     seed = int(params.get("noise_seed", 0)) if args.seed is None else args.seed
     rng = np.random.default_rng(seed)

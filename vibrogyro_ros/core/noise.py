@@ -505,6 +505,12 @@ class NoiseConfig:
         Pick-off noise, ADC, drive amplitude/phase noise.
     temperature_model
         Linear ωn(T), ε(T).
+    temperature_ramp
+        dT/dt (K/s): the temperature input ``T(t) = temperature + temperature_ramp · t``;
+        ωn, ε and k_B T follow it, updated every ``temperature_hold`` samples (a chain of
+        propagators, as for the drive noise; with drive noise on, every drive hold).
+    temperature_hold
+        Samples per temperature update.
     """
 
     thermal: bool = False
@@ -514,8 +520,19 @@ class NoiseConfig:
     adc: Quantizer = field(default_factory=Quantizer)
     drive: DriveNoise = field(default_factory=DriveNoise)
     temperature_model: TemperatureModel = field(default_factory=TemperatureModel)
+    temperature_ramp: float = 0.0
+    temperature_hold: int = 4096
 
     def __post_init__(self) -> None:
+        _finite("temperature_ramp", self.temperature_ramp)
+        if (
+            isinstance(self.temperature_hold, bool)
+            or not isinstance(self.temperature_hold, int)
+            or self.temperature_hold < 1
+        ):
+            raise ValueError(
+                f"temperature_hold: must be an integer >= 1, got {self.temperature_hold!r}"
+            )
         t = _finite("temperature", self.temperature)
         if t <= 0.0:
             raise ValueError(f"temperature: must be > 0 K, got {self.temperature!r}")
@@ -536,6 +553,13 @@ class NoiseConfig:
         """The propagator's thermal source, or ``None`` when off."""
         return ThermalNoise(temperature=self.temperature, mass=self.mass) if self.thermal else None
 
+    def temperature_at(self, t: float) -> float:
+        """Device temperature (K) at time ``t`` (s): ``temperature + temperature_ramp · t``."""
+        temp = self.temperature + self.temperature_ramp * float(t)
+        if not temp > 0.0:
+            raise ValueError(f"temperature_ramp: the temperature reaches {temp!r} K at t = {t!r} s")
+        return temp
+
     def params_at_temperature(self, params: ResonatorParams) -> ResonatorParams:
         """``params`` moved to :attr:`temperature` by :attr:`temperature_model`."""
         return self.temperature_model.params_at(params, temperature=self.temperature)
@@ -546,6 +570,8 @@ class NoiseConfig:
             "thermal": self.thermal,
             "temperature": self.temperature,
             "mass": self.mass,
+            "temperature_ramp": self.temperature_ramp,
+            "temperature_hold": self.temperature_hold,
         }
         for name in ("pickoff", "adc", "drive", "temperature_model"):
             obj = getattr(self, name)
@@ -643,7 +669,9 @@ def simulate_record(
     first = float(w[0]) if n else 0.0
     w0 = first if omega_z0 is None else float(omega_z0)
     noisy_drive = drive is not None and not drive.is_zero and not noise.drive.is_zero
-    hold = noise.drive.hold if noisy_drive else block
+    ramp = noise.temperature_ramp != 0.0
+    chained = noisy_drive or ramp
+    hold = noise.drive.hold if noisy_drive else noise.temperature_hold if ramp else block
     per = max(1, block // hold) * hold
     prop = Propagator(
         p,
@@ -658,33 +686,42 @@ def simulate_record(
     k = 0
     while k < n:
         kk = min(per, n - k)
-        if noisy_drive:
-            assert drive is not None
+        if not chained:
+            blocks = [prop.step(w[k : k + kk])]
+        else:
             n_h = -(-kk // hold)
-            alpha, beta = drive_perturbations(noise.drive, n_holds=n_h, dt=step, rng=rng)
+            alpha, beta = np.zeros(n_h), np.zeros(n_h)
+            if noisy_drive:
+                alpha, beta = drive_perturbations(noise.drive, n_holds=n_h, dt=step, rng=rng)
+            blocks = []
             for j in range(n_h):
-                # A new propagator per hold continues the previous one exactly (state, time,
-                # Ωz, φ); only the drive's amplitude and phase change.
+                lo, hi = k + j * hold, min(k + (j + 1) * hold, k + kk)
+                seg_p, seg_th = p, noise.thermal_noise
+                if ramp:
+                    # The temperature of the segment's middle sets ωn, ε and k_B T.
+                    temp = noise.temperature_at(0.5 * (lo + hi + 1) * step)
+                    seg_p = noise.temperature_model.params_at(params, temperature=temp)
+                    if seg_th is not None:
+                        seg_th = ThermalNoise(temperature=temp, mass=noise.mass)
+                seg_drive = drive
+                if noisy_drive:
+                    assert drive is not None
+                    seg_drive = _perturbed(drive, float(alpha[j]), float(beta[j]))
+                # A new propagator per segment continues the previous one exactly (state,
+                # time, Ωz, φ); only the drive or the resonator's parameters change.
                 prop = Propagator(
-                    p,
+                    seg_p,
                     dt=step,
                     state0=prop.state,
                     t0=prop.t,
                     omega_z0=prop.omega_z,
                     phi0=prop.phi,
-                    drive=_perturbed(drive, float(alpha[j]), float(beta[j])),
-                    thermal=noise.thermal_noise,
+                    drive=seg_drive,
+                    thermal=seg_th,
                     rng=rng,
                 )
-                a, b = k + j * hold, min(k + (j + 1) * hold, k + kk)
-                blk = prop.step(w[a:b])
-                parts_t.append(blk.t)
-                parts_s.append(blk.state)
-                parts_f.append(blk.force)
-                parts_w.append(blk.omega_z)
-                parts_p.append(blk.phi)
-        else:
-            blk = prop.step(w[k : k + kk])
+                blocks.append(prop.step(w[lo:hi]))
+        for blk in blocks:
             parts_t.append(blk.t)
             parts_s.append(blk.state)
             parts_f.append(blk.force)
