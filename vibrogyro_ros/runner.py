@@ -157,6 +157,7 @@ class _Monitor:
     clock: list[tuple[float, float]] = field(default_factory=list)
     status: dict[str, str] = field(default_factory=dict)
     identification: dict[str, dict[str, str]] = field(default_factory=dict)
+    recorder: dict[str, str] = field(default_factory=dict)  # latest recorder_status values
     last_msg_wall: float = 0.0
     imu_msgs: list[Any] = field(default_factory=list)  # raw Imu, when keep_messages
 
@@ -264,12 +265,17 @@ class Runner:
             for st in m.status:
                 mon.identification[st.name] = cv.diagnostic_values(st)
 
+        def on_recorder(m: DiagnosticArray) -> None:
+            for st in m.status:
+                mon.recorder = cv.diagnostic_values(st)
+
         self.node.create_subscription(Imu, "imu", on_imu, OUTPUT_QOS)
         self.node.create_subscription(Imu, "imu_truth", on_truth, OUTPUT_QOS)
         # reliable and deep: every tick counts for the real-time factor and the latency
         self.node.create_subscription(Clock, "/clock", on_clock, OUTPUT_QOS)
         self.node.create_subscription(DiagnosticArray, "estimator_status", on_status, LATCHED_QOS)
         self.node.create_subscription(DiagnosticArray, "identification", on_ident, LATCHED_QOS)
+        self.node.create_subscription(DiagnosticArray, "recorder_status", on_recorder, LATCHED_QOS)
 
     def _close(self) -> None:
         self.exec.shutdown()
@@ -465,7 +471,26 @@ class Runner:
         self._spin_until(
             lambda: time.monotonic() - self.mon.last_msg_wall > 0.3, "outputs to drain", timeout
         )
+        if opt.out:
+            # Stopping a publisher drops the reliable repairs it still owes: the producers
+            # stay up until the recorder holds the last batch and every Imu the runner saw.
+            self._spin_until(
+                lambda: self._recorder_caught_up(end_t=end_t, dt=dt),
+                "the recorder to catch up",
+                timeout,
+            )
         return self._summary(sim_cfg, t_start=t_start, t_done=t_done)
+
+    def _recorder_caught_up(self, *, end_t: float, dt: float) -> bool:
+        rec = self.mon.recorder
+        try:
+            # the estimator's last sample (identify mode may stop before end_t)
+            end_t = min(end_t, float(self.mon.status.get("last_t", end_t)))
+            last_batch = float(rec.get("last_t:/mass_state_batch", "-inf"))
+            imu_count = int(rec.get("count:/imu", "0"))
+        except ValueError:
+            return False
+        return last_batch >= end_t - 0.5 * dt and imu_count >= len(self.mon.imu)
 
     # -- summary -------------------------------------------------------------------------
     def _summary(self, sim_cfg: Any, *, t_start: float, t_done: float) -> dict[str, Any]:
