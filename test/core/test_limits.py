@@ -130,7 +130,7 @@ def test_thermal_round_trip_closes(q: float, periods: int) -> None:
     # the one- vs two-sided PSD trap (a ratio of √2 or 1/√2) is excluded with it.
     r = _thermal_ratios(q, range(6), periods)
     lo, hi = _ci99(r)
-    assert 0.9 < lo and hi < 1.1, (r, lo, hi)
+    assert lo > 0.9 and hi < 1.1, (r, lo, hi)
 
 
 @pytest.mark.parametrize(("q", "rate_frac"), [(50.0, 0.01), (3000.0, 0.2)])
@@ -151,7 +151,7 @@ def test_pickoff_round_trip_reaches_the_cramer_rao_bound(q: float, rate_frac: fl
         res = overlapping_adev(est.rate, tau0=exp.output_step * exp.dt)
         r.append(lim.allan_ratio(res, lim.adev_white(res.tau, arw=crb)))
     lo, hi = _ci99(np.asarray(r))
-    assert 0.9 < lo and hi < 1.1, (r, lo, hi)
+    assert lo > 0.9 and hi < 1.1, (r, lo, hi)
 
 
 def test_free_estimator_respects_the_free_mode_bounds() -> None:
