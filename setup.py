@@ -17,12 +17,15 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=["vibrogyro_ros", "vibrogyro_ros.*"]),
-    package_data={"vibrogyro_ros": ["py.typed", "config/*.xml", "config/*.yaml"]},
+    package_data={
+        "vibrogyro_ros": ["py.typed", "config/*.xml", "config/*.yaml", "config/presets/*.yaml"]
+    },
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", glob("launch_scripts/*.launch.py")),
-        (f"share/{PACKAGE}/config", glob("vibrogyro_ros/config/*")),
+        (f"share/{PACKAGE}/config", glob("vibrogyro_ros/config/*.*")),
+        (f"share/{PACKAGE}/config/presets", glob("vibrogyro_ros/config/presets/*.yaml")),
     ],
     python_requires=">=3.10",
     install_requires=["setuptools", "numpy>=1.24", "scipy>=1.10", "mcap>=1.1", "PyYAML>=6"],
