@@ -11,7 +11,16 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from vibrogyro_ros.core.params import Drive, ResonatorParams
-from vibrogyro_ros.core.propagator import Propagator, scan_2x2, scan_constant, scan_linear, simulate
+from vibrogyro_ros.core.propagator import (
+    Propagator,
+    expm_batched,
+    scan_2x2,
+    scan_affine,
+    scan_affine_constant,
+    scan_constant,
+    scan_linear,
+    simulate,
+)
 
 SPP = 32  # samples per period
 # Each example integrates 1000 periods with DOP853 (seconds): few examples, a fixed
@@ -292,3 +301,42 @@ def test_simulate_rejects_non_increasing_grid():
     p = ResonatorParams.isotropic(omega_n=2 * math.pi)
     with pytest.raises(ValueError, match="^t:"):
         simulate(p, t=[0.0, 0.01, 0.01, 0.02], omega_z=[0, 0, 0, 0], state0=(1, 0, 0, 0))
+
+
+def test_affine_scans_agree_with_a_plain_loop():
+    rng = np.random.default_rng(8)
+    n, d = 777, 3
+    m = rng.normal(size=(n, d, d)) * 0.2 + np.eye(d)
+    add = rng.normal(size=(n, d))
+    q0 = rng.normal(size=d)
+    for mats in (m, np.broadcast_to(m[0], m.shape)):
+        expected = np.empty((n, d))
+        q = q0
+        for k in range(n):
+            q = mats[k] @ q + add[k]
+            expected[k] = q
+        scale = np.abs(expected).max()
+        assert np.max(np.abs(scan_affine(mats, add, q0) - expected)) < 1e-11 * scale
+    assert np.max(np.abs(scan_affine_constant(m[0], add, q0) - expected)) < 1e-11 * scale
+    qa, qb = scan_2x2(
+        *(m[:, i, j].astype(complex) for i, j in ((0, 0), (0, 1), (1, 0), (1, 1))),
+        q0=(complex(q0[0]), complex(q0[1])),
+        add=(add[:, 0].astype(complex), add[:, 1].astype(complex)),
+    )
+    q = q0[:2]
+    worst = 0.0
+    for k in range(n):
+        q = m[k, :2, :2] @ q + add[k, :2]
+        worst = max(worst, abs(qa[k] - q[0]) / (1 + abs(q[0])), abs(qb[k] - q[1]) / (1 + abs(q[1])))
+    assert worst < 1e-9
+
+
+def test_balanced_taylor_exponential_matches_scipy():
+    import scipy.linalg
+
+    wn = 2 * math.pi * 1e4
+    a = np.array([[0.0, 1.0], [-(wn**2), -wn / 100]])
+    h = 2 * math.pi / wn / 8
+    expected = scipy.linalg.expm(a * h)
+    got = expm_batched((a * h)[None], scale=np.array([wn, 1.0]))[0]
+    assert np.max(np.abs((got - expected) * np.array([[1, 1 / wn], [wn, 1]]) ** -1)) < 1e-13

@@ -39,7 +39,6 @@ from functools import lru_cache
 from typing import Any, Literal
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from vibrogyro_ros.core.params import (
@@ -233,8 +232,48 @@ def scan_affine(
     return q[:, :d]
 
 
+def scan_affine_constant(m: NDArray[Any], add: NDArray[Any], q0: NDArray[Any]) -> NDArray[Any]:
+    """Solve ``q[k+1] = m @ q[k] + add[k]`` with one constant ``m``; return ``q[1..N]``.
+
+    Chunks of length L ≈ √N: each chunk's particular solution from a zero start is built
+    by L products of the (C, d) chunk states with ``mᵀ``; chunk starts are chained with
+    ``m^L``; then ``q[c, j] = m^{j+1} s_c + r[c, j]``.
+    """
+    n, d = add.shape
+    dtype = np.result_type(m, add, q0)
+    if n == 0:
+        return np.empty((0, d), dtype=dtype)
+    length = min(n, _chunk_len(n))
+    chunks = -(-n // length)
+    pad = chunks * length - n
+    if pad:
+        add = np.concatenate([add, np.zeros((pad, d), dtype=add.dtype)])
+    w = add.reshape(chunks, length, d)
+    r = np.empty((chunks, length, d), dtype=dtype)
+    r[:, 0] = w[:, 0]
+    mt = m.T
+    for j in range(1, length):
+        r[:, j] = r[:, j - 1] @ mt + w[:, j]
+    powers = np.empty((length, d, d), dtype=dtype)
+    powers[0] = m
+    for j in range(1, length):
+        powers[j] = m @ powers[j - 1]
+    starts = np.empty((chunks, d), dtype=dtype)
+    s = np.asarray(q0, dtype=dtype)
+    for c in range(chunks):
+        starts[c] = s
+        s = powers[-1] @ s + r[c, -1]
+    out: NDArray[Any] = np.einsum("jab,cb->cja", powers, starts) + r
+    return out.reshape(chunks * length, d)[:n]
+
+
 def noise_covariance(
-    a: NDArray[Any], b: NDArray[Any], density: NDArray[Any], h: float
+    a: NDArray[Any],
+    b: NDArray[Any],
+    density: NDArray[Any],
+    h: float,
+    *,
+    scale: NDArray[Any] | None = None,
 ) -> NDArray[Any]:
     """Exact covariance ``∫₀ʰ e^{Aτ} B S Bᴴ e^{Aᴴτ} dτ`` of white noise integrated over a step.
 
@@ -246,10 +285,11 @@ def noise_covariance(
     nodes, weights = np.polynomial.legendre.leggauss(16)
     tau = 0.5 * h * (nodes + 1.0)
     bsb = b @ density @ b.conj().T
-    total: NDArray[Any] = np.zeros_like(bsb, dtype=np.result_type(a, bsb))
-    for tk, wk in zip(tau, weights, strict=True):
-        e: NDArray[Any] = scipy.linalg.expm(a * tk)
-        total = total + (0.5 * h * wk) * (e @ bsb @ e.conj().T)
+    # All 16 exponentials at once (numpy only: tiny LAPACK calls are slow under a
+    # multi-threaded BLAS on a busy machine).
+    e = expm_batched(a[None, :, :] * tau[:, None, None], scale=scale)
+    terms = np.matmul(np.matmul(e, bsb[None, :, :]), np.conj(np.swapaxes(e, 1, 2)))
+    total: NDArray[Any] = np.tensordot(0.5 * h * weights, terms, axes=1)
     sym: NDArray[Any] = 0.5 * (total + total.conj().T)
     return sym
 
@@ -261,12 +301,17 @@ def _sqrt_psd(cov: NDArray[Any]) -> NDArray[Any]:
     return root
 
 
-def expm_batched(x: FloatArray) -> FloatArray:
-    """Matrix exponential of a stack ``(N, d, d)`` of small matrices (Taylor, scaled).
+def expm_batched(x: NDArray[Any], *, scale: NDArray[Any] | None = None) -> NDArray[Any]:
+    """Matrix exponential of a stack ``(..., d, d)`` of small matrices (Taylor, scaled).
 
-    The Magnus exponents here have norms of order ωn·h ≈ 0.2, where a scaled Taylor
-    series of degree 12 is accurate to rounding and far cheaper than a batched Padé solve.
+    The Magnus exponents here have spectral radii of order ωn·h ≈ 0.2, where a scaled
+    Taylor series of degree 12 is accurate to rounding and far cheaper than a batched Padé
+    solve. Positions and velocities differ in units by ωn, which inflates the matrix norm
+    (and so the squarings) without changing the spectrum: ``scale`` (a vector ``D``)
+    balances the matrix first, ``e^X = D⁻¹ e^{D X D⁻¹} D``.
     """
+    if scale is not None:
+        x = x * (scale[:, None] / scale[None, :])
     norm = float(np.max(np.abs(x).sum(axis=-1))) if x.size else 0.0
     squarings = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
     y = x / (2.0**squarings) if squarings else x
@@ -277,6 +322,8 @@ def expm_batched(x: FloatArray) -> FloatArray:
         result = eye + np.matmul(y, result) / k
     for _ in range(squarings):
         result = np.matmul(result, result)
+    if scale is not None:
+        result = result * (scale[None, :] / scale[:, None])
     return result
 
 
@@ -293,6 +340,28 @@ def _harmonic_table(omega_n: float, dt: float, n: int) -> tuple[FloatArray, Floa
     c.setflags(write=False)
     s.setflags(write=False)
     return c, s
+
+
+def _entire_taylor(u0: complex, radius: float) -> tuple[list[complex], list[complex]]:
+    """Taylor coefficients about ``u0`` of ``C(u) = cosh √u`` and ``S(u) = sinh √u / √u``.
+
+    Both are entire: ``C = Σ u^k/(2k)!``, ``S = Σ u^k/(2k+1)!``, so the j-th coefficient is
+    ``Σ_k binom(k, j) u0^(k−j) / (2k)!`` (resp. ``(2k+1)!``). Enough terms are returned for
+    the truncation error within ``|u − u0| ≤ radius`` to be below 1e-18.
+    """
+    c_coef: list[complex] = []
+    s_coef: list[complex] = []
+    for j in range(24):
+        cj = sj = 0j
+        for k in range(j, j + 40):
+            term = math.comb(k, j) * u0 ** (k - j)
+            cj += term / math.factorial(2 * k)
+            sj += term / math.factorial(2 * k + 1)
+        c_coef.append(cj)
+        s_coef.append(sj)
+        if j >= 1 and (radius**j) * max(abs(cj), abs(sj)) < 1e-18:
+            break
+    return c_coef, s_coef
 
 
 def _cumulative_angle(phi0: float, w: FloatArray, dt: float) -> FloatArray:
@@ -465,17 +534,19 @@ class Propagator:
         a = cc * delta + 0.5 * h * eps
         cl = (-h * wn2 - cc * eps * delta) + (1j * h * eps) * mid
         u = a * a + h * cl
-        umax = float(np.max(np.abs(u))) if u.size else 0.0
-        order = 2
-        while umax**order / math.factorial(2 * order) > 1e-18:
-            order += 1
-        ch = np.full(u.shape, 1.0 / math.factorial(2 * order), dtype=np.complex128)
-        sh = np.full(u.shape, 1.0 / math.factorial(2 * order + 1), dtype=np.complex128)
-        for k in range(order - 1, -1, -1):
-            ch *= u
-            ch += 1.0 / math.factorial(2 * k)
-            sh *= u
-            sh += 1.0 / math.factorial(2 * k + 1)
+        # Expand C and S about the block's reference u0 (its mean rate): Ωz enters u only
+        # through the small iεΩz h² term, so |u − u0| is tiny and few terms reach rounding.
+        u0 = complex(0.25 * (h * eps) ** 2 - h * h * wn2 + 1j * h * h * eps * float(np.mean(mid)))
+        du = u - u0
+        dmax = float(np.max(np.abs(du))) if du.size else 0.0
+        c_coef, s_coef = _entire_taylor(u0, dmax)
+        ch = np.full(u.shape, c_coef[-1], dtype=np.complex128)
+        sh = np.full(u.shape, s_coef[-1], dtype=np.complex128)
+        for cj, sj in zip(c_coef[-2::-1], s_coef[-2::-1], strict=True):
+            ch *= du
+            ch += cj
+            sh *= du
+            sh += sj
         e = math.exp(-0.5 * h * eps)
         ch *= e
         sh *= e
@@ -497,7 +568,8 @@ class Propagator:
         b = np.array([[0.0], [1.0]], dtype=np.complex128)
         # w = wx + i wy with independent axes: E[w w*] = 2 S, S the two-sided level.
         density = np.array([[2.0 * self.thermal.two_sided_density(eps)]], dtype=np.complex128)
-        root = _sqrt_psd(noise_covariance(a, b, density, self.dt))
+        scale = np.array([self.params.omega_n, 1.0])
+        root = _sqrt_psd(noise_covariance(a, b, density, self.dt, scale=scale))
         g = self.rng.standard_normal((n, 4))
         u0 = (g[:, 0] + 1j * g[:, 1]) * math.sqrt(0.5)
         u1 = (g[:, 2] + 1j * g[:, 3]) * math.sqrt(0.5)
@@ -586,6 +658,13 @@ class Propagator:
             a[:, 3, col] = -p.accel_y
         return a
 
+    def _scale(self) -> FloatArray:
+        """Balancing of the augmented state: positions ×ωmax, everything else ×1."""
+        d = self._general_layout()[0]
+        scale = np.ones(d)
+        scale[:2] = self.params.omega_max
+        return scale
+
     def _general_start(self) -> FloatArray:
         d, has_drive, has_const = self._general_layout()
         q0 = np.zeros(d)
@@ -615,7 +694,7 @@ class Propagator:
         # Fluctuation–dissipation with a damping matrix: covariance density 2 k_B T C / m.
         damping = np.array([[p.c_xx, p.c_xy], [p.c_xy, p.c_yy]])
         density = self.thermal.two_sided_density(1.0) * damping
-        root = _sqrt_psd(noise_covariance(a, b, density, self.dt)).real
+        root = _sqrt_psd(noise_covariance(a, b, density, self.dt, scale=self._scale()[:4])).real
         out = np.zeros((n, d))
         out[:, :4] = self.rng.standard_normal((n, 4)) @ root.T
         return out
@@ -625,12 +704,9 @@ class Propagator:
         n = int(w.shape[0] - 1)
         noise = self._general_noise(w, n)
         if np.all(w == w[0]):
-            a = self._general_matrix(w[:1], np.zeros(1))[0]
-            m = scipy.linalg.expm(a * self.dt)
-            if noise is None:
-                q = scan_constant(m, q0, n)
-            else:
-                q = scan_affine(np.broadcast_to(m, (n, *m.shape)), noise, q0)
+            a = self._general_matrix(w[:1], np.zeros(1))
+            m = expm_batched(a * self.dt, scale=self._scale())[0]
+            q = scan_constant(m, q0, n) if noise is None else scan_affine_constant(m, noise, q0)
         else:
             w0, w1 = w[:-1], w[1:]
             slope = (w1 - w0) / self.dt
@@ -646,7 +722,7 @@ class Propagator:
             a2 = self._general_matrix(lo + _GL2 * dw, sl)
             comm = np.matmul(a2, a1) - np.matmul(a1, a2)
             omega = 0.5 * h * (a1 + a2) + (_SQRT3 * h * h / 12.0) * comm
-            steps = expm_batched(omega)
+            steps = expm_batched(omega, scale=self._scale())
             if noise is None:
                 q = scan_linear(steps, q0)
             else:
