@@ -14,6 +14,7 @@ from vibrogyro_ros.core.params import Drive, ResonatorParams
 from vibrogyro_ros.core.propagator import (
     Propagator,
     expm_batched,
+    filter_constant,
     scan_2x2,
     scan_affine,
     scan_affine_constant,
@@ -340,3 +341,19 @@ def test_balanced_taylor_exponential_matches_scipy():
     expected = scipy.linalg.expm(a * h)
     got = expm_batched((a * h)[None], scale=np.array([wn, 1.0]))[0]
     assert np.max(np.abs((got - expected) * np.array([[1, 1 / wn], [wn, 1]]) ** -1)) < 1e-13
+
+
+@pytest.mark.parametrize("kind", ["oscillatory", "overdamped", "defective"])
+def test_modal_filter_matches_the_affine_scan(kind):
+    rng = np.random.default_rng(4)
+    if kind == "oscillatory":
+        a = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [-40, 0.3, -0.1, 0.5], [0.3, -38, -0.5, -0.2]])
+    elif kind == "overdamped":
+        a = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [-1, 0, -9, 0], [0, -2, 0, -8]])
+    else:  # a Jordan block: the modal filter must fall back
+        a = np.array([[0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1], [0, 0, 0, 0]], dtype=float)
+    m = expm_batched((a * 0.05)[None])[0]
+    add = rng.normal(size=(3000, 4))
+    expected = scan_affine_constant(m, add, np.zeros(4))
+    got = filter_constant(m, add)
+    assert np.max(np.abs(got - expected)) < 1e-10 * np.max(np.abs(expected))

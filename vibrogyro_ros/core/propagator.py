@@ -267,6 +267,54 @@ def scan_affine_constant(m: NDArray[Any], add: NDArray[Any], q0: NDArray[Any]) -
     return out.reshape(chunks * length, d)[:n]
 
 
+def filter_constant(m: NDArray[Any], add: NDArray[Any]) -> NDArray[Any]:
+    """Response ``y[k] = m @ y[k-1] + add[k]`` (``y[-1] = 0``) of a constant real ``m``.
+
+    In the eigenbasis of ``m`` this is one first-order recursion per mode, run by
+    ``scipy.signal.lfilter`` in C; a complex-conjugate pair of modes needs one complex
+    filter (real input). Falls back to :func:`scan_affine_constant` when the eigenvectors
+    are ill-conditioned (a defective or nearly defective ``m``).
+    """
+    from scipy.signal import lfilter
+
+    d = add.shape[1]
+    lam, vec = np.linalg.eig(m)
+    if not np.all(np.isfinite(vec)) or np.linalg.cond(vec) > 1e6:
+        return scan_affine_constant(m, add, np.zeros(d))
+    inv = np.linalg.inv(vec)
+    # One representative per mode: complex modes with Im λ > 0 (their conjugates are the
+    # complex conjugate responses of the real input), and the real modes.
+    modes: list[int] = []
+    for i in range(d):
+        li = complex(lam[i])
+        if li.imag > 1e-12 * max(abs(li), 1e-300):
+            partner = np.abs(lam - np.conj(li))
+            partner[i] = np.inf
+            if float(np.min(partner)) > 1e-9 * abs(li):
+                return scan_affine_constant(m, add, np.zeros(d))
+            modes.append(i)
+        elif abs(li.imag) <= 1e-12 * max(abs(li), 1e-300):
+            modes.append(i)
+    w = inv[modes, :].T  # (d, k): input of each mode
+    z = add @ w
+    # Real responses side by side, mapped to the state by one product: a complex mode
+    # contributes 2 Re(v y) = [Re y, Im y] @ [2 Re v; −2 Im v].
+    cols: list[FloatArray] = []
+    rows: list[FloatArray] = []
+    for col, i in enumerate(modes):
+        li = complex(lam[i])
+        v = vec[:, i]
+        if li.imag > 0.0:
+            y = lfilter([1.0], [1.0, -li], z[:, col])
+            cols += [y.real, y.imag]
+            rows += [2.0 * v.real, -2.0 * v.imag]
+        else:
+            cols.append(lfilter([1.0], [1.0, -li.real], z[:, col].real))
+            rows.append(v.real)
+    out: NDArray[Any] = np.column_stack(cols) @ np.array(rows)
+    return out
+
+
 def noise_covariance(
     a: NDArray[Any],
     b: NDArray[Any],
@@ -685,7 +733,6 @@ class Propagator:
         p = self.params
         if self.thermal is None or self.rng is None or (p.c_xx == 0.0 and p.c_yy == 0.0):
             return None
-        d = self._general_layout()[0]
         mean = float(np.mean(w))
         slope = float(w[-1] - w[0]) / (self.dt * max(1, w.shape[0] - 1))
         a = self._general_matrix(np.array([mean]), np.array([slope]))[0][:4, :4]
@@ -695,9 +742,8 @@ class Propagator:
         damping = np.array([[p.c_xx, p.c_xy], [p.c_xy, p.c_yy]])
         density = self.thermal.two_sided_density(1.0) * damping
         root = _sqrt_psd(noise_covariance(a, b, density, self.dt, scale=self._scale()[:4])).real
-        out = np.zeros((n, d))
-        out[:, :4] = self.rng.standard_normal((n, 4)) @ root.T
-        return out
+        noise: FloatArray = self.rng.standard_normal((n, 4)) @ root.T
+        return noise
 
     def _step_general(self, w: FloatArray, t: FloatArray) -> FloatArray:
         q0 = self._general_start()
@@ -706,7 +752,11 @@ class Propagator:
         if np.all(w == w[0]):
             a = self._general_matrix(w[:1], np.zeros(1))
             m = expm_batched(a * self.dt, scale=self._scale())[0]
-            q = scan_constant(m, q0, n) if noise is None else scan_affine_constant(m, noise, q0)
+            q: NDArray[Any] = scan_constant(m, q0, n)
+            if noise is not None:
+                # Linear: the noise response adds to the deterministic one, and the drive
+                # and constant states receive none, so it lives in the physical 4×4 block.
+                q[:, :4] += filter_constant(m[:4, :4], noise)
         else:
             w0, w1 = w[:-1], w[1:]
             slope = (w1 - w0) / self.dt
@@ -727,7 +777,7 @@ class Propagator:
                 q = scan_linear(steps, q0)
             else:
                 fine = np.zeros((n * sub, q0.shape[0]))
-                fine[sub - 1 :: sub] = noise
+                fine[sub - 1 :: sub, :4] = noise
                 q = scan_affine(steps, fine, q0)
             if sub > 1:
                 q = q[sub - 1 :: sub]
