@@ -11,7 +11,9 @@ period and a time-varying Ωz (sine of 1 % of ωn at 50 Hz):
   ours, so that "no worse accuracy" is shown rather than assumed;
 - ``floor``: numpy computing one ``sin`` and one ``cos`` per sample over the same arrays,
   the least an exact oscillator solution can cost;
-- ``estimator_free`` / ``estimator_forced``: samples/s of the streaming estimators.
+- ``estimator_free`` / ``estimator_forced``: samples/s of the streaming estimators, on
+  ``--block`` samples and again on ``--estimator-block`` samples (their per-block overhead
+  is amortized over longer blocks, while the propagator's arrays fall out of cache).
 
 Ratios are given against the floor and against DOP853, so the numbers travel between
 machines better than absolute rates.
@@ -47,6 +49,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``vibrogyro bench core``."""
     parser.add_argument("--block", type=int, default=32000, help="samples per block (32000)")
     parser.add_argument("--repeats", type=int, default=7, help="repeats per figure (7)")
+    parser.add_argument(
+        "--estimator-block",
+        type=int,
+        default=320000,
+        help="samples per estimator block for the second estimator figure (320000)",
+    )
 
 
 def _profile(t: np.ndarray) -> np.ndarray:
@@ -171,6 +179,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     floor = _floor_rate(block, repeats)
     dop_rate, dop_err = _dop853(periods=100)
     est = _estimator_rates(block, repeats)
+    big = int(getattr(args, "estimator_block", 320000))
+    est_big = {f"{k}_block_{big}": v for k, v in _estimator_rates(big, repeats).items()}
     return {
         "omega_n_rad_s": OMEGA_N,
         "samples_per_period": SPP,
@@ -182,6 +192,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "dop853": dop_rate,
             "floor_sin_cos": floor,
             **est,
+            **est_big,
         },
         "paths": {"undamped": path_u, "damped": path_d},
         "dop853_max_rel_error": dop_err,
