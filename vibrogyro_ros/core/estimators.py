@@ -124,6 +124,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vibrogyro_ros.core.params import ResonatorParams
+from vibrogyro_ros.core.params import check_finite as _finite
 
 FloatArray = NDArray[np.float64]
 
@@ -210,13 +211,6 @@ class Estimates:
 
 
 # --- configuration -----------------------------------------------------------------------
-
-
-def _finite(name: str, value: float) -> float:
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name}: must be finite, got {value!r}")
-    return v
 
 
 def _check_params(params: object) -> ResonatorParams:

@@ -53,6 +53,8 @@ from vibrogyro_ros.core.params import (
     ResonatorParams,
     check_state,
 )
+from vibrogyro_ros.core.params import check_finite as _finite
+from vibrogyro_ros.core.params import check_positive as _positive
 from vibrogyro_ros.core.propagator import simulate
 
 #: Family label of the triples from parametrization (30), eqs. (39)/(40) (``h >= 0``).
@@ -68,20 +70,6 @@ DEGENERATE_RATIO = 1e-8
 
 #: Default relative tolerance for two triples of different tests to count as the same.
 DEFAULT_MATCH_TOL = 1e-6
-
-
-def _finite(name: str, value: float) -> float:
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name}: must be finite, got {value!r}")
-    return v
-
-
-def _positive(name: str, value: float) -> float:
-    v = _finite(name, value)
-    if v <= 0.0:
-        raise ValueError(f"{name}: must be > 0, got {value!r}")
-    return v
 
 
 # --------------------------------------------------------------------------------------

@@ -24,25 +24,32 @@ MIN_SAMPLES_PER_PERIOD = 8.0
 BOLTZMANN = 1.380649e-23
 
 
-def _finite(name: str, value: float) -> float:
+def check_finite(name: str, value: float) -> float:
+    """Return ``value`` as a float; ``ValueError`` naming ``name`` if NaN or infinite."""
     v = float(value)
     if not math.isfinite(v):
         raise ValueError(f"{name}: must be finite, got {value!r}")
     return v
 
 
-def _nonneg(name: str, value: float) -> float:
-    v = _finite(name, value)
+def check_nonneg(name: str, value: float) -> float:
+    """Return ``value`` as a float; ``ValueError`` naming ``name`` unless finite and >= 0."""
+    v = check_finite(name, value)
     if v < 0.0:
         raise ValueError(f"{name}: must be >= 0, got {value!r}")
     return v
 
 
-def _positive(name: str, value: float) -> float:
-    v = _finite(name, value)
+def check_positive(name: str, value: float) -> float:
+    """Return ``value`` as a float; ``ValueError`` naming ``name`` unless finite and > 0."""
+    v = check_finite(name, value)
     if v <= 0.0:
         raise ValueError(f"{name}: must be > 0, got {value!r}")
     return v
+
+
+# The shared validators, under the short names used throughout this module.
+_finite, _nonneg, _positive = check_finite, check_nonneg, check_positive
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -29,24 +29,13 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vibrogyro_ros.core.params import check_finite as _finite
+from vibrogyro_ros.core.params import check_positive as _positive
+
 FloatArray = NDArray[np.float64]
 
 #: Profile kinds understood by :func:`make_profile` (the ``profile`` parameter of profile_node).
 PROFILE_KINDS = ("constant", "steps", "ramp", "sine", "chirp", "table")
-
-
-def _finite(name: str, value: float) -> float:
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name}: must be finite, got {value!r}")
-    return v
-
-
-def _positive(name: str, value: float) -> float:
-    v = _finite(name, value)
-    if v <= 0.0:
-        raise ValueError(f"{name}: must be > 0, got {value!r}")
-    return v
 
 
 def _finite_tuple(name: str, values: Sequence[float]) -> tuple[float, ...]:
