@@ -69,28 +69,10 @@ def estimator_values(config: dict[str, Any], overrides: dict[str, Any] | None) -
 def _outputs(
     step: Any, frame_id: str, hardware_id: str, last_t: float
 ) -> Iterator[tuple[str, Any, int]]:
-    """(topic base, message, stamp ns) of one estimator step, as estimator_node publishes."""
-    from vibrogyro_ros import conversions as cv
-    from vibrogyro_ros.nodes.estimator_node import identification_statuses
+    """(topic base, message, stamp ns) of one estimator step: estimator_node's own mapping."""
+    from vibrogyro_ros.nodes.estimator_node import estimator_outputs
 
-    est = step.estimates
-    for i in range(len(est)):
-        f = cv.imu_fields(
-            t=float(est.t[i]),
-            rate=float(est.rate[i]),
-            angle=float(est.angle[i]),
-            rate_variance=float(est.rate_var[i]),
-            angle_variance=float(est.angle_var[i]),
-        )
-        if f is not None:
-            yield "imu", cv.imu_msg(f, frame_id=frame_id), f.stamp_ns
-    if step.identify is not None:
-        msg = cv.diagnostic_array(
-            t=last_t,
-            statuses=identification_statuses(step.identify.tests, step.identify.result),
-            hardware_id=hardware_id,
-        )
-        yield "identification", msg, cv.seconds_to_ns(last_t)
+    yield from estimator_outputs(step, frame_id=frame_id, hardware_id=hardware_id, last_t=last_t)
 
 
 def replay(

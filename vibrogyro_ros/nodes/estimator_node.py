@@ -127,6 +127,37 @@ def identification_statuses(
     return out
 
 
+def estimator_outputs(
+    step: EstimatorStep, *, frame_id: str, hardware_id: str, last_t: float
+) -> list[tuple[str, Any, int]]:
+    """``(topic, message, stamp ns)`` of one estimator step, in publication order.
+
+    The one mapping from estimates to ``imu`` (REP 145) and ``identification`` messages:
+    the node publishes these, and ``vibrogyro replay`` records them, so a replay with the
+    recorded parameters reproduces the live messages exactly.
+    """
+    out: list[tuple[str, Any, int]] = []
+    est = step.estimates
+    for i in range(len(est)):
+        f = cv.imu_fields(
+            t=float(est.t[i]),
+            rate=float(est.rate[i]),
+            angle=float(est.angle[i]),
+            rate_variance=float(est.rate_var[i]),
+            angle_variance=float(est.angle_var[i]),
+        )
+        if f is not None:
+            out.append(("imu", cv.imu_msg(f, frame_id=frame_id), f.stamp_ns))
+    if step.identify is not None:
+        msg = cv.diagnostic_array(
+            t=last_t,
+            statuses=identification_statuses(step.identify.tests, step.identify.result),
+            hardware_id=hardware_id,
+        )
+        out.append(("identification", msg, cv.seconds_to_ns(last_t)))
+    return out
+
+
 class EstimatorNode(Node):
     """The estimator node (see the module docstring)."""
 
@@ -162,27 +193,12 @@ class EstimatorNode(Node):
     def _publish(self, step: EstimatorStep) -> None:
         if step.gap is not None:
             self.get_logger().warning(step.gap.describe())
-        est = step.estimates
-        frame = self._cfg.frame_id
-        for i in range(len(est)):
-            f = cv.imu_fields(
-                t=float(est.t[i]),
-                rate=float(est.rate[i]),
-                angle=float(est.angle[i]),
-                rate_variance=float(est.rate_var[i]),
-                angle_variance=float(est.angle_var[i]),
-            )
-            if f is not None:
-                self._imu_pub.publish(cv.imu_msg(f, frame_id=frame))
         c = self._core
-        if step.identify is not None:
-            self._id_pub.publish(
-                cv.diagnostic_array(
-                    t=c.last_t,
-                    statuses=identification_statuses(step.identify.tests, step.identify.result),
-                    hardware_id=self.get_name(),
-                )
-            )
+        pubs = {"imu": self._imu_pub, "identification": self._id_pub}
+        for topic, msg, _ in estimator_outputs(
+            step, frame_id=self._cfg.frame_id, hardware_id=self.get_name(), last_t=c.last_t
+        ):
+            pubs[topic].publish(msg)
         self._status_pub.publish(
             cv.diagnostic_array(
                 t=c.last_t,
