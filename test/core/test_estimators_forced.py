@@ -178,6 +178,7 @@ def test_settling_from_rest_dop853(detune: float, rate: float) -> None:
 
 def test_propagator_drive() -> None:
     import vibrogyro_ros.core.propagator as prop_mod
+
     cfg = config()
     rate = 0.03 * WN
     t = grid(cfg.settling_time + 10.0)

@@ -237,6 +237,7 @@ def test_kink_correction_at_rate_steps(ic: str, q: float, bound: float) -> None:
     Data from the propagator, whose Ωz is exactly linear between samples.
     """
     import vibrogyro_ros.core.propagator as prop_mod
+
     params = ResonatorParams.isotropic(omega_n=WN, eps=WN / q)
     prof, t = SINE_STEPS, grid(60.0)
     w = prof.omega(t)
@@ -367,6 +368,7 @@ def test_mass_at_rest_is_ill_conditioned() -> None:
 
 def test_propagator_stream() -> None:
     import vibrogyro_ros.core.propagator as prop_mod
+
     params = ResonatorParams.isotropic(omega_n=WN, eps=WN / 1000)
     prof = SINE_STEPS
     t = grid(60.0)
