@@ -84,6 +84,7 @@ __all__ = [
     "drive_perturbations",
     "forced_steady_state",
     "measure",
+    "perturbed_drive",
     "quantize",
     "run_forced",
     "run_free",
@@ -331,6 +332,15 @@ def _perturbed(drive: Drive, alpha: float, beta: float) -> Drive:
         phase_x=drive.phase_x + beta,
         phase_y=drive.phase_y + beta,
     )
+
+
+def perturbed_drive(drive: Drive, *, alpha: float, beta: float) -> Drive:
+    """``drive`` with a relative amplitude error ``alpha`` and a phase error ``beta`` (rad).
+
+    The held value of one :class:`DriveNoise` interval: ``f (1 + α) sin(ω t + p + β)`` on
+    both axes (the public form of what :func:`simulate_record` applies per hold).
+    """
+    return _perturbed(drive, _finite("alpha", alpha), _finite("beta", beta))
 
 
 # --- temperature -----------------------------------------------------------------------------

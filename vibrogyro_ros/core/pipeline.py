@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from vibrogyro_ros.core.estimators import (
     Estimates,
@@ -41,7 +41,17 @@ from vibrogyro_ros.core.identification import (
     candidates_from_state,
     common_triple,
 )
-from vibrogyro_ros.core.params import Drive, ResonatorParams, check_state
+from vibrogyro_ros.core.noise import (
+    DriveNoise,
+    NoiseConfig,
+    PickoffNoise,
+    Quantizer,
+    TemperatureModel,
+    drive_perturbations,
+    measure,
+    perturbed_drive,
+)
+from vibrogyro_ros.core.params import Drive, ResonatorParams, ThermalNoise, check_state
 from vibrogyro_ros.core.profile import FollowerConfig, ProfileFollower
 from vibrogyro_ros.core.propagator import Propagator
 
@@ -72,6 +82,63 @@ def _positive(name: str, value: float) -> float:
     if v <= 0.0:
         raise ValueError(f"{name}: must be > 0, got {value!r}")
     return v
+
+
+def _full_scale(v: float) -> float:
+    # A ROS parameter cannot hold inf: a full scale of 0 means "no saturation".
+    return math.inf if float(v) == 0.0 else float(v)
+
+
+def _renamed(exc: ValueError, names: dict[str, str]) -> ValueError:
+    """The noise dataclass's error with its field name replaced by the parameter name."""
+    msg = str(exc)
+    field_name, sep, rest = msg.partition(":")
+    if sep and field_name in names:
+        return ValueError(f"{names[field_name]}:{rest}")
+    return exc
+
+
+#: Noise parameters of sim_node, by the field of the core dataclass that validates them.
+_PICKOFF_NAMES = {
+    "position_density": "pickoff_position_density",
+    "velocity_density": "pickoff_velocity_density",
+}
+_ADC_NAMES = {
+    "position_lsb": "adc_position_lsb",
+    "velocity_lsb": "adc_velocity_lsb",
+    "position_full_scale": "adc_position_full_scale",
+    "velocity_full_scale": "adc_velocity_full_scale",
+}
+_DRIVE_NAMES = {
+    "amplitude_density": "drive_amplitude_noise",
+    "phase_density": "drive_phase_noise",
+    "hold": "drive_noise_hold",
+}
+_TEMPERATURE_NAMES = {
+    "reference_temperature": "reference_temperature",
+    "omega_n_coefficient": "temperature_coeff_omega_n",
+    "eps_coefficient": "temperature_coeff_eps",
+    "temperature": "temperature",
+}
+#: The error-source parameters (issue 5), all off by default; names as the device presets'.
+NOISE_FIELDS = (
+    "temperature",
+    "mass",
+    "thermal_noise",
+    "noise_seed",
+    "pickoff_position_density",
+    "pickoff_velocity_density",
+    "adc_position_lsb",
+    "adc_velocity_lsb",
+    "adc_position_full_scale",
+    "adc_velocity_full_scale",
+    "drive_amplitude_noise",
+    "drive_phase_noise",
+    "drive_noise_hold",
+    "reference_temperature",
+    "temperature_coeff_omega_n",
+    "temperature_coeff_eps",
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -131,6 +198,29 @@ class SimConfig:
         Test frequencies (rad/s) and forcing periods per test of the identify mode.
     duration
         Simulated time to stop at (s); 0 runs until stopped.
+    temperature, mass, thermal_noise
+        Device temperature (K) and proof mass (kg); ``thermal_noise`` switches on the
+        thermomechanical force noise of the fluctuation–dissipation theorem in the
+        propagator (one-sided PSD ``4 k_B T ε / m`` per axis, exact per step).
+    noise_seed
+        Seed of the run's one :class:`numpy.random.Generator` (every random source draws
+        from it in a fixed order per block, so the same parameters and seed give the same
+        batches whatever DDS does).
+    pickoff_position_density, pickoff_velocity_density
+        White pick-off noise on x, y and on ẋ, ẏ, two-sided densities (m/√Hz, m/s/√Hz).
+    adc_position_lsb, adc_velocity_lsb, adc_position_full_scale, adc_velocity_full_scale
+        ADC of the measured state: step (0 = not quantized) and saturation (0 = none).
+    drive_amplitude_noise, drive_phase_noise, drive_noise_hold
+        Relative amplitude (1/√Hz) and phase (rad/√Hz) noise of the drive (forced and
+        identify modes), held over ``drive_noise_hold`` samples: hold interval ``j`` covers
+        the steps into samples ``j·hold + 1 … (j+1)·hold`` of the run (:class:`DriveNoise`).
+    reference_temperature, temperature_coeff_omega_n, temperature_coeff_eps
+        Linear temperature model: the simulated resonator is ``omega_n, eps`` moved from
+        ``reference_temperature`` to ``temperature`` (:class:`TemperatureModel`); the time
+        grid and every estimator keep the nominal values (an uncompensated instrument).
+
+    All error sources are off by default, and then the simulation is exactly the
+    noise-free one (no generator is drawn from).
     """
 
     mode: str = "rate"
@@ -149,6 +239,22 @@ class SimConfig:
     identify_omegas: tuple[float, ...] = (3.0, 4.0)
     identify_periods: float = 30.0
     duration: float = 0.0
+    temperature: float = 300.0
+    mass: float = 1e-9
+    thermal_noise: bool = False
+    noise_seed: int = 0
+    pickoff_position_density: float = 0.0
+    pickoff_velocity_density: float = 0.0
+    adc_position_lsb: float = 0.0
+    adc_velocity_lsb: float = 0.0
+    adc_position_full_scale: float = 0.0
+    adc_velocity_full_scale: float = 0.0
+    drive_amplitude_noise: float = 0.0
+    drive_phase_noise: float = 0.0
+    drive_noise_hold: int = 256
+    reference_temperature: float = 300.0
+    temperature_coeff_omega_n: float = 0.0
+    temperature_coeff_eps: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -188,6 +294,113 @@ class SimConfig:
             raise ValueError(
                 f"omega_z: |Ωz| must be below the lowest natural frequency {params.omega_min:.6g}"
             )
+        self._check_noise()
+
+    def _check_noise(self) -> None:
+        """Validate the error sources through the core's noise dataclasses."""
+        if not isinstance(self.thermal_noise, bool):
+            raise ValueError(f"thermal_noise: must be true or false, got {self.thermal_noise!r}")
+        for name in ("noise_seed", "drive_noise_hold"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer):
+                raise ValueError(f"{name}: must be an integer, got {v!r}")
+        if self.noise_seed < 0:
+            raise ValueError(f"noise_seed: must be >= 0, got {self.noise_seed!r}")
+        noise = self.noise  # each part raises ValueError naming its parameter
+        try:
+            true = self.true_params
+        except ValueError as exc:
+            raise _renamed(exc, _TEMPERATURE_NAMES) from None
+        if abs(self.omega_z) >= true.omega_min:
+            raise ValueError(
+                f"temperature: moves the lowest natural frequency to {true.omega_min:.6g}, "
+                f"not above |omega_z|"
+            )
+        if noise.thermal and self.eps <= 0.0:
+            raise ValueError("thermal_noise: needs damping eps > 0 (no dissipation, no noise)")
+
+    @cached_property
+    def noise(self) -> NoiseConfig:
+        """The error sources as the core's :class:`NoiseConfig` (validated)."""
+        try:
+            pickoff = PickoffNoise(
+                position_density=self.pickoff_position_density,
+                velocity_density=self.pickoff_velocity_density,
+            )
+        except ValueError as exc:
+            raise _renamed(exc, _PICKOFF_NAMES) from None
+        try:
+            adc = Quantizer(
+                position_lsb=self.adc_position_lsb,
+                velocity_lsb=self.adc_velocity_lsb,
+                position_full_scale=_full_scale(self.adc_position_full_scale),
+                velocity_full_scale=_full_scale(self.adc_velocity_full_scale),
+            )
+        except ValueError as exc:
+            raise _renamed(exc, _ADC_NAMES) from None
+        try:
+            drive = DriveNoise(
+                amplitude_density=self.drive_amplitude_noise,
+                phase_density=self.drive_phase_noise,
+                hold=int(self.drive_noise_hold),
+            )
+        except ValueError as exc:
+            raise _renamed(exc, _DRIVE_NAMES) from None
+        try:
+            model = TemperatureModel(
+                reference_temperature=self.reference_temperature,
+                omega_n_coefficient=self.temperature_coeff_omega_n,
+                eps_coefficient=self.temperature_coeff_eps,
+            )
+        except ValueError as exc:
+            raise _renamed(exc, _TEMPERATURE_NAMES) from None
+        # NoiseConfig's own messages name temperature / mass, the parameter names already
+        return NoiseConfig(
+            thermal=self.thermal_noise,
+            temperature=self.temperature,
+            mass=self.mass,
+            pickoff=pickoff,
+            adc=adc,
+            drive=drive,
+            temperature_model=model,
+        )
+
+    @property
+    def thermal(self) -> ThermalNoise | None:
+        """The propagator's thermal force noise, or None when off."""
+        return self.noise.thermal_noise
+
+    @property
+    def measures(self) -> bool:
+        """True when the published state differs from the true one (pick-off noise or ADC)."""
+        n = self.noise
+        return not (n.pickoff.is_zero and n.adc.is_identity)
+
+    @property
+    def drive_noisy(self) -> bool:
+        """True when drive noise is configured and the mode has a drive."""
+        return self.mode in ("forced", "identify") and not self.noise.drive.is_zero
+
+    @property
+    def random(self) -> bool:
+        """True when some source draws random numbers (the run then owns a Generator)."""
+        n = self.noise
+        return n.thermal or not n.pickoff.is_zero or self.drive_noisy
+
+    @cached_property
+    def true_params(self) -> ResonatorParams:
+        """The resonator actually simulated: :attr:`params` moved to ``temperature``.
+
+        The nominal :attr:`params` itself when the temperature model is neutral, so the
+        default path is the noise-free one exactly.
+        """
+        n = self.noise
+        m = n.temperature_model
+        if (m.omega_n_coefficient == 0.0 and m.eps_coefficient == 0.0) or (
+            n.temperature == m.reference_temperature
+        ):
+            return self.params
+        return n.params_at_temperature(self.params)
 
     @cached_property
     def params(self) -> ResonatorParams:
@@ -252,13 +465,26 @@ class SimConfig:
 
 @dataclass(frozen=True)
 class SimBlock:
-    """One published integration block (samples in time order)."""
+    """One published integration block (samples in time order).
+
+    ``state`` is what the instrument reads (pick-off noise and ADC applied, when configured):
+    what ``mass_state_batch`` and ``mass_state`` carry. ``true_state`` is the resonator's
+    actual motion (the same array when no measurement error is configured); ``omega`` and
+    ``phi`` are the truth of ``imu_truth``. ``force`` is the drive actually applied (with
+    drive noise, when configured).
+    """
 
     t: FloatArray
     state: FloatArray
     force: FloatArray
     omega: FloatArray  # (N, 3) true (Ωx, Ωy, Ωz)
     phi: FloatArray
+    true_state: FloatArray | None = None
+
+    @property
+    def truth(self) -> FloatArray:
+        """The true case-frame state (N, 4)."""
+        return self.state if self.true_state is None else self.true_state
 
 
 @dataclass(kw_only=True)
@@ -266,6 +492,12 @@ class SimCore:
     """The simulator as a stream: knots and clock in, gap-free blocks out.
 
     Mutable stream state owned by one node; the configuration is frozen.
+
+    Randomness: one :class:`numpy.random.Generator` per run, ``default_rng(noise_seed)``,
+    created when a source first needs it. Per block the draws come in a fixed order (the
+    drive-noise hold values and the thermal force noise as the steps are integrated, then
+    the pick-off noise of the block's samples), and the blocks are a pure function of the
+    parameters, so the same parameters and seed give the same batches whatever DDS does.
     """
 
     config: SimConfig
@@ -275,6 +507,10 @@ class SimCore:
     _test: int = 0
     _started: bool = False
     _n: int = 0  # samples published
+    _rng: np.random.Generator | None = None
+    _drive: Drive | None = None  # nominal drive of the current segment
+    _hold: int = -1  # drive-noise hold interval the current propagator integrates
+    _ab: tuple[float, float] = (0.0, 0.0)  # its relative amplitude and phase errors
 
     def __post_init__(self) -> None:
         self.follower = ProfileFollower(
@@ -300,33 +536,71 @@ class SimCore:
         # sample k at k·dt (no accumulated round-off), as the Propagator's own times
         return k * self.config.dt
 
+    def _generator(self) -> np.random.Generator:
+        # created on first use only: a noise-free run never owns (or draws from) one
+        if self._rng is None:
+            self._rng = np.random.default_rng(self.config.noise_seed)
+        return self._rng
+
+    def _propagator(
+        self,
+        *,
+        state0: ArrayLike,
+        t0: float,
+        omega_z0: float,
+        phi0: float,
+        drive: Drive | None,
+    ) -> Propagator:
+        """A propagator of the true resonator (at its temperature, with thermal noise)."""
+        cfg = self.config
+        thermal = cfg.thermal
+        return Propagator(
+            cfg.true_params,
+            dt=cfg.dt,
+            state0=state0,
+            t0=t0,
+            omega_z0=omega_z0,
+            phi0=phi0,
+            drive=drive,
+            thermal=thermal,
+            rng=self._generator() if thermal is not None else None,
+        )
+
+    def _actual_drive(self) -> Drive | None:
+        """The segment's drive with the current hold interval's amplitude/phase errors."""
+        drive = self._drive
+        if drive is None or not self.config.drive_noisy:
+            return drive
+        alpha, beta = self._ab
+        return perturbed_drive(drive, alpha=alpha, beta=beta)
+
+    def _continue(self, drive: Drive | None) -> None:
+        """Replace the propagator by one with ``drive`` continuing the current motion."""
+        prop = self._prop
+        assert prop is not None
+        self._prop = self._propagator(
+            state0=prop.state, t0=prop.t, omega_z0=prop.omega_z, phi0=prop.phi, drive=drive
+        )
+
     def reconfigure(self, config: SimConfig) -> None:
         """Apply new parameters from the next block on, continuing the current state.
 
-        Only parameters that keep the time grid may change (damping, drive, constant rate):
-        a different ``dt``, mode, batch size or schedule raises ValueError (the node
-        declares those read-only).
+        Only parameters that keep the time grid may change (damping, drive, constant rate,
+        temperature): a different ``dt``, mode, batch size, schedule or noise seed raises
+        ValueError (the node declares those read-only). The run's Generator carries on.
         """
         old = self.config
-        for name in ("mode", "samples_per_period", "batch_samples", "rate_source"):
+        for name in ("mode", "samples_per_period", "batch_samples", "rate_source", "noise_seed"):
             if getattr(config, name) != getattr(old, name):
                 raise ValueError(f"{name}: cannot change while running")
         if config.dt != old.dt or config.schedule() != old.schedule():
             raise ValueError("omega_n: the time grid cannot change while running")
         self.config = config
-        prop = self._prop
-        if prop is None:
+        if self._prop is None:
             return
         test = config.schedule()[self._test] if config.mode == "identify" else None
-        self._prop = Propagator(
-            config.params,
-            dt=config.dt,
-            state0=prop.state,
-            t0=prop.t,
-            omega_z0=prop.omega_z,
-            phi0=prop.phi,
-            drive=config.drive_at(test),
-        )
+        self._drive = config.drive_at(test)
+        self._continue(self._actual_drive())
 
     def push_knot(self, t: float, omega_z: float) -> str | None:
         """Offer a profile knot; return the rejection reason or None."""
@@ -346,14 +620,57 @@ class SimCore:
 
     def _new_propagator(self, *, t0: float, omega_z0: float, test: IdentifyTest | None) -> None:
         cfg = self.config
-        self._prop = Propagator(
-            cfg.params,
-            dt=cfg.dt,
+        self._drive = cfg.drive_at(test)
+        # a new identification test within a hold interval keeps that interval's errors
+        self._prop = self._propagator(
             state0=cfg.initial_state,
             t0=t0,
             omega_z0=omega_z0,
-            drive=cfg.drive_at(test),
+            phi0=0.0,
+            drive=self._actual_drive(),
         )
+
+    def _enter_hold(self, j: int) -> None:
+        """Draw hold interval ``j``'s drive errors and continue with that drive."""
+        cfg = self.config
+        alpha, beta = drive_perturbations(
+            cfg.noise.drive, n_holds=1, dt=cfg.dt, rng=self._generator()
+        )
+        self._hold = j
+        self._ab = (float(alpha[0]), float(beta[0]))
+        self._continue(self._actual_drive())
+
+    def _step(self, w: FloatArray, *, k_first: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Integrate the steps into samples ``k_first …`` (Ωz ``w`` there): state, force, φ."""
+        cfg = self.config
+        if not cfg.drive_noisy or self._drive is None:
+            blk = self._prop_now().step(w)
+            return blk.state, blk.force, blk.phi
+        # drive noise: one propagator per hold interval (the propagator takes a sinusoidal
+        # drive only), interval j = the steps into samples j·hold + 1 … (j+1)·hold
+        hold = cfg.noise.drive.hold
+        parts = []
+        i = 0
+        while i < w.size:
+            k = k_first + i
+            j = (k - 1) // hold
+            if j != self._hold:
+                self._enter_hold(j)
+            m = min(w.size - i, (j + 1) * hold - k + 1)
+            parts.append(self._prop_now().step(w[i : i + m]))
+            i += m
+        if not parts:
+            return np.empty((0, 4)), np.empty((0, 2)), np.empty(0)
+        return (
+            np.concatenate([b.state for b in parts]),
+            np.concatenate([b.force for b in parts]),
+            np.concatenate([b.phi for b in parts]),
+        )
+
+    def _prop_now(self) -> Propagator:
+        prop = self._prop
+        assert prop is not None
+        return prop
 
     def _last_index(self) -> int | None:
         """Index of the last sample of the current segment (duration or identification test)."""
@@ -383,19 +700,19 @@ class SimCore:
         tests = cfg.tests
         if not self._started:
             self._new_propagator(t0=0.0, omega_z0=float(w[0]), test=tests[0] if tests else None)
-        prop = self._prop
-        assert prop is not None
-        if not self._started:
-            blk = prop.step(w[1:])
-            s0 = check_state(cfg.initial_state)[None, :]
+            if cfg.drive_noisy and self._drive is not None:
+                # the force of sample 0 is hold interval 0's, as the first step's
+                self._enter_hold(0)
+            prop = self._prop_now()
             f0 = prop.drive.force(times[:1]) if prop.drive is not None else np.zeros((1, 2))
-            state = np.vstack((s0, blk.state))
-            force = np.vstack((f0, blk.force))
-            phi = np.concatenate(([0.0], blk.phi))
+            st, fo, ph = self._step(w[1:], k_first=1)
+            s0 = check_state(cfg.initial_state)[None, :]
+            state = np.vstack((s0, st))
+            force = np.vstack((f0, fo))
+            phi = np.concatenate(([0.0], ph))
             self._started = True
         else:
-            blk = prop.step(w)
-            state, force, phi = blk.state, blk.force, blk.phi
+            state, force, phi = self._step(w, k_first=k0)
         self._n = k1 + 1
         self.follower.release(float(times[-1]))
         if tests and self._test + 1 < len(tests) and last is not None and k1 == last:
@@ -404,7 +721,11 @@ class SimCore:
             self._new_propagator(t0=float(times[-1]), omega_z0=0.0, test=tests[self._test])
         p = cfg.params
         omega = np.column_stack((np.full(times.size, p.omega_x), np.full(times.size, p.omega_y), w))
-        return SimBlock(t=times, state=state, force=force, omega=omega, phi=phi)
+        if not cfg.measures:
+            return SimBlock(t=times, state=state, force=force, omega=omega, phi=phi)
+        # what the instrument reads: pick-off noise, then the ADC (the truth stays here)
+        read = measure(state, cfg.noise, dt=cfg.dt, rng=self._generator())
+        return SimBlock(t=times, state=read, force=force, omega=omega, phi=phi, true_state=state)
 
 
 def output_indices(*, k0: int, n: int, decimation: int) -> NDArray[np.intp]:

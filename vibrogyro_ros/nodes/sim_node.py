@@ -9,6 +9,8 @@ Subscribes
 Publishes
     ``mass_state_batch`` (std_msgs/Float64MultiArray, every sample, reliable KEEP_ALL),
     ``mass_state`` (sensor_msgs/JointState) and ``imu_truth`` (sensor_msgs/Imu) decimated,
+    the first two as the instrument measures the state (pick-off noise and ADC, when
+    configured), ``imu_truth`` always the truth,
     ``/clock`` (rosgraph_msgs/Clock, the time of the last sample of each block) when
     ``publish_clock = true``.
 
@@ -169,6 +171,129 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
         hi=1e9,
         read_only=True,
     ),
+    # --- error sources (issue 5), all off by default; names as the device presets' ---
+    ParamSpec(
+        name="temperature",
+        default=_D.temperature,
+        description="Device temperature T (K): thermal noise level and, with the temperature "
+        "coefficients, the simulated omega_n and eps (the estimator keeps the nominal ones)",
+        lo=1e-3,
+        hi=1e4,
+    ),
+    ParamSpec(
+        name="mass",
+        default=_D.mass,
+        description="Proof mass m (kg; model units in the paper preset), for the thermal noise",
+        lo=1e-30,
+        hi=1e6,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="thermal_noise",
+        default=_D.thermal_noise,
+        description="Thermomechanical force noise, one-sided PSD 4 k_B T eps / m per axis, "
+        "integrated exactly over each step (needs eps > 0)",
+        read_only=True,
+    ),
+    ParamSpec(
+        name="noise_seed",
+        default=_D.noise_seed,
+        description="Seed of the run's one random generator (same parameters and seed: same "
+        "batches)",
+        lo=0,
+        hi=2**31 - 1,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="pickoff_position_density",
+        default=_D.pickoff_position_density,
+        description="White pick-off noise on x, y, two-sided density (m/sqrt(Hz)); 0 = off",
+        lo=0.0,
+        hi=1e6,
+    ),
+    ParamSpec(
+        name="pickoff_velocity_density",
+        default=_D.pickoff_velocity_density,
+        description="White pick-off noise on vx, vy, two-sided density (m/s/sqrt(Hz)); 0 = off",
+        lo=0.0,
+        hi=1e9,
+    ),
+    ParamSpec(
+        name="adc_position_lsb",
+        default=_D.adc_position_lsb,
+        description="ADC step of the measured x, y (m); 0 = not quantized",
+        lo=0.0,
+        hi=1e6,
+    ),
+    ParamSpec(
+        name="adc_velocity_lsb",
+        default=_D.adc_velocity_lsb,
+        description="ADC step of the measured vx, vy (m/s); 0 = not quantized",
+        lo=0.0,
+        hi=1e9,
+    ),
+    ParamSpec(
+        name="adc_position_full_scale",
+        default=_D.adc_position_full_scale,
+        description="ADC saturation of the measured x, y (+- m); 0 = none",
+        lo=0.0,
+        hi=1e9,
+    ),
+    ParamSpec(
+        name="adc_velocity_full_scale",
+        default=_D.adc_velocity_full_scale,
+        description="ADC saturation of the measured vx, vy (+- m/s); 0 = none",
+        lo=0.0,
+        hi=1e12,
+    ),
+    ParamSpec(
+        name="drive_amplitude_noise",
+        default=_D.drive_amplitude_noise,
+        description="Relative drive amplitude noise, two-sided density (1/sqrt(Hz)); 0 = off",
+        lo=0.0,
+        hi=1e3,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="drive_phase_noise",
+        default=_D.drive_phase_noise,
+        description="Drive phase noise, two-sided density (rad/sqrt(Hz)); 0 = off",
+        lo=0.0,
+        hi=1e3,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="drive_noise_hold",
+        default=_D.drive_noise_hold,
+        description="Samples per drive-noise value (zero-order hold: white up to 1/(2 hold dt) Hz)",
+        lo=1,
+        hi=100000000,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="reference_temperature",
+        default=_D.reference_temperature,
+        description="Temperature T0 (K) at which omega_n and eps hold",
+        lo=1e-3,
+        hi=1e4,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="temperature_coeff_omega_n",
+        default=_D.temperature_coeff_omega_n,
+        description="a_w (1/K): omega_n(T) = omega_n (1 + a_w (T - T0)); silicon ~ -30e-6",
+        lo=-1.0,
+        hi=1.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="temperature_coeff_eps",
+        default=_D.temperature_coeff_eps,
+        description="a_e (1/K): eps(T) = eps (1 + a_e (T - T0))",
+        lo=-1.0,
+        hi=1.0,
+        read_only=True,
+    ),
 )
 
 #: Parameters of the ROS shell only.
@@ -254,6 +379,9 @@ def build_config(values: dict[str, Any]) -> SimNodeConfig:
     sim_kwargs = {p.name: values[p.name] for p in SIM_PARAMS}
     sim_kwargs["initial_state"] = tuple(sim_kwargs["initial_state"])
     sim_kwargs["identify_omegas"] = tuple(sim_kwargs["identify_omegas"])
+    # ROS integer / bool parameters arrive as such; keep them exact for the validators
+    sim_kwargs["noise_seed"] = int(sim_kwargs["noise_seed"])
+    sim_kwargs["drive_noise_hold"] = int(sim_kwargs["drive_noise_hold"])
     return SimNodeConfig(
         sim=SimConfig(**sim_kwargs),
         decimation=int(values["decimation"]),
