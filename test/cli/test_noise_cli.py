@@ -63,8 +63,10 @@ def test_preset_runs_through_the_pipeline(name: str) -> None:
     sim_keys = {f.name for f in fields(SimConfig)}
     est_keys = {f.name for f in fields(EstimatorNodeConfig)}
     wn = float(params["omega_n"])
-    # A short run: 40 periods (the presets start on their steady state).
-    sim_kw = {k: v for k, v in params.items() if k in sim_keys}
+    # A short run: 40 periods (the presets start on their steady state), noise sources off:
+    # this checks the presets' physics against the exact steady state (test_presets.py runs
+    # them with their noise through DDS).
+    sim_kw = {k: v for k, v in params.items() if k in sim_keys and k not in cli.NOISE_PARAMS}
     sim_kw["initial_state"] = tuple(sim_kw["initial_state"])
     sim_kw["duration"] = 40 * 2.0 * math.pi / wn
     sim = SimCore(config=SimConfig(**sim_kw))
