@@ -66,6 +66,8 @@ from vibrogyro_ros.core.limits import (
     thermal_correlation_time,
 )
 from vibrogyro_ros.core.params import Drive, ResonatorParams, ThermalNoise, check_state
+from vibrogyro_ros.core.params import check_finite as _finite
+from vibrogyro_ros.core.params import check_nonneg as _nonneg
 from vibrogyro_ros.core.propagator import Propagator
 
 FloatArray = NDArray[np.float64]
@@ -93,20 +95,6 @@ __all__ = [
     "thermal_covariance",
     "thermal_state",
 ]
-
-
-def _finite(name: str, value: float) -> float:
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name}: must be finite, got {value!r}")
-    return v
-
-
-def _nonneg(name: str, value: float) -> float:
-    v = _finite(name, value)
-    if v < 0.0:
-        raise ValueError(f"{name}: must be >= 0, got {value!r}")
-    return v
 
 
 def _positive_or_inf(name: str, value: float) -> float:

@@ -52,6 +52,9 @@ from vibrogyro_ros.core.noise import (
     perturbed_drive,
 )
 from vibrogyro_ros.core.params import Drive, ResonatorParams, ThermalNoise, check_state
+from vibrogyro_ros.core.params import check_finite as _finite
+from vibrogyro_ros.core.params import check_nonneg as _nonneg
+from vibrogyro_ros.core.params import check_positive as _positive
 from vibrogyro_ros.core.profile import FollowerConfig, ProfileFollower
 from vibrogyro_ros.core.propagator import Propagator
 
@@ -61,27 +64,6 @@ FloatArray = NDArray[np.float64]
 MODES = ("rate", "angle", "forced", "identify")
 #: Where sim_node takes Ωz from.
 RATE_SOURCES = ("profile", "parameter")
-
-
-def _finite(name: str, value: float) -> float:
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name}: must be finite, got {value!r}")
-    return v
-
-
-def _nonneg(name: str, value: float) -> float:
-    v = _finite(name, value)
-    if v < 0.0:
-        raise ValueError(f"{name}: must be >= 0, got {value!r}")
-    return v
-
-
-def _positive(name: str, value: float) -> float:
-    v = _finite(name, value)
-    if v <= 0.0:
-        raise ValueError(f"{name}: must be > 0, got {value!r}")
-    return v
 
 
 def _full_scale(v: float) -> float:
