@@ -922,12 +922,10 @@ class FreeOscillationEstimator:
         ares = phi - phi[ir] - i_p
         # ares pairs each sample's error with the reference sample's: var(ares) ≈ 2σ².
         sq = ares * ares
-        # Rows added one by one: numpy's axis-0 reduction switches to pairwise summation when
-        # the block holds a single interval, which would change the last bit with the split.
-        acc = sq[0].copy()
-        for row in sq[1:]:
-            acc += row
-        angle_var = acc / (2.0 * max(self._n_pos - 1, 1))
+        # Each interval summed as one contiguous row: numpy's axis-0 reduction adds rows in
+        # order for several intervals but pairwise for one, which would change the last bit
+        # with the block split; a row reduction is the same pairwise sum whatever the count.
+        angle_var = np.ascontiguousarray(sq.T).sum(axis=1) / (2.0 * max(self._n_pos - 1, 1))
 
         # Flags.
         _, ellip_or_none = self._pattern(
