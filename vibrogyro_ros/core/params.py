@@ -164,12 +164,14 @@ class ResonatorParams:
     def check_rate(self, omega_z: ArrayLike, *, name: str = "omega_z") -> NDArray[np.float64]:
         """Validate rate samples: finite and ``|Ωz| < ωmin``; return them as a float array."""
         w = np.asarray(omega_z, dtype=np.float64)
-        if not np.all(np.isfinite(w)):
-            raise ValueError(f"{name}: rate samples must be finite (NaN or inf found)")
-        if w.size and float(np.max(np.abs(w))) >= self.omega_min:
+        # One reduction on the hot path: NaN propagates through max, inf fails the bound.
+        peak = float(np.max(np.abs(w))) if w.size else 0.0
+        if not peak < self.omega_min:
+            if not np.all(np.isfinite(w)):
+                raise ValueError(f"{name}: rate samples must be finite (NaN or inf found)")
             raise ValueError(
-                f"{name}: |Ωz| reaches {float(np.max(np.abs(w))):.6g} rad/s, not below the "
-                f"lowest natural frequency {self.omega_min:.6g} rad/s (model loses its meaning)"
+                f"{name}: |Ωz| reaches {peak:.6g} rad/s, not below the lowest natural "
+                f"frequency {self.omega_min:.6g} rad/s (model loses its meaning)"
             )
         return w
 

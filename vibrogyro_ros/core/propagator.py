@@ -381,13 +381,13 @@ def expm_batched(x: NDArray[Any], *, scale: NDArray[Any] | None = None) -> NDArr
 
 
 @lru_cache(maxsize=16)
-def _harmonic_table(omega_n: float, dt: float, n: int) -> tuple[FloatArray, FloatArray]:
+def _harmonic_table(omega_n: float, dt: float, n: int) -> FloatArray:
+    """``[cos ωn k dt; sin ωn k dt]`` for k = 1..n, shape (2, n); cached per block length."""
     k = np.arange(1, n + 1, dtype=np.float64)
     arg = omega_n * dt * k
-    c, s = np.cos(arg), np.sin(arg)
-    c.setflags(write=False)
-    s.setflags(write=False)
-    return c, s
+    table = np.stack([np.cos(arg), np.sin(arg)])
+    table.setflags(write=False)
+    return table
 
 
 def _entire_taylor(u0: complex, radius: float) -> tuple[list[complex], list[complex]]:
@@ -533,25 +533,54 @@ class Propagator:
 
     @staticmethod
     def _to_case(
-        zeta: ComplexArray, zeta_dot: ComplexArray, w: FloatArray, phi: FloatArray
+        zr: FloatArray,
+        zi: FloatArray,
+        vr: FloatArray,
+        vi: FloatArray,
+        w: FloatArray,
+        phi: FloatArray,
     ) -> FloatArray:
-        back = np.cos(phi) - 1j * np.sin(phi)
-        z = back * zeta
-        zd = back * zeta_dot - 1j * w * z
-        out = np.empty((z.shape[0], 4))
-        out[:, 0] = z.real
-        out[:, 1] = z.imag
-        out[:, 2] = zd.real
-        out[:, 3] = zd.imag
-        return out
+        """Case-frame state from the inertial ζ = zr + i zi, ζ̇ = vr + i vi (real arithmetic).
+
+        z = e^{-iφ} ζ and ż = e^{-iφ} ζ̇ − iΩz z, written out in reals straight into the
+        output columns: complex temporaries cost more than the one sin/cos pair needed.
+        """
+        c = np.cos(phi)
+        sn = np.sin(phi)
+        # Columns stored contiguously (the (N, 4) result is a Fortran-ordered view):
+        # strided column writes cost more than the arithmetic.
+        out = np.empty((4, phi.shape[0]))
+        x, y, vx, vy = out
+        np.multiply(c, zr, out=x)
+        x += sn * zi
+        np.multiply(c, zi, out=y)
+        y -= sn * zr
+        np.multiply(c, vr, out=vx)
+        vx += sn * vi
+        vx += w * y
+        np.multiply(c, vi, out=vy)
+        vy -= sn * vr
+        vy -= w * x
+        state: FloatArray = out.T
+        return state
 
     def _step_inertial(self, w: FloatArray, phi: FloatArray) -> FloatArray:
         wn = self.params.omega_n
         zeta0, zeta_dot0 = self._inertial_start()
-        c, s = _harmonic_table(wn, self.dt, int(w.shape[0] - 1))
-        zeta = zeta0 * c + (zeta_dot0 / wn) * s
-        zeta_dot = (zeta_dot0 * c) - (zeta0 * wn) * s
-        return self._to_case(zeta, zeta_dot, w[1:], phi)
+        table = _harmonic_table(wn, self.dt, int(w.shape[0] - 1))
+        # ζ = ζ0 cos ωnτ + ζ̇0/ωn sin ωnτ and its derivative, in reals: one (4×2)(2×N)
+        # product instead of twelve element-wise passes.
+        a, b = zeta_dot0 / wn, zeta0 * wn
+        coef = np.array(
+            [
+                [zeta0.real, a.real],
+                [zeta0.imag, a.imag],
+                [zeta_dot0.real, -b.real],
+                [zeta_dot0.imag, -b.imag],
+            ]
+        )
+        zr, zi, vr, vi = coef @ table
+        return self._to_case(zr, zi, vr, vi, w[1:], phi)
 
     # -- complex path: isotropic damping, Magnus-4 in the inertial frame ----------------
 
@@ -650,7 +679,7 @@ class Propagator:
             qa, qb = scan_2x2(*mats, q0=(zeta0, zeta_dot0), add=noise)
             if sub > 1:
                 qa, qb = qa[sub - 1 :: sub], qb[sub - 1 :: sub]
-        return self._to_case(qa, qb, w[1:], phi)
+        return self._to_case(qa.real, qa.imag, qb.real, qb.imag, w[1:], phi)
 
     def _substeps(self, *, scale: float) -> int:
         """Sub-steps per sample so that ``h^5 · scale / 720 <= rtol`` (relative)."""
