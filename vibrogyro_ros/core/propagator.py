@@ -401,10 +401,16 @@ def _entire_taylor(u0: complex, radius: float) -> tuple[list[complex], list[comp
     s_coef: list[complex] = []
     for j in range(24):
         cj = sj = 0j
+        power = 1.0 + 0j  # u0^(k−j)
         for k in range(j, j + 40):
-            term = math.comb(k, j) * u0 ** (k - j)
-            cj += term / math.factorial(2 * k)
+            term = math.comb(k, j) * power
+            dc = term / math.factorial(2 * k)
+            cj += dc
             sj += term / math.factorial(2 * k + 1)
+            # |u0| < 1 here and (2k)! grows fast: a few terms reach rounding.
+            if abs(dc) <= 1e-20 * max(abs(cj), 1e-300):
+                break
+            power *= u0
         c_coef.append(cj)
         s_coef.append(sj)
         if j >= 1 and (radius**j) * max(abs(cj), abs(sj)) < 1e-18:
