@@ -612,27 +612,37 @@ class Propagator:
             w0, w1 = w_lo, w_hi
         mid = 0.5 * (w0 + w1)
         cc = _SQRT3 * h * h / 12.0
-        # κ_i = ωn² − iεΩz(t_i) at the Gauss nodes; δ = κ2 − κ1.
-        delta = (-1j * eps * (_GL2 - _GL1)) * (w1 - w0)
-        a = cc * delta + 0.5 * h * eps
-        cl = (-h * wn2 - cc * eps * delta) + (1j * h * eps) * mid
-        u = a * a + h * cl
+        # κ_i = ωn² − iεΩz(t_i) at the Gauss nodes, δ = κ2 − κ1 = −i g with g real:
+        #   a − tr/2 = hε/2 − i cc g,   Ω10 = cl = −h ωn² + i (cc ε g + h ε mid),
+        #   u = a² + h cl = h²ε²/4 − h²ωn² − cc² g² + i h² ε mid   (the g-terms of Im cancel).
+        n = mid.shape[0]
+        g = (eps * (_GL2 - _GL1)) * (w1 - w0)
+        a = np.empty(n, dtype=np.complex128)
+        a.real = 0.5 * h * eps
+        a.imag = -cc * g
+        cl = np.empty(n, dtype=np.complex128)
+        cl.real = -h * wn2
+        cl.imag = (cc * eps) * g + (h * eps) * mid
         # Expand C and S about the block's reference u0 (its mean rate): Ωz enters u only
         # through the small iεΩz h² term, so |u − u0| is tiny and few terms reach rounding.
-        u0 = complex(0.25 * (h * eps) ** 2 - h * h * wn2 + 1j * h * h * eps * float(np.mean(mid)))
-        du = u - u0
-        dmax = float(np.max(np.abs(du))) if du.size else 0.0
+        m_ref = float(np.mean(mid)) if n else 0.0
+        u0 = complex(0.25 * (h * eps) ** 2 - h * h * wn2, h * h * eps * m_ref)
+        du = np.empty(n, dtype=np.complex128)
+        du.real = -((cc * g) ** 2)
+        du.imag = (h * h * eps) * (mid - m_ref)
+        dmax = float(np.max(np.abs(du))) if n else 0.0
         c_coef, s_coef = _entire_taylor(u0, dmax)
-        ch = np.full(u.shape, c_coef[-1], dtype=np.complex128)
-        sh = np.full(u.shape, s_coef[-1], dtype=np.complex128)
-        for cj, sj in zip(c_coef[-2::-1], s_coef[-2::-1], strict=True):
+        # e^{tr/2} folded into the coefficients.
+        e = math.exp(-0.5 * h * eps)
+        c_coef = [e * c for c in c_coef]
+        s_coef = [e * c for c in s_coef]
+        ch = du * c_coef[-1] + c_coef[-2] if len(c_coef) > 1 else np.full(n, c_coef[0])
+        sh = du * s_coef[-1] + s_coef[-2] if len(s_coef) > 1 else np.full(n, s_coef[0])
+        for cj, sj in zip(c_coef[-3::-1], s_coef[-3::-1], strict=True):
             ch *= du
             ch += cj
             sh *= du
             sh += sj
-        e = math.exp(-0.5 * h * eps)
-        ch *= e
-        sh *= e
         sa = sh * a
         return ch + sa, sh * h, sh * cl, ch - sa
 
