@@ -147,6 +147,12 @@ class RunOptions:
         vals.update(self.overrides.get(name, {}))
         return vals
 
+    def node_parameters(self, name: str) -> dict[str, Any]:
+        """What one node runs with: its merged parameter files, then the runner's overrides."""
+        merged = merged_parameters(self.files(), name)
+        merged.update(self.node_overrides(name))
+        return merged
+
 
 @dataclass
 class _Monitor:
@@ -231,8 +237,7 @@ class Runner:
         self.log_dir = Path(tempfile.mkdtemp(prefix=f"vibrogyro-{options.mode}-"))
         self.procs: list[NodeProcess] = []
         self.mon = _Monitor()
-        self.sim_params = merged_parameters(options.files(), "sim_node")
-        self.sim_params.update(options.node_overrides("sim_node"))
+        self.sim_params = options.node_parameters("sim_node")
 
     # -- rclpy side --------------------------------------------------------------------
     def _open(self) -> None:
@@ -351,9 +356,7 @@ class Runner:
         opt = self.opt
         nodes = {}
         for spec in MODE_NODES[opt.mode]:
-            merged = merged_parameters(opt.files(), spec.name)
-            merged.update(opt.node_overrides(spec.name))
-            nodes[spec.name] = {"ros__parameters": merged}
+            nodes[spec.name] = {"ros__parameters": opt.node_parameters(spec.name)}
         return {
             "mode": opt.mode,
             "params_files": [str(f) for f in opt.files()],

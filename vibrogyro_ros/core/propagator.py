@@ -128,14 +128,12 @@ def scan_linear(m: NDArray[np.generic], q0: NDArray[np.generic]) -> NDArray[np.g
     return out.reshape(chunks * length, d)[:n]
 
 
-def scan_constant(m: NDArray[np.generic], q0: NDArray[np.generic], n: int) -> NDArray[np.generic]:
-    """Solve ``q[k+1] = m @ q[k]`` with one constant matrix; return ``q[1..n]``, (n, d)."""
+def _powers_and_starts(
+    m: NDArray[Any], q0: NDArray[Any], *, length: int, chunks: int, tails: NDArray[Any] | None
+) -> tuple[NDArray[Any], NDArray[Any]]:
+    """``m^1..m^L`` and the chunk starts ``s_c = m^L s_{c-1} (+ tails[c-1])``, ``s_0 = q0``."""
     d = m.shape[0]
-    dtype = np.result_type(m, q0)
-    if n == 0:
-        return np.empty((0, d), dtype=dtype)
-    length = min(n, _chunk_len(n))
-    chunks = -(-n // length)
+    dtype = np.result_type(m, q0) if tails is None else np.result_type(m, q0, tails)
     powers = np.empty((length, d, d), dtype=dtype)
     powers[0] = m
     for j in range(1, length):
@@ -145,6 +143,19 @@ def scan_constant(m: NDArray[np.generic], q0: NDArray[np.generic], n: int) -> ND
     for c in range(chunks):
         starts[c] = s
         s = powers[-1] @ s
+        if tails is not None:
+            s = s + tails[c]
+    return powers, starts
+
+
+def scan_constant(m: NDArray[np.generic], q0: NDArray[np.generic], n: int) -> NDArray[np.generic]:
+    """Solve ``q[k+1] = m @ q[k]`` with one constant matrix; return ``q[1..n]``, (n, d)."""
+    d = m.shape[0]
+    if n == 0:
+        return np.empty((0, d), dtype=np.result_type(m, q0))
+    length = min(n, _chunk_len(n))
+    chunks = -(-n // length)
+    powers, starts = _powers_and_starts(m, q0, length=length, chunks=chunks, tails=None)
     out: NDArray[np.generic] = np.einsum("jab,cb->cja", powers, starts)
     return out.reshape(chunks * length, d)[:n]
 
@@ -254,15 +265,7 @@ def scan_affine_constant(m: NDArray[Any], add: NDArray[Any], q0: NDArray[Any]) -
     mt = m.T
     for j in range(1, length):
         r[:, j] = r[:, j - 1] @ mt + w[:, j]
-    powers = np.empty((length, d, d), dtype=dtype)
-    powers[0] = m
-    for j in range(1, length):
-        powers[j] = m @ powers[j - 1]
-    starts = np.empty((chunks, d), dtype=dtype)
-    s = np.asarray(q0, dtype=dtype)
-    for c in range(chunks):
-        starts[c] = s
-        s = powers[-1] @ s + r[c, -1]
+    powers, starts = _powers_and_starts(m, q0, length=length, chunks=chunks, tails=r[:, -1])
     out: NDArray[Any] = np.einsum("jab,cb->cja", powers, starts) + r
     return out.reshape(chunks * length, d)[:n]
 
