@@ -365,24 +365,33 @@ def test_balanced_taylor_exponential_matches_scipy():
 
 
 @pytest.mark.parametrize("kind", ["oscillatory", "overdamped", "defective"])
-def test_modal_filter_matches_the_affine_scan(kind):
+@pytest.mark.parametrize("n", [1, 7, 8, 9, 3000, 40_003])
+def test_blocked_filter_matches_the_affine_scan(kind, n):
+    # Sizes below, at and above one row (8) and a few levels of row chaining, with a tail.
     rng = np.random.default_rng(4)
     if kind == "oscillatory":
         a = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [-40, 0.3, -0.1, 0.5], [0.3, -38, -0.5, -0.2]])
     elif kind == "overdamped":
         a = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [-1, 0, -9, 0], [0, -2, 0, -8]])
-    else:  # a Jordan block: the modal filter must fall back
+    else:  # a Jordan block: nothing in the filter may rely on eigenvectors
         a = np.array([[0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1], [0, 0, 0, 0]], dtype=float)
     m = expm_batched((a * 0.05)[None])[0]
-    add = rng.normal(size=(3000, 4))
+    add = rng.normal(size=(n, 4))
     expected = scan_affine_constant(m, add, np.zeros(4))
     got = filter_constant(m, add)
-    assert np.max(np.abs(got - expected)) < 1e-10 * np.max(np.abs(expected))
-    # A mixing root folded into the modal projection: the same as mixing first.
+    assert np.max(np.abs(got - expected)) < 1e-12 * np.max(np.abs(expected))
+    # A mixing root folded into the row operator, a second input with its own mixing, a
+    # first-step vector and a constant input: the same as forming e[k] first.
     mix = rng.normal(size=(4, 4))
-    mixed = scan_affine_constant(m, add @ mix.T, np.zeros(4))
-    got_mixed = filter_constant(m, add, mix=mix)
-    assert np.max(np.abs(got_mixed - mixed)) < 1e-10 * np.max(np.abs(mixed))
+    extra, extra_mix = rng.normal(size=(n, 2)), rng.normal(size=(4, 2))
+    first, every = rng.normal(size=4), rng.normal(size=4)
+    e = add @ mix.T + extra @ extra_mix.T + every
+    e[0] += first
+    mixed = scan_affine_constant(m, e, np.zeros(4))
+    got_mixed = filter_constant(
+        m, add, mix=mix, more=[(extra, extra_mix)], first=first, every=every
+    )
+    assert np.max(np.abs(got_mixed - mixed)) < 1e-12 * np.max(np.abs(mixed))
 
 
 @pytest.mark.parametrize("varying", [False, True])

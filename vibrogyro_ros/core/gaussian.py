@@ -1,18 +1,20 @@
 """Standard normal draws for the noise sources, by the Box–Muller transform.
 
 numpy's ziggurat (``Generator.standard_normal``) costs about 18 ns per draw on the machines
-this project is benchmarked on, while its uniforms cost 4 ns and numpy's float64 ``log``
-and ``sqrt`` and float32 ``sin``/``cos`` are SIMD kernels of 1–2 ns. Box–Muller from two
-uniforms,
+this project is benchmarked on, while its uniforms cost 3–4 ns and its float32 ``log``,
+``sqrt``, ``sin`` and ``cos`` are SIMD kernels of under 1 ns. Box–Muller from two uniforms,
 
     r = √(−2 ln(1 − u1)),   (z1, z2) = (r cos 2πu2, r sin 2πu2),
 
-gives two independent N(0, 1) draws for about 17 ns, half the ziggurat's cost; the
+gives two independent N(0, 1) draws for about 13 ns, less than the ziggurat's one; the
 simulator with every noise source on draws eight per sample. ``1 − u1`` lies in (0, 1], so
 ``r`` is finite, and with 53-bit uniforms the largest draw is √(2·53 ln 2) ≈ 8.6σ
-(the tail beyond has probability 1e-17). The angle is taken in float32: its 6e-8
-relative rounding perturbs each draw by that fraction of itself, far below any statistic
-a run can resolve. The draws are a deterministic function of ``rng``'s stream.
+(the tail beyond has probability 1e-17). Everything after the uniforms runs in float32
+(SIMD kernels of about 0.4 ns an element): ``1 − u1`` is formed exactly in float64 and
+rounded to float32, whose exponent range keeps even 2^-53 at full relative precision, so
+the tail is intact; the 6e-8 relative rounding of ``r`` and of the angle perturbs each draw
+by that fraction of itself, far below any statistic a run can resolve. The draws are a
+deterministic function of ``rng``'s stream.
 """
 
 from __future__ import annotations
@@ -59,11 +61,16 @@ def standard_normal(
 def _box_muller(rng: np.random.Generator, buf: FloatArray) -> None:
     """Fill ``buf`` (even length) with Box–Muller pairs from as many uniforms."""
     rng.random(out=buf)
-    radius = np.subtract(1.0, buf[0::2])
+    half = buf.shape[0] // 2
+    # 1 − u in float64 (exact), then float32: its 8-bit exponent keeps the smallest
+    # values (2^-53) at full relative precision, so the tail is not cut short.
+    radius = np.empty(half, dtype=np.float32)
+    np.subtract(1.0, buf[0::2], out=radius)
     np.log(radius, out=radius)
-    radius *= -2.0
+    radius *= np.float32(-2.0)
     np.sqrt(radius, out=radius)
     theta = np.multiply(buf[1::2], _TWO_PI, dtype=np.float32)
-    np.multiply(radius, np.sin(theta), out=buf[1::2])
-    np.cos(theta, out=theta)
-    np.multiply(radius, theta, out=buf[0::2])
+    trig = np.sin(theta)
+    np.multiply(radius, trig, out=buf[1::2])
+    np.cos(theta, out=trig)
+    np.multiply(radius, trig, out=buf[0::2])

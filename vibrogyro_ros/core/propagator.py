@@ -31,8 +31,9 @@ high-order paths are chosen automatically:
 The per-step propagators are computed vectorized and the linear recurrences are solved in
 compiled code or by chunked scans (O(√N) or O(log N) numpy calls): the complex path's
 three-term recurrence by ``ztbtrs``, constant-matrix blocks by doubling matrix powers and one
-GEMM, noise and drive-error responses of constant-rate blocks by one modal ``ztbtrs`` pass,
-varying-rate general blocks by a two-level chunked scan. Nothing loops per sample in Python.
+GEMM, noise and drive-error responses of constant-rate blocks by a blocked filter (GEMMs
+with a row's transfer operator, rows chained recursively), varying-rate general blocks by a
+two-level chunked scan. Nothing loops per sample in Python.
 """
 
 from __future__ import annotations
@@ -287,36 +288,35 @@ def scan_affine_constant(m: NDArray[Any], add: NDArray[Any], q0: NDArray[Any]) -
     return out.reshape(chunks * length, d)[:n]
 
 
-def _mixed(
-    add: NDArray[Any],
-    mix: NDArray[Any] | None,
-    more: Sequence[tuple[NDArray[Any], NDArray[Any]]] = (),
-    first: NDArray[Any] | None = None,
-    every: NDArray[Any] | None = None,
-) -> NDArray[Any]:
-    total = add if mix is None else add @ np.ascontiguousarray(mix.T)
-    for extra, extra_mix in more:
-        total = total + extra @ np.ascontiguousarray(extra_mix.T)
-    if every is not None:
-        total = total + every
-    if first is not None and total.shape[0]:
-        total = np.array(total, dtype=np.float64)
-        total[0] += first
-    return total
+#: Samples per row of the blocked filter: one row's response to its own inputs is one
+#: (c·L)×(d·L) product, 8 keeps it 32×32 for the four noise draws.
+_FILTER_ROW = 8
+#: Rows per BLAS call: 256 × 32 × 32 stays under OpenBLAS's threading threshold
+#: (M·N·K ≤ 2^18), whose thread hand-off costs more than these products on a busy
+#: 2-core machine, and 2048 samples of inputs and outputs stay in L1/L2.
+_FILTER_PIECE_ROWS = 256
 
 
-@lru_cache(maxsize=8)
-def _modal_band(lam: tuple[complex, ...], n: int) -> ComplexArray:
-    """LAPACK lower band (K + 1, N·K) of ``y[k] − λ y[k−1]`` for K interleaved modes.
+def _transfer_rows(w: FloatArray, powers: FloatArray) -> FloatArray:
+    """``(c·L, d·L)`` operator of one row: block ``(j, i) = w @ powers[i − j]`` for ``i ≥ j``.
 
-    Only row K (``−λ`` of each mode, repeated) matters: the unit diagonal is implied by
-    ``diag='U'`` and rows 1..K−1 are zero. Cached: consecutive blocks share their modes.
+    An input ``u`` (c,) entering at step ``j`` of a row, mixed into the state by ``w``
+    (c, d) (row-vector convention: ``e = u @ w``), is ``u @ w @ (mᵀ)^{i−j}`` at step ``i``.
     """
-    k = len(lam)
-    band = np.zeros((k + 1, n * k), dtype=np.complex128, order="F")
-    band[k] = -np.broadcast_to(np.array(lam), (n, k)).reshape(-1)
-    band.setflags(write=False)
-    return band
+    c, d = w.shape
+    length = powers.shape[0] - 1
+    op = np.zeros((length, c, length, d))
+    wp = np.swapaxes(w @ powers[:length], 0, 1)  # (c, L, d): w @ (mᵀ)^l
+    for j in range(length):
+        op[j, :, j:, :] = wp[:, : length - j]
+    return op.reshape(c * length, d * length)
+
+
+def _accumulate(out_rows: FloatArray, x_rows: FloatArray, op: FloatArray) -> None:
+    """``out_rows += x_rows @ op`` in place (BLAS ``beta = 1`` on the Fortran-order views)."""
+    from scipy.linalg.blas import dgemm
+
+    dgemm(1.0, op.T, x_rows.T, beta=1.0, c=out_rows.T, overwrite_c=1)
 
 
 def filter_constant(
@@ -327,74 +327,72 @@ def filter_constant(
     more: Sequence[tuple[NDArray[Any], NDArray[Any]]] = (),
     first: NDArray[Any] | None = None,
     every: NDArray[Any] | None = None,
-) -> NDArray[Any]:
+) -> FloatArray:
     """Response ``y[k] = m @ y[k-1] + e[k]`` (``y[-1] = 0``) of a constant real ``m``.
 
     ``e = add`` or, with ``mix``, ``e = add @ mix.T`` (white draws mixed by a covariance
-    root: the mixing is folded into the modal projection instead of applied per sample),
-    plus ``a @ b.T`` for each ``(a, b)`` in ``more`` (further inputs, no stacking copy),
-    plus the vector ``first`` at step 0 only (``m y0`` for an initial state ``y0``) and the
-    vector ``every`` at every step (a constant force).
-    In the eigenbasis of ``m`` this is one first-order recursion per mode; a
-    complex-conjugate pair needs one complex recursion (real input). All modes are solved
-    in one LAPACK ``ztbtrs`` call: interleaved, mode i at step k depends only on itself at
-    step k − 1, ``K`` unknowns back, a unit lower band of width ``K``. Falls back to
-    :func:`scan_affine_constant` when the eigenvectors are ill-conditioned (a defective or
-    nearly defective ``m``).
+    root: the mixing is folded into the operator instead of applied per sample), plus
+    ``a @ b.T`` for each ``(a, b)`` in ``more`` (further inputs, no stacking copy), plus
+    the vector ``first`` at step 0 only (``m y0`` for an initial state ``y0``) and the
+    vector ``every`` at every step (a constant force). All inputs are real.
+
+    Blocked in rows of ``L`` samples: a row's response to its own inputs is one product
+    with the row's lower block-Toeplitz transfer operator (mixing folded in), a BLAS GEMM
+    over many rows at once; the rows are then chained by the same filter one level down,
+    on the row ends with ``m^L`` (so ``log_L N`` levels), and each row gets its entry
+    state's free response (one more GEMM). Exact algebra (no eigenvectors, so a defective
+    ``m`` is no special case); rounding grows with the ``L`` terms of a row's sums only.
     """
-    from scipy.linalg.lapack import ztbtrs
-
-    d = m.shape[0]
-    n = add.shape[0]
-    lam, vec = np.linalg.eig(m)
-    if not np.all(np.isfinite(vec)) or np.linalg.cond(vec) > 1e6:
-        return scan_affine_constant(m, _mixed(add, mix, more, first, every), np.zeros(d))
-    inv = np.linalg.inv(vec)
-    # One representative per mode: complex modes with Im λ > 0 (their conjugates are the
-    # complex conjugate responses of the real input), and the real modes.
-    modes: list[int] = []
-    for i in range(d):
-        li = complex(lam[i])
-        if li.imag > 1e-12 * max(abs(li), 1e-300):
-            partner = np.abs(lam - np.conj(li))
-            partner[i] = np.inf
-            if float(np.min(partner)) > 1e-9 * abs(li):
-                return scan_affine_constant(m, _mixed(add, mix, more, first, every), np.zeros(d))
-            modes.append(i)
-        elif abs(li.imag) <= 1e-12 * max(abs(li), 1e-300):
-            modes.append(i)
-    k = len(modes)
-    proj = inv[modes, :].T  # (d, K): input of each mode
-
-    def split(mixing: NDArray[Any] | None) -> FloatArray:
-        # Real products (BLAS) with columns [Re p0, Im p0, Re p1, ...]: the (N, 2K) result
-        # viewed as complex is the interleaved right-hand side, with no copy.
-        pr = proj if mixing is None else mixing.T @ proj
-        out = np.empty((pr.shape[0], 2 * k))
-        out[:, 0::2] = pr.real
-        out[:, 1::2] = pr.imag
-        return out
-
-    real_rhs = np.ascontiguousarray(add) @ split(mix)
-    for extra, extra_mix in more:
-        real_rhs += np.ascontiguousarray(extra) @ split(extra_mix)
+    d = int(m.shape[0])
+    n = int(add.shape[0])
+    mt = np.ascontiguousarray(np.asarray(m, dtype=np.float64).T)
+    length = _FILTER_ROW
+    powers = np.empty((length + 1, d, d))
+    powers[0] = np.eye(d)
+    for i in range(1, length + 1):
+        np.matmul(powers[i - 1], mt, out=powers[i])
+    inputs = [(add, np.eye(d) if mix is None else np.asarray(mix, dtype=np.float64).T)]
+    inputs += [(a, np.asarray(b, dtype=np.float64).T) for a, b in more]
+    sources = [np.ascontiguousarray(a, dtype=np.float64) for a, _ in inputs]
+    ops = [_transfer_rows(np.ascontiguousarray(w), powers) for _, w in inputs]
+    out = np.empty((n, d))
+    full, tail = divmod(n, length)
+    rows_out = out[: full * length].reshape(full, d * length)
+    rows_in = [x[: full * length].reshape(full, x.shape[1] * length) for x in sources]
+    for lo in range(0, full, _FILTER_PIECE_ROWS):
+        hi = min(lo + _FILTER_PIECE_ROWS, full)
+        np.matmul(rows_in[0][lo:hi], ops[0], out=rows_out[lo:hi])
+        for x_rows, op in zip(rows_in[1:], ops[1:], strict=True):
+            _accumulate(rows_out[lo:hi], x_rows[lo:hi], op)
+    tail_out = out[full * length :].reshape(1, d * tail)
+    if tail:
+        tail_out[:] = 0.0
+        for x, op in zip(sources, ops, strict=True):
+            c = x.shape[1]
+            tail_out += x[full * length :].reshape(1, c * tail) @ op[: c * tail, : d * tail]
     if every is not None:
-        real_rhs += np.asarray(every, dtype=np.float64) @ split(None)
-    if first is not None and n:
-        real_rhs[0] += np.asarray(first, dtype=np.float64) @ split(None)
-    rhs = real_rhs.view(np.complex128).reshape(n * k, 1)
-    band = _modal_band(tuple(complex(v) for v in lam[modes]), n)
-    y, info = ztbtrs(band, rhs, uplo="L", diag="U", overwrite_b=1)
-    if info != 0:  # pragma: no cover - a unit triangular system is never singular
-        raise RuntimeError(f"ztbtrs failed (info={info})")
-    # A complex mode contributes 2 Re(v y) = [Re y, Im y] @ [2 Re v; −2 Im v], a real one
-    # v Re y: the (N, K) complex result viewed as (N, 2K) reals meets one (2K, d) product.
-    rows = np.empty((2 * k, d))
-    for col, i in enumerate(modes):
-        f = 2.0 if complex(lam[i]).imag > 0.0 else 1.0
-        rows[2 * col] = f * vec[:, i].real
-        rows[2 * col + 1] = -f * vec[:, i].imag
-    out: NDArray[Any] = y.reshape(n, k).view(np.float64) @ rows
+        # A constant input's response within a row: Σ_{l ≤ i} every (mᵀ)^l at step i.
+        step_sums = np.cumsum(powers[:length], axis=0)
+        bias = (np.asarray(every, dtype=np.float64) @ step_sums).reshape(-1)
+        rows_out += bias
+        tail_out += bias[: d * tail]
+    # Entry of row r as an input at its step 0: g[0] = first, g[r+1] = m (end of row r),
+    # i.e. g[r+1] = m^L g[r] + m b[r] with b[r] the row's end without its entry: the same
+    # filter on the row ends, one level down.
+    n_rows = full + (1 if tail else 0)
+    entry = np.zeros((n_rows, d))
+    if first is not None:
+        entry[0] = first
+    if n_rows > 1:
+        ends = np.zeros((n_rows, d))
+        ends[1:] = rows_out[: n_rows - 1, -d:]
+        entry = filter_constant(powers[length].T, ends, mix=m, first=entry[0])
+    free = np.ascontiguousarray(np.swapaxes(powers[:length], 0, 1).reshape(d, d * length))
+    for lo in range(0, full, _FILTER_PIECE_ROWS):
+        hi = min(lo + _FILTER_PIECE_ROWS, full)
+        _accumulate(rows_out[lo:hi], entry[lo:hi], free)
+    if tail:
+        tail_out += entry[-1] @ free[:, : d * tail]
     return out
 
 
