@@ -229,16 +229,25 @@ class Drive:
         *,
         gain: NDArray[np.complex128] | None = None,
     ) -> NDArray[np.float64]:
-        """:meth:`force` from ``cos ωt`` and ``sin ωt`` (computed once by the caller).
-
-        ``a sin(ωt + p) = a sin p · cos ωt + a cos p · sin ωt``.
-        """
-        out = np.empty((c.shape[0], 2))
+        """:meth:`force` from ``cos ωt`` and ``sin ωt`` (computed once by the caller)."""
+        state = np.empty((c.shape[0], 2))
+        state[:, 0] = c
+        state[:, 1] = s
         if gain is not None:
-            # The drive state rotated by 1 + g: (1 + g) e^{iωt} = cr + i sr.
-            rotated = gain + 1.0
-            rotated *= c + 1j * s
-            c, s = rotated.real, rotated.imag
+            # The drive state rotated by 1 + g: (1 + g) e^{iωt}.
+            rotated = state.view(np.complex128)[:, 0]
+            rotated *= gain + 1.0
+        return self.force_at_state(state)
+
+    def force_at_state(self, state: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Force per unit mass, shape ``(N, 2)``, for drive states ``(Re, Im)`` of e^{iωt}.
+
+        ``state`` (N, 2) holds ``cos ωt, sin ωt``, or ``(1 + g) e^{iωt}`` for a perturbed
+        drive; ``a sin(ωt + p) = a sin p · cos ωt + a cos p · sin ωt`` is its real part
+        times ``a sin p`` plus its imaginary part times ``a cos p``.
+        """
+        out = np.empty((state.shape[0], 2))
+        c, s = state[:, 0], state[:, 1]
         for axis, amp, phase in ((0, self.amp_x, self.phase_x), (1, self.amp_y, self.phase_y)):
             col = out[:, axis]
             if amp == 0.0:

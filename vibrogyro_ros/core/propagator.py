@@ -67,6 +67,22 @@ _GL1 = 0.5 - _SQRT3 / 6.0
 _GL2 = 0.5 + _SQRT3 / 6.0
 
 
+def _unit_carrier(theta: FloatArray) -> FloatArray:
+    """``(cos θ, sin θ)`` as the rows of a C-contiguous (N, 2) array (a complex view)."""
+    out = np.empty((theta.shape[0], 2))
+    np.cos(theta, out=out[:, 0])
+    np.sin(theta, out=out[:, 1])
+    return out
+
+
+def _rotated(state: FloatArray, gain: ComplexArray) -> FloatArray:
+    """``(1 + g) · state`` for (N, 2) states read as complex numbers."""
+    c = state.view(np.complex128)[:, 0]
+    out = c * gain
+    out += c
+    return out.view(np.float64).reshape(-1, 2)
+
+
 @dataclass(frozen=True)
 class Block:
     """Samples produced by one :meth:`Propagator.step` (or by :func:`simulate`).
@@ -357,6 +373,9 @@ def filter_constant(
     ops = [_transfer_rows(np.ascontiguousarray(w), powers) for _, w in inputs]
     out = np.empty((n, d))
     full, tail = divmod(n, length)
+    n_rows = full + (1 if tail else 0)
+    # ends[r + 1] = end of row r without its entry (ends[0] = 0); one spare row.
+    ends = np.zeros((n_rows + 1, d))
     rows_out = out[: full * length].reshape(full, d * length)
     rows_in = [x[: full * length].reshape(full, x.shape[1] * length) for x in sources]
     for lo in range(0, full, _FILTER_PIECE_ROWS):
@@ -364,6 +383,8 @@ def filter_constant(
         np.matmul(rows_in[0][lo:hi], ops[0], out=rows_out[lo:hi])
         for x_rows, op in zip(rows_in[1:], ops[1:], strict=True):
             _accumulate(rows_out[lo:hi], x_rows[lo:hi], op)
+        # Row ends (the next level's inputs) while the piece is in cache.
+        ends[lo + 1 : hi + 1] = rows_out[lo:hi, -d:]
     tail_out = out[full * length :].reshape(1, d * tail)
     if tail:
         tail_out[:] = 0.0
@@ -376,17 +397,15 @@ def filter_constant(
         bias = (np.asarray(every, dtype=np.float64) @ step_sums).reshape(-1)
         rows_out += bias
         tail_out += bias[: d * tail]
+        ends[1 : full + 1] += bias[-d:]
     # Entry of row r as an input at its step 0: g[0] = first, g[r+1] = m (end of row r),
     # i.e. g[r+1] = m^L g[r] + m b[r] with b[r] the row's end without its entry: the same
     # filter on the row ends, one level down.
-    n_rows = full + (1 if tail else 0)
     entry = np.zeros((n_rows, d))
     if first is not None:
         entry[0] = first
     if n_rows > 1:
-        ends = np.zeros((n_rows, d))
-        ends[1:] = rows_out[: n_rows - 1, -d:]
-        entry = filter_constant(powers[length].T, ends, mix=m, first=entry[0])
+        entry = filter_constant(powers[length].T, ends[:n_rows], mix=m, first=entry[0])
     free = np.ascontiguousarray(np.swapaxes(powers[:length], 0, 1).reshape(d, d * length))
     for lo in range(0, full, _FILTER_PIECE_ROWS):
         hi = min(lo + _FILTER_PIECE_ROWS, full)
@@ -679,10 +698,12 @@ class Propagator:
         t = self.t0 + k * self.dt
         w = np.concatenate(([self.omega_z], w_new))
         phi = _cumulative_angle(self.phi, w, self.dt)
-        carrier = None
+        nominal = drive_state = None
         if self.drive is not None:
-            theta = self.drive.omega * t
-            carrier = (np.cos(theta), np.sin(theta))
+            # e^{iωt} at the samples as (N, 2) reals, then rotated by 1 + g: the force and
+            # the propagation share it.
+            nominal = _unit_carrier(self.drive.omega * t)
+            drive_state = nominal if gain is None else _rotated(nominal, gain)
         if n == 0:
             state = np.empty((0, 4))
         elif self.path == "inertial":
@@ -690,9 +711,9 @@ class Propagator:
         elif self.path == "complex":
             state = self._step_complex(w, phi)
         else:
-            state = self._step_general(w, t, gain=gain, carrier=carrier)
-        if self.drive is not None and carrier is not None:
-            force = self.drive.force_from(*carrier, gain=gain)
+            state = self._step_general(w, gain=gain, nominal=nominal, drive_state=drive_state)
+        if self.drive is not None and drive_state is not None:
+            force = self.drive.force_at_state(drive_state)
         else:
             force = np.zeros((n, 2))
         if n:
@@ -1062,36 +1083,33 @@ class Propagator:
         self,
         m: NDArray[Any],
         q0: FloatArray,
-        n: int,
         *,
         noise: tuple[FloatArray, FloatArray] | None,
-        gain: ComplexArray | None,
-        start: ComplexArray | None,
+        drive_state: FloatArray | None,
     ) -> FloatArray:
-        """A constant-rate block with random inputs: one modal pass for everything.
+        """A constant-rate block with a drive or random inputs: one blocked filter pass.
 
-        The noise (and drive-error) response needs a pass of :func:`filter_constant`
-        anyway, so the deterministic response rides in the same pass as inputs of the
-        physical 4×4 block instead of matrix powers: the initial state (``m[:4, :4] q0`` at
-        the first step), the drive (``m[:4, drive]`` applied to ``cos ωt_j, sin ωt_j``
-        rotated by ``1 + g``, nominal and error at once) and the constant state
-        (``m[:4, const]`` at every step).
+        The deterministic response rides in the same pass as inputs of the physical 4×4
+        block instead of matrix powers of the augmented one: the initial state
+        (``m[:4, :4] q0`` at the first step), the drive and the constant state
+        (``m[:4, const]`` at every step). The drive of step ``j`` is the exponential's
+        drive block ``m[:4, drive]`` applied to the oscillator at the step's start,
+        ``(1 + g_j) e^{iωt_{j−1}}``; that is the sample's drive state ``(1 + g_j) e^{iωt_j}``
+        turned back by ``e^{−iωdt}``, a fixed 2×2 rotation folded into the mixing matrix, so
+        the one drive-state array serves the force and the propagation.
         """
         _, has_drive, has_const = self._general_layout()
         pairs: list[tuple[FloatArray, FloatArray]] = []
         if noise is not None:
             pairs.append(noise)
         col = 4
-        if has_drive and start is not None:
-            # Nominal drive and its error in one input: the drive state rotated by 1 + g.
-            drive_state = start
-            if gain is not None:
-                drive_state = gain + 1.0
-                drive_state *= start
-            pairs.append((drive_state.view(np.float64).reshape(n, 2), m[:4, col : col + 2]))
+        if has_drive and drive_state is not None and self.drive is not None:
+            psi = self.drive.omega * self.dt
+            back = np.array([[math.cos(psi), math.sin(psi)], [-math.sin(psi), math.cos(psi)]])
+            pairs.append((drive_state, m[:4, col : col + 2] @ back))
             col += 2
         every = m[:4, col] if has_const else None
-        # Called with thermal noise or a drive error (which needs a drive): never empty.
+        # Called with thermal noise or a drive: never empty.
         head, head_mix = pairs[0]
         return filter_constant(
             m[:4, :4], head, mix=head_mix, more=pairs[1:], first=m[:4, :4] @ q0[:4], every=every
@@ -1100,29 +1118,21 @@ class Propagator:
     def _step_general(
         self,
         w: FloatArray,
-        t: FloatArray,
         *,
         gain: ComplexArray | None = None,
-        carrier: tuple[FloatArray, FloatArray] | None = None,
+        nominal: FloatArray | None = None,
+        drive_state: FloatArray | None = None,
     ) -> FloatArray:
         q0 = self._general_start()
         n = int(w.shape[0] - 1)
         noise = self._general_noise(w, n)
-        start: ComplexArray | None = None
-        if carrier is not None and (noise is not None or gain is not None):
-            # e^{iωt} at the start of each step (the block's start, then the samples), for
-            # the inputs of a noisy or drive-perturbed block; a plain block never needs it.
-            start = np.empty(n, dtype=np.complex128)
-            start[0] = complex(q0[4], q0[5])
-            start.real[1:] = carrier[0][:-1]
-            start.imag[1:] = carrier[1][:-1]
         if np.all(w == w[0]):
             a = self._general_matrix(w[:1], np.zeros(1))
             m = expm_batched(a * self.dt, scale=self._scale())[0]
-            if noise is None and gain is None:
+            if noise is None and drive_state is None:
                 q: NDArray[Any] = scan_constant(m, q0, n)
                 return np.ascontiguousarray(q[:, :4])
-            return self._filter_constant_block(m, q0, n, noise=noise, gain=gain, start=start)
+            return self._filter_constant_block(m, q0, noise=noise, drive_state=drive_state)
         else:
             w0, w1 = w[:-1], w[1:]
             slope = (w1 - w0) / self.dt
@@ -1145,11 +1155,10 @@ class Propagator:
                 fine = np.zeros((n * sub, q0.shape[0]))
                 if noise is not None:
                     fine[sub - 1 :: sub, :4] = noise[0] @ noise[1].T
-                if gain is not None and start is not None and self.drive is not None:
-                    # Sub-step starts: e^{iωt} advanced by ωh within each sample.
-                    fine_start = (
-                        start[:, None] * np.exp(1j * self.drive.omega * h * np.arange(sub))
-                    ).reshape(-1)
+                if gain is not None and nominal is not None and self.drive is not None:
+                    # Sub-step starts: e^{iωt} at each sample's start, advanced by ωh.
+                    offsets = np.exp(1j * self.drive.omega * h * (np.arange(sub) - sub))
+                    fine_start = (nominal.view(np.complex128)[:, :1] * offsets[None, :]).reshape(-1)
                     dcols, dmix = self._drive_input(steps, np.repeat(gain, sub), fine_start)
                     fine[:, :4] += np.einsum("kab,kb->ka", dmix, dcols)
                 q = scan_affine(steps, fine, q0)
