@@ -458,3 +458,50 @@ def test_unit_turn_matches_the_exponential(scale):
     x = scale * np.random.default_rng(1).uniform(-1, 1, 1000)
     assert np.max(np.abs(unit_turn(x) - np.exp(-1j * x))) < 4e-16
     assert unit_turn(np.empty(0)).shape == (0,)
+
+
+@pytest.mark.parametrize("swing", [0.2, 50.0, 3000.0])
+def test_interpolated_step_propagators_equal_the_exact_ones(swing, monkeypatch):
+    # A 10 kHz forced device under a sine rate of the given swing (rad/s): the Chebyshev
+    # interpolant of the Magnus-4 propagators over the block reproduces every step's own
+    # exponential to rounding (balanced units).
+    wn = 2 * math.pi * 1e4
+    p = ResonatorParams(k_xx=wn**2 * 1.001, k_yy=wn**2, c_xx=wn / 5000, c_yy=wn / 4000)
+    dt = 2 * math.pi / wn / SPP
+    prop = Propagator(p, dt=dt, drive=Drive.forced_y(omega=wn, f=1.0))
+    t = np.arange(5001) * dt
+    w = 1.0 + swing * np.sin(2 * math.pi * 20 * t)
+    lo, sl = w[:-1], np.diff(w) / dt
+    exact = prop._magnus_steps_direct(lo, sl, dt)
+    sizes = []
+    direct = Propagator._magnus_steps_direct
+
+    def counted(self, lo, sl, h):
+        sizes.append(lo.shape[0])
+        return direct(self, lo, sl, h)
+
+    monkeypatch.setattr(Propagator, "_magnus_steps_direct", counted)
+    got = prop._magnus_steps(lo, sl, dt)
+    # Interpolated (45 node exponentials and 9 checks), not the fallback.
+    assert sizes == [45, 9]
+    bal = prop._scale()
+    weight = bal[None, :, None] / bal[None, None, :]
+    assert np.max(np.abs((got - exact) * weight)) < 1e-14
+
+
+def test_a_missed_interpolation_falls_back_to_exact_steps(monkeypatch):
+    # With the interpolant cut to degree 1 it misses the check, and the block's steps are
+    # the exact exponentials, bit for bit.
+    import vibrogyro_ros.core.propagator as module
+
+    monkeypatch.setattr(module, "_INTERP_DEGREE_RATE", 1)
+    monkeypatch.setattr(module, "_INTERP_DEGREE_SLOPE", 1)
+    wn = 2 * math.pi
+    p = ResonatorParams(k_xx=wn**2 * 1.02, k_yy=wn**2, c_xx=0.01, c_yy=0.02)
+    prop = Propagator(p, dt=1 / SPP, drive=Drive.forced_y(omega=wn, f=1.0))
+    t = np.arange(2001) / SPP
+    w = 0.5 * np.sin(3 * t)
+    lo, sl = w[:-1], np.diff(w) * SPP
+    assert np.array_equal(
+        prop._magnus_steps(lo, sl, 1 / SPP), prop._magnus_steps_direct(lo, sl, 1 / SPP)
+    )

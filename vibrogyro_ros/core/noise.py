@@ -1083,7 +1083,8 @@ def bench(
     """Throughput of :func:`simulate_record`, all sources on vs none (medians of repeats).
 
     Ratios from CPU time (``ratio``, ``ratio_drive_hold_1``) and from wall-clock time
-    (``ratio_wall_clock``).
+    (``ratio_wall_clock``); ``ratio_varying_rate`` is the same comparison under a varying
+    Ωz (``n_samples / 4`` samples), where the noise-free step is dearer.
 
     The forced mode of a 10 kHz device (drive on y, constant Ωz), ``n_samples`` per run.
     Returns samples/s of both, their ratio (issue 5 target ≥ 0.5) and the set-up.
@@ -1112,34 +1113,41 @@ def bench(
     # The same with the drive errors drawn every sample (white up to Nyquist): two more
     # draws and a complex exponential per sample.
     per_sample = replace(all_on, drive=replace(all_on.drive, hold=1))
+    # A varying rate (0.2 rad/s sine at 2 Hz about 1 rad/s): Magnus steps per sample instead
+    # of one exponential per block, the case of a profile that never holds still.
+    n_var = max(1, n_samples // 4)
+    t_var = np.arange(1, n_var + 1) * dt
+    w_var = 1.0 + 0.2 * np.sin(2.0 * math.pi * 2.0 * t_var)
     out: dict[str, float] = {}
     runs = (
-        ("noise_free", NoiseConfig()),
-        ("all_noise", all_on),
-        ("all_noise_drive_hold_1", per_sample),
+        ("noise_free", NoiseConfig(), w),
+        ("all_noise", all_on, w),
+        ("all_noise_drive_hold_1", per_sample, w),
+        ("noise_free_varying_rate", NoiseConfig(), w_var),
+        ("all_noise_varying_rate", all_on, w_var),
     )
     # Interleaved repeats (A B C A B C ...): a change of machine load between figures
     # then moves all of them alike, and the medians compare like with like. The ratios use
     # the process's CPU time (one thread: the run's own work, not the other tenants' of a
     # shared machine); wall-clock rates are reported beside them.
-    rates: dict[str, list[float]] = {name: [] for name, _ in runs}
-    cpu_rates: dict[str, list[float]] = {name: [] for name, _ in runs}
+    rates: dict[str, list[float]] = {name: [] for name, _, _ in runs}
+    cpu_rates: dict[str, list[float]] = {name: [] for name, _, _ in runs}
     for r in range(repeats):
-        for name, cfg in runs:
+        for name, cfg, profile in runs:
             rng = np.random.default_rng(seed + r)
             t0, c0 = time.perf_counter(), time.process_time()
             simulate_record(
                 p,
                 dt=dt,
-                omega_z=w,
+                omega_z=profile,
                 state0=(0.0, -amp, 0.0, 0.0),
                 noise=cfg,
                 rng=rng,
                 drive=drive,
             )
             c1, t1 = time.process_time(), time.perf_counter()
-            rates[name].append(n_samples / (t1 - t0))
-            cpu_rates[name].append(n_samples / max(c1 - c0, 1e-9))
+            rates[name].append(profile.shape[0] / (t1 - t0))
+            cpu_rates[name].append(profile.shape[0] / max(c1 - c0, 1e-9))
     for name, values in rates.items():
         out[f"{name}_samples_per_s"] = float(np.median(values))
         out[f"{name}_samples_per_cpu_s"] = float(np.median(cpu_rates[name]))
@@ -1147,6 +1155,10 @@ def bench(
     out["ratio"] = out["all_noise_samples_per_cpu_s"] / free_cpu
     out["ratio_drive_hold_1"] = out["all_noise_drive_hold_1_samples_per_cpu_s"] / free_cpu
     out["ratio_wall_clock"] = out["all_noise_samples_per_s"] / out["noise_free_samples_per_s"]
+    out["ratio_varying_rate"] = (
+        out["all_noise_varying_rate_samples_per_cpu_s"]
+        / out["noise_free_varying_rate_samples_per_cpu_s"]
+    )
     out["target_ratio"] = 0.5
     out["n_samples"] = float(n_samples)
     out["omega_n"] = omega_n

@@ -24,9 +24,9 @@ high-order paths are chosen automatically:
     Everything else (anisotropic suspension, cross-damping, drive, Ωx, Ωy, W) in the case
     frame, on the state augmented with the drive oscillator (cos ωt, sin ωt) and a constant
     (for W), so the system is homogeneous and linear. Blocks with constant Ωz use the
-    exact matrix exponential of the constant system (the modal solution); blocks with
-    varying Ωz use fourth-order Magnus steps, sub-stepped to keep the a-priori local error
-    below ``rtol``.
+    exact matrix exponential of the constant system; blocks with varying Ωz use
+    fourth-order Magnus steps, sub-stepped to keep the a-priori local error below
+    ``rtol``, their exponentials interpolated over the block's rates and slopes.
 
 The per-step propagators are computed vectorized and the linear recurrences are solved in
 compiled code or by chunked scans (O(√N) or O(log N) numpy calls): the complex path's
@@ -65,6 +65,35 @@ _SQRT3 = math.sqrt(3.0)
 #: Gauss–Legendre nodes on [0, 1] for the fourth-order Magnus exponent.
 _GL1 = 0.5 - _SQRT3 / 6.0
 _GL2 = 0.5 + _SQRT3 / 6.0
+
+
+#: Below this many steps a block's propagators are computed directly (the interpolant's
+#: 45 exact exponentials and its check would cost more).
+_INTERP_MIN_STEPS = 256
+_INTERP_DEGREE_RATE = 8
+_INTERP_DEGREE_SLOPE = 4
+
+
+def _chebyshev_nodes(degree: int, lo: float, hi: float) -> FloatArray:
+    """``degree + 1`` Chebyshev points of the first kind on ``[lo, hi]`` (one: the middle)."""
+    k = np.arange(degree + 1)
+    x = np.cos(math.pi * (k + 0.5) / (degree + 1))
+    out: FloatArray = 0.5 * (lo + hi) + 0.5 * (hi - lo) * x
+    return out
+
+
+def _chebyshev_basis(x: FloatArray, degree: int, bounds: tuple[float, float]) -> FloatArray:
+    """``T_0..T_degree`` at ``x`` mapped from ``bounds`` to [−1, 1], shape (len(x), degree + 1)."""
+    lo, hi = bounds
+    t = np.zeros_like(x) if hi <= lo else (2.0 * x - (lo + hi)) / (hi - lo)
+    out = np.empty((x.shape[0], degree + 1))
+    out[:, 0] = 1.0
+    if degree >= 1:
+        out[:, 1] = t
+    for j in range(2, degree + 1):
+        np.multiply(2.0 * t, out[:, j - 1], out=out[:, j])
+        out[:, j] -= out[:, j - 2]
+    return out
 
 
 def _unit_carrier(theta: FloatArray) -> FloatArray:
@@ -1115,6 +1144,59 @@ class Propagator:
             m[:4, :4], head, mix=head_mix, more=pairs[1:], first=m[:4, :4] @ q0[:4], every=every
         )
 
+    def _magnus_steps_direct(self, lo: FloatArray, sl: FloatArray, h: float) -> FloatArray:
+        """Magnus-4 step propagators for steps starting at rate ``lo`` with slope ``sl``."""
+        dw = sl * h
+        a1 = self._general_matrix(lo + _GL1 * dw, sl)
+        a2 = self._general_matrix(lo + _GL2 * dw, sl)
+        comm = np.matmul(a2, a1) - np.matmul(a1, a2)
+        omega = 0.5 * h * (a1 + a2) + (_SQRT3 * h * h / 12.0) * comm
+        steps: FloatArray = expm_batched(omega, scale=self._scale())
+        return steps
+
+    def _magnus_steps(self, lo: FloatArray, sl: FloatArray, h: float) -> FloatArray:
+        """:meth:`_magnus_steps_direct` for many steps, by Chebyshev interpolation.
+
+        Each step propagator is an entire function of its start rate and slope, and over
+        a block those vary by a tiny fraction of ωn·h (the rate enters ``A h`` as
+        ``2Ωz h`` against ``ωn h``): a tensor Chebyshev interpolant of degree 8 × 4 over
+        the block's range, fitted on 45 exact exponentials, reproduces them to rounding,
+        and evaluating it is one GEMM, where 12 batched d×d products per step cost
+        ~3 µs a step. Checked against exact exponentials at spread-out steps; a block where
+        the interpolant misses by more than 1e-14 (relative, balanced) is computed exactly.
+        """
+        n = int(lo.shape[0])
+        if n < _INTERP_MIN_STEPS:
+            return self._magnus_steps_direct(lo, sl, h)
+        d = self._general_layout()[0]
+        ranges = [(float(np.min(v)), float(np.max(v))) for v in (lo, sl)]
+        degrees = [_INTERP_DEGREE_RATE, _INTERP_DEGREE_SLOPE]
+        # One node per variable that does not vary (a constant slope is common).
+        degrees = [deg if hi > lo_ else 0 for deg, (lo_, hi) in zip(degrees, ranges, strict=True)]
+        nodes = [
+            _chebyshev_nodes(deg, lo_, hi) for deg, (lo_, hi) in zip(degrees, ranges, strict=True)
+        ]
+        grid_a, grid_b = np.meshgrid(nodes[0], nodes[1], indexing="ij")
+        at_nodes = self._magnus_steps_direct(grid_a.reshape(-1), grid_b.reshape(-1), h)
+        values = at_nodes.reshape(degrees[0] + 1, degrees[1] + 1, d * d)
+        inv = [
+            np.linalg.inv(_chebyshev_basis(x, deg, r))
+            for x, deg, r in zip(nodes, degrees, ranges, strict=True)
+        ]
+        coef = np.einsum("ia,jb,abk->ijk", inv[0], inv[1], values)
+        basis_a = _chebyshev_basis(lo, degrees[0], ranges[0])
+        basis_b = _chebyshev_basis(sl, degrees[1], ranges[1])
+        basis = (basis_a[:, :, None] * basis_b[:, None, :]).reshape(n, -1)
+        steps: FloatArray = (basis @ coef.reshape(-1, d * d)).reshape(n, d, d)
+        check = np.unique(np.linspace(0, n - 1, 9).round().astype(np.intp))
+        exact = self._magnus_steps_direct(lo[check], sl[check], h)
+        bal = self._scale()
+        weight = bal[None, :, None] / bal[None, None, :]
+        miss = float(np.max(np.abs((steps[check] - exact) * weight)))
+        if not miss <= 1e-14 * max(1.0, float(np.max(np.abs(exact * weight)))):
+            return self._magnus_steps_direct(lo, sl, h)
+        return steps
+
     def _step_general(
         self,
         w: FloatArray,
@@ -1143,12 +1225,7 @@ class Propagator:
             frac = np.arange(sub, dtype=np.float64) / sub
             lo = (w0[:, None] + (w1 - w0)[:, None] * frac[None, :]).reshape(-1)
             sl = np.repeat(slope, sub)
-            dw = sl * h
-            a1 = self._general_matrix(lo + _GL1 * dw, sl)
-            a2 = self._general_matrix(lo + _GL2 * dw, sl)
-            comm = np.matmul(a2, a1) - np.matmul(a1, a2)
-            omega = 0.5 * h * (a1 + a2) + (_SQRT3 * h * h / 12.0) * comm
-            steps = expm_batched(omega, scale=self._scale())
+            steps = self._magnus_steps(lo, sl, h)
             if noise is None and gain is None:
                 q = scan_linear(steps, q0)
             else:
