@@ -482,8 +482,8 @@ def test_interpolated_step_propagators_equal_the_exact_ones(swing, monkeypatch):
 
     monkeypatch.setattr(Propagator, "_magnus_steps_direct", counted)
     got = prop._magnus_steps(lo, sl, dt)
-    # Interpolated (45 node exponentials and 9 checks), not the fallback.
-    assert sizes == [45, 9]
+    # Interpolated (9 checks, then 15 or 45 node exponentials), not the fallback.
+    assert sizes[0] == 9 and max(sizes) < lo.shape[0]
     bal = prop._scale()
     weight = bal[None, :, None] / bal[None, None, :]
     assert np.max(np.abs((got - exact) * weight)) < 1e-14
@@ -494,8 +494,7 @@ def test_a_missed_interpolation_falls_back_to_exact_steps(monkeypatch):
     # the exact exponentials, bit for bit.
     import vibrogyro_ros.core.propagator as module
 
-    monkeypatch.setattr(module, "_INTERP_DEGREE_RATE", 1)
-    monkeypatch.setattr(module, "_INTERP_DEGREE_SLOPE", 1)
+    monkeypatch.setattr(module, "_INTERP_DEGREES", ((1, 1),))
     wn = 2 * math.pi
     p = ResonatorParams(k_xx=wn**2 * 1.02, k_yy=wn**2, c_xx=0.01, c_yy=0.02)
     prop = Propagator(p, dt=1 / SPP, drive=Drive.forced_y(omega=wn, f=1.0))

@@ -70,8 +70,8 @@ _GL2 = 0.5 + _SQRT3 / 6.0
 #: Below this many steps a block's propagators are computed directly (the interpolant's
 #: 45 exact exponentials and its check would cost more).
 _INTERP_MIN_STEPS = 256
-_INTERP_DEGREE_RATE = 8
-_INTERP_DEGREE_SLOPE = 4
+#: Degrees (rate, slope) of the interpolants tried, cheapest first.
+_INTERP_DEGREES = ((4, 2), (8, 4))
 
 
 def _chebyshev_nodes(degree: int, lo: float, hi: float) -> FloatArray:
@@ -93,6 +93,23 @@ def _chebyshev_basis(x: FloatArray, degree: int, bounds: tuple[float, float]) ->
     for j in range(2, degree + 1):
         np.multiply(2.0 * t, out[:, j - 1], out=out[:, j])
         out[:, j] -= out[:, j - 2]
+    return out
+
+
+def _chebyshev_eval(
+    coef: FloatArray,
+    degrees: tuple[int, int],
+    ranges: tuple[tuple[float, float], tuple[float, float]],
+    a: FloatArray,
+    b: FloatArray,
+) -> FloatArray:
+    """The tensor Chebyshev interpolant ``coef`` (P, d, d) at the points ``(a, b)``."""
+    n = a.shape[0]
+    d = coef.shape[-1]
+    basis_a = _chebyshev_basis(a, degrees[0], ranges[0])
+    basis_b = _chebyshev_basis(b, degrees[1], ranges[1])
+    basis = (basis_a[:, :, None] * basis_b[:, None, :]).reshape(n, -1)
+    out: FloatArray = (basis @ coef.reshape(-1, d * d)).reshape(n, d, d)
     return out
 
 
@@ -295,15 +312,42 @@ def solve_three_term(
 def scan_affine(
     m: NDArray[np.generic], add: NDArray[np.generic], q0: NDArray[np.generic]
 ) -> NDArray[np.generic]:
-    """Solve ``q[k+1] = m[k] @ q[k] + add[k]``; return ``q[1..N]`` (via a homogeneous lift)."""
+    """Solve ``q[k+1] = m[k] @ q[k] + add[k]``; return ``q[1..N]``.
+
+    The two-level chunked scan of :func:`scan_linear` with each chunk's particular solution
+    from a zero start carried beside its products (one batched product per step of the
+    chunks, no homogeneous lift to ``d + 1``, which would copy every matrix).
+    """
     n, d, _ = m.shape
     dtype = np.result_type(m, add, q0)
-    lift = np.zeros((n, d + 1, d + 1), dtype=dtype)
-    lift[:, :d, :d] = m
-    lift[:, :d, d] = add
-    lift[:, d, d] = 1.0
-    q = scan_linear(lift, np.concatenate([np.asarray(q0, dtype=dtype), [1.0]]))
-    return q[:, :d]
+    if n == 0:
+        return np.empty((0, d), dtype=dtype)
+    length = _chunk_len(n)
+    chunks = -(-n // length)
+    pad = chunks * length - n
+    f = np.asarray(add, dtype=dtype)
+    if pad:
+        eye = np.broadcast_to(np.eye(d, dtype=dtype), (pad, d, d))
+        m = np.concatenate([m, eye], axis=0)
+        f = np.concatenate([f, np.zeros((pad, d), dtype=dtype)])
+    mr = m.reshape(chunks, length, d, d)
+    fr = f.reshape(chunks, length, d, 1)
+    prod = np.empty((chunks, length, d, d), dtype=dtype)
+    part = np.empty((chunks, length, d, 1), dtype=dtype)
+    prod[:, 0] = mr[:, 0]
+    part[:, 0] = fr[:, 0]
+    for j in range(1, length):
+        np.matmul(mr[:, j], prod[:, j - 1], out=prod[:, j])
+        np.matmul(mr[:, j], part[:, j - 1], out=part[:, j])
+        part[:, j] += fr[:, j]
+    starts = np.empty((chunks, d), dtype=dtype)
+    s = np.asarray(q0, dtype=dtype)
+    last, last_part = prod[:, -1], part[:, -1, :, 0]
+    for c in range(chunks):
+        starts[c] = s
+        s = last[c] @ s + last_part[c]
+    out: NDArray[np.generic] = np.einsum("cjab,cb->cja", prod, starts) + part[..., 0]
+    return out.reshape(chunks * length, d)[:n]
 
 
 def scan_affine_constant(m: NDArray[Any], add: NDArray[Any], q0: NDArray[Any]) -> NDArray[Any]:
@@ -1159,43 +1203,52 @@ class Propagator:
 
         Each step propagator is an entire function of its start rate and slope, and over
         a block those vary by a tiny fraction of ωn·h (the rate enters ``A h`` as
-        ``2Ωz h`` against ``ωn h``): a tensor Chebyshev interpolant of degree 8 × 4 over
-        the block's range, fitted on 45 exact exponentials, reproduces them to rounding,
-        and evaluating it is one GEMM, where 12 batched d×d products per step cost
-        ~3 µs a step. Checked against exact exponentials at spread-out steps; a block where
-        the interpolant misses by more than 1e-14 (relative, balanced) is computed exactly.
+        ``2Ωz h`` against ``ωn h``): a tensor Chebyshev interpolant over the block's range,
+        fitted on (degree + 1)² exact exponentials, reproduces them to rounding, and
+        evaluating it is one GEMM, where 12 batched d×d products per step cost ~3 µs a
+        step. Degrees 4 × 2, then 8 × 4, are tried against exact exponentials at spread-out
+        steps; a block that both miss by more than 1e-14 (relative, balanced) is computed
+        exactly.
         """
         n = int(lo.shape[0])
         if n < _INTERP_MIN_STEPS:
             return self._magnus_steps_direct(lo, sl, h)
-        d = self._general_layout()[0]
-        ranges = [(float(np.min(v)), float(np.max(v))) for v in (lo, sl)]
-        degrees = [_INTERP_DEGREE_RATE, _INTERP_DEGREE_SLOPE]
-        # One node per variable that does not vary (a constant slope is common).
-        degrees = [deg if hi > lo_ else 0 for deg, (lo_, hi) in zip(degrees, ranges, strict=True)]
-        nodes = [
-            _chebyshev_nodes(deg, lo_, hi) for deg, (lo_, hi) in zip(degrees, ranges, strict=True)
-        ]
+        ranges = ((float(np.min(lo)), float(np.max(lo))), (float(np.min(sl)), float(np.max(sl))))
+        check = np.unique(np.linspace(0, n - 1, 9).round().astype(np.intp))
+        exact = self._magnus_steps_direct(lo[check], sl[check], h)
+        bal = self._scale()
+        weight = bal[None, :, None] / bal[None, None, :]
+        tol = 1e-14 * max(1.0, float(np.max(np.abs(exact * weight))))
+        for wanted in _INTERP_DEGREES:
+            # One node for a variable that does not vary (a constant slope is common).
+            degrees = (
+                wanted[0] if ranges[0][1] > ranges[0][0] else 0,
+                wanted[1] if ranges[1][1] > ranges[1][0] else 0,
+            )
+            coef = self._chebyshev_fit(degrees, ranges, h)
+            trial = _chebyshev_eval(coef, degrees, ranges, lo[check], sl[check])
+            if float(np.max(np.abs((trial - exact) * weight))) <= tol:
+                return _chebyshev_eval(coef, degrees, ranges, lo, sl)
+        return self._magnus_steps_direct(lo, sl, h)
+
+    def _chebyshev_fit(
+        self,
+        degrees: tuple[int, int],
+        ranges: tuple[tuple[float, float], tuple[float, float]],
+        h: float,
+    ) -> FloatArray:
+        """Tensor Chebyshev coefficients ``(P, d, d)`` of the step propagators."""
+        nodes = [_chebyshev_nodes(deg, *r) for deg, r in zip(degrees, ranges, strict=True)]
         grid_a, grid_b = np.meshgrid(nodes[0], nodes[1], indexing="ij")
         at_nodes = self._magnus_steps_direct(grid_a.reshape(-1), grid_b.reshape(-1), h)
+        d = at_nodes.shape[-1]
         values = at_nodes.reshape(degrees[0] + 1, degrees[1] + 1, d * d)
         inv = [
             np.linalg.inv(_chebyshev_basis(x, deg, r))
             for x, deg, r in zip(nodes, degrees, ranges, strict=True)
         ]
-        coef = np.einsum("ia,jb,abk->ijk", inv[0], inv[1], values)
-        basis_a = _chebyshev_basis(lo, degrees[0], ranges[0])
-        basis_b = _chebyshev_basis(sl, degrees[1], ranges[1])
-        basis = (basis_a[:, :, None] * basis_b[:, None, :]).reshape(n, -1)
-        steps: FloatArray = (basis @ coef.reshape(-1, d * d)).reshape(n, d, d)
-        check = np.unique(np.linspace(0, n - 1, 9).round().astype(np.intp))
-        exact = self._magnus_steps_direct(lo[check], sl[check], h)
-        bal = self._scale()
-        weight = bal[None, :, None] / bal[None, None, :]
-        miss = float(np.max(np.abs((steps[check] - exact) * weight)))
-        if not miss <= 1e-14 * max(1.0, float(np.max(np.abs(exact * weight)))):
-            return self._magnus_steps_direct(lo, sl, h)
-        return steps
+        coef: FloatArray = np.einsum("ia,jb,abk->ijk", inv[0], inv[1], values)
+        return coef.reshape(-1, d, d)
 
     def _step_general(
         self,
