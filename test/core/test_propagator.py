@@ -504,3 +504,18 @@ def test_a_missed_interpolation_falls_back_to_exact_steps(monkeypatch):
     assert np.array_equal(
         prop._magnus_steps(lo, sl, 1 / SPP), prop._magnus_steps_direct(lo, sl, 1 / SPP)
     )
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 100, 100_003])
+def test_carrier_by_chunk_turns_matches_direct_sin_cos(n):
+    # e^{iω(t0 + k dt)} from one exact value per chunk and the in-chunk turns: within a few
+    # rounding units of the angle of the direct evaluation.
+    from vibrogyro_ros.core.propagator import _unit_carrier
+
+    omega, t0, dt, k0 = 2 * math.pi * 1e4, 12.5, 3.125e-6, 4001
+    got = _unit_carrier(omega, t0=t0, dt=dt, k0=k0, n=n)
+    theta = omega * (t0 + np.arange(k0, k0 + n) * dt)
+    tol = 8 * np.spacing(float(np.max(theta))) + 1e-15
+    assert got.shape == (n, 2) and got.flags.c_contiguous
+    assert np.max(np.abs(got[:, 0] - np.cos(theta))) < tol
+    assert np.max(np.abs(got[:, 1] - np.sin(theta))) < tol

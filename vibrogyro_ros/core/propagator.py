@@ -113,11 +113,34 @@ def _chebyshev_eval(
     return out
 
 
-def _unit_carrier(theta: FloatArray) -> FloatArray:
-    """``(cos θ, sin θ)`` as the rows of a C-contiguous (N, 2) array (a complex view)."""
-    out = np.empty((theta.shape[0], 2))
-    np.cos(theta, out=out[:, 0])
-    np.sin(theta, out=out[:, 1])
+def _unit_carrier(omega: float, *, t0: float, dt: float, k0: int, n: int) -> FloatArray:
+    """``e^{iω(t0 + k dt)}``, k = k0..k0+n−1, as the rows (cos, sin) of a C-contiguous (N, 2).
+
+    Two levels, with no per-sample sin/cos (numpy's float64 sin/cos have no SIMD kernel
+    here and cost ≈ 15 ns each): one exact value per chunk of L ≈ √N samples, at the same
+    time ``t0 + k dt`` a direct evaluation would use, times the in-chunk turns
+    ``e^{iω dt j}``. Each entry is one complex product of two correctly rounded ones.
+    """
+    out = np.empty((n, 2))
+    if n == 0:
+        return out
+    length = max(1, math.isqrt(n - 1) + 1)
+    chunks = -(-n // length)
+    j = np.arange(length, dtype=np.float64) * (omega * dt)
+    fine = np.empty(length, dtype=np.complex128)
+    np.cos(j, out=fine.real)
+    np.sin(j, out=fine.imag)
+    theta = omega * (t0 + (k0 + length * np.arange(chunks, dtype=np.float64)) * dt)
+    coarse = np.empty(chunks, dtype=np.complex128)
+    np.cos(theta, out=coarse.real)
+    np.sin(theta, out=coarse.imag)
+    flat = out.view(np.complex128)[:, 0]
+    whole = n // length
+    np.multiply(
+        coarse[:whole, None], fine[None, :], out=flat[: whole * length].reshape(whole, length)
+    )
+    if whole < chunks:
+        np.multiply(coarse[whole], fine[: n - whole * length], out=flat[whole * length :])
     return out
 
 
@@ -775,7 +798,9 @@ class Propagator:
         if self.drive is not None:
             # e^{iωt} at the samples as (N, 2) reals, then rotated by 1 + g: the force and
             # the propagation share it.
-            nominal = _unit_carrier(self.drive.omega * t)
+            nominal = _unit_carrier(
+                self.drive.omega, t0=self.t0, dt=self.dt, k0=self.n_samples + 1, n=n
+            )
             drive_state = nominal if gain is None else _rotated(nominal, gain)
         if n == 0:
             state = np.empty((0, 4))
