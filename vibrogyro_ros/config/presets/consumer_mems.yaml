@@ -11,16 +11,20 @@
 #   quote 0.1-0.5 deg/sqrt(h) (e.g. a rate noise density of 0.005 deg/s/sqrt(Hz) = 0.3 deg/sqrt(h)
 #   in the InvenSense MPU-6050 product specification, rev. 3.4, 2013, table 6.1 "at 10 Hz";
 #   the same table gives its mechanical frequencies as 24-36 kHz. Both re-read from a stored
-#   copy of the specification in the second session; the other references are as recalled.
+#   copy of the specification in the second session. Leland's title, journal, pages and doi,
+#   Hopcroft et al.'s and the Kim et al. abstract below were checked against stored copies in
+#   the third session; Acar & Shkel is as recalled.
 #   Pick-off: 2 pm/sqrt(Hz) (two-sided) on x, y (a capacitive readout resolving ~1 aF/sqrt(Hz) at
 #   dC/dx ~ 0.5 uF/m; order of magnitude, device specific): Cramer-Rao ARW 3.6e-5 rad/sqrt(s) =
 #   0.122 deg/sqrt(h); total 0.23 deg/sqrt(h). Velocity pick-off: the same relative resolution
 #   (x omega_n).
 #   ADC: 16 bit over +-2 um (LSB 6.1e-11 m), velocities over +-2 um x omega_n.
 #   Temperature: omega_n -30 ppm/K (silicon, Young's-modulus TCE ~ -60 ppm/K: Hopcroft, Nix &
-#   Kenny, "What is the Young's modulus of silicon?", JMEMS 19(2):229-238, 2010); damping
-#   +1e-3/K (Q falling ~0.1 %/K; order of magnitude for gas/anchor-limited Q, see Kim et al.,
-#   "Temperature dependence of quality factor in MEMS resonators", JMEMS 17(3):755-766, 2008).
+#   Kenny, "What is the Young's modulus of silicon?", JMEMS 19(2):229-238, 2010,
+#   doi:10.1109/JMEMS.2009.2039697); damping +1e-3/K (Q falling ~0.1 %/K, an order of magnitude
+#   below the "up to 1 % change of Q per deg C" shown for encapsulated resonators by B. Kim,
+#   C. M. Jha, T. White, R. N. Candler, M. Hopcroft et al., "Temperature dependence of quality
+#   factor in MEMS resonators", IEEE MEMS 2006, doi:10.1109/MEMSYS.2006.1627868).
 #   omega_z = 0.01 eps = 0.251 rad/s (14.4 deg/s); initial_state: the exact steady state there.
 /**:
   ros__parameters:

@@ -2,7 +2,11 @@
 # mode, open loop, mode matched. Where the numbers come from:
 #   resonance 2 kHz and Q = 1e6: the silicon quadruple mass gyroscope (Prikhodko, Zotov, Trusov
 #   & Shkel, "Sub-degree-per-hour silicon MEMS rate sensor with 1 million Q-factor",
-#   Transducers 2011, pp. 2809-2812: Q above 1 million at ~2 kHz).
+#   Transducers 2011, pp. 2809-2812: Q above 1 million at ~2 kHz, as recalled; the same group's
+#   "What is MEMS gyrocompassing? Comparative analysis of maytagging and carouseling", JMEMS
+#   22(6):1257, 2013, doi:10.1109/JMEMS.2013.2282936, reports a vacuum-packaged QMG with an
+#   isotropic Q of 1.2 million and 0.2 deg/h bias instability: checked against a stored
+#   abstract in the third session).
 #   Mass 10 ug and drive amplitude A = 2 um: chosen so that the thermomechanical ARW
 #   sqrt(k_B T/(m A^2 omega Q)) at 300 K is 2.87e-6 rad/sqrt(s) = 0.0099 deg/sqrt(h), the ~0.01
 #   deg/sqrt(h) of issue 5 (tactical grade 0.5-0.05, navigation grade < 0.001 deg/sqrt(h):
