@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -482,8 +483,8 @@ def test_interpolated_step_propagators_equal_the_exact_ones(swing, monkeypatch):
 
     monkeypatch.setattr(Propagator, "_magnus_steps_direct", counted)
     got = prop._magnus_steps(lo, sl, dt)
-    # Interpolated (9 checks, then 15 or 45 node exponentials), not the fallback.
-    assert sizes[0] == 9 and max(sizes) < lo.shape[0]
+    # Interpolated (17 checks, then 15 or 45 node exponentials), not the fallback.
+    assert sizes[0] == 17 and max(sizes) < lo.shape[0]
     bal = prop._scale()
     weight = bal[None, :, None] / bal[None, None, :]
     assert np.max(np.abs((got - exact) * weight)) < 1e-14
@@ -519,3 +520,31 @@ def test_carrier_by_chunk_turns_matches_direct_sin_cos(n):
     assert got.shape == (n, 2) and got.flags.c_contiguous
     assert np.max(np.abs(got[:, 0] - np.cos(theta))) < tol
     assert np.max(np.abs(got[:, 1] - np.sin(theta))) < tol
+
+
+def test_constant_rate_driven_noisy_run_is_the_same_in_short_blocks():
+    # Short blocks reuse the held exponential, noise root and filter operators; the states
+    # (drive, thermal noise from the same stream) equal one long block's.
+    from vibrogyro_ros.core.params import ThermalNoise
+
+    wn = 2 * math.pi * 1e4
+    p = ResonatorParams(k_xx=wn**2 * 1.001, k_yy=wn**2, c_xx=wn / 5000, c_yy=wn / 4000)
+    dt = 2 * math.pi / wn / SPP
+    drive = Drive.forced_y(omega=wn, f=1e-6 * wn / 5000 * wn)
+    thermal = ThermalNoise(temperature=300.0, mass=2e-9)
+    w = np.full(5000, 0.7)
+
+    def make():
+        return Propagator(
+            p, dt=dt, state0=(0, -1e-6, 0, 0), omega_z0=0.7, drive=drive, thermal=thermal,
+            rng=np.random.default_rng(5),
+        )  # fmt: skip
+
+    whole = make().step(w)
+    prop = make()
+    cuts = [0, 320, 640, 641, 1000, 3000, 3320, 5000]
+    parts = [prop.step(w[a:b]) for a, b in itertools.pairwise(cuts)]
+    got = np.vstack([b.state for b in parts])
+    scale = float(np.max(np.abs(whole.state)))
+    assert np.max(np.abs(got - whole.state)) < 1e-10 * scale
+    assert np.max(np.abs(np.vstack([b.force for b in parts]) - whole.force)) < 1e-12

@@ -39,7 +39,7 @@ two-level chunked scan. Nothing loops per sample in Python.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, Literal
@@ -72,6 +72,8 @@ _GL2 = 0.5 + _SQRT3 / 6.0
 _INTERP_MIN_STEPS = 256
 #: Degrees (rate, slope) of the interpolants tried, cheapest first.
 _INTERP_DEGREES = ((4, 2), (8, 4))
+#: Steps of a block, spread over it, where an interpolant is checked against exact ones.
+_INTERP_CHECKS = 17
 
 
 def _chebyshev_nodes(degree: int, lo: float, hi: float) -> FloatArray:
@@ -431,6 +433,47 @@ def _accumulate(out_rows: FloatArray, x_rows: FloatArray, op: FloatArray) -> Non
     dgemm(1.0, op.T, x_rows.T, beta=1.0, c=out_rows.T, overwrite_c=1)
 
 
+@dataclass(frozen=True)
+class _FilterPlan:
+    """What :func:`filter_constant` needs of ``m`` and the mixings, reused across blocks."""
+
+    #: ``(mᵀ)^0 .. (mᵀ)^L``, shape (L + 1, d, d).
+    powers: FloatArray
+    #: One row's transfer operator per input (:func:`_transfer_rows`).
+    ops: tuple[FloatArray, ...]
+    #: ``(d, d·L)``: block ``i`` is ``(mᵀ)^i``, a row's free response to its entry.
+    free: FloatArray
+
+
+def _key(w: FloatArray) -> tuple[tuple[int, ...], bytes]:
+    return w.shape, np.ascontiguousarray(w).tobytes()
+
+
+@lru_cache(maxsize=32)
+def _filter_plan(
+    m_bytes: bytes, mix_keys: tuple[tuple[tuple[int, ...], bytes], ...], d: int
+) -> _FilterPlan:
+    """Powers and row operators of ``m`` (its bytes) for the mixings (shape, bytes).
+
+    Cached: consecutive blocks at one constant rate, and each level of the row chaining,
+    share their matrices, and building the operators costs more than a short block.
+    """
+    mt = np.frombuffer(m_bytes).reshape(d, d).T.copy()
+    length = _FILTER_ROW
+    powers = np.empty((length + 1, d, d))
+    powers[0] = np.eye(d)
+    for i in range(1, length + 1):
+        np.matmul(powers[i - 1], mt, out=powers[i])
+    ops = []
+    for shape, raw in mix_keys:
+        w = np.frombuffer(raw).reshape(shape).T.copy()
+        ops.append(_transfer_rows(w, powers))
+    free = np.ascontiguousarray(np.swapaxes(powers[:length], 0, 1).reshape(d, d * length))
+    for a in (powers, free, *ops):
+        a.setflags(write=False)
+    return _FilterPlan(powers=powers, ops=tuple(ops), free=free)
+
+
 def filter_constant(
     m: NDArray[Any],
     add: NDArray[Any],
@@ -457,16 +500,14 @@ def filter_constant(
     """
     d = int(m.shape[0])
     n = int(add.shape[0])
-    mt = np.ascontiguousarray(np.asarray(m, dtype=np.float64).T)
+    m64 = np.ascontiguousarray(m, dtype=np.float64)
+    mixes = [np.eye(d) if mix is None else np.asarray(mix, dtype=np.float64)]
+    mixes += [np.asarray(b, dtype=np.float64) for _, b in more]
+    plan = _filter_plan(m64.tobytes(), tuple(_key(w) for w in mixes), d)
+    powers, ops, free = plan.powers, plan.ops, plan.free
     length = _FILTER_ROW
-    powers = np.empty((length + 1, d, d))
-    powers[0] = np.eye(d)
-    for i in range(1, length + 1):
-        np.matmul(powers[i - 1], mt, out=powers[i])
-    inputs = [(add, np.eye(d) if mix is None else np.asarray(mix, dtype=np.float64).T)]
-    inputs += [(a, np.asarray(b, dtype=np.float64).T) for a, b in more]
-    sources = [np.ascontiguousarray(a, dtype=np.float64) for a, _ in inputs]
-    ops = [_transfer_rows(np.ascontiguousarray(w), powers) for _, w in inputs]
+    sources = [np.ascontiguousarray(add, dtype=np.float64)]
+    sources += [np.ascontiguousarray(a, dtype=np.float64) for a, _ in more]
     out = np.empty((n, d))
     full, tail = divmod(n, length)
     n_rows = full + (1 if tail else 0)
@@ -501,8 +542,7 @@ def filter_constant(
     if first is not None:
         entry[0] = first
     if n_rows > 1:
-        entry = filter_constant(powers[length].T, ends[:n_rows], mix=m, first=entry[0])
-    free = np.ascontiguousarray(np.swapaxes(powers[:length], 0, 1).reshape(d, d * length))
+        entry = filter_constant(powers[length].T, ends[:n_rows], mix=m64, first=entry[0])
     for lo in range(0, full, _FILTER_PIECE_ROWS):
         hi = min(lo + _FILTER_PIECE_ROWS, full)
         _accumulate(rows_out[lo:hi], entry[lo:hi], free)
@@ -770,6 +810,8 @@ class Propagator:
         self.rng = rng
         self.n_samples = 0
         self.path: Path = self._select_path()
+        # Per-rate memo of a constant block's exponential and noise root (see _memo).
+        self._held: dict[tuple[str, float, float], FloatArray] = {}
 
     # -- public API --------------------------------------------------------------------
 
@@ -833,6 +875,22 @@ class Propagator:
         if not math.isfinite(float(np.sum(g.view(np.float64)))):
             raise ValueError("drive_error: values must be finite (NaN or inf found)")
         return g
+
+    def _memo(self, key: tuple[str, float, float], make: Callable[[], FloatArray]) -> FloatArray:
+        """``make()`` once per key (kind, rate, slope), then the held result.
+
+        A run at one constant rate reuses its step exponential and noise root in every
+        block instead of rebuilding them (~0.2 ms a block, more than a short block's
+        samples cost). A few keys at most are held.
+        """
+        value = self._held.get(key)
+        if value is None:
+            if len(self._held) >= 8:
+                self._held.clear()
+            value = make()
+            value.setflags(write=False)
+            self._held[key] = value
+        return value
 
     # -- path selection ----------------------------------------------------------------
 
@@ -1155,14 +1213,29 @@ class Propagator:
             return None
         mean = float(np.mean(w))
         slope = float(w[-1] - w[0]) / (self.dt * max(1, w.shape[0] - 1))
+        root = self._memo(("noise", mean, slope), lambda: self._noise_root(mean, slope))
+        return standard_normal(self.rng, (n, 4)), root
+
+    def _constant_step(self, rate: float) -> FloatArray:
+        """Exact one-sample exponential of the augmented system at a constant rate."""
+        a = self._general_matrix(np.array([rate]), np.zeros(1))
+        m: FloatArray = expm_batched(a * self.dt, scale=self._scale())[0]
+        return m
+
+    def _noise_root(self, mean: float, slope: float) -> FloatArray:
+        """Root of the thermal increment's exact covariance over one step (4×4)."""
+        p = self.params
+        assert self.thermal is not None
         a = self._general_matrix(np.array([mean]), np.array([slope]))[0][:4, :4]
         b = np.zeros((4, 2))
         b[2, 0] = b[3, 1] = 1.0
         # Fluctuation–dissipation with a damping matrix: covariance density 2 k_B T C / m.
         damping = np.array([[p.c_xx, p.c_xy], [p.c_xy, p.c_yy]])
         density = self.thermal.two_sided_density(1.0) * damping
-        root = _sqrt_psd(noise_covariance(a, b, density, self.dt, scale=self._scale()[:4])).real
-        return standard_normal(self.rng, (n, 4)), root
+        root: FloatArray = _sqrt_psd(
+            noise_covariance(a, b, density, self.dt, scale=self._scale()[:4])
+        ).real
+        return root
 
     def _drive_input(
         self, m: NDArray[Any], gain: ComplexArray, start: ComplexArray
@@ -1239,7 +1312,7 @@ class Propagator:
         if n < _INTERP_MIN_STEPS:
             return self._magnus_steps_direct(lo, sl, h)
         ranges = ((float(np.min(lo)), float(np.max(lo))), (float(np.min(sl)), float(np.max(sl))))
-        check = np.unique(np.linspace(0, n - 1, 9).round().astype(np.intp))
+        check = np.unique(np.linspace(0, n - 1, _INTERP_CHECKS).round().astype(np.intp))
         exact = self._magnus_steps_direct(lo[check], sl[check], h)
         bal = self._scale()
         weight = bal[None, :, None] / bal[None, None, :]
@@ -1287,8 +1360,7 @@ class Propagator:
         n = int(w.shape[0] - 1)
         noise = self._general_noise(w, n)
         if np.all(w == w[0]):
-            a = self._general_matrix(w[:1], np.zeros(1))
-            m = expm_batched(a * self.dt, scale=self._scale())[0]
+            m = self._memo(("step", float(w[0]), 0.0), lambda: self._constant_step(float(w[0])))
             if noise is None and drive_state is None:
                 q: NDArray[Any] = scan_constant(m, q0, n)
                 return np.ascontiguousarray(q[:, :4])
