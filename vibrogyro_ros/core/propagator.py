@@ -68,7 +68,7 @@ _GL2 = 0.5 + _SQRT3 / 6.0
 
 
 #: Below this many steps a block's propagators are computed directly (the interpolant's
-#: 45 exact exponentials and its check would cost more).
+#: node exponentials and its checks would cost more).
 _INTERP_MIN_STEPS = 256
 #: Degrees (rate, slope) of the interpolants tried, cheapest first.
 _INTERP_DEGREES = ((4, 2), (8, 4))
