@@ -220,19 +220,9 @@ class Drive:
         """
         tt = np.asarray(t, dtype=np.float64).reshape(-1)
         theta = self.omega * tt
-        return self.force_from(np.cos(theta), np.sin(theta), gain=gain)
-
-    def force_from(
-        self,
-        c: NDArray[np.float64],
-        s: NDArray[np.float64],
-        *,
-        gain: NDArray[np.complex128] | None = None,
-    ) -> NDArray[np.float64]:
-        """:meth:`force` from ``cos ωt`` and ``sin ωt`` (computed once by the caller)."""
-        state = np.empty((c.shape[0], 2))
-        state[:, 0] = c
-        state[:, 1] = s
+        state = np.empty((tt.shape[0], 2))
+        np.cos(theta, out=state[:, 0])
+        np.sin(theta, out=state[:, 1])
         if gain is not None:
             # The drive state rotated by 1 + g: (1 + g) e^{iωt}.
             rotated = state.view(np.complex128)[:, 0]

@@ -197,28 +197,55 @@ def scan_linear(m: NDArray[np.generic], q0: NDArray[np.generic]) -> NDArray[np.g
     Two-level chunked scan: products inside chunks of length L ≈ √N are formed with L
     batched matrix products over all chunks at once, then the chunk starts are chained.
     """
+    return _chunked_scan(m, None, q0)
+
+
+def _chunked_scan(
+    m: NDArray[np.generic], add: NDArray[np.generic] | None, q0: NDArray[np.generic]
+) -> NDArray[np.generic]:
+    """:func:`scan_linear`, or with ``add`` :func:`scan_affine`: one chunked scan for both.
+
+    With an input, each chunk's particular solution from a zero start is carried beside
+    its products (one batched matrix-vector product per step of the chunks), so no
+    homogeneous lift to ``d + 1`` copies every matrix.
+    """
     n, d, _ = m.shape
-    dtype = np.result_type(m, q0)
+    dtype = np.result_type(m, q0) if add is None else np.result_type(m, add, q0)
     if n == 0:
         return np.empty((0, d), dtype=dtype)
     length = _chunk_len(n)
     chunks = -(-n // length)
     pad = chunks * length - n
+    f = None if add is None else np.asarray(add, dtype=dtype)
     if pad:
         eye = np.broadcast_to(np.eye(d, dtype=dtype), (pad, d, d))
         m = np.concatenate([m, eye], axis=0)
+        if f is not None:
+            f = np.concatenate([f, np.zeros((pad, d), dtype=dtype)])
     mr = m.reshape(chunks, length, d, d)
     prod = np.empty((chunks, length, d, d), dtype=dtype)
     prod[:, 0] = mr[:, 0]
     for j in range(1, length):
         np.matmul(mr[:, j], prod[:, j - 1], out=prod[:, j])
+    part = None
+    if f is not None:
+        fr = f.reshape(chunks, length, d, 1)
+        part = np.empty((chunks, length, d, 1), dtype=dtype)
+        part[:, 0] = fr[:, 0]
+        for j in range(1, length):
+            np.matmul(mr[:, j], part[:, j - 1], out=part[:, j])
+            part[:, j] += fr[:, j]
     starts = np.empty((chunks, d), dtype=dtype)
     s = np.asarray(q0, dtype=dtype)
     last = prod[:, -1]
     for c in range(chunks):
         starts[c] = s
         s = last[c] @ s
+        if part is not None:
+            s = s + part[c, -1, :, 0]
     out: NDArray[np.generic] = np.einsum("cjab,cb->cja", prod, starts)
+    if part is not None:
+        out = out + part[..., 0]
     return out.reshape(chunks * length, d)[:n]
 
 
@@ -337,42 +364,8 @@ def solve_three_term(
 def scan_affine(
     m: NDArray[np.generic], add: NDArray[np.generic], q0: NDArray[np.generic]
 ) -> NDArray[np.generic]:
-    """Solve ``q[k+1] = m[k] @ q[k] + add[k]``; return ``q[1..N]``.
-
-    The two-level chunked scan of :func:`scan_linear` with each chunk's particular solution
-    from a zero start carried beside its products (one batched product per step of the
-    chunks, no homogeneous lift to ``d + 1``, which would copy every matrix).
-    """
-    n, d, _ = m.shape
-    dtype = np.result_type(m, add, q0)
-    if n == 0:
-        return np.empty((0, d), dtype=dtype)
-    length = _chunk_len(n)
-    chunks = -(-n // length)
-    pad = chunks * length - n
-    f = np.asarray(add, dtype=dtype)
-    if pad:
-        eye = np.broadcast_to(np.eye(d, dtype=dtype), (pad, d, d))
-        m = np.concatenate([m, eye], axis=0)
-        f = np.concatenate([f, np.zeros((pad, d), dtype=dtype)])
-    mr = m.reshape(chunks, length, d, d)
-    fr = f.reshape(chunks, length, d, 1)
-    prod = np.empty((chunks, length, d, d), dtype=dtype)
-    part = np.empty((chunks, length, d, 1), dtype=dtype)
-    prod[:, 0] = mr[:, 0]
-    part[:, 0] = fr[:, 0]
-    for j in range(1, length):
-        np.matmul(mr[:, j], prod[:, j - 1], out=prod[:, j])
-        np.matmul(mr[:, j], part[:, j - 1], out=part[:, j])
-        part[:, j] += fr[:, j]
-    starts = np.empty((chunks, d), dtype=dtype)
-    s = np.asarray(q0, dtype=dtype)
-    last, last_part = prod[:, -1], part[:, -1, :, 0]
-    for c in range(chunks):
-        starts[c] = s
-        s = last[c] @ s + last_part[c]
-    out: NDArray[np.generic] = np.einsum("cjab,cb->cja", prod, starts) + part[..., 0]
-    return out.reshape(chunks * length, d)[:n]
+    """Solve ``q[k+1] = m[k] @ q[k] + add[k]``; return ``q[1..N]`` (:func:`_chunked_scan`)."""
+    return _chunked_scan(m, add, q0)
 
 
 def scan_affine_constant(m: NDArray[Any], add: NDArray[Any], q0: NDArray[Any]) -> NDArray[Any]:
