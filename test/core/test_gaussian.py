@@ -1,4 +1,4 @@
-"""Box–Muller draws: the N(0, 1) law (KS, moments, tails), independence, determinism."""
+"""Box–Muller draws: the N(0, 1) law (KS, moments, tails), independence, determinism, scaling."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from vibrogyro_ros.core.gaussian import standard_normal
+from vibrogyro_ros.core.gaussian import MAX_RADIUS, standard_normal
 
 N = 2_000_000
 
@@ -67,14 +67,47 @@ def test_blocks_of_even_size_continue_the_stream():
     assert np.array_equal(np.concatenate(parts), whole)
 
 
-def test_extreme_uniforms_give_finite_draws():
-    class Edge:
-        # u1 = 0 → 1 − u1 = 1 → r = 0; u1 just below 1 → the largest radius.
-        def random(self, *, out):
-            out[:] = 0.0
-            out[0] = np.nextafter(1.0, 0.0)
+def test_extreme_words_give_finite_draws():
+    class Words:
+        # Word 0: all ones (k = 2^44 − 1, v just below 1, r ≈ 0, the largest angle);
+        # word 1: zero (k = 0, the smallest v = 2^-45, the largest radius, θ = 0).
+        def random_raw(self, size):
+            out = np.zeros(size, dtype=np.uint64)
+            out[0] = np.uint64(2**64 - 1)
             return out
 
-    z = standard_normal(Edge(), 8)  # type: ignore[arg-type]
+    class Edge:
+        bit_generator = Words()
+
+    z = standard_normal(Edge(), 4)  # type: ignore[arg-type]
     assert np.all(np.isfinite(z))
-    assert abs(z[0]) == pytest.approx(math.sqrt(-2.0 * math.log(2.0**-53)), rel=1e-6)
+    assert math.hypot(z[0], z[1]) < 1e-3
+    assert z[2] == pytest.approx(MAX_RADIUS, rel=1e-6) and z[3] == 0.0
+    assert pytest.approx(7.8983, abs=1e-4) == MAX_RADIUS  # √(90 ln 2), the tail's cut
+
+
+def test_pair_scale_scales_each_pair_and_is_checked():
+    rng = np.random.default_rng(11)
+    plain = standard_normal(np.random.default_rng(11), (1000, 4))
+    scaled = standard_normal(rng, (1000, 4), pair_scale=(3.0, 0.5))
+    # Pairs (x, y) and (ẋ, ẏ) of each row: the same draws times 3 and 0.5 (float32 radius).
+    np.testing.assert_allclose(scaled[:, :2], 3.0 * plain[:, :2], rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(scaled[:, 2:], 0.5 * plain[:, 2:], rtol=1e-6, atol=1e-12)
+    assert np.array_equal(
+        standard_normal(np.random.default_rng(1), 4, pair_scale=(0.0,)), np.zeros(4)
+    )
+    for bad in ((), (1.0, 2.0, 3.0), (-1.0,), (math.nan,), (math.inf, 1.0)):
+        with pytest.raises(ValueError, match="^pair_scale:"):
+            standard_normal(np.random.default_rng(1), (10, 4), pair_scale=bad)
+    with pytest.raises(ValueError, match="^pair_scale:"):
+        standard_normal(np.random.default_rng(1), 6, pair_scale=(1.0, 2.0))
+
+
+def test_one_word_per_pair_of_the_stream():
+    # The draws use the generator's raw words one per pair: after 1000 draws the stream
+    # has advanced by exactly 500 words.
+    rng = np.random.default_rng(5)
+    standard_normal(rng, 1000)
+    ref = np.random.default_rng(5)
+    ref.bit_generator.random_raw(500)
+    assert rng.bit_generator.random_raw(3).tolist() == ref.bit_generator.random_raw(3).tolist()

@@ -1,34 +1,53 @@
-"""Standard normal draws for the noise sources, by the Box–Muller transform.
+"""Normal draws for the noise sources, by the Box–Muller transform, one random word a pair.
 
-numpy's ziggurat (``Generator.standard_normal``) costs about 18 ns per draw on the machines
-this project is benchmarked on, while its uniforms cost 3–4 ns and its float32 ``log``,
-``sqrt``, ``sin`` and ``cos`` are SIMD kernels of under 1 ns. Box–Muller from two uniforms,
+numpy's ziggurat (``Generator.standard_normal``) costs 13–18 ns per draw on the machines this
+project is benchmarked on. Its raw 64-bit words cost 2.2–2.6 ns each (a function-pointer call
+per word, whatever the bit generator), while float32 ``log``, ``sqrt``, ``sin`` and ``cos``
+are SIMD kernels of under 1 ns an element. So the words are the thing to save: each
+Box–Muller pair takes **one** word ``w`` of ``rng``'s stream (``rng.bit_generator.random_raw``,
+the words ``rng.random`` would turn into uniforms), split into
 
-    r = √(−2 ln(1 − u1)),   (z1, z2) = (r cos 2πu2, r sin 2πu2),
+    k = w >> 20   (44 bits),   a = w & (2^20 − 1)   (20 bits),
+    v = (k + ½) 2^-44 ∈ (0, 1),   θ = 2π a / 2^20,
+    r = √(−2 ln v),   (z1, z2) = (r cos θ, r sin θ).
 
-gives two independent N(0, 1) draws for about 13 ns, less than the ziggurat's one; the
-simulator with every noise source on draws eight per sample. ``1 − u1`` lies in (0, 1], so
-``r`` is finite, and with 53-bit uniforms the largest draw is √(2·53 ln 2) ≈ 8.6σ
-(the tail beyond has probability 1e-17). Everything after the uniforms runs in float32
-(SIMD kernels of about 0.4 ns an element): ``1 − u1`` is formed exactly in float64 and
-rounded to float32, whose exponent range keeps even 2^-53 at full relative precision, so
-the tail is intact; the 6e-8 relative rounding of ``r`` and of the angle perturbs each draw
-by that fraction of itself, far below any statistic a run can resolve. The draws are a
-deterministic function of ``rng``'s stream.
+``v`` is uniform on a grid of 2^44 points and never 0, so ``r`` is finite; the largest radius
+is √(90 ln 2) ≈ 7.90, which cuts the normal law's tail beyond 7.9σ: 3e-15 of its probability
+(once in 3e14 draws, or about once in 100 years of a 10 kHz run drawing eight a sample).
+``θ`` takes 2^20 values; a statistic of one draw is then an average of a smooth periodic
+function over 2^20 equispaced angles, which the trapezoid rule makes equal to the
+continuous average to far below rounding, and the pairs' directions are 6e-6 rad apart.
+Everything after the integer split runs in float32: ``k`` converts exactly below 2^24 (the
+tail) and to 6e-8 relative above it, and the 6e-8 rounding of ``r`` and ``θ`` perturbs each
+draw by that fraction of itself, far below any statistic a run can resolve. (The previous
+version drew two uniforms a pair, 53 bits for the radius: its tail reached 8.6σ, at twice
+the words.) The draws are a deterministic function of ``rng``'s stream.
+
+A caller that scales the draws at once (the pick-off noise, its σ and the ADC's step) passes
+per-pair factors, folded into the radius pass at no cost.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-_TWO_PI = 2.0 * math.pi
-#: Uniforms per Box–Muller pass (even): 512 kB of float64, resident in L2.
-_PIECE = 1 << 16
+_ANGLE_BITS = 20
+_RADIUS_BITS = 64 - _ANGLE_BITS
+_ANGLE_MASK = np.uint64((1 << _ANGLE_BITS) - 1)
+_SHIFT = np.uint64(_ANGLE_BITS)
+_V_SCALE = np.float32(2.0**-_RADIUS_BITS)
+_ANGLE_STEP = np.float32(2.0 * math.pi / 2**_ANGLE_BITS)
+#: Pairs per Box–Muller pass: 256 kB of words, and the float32 temporaries, stay in L2.
+_PIECE_PAIRS = 1 << 15
+#: The largest |draw|: √(−2 ln v) at the smallest ``v = 2^-45``.
+MAX_RADIUS = math.sqrt(2.0 * (_RADIUS_BITS + 1) * math.log(2.0))
 
 
 def standard_normal(
@@ -36,13 +55,17 @@ def standard_normal(
     shape: int | tuple[int, ...],
     *,
     out: FloatArray | None = None,
+    pair_scale: Sequence[float] | None = None,
 ) -> FloatArray:
-    """Independent N(0, 1) draws of the given shape (float64), consuming ``rng``'s uniforms.
+    """Independent N(0, 1) draws of the given shape (float64), one word of ``rng`` a pair.
 
-    Draw ``2j`` and ``2j + 1`` of the flat output are the cosine and sine branches of the
-    pair made from uniforms ``2j`` and ``2j + 1``, so a stream split into blocks of even
-    size gives the same draws as one block (odd sizes use and drop one extra uniform).
-    ``out`` (C-contiguous float64 of that shape) is filled instead of a new array.
+    Draws ``2j`` and ``2j + 1`` of the flat output are the cosine and sine branches of the
+    pair made from word ``j``, so a stream split into blocks of even size gives the same
+    draws as one block (odd sizes use and drop one extra branch). ``out`` (C-contiguous
+    float64 of that shape, even size) is filled instead of a new array. With
+    ``pair_scale`` = ``(s_0, …, s_{p−1})`` (finite, ≥ 0), pair ``j`` is multiplied by
+    ``s_{j mod p}``, i.e. N(0, s²) draws; ``p`` must be a power of two and the size a
+    multiple of ``2p``.
     """
     dims = (shape,) if isinstance(shape, int) else tuple(shape)
     if any(d < 0 for d in dims):
@@ -51,26 +74,60 @@ def standard_normal(
     half = (size + 1) // 2
     if out is not None and (out.shape != dims or not out.flags.c_contiguous or size % 2):
         raise ValueError("out: must be C-contiguous float64 of the requested (even) size")
+    r2 = _radius_factors(pair_scale, size)
     buf = np.empty(2 * half) if out is None else out.reshape(-1)
-    # In pieces that stay in cache (pairs are adjacent, so the piece size changes nothing).
-    for lo in range(0, 2 * half, _PIECE):
-        _box_muller(rng, buf[lo : lo + _PIECE])
+    # In pieces that stay in cache (a piece is a whole number of scale periods, and pairs
+    # are adjacent, so the piece size changes nothing).
+    step = 2 * _PIECE_PAIRS
+    for lo in range(0, 2 * half, step):
+        _box_muller(rng, buf[lo : lo + step], r2)
     return buf[:size].reshape(dims)
 
 
-def _box_muller(rng: np.random.Generator, buf: FloatArray) -> None:
-    """Fill ``buf`` (even length) with Box–Muller pairs from as many uniforms."""
-    rng.random(out=buf)
+def _radius_factors(pair_scale: Sequence[float] | None, size: int) -> NDArray[np.float32]:
+    """``−2 s²`` per pair of a piece (the factor of ``ln v`` under the square root)."""
+    if pair_scale is None:
+        return _tiled_factors((-2.0,))
+    s = tuple(float(f) for f in pair_scale)
+    p = len(s)
+    if not all(math.isfinite(f) and f >= 0.0 for f in s):
+        raise ValueError(f"pair_scale: must be finite factors >= 0, got {pair_scale!r}")
+    # A power of two up to a piece keeps every piece on a whole number of periods.
+    if p == 0 or p & (p - 1) or p > _PIECE_PAIRS or size % (2 * p):
+        raise ValueError(
+            f"pair_scale: needs a power-of-two count of factors dividing the pairs"
+            f" ({size // 2}), got {p}"
+        )
+    return _tiled_factors(tuple(-2.0 * f * f for f in s))
+
+
+@lru_cache(maxsize=16)
+def _tiled_factors(factors: tuple[float, ...]) -> NDArray[np.float32]:
+    """The factors repeated over a piece's pairs (read-only, cached: a tile is 128 kB)."""
+    if len(factors) == 1:
+        out = np.full(1, factors[0], dtype=np.float32)
+    else:
+        out = np.tile(np.array(factors, dtype=np.float32), _PIECE_PAIRS // len(factors))
+    out.setflags(write=False)
+    return out
+
+
+def _box_muller(rng: np.random.Generator, buf: FloatArray, r2: NDArray[np.float32]) -> None:
+    """Fill ``buf`` (even length) with Box–Muller pairs, one word of ``rng`` each."""
     half = buf.shape[0] // 2
-    # 1 − u in float64 (exact), then float32: its 8-bit exponent keeps the smallest
-    # values (2^-53) at full relative precision, so the tail is not cut short.
-    radius = np.empty(half, dtype=np.float32)
-    np.subtract(1.0, buf[0::2], out=radius)
-    np.log(radius, out=radius)
-    radius *= np.float32(-2.0)
-    np.sqrt(radius, out=radius)
-    theta = np.multiply(buf[1::2], _TWO_PI, dtype=np.float32)
+    words = np.asarray(rng.bit_generator.random_raw(half), dtype=np.uint64)
+    # The radius from the top 44 bits: as int64 (non-negative) they convert to float32 in
+    # one SIMD pass, which uint64 does not.
+    v = np.right_shift(words, _SHIFT).view(np.int64).astype(np.float32)
+    v += np.float32(0.5)
+    v *= _V_SCALE
+    np.log(v, out=v)
+    v *= r2[:half] if r2.shape[0] > 1 else r2[0]
+    np.sqrt(v, out=v)
+    np.bitwise_and(words, _ANGLE_MASK, out=words)
+    theta = words.view(np.int64).astype(np.float32)
+    theta *= _ANGLE_STEP
     trig = np.sin(theta)
-    np.multiply(radius, trig, out=buf[1::2])
+    np.multiply(v, trig, out=buf[1::2])
     np.cos(theta, out=trig)
-    np.multiply(radius, trig, out=buf[0::2])
+    np.multiply(v, trig, out=buf[0::2])

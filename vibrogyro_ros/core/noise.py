@@ -211,8 +211,7 @@ def add_pickoff_noise(
         raise ValueError(f"out: must be a C-contiguous array of shape {s.shape}")
     if len(cols) == 4 and s.shape[0]:
         # All four channels: one draw, scaled and shifted in place (no scatter copy).
-        res = standard_normal(rng, s.shape, out=out)
-        _scale_columns(res, sig)
+        res = _scaled_draws(rng, s.shape, sig, out=out)
         res += s
         return res
     res = np.array(s, dtype=np.float64, copy=True) if out is None else out
@@ -222,6 +221,25 @@ def add_pickoff_noise(
         g = standard_normal(rng, (s.shape[0], len(cols)))
         g *= sig[cols]
         res[:, cols] += g
+    return res
+
+
+def _scaled_draws(
+    rng: np.random.Generator,
+    shape: tuple[int, ...],
+    sig: FloatArray,
+    *,
+    out: FloatArray | None = None,
+) -> FloatArray:
+    """N(0, sig²) draws (N, 4), ``sig`` per column.
+
+    With x, y (ẋ, ẏ) alike the scale rides in the Box–Muller radius (the pairs are (x, y)
+    and (ẋ, ẏ)) instead of a pass of its own.
+    """
+    if sig[0] == sig[1] and sig[2] == sig[3]:
+        return standard_normal(rng, shape, out=out, pair_scale=(float(sig[0]), float(sig[2])))
+    res = standard_normal(rng, shape, out=out)
+    _scale_columns(res, sig)
     return res
 
 
@@ -288,11 +306,16 @@ def quantize(state: ArrayLike, adc: Quantizer, *, in_place: bool = False) -> Flo
                 v = out[:, cols]
                 np.rint(v / lsb, out=v)
                 v *= lsb
+    _clip(out, adc)
+    return out
+
+
+def _clip(out: FloatArray, adc: Quantizer) -> None:
+    """Saturate ``out`` (N, 4) in place at the ADC's full scales (none when infinite)."""
     pfs, vfs = adc.position_full_scale, adc.velocity_full_scale
     if math.isfinite(pfs) or math.isfinite(vfs):
         limit = np.array([pfs, pfs, vfs, vfs])
         np.clip(out, -limit, limit, out=out)
-    return out
 
 
 # --- drive amplitude / phase noise ------------------------------------------------------------
