@@ -46,6 +46,7 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg.blas import dgemm as _dgemm
 
 from vibrogyro_ros.core.gaussian import standard_normal
 from vibrogyro_ros.core.params import (
@@ -413,9 +414,7 @@ def _transfer_rows(w: FloatArray, powers: FloatArray) -> FloatArray:
 
 def _accumulate(out_rows: FloatArray, x_rows: FloatArray, op: FloatArray) -> None:
     """``out_rows += x_rows @ op`` in place (BLAS ``beta = 1`` on the Fortran-order views)."""
-    from scipy.linalg.blas import dgemm
-
-    dgemm(1.0, op.T, x_rows.T, beta=1.0, c=out_rows.T, overwrite_c=1)
+    _dgemm(1.0, op.T, x_rows.T, beta=1.0, c=out_rows.T, overwrite_c=1)
 
 
 @dataclass(frozen=True)
