@@ -467,6 +467,21 @@ def test_drive_error_equals_a_new_drive_per_hold(varying):
     np.testing.assert_array_equal(np.vstack([h1.state, h2.state]), np.vstack([s1.state, s2.state]))
     np.testing.assert_array_equal(np.vstack([h1.force, h2.force]), np.vstack([s1.force, s2.force]))
     assert np.max(np.abs(h2.state - expected[c:-5])) < 1e-11 * scale
+    # Blocks that do not start on a hold: the held values with the offset into the first
+    # hold are the per-sample form, bit for bit.
+    split = Propagator(p, dt=dt, state0=s0, omega_z0=0.1, drive=drive)
+    per = Propagator(p, dt=dt, state0=s0, omega_z0=0.1, drive=drive)
+    cuts = [0, cut, cut + 1, 12 * hold + 3, w.size]  # hold 40: offsets 13, 14, 3
+    for lo, hi in itertools.pairwise(cuts):
+        first, offset = divmod(lo, hold)
+        last = (hi - 1) // hold
+        a = split.step(
+            w[lo:hi], drive_error=g[first : last + 1], drive_error_hold=hold,
+            drive_error_offset=offset,
+        )  # fmt: skip
+        b = per.step(w[lo:hi], drive_error=gain[lo:hi])
+        np.testing.assert_array_equal(a.state, b.state)
+        np.testing.assert_array_equal(a.force, b.force)
 
 
 def test_drive_error_is_validated():
@@ -484,6 +499,13 @@ def test_drive_error_is_validated():
     for bad in (0, -3, 1.5, True):
         with pytest.raises(ValueError, match="^drive_error_hold:"):
             prop.step(np.zeros(4), drive_error=np.zeros(4), drive_error_hold=bad)
+    for bad in (-1, 2, 5, 0.5, True):
+        with pytest.raises(ValueError, match="^drive_error_offset:"):
+            prop.step(
+                np.zeros(4), drive_error=np.zeros(3), drive_error_hold=2, drive_error_offset=bad
+            )
+    with pytest.raises(ValueError, match="^drive_error:"):  # offset 1 + 4 samples: 3 holds
+        prop.step(np.zeros(4), drive_error=np.zeros(2), drive_error_hold=2, drive_error_offset=1)
     assert prop.n_samples == 0
 
 

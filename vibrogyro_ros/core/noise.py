@@ -164,7 +164,14 @@ class PickoffNoise:
     @property
     def is_zero(self) -> bool:
         """True when every channel is noise-free."""
-        return not bool(np.any(self.densities > 0.0))
+        # Asked per block by the stream core: plain comparisons, no array (the densities
+        # are validated >= 0, and a y density of None is the x one).
+        return (
+            self.position_density == 0.0
+            and self.velocity_density == 0.0
+            and not self.y_position_density
+            and not self.y_velocity_density
+        )
 
     def sigmas(self, *, dt: float) -> FloatArray:
         """Per-sample standard deviations ``n √fs = n / √dt`` of (x, y, ẋ, ẏ), shape (4,)."""

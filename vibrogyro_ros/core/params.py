@@ -247,12 +247,18 @@ class Drive:
 
 
 def rotated_drive_state(
-    state: NDArray[np.float64], gain: NDArray[np.complex128], *, hold: int = 1
+    state: NDArray[np.float64],
+    gain: NDArray[np.complex128],
+    *,
+    hold: int = 1,
+    offset: int = 0,
 ) -> NDArray[np.float64]:
     """``(1 + g) · state`` for (N, 2) drive states read as complex numbers (a new array).
 
     ``gain`` has one value per ``hold`` samples (the last may cover fewer): a held gain is
-    broadcast over its samples, not repeated into a per-sample array first.
+    broadcast over its samples, not repeated into a per-sample array first. With
+    ``offset`` = o the first value's hold began o samples before the first state, so it
+    covers only the first ``hold − o`` states.
     """
     c = state.view(np.complex128)[:, 0]
     factor = gain + 1.0
@@ -260,15 +266,19 @@ def rotated_drive_state(
         out = c * factor
     else:
         n = c.shape[0]
-        full = n // hold
         out = np.empty_like(c)
+        head = min(hold - offset, n) if offset else 0
+        if head:
+            np.multiply(c[:head], factor[0], out=out[:head])
+        body, rest, f = c[head:], out[head:], factor[1 if head else 0 :]
+        full = body.shape[0] // hold
         np.multiply(
-            c[: full * hold].reshape(full, hold),
-            factor[:full, None],
-            out=out[: full * hold].reshape(full, hold),
+            body[: full * hold].reshape(full, hold),
+            f[:full, None],
+            out=rest[: full * hold].reshape(full, hold),
         )
-        if full * hold < n:
-            np.multiply(c[full * hold :], factor[full], out=out[full * hold :])
+        if full * hold < body.shape[0]:
+            np.multiply(body[full * hold :], f[full], out=rest[full * hold :])
     return out.view(np.float64).reshape(-1, 2)
 
 

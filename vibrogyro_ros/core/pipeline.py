@@ -605,19 +605,13 @@ class SimCore:
             drive=self._drive,
         )
 
-    def _drive_gains(self, k: NDArray[np.int64]) -> ComplexArray:
-        """Drive errors ``g = (1 + α) e^{iβ} − 1`` of samples ``k`` (increasing).
+    def _interval_gains(self, first: int, last: int) -> ComplexArray:
+        """Drive errors ``g = (1 + α) e^{iβ} − 1`` of hold intervals ``first … last``.
 
-        Sample ``k`` is reached by the step of hold interval ``(k − 1) // hold`` (sample 0
-        belongs to interval 0); intervals are drawn once, in order, from the run's
-        generator, so the values do not depend on the batch size.
+        Intervals are drawn once, in order, from the run's generator (so the values do not
+        depend on the batch size); earlier intervals than ``first`` are dropped.
         """
         cfg = self.config
-        hold = cfg.noise.drive.hold
-        j = np.maximum(k - 1, 0) // hold
-        if not j.size:
-            return np.zeros(0, dtype=np.complex128)
-        first, last = int(j[0]), int(j[-1])
         drawn = self._gain0 + self._gains.shape[0] - 1  # last interval drawn so far
         if last > drawn:  # draw the missing ones, in order
             alpha, beta = drive_perturbations(
@@ -627,16 +621,38 @@ class SimCore:
         if first > self._gain0:  # earlier intervals are done with
             self._gains = self._gains[first - self._gain0 :]
             self._gain0 = first
-        out: ComplexArray = self._gains[j - self._gain0]
+        out: ComplexArray = self._gains[first - self._gain0 : last - self._gain0 + 1]
+        return out
+
+    def _drive_gains(self, k: NDArray[np.int64]) -> ComplexArray:
+        """Drive errors of samples ``k`` (increasing), one per sample.
+
+        Sample ``k`` is reached by the step of hold interval ``(k − 1) // hold`` (sample 0
+        belongs to interval 0).
+        """
+        hold = self.config.noise.drive.hold
+        j = np.maximum(k - 1, 0) // hold
+        if not j.size:
+            return np.zeros(0, dtype=np.complex128)
+        held = self._interval_gains(int(j[0]), int(j[-1]))
+        out: ComplexArray = held[j - int(j[0])]
         return out
 
     def _step(self, w: FloatArray, *, k_first: int) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Integrate the steps into samples ``k_first …`` (Ωz ``w`` there): state, force, φ."""
         cfg = self.config
-        gain = None
-        if cfg.drive_noisy and self._drive is not None:
-            gain = self._drive_gains(np.arange(k_first, k_first + w.size, dtype=np.int64))
-        blk = self._prop_now().step(w, drive_error=gain)
+        prop = self._prop_now()
+        if not (cfg.drive_noisy and self._drive is not None) or not w.size:
+            blk = prop.step(w)
+            return blk.state, blk.force, blk.phi
+        # The steps into samples k_first … k_first + n − 1 are those of hold intervals
+        # (k − 1) // hold: passed held, one value per interval, with the first interval's
+        # samples before this block as the offset (no per-sample gains).
+        hold = cfg.noise.drive.hold
+        first, offset = divmod(k_first - 1, hold)
+        last = (k_first + w.size - 2) // hold
+        gain = self._interval_gains(first, last)
+        blk = prop.step(w, drive_error=gain, drive_error_hold=hold, drive_error_offset=offset)
         return blk.state, blk.force, blk.phi
 
     def _prop_now(self) -> Propagator:

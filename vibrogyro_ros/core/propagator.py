@@ -848,6 +848,7 @@ class Propagator:
         *,
         drive_error: ArrayLike | None = None,
         drive_error_hold: int = 1,
+        drive_error_offset: int = 0,
     ) -> Block:
         """Advance by ``len(omega_z)`` samples; ``omega_z[k]`` is Ωz at ``t + (k+1)·dt``.
 
@@ -858,12 +859,16 @@ class Propagator:
         costs two products per sample, not a new propagator per value. With
         ``drive_error_hold`` = h, ``drive_error`` holds one value per h samples (⌈N/h⌉
         values, the last one possibly over fewer), each held over its samples: the same as
-        repeating each value h times, without the per-sample array.
+        repeating each value h times, without the per-sample array. ``drive_error_offset``
+        = o (0 ≤ o < h) says the first hold began o samples before this step, so its value
+        covers only the first h − o samples (⌈(N + o)/h⌉ values): a caller stepping in
+        blocks that do not start on a hold passes the held values all the same.
         """
         w_new = self.params.check_rate(np.asarray(omega_z, dtype=np.float64).reshape(-1))
         n = int(w_new.shape[0])
         hold = self._check_drive_error_hold(drive_error_hold)
-        gain = self._check_drive_error(drive_error, -(-n // hold))
+        offset = self._check_drive_error_offset(drive_error_offset, hold)
+        gain = self._check_drive_error(drive_error, -(-(n + offset) // hold))
         k = np.arange(self.n_samples + 1, self.n_samples + n + 1, dtype=np.float64)
         t = self.t0 + k * self.dt
         w = np.concatenate(([self.omega_z], w_new))
@@ -875,7 +880,11 @@ class Propagator:
             nominal = _unit_carrier(
                 self.drive.omega, t0=self.t0, dt=self.dt, k0=self.n_samples + 1, n=n
             )
-            drive_state = nominal if gain is None else rotated_drive_state(nominal, gain, hold=hold)
+            drive_state = (
+                nominal
+                if gain is None
+                else rotated_drive_state(nominal, gain, hold=hold, offset=offset)
+            )
         if n == 0:
             state = np.empty((0, 4))
         elif self.path == "inertial":
@@ -884,7 +893,7 @@ class Propagator:
             state = self._step_complex(w, phi)
         else:
             state = self._step_general(
-                w, gain=gain, hold=hold, nominal=nominal, drive_state=drive_state
+                w, gain=gain, hold=hold, offset=offset, nominal=nominal, drive_state=drive_state
             )
         if self.drive is not None and drive_state is not None:
             force = self.drive.force_at_state(drive_state)
@@ -902,6 +911,18 @@ class Propagator:
         if isinstance(hold, bool) or not isinstance(hold, int | np.integer) or int(hold) < 1:
             raise ValueError(f"drive_error_hold: must be an integer >= 1, got {hold!r}")
         return int(hold)
+
+    @staticmethod
+    def _check_drive_error_offset(offset: object, hold: int) -> int:
+        if (
+            isinstance(offset, bool)
+            or not isinstance(offset, int | np.integer)
+            or not 0 <= int(offset) < hold
+        ):
+            raise ValueError(
+                f"drive_error_offset: must be an integer in [0, {hold}), got {offset!r}"
+            )
+        return int(offset)
 
     def _check_drive_error(self, drive_error: ArrayLike | None, n: int) -> ComplexArray | None:
         if drive_error is None:
@@ -1394,6 +1415,7 @@ class Propagator:
         *,
         gain: ComplexArray | None = None,
         hold: int = 1,
+        offset: int = 0,
         nominal: FloatArray | None = None,
         drive_state: FloatArray | None = None,
     ) -> FloatArray:
@@ -1427,7 +1449,7 @@ class Propagator:
                     # Sub-step starts: e^{iωt} at each sample's start, advanced by ωh.
                     offsets = np.exp(1j * self.drive.omega * h * (np.arange(sub) - sub))
                     fine_start = (nominal.view(np.complex128)[:, :1] * offsets[None, :]).reshape(-1)
-                    per_sample = gain if hold == 1 else np.repeat(gain, hold)[:n]
+                    per_sample = gain if hold == 1 else np.repeat(gain, hold)[offset : offset + n]
                     dcols, dmix = self._drive_input(steps, np.repeat(per_sample, sub), fine_start)
                     fine[:, :4] += np.einsum("kab,kb->ka", dmix, dcols)
                 q = scan_affine(steps, fine, q0)
