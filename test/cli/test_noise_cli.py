@@ -168,6 +168,11 @@ def test_cli_bench_prints_both_throughputs() -> None:
     out = json.loads(proc.stdout)
     assert out["noise_free_samples_per_s"] > 0 and out["all_noise_samples_per_s"] > 0
     assert "ratio" in out and out["target_ratio"] == 0.5
+    # sim_node's stream core, in its default blocks, beside the one-call simulator
+    assert out["stream_batch_samples"] == 320.0
+    assert out["ratio_stream"] == pytest.approx(
+        out["stream_all_noise_samples_per_cpu_s"] / out["stream_noise_free_samples_per_cpu_s"]
+    )
 
 
 @pytest.mark.parametrize(

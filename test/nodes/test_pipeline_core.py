@@ -14,6 +14,7 @@ from vibrogyro_ros.core.pipeline import (
     SimCore,
     identify_schedule,
     output_indices,
+    stream_bench,
 )
 
 
@@ -125,3 +126,15 @@ def test_estimator_core_gap_reinitializes_and_counts() -> None:
     assert np.all(np.abs(all_rates - 0.5) < 1e-9)
     with pytest.raises(ValueError, match="^rows"):
         est.feed(np.full((3, 7), np.nan))
+
+
+def test_stream_bench_runs_both_configurations_in_node_blocks() -> None:
+    out = stream_bench(n_samples=2000, repeats=1, batch_samples=500)
+    assert out["stream_noise_free_samples_per_cpu_s"] > 0
+    assert out["stream_all_noise_samples_per_cpu_s"] > 0
+    assert out["ratio_stream"] == pytest.approx(
+        out["stream_all_noise_samples_per_cpu_s"] / out["stream_noise_free_samples_per_cpu_s"]
+    )
+    assert out["stream_batch_samples"] == 500.0
+    with pytest.raises(ValueError, match="^n_samples:"):
+        stream_bench(n_samples=0)

@@ -42,6 +42,7 @@ from vibrogyro_ros.core.noise import (
     run_free,
 )
 from vibrogyro_ros.core.params import ResonatorParams
+from vibrogyro_ros.core.pipeline import stream_bench
 
 PRESET_DIR = Path(__file__).resolve().parents[1] / "config" / "presets"
 #: Parameters the presets add to sim_node's (proposed names for the ROS side, issue 5).
@@ -476,6 +477,8 @@ def run(args: argparse.Namespace) -> int:
             sys.stdout.write(proc.stdout)
             return 0
         result: dict[str, Any] = dict(bench(n_samples=args.bench_samples))
+        # The same sources through sim_node's stream core, in its default 320-sample blocks.
+        result.update(stream_bench(n_samples=max(320, args.bench_samples // 5)))
         result["blas_threads"] = 1
         print_json(result)
         return 0

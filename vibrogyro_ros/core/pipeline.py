@@ -22,7 +22,8 @@ Time rules (see the README, "ROS 2 interface"):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+import time
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -974,3 +975,68 @@ class EstimatorCore:
             return None
         result = common_triple(self._measured) if self._tests_done == len(tests) else None
         return IdentifyOutput(tests=tuple(released), result=result)
+
+
+def stream_bench(
+    *,
+    n_samples: int = 200_000,
+    repeats: int = 7,
+    batch_samples: int = 320,
+    omega_n: float = 2.0 * math.pi * 10e3,
+    quality: float = 5000.0,
+) -> dict[str, float]:
+    """Throughput of :class:`SimCore` (sim_node's simulator) with all sources on vs none.
+
+    The device and sources of :func:`vibrogyro_ros.core.noise.bench` (forced mode, constant
+    Ωz = 1 rad/s), run as sim_node runs them: ``next_block`` of ``batch_samples`` samples
+    (the node's default 320), each block's fixed cost included. Medians of ``repeats``
+    interleaved runs of CPU time; returns samples/s of both and their ratio.
+    """
+    if n_samples < 1 or repeats < 1 or batch_samples < 1:
+        raise ValueError("n_samples: and repeats, batch_samples must be >= 1")
+    eps = omega_n / quality
+    amp = 1e-6
+    base = SimConfig(
+        mode="forced",
+        omega_n=omega_n,
+        eps=eps,
+        samples_per_period=32,
+        batch_samples=batch_samples,
+        rate_source="parameter",
+        omega_z=1.0,
+        drive_amplitude=amp * eps * omega_n,
+        initial_state=(0.0, -amp, 0.0, 0.0),
+    )
+    noisy = replace(
+        base,
+        thermal_noise=True,
+        temperature=310.0,
+        mass=2e-9,
+        pickoff_position_density=1e-14,
+        pickoff_velocity_density=1e-14 * omega_n,
+        adc_position_lsb=1e-12,
+        adc_velocity_lsb=1e-12 * omega_n,
+        drive_amplitude_noise=1e-6,
+        drive_phase_noise=1e-6,
+        drive_noise_hold=16384,
+        reference_temperature=300.0,
+        temperature_coeff_omega_n=-30e-6,
+        temperature_coeff_eps=1e-3,
+    )
+    blocks = max(1, n_samples // batch_samples)
+    rates: dict[str, list[float]] = {"noise_free": [], "all_noise": []}
+    for _ in range(repeats):
+        for name, cfg in (("noise_free", base), ("all_noise", noisy)):
+            core = SimCore(config=cfg)
+            c0 = time.process_time()
+            done = 0
+            for _ in range(blocks):
+                blk = core.next_block()
+                done += 0 if blk is None else blk.t.shape[0]
+            rates[name].append(done / max(time.process_time() - c0, 1e-9))
+    out = {f"stream_{k}_samples_per_cpu_s": float(np.median(v)) for k, v in rates.items()}
+    out["ratio_stream"] = (
+        out["stream_all_noise_samples_per_cpu_s"] / out["stream_noise_free_samples_per_cpu_s"]
+    )
+    out["stream_batch_samples"] = float(batch_samples)
+    return out
