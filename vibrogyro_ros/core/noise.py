@@ -178,16 +178,17 @@ class PickoffNoise:
         return self.densities / math.sqrt(_check_dt(dt))
 
 
-def _scale_columns(a: FloatArray, factors: FloatArray) -> None:
+def _scale_columns(a: FloatArray, factors: tuple[float, ...]) -> None:
     """``a *= factors`` for a C-contiguous (N, 4) ``a``, as one flat pass.
 
     Broadcasting a (4,) row over (N, 4) runs numpy's inner loop four elements at a time
     (about 6 ns a row here); the flat product with the factors tiled costs 1 ns a row.
     """
     if a.flags.c_contiguous and a.shape[0] > 1:
-        a.reshape(-1)[:] *= _tiled(tuple(float(f) for f in factors), a.shape[0])
+        flat = a.reshape(-1)
+        np.multiply(flat, _tiled(factors, a.shape[0]), out=flat)
     else:
-        a *= factors
+        a *= np.array(factors)
 
 
 @lru_cache(maxsize=16)
@@ -246,7 +247,7 @@ def _scaled_draws(
     if sig[0] == sig[1] and sig[2] == sig[3]:
         return standard_normal(rng, shape, out=out, pair_scale=(float(sig[0]), float(sig[2])))
     res = standard_normal(rng, shape, out=out)
-    _scale_columns(res, sig)
+    _scale_columns(res, tuple(float(f) for f in sig))
     return res
 
 
@@ -304,9 +305,9 @@ def quantize(state: ArrayLike, adc: Quantizer, *, in_place: bool = False) -> Flo
     if pos > 0.0 and vel > 0.0 and out.flags.c_contiguous:
         # Both groups rounded: three contiguous passes with per-column factors (column
         # slices of an (N, 4) array are strided and cost 3× as much).
-        _scale_columns(out, np.array([1.0 / pos, 1.0 / pos, 1.0 / vel, 1.0 / vel]))
+        _scale_columns(out, (1.0 / pos, 1.0 / pos, 1.0 / vel, 1.0 / vel))
         np.rint(out, out=out)
-        _scale_columns(out, np.array([pos, pos, vel, vel]))
+        _scale_columns(out, (pos, pos, vel, vel))
     else:
         for cols, lsb in ((slice(0, 2), pos), (slice(2, 4), vel)):
             if lsb > 0.0:

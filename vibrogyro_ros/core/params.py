@@ -270,6 +270,8 @@ def rotated_drive_state(
         head = min(hold - offset, n) if offset else 0
         if head:
             np.multiply(c[:head], factor[0], out=out[:head])
+            if head == n:  # a short block inside one hold
+                return out.view(np.float64).reshape(-1, 2)
         body, rest, f = c[head:], out[head:], factor[1 if head else 0 :]
         full = body.shape[0] // hold
         np.multiply(

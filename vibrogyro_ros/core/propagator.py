@@ -1272,7 +1272,8 @@ class Propagator:
         p = self.params
         if self.thermal is None or self.rng is None or (p.c_xx == 0.0 and p.c_yy == 0.0):
             return None
-        mean = float(np.mean(w))
+        # np.mean's own sum and division, without its per-call overhead (asked per block).
+        mean = float(np.add.reduce(w)) / w.shape[0]
         slope = float(w[-1] - w[0]) / (self.dt * max(1, w.shape[0] - 1))
         root = self._memo(("noise", mean, slope), lambda: self._noise_root(mean, slope))
         return standard_normal(self.rng, (n, 4)), root
