@@ -396,6 +396,7 @@ def test_bench_reports_both_throughputs() -> None:
     assert out["ratio_wall_clock"] == pytest.approx(
         out["all_noise_samples_per_s"] / out["noise_free_samples_per_s"]
     )
+    assert out["ratio_repeat_min"] <= out["ratio_repeat_max"]
     # the floor: noise-free time plus the eight normals' time alone
     free_s = 1.0 / out["noise_free_samples_per_cpu_s"]
     assert out["normals_cpu_s_per_sample"] > 0

@@ -1127,6 +1127,8 @@ def bench(
     Ωz (``n_samples / 4`` samples), where the noise-free step is dearer.
     ``ratio_normals_only`` bounds ``ratio`` from above: the noise-free time plus only the
     time to draw the eight standard normals a sample that all-noise run needs.
+    ``ratio_repeat_min`` / ``ratio_repeat_max`` are the lowest and highest of the repeats'
+    own ratios (the machine's phases within one run).
 
     The forced mode of a 10 kHz device (drive on y, constant Ωz), ``n_samples`` per run.
     Returns samples/s of both, their ratio (issue 5 target ≥ 0.5) and the set-up.
@@ -1203,6 +1205,11 @@ def bench(
         out[f"{name}_samples_per_cpu_s"] = float(np.median(cpu_rates[name]))
     free_cpu = out["noise_free_samples_per_cpu_s"]
     out["ratio"] = out["all_noise_samples_per_cpu_s"] / free_cpu
+    # The spread: each repeat's own ratio (its two runs seconds apart, so a phase of the
+    # machine moves both), lowest and highest.
+    paired = [a / f for a, f in zip(cpu_rates["all_noise"], cpu_rates["noise_free"], strict=True)]
+    out["ratio_repeat_min"] = float(min(paired))
+    out["ratio_repeat_max"] = float(max(paired))
     out["ratio_drive_hold_1"] = out["all_noise_drive_hold_1_samples_per_cpu_s"] / free_cpu
     out["ratio_wall_clock"] = out["all_noise_samples_per_s"] / out["noise_free_samples_per_s"]
     out["ratio_varying_rate"] = (
