@@ -1179,14 +1179,19 @@ def bench(
     # The floor: the eight standard normals a sample that thermal noise (four, the exact
     # rank-4 increment) and pick-offs (four channels) need, drawn and nothing else.
     floor: list[float] = []
-    for r in range(repeats):
-        rng = np.random.default_rng(seed + r)
+    # One untimed round first: the first run of a process grows the heap and fills the
+    # caches (its noise-free run measured ~1.6x slower), which would flatter its ratio.
+    for r in range(-1, repeats):
+        # (the warm-up round r = -1 draws from its own seed, seed + repeats)
+        run_seed = seed + (r if r >= 0 else repeats)
+        rng = np.random.default_rng(run_seed)
         c0 = time.process_time()
         standard_normal(rng, (n_samples, 4))
         standard_normal(rng, (n_samples, 4))
-        floor.append(max(time.process_time() - c0, 1e-9) / n_samples)
+        if r >= 0:
+            floor.append(max(time.process_time() - c0, 1e-9) / n_samples)
         for name, cfg, profile in runs:
-            rng = np.random.default_rng(seed + r)
+            rng = np.random.default_rng(run_seed)
             t0, c0 = time.perf_counter(), time.process_time()
             simulate_record(
                 p,
@@ -1198,8 +1203,9 @@ def bench(
                 drive=drive,
             )
             c1, t1 = time.process_time(), time.perf_counter()
-            rates[name].append(profile.shape[0] / (t1 - t0))
-            cpu_rates[name].append(profile.shape[0] / max(c1 - c0, 1e-9))
+            if r >= 0:
+                rates[name].append(profile.shape[0] / (t1 - t0))
+                cpu_rates[name].append(profile.shape[0] / max(c1 - c0, 1e-9))
     for name, values in rates.items():
         out[f"{name}_samples_per_s"] = float(np.median(values))
         out[f"{name}_samples_per_cpu_s"] = float(np.median(cpu_rates[name]))

@@ -1025,7 +1025,7 @@ def stream_bench(
     )
     blocks = max(1, n_samples // batch_samples)
     rates: dict[str, list[float]] = {"noise_free": [], "all_noise": []}
-    for _ in range(repeats):
+    for r in range(-1, repeats):  # an untimed round first (the process's cold start)
         for name, cfg in (("noise_free", base), ("all_noise", noisy)):
             core = SimCore(config=cfg)
             c0 = time.process_time()
@@ -1033,7 +1033,8 @@ def stream_bench(
             for _ in range(blocks):
                 blk = core.next_block()
                 done += 0 if blk is None else blk.t.shape[0]
-            rates[name].append(done / max(time.process_time() - c0, 1e-9))
+            if r >= 0:
+                rates[name].append(done / max(time.process_time() - c0, 1e-9))
     out = {f"stream_{k}_samples_per_cpu_s": float(np.median(v)) for k, v in rates.items()}
     out["ratio_stream"] = (
         out["stream_all_noise_samples_per_cpu_s"] / out["stream_noise_free_samples_per_cpu_s"]
