@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from vibrogyro_ros.core.noise import PickoffNoise, bench_sources
 from vibrogyro_ros.core.pipeline import (
     EstimatorCore,
     EstimatorNodeConfig,
     SimConfig,
     SimCore,
+    _sim_noise_parameters,
     identify_schedule,
     output_indices,
     stream_bench,
@@ -138,3 +141,14 @@ def test_stream_bench_runs_both_configurations_in_node_blocks() -> None:
     assert out["stream_batch_samples"] == 500.0
     with pytest.raises(ValueError, match="^n_samples:"):
         stream_bench(n_samples=0)
+
+
+def test_sim_noise_parameters_invert_simconfig_noise() -> None:
+    # The stream bench's sources are the one-call bench's: SimConfig reads them back equal.
+    sources = bench_sources(omega_n=2.0 * math.pi * 10e3)
+    cfg = SimConfig(mode="forced", eps=1.0, **_sim_noise_parameters(sources))
+    assert cfg.noise == sources
+    with pytest.raises(ValueError, match="^pickoff:"):
+        _sim_noise_parameters(replace(sources, pickoff=PickoffNoise(y_position_density=1.0)))
+    with pytest.raises(ValueError, match="^temperature_ramp:"):
+        _sim_noise_parameters(replace(sources, temperature_ramp=1.0))

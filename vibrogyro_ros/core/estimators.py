@@ -131,7 +131,7 @@ from fractions import Fraction
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vibrogyro_ros.core.params import ResonatorParams
+from vibrogyro_ros.core.params import ResonatorParams, check_int
 from vibrogyro_ros.core.params import check_finite as _finite
 
 FloatArray = NDArray[np.float64]
@@ -230,14 +230,6 @@ def _check_params(params: object) -> ResonatorParams:
     return params
 
 
-def _check_int(name: str, value: object, lo: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise ValueError(f"{name}: must be an integer, got {value!r}")
-    if int(value) < lo:
-        raise ValueError(f"{name}: must be >= {lo}, got {value!r}")
-    return int(value)
-
-
 def _damping_split(p: ResonatorParams) -> float:
     """Difference of the principal damping rates, ε_x − ε_y of digest §7."""
     return math.hypot(p.c_xx - p.c_yy, 2.0 * p.c_xy)
@@ -308,10 +300,10 @@ class FreeEstimatorConfig:
     def __post_init__(self) -> None:
         p = _check_params(self.params)
         p.check_sample_step(self.dt, name="dt")
-        _check_int("poly_degree", self.poly_degree, 0)
+        check_int("poly_degree", self.poly_degree, 0)
         if self.poly_degree > 4:
             raise ValueError(f"poly_degree: must be <= 4, got {self.poly_degree!r}")
-        m = _check_int("decimation", self.decimation, self.poly_degree + 2)
+        m = check_int("decimation", self.decimation, self.poly_degree + 2)
         half = math.pi / p.omega_min
         if m * self.dt < half * (1.0 - 1e-9):
             raise ValueError(
@@ -325,7 +317,7 @@ class FreeEstimatorConfig:
         e = _finite("min_ellipticity", self.min_ellipticity)
         if not 0.0 <= e < 1.0:
             raise ValueError(f"min_ellipticity: must be in [0, 1), got {e!r}")
-        _check_int("start_window", self.start_window, 1)
+        check_int("start_window", self.start_window, 1)
         if not isinstance(self.kink_correction, bool):
             raise ValueError(f"kink_correction: must be a bool, got {self.kink_correction!r}")
         if not isinstance(self.angle_average, bool):
@@ -390,7 +382,7 @@ class ForcedEstimatorConfig:
             raise ValueError(f"drive_omega: must be finite and > 0, got {self.drive_omega!r}")
         if w * self.dt > math.pi / 4.0:
             raise ValueError("drive_omega: fewer than 8 samples per drive period")
-        m = _check_int("decimation", self.decimation, 3)
+        m = check_int("decimation", self.decimation, 3)
         if m * self.dt * w < 2.0 * math.pi * (1.0 - 1e-9):
             raise ValueError(
                 f"decimation: {m} samples span less than one drive period "

@@ -65,7 +65,7 @@ from vibrogyro_ros.core.limits import (
     thermal_arw,
     thermal_correlation_time,
 )
-from vibrogyro_ros.core.params import Drive, ResonatorParams, ThermalNoise, check_state
+from vibrogyro_ros.core.params import Drive, ResonatorParams, ThermalNoise, check_int, check_state
 from vibrogyro_ros.core.params import check_finite as _finite
 from vibrogyro_ros.core.params import check_nonneg as _nonneg
 from vibrogyro_ros.core.propagator import Propagator, unit_turn
@@ -314,16 +314,11 @@ def quantize(state: ArrayLike, adc: Quantizer, *, in_place: bool = False) -> Flo
                 v = out[:, cols]
                 np.rint(v / lsb, out=v)
                 v *= lsb
-    _clip(out, adc)
-    return out
-
-
-def _clip(out: FloatArray, adc: Quantizer) -> None:
-    """Saturate ``out`` (N, 4) in place at the ADC's full scales (none when infinite)."""
     pfs, vfs = adc.position_full_scale, adc.velocity_full_scale
     if math.isfinite(pfs) or math.isfinite(vfs):
         limit = np.array([pfs, pfs, vfs, vfs])
         np.clip(out, -limit, limit, out=out)
+    return out
 
 
 # --- drive amplitude / phase noise ------------------------------------------------------------
@@ -768,8 +763,6 @@ def simulate_record(
             blocks = [prop.step(w[k : k + kk], drive_error=held, drive_error_hold=hold)]
         else:
             thold = noise.temperature_hold
-            # Temperature segments need not start on a drive hold: per-sample values, once.
-            per_sample = None if held is None else np.repeat(held, hold)
             blocks = []
             for lo in range(k, k + kk, thold):
                 hi = min(lo + thold, k + kk)
@@ -792,8 +785,18 @@ def simulate_record(
                     thermal=seg_th,
                     rng=rng,
                 )
-                seg_gain = None if per_sample is None else per_sample[lo - k : hi - k]
-                blocks.append(prop.step(w[lo:hi], drive_error=seg_gain))
+                # A segment need not start on a drive hold: its holds, and the offset into
+                # the first (the block starts on one).
+                first, offset = divmod(lo - k, hold)
+                seg_gain = None if held is None else held[first : (hi - k - 1) // hold + 1]
+                blocks.append(
+                    prop.step(
+                        w[lo:hi],
+                        drive_error=seg_gain,
+                        drive_error_hold=hold,
+                        drive_error_offset=offset,
+                    )
+                )
         for blk in blocks:
             parts_t.append(blk.t)
             parts_s.append(blk.state)
@@ -817,12 +820,6 @@ def simulate_record(
 
 
 # --- experiments: a record through an estimator, beside its limits -----------------------
-
-
-def _check_int(name: str, value: object, lo: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or int(value) < lo:
-        raise ValueError(f"{name}: must be an integer >= {lo}, got {value!r}")
-    return int(value)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -870,10 +867,10 @@ class ForcedExperiment:
         if a <= 0.0:
             raise ValueError(f"amplitude: must be > 0, got {self.amplitude!r}")
         _finite("rate", self.rate)
-        _check_int("samples_per_period", self.samples_per_period, 8)
-        _check_int("periods", self.periods, 4)
+        check_int("samples_per_period", self.samples_per_period, 8)
+        check_int("periods", self.periods, 4)
         if self.decimation is not None:
-            _check_int("decimation", self.decimation, self.samples_per_period)
+            check_int("decimation", self.decimation, self.samples_per_period)
 
     @property
     def omega(self) -> float:
@@ -1028,9 +1025,9 @@ class FreeExperiment:
             raise ValueError(f"a: must be > 0, got {self.a!r}")
         _nonneg("b", self.b)
         _finite("rate", self.rate)
-        _check_int("samples_per_period", self.samples_per_period, 8)
-        _check_int("periods", self.periods, 4)
-        _check_int("still_periods", self.still_periods, 1)
+        check_int("samples_per_period", self.samples_per_period, 8)
+        check_int("periods", self.periods, 4)
+        check_int("still_periods", self.still_periods, 1)
         if self.still_periods >= self.periods:
             raise ValueError("still_periods: must be shorter than periods")
 
@@ -1111,6 +1108,23 @@ def run_free(exp: FreeExperiment, noise: NoiseConfig, rng: np.random.Generator) 
 # --- benchmark -----------------------------------------------------------------------------
 
 
+def bench_sources(*, omega_n: float) -> NoiseConfig:
+    """Every error source on, as :func:`bench` (and ``pipeline.stream_bench``) run them."""
+    return NoiseConfig(
+        thermal=True,
+        temperature=310.0,
+        mass=2e-9,
+        pickoff=PickoffNoise(position_density=1e-14, velocity_density=1e-14 * omega_n),
+        adc=Quantizer(position_lsb=1e-12, velocity_lsb=1e-12 * omega_n),
+        # Held over 16384 samples (Nyquist 10 Hz): white over the resonator's rate
+        # bandwidth ε/(4π) ≈ 1 Hz, which is all the drive noise can reach.
+        drive=DriveNoise(amplitude_density=1e-6, phase_density=1e-6, hold=16384),
+        temperature_model=TemperatureModel(
+            reference_temperature=300.0, omega_n_coefficient=-30e-6, eps_coefficient=1e-3
+        ),
+    )
+
+
 def bench(
     *,
     n_samples: int = 1_000_000,
@@ -1141,19 +1155,7 @@ def bench(
     amp = 1e-6
     drive = Drive.forced_y(omega=omega_n, f=amp * eps * omega_n)
     w = np.full(n_samples, 1.0)
-    all_on = NoiseConfig(
-        thermal=True,
-        temperature=310.0,
-        mass=2e-9,
-        pickoff=PickoffNoise(position_density=1e-14, velocity_density=1e-14 * omega_n),
-        adc=Quantizer(position_lsb=1e-12, velocity_lsb=1e-12 * omega_n),
-        # Held over 16384 samples (Nyquist 10 Hz): white over the resonator's rate
-        # bandwidth ε/(4π) ≈ 1 Hz, which is all the drive noise can reach.
-        drive=DriveNoise(amplitude_density=1e-6, phase_density=1e-6, hold=16384),
-        temperature_model=TemperatureModel(
-            reference_temperature=300.0, omega_n_coefficient=-30e-6, eps_coefficient=1e-3
-        ),
-    )
+    all_on = bench_sources(omega_n=omega_n)
     # The same with the drive errors drawn every sample (white up to Nyquist): two more
     # draws and a complex exponential per sample.
     per_sample = replace(all_on, drive=replace(all_on.drive, hold=1))

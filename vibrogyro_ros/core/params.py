@@ -40,6 +40,16 @@ def check_nonneg(name: str, value: float) -> float:
     return v
 
 
+def check_int(name: str, value: object, lo: int) -> int:
+    """Return ``value`` as an int; ``ValueError`` naming ``name`` unless an integer >= ``lo``.
+
+    Python and numpy integers pass; a bool (an int subclass) does not.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or int(value) < lo:
+        raise ValueError(f"{name}: must be an integer >= {lo}, got {value!r}")
+    return int(value)
+
+
 def check_positive(name: str, value: float) -> float:
     """Return ``value`` as a float; ``ValueError`` naming ``name`` unless finite and > 0."""
     v = check_finite(name, value)

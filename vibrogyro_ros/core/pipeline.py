@@ -25,6 +25,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -48,6 +49,7 @@ from vibrogyro_ros.core.noise import (
     PickoffNoise,
     Quantizer,
     TemperatureModel,
+    bench_sources,
     drive_gains,
     drive_perturbations,
     measure,
@@ -625,20 +627,6 @@ class SimCore:
         out: ComplexArray = self._gains[first - self._gain0 : last - self._gain0 + 1]
         return out
 
-    def _drive_gains(self, k: NDArray[np.int64]) -> ComplexArray:
-        """Drive errors of samples ``k`` (increasing), one per sample.
-
-        Sample ``k`` is reached by the step of hold interval ``(k − 1) // hold`` (sample 0
-        belongs to interval 0).
-        """
-        hold = self.config.noise.drive.hold
-        j = np.maximum(k - 1, 0) // hold
-        if not j.size:
-            return np.zeros(0, dtype=np.complex128)
-        held = self._interval_gains(int(j[0]), int(j[-1]))
-        out: ComplexArray = held[j - int(j[0])]
-        return out
-
     def _step(self, w: FloatArray, *, k_first: int) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Integrate the steps into samples ``k_first …`` (Ωz ``w`` there): state, force, φ."""
         cfg = self.config
@@ -694,7 +682,7 @@ class SimCore:
             if prop.drive is not None:
                 noisy = cfg.drive_noisy and self._drive is not None
                 # the force of sample 0 is hold interval 0's, as the first step's
-                g0 = self._drive_gains(np.zeros(1, dtype=np.int64)) if noisy else None
+                g0 = self._interval_gains(0, 0) if noisy else None
                 f0 = prop.drive.force(times[:1], gain=g0)
             st, fo, ph = self._step(w[1:], k_first=1)
             s0 = check_state(cfg.initial_state)[None, :]
@@ -977,6 +965,36 @@ class EstimatorCore:
         return IdentifyOutput(tests=tuple(released), result=result)
 
 
+def _sim_noise_parameters(noise: NoiseConfig) -> dict[str, Any]:
+    """sim_node's noise parameters for a core :class:`NoiseConfig`.
+
+    The inverse of :attr:`SimConfig.noise`; ValueError for what sim_node cannot express.
+    """
+    p = noise.pickoff
+    if p.y_position_density is not None or p.y_velocity_density is not None:
+        raise ValueError("pickoff: sim_node has no separate y densities")
+    if noise.temperature_ramp != 0.0:
+        raise ValueError("temperature_ramp: sim_node has no temperature ramp")
+    out: dict[str, Any] = {
+        "thermal_noise": noise.thermal,
+        "temperature": noise.temperature,
+        "mass": noise.mass,
+    }
+    parts = (
+        (p, _PICKOFF_NAMES),
+        (noise.adc, _ADC_NAMES),
+        (noise.drive, _DRIVE_NAMES),
+        (noise.temperature_model, _TEMPERATURE_NAMES),
+    )
+    for part, names in parts:
+        for name, param in names.items():
+            if hasattr(part, name):
+                value = getattr(part, name)
+                # A ROS parameter cannot hold inf: full scale 0 means "none" (_full_scale).
+                out[param] = 0.0 if value == math.inf else value
+    return out
+
+
 def stream_bench(
     *,
     n_samples: int = 200_000,
@@ -1007,22 +1025,7 @@ def stream_bench(
         drive_amplitude=amp * eps * omega_n,
         initial_state=(0.0, -amp, 0.0, 0.0),
     )
-    noisy = replace(
-        base,
-        thermal_noise=True,
-        temperature=310.0,
-        mass=2e-9,
-        pickoff_position_density=1e-14,
-        pickoff_velocity_density=1e-14 * omega_n,
-        adc_position_lsb=1e-12,
-        adc_velocity_lsb=1e-12 * omega_n,
-        drive_amplitude_noise=1e-6,
-        drive_phase_noise=1e-6,
-        drive_noise_hold=16384,
-        reference_temperature=300.0,
-        temperature_coeff_omega_n=-30e-6,
-        temperature_coeff_eps=1e-3,
-    )
+    noisy = replace(base, **_sim_noise_parameters(bench_sources(omega_n=omega_n)))
     blocks = max(1, n_samples // batch_samples)
     rates: dict[str, list[float]] = {"noise_free": [], "all_noise": []}
     for r in range(-1, repeats):  # an untimed round first (the process's cold start)

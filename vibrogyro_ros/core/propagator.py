@@ -53,6 +53,7 @@ from vibrogyro_ros.core.params import (
     Drive,
     ResonatorParams,
     ThermalNoise,
+    check_int,
     check_state,
     check_time_grid,
     rotated_drive_state,
@@ -866,8 +867,12 @@ class Propagator:
         """
         w_new = self.params.check_rate(np.asarray(omega_z, dtype=np.float64).reshape(-1))
         n = int(w_new.shape[0])
-        hold = self._check_drive_error_hold(drive_error_hold)
-        offset = self._check_drive_error_offset(drive_error_offset, hold)
+        hold = check_int("drive_error_hold", drive_error_hold, 1)
+        offset = check_int("drive_error_offset", drive_error_offset, 0)
+        if offset >= hold:
+            raise ValueError(
+                f"drive_error_offset: must be < drive_error_hold ({hold}), got {offset!r}"
+            )
         gain = self._check_drive_error(drive_error, -(-(n + offset) // hold))
         k = np.arange(self.n_samples + 1, self.n_samples + n + 1, dtype=np.float64)
         t = self.t0 + k * self.dt
@@ -905,24 +910,6 @@ class Propagator:
             self.phi = float(phi[-1])
             self.n_samples += n
         return Block(t=t, state=state, omega_z=w_new, phi=phi, force=force)
-
-    @staticmethod
-    def _check_drive_error_hold(hold: object) -> int:
-        if isinstance(hold, bool) or not isinstance(hold, int | np.integer) or int(hold) < 1:
-            raise ValueError(f"drive_error_hold: must be an integer >= 1, got {hold!r}")
-        return int(hold)
-
-    @staticmethod
-    def _check_drive_error_offset(offset: object, hold: int) -> int:
-        if (
-            isinstance(offset, bool)
-            or not isinstance(offset, int | np.integer)
-            or not 0 <= int(offset) < hold
-        ):
-            raise ValueError(
-                f"drive_error_offset: must be an integer in [0, {hold}), got {offset!r}"
-            )
-        return int(offset)
 
     def _check_drive_error(self, drive_error: ArrayLike | None, n: int) -> ComplexArray | None:
         if drive_error is None:
