@@ -1,4 +1,7 @@
-"""Box–Muller draws: the N(0, 1) law (KS, moments, tails), independence, determinism, scaling."""
+"""Box–Muller draws: the N(0, 1) law (KS, moments, tails), independence, determinism, scaling.
+
+And :class:`NormalStream`: the same sequence as one large draw, however it is asked for.
+"""
 
 from __future__ import annotations
 
@@ -6,9 +9,11 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats
 
-from vibrogyro_ros.core.gaussian import MAX_RADIUS, standard_normal
+from vibrogyro_ros.core.gaussian import MAX_RADIUS, NormalStream, draw_normal, standard_normal
 
 N = 2_000_000
 
@@ -116,3 +121,45 @@ def test_one_word_per_pair_of_the_stream():
     ref = np.random.default_rng(5)
     ref.bit_generator.random_raw(500)
     assert rng.bit_generator.random_raw(3).tolist() == ref.bit_generator.random_raw(3).tolist()
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    sizes=st.lists(st.integers(min_value=0, max_value=300), min_size=1, max_size=25),
+    chunk=st.sampled_from([2, 6, 64, 256]),
+)
+def test_a_stream_hands_out_one_large_draw_in_order(sizes, chunk):
+    # Any request sizes, odd ones and ones longer than the chunk included: the pieces,
+    # concatenated, are the single draw of their total from the same seed.
+    stream = NormalStream(np.random.default_rng(17), chunk=chunk)
+    parts = [stream.normal(k) for k in sizes]
+    total = sum(sizes)
+    # the whole draw is even-sized; its first `total` values are the stream's
+    whole = standard_normal(np.random.default_rng(17), total + total % 2)[:total]
+    assert np.array_equal(np.concatenate(parts), whole)
+
+
+def test_a_stream_fills_shapes_and_out_and_refuses_bad_input():
+    stream = NormalStream(np.random.default_rng(4), chunk=8)
+    a = stream.normal((3, 4))
+    out = np.empty((5, 2))
+    b = stream.normal((5, 2), out=out)
+    assert b is out and a.shape == (3, 4)
+    whole = standard_normal(np.random.default_rng(4), 22)
+    assert np.array_equal(np.concatenate((a.ravel(), b.ravel())), whole)
+    # draw_normal dispatches: a stream continues itself, a Generator draws afresh
+    after = standard_normal(np.random.default_rng(4), 24)[22:]
+    assert np.array_equal(draw_normal(stream, 2), after)
+    fresh = standard_normal(np.random.default_rng(9), (2, 2))
+    assert np.array_equal(draw_normal(np.random.default_rng(9), (2, 2)), fresh)
+    with pytest.raises(ValueError, match="^rng:"):
+        NormalStream(np.random.PCG64(1))  # a bit generator, not a Generator
+    for chunk in (0, 1, 7, 2.0, True):
+        with pytest.raises(ValueError, match="^chunk:"):
+            NormalStream(np.random.default_rng(1), chunk=chunk)
+    with pytest.raises(ValueError, match="^shape:"):
+        stream.normal((-1, 4))
+    with pytest.raises(ValueError, match="^out:"):
+        stream.normal((2, 2), out=np.empty((2, 2), dtype=np.float32))
+    with pytest.raises(ValueError, match="^out:"):
+        stream.normal((2, 2), out=np.empty((4, 2))[::2])

@@ -69,7 +69,7 @@ def test_default_path_is_the_noise_free_simulation_bit_for_bit() -> None:
     a, b = _blocks(base), []
     while (blk := core.next_block()) is not None:
         b.append(blk)
-    assert core._rng is None  # no generator was ever created
+    assert core._noise is None  # no random stream was ever created
     for x, y in zip(a, b, strict=True):
         assert x.true_state is None and y.true_state is None
         for name in ("t", "state", "force", "omega", "phi"):
@@ -195,6 +195,36 @@ def test_same_seed_same_batches_whatever_the_knot_arrival() -> None:
     c = run(replace(cfg, noise_seed=12), 7)
     assert not np.array_equal(_stack(a, "state"), _stack(c, "state"))
     assert not np.array_equal(_stack(a, "truth"), _stack(c, "truth"))
+
+
+def test_the_noise_does_not_depend_on_the_batch_size() -> None:
+    """320- and 77-sample blocks get the same draws.
+
+    Each source has its own stream, consumed in sample order. The states agree to the
+    filter's rounding (which depends on the block split); another seed moves them by the
+    noise itself.
+    """
+    kw = {
+        **FORCED,
+        "thermal_noise": True,
+        "mass": 1e-12,
+        "pickoff_position_density": 1e-9,
+        "pickoff_velocity_density": 1e-7,
+        "drive_amplitude_noise": 1e-3,
+        "drive_phase_noise": 1e-3,
+        "drive_noise_hold": 100,
+        "noise_seed": 21,
+    }
+    a = _blocks(SimConfig(**kw))  # type: ignore[arg-type]
+    b = _blocks(SimConfig(**{**kw, "batch_samples": 77}))  # type: ignore[arg-type]
+    c = _blocks(SimConfig(**{**kw, "noise_seed": 22}))  # type: ignore[arg-type]
+    assert np.array_equal(_stack(a, "t"), _stack(b, "t"))
+    for what in ("truth", "state"):
+        sa, sb, sc = (_stack(x, what) for x in (a, b, c))
+        scale = np.max(np.abs(sa), axis=0)
+        assert np.all(np.max(np.abs(sa - sb), axis=0) < 1e-12 * scale), what
+        # the noise itself: orders of magnitude above that rounding
+        assert np.all(np.max(np.abs(sa - sc), axis=0) > 1e-6 * scale), what
 
 
 def test_thermal_motion_has_the_equipartition_variance() -> None:

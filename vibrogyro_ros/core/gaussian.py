@@ -27,6 +27,12 @@ the words.) The draws are a deterministic function of ``rng``'s stream.
 
 A caller that scales the draws at once (the pick-off noise, its σ and the ADC's step) passes
 per-pair factors, folded into the radius pass at no cost.
+
+A consumer that asks for a few hundred draws at a time (sim_node's blocks) pays numpy's
+per-call cost of every pass, about 20 µs a call on the benchmark machine against 5 µs for
+the arithmetic of 1280 draws. :class:`NormalStream` draws a chunk at a time and hands the
+draws out in order: the same sequence as one large :func:`standard_normal` call, however
+the requests are sized.
 """
 
 from __future__ import annotations
@@ -39,6 +45,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+
+#: Draws a :class:`NormalStream` makes at a time (128 kB): about a dozen of sim_node's
+#: 320-sample blocks of four channels share one call's fixed cost.
+STREAM_CHUNK = 1 << 14
 
 _ANGLE_BITS = 20
 _RADIUS_BITS = 64 - _ANGLE_BITS
@@ -140,3 +150,63 @@ def _box_muller(rng: np.random.Generator, buf: FloatArray, r2: NDArray[np.float3
     np.cos(theta, out=trig)
     trig *= v
     buf[0::2] = trig
+
+
+class NormalStream:
+    """N(0, 1) draws of one Generator, made :data:`STREAM_CHUNK` at a time, handed out in order.
+
+    The draws handed out, concatenated, are ``standard_normal(rng, total)`` (the same
+    values, the same words of ``rng``) whatever the sizes of the requests, odd ones included:
+    a consumer's results do not depend on how it splits its work. The Generator is the
+    stream's own: drawing from it elsewhere would take words the buffer has not handed out.
+    """
+
+    def __init__(self, rng: np.random.Generator, *, chunk: int = STREAM_CHUNK) -> None:
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng: must be a numpy.random.Generator, got {type(rng).__name__}")
+        if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 2 or chunk % 2:
+            raise ValueError(f"chunk: must be an even int >= 2, got {chunk!r}")
+        self.rng = rng
+        self._chunk = chunk
+        self._buf = np.empty(0)
+        self._pos = 0
+
+    def normal(self, shape: int | tuple[int, ...], *, out: FloatArray | None = None) -> FloatArray:
+        """The stream's next draws, in a new float64 array of ``shape`` (or into ``out``)."""
+        dims = (shape,) if isinstance(shape, int) else tuple(shape)
+        if any(d < 0 for d in dims):
+            raise ValueError(f"shape: dimensions must be >= 0, got {shape!r}")
+        if out is not None and (
+            out.dtype != np.float64 or out.shape != dims or not out.flags.c_contiguous
+        ):
+            raise ValueError("out: must be C-contiguous float64 of the requested shape")
+        res = np.empty(dims) if out is None else out
+        flat = res.reshape(-1)
+        need = flat.shape[0]
+        done = min(need, self._buf.shape[0] - self._pos)
+        flat[:done] = self._buf[self._pos : self._pos + done]
+        self._pos += done
+        # The buffer is spent (it ends on a pair): a long request's even part comes
+        # straight from the Generator, which continues the same sequence.
+        direct = (need - done) // 2 * 2 if need - done >= self._chunk else 0
+        if direct:
+            standard_normal(self.rng, direct, out=flat[done : done + direct])
+            done += direct
+        if done < need:
+            self._buf = standard_normal(self.rng, self._chunk)
+            self._pos = need - done
+            flat[done:] = self._buf[: self._pos]
+        return res
+
+
+#: Where noise sources take their normals: a Generator (drawn per request) or a stream.
+NormalSource = np.random.Generator | NormalStream
+
+
+def draw_normal(
+    source: NormalSource, shape: int | tuple[int, ...], *, out: FloatArray | None = None
+) -> FloatArray:
+    """N(0, 1) draws from ``source``: :func:`standard_normal` or :meth:`NormalStream.normal`."""
+    if isinstance(source, NormalStream):
+        return source.normal(shape, out=out)
+    return standard_normal(source, shape, out=out)

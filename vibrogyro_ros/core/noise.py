@@ -57,7 +57,7 @@ from vibrogyro_ros.core.estimators import (
     FreeEstimatorConfig,
     FreeOscillationEstimator,
 )
-from vibrogyro_ros.core.gaussian import standard_normal
+from vibrogyro_ros.core.gaussian import NormalSource, NormalStream, draw_normal, standard_normal
 from vibrogyro_ros.core.limits import (
     forced_crb_arw,
     free_angle_crb,
@@ -107,6 +107,14 @@ def _positive_or_inf(name: str, value: float) -> float:
 def _check_generator(rng: object) -> np.random.Generator:
     if not isinstance(rng, np.random.Generator):
         raise ValueError(f"rng: must be a numpy.random.Generator, got {type(rng).__name__}")
+    return rng
+
+
+def _check_source(rng: object) -> NormalSource:
+    if not isinstance(rng, (np.random.Generator, NormalStream)):
+        raise ValueError(
+            f"rng: must be a numpy.random.Generator or a NormalStream, got {type(rng).__name__}"
+        )
     return rng
 
 
@@ -203,7 +211,7 @@ def add_pickoff_noise(
     noise: PickoffNoise,
     *,
     dt: float,
-    rng: np.random.Generator,
+    rng: NormalSource,
     out: FloatArray | None = None,
 ) -> FloatArray:
     """Measured state: ``state`` (N, 4) plus white pick-off noise of the given densities.
@@ -212,7 +220,7 @@ def add_pickoff_noise(
     ``out`` (C-contiguous (N, 4) float64, not ``state``) receives the result.
     """
     s = _as_states(state)
-    _check_generator(rng)
+    _check_source(rng)
     sig = noise.sigmas(dt=dt)
     cols = [j for j in range(4) if sig[j] > 0.0]
     if out is not None and (out.shape != s.shape or not out.flags.c_contiguous):
@@ -226,14 +234,14 @@ def add_pickoff_noise(
     if out is not None:
         res[:] = s
     if cols and s.shape[0]:
-        g = standard_normal(rng, (s.shape[0], len(cols)))
+        g = draw_normal(rng, (s.shape[0], len(cols)))
         g *= sig[cols]
         res[:, cols] += g
     return res
 
 
 def _scaled_draws(
-    rng: np.random.Generator,
+    rng: NormalSource,
     shape: tuple[int, ...],
     sig: FloatArray,
     *,
@@ -244,9 +252,9 @@ def _scaled_draws(
     With x, y (ẋ, ẏ) alike the scale rides in the Box–Muller radius (the pairs are (x, y)
     and (ẋ, ẏ)) instead of a pass of its own.
     """
-    if sig[0] == sig[1] and sig[2] == sig[3]:
+    if isinstance(rng, np.random.Generator) and sig[0] == sig[1] and sig[2] == sig[3]:
         return standard_normal(rng, shape, out=out, pair_scale=(float(sig[0]), float(sig[2])))
-    res = standard_normal(rng, shape, out=out)
+    res = draw_normal(rng, shape, out=out)
     _scale_columns(res, tuple(float(f) for f in sig))
     return res
 
@@ -674,7 +682,7 @@ def measure(
     noise: NoiseConfig,
     *,
     dt: float,
-    rng: np.random.Generator,
+    rng: NormalSource,
 ) -> FloatArray:
     """What the instrument reads for a true state (N, 4): pick-off noise, then the ADC."""
     s = _as_states(state)

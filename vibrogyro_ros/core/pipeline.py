@@ -38,6 +38,7 @@ from vibrogyro_ros.core.estimators import (
     FreeEstimatorConfig,
     FreeOscillationEstimator,
 )
+from vibrogyro_ros.core.gaussian import NormalStream
 from vibrogyro_ros.core.identification import (
     CandidateSet,
     PaperResult,
@@ -197,9 +198,9 @@ class SimConfig:
         thermomechanical force noise of the fluctuation–dissipation theorem in the
         propagator (one-sided PSD ``4 k_B T ε / m`` per axis, exact per step).
     noise_seed
-        Seed of the run's one :class:`numpy.random.Generator` (every random source draws
-        from it in a fixed order per block, so the same parameters and seed give the same
-        batches whatever DDS does).
+        Seed of the run's random streams, one per source (:class:`RunNoise`): the same
+        parameters and seed give the same batches whatever DDS does, and whatever the
+        batch size.
     pickoff_position_density, pickoff_velocity_density
         White pick-off noise on x, y and on ẋ, ẏ, two-sided densities (m/√Hz, m/s/√Hz).
     adc_position_lsb, adc_velocity_lsb, adc_position_full_scale, adc_velocity_full_scale
@@ -579,17 +580,40 @@ class SimBlock:
         return self.state if self.true_state is None else self.true_state
 
 
+@dataclass(frozen=True, kw_only=True)
+class RunNoise:
+    """The random streams of one simulated run: thermal force, pick-offs, drive errors.
+
+    Three independent children of ``SeedSequence(noise_seed)`` (numpy's way to split one
+    seed into streams that do not overlap). The thermal and pick-off normals come from
+    :class:`NormalStream` buffers, so sim_node's short blocks share the fixed cost of a
+    draw; the drive errors, one pair per hold interval, straight from their Generator.
+    """
+
+    thermal: NormalStream
+    pickoff: NormalStream
+    drive: np.random.Generator
+
+    @classmethod
+    def from_seed(cls, seed: int) -> RunNoise:
+        """The run's streams for ``noise_seed``."""
+        thermal, pickoff, drive = (
+            np.random.default_rng(child) for child in np.random.SeedSequence(seed).spawn(3)
+        )
+        return cls(thermal=NormalStream(thermal), pickoff=NormalStream(pickoff), drive=drive)
+
+
 @dataclass(kw_only=True)
 class SimCore:
     """The simulator as a stream: knots and clock in, gap-free blocks out.
 
     Mutable stream state owned by one node; the configuration is frozen.
 
-    Randomness: one :class:`numpy.random.Generator` per run, ``default_rng(noise_seed)``,
-    created when a source first needs it. Per block the draws come in a fixed order (the
-    drive-noise hold values and the thermal force noise as the steps are integrated, then
-    the pick-off noise of the block's samples), and the blocks are a pure function of the
-    parameters, so the same parameters and seed give the same batches whatever DDS does.
+    Randomness: one independent stream per source, spawned from ``noise_seed``
+    (:class:`RunNoise`) when a source first needs it. Each stream is consumed in the
+    samples' order, so the blocks are a pure function of the parameters: the same
+    parameters and seed give the same samples whatever DDS does, and whatever the batch
+    size (tested), since no source's draws depend on how many another one took.
     """
 
     config: SimConfig
@@ -599,7 +623,7 @@ class SimCore:
     _test: int = 0
     _started: bool = False
     _n: int = 0  # samples published
-    _rng: np.random.Generator | None = None
+    _noise: RunNoise | None = None
     _drive: Drive | None = None  # nominal drive of the current segment
     # drive errors of hold intervals _gain0, _gain0 + 1, ... (the ones drawn, not yet done)
     _gains: ComplexArray = field(default_factory=lambda: np.zeros(0, dtype=np.complex128))
@@ -629,11 +653,11 @@ class SimCore:
         # sample k at k·dt (no accumulated round-off), as the Propagator's own times
         return k * self.config.dt
 
-    def _generator(self) -> np.random.Generator:
+    def _sources(self) -> RunNoise:
         # created on first use only: a noise-free run never owns (or draws from) one
-        if self._rng is None:
-            self._rng = np.random.default_rng(self.config.noise_seed)
-        return self._rng
+        if self._noise is None:
+            self._noise = RunNoise.from_seed(self.config.noise_seed)
+        return self._noise
 
     def _propagator(
         self,
@@ -656,7 +680,7 @@ class SimCore:
             phi0=phi0,
             drive=drive,
             thermal=thermal,
-            rng=self._generator() if thermal is not None else None,
+            rng=self._sources().thermal if thermal is not None else None,
         )
 
     def _continue(self, drive: Drive | None) -> None:
@@ -672,7 +696,7 @@ class SimCore:
 
         Only parameters that keep the time grid may change (damping, drive, constant rate,
         temperature): a different ``dt``, mode, batch size, schedule or noise seed raises
-        ValueError (the node declares those read-only). The run's Generator carries on.
+        ValueError (the node declares those read-only). The run's random streams carry on.
         """
         old = self.config
         for name in ("mode", "samples_per_period", "batch_samples", "rate_source", "noise_seed"):
@@ -725,7 +749,7 @@ class SimCore:
         drawn = self._gain0 + self._gains.shape[0] - 1  # last interval drawn so far
         if last > drawn:  # draw the missing ones, in order
             alpha, beta = drive_perturbations(
-                cfg.noise.drive, n_holds=last - drawn, dt=cfg.dt, rng=self._generator()
+                cfg.noise.drive, n_holds=last - drawn, dt=cfg.dt, rng=self._sources().drive
             )
             self._gains = np.concatenate((self._gains, drive_gains(alpha, beta)))
         if first > self._gain0:  # earlier intervals are done with
@@ -810,7 +834,7 @@ class SimCore:
         if not cfg.measures:
             return SimBlock(t=times, state=state, force=force, omega=omega, phi=phi)
         # what the instrument reads: pick-off noise, then the ADC (the truth stays here)
-        read = measure(state, cfg.noise, dt=cfg.dt, rng=self._generator())
+        read = measure(state, cfg.noise, dt=cfg.dt, rng=self._sources().pickoff)
         return SimBlock(t=times, state=read, force=force, omega=omega, phi=phi, true_state=state)
 
 

@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg.blas import dgemm as _dgemm
 
-from vibrogyro_ros.core.gaussian import standard_normal
+from vibrogyro_ros.core.gaussian import NormalSource, NormalStream, draw_normal
 from vibrogyro_ros.core.params import (
     Drive,
     ResonatorParams,
@@ -793,7 +793,9 @@ class Propagator:
         Thermomechanical force noise (fluctuation–dissipation), or ``None``. It needs
         damping (undamped resonators are noise-free) and an ``rng``.
     rng
-        Random generator for the noise; required with ``thermal`` (no hidden seeds).
+        Source of the thermal draws: a Generator, or a
+        :class:`~vibrogyro_ros.core.gaussian.NormalStream` (one stream shared by the
+        propagators of a run); required with ``thermal`` (no hidden seeds).
     rtol
         Target local relative error of the Magnus steps (``complex``/``general`` paths
         with varying Ωz); the ``inertial`` path and constant-Ωz blocks are exact.
@@ -810,7 +812,7 @@ class Propagator:
         phi0: float = 0.0,
         drive: Drive | None = None,
         thermal: ThermalNoise | None = None,
-        rng: np.random.Generator | None = None,
+        rng: NormalSource | None = None,
         rtol: float = 1e-13,
     ) -> None:
         self.params = params
@@ -830,6 +832,10 @@ class Propagator:
         self.thermal = thermal
         if thermal is not None and rng is None:
             raise ValueError("rng: a numpy.random.Generator is required with thermal noise")
+        if rng is not None and not isinstance(rng, (np.random.Generator, NormalStream)):
+            raise ValueError(
+                f"rng: must be a numpy.random.Generator or a NormalStream, got {type(rng).__name__}"
+            )
         self.rng = rng
         self.n_samples = 0
         self.path: Path = self._select_path()
@@ -1087,7 +1093,7 @@ class Propagator:
         density = np.array([[2.0 * self.thermal.two_sided_density(eps)]], dtype=np.complex128)
         scale = np.array([self.params.omega_n, 1.0])
         root = _sqrt_psd(noise_covariance(a, b, density, self.dt, scale=scale))
-        g = standard_normal(self.rng, (n, 4))
+        g = draw_normal(self.rng, (n, 4))
         u0 = (g[:, 0] + 1j * g[:, 1]) * math.sqrt(0.5)
         u1 = (g[:, 2] + 1j * g[:, 3]) * math.sqrt(0.5)
         return root[0, 0] * u0 + root[0, 1] * u1, root[1, 0] * u0 + root[1, 1] * u1
@@ -1263,7 +1269,7 @@ class Propagator:
         mean = float(np.add.reduce(w)) / w.shape[0]
         slope = float(w[-1] - w[0]) / (self.dt * max(1, w.shape[0] - 1))
         root = self._memo(("noise", mean, slope), lambda: self._noise_root(mean, slope))
-        return standard_normal(self.rng, (n, 4)), root
+        return draw_normal(self.rng, (n, 4)), root
 
     def _constant_step(self, rate: float) -> FloatArray:
         """Exact one-sample exponential of the augmented system at a constant rate."""

@@ -209,8 +209,8 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         name="noise_seed",
         default=_D.noise_seed,
-        description="Seed of the run's one random generator (same parameters and seed: same "
-        "batches)",
+        description="Seed of the run's random streams, one per noise source (same parameters "
+        "and seed: same batches, whatever the batch size)",
         lo=0,
         hi=2**31 - 1,
         read_only=True,
