@@ -30,6 +30,10 @@
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>
+  <!-- the MCAP tests' independent readers; these two and python3-mcap-pip are defined in
+       rosdep/vibrogyro.yaml (rosdistro has no key for them) -->
+  <test_depend>python3-mcap-ros2-support-pip</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -1,0 +1,36 @@
+# rosdep keys that vibrogyro's package.xml names and ros/rosdistro does not define (checked
+# against rosdistro's rosdep/python.yaml: no key installs the mcap, mcap-ros2-support or
+# rosbags pip packages). Register this file once, then `rosdep update` (README, Installing):
+#   echo "yaml file://$PWD/rosdep/vibrogyro.yaml" \
+#     | sudo tee /etc/ros/rosdep/sources.list.d/50-vibrogyro.list
+# test/test_rosdep.py resolves every key with rosdep itself.
+python3-mcap-pip:
+  debian:
+    pip:
+      packages: [mcap]
+  fedora:
+    pip:
+      packages: [mcap]
+  ubuntu:
+    pip:
+      packages: [mcap]
+python3-mcap-ros2-support-pip:
+  debian:
+    pip:
+      packages: [mcap-ros2-support]
+  fedora:
+    pip:
+      packages: [mcap-ros2-support]
+  ubuntu:
+    pip:
+      packages: [mcap-ros2-support]
+python3-rosbags-pip:
+  debian:
+    pip:
+      packages: [rosbags]
+  fedora:
+    pip:
+      packages: [rosbags]
+  ubuntu:
+    pip:
+      packages: [rosbags]
