@@ -259,6 +259,8 @@ def test_bad_samples() -> None:
     bad[5, 1] = np.nan
     with pytest.raises(ValueError, match=r"^state"):
         est.update(t, bad)
+    with pytest.raises(ValueError, match=r"^state: \|values\| must be <= 1e\+30"):
+        est.update(t, s * 1e80)
     with pytest.raises(ValueError, match=r"^t"):
         est.update(t[::-1], s)
     est.update(t[:40], s[:40])

@@ -523,6 +523,11 @@ def test_bad_samples() -> None:
         est.update(t, s[:, :3])
     with pytest.raises(ValueError, match=r"^force"):
         est.update(t, s, np.full((t.size, 2), np.inf))
+    # finite but absurd: eq. (22)'s r⁴ weights overflowed into NaN rates at 1e80
+    with pytest.raises(ValueError, match=r"^state: \|values\| must be <= 1e\+30, got 6\.28\d*e\+80"):
+        est.update(t, s * 1e80)
+    with pytest.raises(ValueError, match=r"^force: \|values\| must be <= 1e\+30"):
+        est.update(t, s, np.full((t.size, 2), 1e31))
     with pytest.raises(ValueError, match=r"^t"):
         est.update(t * 1.01, s)
     with pytest.raises(ValueError, match=r"^t"):

@@ -107,6 +107,8 @@ def test_output_indices_pick_the_estimator_reference_samples() -> None:
         ({"omega_z": 1e4}, "omega_z"),
         ({"h": 1e9}, "h"),
         ({"initial_state": (1.0, 2.0, 3.0)}, "initial_state"),
+        ({"initial_state": (1e31, 0.0, 0.0, 0.0)}, "initial_state"),
+        ({"mode": "forced", "eps": 1.0, "drive_amplitude": -1e31}, "drive_amplitude"),
         ({"rate_source": "imu"}, "rate_source"),
     ],
 )
@@ -160,6 +162,12 @@ def test_estimator_core_rejects_bad_times_without_a_trace() -> None:
                 with pytest.raises(ValueError, match=f"^rows: times .*{needle}"):
                     est.feed(bad)
                 assert est.counters() == before
+            # absurd state values (the estimators' NaN by overflow), refused alike
+            loud = r.copy()
+            loud[:, 1:5] *= 1e40
+            with pytest.raises(ValueError, match=r"^rows: \|values\| must be <= 1e\+30"):
+                est.feed(loud)
+            assert est.counters() == before
         step = est.feed(r)
         assert step.gap is None
         got.append(step.estimates.rate)

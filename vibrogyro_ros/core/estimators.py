@@ -131,7 +131,12 @@ from fractions import Fraction
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vibrogyro_ros.core.params import ResonatorParams, check_int, check_time_steps
+from vibrogyro_ros.core.params import (
+    ResonatorParams,
+    check_bounded,
+    check_int,
+    check_time_steps,
+)
 from vibrogyro_ros.core.params import check_finite as _finite
 
 FloatArray = NDArray[np.float64]
@@ -506,15 +511,13 @@ def _as_block(
         raise ValueError(f"state: must have shape ({n}, 4), got {ss.shape}")
     if not np.all(np.isfinite(tt)):
         raise ValueError("t: must be finite (NaN or inf found)")
-    if not np.all(np.isfinite(ss)):
-        raise ValueError("state: must be finite (NaN or inf found)")
+    check_bounded("state", ss)
     ff = None
     if force is not None:
         ff = np.asarray(force, dtype=np.float64)
         if ff.shape != (n, 2):
             raise ValueError(f"force: must have shape ({n}, 2), got {ff.shape}")
-        if not np.all(np.isfinite(ff)):
-            raise ValueError("force: must be finite (NaN or inf found)")
+        check_bounded("force", ff)
     return tt, ss, ff
 
 

@@ -53,6 +53,27 @@ def check_int(name: str, value: object, lo: int, hi: int | None = None) -> int:
     return int(value)
 
 
+#: Largest ``|value|`` of a state or force the estimators and the simulator's set-up take.
+#: Eq. (22) weights by r⁴ and the forced estimator multiplies amplitudes, so states of 1e80
+#: gave NaN rates through overflow; 1e30 leaves 60 orders of magnitude for those powers
+#: and is no physical gyro in any unit.
+MAX_ABS_VALUE = 1e30
+
+
+def check_bounded(name: str, values: ArrayLike) -> NDArray[np.float64]:
+    """``values`` as a float array; ``ValueError`` naming ``name`` unless within the bound.
+
+    Finite and within ``±MAX_ABS_VALUE``, checked in one pass (the largest ``|value|``).
+    """
+    a = np.asarray(values, dtype=np.float64)
+    top = float(np.max(np.abs(a))) if a.size else 0.0
+    if not math.isfinite(top):
+        raise ValueError(f"{name}: must be finite (NaN or inf found)")
+    if top > MAX_ABS_VALUE:
+        raise ValueError(f"{name}: |values| must be <= {MAX_ABS_VALUE:.0e}, got {top:.6g}")
+    return a
+
+
 def check_time_resolution(name: str, t_max: float, dt: float) -> None:
     """``ValueError`` naming ``name`` when float64 times near ``t_max`` cannot resolve ``dt``.
 

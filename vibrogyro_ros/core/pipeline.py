@@ -61,6 +61,7 @@ from vibrogyro_ros.core.params import (
     Drive,
     ResonatorParams,
     ThermalNoise,
+    check_bounded,
     check_int,
     check_state,
     check_time_steps,
@@ -268,6 +269,8 @@ class SimConfig:
         check_int("samples_per_period", self.samples_per_period, 8)
         check_int("batch_samples", self.batch_samples, 2)
         check_state(self.initial_state, name="initial_state")
+        check_bounded("initial_state", self.initial_state)
+        check_bounded("drive_amplitude", self.drive_amplitude)
         try:
             params = self.params
         except ValueError as exc:
@@ -1037,8 +1040,10 @@ class EstimatorCore:
             raise ValueError(f"rows: expected shape (N, 7), got {rows.shape}")
         if rows.shape[0] == 0:
             return EstimatorStep(Estimates.empty(), None, None)
-        if not np.all(np.isfinite(rows)):
+        if not np.all(np.isfinite(rows[:, 0])):
             raise ValueError("rows: batch contains NaN or inf")
+        # the estimators' own input bounds, before anything changes (as the times)
+        check_bounded("rows", rows[:, 1:])
         t = rows[:, 0]
         self._check_times(t)  # before anything changes: a rejected batch leaves no trace
         gap = self._check_gap(float(t[0]))
