@@ -524,7 +524,8 @@ def test_bad_samples() -> None:
     with pytest.raises(ValueError, match=r"^force"):
         est.update(t, s, np.full((t.size, 2), np.inf))
     # finite but absurd: eq. (22)'s r⁴ weights overflowed into NaN rates at 1e80
-    with pytest.raises(ValueError, match=r"^state: \|values\| must be <= 1e\+30, got 6\.28\d*e\+80"):
+    absurd = r"^state: \|values\| must be <= 1e\+30, got 6\.28\d*e\+80"
+    with pytest.raises(ValueError, match=absurd):
         est.update(t, s * 1e80)
     with pytest.raises(ValueError, match=r"^force: \|values\| must be <= 1e\+30"):
         est.update(t, s, np.full((t.size, 2), 1e31))

@@ -315,3 +315,85 @@ def test_free_estimator_respects_the_free_mode_bounds() -> None:
     angle_std = float(np.std(np.diff(ang))) / math.sqrt(2.0)
     assert 1.0 < rate_std / bounds["rate_std"] < 6.0
     assert 1.0 < angle_std / bounds["angle_std"] < 15.0
+
+
+# --- inputs each in range whose limit float64 cannot hold ----------------------------------
+
+TINY = 5e-324  # the smallest denormal
+
+
+@pytest.mark.parametrize(
+    ("fn", "kw"),
+    [
+        # each of these divided by zero (ZeroDivisionError) or returned NaN / 0 / inf
+        (lim.thermal_force_psd, {"temperature": TINY, "mass": 1.0, "eps": TINY}),
+        (lim.thermal_force_psd, {"temperature": 1e308, "mass": TINY, "eps": 1.0}),
+        (
+            lim.thermal_arw,
+            {"temperature": 300.0, "mass": TINY, "amplitude": TINY, "omega": 1.0, "quality": 1.0},
+        ),
+        (
+            lim.thermal_arw,
+            {"temperature": 1.0, "mass": 1e308, "amplitude": 1e308, "omega": 1.0, "quality": 1.0},
+        ),
+        (
+            lim.free_thermal_angle_arw,
+            {"temperature": 300.0, "mass": TINY, "eps": 1e300, "omega": 1.0, "a": 1.0},
+        ),
+        (
+            lim.free_thermal_angle_arw,
+            {"temperature": 300.0, "mass": 1.0, "eps": 1.0, "omega": 1.0, "a": 1e200},
+        ),
+        (lim.thermal_correlation_time, {"eps": TINY}),
+        (
+            lim.forced_crb_arw,
+            {"omega_n": 1.0, "eps": TINY, "amplitude": TINY, "position_density": 1.0},
+        ),
+        (
+            lim.forced_crb_arw,
+            {"omega_n": 1e200, "eps": 1.0, "amplitude": 1.0, "position_density": 1e200},
+        ),
+        (
+            lim.free_angle_crb,
+            {"a": 1e200, "b": 0.0, "omega": 1.0, "n_samples": 8, "position_sigma": 1.0},
+        ),
+        (
+            lim.free_rate_crb,
+            {
+                "omega": 1.0,
+                "a": 1.0,
+                "b": 0.5,
+                "n_samples": 8,
+                "dt": 0.1,
+                "position_sigma": TINY,
+                "velocity_sigma": 1.0,
+            },
+        ),
+    ],
+)
+def test_limits_out_of_float64_range_are_refused_by_name(fn, kw) -> None:  # type: ignore[no-untyped-def]
+    first = next(iter(kw))
+    with pytest.raises(ValueError, match=rf"^{first}(, \w+)*: the limit overflows float64"):
+        fn(**kw)
+
+
+def test_limit_curves_and_windows_check_their_arguments() -> None:
+    with pytest.raises(ValueError, match="^tau:"):
+        lim.adev_white([0.0, 1.0], arw=1.0)
+    with pytest.raises(ValueError, match="^tau:"):
+        lim.adev_thermal([math.nan], arw=1.0, eps=1.0)
+    with pytest.raises(ValueError, match="^arw, eps: the limit overflows"):
+        lim.adev_thermal([1e-300], arw=1e300, eps=1e300)
+    # n_samples: an integer, and one window (the Fisher sums grow with it)
+    kw = {"omega": 1.0, "a": 1.0, "b": 0.5, "dt": 0.1, "position_sigma": 1.0}
+    for bad in (2, 8.0, 10**9, True):
+        with pytest.raises(ValueError, match="^n_samples:"):
+            lim.free_rate_crb(n_samples=bad, velocity_sigma=1.0, **kw)
+    with pytest.raises(ValueError, match="^n_samples:"):
+        lim.free_angle_crb(a=1.0, b=0.0, omega=1.0, n_samples=2.5, position_sigma=1.0)
+    # the legitimately infinite answers stay: a circle's angle is undefined
+    assert lim.free_angle_crb(a=1.0, b=1.0, omega=1.0, n_samples=8, position_sigma=1.0) == math.inf
+    assert (
+        lim.free_thermal_angle_arw(temperature=300.0, mass=1.0, eps=1.0, omega=1.0, a=1.0, b=1.0)
+        == math.inf
+    )

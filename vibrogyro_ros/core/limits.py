@@ -114,14 +114,14 @@ successive angle outputs (eq. (22)'s h integrates the unknown thermal torque and
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vibrogyro_ros.core.allan import AllanResult, Term
-from vibrogyro_ros.core.params import BOLTZMANN
+from vibrogyro_ros.core.params import BOLTZMANN, check_int
 
 FloatArray = NDArray[np.float64]
 
@@ -144,6 +144,9 @@ __all__ = [
     "thermal_force_psd",
 ]
 
+#: Longest window :func:`free_rate_crb` takes (its Fisher sums hold 400 bytes a sample).
+_MAX_WINDOW = 100_000
+
 #: One rad/√s in °/√h: (180/π) · √3600.
 DEG_PER_SQRT_H = 180.0 / math.pi * 60.0
 
@@ -162,6 +165,42 @@ def _nonneg(name: str, value: float) -> float:
     return v
 
 
+def _overflow(**inputs: float) -> ValueError:
+    names = ", ".join(inputs)
+    got = ", ".join(f"{k}={x!r}" for k, x in inputs.items())
+    return ValueError(f"{names}: the limit overflows float64 for these values ({got})")
+
+
+def _representable(value: Callable[[], float], *, positive: bool = False, **inputs: float) -> float:
+    """``value()``, or ``ValueError`` naming ``inputs`` when float64 cannot represent it.
+
+    Each input is in range alone, but products of several can overflow or underflow
+    (denormal masses, 1e200 amplitudes): the limit is then not a number to report. With
+    ``positive``, an underflow to 0 counts too. Early returns for a limit that is infinite
+    by its nature (a circle's angle) come before this.
+    """
+    try:
+        v = float(value())
+    except (ZeroDivisionError, OverflowError):
+        v = math.nan
+    if not math.isfinite(v) or (positive and v <= 0.0):
+        raise _overflow(**inputs)
+    return v
+
+
+def _tau(tau: ArrayLike) -> FloatArray:
+    t = np.asarray(tau, dtype=np.float64)
+    if not np.all(np.isfinite(t) & (t > 0.0)):
+        raise ValueError("tau: cluster times must be finite and > 0")
+    return t
+
+
+def _curve(values: FloatArray, **inputs: float) -> FloatArray:
+    if not np.all(np.isfinite(values)):
+        raise _overflow(**inputs)
+    return values
+
+
 def limits_deg_per_sqrt_h(limits: Mapping[str, float]) -> dict[str, float]:
     """The thermal, Cramér–Rao and total ARW of ``limits`` in °/√h (``*_deg_per_sqrt_h``)."""
     return {
@@ -177,12 +216,10 @@ def arw_to_deg_per_sqrt_h(arw: float) -> float:
 
 def thermal_force_psd(*, temperature: float, mass: float, eps: float) -> float:
     """One-sided PSD ``4 k_B T ε / m`` of the thermal force per unit mass ((m/s²)²/Hz)."""
-    return (
-        4.0
-        * BOLTZMANN
-        * _pos("temperature", temperature)
-        * _nonneg("eps", eps)
-        / _pos("mass", mass)
+    t, e, m = _pos("temperature", temperature), _nonneg("eps", eps), _pos("mass", mass)
+    # with damping, an underflow to 0 would switch the noise off without a word
+    return _representable(
+        lambda: 4.0 * BOLTZMANN * t * e / m, positive=e > 0.0, temperature=t, mass=m, eps=e
     )
 
 
@@ -209,7 +246,15 @@ def thermal_arw(
     a = _pos("amplitude", amplitude)
     w = _pos("omega", omega)
     q = _pos("quality", quality)
-    return math.sqrt(BOLTZMANN * t / (m * a * a * w * q))
+    return _representable(
+        lambda: math.sqrt(BOLTZMANN * t / (m * a * a * w * q)),
+        positive=True,
+        temperature=t,
+        mass=m,
+        amplitude=a,
+        omega=w,
+        quality=q,
+    )
 
 
 def free_thermal_angle_arw(
@@ -228,20 +273,31 @@ def free_thermal_angle_arw(
     bb = _nonneg("b", b)
     if bb >= aa:
         return math.inf
-    return math.sqrt(
-        BOLTZMANN * t * e * (aa * aa + bb * bb) / (m * w * w * (aa * aa - bb * bb) ** 2)
+    return _representable(
+        lambda: math.sqrt(
+            BOLTZMANN * t * e * (aa * aa + bb * bb) / (m * w * w * (aa * aa - bb * bb) ** 2)
+        ),
+        temperature=t,
+        mass=m,
+        eps=e,
+        omega=w,
+        a=aa,
+        b=bb,
     )
 
 
 def thermal_correlation_time(*, eps: float) -> float:
     """Time constant ``2/ε`` (s) of the sense envelope: the thermal rate noise's correlation."""
-    return 2.0 / _pos("eps", eps)
+    e = _pos("eps", eps)
+    return _representable(lambda: 2.0 / e, eps=e)
 
 
 def adev_white(tau: ArrayLike, *, arw: float) -> FloatArray:
     """Allan deviation ``N/√τ`` of white rate noise (IEEE convention)."""
-    t = np.asarray(tau, dtype=np.float64)
-    return np.asarray(_nonneg("arw", arw) / np.sqrt(t), dtype=np.float64)
+    t = _tau(tau)
+    n = _nonneg("arw", arw)
+    with np.errstate(over="ignore"):
+        return _curve(np.asarray(n / np.sqrt(t), dtype=np.float64), arw=n)
 
 
 def adev_thermal(tau: ArrayLike, *, arw: float, eps: float) -> FloatArray:
@@ -251,15 +307,17 @@ def adev_thermal(tau: ArrayLike, *, arw: float, eps: float) -> FloatArray:
     ``N/√τ`` for ``τ ≫ 2/ε`` and to ``N √(τ/3) / T_c`` (a √τ rise) for ``τ ≪ 2/ε``.
     """
     tc = thermal_correlation_time(eps=eps)
-    t = np.asarray(tau, dtype=np.float64)
+    t = _tau(tau)
+    n = _nonneg("arw", arw)
     u = t / tc
     # 1 − (3 − 4e^{−u} + e^{−2u})/(2u), by its series for small u (the difference cancels).
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
         em = np.expm1(-u)
         bracket = 1.0 - (-4.0 * em + np.expm1(-2.0 * u)) / (2.0 * u)
         small = u * u * (1.0 / 3.0 - u / 4.0 + 7.0 * u * u / 60.0 - u**3 / 24.0)
-    g = np.where(u < 1e-2, small, bracket)
-    return np.asarray(_nonneg("arw", arw) * np.sqrt(g / t), dtype=np.float64)
+        g = np.where(u < 1e-2, small, bracket)
+        curve = np.asarray(n * np.sqrt(g / t), dtype=np.float64)
+    return _curve(curve, arw=n, eps=float(eps))
 
 
 def forced_crb_arw(
@@ -297,10 +355,16 @@ def forced_crb_arw(
     if not math.isfinite(r):
         raise ValueError(f"rate: must be finite, got {rate!r}")
     delta = wn * wn - w * w
-    den = complex(delta - r * r, e * w)
-    big_r = 2j * w * r / den
-    big_r1 = 2j * w * complex(delta + r * r, e * w) / (den * den)
-    return math.sqrt(2.0 * (nx * nx + abs(big_r) ** 2 * ny * ny) / (a * a * abs(big_r1) ** 2))
+
+    def bound() -> float:
+        den = complex(delta - r * r, e * w)
+        big_r = 2j * w * r / den
+        big_r1 = 2j * w * complex(delta + r * r, e * w) / (den * den)
+        return math.sqrt(2.0 * (nx * nx + abs(big_r) ** 2 * ny * ny) / (a * a * abs(big_r1) ** 2))
+
+    return _representable(
+        bound, omega_n=wn, eps=e, amplitude=a, position_density=nx, y_position_density=ny
+    )
 
 
 def free_angle_crb(
@@ -322,8 +386,7 @@ def free_angle_crb(
     if bb >= aa:
         return math.inf
     w = _pos("omega", omega)
-    if n_samples < 1:
-        raise ValueError(f"n_samples: must be >= 1, got {n_samples!r}")
+    n = check_int("n_samples", n_samples, 1)
     sp = float(position_sigma)
     sv = float(velocity_sigma)
     if not (sp > 0.0 and sv > 0.0) or math.isnan(sp) or math.isnan(sv):
@@ -331,8 +394,14 @@ def free_angle_crb(
     info = 1.0 / (sp * sp) + w * w / (sv * sv)
     if info == 0.0:
         return math.inf
-    var = 2.0 * (aa * aa + bb * bb) / (n_samples * (aa * aa - bb * bb) ** 2 * info)
-    return math.sqrt(var)
+    return _representable(
+        lambda: math.sqrt(2.0 * (aa * aa + bb * bb) / (n * (aa * aa - bb * bb) ** 2 * info)),
+        a=aa,
+        b=bb,
+        omega=w,
+        position_sigma=sp,
+        velocity_sigma=sv,
+    )
 
 
 def _fisher_free(
@@ -402,22 +471,37 @@ def free_rate_crb(
     aa = _pos("a", a)
     bb = _nonneg("b", b)
     step = _pos("dt", dt)
-    if n_samples < 3:
-        raise ValueError(f"n_samples: must be >= 3, got {n_samples!r}")
+    # one window: the Fisher sums hold (5, 5, n) complex products (400 bytes a sample)
+    n = check_int("n_samples", n_samples, 3, _MAX_WINDOW)
     sp, sv = float(position_sigma), float(velocity_sigma)
     if not (sp > 0.0 and sv > 0.0) or math.isnan(sp) or math.isnan(sv):
         raise ValueError("position_sigma: and velocity_sigma must be > 0 (inf = unused)")
-    t = np.asarray((np.arange(n_samples) - 0.5 * (n_samples - 1)) * step, dtype=np.float64)
-    fisher = _fisher_free(
-        omega=w,
-        a=aa,
-        b=bb,
-        theta=float(theta),
-        rate=float(rate),
-        t=t,
-        position_sigma=sp,
-        velocity_sigma=sv,
-    )
+    t = np.asarray((np.arange(n) - 0.5 * (n - 1)) * step, dtype=np.float64)
+    inputs = {
+        "omega": w,
+        "a": aa,
+        "b": bb,
+        "dt": step,
+        "position_sigma": sp,
+        "velocity_sigma": sv,
+    }
+    try:
+        # overflows are caught by the finiteness check below
+        with np.errstate(all="ignore"):
+            fisher = _fisher_free(
+                omega=w,
+                a=aa,
+                b=bb,
+                theta=float(theta),
+                rate=float(rate),
+                t=t,
+                position_sigma=sp,
+                velocity_sigma=sv,
+            )
+    except (ZeroDivisionError, OverflowError):
+        raise _overflow(**inputs) from None
+    if not np.all(np.isfinite(fisher)):
+        raise _overflow(**inputs)
     try:
         cov = np.linalg.inv(fisher)
     except np.linalg.LinAlgError:
