@@ -233,9 +233,11 @@ def _broken_preset(text: str, tmp_path: Path) -> str:
     ("edit", "needle"),
     [
         ("mass: DELETE", "missing parameter 'mass'"),
-        ("mass:", "parameter 'mass' must be a number, got None"),
-        ("eps: fast", "parameter 'eps' must be a number, got 'fast'"),
-        ("samples_per_period: 2.5", "parameter 'samples_per_period' must be an integer, got 2.5"),
+        ("mass:", "mass: must be a number, got None"),
+        ("eps: fast", "eps: must be a number, got 'fast'"),
+        ("samples_per_period: 2.5", "samples_per_period: must be an integer, got 2.5"),
+        ("k_xy: 0.1", "mode-matched forced mode"),
+        ("noise_seed: -3", "noise_seed: must be >= 0"),
         ("mode: rate", "noise presets use mode forced"),
     ],
 )

@@ -57,6 +57,27 @@ def test_run_bad_arguments_exit_2(args: list[str], word: str) -> None:
     assert word in p.stderr and "Traceback" not in p.stderr
 
 
+@pytest.mark.parametrize(
+    ("line", "needle"),
+    [
+        ("mass: null", "mass: must be a number, got None"),
+        ("initial_state: 5", "initial_state: must be a list of numbers, got 5"),
+        ("eps: fast", "eps: must be a number, got 'fast'"),
+        ("omega_n: true", "omega_n: must be a number, got True"),
+    ],
+)
+def test_run_mistyped_parameter_file_one_line_exit_2(
+    line: str, needle: str, tmp_path: Path
+) -> None:
+    # these gave a TypeError (or float()'s unnamed ValueError) traceback
+    f = tmp_path / "user.yaml"
+    f.write_text(f"/**:\n  ros__parameters:\n    {line}\n", encoding="utf-8")
+    p = _cli("run", "--params-file", str(f), "--duration", "0.01", timeout=60)
+    assert p.returncode == 2, p.stderr
+    assert needle in p.stderr and "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+
+
 def test_bench_pipeline_json() -> None:
     p = _cli("bench", "pipeline", "--duration", "0.5")
     assert p.returncode == 0, p.stdout + p.stderr

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -20,6 +21,7 @@ from vibrogyro_ros.core.pipeline import (
     heartbeat_due,
     identify_schedule,
     output_indices,
+    sim_config_from_parameters,
     stream_bench,
 )
 
@@ -115,6 +117,35 @@ def test_output_indices_pick_the_estimator_reference_samples() -> None:
 def test_sim_config_validates(kwargs: dict, field: str) -> None:  # type: ignore[type-arg]
     with pytest.raises(ValueError, match=rf"^{field}:"):
         SimConfig(**kwargs)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [
+        # values as a YAML file or a recording can hold them: these raised TypeErrors or
+        # float()'s unnamed "could not convert string to float"
+        ({"mass": None}, "mass: must be a number, got None"),
+        ({"eps": "fast"}, "eps: must be a number, got 'fast'"),
+        ({"omega_n": True}, "omega_n: must be a number, got True"),
+        ({"samples_per_period": 32.0}, "samples_per_period: must be an integer, got 32.0"),
+        ({"thermal_noise": 1}, "thermal_noise: must be true or false, got 1"),
+        ({"mode": 3}, "mode: must be a string, got 3"),
+        ({"initial_state": 5}, "initial_state: must be a list of numbers, got 5"),
+        ({"initial_state": [1, "a", 0, 0]}, "initial_state: must be a list of numbers"),
+        ({"identify_omegas": None}, "identify_omegas: must be a list of numbers, got None"),
+    ],
+)
+def test_parameters_of_the_wrong_type_are_refused_by_name(
+    kwargs: dict,  # type: ignore[type-arg]
+    needle: str,
+) -> None:
+    with pytest.raises(ValueError, match=f"^{re.escape(needle)}"):
+        sim_config_from_parameters(kwargs)
+    # the estimator's configuration, by the same check
+    est_kw = {k: v for k, v in kwargs.items() if k in EstimatorNodeConfig.__dataclass_fields__}
+    if est_kw:
+        with pytest.raises(ValueError, match=f"^{re.escape(needle)}"):
+            EstimatorNodeConfig(**est_kw)
 
 
 def test_estimator_core_gap_reinitializes_and_counts() -> None:

@@ -42,7 +42,7 @@ from vibrogyro_ros.core.noise import (
     run_free,
 )
 from vibrogyro_ros.core.params import ResonatorParams
-from vibrogyro_ros.core.pipeline import stream_bench
+from vibrogyro_ros.core.pipeline import sim_config_from_parameters, stream_bench
 
 PRESET_DIR = Path(__file__).resolve().parents[1] / "config" / "presets"
 #: Parameters the presets add to sim_node's (proposed names for the ROS side, issue 5).
@@ -235,31 +235,8 @@ def load_preset(name: str) -> dict[str, Any]:
     return params
 
 
-def _float(params: dict[str, Any], key: str, default: float | None = None) -> float:
-    """The preset's number ``key`` (``default`` when absent; required when that is None)."""
-    if key not in params:
-        if default is None:
-            raise CliError(f"preset: missing parameter {key!r}")
-        return default
-    value = params[key]
-    # YAML gives bool for yes/no and None for an empty value: neither is a number here.
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise CliError(f"preset: parameter {key!r} must be a number, got {value!r}")
-    return float(value)
-
-
-def _int(params: dict[str, Any], key: str, default: int) -> int:
-    """The preset's integer ``key`` (``default`` when absent)."""
-    value = params.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise CliError(f"preset: parameter {key!r} must be an integer, got {value!r}")
-    return value
-
-
-def _fs(params: dict[str, Any], key: str) -> float:
-    """A full scale; ROS parameters cannot hold inf, so 0 (the default) means none."""
-    v = _float(params, key, 0.0)
-    return math.inf if v == 0.0 else v
+#: What a noise preset must state (the rest has sim_node's defaults).
+REQUIRED = ("omega_n", "eps", "mass", "drive_amplitude", "omega_z")
 
 
 def build(
@@ -272,60 +249,40 @@ def build(
     temperature: float | None = None,
     temperature_ramp: float = 0.0,
 ) -> tuple[ForcedExperiment, NoiseConfig]:
-    """The forced experiment and the noise configuration of a preset and selected sources."""
-    wn = _float(params, "omega_n")
-    eps = _float(params, "eps")
-    if _float(params, "h", 0.0) != 0.0 or _float(params, "k_xy", 0.0) != 0.0:
-        raise CliError("preset: the forced mode needs h = 0 and k_xy = 0 (ideal suspension)")
-    drive_omega = _float(params, "drive_omega", 0.0)
-    if drive_omega not in (0.0, wn):
-        raise CliError("preset: drive_omega must be 0 (= omega_n): mode-matched forced mode")
-    res = ResonatorParams.isotropic(omega_n=wn, eps=eps)
-    spp = samples_per_period or _int(params, "samples_per_period", 32)
-    exp = ForcedExperiment(
-        params=res,
-        amplitude=_float(params, "drive_amplitude") / (eps * wn),
-        rate=_float(params, "omega_z") if rate is None else rate,
-        samples_per_period=spp,
-        periods=periods,
-    )
-    t_ref = _float(params, "reference_temperature", 300.0)
-    temp = _float(params, "temperature", 300.0) if temperature is None else temperature
-    noise = NoiseConfig(
+    """The forced experiment and the noise configuration of a preset and selected sources.
+
+    The preset is read as sim_node reads its parameters (:func:`sim_config_from_parameters`,
+    the same checks and messages); the experiment is the run's
+    :meth:`~vibrogyro_ros.core.pipeline.SimConfig.forced_experiment`, whose limits apply.
+    """
+    for key in REQUIRED:
+        if key not in params:
+            raise CliError(f"preset: missing parameter {key!r}")
+    over: dict[str, Any] = {"mode": "forced"}
+    if samples_per_period is not None:
+        over["samples_per_period"] = samples_per_period
+    if temperature is not None:
+        over["temperature"] = temperature
+    cfg = sim_config_from_parameters({**params, **over})
+    exp = cfg.forced_experiment(rate=rate)
+    if exp is None:
+        raise CliError(
+            "preset: noise presets need the open-loop, mode-matched forced mode (h = 0, "
+            "k_xy = 0, drive_omega 0 = omega_n)"
+        )
+    base = cfg.noise
+    noise = replace(
+        base,
         thermal="thermal" in sources,
-        temperature=temp,
-        mass=_float(params, "mass"),
-        pickoff=PickoffNoise(
-            position_density=_float(params, "pickoff_position_density", 0.0),
-            velocity_density=_float(params, "pickoff_velocity_density", 0.0),
-        )
-        if "pickoff" in sources
-        else PickoffNoise(),
-        adc=Quantizer(
-            position_lsb=_float(params, "adc_position_lsb", 0.0),
-            velocity_lsb=_float(params, "adc_velocity_lsb", 0.0),
-            position_full_scale=_fs(params, "adc_position_full_scale"),
-            velocity_full_scale=_fs(params, "adc_velocity_full_scale"),
-        )
-        if "adc" in sources
-        else Quantizer(),
-        drive=DriveNoise(
-            amplitude_density=_float(params, "drive_amplitude_noise", 0.0),
-            phase_density=_float(params, "drive_phase_noise", 0.0),
-            hold=_int(params, "drive_noise_hold", 256),
-        )
-        if "drive" in sources
-        else DriveNoise(),
-        temperature_model=TemperatureModel(
-            reference_temperature=t_ref,
-            omega_n_coefficient=_float(params, "temperature_coeff_omega_n", 0.0),
-            eps_coefficient=_float(params, "temperature_coeff_eps", 0.0),
-        )
+        pickoff=base.pickoff if "pickoff" in sources else PickoffNoise(),
+        adc=base.adc if "adc" in sources else Quantizer(),
+        drive=base.drive if "drive" in sources else DriveNoise(),
+        temperature_model=base.temperature_model
         if "temperature" in sources
-        else TemperatureModel(reference_temperature=t_ref),
+        else TemperatureModel(reference_temperature=base.temperature_model.reference_temperature),
         temperature_ramp=temperature_ramp,
     )
-    return exp, noise
+    return replace(exp, periods=periods), noise
 
 
 # --- analysis -------------------------------------------------------------------------------
@@ -485,7 +442,8 @@ def run(args: argparse.Namespace) -> int:
         temperature=args.temperature,
         temperature_ramp=args.temperature_ramp,
     )
-    seed = _int(params, "noise_seed", 0) if args.seed is None else args.seed
+    # (build has checked the preset's noise_seed as sim_node does)
+    seed = int(params.get("noise_seed", 0)) if args.seed is None else args.seed
     rng = np.random.default_rng(seed)
     out: dict[str, Any] = {
         "preset": args.preset,

@@ -24,6 +24,48 @@ MIN_SAMPLES_PER_PERIOD = 8.0
 BOLTZMANN = 1.380649e-23
 
 
+def _is_real(v: object) -> bool:
+    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+
+
+#: What each annotated field kind must hold, as :func:`check_field_types` says it.
+_KINDS = {
+    "float": "a number",
+    "int": "an integer",
+    "bool": "true or false",
+    "str": "a string",
+    "tuple[float, ...]": "a list of numbers",
+    "tuple[float, float, float, float]": "a list of numbers",
+}
+
+
+def check_field_types(obj: Any) -> None:
+    """``ValueError`` naming the first field of dataclass ``obj`` not of its annotated kind.
+
+    Parameter files and recordings are YAML and JSON, where a value can arrive as null, a
+    word or a list where a number is meant (``float()`` then raised a TypeError or an
+    unnamed ValueError). Annotations are the strings of ``from __future__ import
+    annotations``; fields of other kinds are left to their own checks.
+    """
+    for f in fields(obj):
+        kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
+        if kind not in _KINDS:
+            continue
+        v = getattr(obj, f.name)
+        if kind == "float":
+            ok = _is_real(v)
+        elif kind == "int":
+            ok = isinstance(v, int | np.integer) and not isinstance(v, bool)
+        elif kind == "bool":
+            ok = isinstance(v, bool | np.bool_)
+        elif kind == "str":
+            ok = isinstance(v, str)
+        else:
+            ok = isinstance(v, tuple | list) and all(_is_real(x) for x in v)
+        if not ok:
+            raise ValueError(f"{f.name}: must be {_KINDS[kind]}, got {v!r}")
+
+
 def check_finite(name: str, value: float) -> float:
     """Return ``value`` as a float; ``ValueError`` naming ``name`` if NaN or infinite."""
     v = float(value)

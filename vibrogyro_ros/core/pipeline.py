@@ -62,6 +62,7 @@ from vibrogyro_ros.core.params import (
     ResonatorParams,
     ThermalNoise,
     check_bounded,
+    check_field_types,
     check_int,
     check_state,
     check_time_steps,
@@ -253,6 +254,7 @@ class SimConfig:
     temperature_coeff_eps: float = 0.0
 
     def __post_init__(self) -> None:
+        check_field_types(self)
         if self.mode not in MODES:
             raise ValueError(f"mode: must be one of {', '.join(MODES)}, got {self.mode!r}")
         if self.rate_source not in RATE_SOURCES:
@@ -554,8 +556,9 @@ def sim_config_from_parameters(params: Mapping[str, Any]) -> SimConfig:
     names = set(SimConfig.__dataclass_fields__)
     kwargs = {k: v for k, v in params.items() if k in names}
     for k in ("initial_state", "identify_omegas"):
-        if k in kwargs:
-            kwargs[k] = tuple(float(v) for v in kwargs[k])
+        # a list becomes a tuple; anything else is left for SimConfig to name
+        if isinstance(kwargs.get(k), list | tuple):
+            kwargs[k] = tuple(kwargs[k])
     return SimConfig(**kwargs)
 
 
@@ -881,6 +884,7 @@ class EstimatorNodeConfig:
     identify_periods: float = 30.0
 
     def __post_init__(self) -> None:
+        check_field_types(self)
         # the shared resonator / schedule checks are SimConfig's (same parameter names)
         self.sim_view()
         if self.decimation < 1:
