@@ -176,7 +176,7 @@ def test_help_explains_units_and_model():
         # absurd sizes refused before anything is allocated (they ended in a MemoryError)
         (("--periods", "100000000000"), "--periods: 100000000000 periods"),
         (("--omega", "1e-9", "3", "--periods", "1"), "at omega=1e-09 need"),
-        (("--omega", "1e-300"), "at omega=1e-300 need"),
+        (("--omega", "1e-300"), "omega: 1e-300 rad/s is too slow"),
     ],
 )
 def test_bad_arguments_one_line_exit_2(args, needle):

@@ -262,3 +262,11 @@ def test_cli_preset_not_yaml_one_line_exit_2(tmp_path: Path) -> None:
     assert proc.returncode == 2
     assert "not valid YAML" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_rate_option_stands_in_for_the_presets_omega_z() -> None:
+    params = {k: v for k, v in cli.load_preset("consumer_mems").items() if k != "omega_z"}
+    exp, _ = cli.build(params, sources=("thermal",), periods=100, rate=0.25)
+    assert exp.rate == 0.25
+    with pytest.raises(cli.CliError, match="missing parameter 'omega_z'"):
+        cli.build(params, sources=("thermal",), periods=100)

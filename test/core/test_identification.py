@@ -199,6 +199,9 @@ def test_simulator_rejects_bad_arguments():
     # period: at a drive of 1 rad/s that is ceil(8 * 3.3402 / 1) = 27 per drive period
     slow = Drive.identification(omega=1.0, f=1.0)
     assert ident.min_samples_per_period(params, omega=1.0) == 27
+    # a drive so slow that no integer grid holds it (ceil of inf was an OverflowError)
+    with pytest.raises(ValueError, match=r"^omega: 1e-300 rad/s is too slow"):
+        ident.min_samples_per_period(params, omega=1e-300)
     with pytest.raises(ValueError, match=r"^samples_per_period: must be a whole number >= 27"):
         ident.simulate_forced(params, drive=slow, periods=3, samples_per_period=26)
     assert ident.simulate_forced(params, drive=slow, periods=3, samples_per_period=27).t.size == 82

@@ -357,6 +357,20 @@ TINY = 5e-324  # the smallest denormal
             lim.free_angle_crb,
             {"a": 1e200, "b": 0.0, "omega": 1.0, "n_samples": 8, "position_sigma": 1.0},
         ),
+        # the Fisher information itself out of range (a ZeroDivisionError)
+        (
+            lim.free_angle_crb,
+            {"a": 1.0, "b": 0.0, "omega": 1.0, "n_samples": 8, "position_sigma": 1e-170},
+        ),
+        # underflows to 0 of limits that are > 0
+        (
+            lim.free_thermal_angle_arw,
+            {"temperature": 1e-300, "mass": 1e300, "eps": 1.0, "omega": 1.0, "a": 1.0},
+        ),
+        (
+            lim.forced_crb_arw,
+            {"omega_n": 1.0, "eps": 1.0, "amplitude": 1.0, "position_density": 1e-200},
+        ),
         (
             lim.free_rate_crb,
             {
@@ -373,7 +387,9 @@ TINY = 5e-324  # the smallest denormal
 )
 def test_limits_out_of_float64_range_are_refused_by_name(fn, kw) -> None:  # type: ignore[no-untyped-def]
     first = next(iter(kw))
-    with pytest.raises(ValueError, match=rf"^{first}(, \w+)*: the limit overflows float64"):
+    with pytest.raises(
+        ValueError, match=rf"^{first}(, \w+)*: the limit is outside float64.s range"
+    ):
         fn(**kw)
 
 
@@ -382,7 +398,7 @@ def test_limit_curves_and_windows_check_their_arguments() -> None:
         lim.adev_white([0.0, 1.0], arw=1.0)
     with pytest.raises(ValueError, match="^tau:"):
         lim.adev_thermal([math.nan], arw=1.0, eps=1.0)
-    with pytest.raises(ValueError, match="^arw, eps: the limit overflows"):
+    with pytest.raises(ValueError, match="^arw, eps: the limit is outside"):
         lim.adev_thermal([1e-300], arw=1e300, eps=1e300)
     # n_samples: an integer, and one window (the Fisher sums grow with it)
     kw = {"omega": 1.0, "a": 1.0, "b": 0.5, "dt": 0.1, "position_sigma": 1.0}
@@ -397,3 +413,20 @@ def test_limit_curves_and_windows_check_their_arguments() -> None:
         lim.free_thermal_angle_arw(temperature=300.0, mass=1.0, eps=1.0, omega=1.0, a=1.0, b=1.0)
         == math.inf
     )
+
+
+def test_free_rate_bound_of_a_long_window_sums_its_pieces() -> None:
+    # a window longer than one piece of the Fisher sums: the same bound as the sums over
+    # the whole window at once (and the 1/n^{3/2} scaling of a rate bound with the span)
+    kw = {"omega": 2.0, "a": 1.0, "b": 0.4, "dt": 0.01, "position_sigma": 1e-3}
+    n = 3 * lim._FISHER_PIECE + 5
+    t = (np.arange(n) - 0.5 * (n - 1)) * kw["dt"]
+    fisher = lim._fisher_free(
+        omega=2.0, a=1.0, b=0.4, theta=0.0, rate=0.0, t=t, position_sigma=1e-3,
+        velocity_sigma=math.inf,
+    )  # fmt: skip
+    whole = math.sqrt(np.linalg.inv(fisher)[0, 0])
+    got = lim.free_rate_crb(n_samples=n, velocity_sigma=math.inf, **kw)
+    assert got == pytest.approx(whole, rel=1e-9)
+    half = lim.free_rate_crb(n_samples=n // 2, velocity_sigma=math.inf, **kw)
+    assert half / got == pytest.approx(2.0**1.5, rel=0.01)

@@ -78,6 +78,25 @@ def test_run_mistyped_parameter_file_one_line_exit_2(
     assert len(p.stderr.strip().splitlines()) == 1
 
 
+def test_run_reads_exponents_without_a_dot_as_numbers_as_ros_does(tmp_path: Path) -> None:
+    # rcl's parser reads "2e-9" as a double (strtod); PyYAML's YAML 1.1 read the string
+    # '2e-9', which the run then refused ("mass: must be a number")
+    from vibrogyro_ros.mcap_io.runconfig import load_yaml
+    from vibrogyro_ros.runner import merged_parameters
+
+    doc = "/**:\n  ros__parameters:\n    mass: 2e-9\n    omega_z: -1E-1\n    mode: 1e5x\n"
+    assert load_yaml(doc)["/**"]["ros__parameters"] == {
+        "mass": 2e-9,
+        "omega_z": -0.1,
+        "mode": "1e5x",
+    }
+    f = tmp_path / "user.yaml"
+    f.write_text("/**:\n  ros__parameters:\n    mass: 2e-9\n", encoding="utf-8")
+    assert merged_parameters([f], "sim_node")["mass"] == 2e-9
+    p = _cli("run", "--params-file", str(f), "--duration", "0.02", "--json", timeout=120)
+    assert p.returncode == 0, p.stderr
+
+
 def test_bench_pipeline_json() -> None:
     p = _cli("bench", "pipeline", "--duration", "0.5")
     assert p.returncode == 0, p.stdout + p.stderr

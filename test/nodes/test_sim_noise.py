@@ -227,6 +227,34 @@ def test_the_noise_does_not_depend_on_the_batch_size() -> None:
         assert np.all(np.max(np.abs(sa - sc), axis=0) > 1e-6 * scale), what
 
 
+def test_under_a_varying_rate_the_batch_size_moves_the_noise_only_by_its_covariance() -> None:
+    """The same draws; the thermal covariance follows each block's mean Ωz.
+
+    Its Cholesky factor changes with the covariance continuously, so 320- and 77-sample
+    blocks agree to ~1e-6 of the state (the covariance's own dependence on Ωz through
+    iεΩz). The eigh factor it replaced turned the x/y draws freely from block to block:
+    3 % apart.
+    """
+    knots = [(0.01 * i, 1.5 + 0.5 * math.sin(0.3 * i)) for i in range(30)]
+    kw = {**FORCED, "rate_source": "profile", "thermal_noise": True, "mass": 1e-12}
+
+    def run(**over: object) -> np.ndarray:
+        core = SimCore(config=SimConfig(**{**kw, **over}))  # type: ignore[arg-type]
+        for t, w in knots:
+            assert core.push_knot(t, w) is None
+        out = []
+        while (b := core.next_block()) is not None:
+            out.append(b)
+        return _stack(out, "truth")
+
+    a, b, c = run(noise_seed=21), run(noise_seed=21, batch_samples=77), run(noise_seed=22)
+    n = min(len(a), len(b), len(c))
+    assert n > 800
+    scale = np.max(np.abs(a[:n]), axis=0)
+    assert np.all(np.max(np.abs(a[:n] - b[:n]), axis=0) < 1e-5 * scale)
+    assert np.all(np.max(np.abs(a[:n] - c[:n]), axis=0) > 1e-3 * scale)
+
+
 def test_thermal_motion_has_the_equipartition_variance() -> None:
     """Free resonator at rest, thermal force noise only: ⟨x²⟩ = k_B T / (m ωn²) per axis."""
     wn, eps, temp, mass = 2.0 * math.pi * 100.0, 20.0, 300.0, 1e-12

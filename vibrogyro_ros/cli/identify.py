@@ -242,14 +242,13 @@ def identify(args: argparse.Namespace) -> dict[str, Any]:
     for w in args.omega:
         # Sized before anything is allocated: a slow drive needs many samples per period,
         # and --periods multiplies them.
-        need_f = ident.MIN_SAMPLES_PER_PERIOD * params.omega_max / w
-        total = args.periods * max(float(args.samples_per_period or 64), need_f)
+        need = ident.min_samples_per_period(params, omega=w)
+        total = args.periods * max(args.samples_per_period or 64, need)
         if not total <= MAX_SAMPLES:
             raise CliError(
                 f"--periods: {args.periods} periods at omega={w:g} need {total:.3g} samples, "
                 f"more than {MAX_SAMPLES:.0e} (fewer periods, or a faster --omega)"
             )
-        need = ident.min_samples_per_period(params, omega=w)
         spp = args.samples_per_period or max(64, need)
         if spp < need:
             raise CliError(

@@ -43,6 +43,7 @@ from vibrogyro_ros.core.noise import (
 )
 from vibrogyro_ros.core.params import ResonatorParams
 from vibrogyro_ros.core.pipeline import sim_config_from_parameters, stream_bench
+from vibrogyro_ros.mcap_io.runconfig import load_yaml
 
 PRESET_DIR = Path(__file__).resolve().parents[1] / "config" / "presets"
 #: Parameters the presets add to sim_node's (proposed names for the ROS side, issue 5).
@@ -218,7 +219,7 @@ def load_preset(name: str) -> dict[str, Any]:
     """The ``ros__parameters`` of a preset file (``/**`` or the first node's section)."""
     path = preset_path(name)
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+        doc = load_yaml(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         names = sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
         raise CliError(f"no preset {name!r} (known: {', '.join(names) or 'none'})") from None
@@ -256,7 +257,8 @@ def build(
     :meth:`~vibrogyro_ros.core.pipeline.SimConfig.forced_experiment`, whose limits apply.
     """
     for key in REQUIRED:
-        if key not in params:
+        # --rate stands in for the preset's omega_z
+        if key not in params and not (key == "omega_z" and rate is not None):
             raise CliError(f"preset: missing parameter {key!r}")
     over: dict[str, Any] = {"mode": "forced"}
     if samples_per_period is not None:

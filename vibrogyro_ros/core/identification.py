@@ -847,6 +847,10 @@ class ForcedRun:
         return self.t[-count - 1 : -1], self.state[-count - 1 : -1]
 
 
+#: Most samples per drive period :func:`min_samples_per_period` returns (exact in float64).
+_MAX_SAMPLES_PER_PERIOD = float(2**53)
+
+
 def min_samples_per_period(params: ResonatorParams, *, omega: float) -> int:
     """Fewest samples per drive period the propagator accepts for this suspension.
 
@@ -854,7 +858,15 @@ def min_samples_per_period(params: ResonatorParams, *, omega: float) -> int:
     fastest resonance ``ω_max``; a drive slower than the resonance needs proportionally more.
     """
     w = _positive("omega", omega)
-    return max(3, math.ceil(MIN_SAMPLES_PER_PERIOD * params.omega_max / w * (1.0 + 1e-12)))
+    need = MIN_SAMPLES_PER_PERIOD * params.omega_max / w * (1.0 + 1e-12)
+    # a drive 1e300 times slower than the resonance: no grid of ints holds it (ceil of inf
+    # raised an OverflowError)
+    if not need <= _MAX_SAMPLES_PER_PERIOD:
+        raise ValueError(
+            f"omega: {w:g} rad/s is too slow for this suspension: it needs {need:.3g} samples "
+            f"per period (more than {_MAX_SAMPLES_PER_PERIOD:.0e})"
+        )
+    return max(3, math.ceil(need))
 
 
 def simulate_forced(

@@ -144,8 +144,10 @@ __all__ = [
     "thermal_force_psd",
 ]
 
-#: Longest window :func:`free_rate_crb` takes (its Fisher sums hold 400 bytes a sample).
-_MAX_WINDOW = 100_000
+#: Longest window :func:`free_rate_crb` takes (about 5 s of Fisher sums).
+_MAX_WINDOW = 100_000_000
+#: Samples per piece of those sums: (5, 5, piece) complex products, 6.5 MB.
+_FISHER_PIECE = 1 << 14
 
 #: One rad/√s in °/√h: (180/π) · √3600.
 DEG_PER_SQRT_H = 180.0 / math.pi * 60.0
@@ -168,7 +170,7 @@ def _nonneg(name: str, value: float) -> float:
 def _overflow(**inputs: float) -> ValueError:
     names = ", ".join(inputs)
     got = ", ".join(f"{k}={x!r}" for k, x in inputs.items())
-    return ValueError(f"{names}: the limit overflows float64 for these values ({got})")
+    return ValueError(f"{names}: the limit is outside float64's range for these values ({got})")
 
 
 def _representable(value: Callable[[], float], *, positive: bool = False, **inputs: float) -> float:
@@ -277,6 +279,7 @@ def free_thermal_angle_arw(
         lambda: math.sqrt(
             BOLTZMANN * t * e * (aa * aa + bb * bb) / (m * w * w * (aa * aa - bb * bb) ** 2)
         ),
+        positive=e > 0.0,
         temperature=t,
         mass=m,
         eps=e,
@@ -363,7 +366,13 @@ def forced_crb_arw(
         return math.sqrt(2.0 * (nx * nx + abs(big_r) ** 2 * ny * ny) / (a * a * abs(big_r1) ** 2))
 
     return _representable(
-        bound, omega_n=wn, eps=e, amplitude=a, position_density=nx, y_position_density=ny
+        bound,
+        positive=nx > 0.0 or ny > 0.0,
+        omega_n=wn,
+        eps=e,
+        amplitude=a,
+        position_density=nx,
+        y_position_density=ny,
     )
 
 
@@ -391,11 +400,15 @@ def free_angle_crb(
     sv = float(velocity_sigma)
     if not (sp > 0.0 and sv > 0.0) or math.isnan(sp) or math.isnan(sv):
         raise ValueError("position_sigma: and velocity_sigma must be > 0 (inf = unused)")
-    info = 1.0 / (sp * sp) + w * w / (sv * sv)
+    try:
+        info = 1.0 / (sp * sp) + w * w / (sv * sv)
+    except (ZeroDivisionError, OverflowError):
+        raise _overflow(a=aa, b=bb, omega=w, position_sigma=sp, velocity_sigma=sv) from None
     if info == 0.0:
         return math.inf
     return _representable(
         lambda: math.sqrt(2.0 * (aa * aa + bb * bb) / (n * (aa * aa - bb * bb) ** 2 * info)),
+        positive=True,
         a=aa,
         b=bb,
         omega=w,
@@ -471,7 +484,6 @@ def free_rate_crb(
     aa = _pos("a", a)
     bb = _nonneg("b", b)
     step = _pos("dt", dt)
-    # one window: the Fisher sums hold (5, 5, n) complex products (400 bytes a sample)
     n = check_int("n_samples", n_samples, 3, _MAX_WINDOW)
     sp, sv = float(position_sigma), float(velocity_sigma)
     if not (sp > 0.0 and sv > 0.0) or math.isnan(sp) or math.isnan(sv):
@@ -486,17 +498,21 @@ def free_rate_crb(
         "velocity_sigma": sv,
     }
     try:
-        # overflows are caught by the finiteness check below
+        # overflows are caught by the finiteness check below; the sums in pieces, so a
+        # long window needs no (5, 5, n) temporaries
         with np.errstate(all="ignore"):
-            fisher = _fisher_free(
-                omega=w,
-                a=aa,
-                b=bb,
-                theta=float(theta),
-                rate=float(rate),
-                t=t,
-                position_sigma=sp,
-                velocity_sigma=sv,
+            fisher = sum(
+                _fisher_free(
+                    omega=w,
+                    a=aa,
+                    b=bb,
+                    theta=float(theta),
+                    rate=float(rate),
+                    t=t[lo : lo + _FISHER_PIECE],
+                    position_sigma=sp,
+                    velocity_sigma=sv,
+                )
+                for lo in range(0, n, _FISHER_PIECE)
             )
     except (ZeroDivisionError, OverflowError):
         raise _overflow(**inputs) from None

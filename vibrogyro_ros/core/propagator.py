@@ -610,10 +610,20 @@ def noise_covariance(
 
 
 def _sqrt_psd(cov: NDArray[Any]) -> NDArray[Any]:
-    """A factor ``L`` with ``L Lᴴ = cov`` for a positive semi-definite ``cov``."""
-    vals, vecs = np.linalg.eigh(cov)
-    root: NDArray[Any] = vecs * np.sqrt(np.clip(vals, 0.0, None))[None, :]
-    return root
+    """A factor ``L`` with ``L Lᴴ = cov`` for a positive semi-definite ``cov``.
+
+    The Cholesky factor where ``cov`` is definite: a continuous function of ``cov``, so
+    blocks whose covariances differ a little (a varying Ωz) mix the same draws almost
+    alike. eigh's eigenvectors for the x and y axes' near-equal eigenvalues turned freely
+    from one such block to the next. A singular ``cov`` (an undamped axis) takes eigh's.
+    """
+    try:
+        chol: NDArray[Any] = np.linalg.cholesky(cov)
+        return chol
+    except np.linalg.LinAlgError:
+        vals, vecs = np.linalg.eigh(cov)
+        root: NDArray[Any] = vecs * np.sqrt(np.clip(vals, 0.0, None))[None, :]
+        return root
 
 
 def expm_batched(x: NDArray[Any], *, scale: NDArray[Any] | None = None) -> NDArray[Any]:

@@ -11,10 +11,32 @@ reader and override the recorded values.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+
+class _ParamLoader(yaml.SafeLoader):
+    """YAML as ROS 2 reads a parameter file.
+
+    rcl's parser turns a scalar that ``strtod`` reads into a double, so ``mass: 1e-9`` is
+    a number to sim_node; YAML 1.1's float needs a dot, and PyYAML read it as the string
+    ``'1e-9'``. Exponent forms without a dot are floats here too.
+    """
+
+
+_ParamLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
+def load_yaml(text: str) -> Any:
+    """Parse parameter-file YAML the way ROS 2 types its scalars (:class:`_ParamLoader`)."""
+    return yaml.load(text, Loader=_ParamLoader)
 
 
 def _section(obj: Any) -> dict[str, Any]:
@@ -40,7 +62,7 @@ def load_params_file(path: str | Path) -> dict[str, Any]:
     """Parse a ROS 2 parameter YAML file (raises ValueError/OSError with a clear message)."""
     p = Path(path)
     try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
+        data = load_yaml(p.read_text(encoding="utf-8"))
     except yaml.YAMLError as exc:
         # one line: the problem and where, not PyYAML's multi-line rendering
         where = getattr(exc, "problem_mark", None)
