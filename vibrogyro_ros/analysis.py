@@ -315,6 +315,9 @@ def analyze_file(
     )
     rate_stats, angle_stats, truth_stats = _ErrorStats(), _ErrorStats(), _ErrorStats()
     counts = {"imu": 0, "imu_truth": 0, "identification": 0, "mass_state": 0}
+    # paired (after settling) estimates without a finite rate or angle: REP 145's "no
+    # estimate", or a damaged value; counted, not hidden from the statistics' n
+    no_estimate = {"rate": 0, "angle": 0}
     last_id: dict[str, float] | None = None
     t_first: float | None = None
     settle: float | None = opts.settle
@@ -342,6 +345,8 @@ def analyze_file(
             after = rows[:, 0] >= t_first + settle
             re = rate_err[after & np.isfinite(rate_err)]
             ae = angle_err[after & np.isfinite(angle_err)]
+            no_estimate["rate"] += int(np.count_nonzero(after)) - re.size
+            no_estimate["angle"] += int(np.count_nonzero(after)) - ae.size
             rate_stats.add(re)
             angle_stats.add(ae)
             truth_stats.add(rows[after & np.isfinite(rows[:, 2]), 2])
@@ -422,6 +427,15 @@ def analyze_file(
             consume(pairer.drain(final=True))
         cfg = read_config(stream.metadata)
         version = stream.metadata.get(CONFIG_METADATA_NAME, {}).get("package_version")
+    if (
+        opts.settle is not None
+        and _pairs_after_settling(rate_stats, no_estimate) == 0
+        and counts["imu"]
+    ):
+        raise McapError(
+            f"{path}: --settle {opts.settle:g} s leaves no imu estimate to compare (the "
+            f"recording spans {_span_text(span)})"
+        )
     if not ({"imu", "imu_truth"} <= topics_seen or "identification" in topics_seen):
         missing = sorted({"imu", "imu_truth"} - topics_seen)
         raise McapError(
@@ -435,7 +449,13 @@ def analyze_file(
         "package_version": version,
         "time_span_s": None if span is None else [span[0], span[1]],
         "settle_s": settle,
-        "counts": {**counts, "paired": rate_stats.n, "unmatched": pairer.unmatched},
+        "counts": {
+            **counts,
+            "paired": rate_stats.n,
+            "unmatched": pairer.unmatched,
+            "no_rate_estimate": no_estimate["rate"],
+            "no_angle_estimate": no_estimate["angle"],
+        },
         "rate_error": rate_stats.as_dict(),
         "angle_error": angle_stats.as_dict(),
         "allan": None if allan is None else _allan_summary(*allan),
@@ -444,6 +464,15 @@ def analyze_file(
         "config": cfg,
     }
     return Analysis(summary=summary, series=series)
+
+
+def _pairs_after_settling(rate_stats: _ErrorStats, no_estimate: dict[str, int]) -> int:
+    """Estimates paired with the truth after settling, with or without a finite rate."""
+    return rate_stats.n + no_estimate["rate"]
+
+
+def _span_text(span: tuple[float, float] | None) -> str:
+    return "no messages" if span is None else f"{span[0]:.6g} .. {span[1]:.6g} s"
 
 
 def default_settle(config: dict[str, Any]) -> float | None:

@@ -47,7 +47,7 @@ from sensor_msgs.msg import Imu
 from vibrogyro_ros import __version__
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.pipeline import sim_config_from_parameters
-from vibrogyro_ros.mcap_io.runconfig import load_yaml
+from vibrogyro_ros.mcap_io.runconfig import load_params_file
 from vibrogyro_ros.nodes import MODE_NODES, NodeSpec, params_file_name
 from vibrogyro_ros.nodes.common import LATCHED_QOS, OUTPUT_QOS
 
@@ -89,16 +89,11 @@ def merged_parameters(files: list[Path], node: str) -> dict[str, Any]:
     """Parameters a node gets from ROS 2 parameter files (``/**`` then its name; later wins)."""
     out: dict[str, Any] = {}
     for f in files:
-        data = load_yaml(f.read_text()) or {}
-        if not isinstance(data, dict):
-            raise ValueError(f"params_file: {f} is not a ROS 2 parameter file")
+        data = load_params_file(f)  # its structure checked as rcl would
         for key in ("/**", node, f"/{node}"):
             block = data.get(key)
             if isinstance(block, dict):
-                params = block.get("ros__parameters", {})
-                if not isinstance(params, dict):
-                    raise ValueError(f"params_file: {f}: {key}.ros__parameters is not a mapping")
-                out.update(params)
+                out.update(block.get("ros__parameters", {}))
     return out
 
 

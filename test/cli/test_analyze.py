@@ -76,6 +76,11 @@ def test_bad_options_and_recordings_without_estimates(tmp_path: Path) -> None:
         w.write_message(topic="/other", schema=schema, message={"data": "hi"}, log_time=1)
         w.finish()
     assert_clean_error(vibrogyro("analyze", str(other)), "nothing to analyze")
+    # a settling time past the last estimate: said, instead of "n/a" errors at exit 0
+    assert_clean_error(
+        vibrogyro("analyze", rate, "--settle", "100"),
+        r"--settle 100 s leaves no imu estimate to compare",
+    )
 
 
 def test_progress_bar_only_on_a_terminal() -> None:

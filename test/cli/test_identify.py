@@ -177,6 +177,12 @@ def test_help_explains_units_and_model():
         (("--periods", "100000000000"), "--periods: 100000000000 periods"),
         (("--omega", "1e-9", "3", "--periods", "1"), "at omega=1e-09 need"),
         (("--omega", "1e-300"), "omega: 1e-300 rad/s is too slow"),
+        # beyond the simulator's ranges the squares overflowed (a message about "t", "a", or
+        # exit 0 with degenerate tables)
+        (("--f", "1e308"), "--f: must be in"),
+        (("--omega", "1e308", "4"), "--omega: must be in"),
+        (("--eps", "1e308"), "--eps: must be in"),
+        (("--k-xx", "1e300"), "--k-xx: must be within"),
     ],
 )
 def test_bad_arguments_one_line_exit_2(args, needle):

@@ -237,7 +237,7 @@ def _broken_preset(text: str, tmp_path: Path) -> str:
         ("eps: fast", "eps: must be a number, got 'fast'"),
         ("samples_per_period: 2.5", "samples_per_period: must be an integer, got 2.5"),
         ("k_xy: 0.1", "mode-matched forced mode"),
-        ("noise_seed: -3", "noise_seed: must be >= 0"),
+        ("noise_seed: -3", "noise_seed: must be in [0, 2147483647], got -3"),
         ("mode: rate", "noise presets use mode forced"),
     ],
 )

@@ -110,3 +110,51 @@ def test_replay_of_rejected_batches_warns_and_exits_1(tmp_path: Path) -> None:
     assert 0 < rep["imu_messages"] < len(_imu(DATA / "rate.mcap"))
     with McapStream(out) as s:  # a complete, valid recording
         assert sum(1 for _ in s.messages()) > 0 and s.complete
+
+
+def test_replay_parameter_files_out_of_range_or_mistyped(tmp_path: Path) -> None:
+    # Each was a traceback (omega_n² overflowing, tuple() of an int), a silently wrong
+    # output (frame_id "None", eps 1e308 giving no imu at exit 0) or an ignored section.
+    src = str(DATA / "rate.mcap")
+    cases = {
+        "estimator_node:\n  ros__parameters:\n    omega_n: 1.0e200\n": r"^.*omega_n: must be in",
+        "estimator_node:\n  ros__parameters:\n    eps: 1.0e308\n": r"^.*eps: must be in",
+        "estimator_node:\n  ros__parameters:\n    identify_omegas: 5\n": (
+            r"^.*identify_omegas: must be a list of numbers, got 5"
+        ),
+        "estimator_node:\n  ros__parameters:\n    frame_id: null\n": (
+            r"^.*frame_id: must be a string, got None"
+        ),
+        "estimator_node: hello\n": r"^.*section 'estimator_node' is not a mapping",
+        "estimator_node:\n  ros__parameters: [1, 2]\n": r"^.*ros__parameters is not a mapping",
+    }
+    for k, (text, pattern) in enumerate(cases.items()):
+        f = tmp_path / f"p{k}.yaml"
+        f.write_text(text, encoding="utf-8")
+        out = tmp_path / f"o{k}.mcap"
+        assert_clean_error(
+            vibrogyro("replay", src, "--out", str(out), "--params-file", str(f)), pattern
+        )
+        assert not out.exists()
+    raw = tmp_path / "latin1.yaml"
+    raw.write_bytes(b"\xff\xfe\x00garbage")
+    assert_clean_error(
+        vibrogyro("replay", src, "--out", str(tmp_path / "x.mcap"), "--params-file", str(raw)),
+        r"latin1\.yaml is not UTF-8 text",
+    )
+
+
+def test_replay_with_another_grid_says_why_its_batches_are_rejected(tmp_path: Path) -> None:
+    # another omega_n, so another dt than the recording's batches: every batch rejected,
+    # and the warning gives the estimator's reason instead of "malformed"
+    f = tmp_path / "other.yaml"
+    f.write_text("estimator_node:\n  ros__parameters:\n    omega_n: 300.0\n", encoding="utf-8")
+    out = tmp_path / "o.mcap"
+    proc = vibrogyro("replay", str(DATA / "rate.mcap"), "--out", str(out), "--params-file", str(f))
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "(first: rows: times must step by dt" in lines[0], proc.stderr
+    rep = json.loads(proc.stdout)
+    # (all but a first one-sample batch, which has no step to check)
+    assert rep["rejected_batches"] >= rep["batches"] - 1 > 0
+    assert rep["first_rejection"].startswith("rows: times must step by dt")

@@ -52,6 +52,11 @@ def _human(s: dict[str, Any]) -> str:
         f"messages: imu {c['imu']}, imu_truth {c['imu_truth']}, paired after settling "
         f"{c['paired']}, identification {c['identification']}"
     )
+    if c.get("no_rate_estimate") or c.get("no_angle_estimate"):
+        lines.append(
+            f"after settling, without a rate estimate {c['no_rate_estimate']}, without an "
+            f"angle estimate {c['no_angle_estimate']} (REP 145 none, or not finite)"
+        )
     for key, unit in (("rate_error", "rad/s"), ("angle_error", "rad")):
         e = s[key]
         lines.append(

@@ -16,6 +16,7 @@ from typing import Any
 from vibrogyro_ros.cli.common import CliError, print_json
 from vibrogyro_ros.core import identification as ident
 from vibrogyro_ros.core.params import Drive, ResonatorParams
+from vibrogyro_ros.core.pipeline import PARAM_RANGES
 
 DESCRIPTION = """\
 Simulate the stiffness-identification test of Bugrov (2005), section 6, and identify the
@@ -172,7 +173,26 @@ def _params(args: argparse.Namespace) -> ResonatorParams:
 MAX_SAMPLES = 10_000_000
 
 
+def _within(flag: str, value: float, name: str) -> None:
+    """The range of sim_node's parameter ``name`` (``PARAM_RANGES``) for an option."""
+    lo, hi = PARAM_RANGES[name]
+    if not lo <= value <= hi:
+        raise CliError(f"{flag}: must be in [{lo:g}, {hi:g}] (as {name}), got {value:g}")
+
+
 def _check(args: argparse.Namespace) -> None:
+    # the simulator's own ranges: beyond them the squares and products overflow (an
+    # --f of 1e308 ended in "t: samples must be finite", an --eps of 1e308 in exit 0)
+    _within("--eps", args.eps, "eps")
+    _within("--f", args.f, "drive_amplitude")
+    for w in args.omega:
+        _within("--omega", w, "identify_omegas")
+    # k = ωn² ± h per unit mass: ωn and h in their ranges
+    kmax = PARAM_RANGES["omega_n"][1] ** 2 + PARAM_RANGES["h"][1]
+    for flag, k in (("--k-xx", args.k_xx), ("--k-yy", args.k_yy)):
+        if not abs(k) <= kmax:
+            raise CliError(f"{flag}: must be within ±{kmax:g}, got {k:g}")
+    _within("--k-xy", args.k_xy, "k_xy")
     if args.eps <= 0.0:
         raise CliError(f"--eps: must be > 0 (the free motion must decay), got {args.eps:g}")
     if args.f <= 0.0:

@@ -223,6 +223,8 @@ def load_preset(name: str) -> dict[str, Any]:
     except FileNotFoundError:
         names = sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
         raise CliError(f"no preset {name!r} (known: {', '.join(names) or 'none'})") from None
+    except UnicodeDecodeError:
+        raise CliError(f"{path}: not UTF-8 text") from None
     except yaml.YAMLError as exc:
         raise CliError(f"{path}: not valid YAML ({exc.__class__.__name__})") from None
     if not isinstance(doc, dict) or not doc:

@@ -42,10 +42,11 @@ def handle(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     print_json(report.as_dict())
     if report.rejected_batches or report.gaps:
+        why = f" (first: {report.first_rejection})" if report.first_rejection else ""
         sys.stderr.write(
             f"vibrogyro replay: warning: {report.rejected_batches} of {report.batches} batches "
-            f"rejected (malformed or non-finite), {report.gaps} time gaps (the estimator "
-            f"restarted after each); {dst} holds the estimates of the rest\n"
+            f"rejected{why}, {report.gaps} time gaps (the estimator restarted after each); "
+            f"{dst} holds the estimates of the rest\n"
         )
         return 1
     return 0

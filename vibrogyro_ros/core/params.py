@@ -11,6 +11,7 @@ the same check and hand the message back as ``SetParametersResult.reason``.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -64,6 +65,25 @@ def check_field_types(obj: Any) -> None:
             ok = isinstance(v, tuple | list) and all(_is_real(x) for x in v)
         if not ok:
             raise ValueError(f"{f.name}: must be {_KINDS[kind]}, got {v!r}")
+
+
+def _num(v: float) -> str:
+    return str(v) if isinstance(v, int) else f"{v:g}"
+
+
+def check_ranges(obj: Any, ranges: Mapping[str, tuple[float, float]]) -> None:
+    """``ValueError`` naming the first field of ``obj`` outside its ``[lo, hi]`` in ``ranges``.
+
+    A list field has each element checked. NaN is outside every range. Run after
+    :func:`check_field_types` (the values are numbers by then).
+    """
+    for name, (lo, hi) in ranges.items():
+        if not hasattr(obj, name):
+            continue
+        v = getattr(obj, name)
+        for x in v if isinstance(v, tuple | list) else (v,):
+            if not lo <= x <= hi:
+                raise ValueError(f"{name}: must be in [{_num(lo)}, {_num(hi)}], got {x!r}")
 
 
 def check_finite(name: str, value: float) -> float:

@@ -58,12 +58,14 @@ from vibrogyro_ros.core.noise import (
     measure,
 )
 from vibrogyro_ros.core.params import (
+    MAX_ABS_VALUE,
     Drive,
     ResonatorParams,
     ThermalNoise,
     check_bounded,
     check_field_types,
     check_int,
+    check_ranges,
     check_state,
     check_time_steps,
 )
@@ -76,6 +78,47 @@ from vibrogyro_ros.core.propagator import ComplexArray, Propagator
 FloatArray = NDArray[np.float64]
 
 #: Operating modes of sim_node and estimator_node.
+#: The range of every numeric parameter of sim_node and estimator_node, checked by
+#: SimConfig and EstimatorNodeConfig (so by the nodes' parameter callbacks and by the
+#: offline commands that read parameter files and recordings) and declared in the nodes'
+#: descriptors from here. Wide enough for every device in the presets and the paper, and
+#: narrow enough that the model's squares and products stay finite in float64 (omega_n
+#: of 1e200 overflowed in omega_n², eps of 1e308 turned the estimates into NaN).
+PARAM_RANGES: dict[str, tuple[float, float]] = {
+    "omega_n": (1e-3, 1e7),
+    "h": (-1e14, 1e14),
+    "k_xy": (-1e14, 1e14),
+    "eps": (0.0, 1e7),
+    "samples_per_period": (8, 100_000),
+    "batch_samples": (2, 1_000_000),
+    "initial_state": (-MAX_ABS_VALUE, MAX_ABS_VALUE),
+    "omega_z": (-1e7, 1e7),
+    "drive_amplitude": (-1e9, 1e9),
+    "drive_omega": (0.0, 1e8),
+    "drive_phase": (-100.0, 100.0),
+    "identify_omegas": (0.0, 1e8),
+    "identify_periods": (1.0, 1e6),
+    "duration": (0.0, 1e9),
+    "temperature": (1e-3, 1e4),
+    "mass": (1e-30, 1e6),
+    "noise_seed": (0, 2**31 - 1),
+    "pickoff_position_density": (0.0, 1e6),
+    "pickoff_velocity_density": (0.0, 1e9),
+    "adc_position_lsb": (0.0, 1e6),
+    "adc_velocity_lsb": (0.0, 1e9),
+    "adc_position_full_scale": (0.0, 1e9),
+    "adc_velocity_full_scale": (0.0, 1e12),
+    "drive_amplitude_noise": (0.0, 1e3),
+    "drive_phase_noise": (0.0, 1e3),
+    "drive_noise_hold": (1, 100_000_000),
+    "reference_temperature": (1e-3, 1e4),
+    "temperature_coeff_omega_n": (-1.0, 1.0),
+    "temperature_coeff_eps": (-1.0, 1.0),
+    "decimation": (1, 10_000_000),
+    "omega_z0": (-1e7, 1e7),
+    "poly_degree": (0, 4),
+}
+
 MODES = ("rate", "angle", "forced", "identify")
 #: Where sim_node takes Ωz from.
 RATE_SOURCES = ("profile", "parameter")
@@ -255,6 +298,7 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         check_field_types(self)
+        check_ranges(self, PARAM_RANGES)
         if self.mode not in MODES:
             raise ValueError(f"mode: must be one of {', '.join(MODES)}, got {self.mode!r}")
         if self.rate_source not in RATE_SOURCES:
@@ -271,8 +315,6 @@ class SimConfig:
         check_int("samples_per_period", self.samples_per_period, 8)
         check_int("batch_samples", self.batch_samples, 2)
         check_state(self.initial_state, name="initial_state")
-        check_bounded("initial_state", self.initial_state)
-        check_bounded("drive_amplitude", self.drive_amplitude)
         try:
             params = self.params
         except ValueError as exc:
@@ -885,6 +927,7 @@ class EstimatorNodeConfig:
 
     def __post_init__(self) -> None:
         check_field_types(self)
+        check_ranges(self, PARAM_RANGES)
         # the shared resonator / schedule checks are SimConfig's (same parameter names)
         self.sim_view()
         if self.decimation < 1:

@@ -50,6 +50,10 @@ class ReplayReport:
     identification_messages: int
     copied_messages: int
     parameters: dict[str, Any]
+    #: Why the first rejected batch was refused (the estimator's message), or None: a
+    #: parameter file that does not match the recording (another omega_n, so another dt)
+    #: rejects every batch for the same reason.
+    first_rejection: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly form."""
@@ -106,6 +110,7 @@ def replay(
     check_distinct_output(src, dst)
     writer: RecordingWriter | None = None
     counts = {"batches": 0, "rejected": 0, "imu": 0, "identification": 0, "copied": 0}
+    first_rejection: str | None = None
     core: EstimatorCore | None = None
     values: dict[str, Any] = {}
     frame_id = ""
@@ -139,8 +144,10 @@ def replay(
                     try:
                         # the live node's own decoding of the raw batch bytes
                         step = core.feed(batch_rows_cdr(m.data))
-                    except (ValueError, cdr.CdrError):
+                    except (ValueError, cdr.CdrError) as exc:
                         counts["rejected"] += 1  # the live node drops it with a warning too
+                        if first_rejection is None:
+                            first_rejection = str(exc)
                         continue
                     for out_base, msg, stamp in _outputs(
                         step, frame_id, ESTIMATOR_NODE, core.last_t
@@ -180,6 +187,7 @@ def replay(
         identification_messages=counts["identification"],
         copied_messages=counts["copied"],
         parameters=values,
+        first_rejection=first_rejection,
     )
 
 

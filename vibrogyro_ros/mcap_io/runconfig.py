@@ -63,6 +63,8 @@ def load_params_file(path: str | Path) -> dict[str, Any]:
     p = Path(path)
     try:
         data = load_yaml(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise ValueError(f"params-file: {p} is not UTF-8 text") from None
     except yaml.YAMLError as exc:
         # one line: the problem and where, not PyYAML's multi-line rendering
         where = getattr(exc, "problem_mark", None)
@@ -71,6 +73,13 @@ def load_params_file(path: str | Path) -> dict[str, Any]:
         raise ValueError(f"params-file: {p} is not valid YAML{at}: {problem}") from None
     if not isinstance(data, dict):
         raise ValueError(f"params-file: {p} must hold a mapping of node sections")
+    # as rcl refuses them when a node loads the file: better said here, by name
+    for key, section in data.items():
+        if not isinstance(section, dict):
+            raise ValueError(f"params-file: {p}: section {key!r} is not a mapping")
+        inner = section.get("ros__parameters", {})
+        if not isinstance(inner, dict):
+            raise ValueError(f"params-file: {p}: {key}.ros__parameters is not a mapping")
     return data
 
 

@@ -30,6 +30,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from vibrogyro_ros.allocator import tune_allocator
+from vibrogyro_ros.core.pipeline import PARAM_RANGES
 
 #: Rate limit of the warnings about rejected input (s, wall time).
 WARN_THROTTLE_S = 2.0
@@ -97,6 +98,24 @@ class ParamSpec:
             # arrays: the range is documented and checked by the configuration's validator
             d.additional_constraints = f"each element in [{self.lo}, {self.hi}]"
         return d
+
+
+def frame_id_value(values: dict[str, Any]) -> str:
+    """The ``frame_id`` parameter, refused by name unless a string.
+
+    A parameter file for an offline replay can hold anything: ``null`` became the frame
+    ``"None"``.
+    """
+    v = values["frame_id"]
+    if not isinstance(v, str):
+        raise ValueError(f"frame_id: must be a string, got {v!r}")
+    return v
+
+
+def ranged(name: str) -> dict[str, float]:
+    """``lo`` and ``hi`` of a core parameter (``PARAM_RANGES``) for its :class:`ParamSpec`."""
+    lo, hi = PARAM_RANGES[name]
+    return {"lo": lo, "hi": hi}
 
 
 def declare_all(node: Node, specs: Sequence[ParamSpec]) -> None:

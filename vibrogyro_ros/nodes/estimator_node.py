@@ -35,8 +35,10 @@ from vibrogyro_ros.nodes.common import (
     WARN_THROTTLE_S,
     ParamSpec,
     declare_all,
+    frame_id_value,
     install_validator,
     main_for,
+    ranged,
     read_values,
 )
 from vibrogyro_ros.nodes.sim_node import SIM_PARAMS
@@ -52,22 +54,19 @@ ESTIMATOR_PARAMS: tuple[ParamSpec, ...] = (
         name="decimation",
         default=_D.decimation,
         description="Samples per output interval (>= half a period free, one period forced)",
-        lo=1,
-        hi=10000000,
+        **ranged("decimation"),
     ),
     ParamSpec(
         name="omega_z0",
         default=_D.omega_z0,
         description="Base rate at t = 0, needed for h0 of eq. (22) (rad/s); 0 = base at rest",
-        lo=-1e7,
-        hi=1e7,
+        **ranged("omega_z0"),
     ),
     ParamSpec(
         name="poly_degree",
         default=_D.poly_degree,
         description="Degree of the local polynomial rate model of the free estimator",
-        lo=0,
-        hi=4,
+        **ranged("poly_degree"),
     ),
     ParamSpec(
         name="angle_average",
@@ -96,8 +95,10 @@ class EstimatorShellConfig:
 def build_config(values: dict[str, Any]) -> EstimatorShellConfig:
     """Build the configuration from parameter values (raises ValueError naming one)."""
     kw = {k: v for k, v in values.items() if k != "frame_id"}
-    kw["identify_omegas"] = tuple(kw["identify_omegas"])
-    return EstimatorShellConfig(core=EstimatorNodeConfig(**kw), frame_id=str(values["frame_id"]))
+    if isinstance(kw.get("identify_omegas"), list | tuple):
+        # (anything else is left for EstimatorNodeConfig to name)
+        kw["identify_omegas"] = tuple(kw["identify_omegas"])
+    return EstimatorShellConfig(core=EstimatorNodeConfig(**kw), frame_id=frame_id_value(values))
 
 
 def identification_statuses(
