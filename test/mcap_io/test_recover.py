@@ -140,6 +140,35 @@ def test_a_damaged_chunk_inside_the_file_loses_only_its_own_messages(
     assert got[-1] == full[-1]  # the chunks after the damaged one are there
 
 
+def test_a_damaged_first_chunk_keeps_the_later_chunks_through_the_summary(
+    make_recording: Callable[..., Path], tmp_path: Path
+) -> None:
+    # The first chunk holds every schema and channel record: with it damaged, the later
+    # chunks' messages were all "on an unknown channel" and nothing was recoverable. The
+    # summary section repeats the definitions.
+    src = make_recording(chunk_duration=0.25, compression="none")
+    data = bytearray(src.read_bytes())
+    pos = 8
+    while True:
+        op, length = struct.unpack_from("<BQ", data, pos)
+        if op == 0x06:  # the first chunk
+            break
+        pos += 9 + length
+    data[pos + 9 + 40 + 100] ^= 0xFF
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    out = tmp_path / "out.mcap"
+    rep = recover(damaged, out)
+    assert rep.chunks_skipped == 1
+    full, got = _msgs(src), _msgs(out)
+    lost = [m for m in full if m not in got]
+    assert 0 < len(lost) < len(full) / 3 and got == [m for m in full if m not in lost]
+    assert got[-1] == full[-1]
+    # the schemas and channels were there before any message of the data section
+    with McapStream(damaged, strict=False) as s:
+        assert {c.topic for c in s.channels.values()} == {t for t, _, _ in full}
+
+
 def test_recover_command_warns_of_skipped_chunks(
     make_recording: Callable[..., Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

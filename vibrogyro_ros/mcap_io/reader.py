@@ -281,9 +281,52 @@ class McapStream:
                     "(not a ROS 2 recording)"
                 )
             self.good_offset = self._f.tell()
+            if not strict:
+                self._preload_definitions()
         except BaseException:
             self._f.close()
             raise
+
+    def _preload_definitions(self) -> None:
+        """Schemas and channels from an intact summary section, before the data section.
+
+        A recording states them once, in its first chunk; when that chunk is damaged, every
+        later message was on an "unknown channel" and recovery kept nothing. The summary
+        section repeats them. Bounded reads, every length checked; any problem (no footer,
+        no summary, damage) leaves the data section's own records to define them.
+        """
+        here = self._f.tell()
+        try:
+            if self.size < 8 + 9 + 20 + 8:
+                return
+            self._f.seek(self.size - 8 - 29)
+            tail = self._f.read(29 + 8)
+            if tail[-8:] != MAGIC or tail[0] != OP_FOOTER:
+                return
+            pos = int(_U64.unpack_from(tail, 9)[0])
+            end = self.size - 37
+            if not 8 <= pos < end:
+                return
+            self._f.seek(pos)
+            while pos < end:
+                head = self._f.read(9)
+                if len(head) < 9:
+                    return
+                op, length = _REC.unpack(head)
+                if length > end - pos - 9 or length > self.limits.max_record_bytes:
+                    return
+                if op in (OP_SCHEMA, OP_CHANNEL):
+                    body = memoryview(self._f.read(length))
+                    (self._schema if op == OP_SCHEMA else self._channel)(body, pos)
+                else:
+                    self._f.seek(length, 1)
+                pos += 9 + length
+        except McapError:
+            # a damaged summary: the data section's records decide alone
+            self.schemas.clear()
+            self.channels.clear()
+        finally:
+            self._f.seek(here)
 
     # -- plumbing ----------------------------------------------------------------------
     def _check_tail(self) -> None:
