@@ -142,16 +142,23 @@ class _ErrorStats:
     def add(self, e: FloatArray) -> None:
         if e.size:
             self.n += e.size
+            top = float(np.max(np.abs(e)))
+            if top > self.mx:
+                # sums of squares kept relative to the largest |e| seen: errors of 1e200
+                # (a damaged recording) gave an overflow warning and an rms of inf
+                self.ss *= (self.mx / top) ** 2
+                self.mx = top
             self.s += float(e.sum())
-            self.ss += float(np.dot(e, e))
-            self.mx = max(self.mx, float(np.max(np.abs(e))))
+            if self.mx > 0.0:
+                u = e / self.mx
+                self.ss += float(np.dot(u, u))
 
     def as_dict(self) -> dict[str, float | int | None]:
         if self.n == 0:
             return {"n": 0, "rms": None, "max_abs": None, "mean": None}
         return {
             "n": self.n,
-            "rms": math.sqrt(self.ss / self.n),
+            "rms": self.mx * math.sqrt(self.ss / self.n),
             "max_abs": self.mx,
             "mean": self.s / self.n,
         }

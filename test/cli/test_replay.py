@@ -158,3 +158,16 @@ def test_replay_with_another_grid_says_why_its_batches_are_rejected(tmp_path: Pa
     # (all but a first one-sample batch, which has no step to check)
     assert rep["rejected_batches"] >= rep["batches"] - 1 > 0
     assert rep["first_rejection"].startswith("rows: times must step by dt")
+
+
+def test_outputs_that_cannot_be_written_are_refused_before_any_work(tmp_path: Path) -> None:
+    # a directory failed only after the whole replay; a missing directory was reported as
+    # its temporary OUT.partial; an empty name as "PosixPath('.') has an empty name"
+    src = str(DATA / "rate.mcap")
+    for cmd in (["replay", src, "--out"], ["mcap", "recover", src]):
+        assert_clean_error(vibrogyro(*cmd, str(tmp_path)), r"is a directory, not an output")
+        assert_clean_error(
+            vibrogyro(*cmd, str(tmp_path / "nodir" / "x.mcap")), r"nodir does not exist"
+        )
+        assert_clean_error(vibrogyro(*cmd, ""), r"not a file name for the output")
+    assert list(tmp_path.iterdir()) == []

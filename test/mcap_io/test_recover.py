@@ -97,14 +97,25 @@ def test_an_input_named_like_the_outputs_temporary_file_is_refused(
 
 
 def test_an_output_that_cannot_be_renamed_into_place_leaves_no_temporary(
-    make_recording: Callable[..., Path], tmp_path: Path
+    make_recording: Callable[..., Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     src = make_recording()
+    # a directory where OUT should go is refused before any work now
     taken = tmp_path / "taken"
-    (taken / "inside").mkdir(parents=True)  # a non-empty directory where OUT should go
-    with pytest.raises(OSError):
+    (taken / "inside").mkdir(parents=True)
+    with pytest.raises(McapError, match="is a directory"):
         recover(src, taken)
     assert not (tmp_path / "taken.partial").exists()
+    # and a rename that fails at the end (a full disk, a race) leaves no temporary either
+
+    def refuse(a: object, b: object) -> None:
+        raise OSError("rename refused")
+
+    monkeypatch.setattr("vibrogyro_ros.mcap_io.recover.os.replace", refuse)
+    out = tmp_path / "out.mcap"
+    with pytest.raises(OSError, match="rename refused"):
+        recover(src, out)
+    assert not out.exists() and not (tmp_path / "out.mcap.partial").exists()
 
 
 def test_a_damaged_chunk_inside_the_file_loses_only_its_own_messages(

@@ -99,22 +99,23 @@ def true_stiffness(config: dict[str, Any]) -> dict[str, float] | None:
         kxy = float(sim.get("k_xy", 0.0))
     except (KeyError, TypeError, ValueError):
         return None
-    if not all(math.isfinite(v) for v in (wn, h, kxy)):
-        return None
-    return {"k_xx": wn * wn + h, "k_yy": wn * wn - h, "k_xy": kxy}
+    k = {"k_xx": wn * wn + h, "k_yy": wn * wn - h, "k_xy": kxy}
+    return k if all(math.isfinite(v) for v in k.values()) else None
 
 
 def _find_explicit(obj: Any) -> dict[str, float] | None:
     if isinstance(obj, dict):
         if "k_xx" in obj and "k_yy" in obj:
             try:
-                return {
+                k = {
                     "k_xx": float(obj["k_xx"]),
                     "k_yy": float(obj["k_yy"]),
                     "k_xy": float(obj.get("k_xy", 0.0)),
                 }
             except (TypeError, ValueError):
                 return None
+            # a damaged truth is no truth (as for the implicit one): no error against it
+            return k if all(math.isfinite(v) for v in k.values()) else None
         for k, v in obj.items():
             if k != "recorder":
                 found = _find_explicit(v)

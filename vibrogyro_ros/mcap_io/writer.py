@@ -59,15 +59,24 @@ def partial_path(path: str | os.PathLike[str]) -> Path:
 
 
 def check_distinct_output(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
-    """Refuse an output that would overwrite the input (raises :class:`McapError`).
+    """Refuse an output that would overwrite the input, or cannot be written (:class:`McapError`).
 
     Both ``dst`` itself and its :func:`partial_path` count: the atomic writers open the
     latter first, so ``recover rec.mcap.partial rec.mcap`` would truncate its own input.
     """
+    out = Path(dst)
+    # before any work: these failed only at the end of a long replay, or named the
+    # temporary file (``--out ''`` gave "PosixPath('.') has an empty name")
+    if not out.name:
+        raise McapError(f"{str(dst)!r}: not a file name for the output")
+    if out.is_dir():
+        raise McapError(f"{dst}: is a directory, not an output file")
+    if not out.parent.is_dir():
+        raise McapError(f"{dst}: its directory {out.parent} does not exist")
     src_p = Path(src)
     if not src_p.exists():
         return
-    for p in (Path(dst), partial_path(dst)):
+    for p in (out, partial_path(dst)):
         if p.exists() and os.path.samefile(src_p, p):
             raise McapError(f"{dst}: output must differ from the input ({src_p} is {p})")
 
