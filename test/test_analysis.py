@@ -254,3 +254,13 @@ def test_a_recorded_truth_that_is_not_finite_is_no_truth() -> None:
     }
     assert true_stiffness({"sim_node": {"k_xx": math.nan, "k_yy": 1.0}}) is None
     assert true_stiffness({"sim_node": {"ros__parameters": {"omega_n": 1e200}}}) is None
+
+
+def test_a_recorded_configuration_that_is_not_json_names_the_file() -> None:
+    from vibrogyro_ros.mcap_io.runconfig import read_config
+    from vibrogyro_ros.mcap_io.writer import CONFIG_METADATA_NAME
+
+    with pytest.raises(McapError, match=r"^rec\.mcap: the vibrogyro metadata record holds invalid"):
+        read_config({CONFIG_METADATA_NAME: {"config_json": "{bad"}}, "rec.mcap")
+    assert read_config({}, "rec.mcap") == {}
+    assert read_config({CONFIG_METADATA_NAME: {"config_json": "[1, 2]"}}, "rec.mcap") == {}

@@ -25,7 +25,6 @@ The JSON keys are documented in ``docs/mcap.md``.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections import deque
@@ -42,7 +41,7 @@ from vibrogyro_ros.core.allan import AllanResult, NoiseTerms, noise_terms, overl
 from vibrogyro_ros.core.pipeline import sim_config_from_parameters
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message, read_statistics
-from vibrogyro_ros.mcap_io.runconfig import node_parameters, true_stiffness
+from vibrogyro_ros.mcap_io.runconfig import node_parameters, read_config, true_stiffness
 from vibrogyro_ros.mcap_io.writer import CONFIG_METADATA_NAME
 
 FloatArray = NDArray[np.float64]
@@ -258,16 +257,6 @@ def _match(topic: str, name: str) -> bool:
     return topic == name or topic.endswith("/" + name)
 
 
-def read_config(metadata: dict[str, dict[str, str]]) -> dict[str, Any]:
-    """Return the run configuration from the ``vibrogyro`` metadata record (``{}`` if absent)."""
-    rec = metadata.get(CONFIG_METADATA_NAME, {})
-    try:
-        cfg = json.loads(rec.get("config_json", "{}"))
-    except json.JSONDecodeError:
-        raise McapError("the vibrogyro metadata record holds invalid JSON") from None
-    return cfg if isinstance(cfg, dict) else {}
-
-
 def _identification_summary(
     last: dict[str, float] | None, cfg: dict[str, Any]
 ) -> dict[str, Any] | None:
@@ -338,7 +327,7 @@ def analyze_file(
                 return
             if settle is None:
                 # decided at the first pair: the metadata record precedes every message
-                forced = default_settle(read_config(stream.metadata)) or 0.0
+                forced = default_settle(read_config(stream.metadata, path)) or 0.0
                 settle = max(0.1 * (span[1] - span[0]) if span else 0.0, forced)
             rate_err = rows[:, 1] - rows[:, 2]
             angle_err = _wrap(rows[:, 3] - rows[:, 4])
@@ -432,7 +421,7 @@ def analyze_file(
             raise McapError(f"{path}: has imu but no imu_truth messages: nothing to compare")
         if t_first is not None:
             consume(pairer.drain(final=True))
-        cfg = read_config(stream.metadata)
+        cfg = read_config(stream.metadata, path)
         version = stream.metadata.get(CONFIG_METADATA_NAME, {}).get("package_version")
     if (
         opts.settle is not None

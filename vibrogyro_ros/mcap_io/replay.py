@@ -16,7 +16,6 @@ only when complete.
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -24,9 +23,8 @@ from typing import Any
 
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message
-from vibrogyro_ros.mcap_io.runconfig import node_parameters
+from vibrogyro_ros.mcap_io.runconfig import node_parameters, read_config
 from vibrogyro_ros.mcap_io.writer import (
-    CONFIG_METADATA_NAME,
     RecordingWriter,
     WriterOptions,
     check_distinct_output,
@@ -121,7 +119,7 @@ def replay(
             next_tick = every
             for m in stream.messages():
                 if writer is None:
-                    cfg = _config(stream.metadata)
+                    cfg = read_config(stream.metadata, src)
                     values = estimator_values(cfg, overrides)
                     shell = build_config(values)
                     core = EstimatorCore(config=shell.core)
@@ -189,14 +187,6 @@ def replay(
         parameters=values,
         first_rejection=first_rejection,
     )
-
-
-def _config(metadata: dict[str, dict[str, str]]) -> dict[str, Any]:
-    try:
-        cfg = json.loads(metadata.get(CONFIG_METADATA_NAME, {}).get("config_json", "{}"))
-    except json.JSONDecodeError:
-        raise McapError("the vibrogyro metadata record holds invalid JSON") from None
-    return cfg if isinstance(cfg, dict) else {}
 
 
 def _copy(writer: RecordingWriter, m: Message) -> None:

@@ -10,7 +10,9 @@ reader and override the recorded values.
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import re
 from pathlib import Path
 from typing import Any
@@ -81,6 +83,25 @@ def load_params_file(path: str | Path) -> dict[str, Any]:
         if not isinstance(inner, dict):
             raise ValueError(f"params-file: {p}: {key}.ros__parameters is not a mapping")
     return data
+
+
+def read_config(
+    metadata: dict[str, dict[str, str]], source: str | os.PathLike[str]
+) -> dict[str, Any]:
+    """The run configuration of the ``vibrogyro`` metadata record (``{}`` if absent).
+
+    Raises :class:`~vibrogyro_ros.mcap_io.reader.McapError` naming ``source`` when the record
+    holds invalid JSON.
+    """
+    from vibrogyro_ros.mcap_io.reader import McapError
+    from vibrogyro_ros.mcap_io.writer import CONFIG_METADATA_NAME
+
+    rec = metadata.get(CONFIG_METADATA_NAME, {})
+    try:
+        cfg = json.loads(rec.get("config_json", "{}"))
+    except json.JSONDecodeError:
+        raise McapError(f"{source}: the vibrogyro metadata record holds invalid JSON") from None
+    return cfg if isinstance(cfg, dict) else {}
 
 
 def true_stiffness(config: dict[str, Any]) -> dict[str, float] | None:
