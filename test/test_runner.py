@@ -26,3 +26,46 @@ def test_loopback_is_forced_over_the_callers_settings() -> None:
     assert builtin and all(b == "false" for b in builtin)
     fresh = loopback_env({})
     assert 1 <= int(fresh["ROS_DOMAIN_ID"]) <= 100
+
+
+def test_parameter_file_sections_reach_the_nodes_as_rclpy_applies_them(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # Wildcard sections ("/**/sim_node", "/*") reach a root-namespace node in rclpy; the
+    # runner read only "/**" and the exact name, so its up-front checks and the recorded
+    # configuration saw other values than the nodes ran with. rclpy is the oracle here.
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    from vibrogyro_ros.runner import merged_parameters
+
+    f = tmp_path / "wild.yaml"
+    f.write_text(
+        "/**:\n  ros__parameters:\n    a: 1.0\n    b: 1.0\n    c: 1.0\n    d: 1.0\n"
+        "/**/sim_node:\n  ros__parameters:\n    b: 2.0\n"
+        "/*:\n  ros__parameters:\n    c: 3.0\n"
+        "sim_node:\n  ros__parameters:\n    d: 4.0\n"
+        "/ns/sim_node:\n  ros__parameters:\n    a: 9.0\n"
+        "estimator_node:\n  ros__parameters:\n    a: 8.0\n",
+        encoding="utf-8",
+    )
+    ctx = Context()
+    rclpy.init(context=ctx, args=["--ros-args", "--params-file", str(f)])
+    try:
+        node = Node("sim_node", context=ctx, automatically_declare_parameters_from_overrides=True)
+        seen = {p.name: p.value for p in node.get_parameters(["a", "b", "c", "d"])}
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+    assert seen == {"a": 1.0, "b": 2.0, "c": 3.0, "d": 4.0}
+    got = merged_parameters([f], "sim_node")
+    assert {k: got[k] for k in "abcd"} == seen
+
+
+def test_an_empty_or_comment_only_parameter_file_sets_nothing(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # rclpy accepts such a file; the stricter structure check had refused it
+    from vibrogyro_ros.runner import merged_parameters
+
+    for text in ("", "# only a comment\n"):
+        f = tmp_path / "e.yaml"
+        f.write_text(text, encoding="utf-8")
+        assert merged_parameters([f], "sim_node") == {}

@@ -143,13 +143,14 @@ class _ErrorStats:
             self.n += e.size
             top = float(np.max(np.abs(e)))
             if top > self.mx:
-                # sums of squares kept relative to the largest |e| seen: errors of 1e200
-                # (a damaged recording) gave an overflow warning and an rms of inf
+                # sums kept relative to the largest |e| seen: errors of 1e200 (a damaged
+                # recording) gave an overflow warning and an rms of inf
+                self.s *= self.mx / top
                 self.ss *= (self.mx / top) ** 2
                 self.mx = top
-            self.s += float(e.sum())
             if self.mx > 0.0:
                 u = e / self.mx
+                self.s += float(u.sum())
                 self.ss += float(np.dot(u, u))
 
     def as_dict(self) -> dict[str, float | int | None]:
@@ -159,7 +160,7 @@ class _ErrorStats:
             "n": self.n,
             "rms": self.mx * math.sqrt(self.ss / self.n),
             "max_abs": self.mx,
-            "mean": self.s / self.n,
+            "mean": self.mx * (self.s / self.n),
         }
 
 
@@ -425,6 +426,7 @@ def analyze_file(
         version = stream.metadata.get(CONFIG_METADATA_NAME, {}).get("package_version")
     if (
         opts.settle is not None
+        and t_first is not None  # (estimates that never meet the truth are not --settle's)
         and _pairs_after_settling(rate_stats, no_estimate) == 0
         and counts["imu"]
     ):

@@ -47,7 +47,7 @@ from sensor_msgs.msg import Imu
 from vibrogyro_ros import __version__
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.pipeline import sim_config_from_parameters
-from vibrogyro_ros.mcap_io.runconfig import load_params_file
+from vibrogyro_ros.mcap_io.runconfig import applying_sections, load_params_file
 from vibrogyro_ros.nodes import MODE_NODES, NodeSpec, params_file_name
 from vibrogyro_ros.nodes.common import LATCHED_QOS, OUTPUT_QOS
 
@@ -90,10 +90,8 @@ def merged_parameters(files: list[Path], node: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for f in files:
         data = load_params_file(f)  # its structure checked as rcl would
-        for key in ("/**", node, f"/{node}"):
-            block = data.get(key)
-            if isinstance(block, dict):
-                out.update(block.get("ros__parameters", {}))
+        for key in applying_sections(data, node):  # the sections rcl applies to the node
+            out.update(data[key].get("ros__parameters", {}))
     return out
 
 

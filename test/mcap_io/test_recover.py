@@ -178,6 +178,18 @@ def test_a_damaged_first_chunk_keeps_the_later_chunks_through_the_summary(
     # the schemas and channels were there before any message of the data section
     with McapStream(damaged, strict=False) as s:
         assert {c.topic for c in s.channels.values()} == {t for t, _, _ in full}
+    # a summary that fails its CRC is not trusted: one changed byte of a channel's topic
+    # there would have put the later messages on a topic the recording never had
+    (summary_start,) = struct.unpack_from("<Q", data, len(data) - 8 - 29 + 9)
+    topic = b"/imu_truth"
+    at = bytes(data).index(topic, summary_start)
+    data[at + 2] ^= 0x01
+    both = tmp_path / "both.mcap"
+    both.write_bytes(bytes(data))
+    with McapStream(both, strict=False) as s:
+        assert s.channels == {}
+    with pytest.raises(McapError, match="nothing recoverable"):
+        recover(both, tmp_path / "out2.mcap")
 
 
 def test_recover_command_warns_of_skipped_chunks(

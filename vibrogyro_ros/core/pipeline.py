@@ -77,7 +77,6 @@ from vibrogyro_ros.core.propagator import ComplexArray, Propagator
 
 FloatArray = NDArray[np.float64]
 
-#: Operating modes of sim_node and estimator_node.
 #: The range of every numeric parameter of sim_node and estimator_node, checked by
 #: SimConfig and EstimatorNodeConfig (so by the nodes' parameter callbacks and by the
 #: offline commands that read parameter files and recordings) and declared in the nodes'
@@ -119,6 +118,7 @@ PARAM_RANGES: dict[str, tuple[float, float]] = {
     "poly_degree": (0, 4),
 }
 
+#: Operating modes of sim_node and estimator_node.
 MODES = ("rate", "angle", "forced", "identify")
 #: Where sim_node takes Ωz from.
 RATE_SOURCES = ("profile", "parameter")
@@ -1204,8 +1204,9 @@ def stream_bench(
     (the node's default 320), each block's fixed cost included. Medians of ``repeats``
     interleaved runs of CPU time; returns samples/s of both and their ratio.
     """
-    if n_samples < 1 or repeats < 1 or batch_samples < 1:
-        raise ValueError("n_samples: and repeats, batch_samples must be >= 1")
+    if n_samples < 1 or repeats < 1:
+        raise ValueError("n_samples: and repeats must be >= 1")
+    # (batch_samples is SimConfig's, checked there by name)
     eps = omega_n / quality
     amp = 1e-6
     base = SimConfig(

@@ -292,22 +292,29 @@ class McapStream:
 
         A recording states them once, in its first chunk; when that chunk is damaged, every
         later message was on an "unknown channel" and recovery kept nothing. The summary
-        section repeats them. Bounded reads, every length checked; any problem (no footer,
-        no summary, damage) leaves the data section's own records to define them.
+        section repeats them. It is used only when its CRC (over the section and the
+        footer's fields before it) checks, its footer well formed; bounded reads, every
+        length checked. Otherwise the data section's own records define them alone.
         """
         here = self._f.tell()
         try:
             if self.size < 8 + 9 + 20 + 8:
                 return
             self._f.seek(self.size - 8 - 29)
-            tail = self._f.read(29 + 8)
-            if tail[-8:] != MAGIC or tail[0] != OP_FOOTER:
+            footer = self._f.read(29 + 8)
+            op, length = _REC.unpack_from(footer, 0)
+            if footer[-8:] != MAGIC or op != OP_FOOTER or length != 20:
                 return
-            pos = int(_U64.unpack_from(tail, 9)[0])
+            start = int(_U64.unpack_from(footer, 9)[0])
+            want = int(struct.unpack_from("<I", footer, 25)[0])
             end = self.size - 37
-            if not 8 <= pos < end:
-                return
-            self._f.seek(pos)
+            if not want or not 8 <= start < end:
+                return  # no summary, or no CRC to trust it by
+            self._f.seek(start)
+            crc, pos = 0, start
+            schemas: dict[int, Schema] = {}
+            channels: dict[int, Channel] = {}
+            records: list[tuple[int, bytes, int]] = []
             while pos < end:
                 head = self._f.read(9)
                 if len(head) < 9:
@@ -315,16 +322,20 @@ class McapStream:
                 op, length = _REC.unpack(head)
                 if length > end - pos - 9 or length > self.limits.max_record_bytes:
                     return
+                body = self._f.read(length)
+                crc = zlib.crc32(body, zlib.crc32(head, crc))
                 if op in (OP_SCHEMA, OP_CHANNEL):
-                    body = memoryview(self._f.read(length))
-                    (self._schema if op == OP_SCHEMA else self._channel)(body, pos)
-                else:
-                    self._f.seek(length, 1)
+                    records.append((op, body, pos))
                 pos += 9 + length
-        except McapError:
-            # a damaged summary: the data section's records decide alone
-            self.schemas.clear()
-            self.channels.clear()
+            if zlib.crc32(footer[:25], crc) != want:
+                return
+            saved = self.schemas, self.channels
+            self.schemas, self.channels = schemas, channels
+            try:
+                for op, body, at in records:
+                    (self._schema if op == OP_SCHEMA else self._channel)(memoryview(body), at)
+            except McapError:
+                self.schemas, self.channels = saved
         finally:
             self._f.seek(here)
 

@@ -48,15 +48,41 @@ def _section(obj: Any) -> dict[str, Any]:
     return dict(inner) if isinstance(inner, dict) else {}
 
 
+def section_applies(key: str, node: str) -> bool:
+    """Whether a parameter-file section name applies to the root-namespace node ``node``.
+
+    As rcl matches them: ``/**`` stands for any number of namespace tokens, ``*`` for one
+    token, the leading slash is optional (``/**``, ``/**/sim_node``, ``/*`` and ``sim_node``
+    all reach ``/sim_node``; ``/ns/sim_node`` does not).
+    """
+    if not isinstance(key, str) or not key.strip("/"):
+        return False
+    pattern = ""
+    for token in key.strip("/").split("/"):
+        if token == "**":
+            pattern += r"(?:/[^/]+)*"
+        else:
+            pattern += "/" + "[^/]*".join(re.escape(t) for t in token.split("*"))
+    return re.fullmatch(pattern, f"/{node}") is not None
+
+
+def applying_sections(mapping: dict[str, Any], node: str) -> list[str]:
+    """The section names of ``mapping`` that reach ``node``: wildcards first, then its name.
+
+    Within each group in file order, a later section overriding an earlier one.
+    """
+    keys = [k for k in mapping if section_applies(k, node)]
+    return [k for k in keys if "*" in k] + [k for k in keys if "*" not in k]
+
+
 def node_parameters(config: dict[str, Any], node: str) -> dict[str, Any]:
     """Return the parameters of ``node`` in a run configuration or a parameter-file mapping."""
     out: dict[str, Any] = {}
     for scope in (config, config.get("nodes")):
         if not isinstance(scope, dict):
             continue
-        out.update(_section(scope.get("/**")))
-        for key in (node, f"/{node}"):
-            out.update(_section(scope.get(key)))
+        for key in applying_sections(scope, node):
+            out.update(_section(scope[key]))
     return out
 
 
@@ -73,6 +99,8 @@ def load_params_file(path: str | Path) -> dict[str, Any]:
         at = f" at line {where.line + 1}, column {where.column + 1}" if where else ""
         problem = getattr(exc, "problem", None) or type(exc).__name__
         raise ValueError(f"params-file: {p} is not valid YAML{at}: {problem}") from None
+    if data is None:
+        return {}  # an empty (or comments-only) file sets nothing, as for rcl
     if not isinstance(data, dict):
         raise ValueError(f"params-file: {p} must hold a mapping of node sections")
     # as rcl refuses them when a node loads the file: better said here, by name

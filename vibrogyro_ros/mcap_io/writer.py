@@ -59,15 +59,19 @@ def partial_path(path: str | os.PathLike[str]) -> Path:
 
 
 def check_distinct_output(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
-    """Refuse an output that would overwrite the input, or cannot be written (:class:`McapError`).
+    """Refuse an output that would overwrite the input, or has no place (:class:`McapError`).
+
+    No place: an empty name or a trailing separator, an existing directory, a missing parent
+    directory. Permissions are left to the write itself.
 
     Both ``dst`` itself and its :func:`partial_path` count: the atomic writers open the
     latter first, so ``recover rec.mcap.partial rec.mcap`` would truncate its own input.
     """
     out = Path(dst)
     # before any work: these failed only at the end of a long replay, or named the
-    # temporary file (``--out ''`` gave "PosixPath('.') has an empty name")
-    if not out.name:
+    # temporary file (``--out ''`` gave "PosixPath('.') has an empty name"); Path drops a
+    # trailing separator, which would have written a file named like the directory
+    if not out.name or str(dst).endswith(("/", os.sep)):
         raise McapError(f"{str(dst)!r}: not a file name for the output")
     if out.is_dir():
         raise McapError(f"{dst}: is a directory, not an output file")
