@@ -34,6 +34,8 @@
        rosdep/vibrogyro.yaml (rosdistro has no key for them) -->
   <test_depend>python3-mcap-ros2-support-pip</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
+  <!-- test/test_rosdep.py resolves the keys above with rosdep itself -->
+  <test_depend>python3-rosdep</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

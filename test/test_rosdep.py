@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -61,9 +62,13 @@ def test_every_pip_key_of_package_xml_is_defined_here_and_used() -> None:
 
 @pytest.fixture(scope="module")
 def rosdep_env(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+    # the venv's (requirements-dev.txt), else a ROS install's (package.xml's test_depend)
     exe = Path(sys.executable).with_name("rosdep")
     if not exe.is_file():
-        pytest.fail(f"rosdep is not installed next to {sys.executable} (requirements-dev.txt)")
+        found = shutil.which("rosdep")
+        if found is None:
+            pytest.fail("rosdep is not installed (requirements-dev.txt, or python3-rosdep)")
+        exe = Path(found)
     home = tmp_path_factory.mktemp("rosdep")
     sources = home / "sources.list.d"
     sources.mkdir()
