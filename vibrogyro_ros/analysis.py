@@ -342,8 +342,9 @@ def analyze_file(
             after = rows[:, 0] >= t_first + settle
             re = rate_err[after & np.isfinite(rate_err)]
             ae = angle_err[after & np.isfinite(angle_err)]
-            no_estimate["rate"] += int(np.count_nonzero(after)) - re.size
-            no_estimate["angle"] += int(np.count_nonzero(after)) - ae.size
+            settled = int(np.count_nonzero(after))
+            no_estimate["rate"] += settled - re.size
+            no_estimate["angle"] += settled - ae.size
             rate_stats.add(re)
             angle_stats.add(ae)
             truth_stats.add(rows[after & np.isfinite(rows[:, 2]), 2])

@@ -79,15 +79,9 @@ def standard_normal(
     ``s_{j mod p}``, i.e. N(0, s²) draws; ``p`` must be a power of two and the size a
     multiple of ``2p``.
     """
-    dims = (shape,) if isinstance(shape, int) else tuple(shape)
-    if any(d < 0 for d in dims):
-        raise ValueError(f"shape: dimensions must be >= 0, got {shape!r}")
+    dims = _request(shape, out, even=True)
     size = math.prod(dims)
     half = (size + 1) // 2
-    if out is not None and (
-        out.dtype != np.float64 or out.shape != dims or not out.flags.c_contiguous or size % 2
-    ):
-        raise ValueError("out: must be C-contiguous float64 of the requested (even) size")
     r2 = _radius_factors(pair_scale, size)
     buf = np.empty(2 * half) if out is None else out.reshape(-1)
     # In pieces that stay in cache (a piece is a whole number of scale periods, and pairs
@@ -96,6 +90,24 @@ def standard_normal(
     for lo in range(0, 2 * half, step):
         _box_muller(rng, buf[lo : lo + step], r2)
     return buf[:size].reshape(dims)
+
+
+def _request(
+    shape: int | tuple[int, ...], out: FloatArray | None, *, even: bool
+) -> tuple[int, ...]:
+    """The dimensions of a request, checked with its ``out`` (of an even size if ``even``)."""
+    dims = (shape,) if isinstance(shape, int) else tuple(shape)
+    if any(d < 0 for d in dims):
+        raise ValueError(f"shape: dimensions must be >= 0, got {shape!r}")
+    if out is not None and (
+        out.dtype != np.float64
+        or out.shape != dims
+        or not out.flags.c_contiguous
+        or (even and math.prod(dims) % 2)
+    ):
+        size = " (even)" if even else ""
+        raise ValueError(f"out: must be C-contiguous float64 of the requested{size} size")
+    return dims
 
 
 def _radius_factors(pair_scale: Sequence[float] | None, size: int) -> NDArray[np.float32]:
@@ -173,13 +185,7 @@ class NormalStream:
 
     def normal(self, shape: int | tuple[int, ...], *, out: FloatArray | None = None) -> FloatArray:
         """The stream's next draws, in a new float64 array of ``shape`` (or into ``out``)."""
-        dims = (shape,) if isinstance(shape, int) else tuple(shape)
-        if any(d < 0 for d in dims):
-            raise ValueError(f"shape: dimensions must be >= 0, got {shape!r}")
-        if out is not None and (
-            out.dtype != np.float64 or out.shape != dims or not out.flags.c_contiguous
-        ):
-            raise ValueError("out: must be C-contiguous float64 of the requested shape")
+        dims = _request(shape, out, even=False)
         res = np.empty(dims) if out is None else out
         flat = res.reshape(-1)
         need = flat.shape[0]
@@ -201,6 +207,15 @@ class NormalStream:
 
 #: Where noise sources take their normals: a Generator (drawn per request) or a stream.
 NormalSource = np.random.Generator | NormalStream
+
+
+def check_source(rng: object) -> NormalSource:
+    """``rng`` as a :data:`NormalSource`; ``ValueError`` naming ``rng`` otherwise."""
+    if not isinstance(rng, np.random.Generator | NormalStream):
+        raise ValueError(
+            f"rng: must be a numpy.random.Generator or a NormalStream, got {type(rng).__name__}"
+        )
+    return rng
 
 
 def draw_normal(

@@ -197,7 +197,8 @@ def _tau(tau: ArrayLike) -> FloatArray:
     return t
 
 
-def _curve(values: FloatArray, **inputs: float) -> FloatArray:
+def _finite(values: FloatArray, **inputs: float) -> FloatArray:
+    """``values``, or the :func:`_overflow` error naming ``inputs`` unless all finite."""
     if not np.all(np.isfinite(values)):
         raise _overflow(**inputs)
     return values
@@ -300,7 +301,7 @@ def adev_white(tau: ArrayLike, *, arw: float) -> FloatArray:
     t = _tau(tau)
     n = _nonneg("arw", arw)
     with np.errstate(over="ignore"):
-        return _curve(np.asarray(n / np.sqrt(t), dtype=np.float64), arw=n)
+        return _finite(np.asarray(n / np.sqrt(t), dtype=np.float64), arw=n)
 
 
 def adev_thermal(tau: ArrayLike, *, arw: float, eps: float) -> FloatArray:
@@ -320,7 +321,7 @@ def adev_thermal(tau: ArrayLike, *, arw: float, eps: float) -> FloatArray:
         small = u * u * (1.0 / 3.0 - u / 4.0 + 7.0 * u * u / 60.0 - u**3 / 24.0)
         g = np.where(u < 1e-2, small, bracket)
         curve = np.asarray(n * np.sqrt(g / t), dtype=np.float64)
-    return _curve(curve, arw=n, eps=float(eps))
+    return _finite(curve, arw=n, eps=float(eps))
 
 
 def forced_crb_arw(
@@ -502,22 +503,24 @@ def free_rate_crb(
         # long window needs no (5, 5, n) temporaries
         with np.errstate(all="ignore"):
             fisher = sum(
-                _fisher_free(
-                    omega=w,
-                    a=aa,
-                    b=bb,
-                    theta=float(theta),
-                    rate=float(rate),
-                    t=t[lo : lo + _FISHER_PIECE],
-                    position_sigma=sp,
-                    velocity_sigma=sv,
-                )
-                for lo in range(0, n, _FISHER_PIECE)
+                (
+                    _fisher_free(
+                        omega=w,
+                        a=aa,
+                        b=bb,
+                        theta=float(theta),
+                        rate=float(rate),
+                        t=t[lo : lo + _FISHER_PIECE],
+                        position_sigma=sp,
+                        velocity_sigma=sv,
+                    )
+                    for lo in range(0, n, _FISHER_PIECE)
+                ),
+                np.zeros((5, 5)),
             )
     except (ZeroDivisionError, OverflowError):
         raise _overflow(**inputs) from None
-    if not np.all(np.isfinite(fisher)):
-        raise _overflow(**inputs)
+    _finite(fisher, **inputs)
     try:
         cov = np.linalg.inv(fisher)
     except np.linalg.LinAlgError:

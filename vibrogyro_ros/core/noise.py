@@ -57,7 +57,7 @@ from vibrogyro_ros.core.estimators import (
     FreeEstimatorConfig,
     FreeOscillationEstimator,
 )
-from vibrogyro_ros.core.gaussian import NormalSource, NormalStream, draw_normal, standard_normal
+from vibrogyro_ros.core.gaussian import NormalSource, check_source, draw_normal, standard_normal
 from vibrogyro_ros.core.limits import (
     forced_crb_arw,
     free_angle_crb,
@@ -107,14 +107,6 @@ def _positive_or_inf(name: str, value: float) -> float:
 def _check_generator(rng: object) -> np.random.Generator:
     if not isinstance(rng, np.random.Generator):
         raise ValueError(f"rng: must be a numpy.random.Generator, got {type(rng).__name__}")
-    return rng
-
-
-def _check_source(rng: object) -> NormalSource:
-    if not isinstance(rng, (np.random.Generator, NormalStream)):
-        raise ValueError(
-            f"rng: must be a numpy.random.Generator or a NormalStream, got {type(rng).__name__}"
-        )
     return rng
 
 
@@ -220,7 +212,7 @@ def add_pickoff_noise(
     ``out`` (C-contiguous (N, 4) float64, not ``state``) receives the result.
     """
     s = _as_states(state)
-    _check_source(rng)
+    check_source(rng)
     sig = noise.sigmas(dt=dt)
     cols = [j for j in range(4) if sig[j] > 0.0]
     if out is not None and (out.shape != s.shape or not out.flags.c_contiguous):

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -27,6 +27,11 @@ BOLTZMANN = 1.380649e-23
 
 def _is_real(v: object) -> bool:
     return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+
+
+def _is_int(v: object) -> TypeGuard[int | np.integer[Any]]:
+    # a bool is an int subclass, and no integer here
+    return isinstance(v, int | np.integer) and not isinstance(v, bool)
 
 
 #: What each annotated field kind must hold, as :func:`check_field_types` says it.
@@ -56,7 +61,7 @@ def check_field_types(obj: Any) -> None:
         if kind == "float":
             ok = _is_real(v)
         elif kind == "int":
-            ok = isinstance(v, int | np.integer) and not isinstance(v, bool)
+            ok = _is_int(v)
         elif kind == "bool":
             ok = isinstance(v, bool | np.bool_)
         elif kind == "str":
@@ -71,17 +76,20 @@ def _num(v: float) -> str:
     return str(v) if isinstance(v, int) else f"{v:g}"
 
 
-def check_ranges(obj: Any, ranges: Mapping[str, tuple[float, float]]) -> None:
-    """``ValueError`` naming the first field of ``obj`` outside its ``[lo, hi]`` in ``ranges``.
+def check_ranges(values: Mapping[str, Any], ranges: Mapping[str, tuple[float, float]]) -> None:
+    """``ValueError`` naming the first of ``values`` outside its ``[lo, hi]`` in ``ranges``.
 
-    A list field has each element checked. NaN is outside every range. Run after
-    :func:`check_field_types` (the values are numbers by then).
+    A list value has each element checked; NaN is outside every range, and a value that is
+    not a number is refused too. Names absent from ``values`` are skipped. Serves the
+    configurations (``PARAM_RANGES``) and the nodes' parameter specs alike.
     """
     for name, (lo, hi) in ranges.items():
-        if not hasattr(obj, name):
+        if name not in values:
             continue
-        v = getattr(obj, name)
+        v = values[name]
         for x in v if isinstance(v, tuple | list) else (v,):
+            if not _is_real(x):
+                raise ValueError(f"{name}: must be a number, got {x!r}")
             if not lo <= x <= hi:
                 raise ValueError(f"{name}: must be in [{_num(lo)}, {_num(hi)}], got {x!r}")
 
@@ -108,7 +116,7 @@ def check_int(name: str, value: object, lo: int, hi: int | None = None) -> int:
     ``hi`` None means no upper bound. Python and numpy integers pass; a bool (an int
     subclass) does not.
     """
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or int(value) < lo:
+    if not _is_int(value) or int(value) < lo:
         raise ValueError(f"{name}: must be an integer >= {lo}, got {value!r}")
     if hi is not None and int(value) > hi:
         raise ValueError(f"{name}: must be at most {hi}, got {value!r}")

@@ -64,14 +64,10 @@ from vibrogyro_ros.core.params import (
     ThermalNoise,
     check_bounded,
     check_field_types,
-    check_int,
     check_ranges,
     check_state,
     check_time_steps,
 )
-from vibrogyro_ros.core.params import check_finite as _finite
-from vibrogyro_ros.core.params import check_nonneg as _nonneg
-from vibrogyro_ros.core.params import check_positive as _positive
 from vibrogyro_ros.core.profile import FollowerConfig, ProfileFollower
 from vibrogyro_ros.core.propagator import ComplexArray, Propagator
 
@@ -298,22 +294,14 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         check_field_types(self)
-        check_ranges(self, PARAM_RANGES)
+        check_ranges(self.__dict__, PARAM_RANGES)
         if self.mode not in MODES:
             raise ValueError(f"mode: must be one of {', '.join(MODES)}, got {self.mode!r}")
         if self.rate_source not in RATE_SOURCES:
             raise ValueError(
                 f"rate_source: must be one of {', '.join(RATE_SOURCES)}, got {self.rate_source!r}"
             )
-        _positive("omega_n", self.omega_n)
-        for name in ("h", "k_xy", "omega_z", "drive_amplitude", "drive_phase"):
-            _finite(name, getattr(self, name))
-        _nonneg("eps", self.eps)
-        _nonneg("drive_omega", self.drive_omega)
-        _nonneg("duration", self.duration)
-        _positive("identify_periods", self.identify_periods)
-        check_int("samples_per_period", self.samples_per_period, 8)
-        check_int("batch_samples", self.batch_samples, 2)
+        # (types and PARAM_RANGES above settle finiteness, signs and integer bounds)
         check_state(self.initial_state, name="initial_state")
         try:
             params = self.params
@@ -338,14 +326,6 @@ class SimConfig:
 
     def _check_noise(self) -> None:
         """Validate the error sources through the core's noise dataclasses."""
-        if not isinstance(self.thermal_noise, bool):
-            raise ValueError(f"thermal_noise: must be true or false, got {self.thermal_noise!r}")
-        for name in ("noise_seed", "drive_noise_hold"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer):
-                raise ValueError(f"{name}: must be an integer, got {v!r}")
-        if self.noise_seed < 0:
-            raise ValueError(f"noise_seed: must be >= 0, got {self.noise_seed!r}")
         noise = self.noise  # each part raises ValueError naming its parameter
         try:
             true = self.true_params
@@ -927,11 +907,9 @@ class EstimatorNodeConfig:
 
     def __post_init__(self) -> None:
         check_field_types(self)
-        check_ranges(self, PARAM_RANGES)
+        check_ranges(self.__dict__, PARAM_RANGES)
         # the shared resonator / schedule checks are SimConfig's (same parameter names)
         self.sim_view()
-        if self.decimation < 1:
-            raise ValueError(f"decimation: must be >= 1, got {self.decimation!r}")
         if self.mode != "identify":
             self.estimator_config(omega_z0=self.omega_z0, phi0=0.0)
 

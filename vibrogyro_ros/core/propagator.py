@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg.blas import dgemm as _dgemm
 
-from vibrogyro_ros.core.gaussian import NormalSource, NormalStream, draw_normal
+from vibrogyro_ros.core.gaussian import NormalSource, check_source, draw_normal
 from vibrogyro_ros.core.params import (
     Drive,
     ResonatorParams,
@@ -842,11 +842,7 @@ class Propagator:
         self.thermal = thermal
         if thermal is not None and rng is None:
             raise ValueError("rng: a numpy.random.Generator is required with thermal noise")
-        if rng is not None and not isinstance(rng, (np.random.Generator, NormalStream)):
-            raise ValueError(
-                f"rng: must be a numpy.random.Generator or a NormalStream, got {type(rng).__name__}"
-            )
-        self.rng = rng
+        self.rng = None if rng is None else check_source(rng)
         self.n_samples = 0
         self.path: Path = self._select_path()
         # Per-rate memo of a constant block's exponential and noise root (see _memo).

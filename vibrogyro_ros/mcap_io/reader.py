@@ -312,8 +312,6 @@ class McapStream:
                 return  # no summary, or no CRC to trust it by
             self._f.seek(start)
             crc, pos = 0, start
-            schemas: dict[int, Schema] = {}
-            channels: dict[int, Channel] = {}
             records: list[tuple[int, bytes, int]] = []
             while pos < end:
                 head = self._f.read(9)
@@ -329,13 +327,13 @@ class McapStream:
                 pos += 9 + length
             if zlib.crc32(footer[:25], crc) != want:
                 return
-            saved = self.schemas, self.channels
-            self.schemas, self.channels = schemas, channels
             try:
                 for op, body, at in records:
                     (self._schema if op == OP_SCHEMA else self._channel)(memoryview(body), at)
             except McapError:
-                self.schemas, self.channels = saved
+                # (nothing was defined before: the data section's records decide alone)
+                self.schemas.clear()
+                self.channels.clear()
         finally:
             self._f.seek(here)
 

@@ -9,7 +9,6 @@ build the node's frozen configuration (the dataclass's own ValueError becomes th
 
 from __future__ import annotations
 
-import math
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -30,6 +29,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from vibrogyro_ros.allocator import tune_allocator
+from vibrogyro_ros.core import params
 from vibrogyro_ros.core.pipeline import PARAM_RANGES
 
 #: Rate limit of the warnings about rejected input (s, wall time).
@@ -146,16 +146,8 @@ def read_values(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
 
 def check_ranges(specs: Sequence[ParamSpec], values: dict[str, Any]) -> None:
     """Raise ValueError (starting with the name) for values outside a spec's range."""
-    for s in specs:
-        v = values.get(s.name)
-        items = v if isinstance(v, tuple) else (v,)
-        for x in items:
-            if isinstance(x, bool) or not isinstance(x, (int, float)):
-                continue
-            if not math.isfinite(float(x)):
-                raise ValueError(f"{s.name}: must be finite, got {x!r}")
-            if (s.lo is not None and x < s.lo) or (s.hi is not None and x > s.hi):
-                raise ValueError(f"{s.name}: {x!r} outside [{s.lo}, {s.hi}]")
+    ranges = {s.name: (s.lo, s.hi) for s in specs if s.lo is not None and s.hi is not None}
+    params.check_ranges(values, ranges)
 
 
 def install_validator(
