@@ -168,7 +168,7 @@ def _forced_recording(path: Path, *, sources: tuple[str, ...]) -> tuple[Path, di
     if "pickoff" not in sources:
         params.update(pickoff_position_density=0.0, pickoff_velocity_density=0.0)
     params.update(adc_position_lsb=0.0, adc_velocity_lsb=0.0, drive_amplitude_noise=0.0)
-    exp, noise = cli.build(params, sources=sources, periods=4000, samples_per_period=8)
+    exp, noise, _ = cli.build(params, sources=sources, periods=4000, samples_per_period=8)
     est = run_forced(exp, noise, np.random.default_rng(1))
     config = {"mode": "forced", "sim_node": {"ros__parameters": params}}
     with RecordingWriter(path, config=config) as w:
@@ -254,6 +254,27 @@ def test_a_recorded_truth_that_is_not_finite_is_no_truth() -> None:
     }
     assert true_stiffness({"sim_node": {"k_xx": math.nan, "k_yy": 1.0}}) is None
     assert true_stiffness({"sim_node": {"ros__parameters": {"omega_n": 1e200}}}) is None
+
+
+def test_a_truth_sample_that_is_not_finite_is_left_out_and_counted(tmp_path: Path) -> None:
+    # A NaN yaw in imu_truth crashed the angle unwrapping (round(NaN)); a NaN rate turned
+    # the neighbouring estimates' errors into NaN, counted as missing estimates.
+    p = tmp_path / "t.mcap"
+    with RecordingWriter(p, config={}) as w:
+        w.add_channel("/imu", "sensor_msgs/msg/Imu")
+        w.add_channel("/imu_truth", "sensor_msgs/msg/Imu")
+        for k in range(2000):
+            t = 0.01 * k
+            rate = math.nan if k == 1500 else 1.0
+            yaw = math.nan if k == 1600 else t  # a NaN quaternion
+            w.write("/imu_truth", _imu(t, rate, yaw))
+            w.write("/imu", _imu(t, 1.0 + 1e-3 * (k % 2), t))
+    s = analyze_file(p, options=AnalysisOptions(settle=1.0)).summary
+    c = s["counts"]
+    assert c["nonfinite_truth"] == 2 and c["imu_truth"] == 2000
+    assert c["paired"] == 1900 and c["no_rate_estimate"] == 0 and c["no_angle_estimate"] == 0
+    assert s["rate_error"]["max_abs"] == pytest.approx(1e-3, rel=1e-9)
+    assert s["angle_error"]["max_abs"] < 1e-12
 
 
 def test_a_recorded_configuration_that_is_not_json_names_the_file() -> None:

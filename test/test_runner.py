@@ -69,3 +69,77 @@ def test_an_empty_or_comment_only_parameter_file_sets_nothing(tmp_path) -> None:
         f = tmp_path / "e.yaml"
         f.write_text(text, encoding="utf-8")
         assert merged_parameters([f], "sim_node") == {}
+
+
+def test_declared_parameters_are_what_the_nodes_declare(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # The runner's table of each node's parameters, against the nodes themselves: rclpy
+    # lists what a node really declared (its own built-ins included).
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from vibrogyro_ros.nodes.estimator_node import EstimatorNode
+    from vibrogyro_ros.nodes.profile_node import ProfileNode
+    from vibrogyro_ros.nodes.recorder_node import RecorderNode
+    from vibrogyro_ros.nodes.sim_node import SimNode
+    from vibrogyro_ros.runner import declared_parameters
+
+    ctx = Context()
+    rclpy.init(context=ctx, args=[])
+    seen = {}
+    try:
+        out = Parameter("output", value=str(tmp_path / "r.mcap"))
+        for name, make in (
+            ("estimator_node", lambda: EstimatorNode(context=ctx)),
+            ("profile_node", lambda: ProfileNode(context=ctx)),
+            ("recorder_node", lambda: RecorderNode(context=ctx, parameter_overrides=[out])),
+            ("sim_node", lambda: SimNode(context=ctx)),
+        ):
+            node = make()
+            try:
+                seen[name] = frozenset(node.list_parameters([], 0).names)
+            finally:
+                if isinstance(node, RecorderNode):
+                    node.close()
+                node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+    assert declared_parameters() == seen
+
+
+def test_unapplied_parameters_name_what_no_node_takes() -> None:
+    # ROS 2 drops an undeclared name silently: a misspelt omega_n ran on the default
+    from vibrogyro_ros.mcap_io.runconfig import unapplied_parameters
+
+    declared = {"sim_node": {"omega_n", "eps"}, "estimator_node": {"eps", "frame_id"}}
+    mapping = {
+        "/**": {"ros__parameters": {"omgea_n": 1.0, "eps": 0.1, "qos": {"depth": 5}}},
+        "sim_node": {"ros__parameters": {"omega_n": 2.0, "frame_id": "x"}},
+        "/**/estimator_node": {"ros__parameters": {"frame_id": "y"}},
+        "profile_node": {"ros__parameters": {"amplitude": 1.0}},
+    }
+    assert unapplied_parameters(mapping, declared) == [
+        "/**: 'omgea_n' is a parameter of none of sim_node, estimator_node",
+        "/**: 'qos.depth' is a parameter of none of sim_node, estimator_node",
+        "sim_node: 'frame_id' is a parameter of none of sim_node",
+        "section 'profile_node' applies to none of the nodes (sim_node, estimator_node)",
+    ]
+    assert unapplied_parameters({"/**": {"ros__parameters": {"eps": 1.0}}}, declared) == []
+
+
+def test_the_packages_own_parameter_files_set_only_declared_names() -> None:
+    # every mode file and device preset, against the nodes of every mode it can run in
+    from vibrogyro_ros.mcap_io.runconfig import load_params_file
+    from vibrogyro_ros.nodes import MODES
+    from vibrogyro_ros.runner import CONFIG_DIR, RunOptions
+
+    files = sorted(CONFIG_DIR.glob("*.yaml")) + sorted((CONFIG_DIR / "presets").glob("*.yaml"))
+    assert len(files) >= 7
+    for f in files:
+        modes = [m for m in MODES if f.stem == m] or list(MODES)
+        mode_of_file = load_params_file(f).get("/**", {}).get("ros__parameters", {}).get("mode")
+        if mode_of_file in MODES:
+            modes = [mode_of_file]
+        for mode in modes:
+            opts = RunOptions(mode=mode, params_file=str(f), out="x.mcap")
+            assert opts.unapplied_parameters() == [], (f.name, mode)

@@ -186,13 +186,23 @@ class _Pairer:
         self._turns = 0.0
         self.pending: list[tuple[float, float, float]] = []
         self.unmatched = 0
+        self.nonfinite_truth = 0
 
-    def add_truth(self, row: tuple[float, float, float]) -> None:
+    def add_truth(self, row: tuple[float, float, float]) -> bool:
+        """Take one truth sample; False (and not taken) if any of its values is not finite.
+
+        A damaged truth sample is no truth: interpolating through it would turn its
+        neighbours' estimates into errors of NaN, counted as missing estimates.
+        """
         t, rate, yaw = row
+        if not (math.isfinite(t) and math.isfinite(rate) and math.isfinite(yaw)):
+            self.nonfinite_truth += 1
+            return False
         if self._last_yaw is not None:
             self._turns -= _TWO_PI * round((yaw - self._last_yaw) / _TWO_PI)
         self._last_yaw = yaw
         self._truth_buf.append((t, rate, yaw + self._turns))
+        return True
 
     def _truth_array(self) -> FloatArray:
         if self._truth_buf:
@@ -383,9 +393,8 @@ def analyze_file(
                     consume(pairer.drain(final=False))
             elif kind == "imu_truth":
                 row = _decode(m, _imu_row)
-                if t_first is None:
+                if pairer.add_truth(row) and t_first is None:
                     t_first = row[0]
-                pairer.add_truth(row)
                 counts["imu_truth"] += 1
             elif kind == "identification":
                 _, statuses = _decode(m, cdr.decode_diagnostic_array)
@@ -454,6 +463,7 @@ def analyze_file(
             "unmatched": pairer.unmatched,
             "no_rate_estimate": no_estimate["rate"],
             "no_angle_estimate": no_estimate["angle"],
+            "nonfinite_truth": pairer.nonfinite_truth,
         },
         "rate_error": rate_stats.as_dict(),
         "angle_error": angle_stats.as_dict(),

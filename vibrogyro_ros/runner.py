@@ -47,7 +47,11 @@ from sensor_msgs.msg import Imu
 from vibrogyro_ros import __version__
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.pipeline import sim_config_from_parameters
-from vibrogyro_ros.mcap_io.runconfig import applying_sections, load_params_file
+from vibrogyro_ros.mcap_io.runconfig import (
+    applying_sections,
+    load_params_file,
+    unapplied_parameters,
+)
 from vibrogyro_ros.nodes import MODE_NODES, NodeSpec, params_file_name
 from vibrogyro_ros.nodes.common import LATCHED_QOS, OUTPUT_QOS
 
@@ -95,6 +99,25 @@ def merged_parameters(files: list[Path], node: str) -> dict[str, Any]:
     return out
 
 
+#: The recorder of runs with ``--out``.
+RECORDER = NodeSpec(executable="recorder_node", name="recorder_node")
+#: Parameters rclpy declares on every node itself.
+RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
+
+
+def declared_parameters() -> dict[str, frozenset[str]]:
+    """The parameters each node executable declares, by executable name."""
+    from vibrogyro_ros.nodes import estimator_node, profile_node, recorder_node, sim_node
+
+    specs = {
+        "estimator_node": estimator_node.ESTIMATOR_PARAMS,
+        "profile_node": profile_node.PROFILE_PARAMS,
+        "recorder_node": recorder_node.RECORDER_PARAMS,
+        "sim_node": sim_node.ALL_PARAMS,
+    }
+    return {k: frozenset((*RCLPY_PARAMETERS, *(s.name for s in v))) for k, v in specs.items()}
+
+
 @dataclass(frozen=True, kw_only=True)
 class RunOptions:
     """What to run.
@@ -138,6 +161,22 @@ class RunOptions:
         if self.params_file:
             out.append(Path(self.params_file))
         return out
+
+    def nodes(self) -> list[NodeSpec]:
+        """The nodes this run starts (the recorder first, with ``out``)."""
+        mode = [s for s in MODE_NODES[self.mode] if s.name not in self.without]
+        return ([RECORDER] if self.out else []) + mode
+
+    def unapplied_parameters(self) -> list[str]:
+        """What of ``params_file`` none of the run's nodes takes, one line per finding.
+
+        See :func:`~vibrogyro_ros.mcap_io.runconfig.unapplied_parameters`.
+        """
+        if not self.params_file:
+            return []
+        declared = declared_parameters()
+        by_name = {s.name: declared[s.executable] for s in self.nodes()}
+        return unapplied_parameters(load_params_file(self.params_file), by_name)
 
     def node_overrides(self, name: str) -> dict[str, Any]:
         """``-p`` values for one node (duration included)."""
@@ -397,9 +436,8 @@ class Runner:
         timeout = opt.timeout
         batch_readers = 1
         if opt.out:
-            rec = NodeSpec(executable="recorder_node", name="recorder_node")
             self._start(
-                rec,
+                RECORDER,
                 {
                     "output": str(Path(opt.out).resolve()),
                     "topics": RECORD_TOPICS,
@@ -414,8 +452,7 @@ class Runner:
                 timeout,
             )
             batch_readers = 2
-        nodes = [s for s in MODE_NODES[opt.mode] if s.name not in opt.without]
-        for spec in nodes:
+        for spec in (s for s in opt.nodes() if s != RECORDER):
             if spec.executable == "estimator_node":
                 self._start(spec, {})
                 self._spin_until(

@@ -124,7 +124,7 @@ def test_preset_allan_round_trip(name: str, source: str) -> None:
     # 20000 periods at 8 samples per period: the paper model (Q = 1.6) shows the white ARW
     # over three decades; the high-Q presets the √τ rise of their thermal curve (τ ≪ 2Q/ω),
     # which measures the same N. Pick-off noise is white at every τ.
-    exp, noise = cli.build(
+    exp, noise, _ = cli.build(
         cli.load_preset(name), sources=(source,), periods=20000, samples_per_period=8
     )
     r = np.asarray(
@@ -200,7 +200,11 @@ def test_cli_bench_prints_both_throughputs() -> None:
     [
         (("--preset", "no_such_device"), "no preset 'no_such_device'"),
         (("--sources", "thermal,magic"), "unknown source 'magic'"),
-        (("--samples-per-period", "4"), "--samples-per-period"),
+        (("--samples-per-period", "4"), "--samples-per-period: must be in [8, 100000], got 4"),
+        # an option's value is named by the option, not by the preset parameter it sets
+        (("--temperature", "0"), "--temperature: must be in [0.001, 10000], got 0.0"),
+        (("--seed", "-1"), "--seed: must be in [0, 2147483647], got -1"),
+        (("--rate", "1e9"), "--rate: must be in [-1e+07, 1e+07], got 1000000000.0"),
         (("--periods", "0"), "--periods"),
     ],
 )
@@ -266,7 +270,7 @@ def test_cli_preset_not_yaml_one_line_exit_2(tmp_path: Path) -> None:
 
 def test_rate_option_stands_in_for_the_presets_omega_z() -> None:
     params = {k: v for k, v in cli.load_preset("consumer_mems").items() if k != "omega_z"}
-    exp, _ = cli.build(params, sources=("thermal",), periods=100, rate=0.25)
+    exp, _, _ = cli.build(params, sources=("thermal",), periods=100, rate=0.25)
     assert exp.rate == 0.25
     with pytest.raises(cli.CliError, match="missing parameter 'omega_z'"):
         cli.build(params, sources=("thermal",), periods=100)

@@ -97,6 +97,19 @@ def test_run_reads_exponents_without_a_dot_as_numbers_as_ros_does(tmp_path: Path
     assert p.returncode == 0, p.stderr
 
 
+def test_run_warns_of_parameters_no_node_takes(tmp_path: Path) -> None:
+    # ROS 2 ignores a name the node does not declare, so "omgea_n" ran on the default omega_n
+    # without a word; the run still goes on, as the nodes would
+    f = tmp_path / "user.yaml"
+    f.write_text("/**:\n  ros__parameters:\n    omgea_n: 700.0\n", encoding="utf-8")
+    p = _cli("run", "--params-file", str(f), "--duration", "0.02", "--json", timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert (
+        f"vibrogyro run: warning: {f}: /**: 'omgea_n' is a parameter of none of "
+        "estimator_node, sim_node, profile_node (ignored)"
+    ) in p.stderr.splitlines()
+
+
 def test_bench_pipeline_json() -> None:
     p = _cli("bench", "pipeline", "--duration", "0.5")
     assert p.returncode == 0, p.stdout + p.stderr

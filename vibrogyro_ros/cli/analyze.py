@@ -57,6 +57,11 @@ def _human(s: dict[str, Any]) -> str:
             f"after settling, without a rate estimate {c['no_rate_estimate']}, without an "
             f"angle estimate {c['no_angle_estimate']} (REP 145 none, or not finite)"
         )
+    if c.get("nonfinite_truth"):
+        lines.append(
+            f"imu_truth messages with a value that is not finite: {c['nonfinite_truth']} "
+            "(left out; the truth is interpolated over them)"
+        )
     for key, unit in (("rate_error", "rad/s"), ("angle_error", "rad")):
         e = s[key]
         lines.append(

@@ -242,6 +242,15 @@ def load_preset(name: str) -> dict[str, Any]:
 REQUIRED = ("omega_n", "eps", "mass", "drive_amplitude", "omega_z")
 
 
+#: The options that stand in for a preset's parameters, by parameter name.
+OPTION_OF = {
+    "samples_per_period": "--samples-per-period",
+    "temperature": "--temperature",
+    "noise_seed": "--seed",
+    "omega_z": "--rate",
+}
+
+
 def build(
     params: dict[str, Any],
     *,
@@ -251,23 +260,33 @@ def build(
     rate: float | None = None,
     temperature: float | None = None,
     temperature_ramp: float = 0.0,
-) -> tuple[ForcedExperiment, NoiseConfig]:
-    """The forced experiment and the noise configuration of a preset and selected sources.
+    seed: int | None = None,
+) -> tuple[ForcedExperiment, NoiseConfig, int]:
+    """The forced experiment, noise configuration and seed of a preset and selected sources.
 
     The preset is read as sim_node reads its parameters (:func:`sim_config_from_parameters`,
-    the same checks and messages); the experiment is the run's
-    :meth:`~vibrogyro_ros.core.pipeline.SimConfig.forced_experiment`, whose limits apply.
+    the same checks and messages, an option's value named by its option); the experiment is
+    the run's :meth:`~vibrogyro_ros.core.pipeline.SimConfig.forced_experiment`, whose limits
+    apply. The seed is ``seed`` or the preset's ``noise_seed``.
     """
     for key in REQUIRED:
         # --rate stands in for the preset's omega_z
         if key not in params and not (key == "omega_z" and rate is not None):
             raise CliError(f"preset: missing parameter {key!r}")
-    over: dict[str, Any] = {"mode": "forced"}
-    if samples_per_period is not None:
-        over["samples_per_period"] = samples_per_period
-    if temperature is not None:
-        over["temperature"] = temperature
-    cfg = sim_config_from_parameters({**params, **over})
+    given = {
+        "samples_per_period": samples_per_period,
+        "temperature": temperature,
+        "noise_seed": seed,
+        "omega_z": rate,
+    }
+    over: dict[str, Any] = {k: v for k, v in given.items() if v is not None}
+    try:
+        cfg = sim_config_from_parameters({**params, **over, "mode": "forced"})
+    except ValueError as exc:
+        name, _, why = str(exc).partition(":")
+        if name in over:
+            raise CliError(f"{OPTION_OF[name]}:{why}") from None
+        raise
     exp = cfg.forced_experiment(rate=rate)
     if exp is None:
         raise CliError(
@@ -286,7 +305,7 @@ def build(
         else TemperatureModel(reference_temperature=base.temperature_model.reference_temperature),
         temperature_ramp=temperature_ramp,
     )
-    return replace(exp, periods=periods), noise
+    return replace(exp, periods=periods), noise, cfg.noise_seed
 
 
 # --- analysis -------------------------------------------------------------------------------
@@ -435,9 +454,7 @@ def run(args: argparse.Namespace) -> int:
         print_json(result)
         return 0
     params = load_preset(args.preset)
-    if args.samples_per_period is not None and args.samples_per_period < 8:
-        raise CliError("--samples-per-period: must be >= 8")
-    exp, noise = build(
+    exp, noise, seed = build(
         params,
         sources=args.sources,
         periods=args.periods,
@@ -445,9 +462,8 @@ def run(args: argparse.Namespace) -> int:
         rate=args.rate,
         temperature=args.temperature,
         temperature_ramp=args.temperature_ramp,
+        seed=args.seed,
     )
-    # (build has checked the preset's noise_seed as sim_node does)
-    seed = int(params.get("noise_seed", 0)) if args.seed is None else args.seed
     rng = np.random.default_rng(seed)
     out: dict[str, Any] = {
         "preset": args.preset,

@@ -74,6 +74,9 @@ def handle(args: argparse.Namespace) -> int:
         out=args.out,
         timeout=args.timeout,
     )
+    for line in opts.unapplied_parameters():
+        # as ROS 2 would, the run goes on without them; a misspelt name must not pass unseen
+        sys.stderr.write(f"vibrogyro run: warning: {args.params_file}: {line} (ignored)\n")
     try:
         summary = run(opts)
     except RunError as exc:

@@ -14,6 +14,7 @@ import json
 import math
 import os
 import re
+from collections.abc import Collection, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +84,40 @@ def node_parameters(config: dict[str, Any], node: str) -> dict[str, Any]:
             continue
         for key in applying_sections(scope, node):
             out.update(_section(scope[key]))
+    return out
+
+
+def _flat_names(mapping: dict[str, Any], prefix: str = "") -> list[str]:
+    # rcl flattens nested mappings into dotted names (``a: {b: 1}`` sets ``a.b``)
+    out: list[str] = []
+    for k, v in mapping.items():
+        name = f"{prefix}{k}"
+        out += _flat_names(v, f"{name}.") if isinstance(v, dict) else [name]
+    return out
+
+
+def unapplied_parameters(
+    mapping: dict[str, Any], declared: Mapping[str, Collection[str]]
+) -> list[str]:
+    """What of a parameter-file mapping no node of a run takes, one line per finding.
+
+    ``declared`` maps each node name of the run to the parameters it declares. ROS 2 drops
+    a value whose name the node does not declare without a word, so a misspelt
+    ``omgea_n`` would leave the default in place; these lines say so. A section that
+    reaches none of the nodes, and a name that none of the nodes it reaches declares, are
+    reported (a shared file's sections for other nodes among them: they are findings, not
+    errors).
+    """
+    out: list[str] = []
+    for key, section in mapping.items():
+        reached = [n for n in declared if section_applies(key, n)]
+        if not reached:
+            out.append(f"section {key!r} applies to none of the nodes ({', '.join(declared)})")
+            continue
+        known = set().union(*(declared[n] for n in reached))
+        for name in _flat_names(section.get("ros__parameters", {})):
+            if name not in known:
+                out.append(f"{key}: {name!r} is a parameter of none of {', '.join(reached)}")
     return out
 
 

@@ -123,13 +123,16 @@ def declare_all(node: Node, specs: Sequence[ParamSpec]) -> None:
     for s in specs:
         default = list(s.default) if isinstance(s.default, tuple) else s.default
         desc = s.descriptor()
-        if isinstance(default, list):
-            # an empty list has no type of its own: the descriptor gives it
+        if isinstance(default, list) and not all(isinstance(v, str) for v in default[:1]):
+            # an empty list has no type of its own: the descriptor gives it (string arrays
+            # have non-empty defaults, which type them)
             desc.type = ParameterType.PARAMETER_DOUBLE_ARRAY
         node.declare_parameter(s.name, default, desc)
 
 
 def _plain(value: Any) -> Any:
+    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value[:1]) and value:
+        return tuple(value)  # a string array
     if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
         return tuple(float(v) for v in value)
     return value

@@ -33,11 +33,11 @@ import json
 import signal
 import sys
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -51,8 +51,9 @@ from rclpy.qos import (
 from rclpy.signals import SignalHandlerOptions
 
 from vibrogyro_ros.mcap_io.schema import DEFAULT_TOPICS, QosSpec
-from vibrogyro_ros.mcap_io.topics import message_class, parse_topics
+from vibrogyro_ros.mcap_io.topics import TopicSpec, message_class, parse_topics
 from vibrogyro_ros.mcap_io.writer import RecordingWriter, WriterOptions
+from vibrogyro_ros.nodes.common import ParamSpec, check_ranges, declare_all, read_values
 
 #: Subscription queue depth: deep enough that a burst of batches is not dropped.
 QUEUE_DEPTH = 1000
@@ -96,70 +97,91 @@ def status_message(stats: dict[str, tuple[int, int]], name: str) -> DiagnosticAr
     return msg
 
 
+#: The recorder's parameters: fixed for the recording (a file cannot change while open).
+RECORDER_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        name="output",
+        default="recording.mcap",
+        description="Path of the .mcap file to write (overwritten).",
+        read_only=True,
+    ),
+    ParamSpec(
+        name="topics",
+        default=DEFAULT_TOPICS,
+        description="Topics to record: contract names or name:pkg/msg/Type.",
+        read_only=True,
+    ),
+    ParamSpec(
+        name="compression",
+        default="none",
+        description="Chunk compression: none, zstd or lz4.",
+        read_only=True,
+    ),
+    ParamSpec(
+        name="chunk_duration",
+        default=1.0,
+        description="Simulation seconds per chunk (crash loses at most one).",
+        lo=1e-3,
+        hi=3600.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        name="config_json",
+        default="{}",
+        description="JSON object stored in the 'vibrogyro' metadata record.",
+        read_only=True,
+    ),
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecorderSetup:
+    """What the recorder's parameters ask for, checked: the file, its topics and options."""
+
+    output: str
+    topics: tuple[TopicSpec, ...]
+    options: WriterOptions
+    config: dict[str, Any]
+
+
+def recorder_setup(values: dict[str, Any]) -> RecorderSetup:
+    """Check the recorder's parameter values (ValueError naming the parameter)."""
+    check_ranges(RECORDER_PARAMS, values)
+    try:
+        config = json.loads(values["config_json"])
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"config_json: not valid JSON: {exc}") from None
+    if not isinstance(config, dict):
+        raise ValueError("config_json: must be a JSON object")
+    topics = [str(t) for t in values["topics"]]
+    options = WriterOptions(
+        compression=values["compression"], chunk_duration=float(values["chunk_duration"])
+    )
+    recorder = {
+        "output": values["output"],
+        "topics": topics,
+        "compression": options.compression,
+        "chunk_duration": options.chunk_duration,
+    }
+    return RecorderSetup(
+        output=values["output"],
+        topics=tuple(parse_topics(topics)),
+        options=options,
+        config={**config, "recorder": recorder},
+    )
+
+
 class RecorderNode(Node):
     """Records raw messages of the configured topics to an MCAP file."""
 
     def __init__(self, *, context: Context | None = None, **kwargs: Any) -> None:
         super().__init__("recorder", context=context, **kwargs)
-        p = self.declare_parameter(
-            "output",
-            "recording.mcap",
-            ParameterDescriptor(
-                description="Path of the .mcap file to write (overwritten).", read_only=True
-            ),
-        ).value
-        topics = self.declare_parameter(
-            "topics",
-            list(DEFAULT_TOPICS),
-            ParameterDescriptor(
-                description="Topics to record: contract names or name:pkg/msg/Type.",
-                read_only=True,
-            ),
-        ).value
-        compression = self.declare_parameter(
-            "compression",
-            "none",
-            ParameterDescriptor(
-                description="Chunk compression: none, zstd or lz4.", read_only=True
-            ),
-        ).value
-        chunk_duration = self.declare_parameter(
-            "chunk_duration",
-            1.0,
-            ParameterDescriptor(
-                description="Simulation seconds per chunk (crash loses at most one).",
-                read_only=True,
-                floating_point_range=[
-                    FloatingPointRange(from_value=1e-3, to_value=3600.0, step=0.0)
-                ],
-            ),
-        ).value
-        config_json = self.declare_parameter(
-            "config_json",
-            "{}",
-            ParameterDescriptor(
-                description="JSON object stored in the 'vibrogyro' metadata record.",
-                read_only=True,
-            ),
-        ).value
-        try:
-            config = json.loads(config_json)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"config_json: not valid JSON: {exc}") from None
-        if not isinstance(config, dict):
-            raise ValueError("config_json: must be a JSON object")
-        specs = parse_topics(list(topics))
-        options = WriterOptions(compression=compression, chunk_duration=float(chunk_duration))
-        config = {
-            **config,
-            "recorder": {
-                "output": p,
-                "topics": list(topics),
-                "compression": compression,
-                "chunk_duration": float(chunk_duration),
-            },
-        }
-        self._writer = RecordingWriter(p, options=options, config=config)
+        declare_all(self, RECORDER_PARAMS)
+        setup = recorder_setup(read_values(self, RECORDER_PARAMS))
+        self._open(setup)
+
+    def _open(self, setup: RecorderSetup) -> None:
+        self._writer = RecordingWriter(setup.output, options=setup.options, config=setup.config)
         # What has been written, for a runner that must not stop the producers before the
         # recorder has caught up (reliable repairs die with the publisher's process).
         self._status_pub = self.create_publisher(DiagnosticArray, "recorder_status", STATUS_QOS)
@@ -167,7 +189,7 @@ class RecorderNode(Node):
         self.create_timer(
             STATUS_PERIOD_S, self._publish_status, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
-        for spec in specs:
+        for spec in setup.topics:
             resolved = self.resolve_topic_name(spec.name)
             self._writer.add_channel(resolved, spec.type_name, qos=spec.qos)
             self.create_subscription(
