@@ -46,6 +46,7 @@ from sensor_msgs.msg import Imu
 
 from vibrogyro_ros import __version__
 from vibrogyro_ros import conversions as cv
+from vibrogyro_ros.core.estimators import forced_settling_time
 from vibrogyro_ros.core.pipeline import sim_config_from_parameters
 from vibrogyro_ros.mcap_io.runconfig import (
     applying_sections,
@@ -570,9 +571,13 @@ class Runner:
 
 
 def settle_time(sim_cfg: Any) -> float:
-    """Start-up time excluded from the error figures: the forced mode's 2 ln(1e5)/ε."""
+    """Start-up time excluded from the error figures: the forced estimator's settling time.
+
+    :func:`~vibrogyro_ros.core.estimators.forced_settling_time`, after which the estimator
+    no longer flags its outputs UNSETTLED.
+    """
     if sim_cfg.mode == "forced":
-        return 2.0 * math.log(1e5) / float(sim_cfg.eps)
+        return forced_settling_time(sim_cfg.params)
     return 0.0
 
 

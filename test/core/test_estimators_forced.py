@@ -12,7 +12,8 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from _reference import dop853_reference
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
@@ -125,6 +126,140 @@ def test_small_rate_limit_is_eq5() -> None:
     x, y = phasors(rate=big, omega=WN, eps=EPS, f=1.0, phase=0.0)
     assert abs(abs(x / y) * EPS / 2 - big) / big > 0.1
     assert est.invert(np.array([x / y]))[0][0] == pytest.approx(big, rel=1e-10)
+
+
+# --- a resonator that is not isotropic -------------------------------------------------------
+
+
+def general_phasors(p: ResonatorParams, *, rate: float, omega: float, f: float) -> np.ndarray:
+    """X, Y of the steady state of the full eq. (1), y driven by f sin ωt: both rows solved.
+
+    Written from the case-frame equations as in ``_reference.case_frame_rhs`` (not from
+    the estimator's sense-row model): the drive's back-reaction through the y row is kept.
+    """
+    cross = p.k_xy + p.omega_x * p.omega_y
+    kx = p.k_xx - p.omega_y**2 - rate**2 - omega**2
+    ky = p.k_yy - p.omega_x**2 - rate**2 - omega**2
+    a = np.array(
+        [
+            [kx + 1j * omega * p.c_xx, cross + 1j * omega * p.c_xy - 2j * omega * rate],
+            [cross + 1j * omega * p.c_xy + 2j * omega * rate, ky + 1j * omega * p.c_yy],
+        ]
+    )
+    return np.linalg.solve(a, np.array([0.0, -1j * f]))
+
+
+@settings(max_examples=80, deadline=None, derandomize=True)
+@given(
+    frac=st.floats(-0.9, 0.9),
+    split=st.floats(-0.5, 0.5),
+    k_xy=st.floats(-0.3, 0.3),
+    c_ratio=st.floats(0.6, 1.4),
+    c_xy=st.floats(-0.2, 0.2),
+    detune=st.floats(0.98, 1.02),
+)
+# at Ωz = 0 a coupling makes an upper-branch rate fit the same ratio: the lower one is kept
+@example(frac=0.0, split=0.0, k_xy=0.21875, c_ratio=1.0, c_xy=0.0, detune=1.0)
+@example(frac=0.0, split=0.0, k_xy=0.0, c_ratio=0.75, c_xy=0.125, detune=1.0)
+def test_anisotropic_resonator_is_inverted_exactly(
+    frac: float,
+    split: float,
+    k_xy: float,
+    c_ratio: float,
+    c_xy: float,
+    detune: float,
+) -> None:
+    # Frequency split, stiffness coupling, unequal and cross damping: the
+    # mean-ωn, mean-ε inversion of (4) read a split of ε/4 as a 3 % rate error, c_xx = 1.1 ε
+    # as 9 %, without a flag. The sense row inverts them exactly.
+    c_xx, c_yy = EPS * c_ratio, EPS * (2.0 - c_ratio)
+    p = ResonatorParams(
+        k_xx=WN**2 + split * EPS * WN,
+        k_yy=WN**2 - split * EPS * WN,
+        k_xy=k_xy * EPS * WN,
+        c_xx=c_xx,
+        c_yy=c_yy,
+        c_xy=c_xy * math.sqrt(c_xx * c_yy),
+    )
+    cfg = config(params=p, drive_omega=detune * WN)
+    rate = frac * cfg.max_rate
+    x, y = general_phasors(p, rate=rate, omega=cfg.omega, f=1.0)
+    got, got_phase, out = ForcedOscillationEstimator(cfg).invert(np.array([x / y]))
+    assert got[0] == pytest.approx(rate, rel=1e-9, abs=1e-12 * WN)
+    if abs(frac) > 1e-6:  # (at Ωz = 0 the phase ε/(2 Re(1/R')) is 0/0: rounding decides)
+        assert got_phase[0] == pytest.approx(rate, rel=1e-9)
+    assert out[0] == 0.0
+
+
+@pytest.mark.parametrize(
+    "aniso",
+    [
+        {"k_xx": WN**2 + 0.25 * EPS * WN, "k_yy": WN**2 - 0.25 * EPS * WN},
+        {"k_xx": WN**2, "k_yy": WN**2, "c_xx": 1.1 * EPS, "c_yy": 0.9 * EPS},
+        {"k_xx": WN**2, "k_yy": WN**2, "k_xy": 1e-4 * WN**2, "c_xy": 0.1 * EPS},
+    ],
+)
+def test_anisotropic_resonator_from_rest_dop853(aniso: dict[str, float]) -> None:
+    # The helper's reproduction of the defect, on DOP853 data from rest: the settled
+    # outputs (as flagged by the estimator itself) are the true rate to 1e-5.
+    p = ResonatorParams(**{"c_xx": EPS, "c_yy": EPS, **aniso})
+    cfg = config(params=p)
+    rate = 0.03 * WN
+    t = grid(cfg.settling_time + 12.0)
+    s = dop853_reference(
+        p,
+        drive=Drive(omega=WN, amp_y=1.0),
+        state0=(0.0, 0.0, 0.0, 0.0),
+        knots_t=np.array([t[0] - DT, t[-1]]),
+        knots_w=np.array([rate, rate]),
+        t_out=t,
+    )
+    e = ForcedOscillationEstimator(cfg).update(t, s)
+    settled = (e.flags & Flag.UNSETTLED) == 0
+    assert settled.sum() >= 5
+    assert np.abs(e.rate[settled] / rate - 1.0).max() <= 1e-5
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        ResonatorParams.isotropic(omega_n=WN, eps=EPS),
+        ResonatorParams(
+            k_xx=WN**2 + 0.2 * EPS * WN,
+            k_yy=WN**2 - 0.2 * EPS * WN,
+            k_xy=0.1 * EPS * WN,
+            c_xx=1.1 * EPS,
+            c_yy=0.9 * EPS,
+            c_xy=0.05 * EPS,
+        ),
+    ],
+)
+def test_rate_variance_matches_the_scatter_under_pickoff_noise(params: ResonatorParams) -> None:
+    # rate_var (the fit residuals propagated through the inversion) against the scatter of
+    # 1000 outputs of white pick-off noise, fixed seed: the scatter's own 99 % band is
+    # ±2.58·sqrt(2/1000) ≈ ±12 %.
+    cfg = config(params=params, settle_time=0.0)
+    t = grid(2000.0)
+    rate = 0.02 * WN
+    x, y = general_phasors(params, rate=rate, omega=WN, f=1.0)
+    s = steady_state(t, x, y, WN)
+    s[:, :2] += 1e-3 * abs(y) * np.random.default_rng(3).standard_normal((t.size, 2))
+    e = ForcedOscillationEstimator(cfg).update(t, s)
+    assert e.rate.size == 1000
+    assert abs(np.mean(e.rate) / rate - 1.0) < 1e-3  # unbiased at this noise
+    assert 0.85 < np.mean(e.rate_var) / np.var(e.rate) < 1.15
+
+
+def test_settling_time_follows_the_smaller_damping_eigenvalue() -> None:
+    # the slowest free transient decays as e^{-ε_min t/2}
+    p = ResonatorParams(k_xx=WN**2, k_yy=WN**2, c_xx=1.2 * EPS, c_yy=0.8 * EPS, c_xy=0.1 * EPS)
+    cfg = config(params=p)
+    eps_min = float(np.linalg.eigvalsh([[p.c_xx, p.c_xy], [p.c_xy, p.c_yy]])[0])
+    assert cfg.eps_min == pytest.approx(eps_min, rel=1e-12)
+    assert cfg.settling_time == pytest.approx(28.47 / eps_min, rel=1e-3)
+    singular = ResonatorParams(k_xx=WN**2, k_yy=WN**2, c_xx=1.0, c_yy=1.0, c_xy=1.0)
+    with pytest.raises(ValueError, match="params: .*positive definite damping"):
+        config(params=singular)
 
 
 # --- streaming on signals ---------------------------------------------------------------------

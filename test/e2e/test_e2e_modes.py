@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.pipeline import (
@@ -152,9 +153,11 @@ def test_forced_mode_over_dds() -> None:
     runner, s = _run(opts)
     _complete(s)
     assert _live(runner) == offline_imu(opts)
-    # after the start-up transient (2 ln(1e5)/ε, ε = 20 in forced.yaml) the inversion of
-    # (4) gives Ωz = 1.5 rad/s
-    settle = 2.0 * math.log(1e5) / 20.0
+    # after the start-up transient ((1 + u) e^-u = 1e-5, u = εt/2, ε = 20 in forced.yaml:
+    # the time after which the estimator stops flagging UNSETTLED) the inversion of (4)
+    # gives Ωz = 1.5 rad/s
+    u = brentq(lambda u: (1.0 + u) * math.exp(-u) - 1e-5, 1.0, 50.0, xtol=1e-14)
+    settle = 2.0 * u / 20.0
     assert s["error_from_t"] == pytest.approx(settle)
     n, rate_err, _ = _errors(runner, settle=settle)
     assert n > 50 and rate_err < 1e-3

@@ -21,6 +21,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2.storage_mcap import McapReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from scipy.optimize import brentq
 
 from vibrogyro_ros.analysis import analyze_file
 from vibrogyro_ros.mcap_io import cdr
@@ -190,7 +191,8 @@ def _imu_arrays(msgs: list[tuple[int, Any]]) -> tuple[np.ndarray, np.ndarray, np
 def test_analysis_agrees_with_an_independent_reading(mode: str) -> None:
     # vibrogyro analyze's counts, settling time and errors, recomputed from the messages as
     # rosbags decodes them: truth interpolated linearly at the estimates' stamps, angles
-    # compared modulo 2π, after max(10 % of the span, 2 ln(1e5)/ε in forced mode).
+    # compared modulo 2π, after max(10 % of the span, the forced transient's fall to 1e-5:
+    # (1 + u) e^-u = 1e-5 at u = εt/2, solved here by brentq).
     path = _fixture(mode)
     s = analyze_file(path).summary
     msgs = _rosbags_messages(path)
@@ -199,7 +201,8 @@ def test_analysis_agrees_with_an_independent_reading(mode: str) -> None:
     log_times = [t for topic in msgs.values() for t, _ in topic]
     span = 1e-9 * (max(log_times) - min(log_times))
     eps = float(load_params_file(CONFIG / f"{mode}.yaml")["/**"]["ros__parameters"]["eps"])
-    settle = max(0.1 * span, 2.0 * math.log(1e5) / eps if mode == "forced" else 0.0)
+    u = brentq(lambda u: (1.0 + u) * math.exp(-u) - 1e-5, 1.0, 50.0, xtol=1e-14)
+    settle = max(0.1 * span, 2.0 * u / eps if mode == "forced" else 0.0)
     assert s["settle_s"] == pytest.approx(settle, rel=1e-6)
     te, re, ye = _imu_arrays(msgs["imu"])
     tt, rt, yt = _imu_arrays(msgs["imu_truth"])

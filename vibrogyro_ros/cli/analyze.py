@@ -139,6 +139,6 @@ def register(subparsers: Any) -> None:
         default=None,
         metavar="S",
         help="seconds excluded at the start (default: max(10%% of the recording, "
-        "2 ln(1e5)/eps in forced mode))",
+        "the forced estimator's settling time, 28.5/eps, in forced mode))",
     )
     p.set_defaults(func=handle)

@@ -1,5 +1,5 @@
 # Forced mode (eqs. 3-5): y driven at ωn = 2π·100 Hz with f = 1 m/s², ε = 20 1/s
-# (settles in 2 ln(1e5)/ε ≈ 1.15 s, linear range |Ωz| < sqrt(ε ωn) ≈ 112 rad/s), constant
+# (settles to 1e-5 in 28.5/ε ≈ 1.42 s, linear range |Ωz| < sqrt(ε ωn) ≈ 112 rad/s), constant
 # Ωz = 1.5 rad/s.
 /**:
   ros__parameters:

@@ -89,12 +89,23 @@ shape), so the outputs are bit-for-bit the same however a stream is cut into blo
     ``s = Ωz²`` (for ω = ωn the digest's ``Ωz² = (2ωn² − ωn sqrt(4ωn² − ρ⁴ε²))/ρ²``); the
     small root is the branch ``Ωz² < sqrt(Δ² + ε²ω²)`` (``|Ωz| < sqrt(ε ωn)`` at ω = ωn,
     :attr:`ForcedEstimatorConfig.max_rate`). The sign is that of ``Re(X Ȳ)`` (the in-phase
-    part of x against y). The phase of (4) gives independently ``Ωz = ε / (2 Re(Y/X))``;
-    when that points to the upper branch the upper root is returned and
-    :attr:`Flag.OUT_OF_RANGE` is set (also when ρ exceeds its maximum). ``rate_var`` =
-    propagated fit residuals + (amplitude − phase inversion)², so it is large while the
-    transient has not settled. ``angle`` is the trapezoidal integral of the rate outputs
-    (low accuracy; the free mode measures the angle directly).
+    part of x against y). The phase of (4) gives independently ``Ωz = ε / (2 Re(Y/X))``.
+    Both roots fit the modulus; where the upper one fits the complex ratio better (smaller
+    ``|R D + κ − 2iωΩz|``, below) it is returned and :attr:`Flag.OUT_OF_RANGE` is set (also
+    when ρ exceeds its maximum).
+
+    *A resonator that is not isotropic*: only the sense (x) row of eq. (1) relates X to Y,
+    so (4) holds with ``Δ = k_xx − ω²``, ``ε = c_xx`` and the coupling ``κ = k_xy + iωc_xy``
+    added: ``X/Y = (2iωΩz − κ) / (Δ − Ωz² + iεω)``. Its modulus is again a quadratic in
+    ``s`` (``|R D + κ|² = 4ω²s``, ``D = Δ − s + iεω``), and sign and phase are read from
+    ``R + κ/D = 2iωΩz/D``. With an isotropic suspension this is (4) itself. The transients
+    decay at least as fast as the damping matrix's smaller eigenvalue ``ε_min`` says, which
+    replaces ε in the settling time. (The mean ωn and ε of (4) had read a frequency split
+    of ε/4 as a 3 % rate error, and c_xx = 1.1 ε as 9 %.)
+
+    ``rate_var`` = propagated fit residuals + (amplitude − phase inversion)², so it is
+    large while the transient has not settled. ``angle`` is the trapezoidal integral of the
+    rate outputs (low accuracy; the free mode measures the angle directly).
 
     *Settling and bandwidth*: the free transient decays as ``e^{−εt/2}``; at resonance the
     degenerate sense/drive pair makes the envelope ``(1 + εt/2) e^{−εt/2}``, so after a start
@@ -152,6 +163,7 @@ __all__ = [
     "ForcedOscillationEstimator",
     "FreeEstimatorConfig",
     "FreeOscillationEstimator",
+    "forced_settling_time",
 ]
 
 
@@ -359,7 +371,9 @@ class ForcedEstimatorConfig:
     Parameters
     ----------
     params
-        The resonator; its mean ωn and mean damping ``ε = (c_xx + c_yy)/2 > 0`` enter (4).
+        The resonator; its sense (x) row enters (4): ``k_xx``, ``c_xx > 0``, ``k_xy`` and
+        ``c_xy`` (:attr:`sense_model`). The mean damping
+        ``ε = (c_xx + c_yy)/2`` sets the settling time and bandwidth.
     dt
         Sample step (s).
     decimation
@@ -371,7 +385,8 @@ class ForcedEstimatorConfig:
         Base angle at the first sample (rad), start of the integrated angle.
     settle_time
         Outputs earlier than this after the first sample are flagged UNSETTLED; default
-        ``2u/ε`` with ``(1 + u) e^{−u} = 1e-5`` (u ≈ 14.2: the transient down to 1e-5).
+        ``2u/ε_min`` with ``(1 + u) e^{−u} = 1e-5`` (u ≈ 14.2: the transient down to 1e-5;
+        ``ε_min`` = ε for isotropic damping, :attr:`eps_min`).
     """
 
     params: ResonatorParams
@@ -384,8 +399,12 @@ class ForcedEstimatorConfig:
     def __post_init__(self) -> None:
         p = _check_params(self.params)
         p.check_sample_step(self.dt, name="dt")
-        if not self.eps > 0.0:
-            raise ValueError("params: the forced mode (4) needs damping c_xx + c_yy > 0")
+        if not self.eps_min > 0.0:
+            # (c_xx > 0 among them: the sense row's ε)
+            raise ValueError(
+                "params: the forced mode (4) needs a positive definite damping matrix "
+                "(c_xx c_yy > c_xy², c_xx > 0): a transient that does not decay never settles"
+            )
         w = self.omega
         if not (math.isfinite(w) and w > 0.0):
             raise ValueError(f"drive_omega: must be finite and > 0, got {self.drive_omega!r}")
@@ -409,21 +428,31 @@ class ForcedEstimatorConfig:
         return 0.5 * (self.params.c_xx + self.params.c_yy)
 
     @property
+    def eps_min(self) -> float:
+        """Smaller eigenvalue of the damping matrix (1/s): the slowest decay is e^{−ε_min t/2}."""
+        return _damping_min(self.params)
+
+    @property
     def omega(self) -> float:
         """Drive frequency ω (rad/s)."""
         return self.params.omega_n if self.drive_omega is None else float(self.drive_omega)
+
+    @property
+    def sense_model(self) -> tuple[float, float, complex]:
+        """``(Δ, ε, κ)`` of the sense row: ``X/Y = (2iωΩz − κ)/(Δ − Ωz² + iεω)``.
+
+        ``Δ = k_xx − ω²``, ``ε = c_xx``, ``κ = k_xy + iωc_xy`` (eq. (1)'s x row at the drive
+        frequency; (4) for an isotropic resonator).
+        """
+        p, w = self.params, self.omega
+        return p.k_xx - w * w, p.c_xx, complex(p.k_xy, w * p.c_xy)
 
     @property
     def settling_time(self) -> float:
         """Time after which outputs are considered settled (s)."""
         if self.settle_time is not None:
             return float(self.settle_time)
-        # At resonance the sense transient of the degenerate pair is (1 + u) e^{−u},
-        # u = εt/2: solve (1 + u) e^{−u} = 1e-5 by fixed-point iteration.
-        u = math.log(1e5)
-        for _ in range(50):
-            u = math.log(1e5 * (1.0 + u))
-        return 2.0 * u / self.eps
+        return forced_settling_time(self.params)
 
     @property
     def bandwidth_hz(self) -> float:
@@ -432,9 +461,38 @@ class ForcedEstimatorConfig:
 
     @property
     def max_rate(self) -> float:
-        """Upper end of the invertible branch of (4): ``(Δ² + ε²ω²)^¼`` (rad/s)."""
-        d = self.params.omega_n**2 - self.omega**2
-        return float((d * d + (self.eps * self.omega) ** 2) ** 0.25)
+        """Upper end of the invertible branch of (4): ``(Δ² + ε²ω²)^¼`` (rad/s).
+
+        With :attr:`sense_model`'s Δ and ε (the coupling κ moves it by a relative κ/(εω)).
+        """
+        d, eps, _ = self.sense_model
+        return float((d * d + (eps * self.omega) ** 2) ** 0.25)
+
+
+#: Relative misfit by which the upper root of (4) must beat the lower one to be taken.
+_BRANCH_TIE = 1e-9
+
+
+def _damping_min(p: ResonatorParams) -> float:
+    return 0.5 * (p.c_xx + p.c_yy) - math.hypot(0.5 * (p.c_xx - p.c_yy), p.c_xy)
+
+
+def forced_settling_time(params: ResonatorParams) -> float:
+    """Time (s) after a start or a rate step for the forced mode's transient to fall to 1e-5.
+
+    At resonance the sense transient of the degenerate pair is ``(1 + u) e^{−u}``,
+    ``u = εt/2``: ``(1 + u) e^{−u} = 1e-5`` gives u ≈ 14.2, 28.5/ε (the default of
+    :attr:`ForcedEstimatorConfig.settling_time`, and what ``vibrogyro run`` and
+    ``analyze`` leave out). An anisotropic damping decays no slower than its smaller
+    eigenvalue ε_min says, which takes ε's place. ``inf`` for ε_min ≤ 0.
+    """
+    eps = _damping_min(params)
+    if not eps > 0.0:
+        return math.inf
+    u = math.log(1e5)
+    for _ in range(50):  # fixed-point iteration of u = ln(1e5 (1 + u))
+        u = math.log(1e5 * (1.0 + u))
+    return 2.0 * u / eps
 
 
 # --- shared helpers ----------------------------------------------------------------------
@@ -1058,27 +1116,58 @@ class ForcedOscillationEstimator:
             ``ε/(2 Re(Y/X))`` and a 0/1 array marking the upper branch or ρ > ρ_max.
         """
         cfg = self.config
-        w, eps = cfg.omega, cfg.eps
-        delta = cfg.params.omega_n**2 - w * w
+        w = cfg.omega
+        delta, eps, kappa = cfg.sense_model
         c0 = delta * delta + (eps * w) ** 2
         rho2 = (ratio * ratio.conjugate()).real
         bq = 2.0 * rho2 * delta + 4.0 * w * w
-        disc = bq * bq - 4.0 * rho2 * rho2 * c0
+        cq = rho2 * c0
+        if kappa != 0.0:
+            # |R D + κ|² = 4ω² s (class docstring): R κ̄'s share of the linear coefficient,
+            # and the constant |R D(0) + κ|² formed as one modulus (no cancellation below 0)
+            bq = bq + 2.0 * (ratio * kappa.conjugate()).real
+            r0 = ratio * complex(delta, eps * w) + kappa
+            cq = (r0 * r0.conjugate()).real
+        disc = bq * bq - 4.0 * rho2 * cq
         over = disc < 0.0
         sq = np.sqrt(np.maximum(disc, 0.0))
         # Small root in the cancellation-free form 2c/(b + sqrt(b² − 4ac)).
-        s_lo = 2.0 * rho2 * c0 / (bq + sq)
+        s_lo = 2.0 * cq / (bq + sq)
         with np.errstate(divide="ignore", invalid="ignore"):
             s_hi = np.where(rho2 > 0.0, (bq + sq) / (2.0 * rho2), np.inf)
-            re_yx = (ratio.conjugate()).real / np.where(rho2 > 0.0, rho2, np.nan)  # Re(1/R)
-            w_phase = eps / (2.0 * re_yx)
-        w_phase = np.where(rho2 > 0.0, w_phase, 0.0)
-        s_star = math.sqrt(c0)
-        upper = (w_phase * w_phase > s_star) & ~over
-        s = np.where(upper, s_hi, s_lo)
-        sign = np.where(ratio.real >= 0.0, 1.0, -1.0)
-        rate = sign * np.sqrt(s)
+            lo, phase_lo, miss_lo = self._root(ratio, s_lo)
+            hi, phase_hi, miss_hi = self._root(ratio, s_hi)
+        # Both roots fit the modulus; the phase of (4) tells them apart: the upper one is
+        # taken where it fits the complex ratio clearly better (flagged, as is ρ beyond its
+        # maximum). Where both fit to rounding (a coupling κ makes Ωz = 0 and one upper
+        # rate give the same ratio) the lower branch, the instrument's range, is kept.
+        upper = (miss_hi + _BRANCH_TIE < miss_lo) & ~over
+        rate = np.where(upper, hi, lo)
+        w_phase = np.where(upper, phase_hi, phase_lo)
         return rate, w_phase, (upper | over).astype(np.float64)
+
+    def _root(
+        self, ratio: NDArray[np.complex128], s: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """A root ``s = Ωz²`` as a rate, its phase-based rate, and its misfit.
+
+        ``R' = R + κ/D(s) = 2iωΩz/D`` (``R`` itself for an isotropic resonator), so
+        ``Re R'`` has the sign of Ωz and ``Re(1/R') = ε/(2Ωz)`` is the phase-based rate;
+        the misfit ``|R D + κ − 2iωΩz|`` (relative to the size of its terms) is zero, to
+        rounding, for the root of noise-free data.
+        """
+        delta, eps, kappa = self.config.sense_model
+        w = self.config.omega
+        d = delta - s + 1j * eps * w
+        r = ratio + kappa / d if kappa != 0.0 else ratio
+        rate = np.where(r.real >= 0.0, 1.0, -1.0) * np.sqrt(s)
+        rho2 = (r * r.conjugate()).real
+        re_yx = (r.conjugate()).real / np.where(rho2 > 0.0, rho2, np.nan)  # Re(1/R')
+        w_phase = np.where(rho2 > 0.0, eps / (2.0 * re_yx), 0.0)
+        lhs = ratio * d + kappa
+        size = np.abs(ratio) * np.abs(d) + abs(kappa) + 2.0 * w * np.abs(rate)
+        miss = np.abs(lhs - 2j * w * rate) / np.where(size > 0.0, size, 1.0)  # 0 where both are
+        return rate, w_phase, np.where(np.isnan(miss), np.inf, miss)
 
     def update(self, t: ArrayLike, state: ArrayLike, force: ArrayLike | None = None) -> Estimates:
         """Feed the next block; return the outputs of the intervals it completes.
@@ -1137,8 +1226,8 @@ class ForcedOscillationEstimator:
 
         # Residual-based variance, propagated to first order through the inversion of (4):
         # dΩ/dρ = Q^{3/2} / (2ω (Δ² + ε²ω² − Ω⁴)), Q = (Δ − Ω²)² + ε²ω².
-        w, eps = cfg.omega, cfg.eps
-        delta = cfg.params.omega_n**2 - w * w
+        w = cfg.omega
+        delta, eps, _ = cfg.sense_model  # (κ's share of the slope neglected: κ ≪ εω)
         s2 = rate * rate
         qd = (delta - s2) ** 2 + (eps * w) ** 2
         den = np.maximum(np.abs(delta * delta + (eps * w) ** 2 - s2 * s2), 1e-300)
