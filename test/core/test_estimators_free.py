@@ -373,6 +373,26 @@ def test_lock_in_flag() -> None:
     assert np.all(e.flags & Flag.LOCK_IN) and np.all(e.flags & Flag.IMPERFECT)
 
 
+def test_lock_in_flag_is_clear_above_the_lock_in_rate() -> None:
+    # The same 2 % split, Ωz = 3 Δω/2 sin(2πt/20) over two of its periods: the flag marks
+    # the outputs whose |rate| is below Δω/2 and no others (15 of the 79 outputs), while
+    # IMPERFECT stays on all. The rate output follows Ωz to 2e-6 rad/s (5e-5 of Δω/2) here,
+    # so the flag agrees with the true |Ωz| too outside a ±20 % margin around the threshold.
+    params = ResonatorParams(k_xx=WN**2 * 1.02, k_yy=WN**2)
+    cfg = FreeEstimatorConfig(params=params, dt=DT, decimation=16)
+    lock = cfg.lock_in_rate
+    prof = Profile(c=0.0, amp=3.0 * lock, nu=WN / 20.0)
+    t = grid(40.0)
+    e = run(cfg, t, dop853(t, INITIAL["line"], prof, params=params))
+    flagged = (e.flags & Flag.LOCK_IN) != 0
+    below = np.abs(e.rate) < lock
+    assert 5 <= int(np.sum(below)) <= len(e) - 40
+    assert np.array_equal(flagged, below)
+    true = np.abs(prof.omega(e.t))
+    assert np.all(flagged[true < 0.8 * lock]) and not np.any(flagged[true > 1.2 * lock])
+    assert np.all(e.flags & Flag.IMPERFECT)
+
+
 def test_mass_at_rest_is_ill_conditioned() -> None:
     t = grid(3.0)
     cfg = FreeEstimatorConfig(params=ResonatorParams.isotropic(omega_n=WN), dt=DT, decimation=16)

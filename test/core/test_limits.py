@@ -20,7 +20,7 @@ from scipy import stats
 from scipy.integrate import quad
 
 from vibrogyro_ros.core import limits as lim
-from vibrogyro_ros.core.allan import overlapping_adev
+from vibrogyro_ros.core.allan import AllanResult, overlapping_adev
 from vibrogyro_ros.core.noise import (
     ForcedExperiment,
     FreeExperiment,
@@ -100,6 +100,66 @@ def test_forced_crb_small_rate_limit() -> None:
     assert b1 == pytest.approx(b0 * math.sqrt(1.0 + (2.0 * rate / eps) ** 2), rel=2e-6)
 
 
+# --- allan_ratio, on curves built by hand --------------------------------------------------
+
+
+def _curve(tau: list[float], adev: list[float], *, n_samples: int, tau0: float) -> AllanResult:
+    """An Allan curve with the given points (bounds and EDF play no part in allan_ratio)."""
+    a = np.asarray(adev, dtype=np.float64)
+    return AllanResult(
+        tau=np.asarray(tau, dtype=np.float64), adev=a, lo=0.9 * a, hi=1.1 * a,
+        edf=np.full(a.size, 10.0), n_samples=n_samples, tau0=tau0, confidence=0.683,
+    )  # fmt: skip
+
+
+def test_allan_ratio_of_a_constant_ratio_leaves_out_the_short_spans() -> None:
+    # A record of T = 1000 × 0.5 s = 500 s; measured = 1.3 × theory at τ = 0.5 … 4 s
+    # (T/τ = 1000 … 125 ≥ 100 spans), and 5 × theory at τ = 8 s (T/τ = 62.5 < 100): that
+    # point must not count, so the result is 1.3 exactly. (Including it gives 1.5627.)
+    tau = [0.5, 1.0, 2.0, 4.0, 8.0]
+    theory = [2.0 / math.sqrt(t) for t in tau]
+    adev = [1.3 * th for th in theory[:4]] + [5.0 * theory[4]]
+    res = _curve(tau, adev, n_samples=1000, tau0=0.5)
+    assert lim.allan_ratio(res, theory) == pytest.approx(1.3, rel=1e-12)
+    # with a looser span rule the τ = 8 s point enters with its weight T/τ = 62.5
+    w = np.array([1000.0, 500.0, 250.0, 125.0, 62.5])
+    r2 = np.array([1.3**2] * 4 + [25.0])
+    loose = math.sqrt(float(np.sum(w * r2) / np.sum(w)))
+    assert loose == pytest.approx(1.5627, abs=1e-4)
+    assert lim.allan_ratio(res, theory, min_spans=50.0) == pytest.approx(loose, rel=1e-12)
+
+
+def test_allan_ratio_weights_by_spans_and_honours_the_tau_window() -> None:
+    # Ratios 1.0, 1.2, 1.5, 2.0 at τ = 1, 2, 4, 8 s of a 1000 s record: weights T/τ =
+    # 1000, 500, 250, 125 on the squared ratios, sqrt(2782.5/1875) = 1.2182 (the unweighted
+    # root mean square would be 1.4739, the plain mean 1.425).
+    tau = [1.0, 2.0, 4.0, 8.0]
+    theory = [3.0, 2.0, 1.0, 0.5]
+    ratios = [1.0, 1.2, 1.5, 2.0]
+    res = _curve(tau, [r * t for r, t in zip(ratios, theory, strict=True)], n_samples=1000,
+                 tau0=1.0)  # fmt: skip
+    assert lim.allan_ratio(res, theory) == pytest.approx(math.sqrt(2782.5 / 1875.0), rel=1e-12)
+    # only τ in [2, 4]: sqrt((500·1.44 + 250·2.25)/750)
+    want = math.sqrt((500.0 * 1.44 + 250.0 * 2.25) / 750.0)
+    assert lim.allan_ratio(res, theory, tau_min=2.0, tau_max=4.0) == pytest.approx(want, rel=1e-12)
+    # a point whose theory is 0 has no ratio: left out, not an infinity
+    zero = [0.0, *theory[1:]]
+    want = math.sqrt((500.0 * 1.44 + 250.0 * 2.25 + 125.0 * 4.0) / 875.0)
+    assert lim.allan_ratio(res, zero) == pytest.approx(want, rel=1e-12)
+
+
+def test_allan_ratio_is_nan_without_a_qualifying_point() -> None:
+    res = _curve([1.0, 2.0, 4.0], [1.0, 0.7, 0.5], n_samples=200, tau0=1.0)
+    theory = [1.0, 0.7, 0.5]
+    assert lim.allan_ratio(res, theory) == pytest.approx(1.0)  # T/τ = 200, 100, 50: two count
+    # no point with T/τ ≥ 500; a τ window holding no point; no positive theory
+    assert math.isnan(lim.allan_ratio(res, theory, min_spans=500.0))
+    assert math.isnan(lim.allan_ratio(res, theory, tau_min=1.5, tau_max=1.9))
+    assert math.isnan(lim.allan_ratio(res, [0.0, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="^theory:"):
+        lim.allan_ratio(res, theory[:2])
+
+
 # --- the Allan round trips -----------------------------------------------------------------
 
 
@@ -147,13 +207,25 @@ def test_pickoff_round_trip_reaches_the_cramer_rao_bound(q: float, rate_frac: fl
     )
     noise = NoiseConfig(pickoff=PickoffNoise(position_density=1e-4, velocity_density=1e-3))
     crb = exp.limits(noise)["crb_arw"]
-    r = []
+    r, med = [], []
     for s in range(5):
         est = run_forced(exp, noise, np.random.default_rng(100 + s))
         res = overlapping_adev(est.rate, tau0=exp.output_step * exp.dt)
-        r.append(lim.allan_ratio(res, lim.adev_white(res.tau, arw=crb)))
+        theory = lim.adev_white(res.tau, arw=crb)
+        r.append(lim.allan_ratio(res, theory))
+        # The same figure written out here (τ with ≥ 100 record spans, weights T/τ on the
+        # squared ratios), and the median ratio over those τ, which does not go through
+        # allan_ratio at all (measured 0.98-1.00 over these seeds).
+        spans = res.n_samples * res.tau0 / res.tau
+        sel = spans >= 100.0
+        ratio = res.adev[sel] / (crb / np.sqrt(res.tau[sel]))
+        direct = math.sqrt(float(np.sum(spans[sel] * ratio**2) / np.sum(spans[sel])))
+        assert r[-1] == pytest.approx(direct, rel=1e-9)
+        med.append(float(np.median(ratio)))
     lo, hi = _ci99(np.asarray(r))
     assert lo > 0.9 and hi < 1.1, (r, lo, hi)
+    lo, hi = _ci99(np.asarray(med))
+    assert lo > 0.9 and hi < 1.1, (med, lo, hi)
 
 
 def _pattern_angle_and_axes(

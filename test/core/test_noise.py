@@ -18,7 +18,7 @@ from scipy.integrate import solve_ivp
 
 from vibrogyro_ros.core.allan import overlapping_adev
 from vibrogyro_ros.core.estimators import FreeEstimatorConfig, FreeOscillationEstimator
-from vibrogyro_ros.core.limits import adev_white, allan_ratio
+from vibrogyro_ros.core.limits import adev_white, allan_ratio, forced_crb_arw
 from vibrogyro_ros.core.noise import (
     DriveNoise,
     ForcedExperiment,
@@ -114,6 +114,41 @@ def test_quantization_error_is_widrow_uniform() -> None:
     err = quantize(s, Quantizer(position_lsb=lsb, velocity_lsb=lsb)) - s
     assert float(np.max(np.abs(err))) <= lsb / 2 * (1 + 1e-12)
     assert float(np.var(err)) == pytest.approx(lsb * lsb / 12.0, rel=0.01)
+
+
+def test_forced_limits_count_the_adc_as_white_noise_of_lsb_squared_over_12() -> None:
+    # Rounding to a position LSB q adds (Widrow, above) a white error of variance q²/12 per
+    # sample, i.e. the two-sided density q·sqrt(dt/12) (per-sample σ = n/√dt); alone it is
+    # the pick-off noise of the forced Cramér–Rao bound. Every input written out here: dt
+    # from the period and samples per period, the drive amplitude lowered by the Coriolis
+    # back-reaction 1/(1 + (2Ωz/ε)²) (exact to ~1e-9 at this rate).
+    eps, spp, amp, rate = WN / 50.0, 16, 0.7, 0.02 * WN / 50.0
+    exp = ForcedExperiment(
+        params=ResonatorParams.isotropic(omega_n=WN, eps=eps),
+        amplitude=amp,
+        rate=rate,
+        samples_per_period=spp,
+        periods=100,
+    )
+    dt = 2.0 * math.pi / WN / spp
+    a_y = amp / (1.0 + (2.0 * rate / eps) ** 2)
+    lsb = 1e-6
+    # a velocity LSB does not enter: the forced estimator reads the positions only
+    adc = NoiseConfig(adc=Quantizer(position_lsb=lsb, velocity_lsb=1e-3))
+    got = exp.limits(adc)
+    n_q = lsb * math.sqrt(dt / 12.0)
+    want = forced_crb_arw(omega_n=WN, eps=eps, amplitude=a_y, position_density=n_q, rate=rate)
+    assert got["crb_arw"] == pytest.approx(want, rel=1e-6, abs=0.0)
+    # (and at this small rate, the closed form ε n/(√2 A) of limits.py's docstring)
+    assert got["crb_arw"] == pytest.approx(eps * n_q / (math.sqrt(2.0) * a_y), rel=2e-3, abs=0.0)
+    assert got["thermal_arw"] == 0.0
+    assert got["total_arw"] == pytest.approx(want, rel=1e-6, abs=0.0)
+    # with a pick-off density beside it, the two add in quadrature on both axes
+    n_p = 3.0 * n_q
+    both = NoiseConfig(pickoff=PickoffNoise(position_density=n_p), adc=Quantizer(position_lsb=lsb))
+    n_xy = math.sqrt(n_p**2 + n_q**2)
+    want = forced_crb_arw(omega_n=WN, eps=eps, amplitude=a_y, position_density=n_xy, rate=rate)
+    assert exp.limits(both)["crb_arw"] == pytest.approx(want, rel=1e-6, abs=0.0)
 
 
 @pytest.mark.parametrize(

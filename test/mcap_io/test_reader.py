@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import struct
 import zlib
 from collections.abc import Callable
@@ -11,6 +12,7 @@ import pytest
 import zstandard
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from mcap.reader import make_reader
 
 from vibrogyro_ros.analysis import analyze_file
 from vibrogyro_ros.mcap_io import cdr
@@ -143,13 +145,27 @@ def test_unknown_compression_and_crc(tmp_path: Path, make_recording: Callable[..
         _all(p)
     path = make_recording()
     data = bytearray(path.read_bytes())
-    # flip one payload byte inside the first chunk: its CRC no longer matches
-    first_chunk = data.index(b"\x06", 8 + 9 + 20)
-    data[first_chunk + 200] ^= 0xFF
+    # The first chunk, where the summary's chunk index (read by the mcap package) puts it.
+    # Its record ends with its (uncompressed) records, so its last byte is the last byte of
+    # a message's data: flipped, every record still parses and only the chunk's CRC can
+    # tell. The data section's CRC fails too, but only at its end: the error must be the
+    # chunk's, at the chunk's offset.
+    with open(path, "rb") as f:
+        first = make_reader(f).get_summary().chunk_indexes[0]  # type: ignore[union-attr]
+    off = first.chunk_start_offset
+    assert data[off] == 0x06 and first.compression == ""
+    data[off + first.chunk_length - 1] ^= 0xFF
     p2 = tmp_path / "crc.mcap"
     p2.write_bytes(bytes(data))
-    with pytest.raises(McapError, match="CRC|corrupt"):
+    want = f"{p2}: corrupt chunk at byte {off}: CRC mismatch"
+    with pytest.raises(McapError, match=re.escape(want) + "$"):
         _all(p2)
+    # a non-strict read skips that chunk alone, for that reason, and reads on
+    with McapStream(p2, strict=False) as s:
+        kept = [m.data for m in s.messages()]
+        assert s.skipped_chunks == [want]
+        assert s.end_reason is not None and "data section (CRC mismatch)" in s.end_reason
+    assert 0 < len(kept) < len(_all(path))
 
 
 def test_cdr_decoders_reject_short_and_lying_messages(
