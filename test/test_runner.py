@@ -143,3 +143,42 @@ def test_the_packages_own_parameter_files_set_only_declared_names() -> None:
         for mode in modes:
             opts = RunOptions(mode=mode, params_file=str(f), out="x.mcap")
             assert opts.unapplied_parameters() == [], (f.name, mode)
+
+
+def test_the_estimator_starts_from_the_rate_the_simulation_starts_at(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # eq. (22)'s h0 needs Ωz(0): with the default omega_z0 = 0 a profile starting at 1 rad/s
+    # was estimated with a lasting bias. The runner gives the estimator the run's Ωz(0),
+    # unless a file sets omega_z0 (and records it, so a replay starts the same way).
+    import numpy as np
+
+    from vibrogyro_ros.core.pipeline import (
+        EstimatorCore,
+        EstimatorNodeConfig,
+        SimCore,
+        sim_config_from_parameters,
+    )
+    from vibrogyro_ros.runner import RunOptions
+
+    f = tmp_path / "offset.yaml"
+    f.write_text("/**:\n  ros__parameters:\n    offset: 1.0\n    duration: 0.3\n", "utf-8")
+    opts = RunOptions(mode="rate", params_file=str(f))
+    assert opts.initial_rate() == 1.0  # sine: offset + amplitude sin(0)
+    assert opts.node_overrides("estimator_node")["omega_z0"] == 1.0
+    assert opts.node_parameters("estimator_node")["omega_z0"] == 1.0  # what run_config records
+    fixed = tmp_path / "fixed.yaml"
+    fixed.write_text("/**:\n  ros__parameters:\n    offset: 1.0\n    omega_z0: 0.25\n", "utf-8")
+    assert "omega_z0" not in RunOptions(mode="rate", params_file=str(fixed)).node_overrides(
+        "estimator_node"
+    )
+    assert RunOptions(mode="identify").initial_rate() == 0.0
+
+    sim_v = opts.node_parameters("sim_node")
+    sim_cfg = sim_config_from_parameters({**sim_v, "rate_source": "parameter", "omega_z": 1.0})
+    blocks = []
+    core = SimCore(config=sim_cfg)
+    while (b := core.next_block()) is not None:
+        blocks.append(np.column_stack((b.t, b.state, b.force)))
+    for w0, ok in ((1.0, True), (0.0, False)):
+        est = EstimatorCore(config=EstimatorNodeConfig(omega_z0=w0))
+        rates = np.concatenate([est.feed(r).estimates.rate for r in blocks])
+        assert (np.max(np.abs(rates - 1.0)) < 1e-6) == ok, w0

@@ -213,12 +213,18 @@ def batch_rows_cdr(raw: bytes | memoryview) -> FloatArray:
     return np.frombuffer(buf, dtype="<f8", count=count, offset=pos).reshape(n, f)
 
 
-def joint_state_msg(t: float, state: ArrayLike, force: ArrayLike) -> JointState:
-    """``mass_state``: positions, velocities and force per unit mass of the proof mass."""
+def joint_state_msg(
+    t: float, state: ArrayLike, force: ArrayLike, *, frame_id: str = ""
+) -> JointState:
+    """``mass_state``: positions, velocities and force per unit mass of the proof mass.
+
+    ``frame_id`` is the case frame the coordinates x, y are taken in (sim_node's).
+    """
     s = np.asarray(state, dtype=np.float64).reshape(4)
     fv = np.asarray(force, dtype=np.float64).reshape(2)
     msg = JointState()
     msg.header.stamp = time_msg(t)
+    msg.header.frame_id = frame_id
     msg.name = list(JOINT_NAMES)
     msg.position = [float(s[0]), float(s[1])]
     msg.velocity = [float(s[2]), float(s[3])]
@@ -312,7 +318,9 @@ def imu_msg(fields: ImuFields, *, frame_id: str) -> Imu:
 def imu_truth_msg(*, t: float, omega: ArrayLike, phi: float, frame_id: str) -> Imu:
     """``imu_truth``: true case rate ``(Ωx, Ωy, Ωz)`` and orientation (rotation by φ about z).
 
-    Covariances are 0 (exact) except linear acceleration, which is not provided (-1).
+    Covariances are 0 (the truth is exact; by the sensor_msgs/Imu convention an all-zero
+    matrix also reads as "unknown", which a consumer of the truth can take either way), except
+    linear acceleration, which is not provided (-1).
     """
     w = np.asarray(omega, dtype=np.float64).reshape(3)
     msg = Imu()

@@ -180,12 +180,33 @@ class RunOptions:
         return unapplied_parameters(load_params_file(self.params_file), by_name)
 
     def node_overrides(self, name: str) -> dict[str, Any]:
-        """``-p`` values for one node (duration included)."""
+        """``-p`` values for one node (duration included).
+
+        The estimator's ``omega_z0``, when no file sets it, is the rate the simulation
+        starts at: eq. (22)'s h0 needs Ωz(0), and a wrong one biases every later estimate
+        (a profile offset of 1 rad/s read as −0.4 rad/s with the default 0).
+        """
         vals: dict[str, Any] = {}
         if self.duration is not None and name in ("sim_node",):
             vals["duration"] = float(self.duration)
+        if name == "estimator_node" and "omega_z0" not in merged_parameters(self.files(), name):
+            vals["omega_z0"] = self.initial_rate()
         vals.update(self.overrides.get(name, {}))
         return vals
+
+    def initial_rate(self) -> float:
+        """Ωz at t = 0 of the run: the profile's first value, or sim_node's ``omega_z``."""
+        sim = sim_config_from_parameters(merged_parameters(self.files(), "sim_node"))
+        if sim.mode == "identify":
+            return 0.0
+        if not sim.follows_profile or "profile_node" in self.without:
+            return float(sim.omega_z)
+        from vibrogyro_ros.nodes.profile_node import PROFILE_PARAMS
+        from vibrogyro_ros.nodes.profile_node import build_config as profile_config
+
+        values = {s.name: s.default for s in PROFILE_PARAMS}
+        values.update(merged_parameters(self.files(), "profile_node"))
+        return float(profile_config(values).profile.omega_z(np.zeros(1))[0])
 
     def node_parameters(self, name: str) -> dict[str, Any]:
         """What one node runs with: its merged parameter files, then the runner's overrides."""

@@ -10,6 +10,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 import rclpy
@@ -168,9 +169,18 @@ def _wait_recorded(
 
 
 def _publish_until(
-    ctx: Context, ns: str, proc: subprocess.Popen[bytes], *, count: int, period: float
+    ctx: Context,
+    ns: str,
+    proc: subprocess.Popen[bytes],
+    *,
+    count: int,
+    period: float,
+    stop: Any = None,
 ) -> list[float]:
-    """Publish imu_truth + /clock at sim step 0.01 s; return the wall time of each send."""
+    """Publish imu_truth + /clock at sim step 0.01 s; return the wall time of each send.
+
+    ``stop`` (a threading.Event) ends the sending early, and so does the recorder's exit.
+    """
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import Imu
 
@@ -188,6 +198,8 @@ def _publish_until(
     time.sleep(1.0)
     sent = []
     for k in range(count):
+        if stop is not None and (stop.is_set() or proc.poll() is not None):
+            break
         pub.publish(imu_truth_msg(t=0.01 * k, omega=(0, 0, 0.2), phi=0.002 * k, frame_id="g"))
         clk.publish(clock_msg(0.01 * k))
         sent.append(time.monotonic())
@@ -224,6 +236,38 @@ def test_signal_finishes_the_file_with_every_message(
     assert summary is not None and summary.statistics is not None
     assert summary.statistics.message_count == n + len(got["/clock"])
     assert summary.chunk_indexes, "file must be indexed"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_amid_traffic_drains_and_exits_cleanly(
+    ctx: Context, tmp_path: Path, sig: signal.Signals
+) -> None:
+    # With messages still arriving, the stop timer raised again inside the drain: exit 1
+    # with a traceback, the drain cut short. The stop now ends in a complete file, exit 0.
+    import threading
+
+    out = tmp_path / "busy.mcap"
+    ns = f"b{os.getpid()}{int(sig)}"
+    proc = _start_recorder(out, ns, 0.1)
+    stop = threading.Event()
+    sender = threading.Thread(
+        target=lambda: _publish_until(ctx, ns, proc, count=4000, period=0.001, stop=stop)
+    )
+    sender.start()
+    try:
+        _wait_recorded(ctx, ns, proc, count=200)
+        proc.send_signal(sig)  # while the sender goes on
+        rc = proc.wait(timeout=30)
+        err = proc.stderr.read().decode() if proc.stderr else ""
+        assert rc == 0, err
+        assert "Traceback" not in err
+    finally:
+        stop.set()
+        sender.join(timeout=30)
+        if proc.poll() is None:
+            proc.kill()
+    got = _stamps(out, strict=True)[f"/{ns}/imu_truth"]
+    assert len(got) >= 200 and got == sorted(got)
 
 
 def test_sigkill_at_random_points_loses_at_most_the_open_chunk(

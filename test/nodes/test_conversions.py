@@ -91,8 +91,9 @@ def test_truth_and_profile_messages() -> None:
     assert (ns, w) == (500_000_000, 1.5) and a == pytest.approx(-3.0, abs=1e-15)
     v = cv.rate_msg(2.0, (0.1, 0.2, 0.3))
     assert cv.rate_from_msg(v) == (2.0, 0.1, 0.2, 0.3)
-    js = cv.joint_state_msg(0.1, (1.0, 2.0, 3.0, 4.0), (5.0, 6.0))
+    js = cv.joint_state_msg(0.1, (1.0, 2.0, 3.0, 4.0), (5.0, 6.0), frame_id="gyro_link")
     assert list(js.name) == ["x", "y"] and list(js.effort) == [5.0, 6.0]
+    assert js.header.frame_id == "gyro_link"
     d = cv.diagnostic_array(t=1.0, statuses=[("s", "m", {"h": 0.1 + 0.2, "n": 3})], hardware_id="x")
     vals = cv.diagnostic_values(d.status[0])
     assert float(vals["h"]) == 0.1 + 0.2 and vals["n"] == "3"

@@ -198,6 +198,67 @@ def test_parameter_updates_refused_with_reason(ctx: Context) -> None:
         n.destroy_node()
 
 
+def test_parameters_as_a_user_writes_them_on_the_command_line() -> None:
+    # "-p duration:=4" is an INTEGER to rclpy, which refused it for a double parameter
+    # (exit 2); an empty array default was typed BYTE_ARRAY, so "step_times:=[1.0]" was
+    # refused and the steps profile could not be used at all. Both arrive as ROS arguments.
+    ctx = Context()
+    rclpy.init(
+        context=ctx,
+        args=[
+            "--ros-args", "-p", "duration:=4", "-p", "eps:=1", "-p", "profile:=steps",
+            "-p", "step_times:=[1.0, 2.5]", "-p", "step_values:=[0.5, -0.25]",
+        ],
+    )  # fmt: skip
+    try:
+        sim, prof = SimNode(context=ctx), ProfileNode(context=ctx)
+        assert sim._cfg.sim.duration == 4.0 and sim._cfg.sim.eps == 1.0
+        assert prof._cfg.profile.omega_z(np.array([0.0, 1.5, 3.0])).tolist() == [0.0, 0.5, -0.25]
+        # at runtime too: an integer is a number, anything else is refused by name
+        assert sim.set_parameters([Parameter("eps", value=2)])[0].successful
+        assert sim._cfg.sim.eps == 2.0
+        r = sim.set_parameters([Parameter("eps", value="fast")])[0]
+        assert not r.successful and r.reason == "eps: must be a number, got 'fast'"
+        r = sim.set_parameters([Parameter("eps", value=-3)])[0]  # the range holds for ints
+        assert not r.successful and r.reason.startswith("eps:")
+        r = prof.set_parameters_atomically(
+            [Parameter("step_times", value=[0.5]), Parameter("step_values", value=[0.1])]
+        )
+        assert r.successful, r.reason
+        for n in (sim, prof):
+            n.destroy_node()
+    finally:
+        ctx.try_shutdown()
+
+
+def test_a_temperature_change_that_held_knots_forbid_is_refused_and_the_sim_lives(
+    ctx: Context,
+) -> None:
+    # Knots at 440 rad/s held, then temperature set so that ω_min falls to 314 rad/s: the
+    # post-set callback raised and sim_node exited with the client left without an answer.
+    sim = SimNode(
+        context=ctx,
+        parameter_overrides=[
+            Parameter("temperature_coeff_omega_n", value=-0.5),
+            Parameter("wait_for_subscribers", value=0),
+        ],
+    )
+    feeder = Node("feeder", context=ctx)
+    pub = feeder.create_publisher(Vector3Stamped, "angular_rate_profile", STREAM_QOS)
+    ex = _executor(ctx, sim, feeder)
+    _spin_until(ex, lambda: pub.get_subscription_count() > 0)
+    for t in (0.0, 1.0):
+        pub.publish(cv.rate_msg(t, (0.0, 0.0, 440.0)))
+    _spin_until(ex, lambda: sim._core.samples > 0)
+    r = sim.set_parameters([Parameter("temperature", value=301.0)])[0]
+    assert not r.successful and r.reason.startswith("temperature: would bring")
+    assert sim._cfg.sim.temperature == 300.0
+    n = sim._core.samples
+    _spin_until(ex, lambda: sim._core.samples > n)  # still simulating
+    for node in (sim, feeder):
+        node.destroy_node()
+
+
 def _batches(n_batches: int) -> list[bytes]:
     core = SimCore(
         config=SimConfig(

@@ -65,6 +65,53 @@ def test_blocks_wait_for_covering_knots_and_are_independent_of_their_arrival() -
         assert np.array_equal(a.state, b.state) and np.array_equal(a.t, b.t)
 
 
+def test_knots_the_true_resonator_cannot_take_are_refused_not_fatal() -> None:
+    # With the temperature model on, the propagator runs a resonator whose ω_min is lower
+    # than the nominal one: a knot between the two was accepted, then the next block raised
+    # out of the node (sim_node exited 2). It is refused on arrival now.
+    cfg = SimConfig(duration=0.2, temperature=301.0, temperature_coeff_omega_n=-0.5)
+    assert cfg.true_params.omega_min < 440.0 < cfg.params.omega_min
+    core = SimCore(config=cfg)
+    reason = core.push_knot(0.0, 440.0)
+    assert reason is not None and "lowest natural frequency" in reason
+    assert core.push_knot(0.0, 1.0) is None and core.push_knot(1.0, 1.0) is None
+    assert core.next_block() is not None
+
+
+def test_a_parameter_change_that_the_held_rates_forbid_is_refused_before_it_applies() -> None:
+    # Setting temperature at runtime with knots at 440 rad/s held: SimConfig alone accepted
+    # it (omega_z = 0), and the post-set reconfigure raised out of the node.
+    cfg = SimConfig(duration=0.2, temperature_coeff_omega_n=-0.5)
+    core = SimCore(config=cfg)
+    for t in (0.0, 1.0):
+        assert core.push_knot(t, 440.0) is None
+    first = core.next_block()
+    assert first is not None
+    hot = replace(cfg, temperature=301.0)
+    with pytest.raises(ValueError, match=r"^temperature: would bring the lowest natural"):
+        core.check_reconfigure(hot)
+    with pytest.raises(ValueError, match=r"^temperature"):
+        core.reconfigure(hot)
+    assert core.config is cfg  # unchanged, and the stream goes on
+    nxt = core.next_block()
+    assert nxt is not None and nxt.t[0] == pytest.approx(first.t[-1] + cfg.dt)
+    core.reconfigure(replace(cfg, temperature=300.5))  # ω_min 471 rad/s: allowed
+    assert core.push_knot(2.0, 460.0) is None and core.push_knot(3.0, 480.0) is not None
+
+
+def test_knots_that_would_stall_or_run_away_are_refused() -> None:
+    core = SimCore(config=SimConfig(duration=0.2))
+    # a first knot after t = 0 (wall-clock stamps, a clock started elsewhere) left the
+    # samples before it uncoverable: the run waited forever without a word
+    reason = core.push_knot(1.7e9, 0.1)
+    assert reason is not None and "after the simulation's start" in reason
+    assert core.push_knot(0.0, 0.1) is None
+    # a sentinel stamp (2**31 - 1) was interpolated towards, locking out every later knot
+    reason = core.push_knot(2.0**31 - 1.0, 0.1)
+    assert reason is not None and "more than" in reason
+    assert core.push_knot(0.5, 0.1) is None
+
+
 def test_identify_schedule_and_forcing_restart() -> None:
     tests = identify_schedule(omegas=(3.0, 4.0), periods=30.0, dt=0.01)
     assert tests[0].t_start == 0.0
@@ -205,6 +252,48 @@ def test_estimator_core_rejects_bad_times_without_a_trace() -> None:
     assert est.gaps == 0 and est.batches == len(rows)
     for a, b in zip(got, want, strict=True):
         assert np.array_equal(a, b)
+
+
+def test_a_wild_last_estimate_does_not_wedge_the_estimator() -> None:
+    # A restart (after a lost batch, or any parameter change) carried the last rate into
+    # omega_z0; an estimate beyond ω_min (noisy eq. (22) data reaches it) made every later
+    # batch "rejected" for good, and the rejected batch had moved the counters.
+    cfg = SimConfig(
+        rate_source="parameter", omega_z=0.5, duration=0.5, initial_state=(1e-6, 0, 0, 3e-4)
+    )
+    rows = [np.column_stack((b.t, b.state, b.force)) for b in _drain(SimCore(config=cfg))]
+    node_cfg = EstimatorNodeConfig(omega_z0=0.5)
+    omega_min = node_cfg.sim_view().params.omega_min
+    for lose_one in (True, False):
+        est = EstimatorCore(config=node_cfg)
+        est.feed(rows[0])
+        est._last_rate = 2.0 * omega_min  # what a wild estimate leaves behind
+        if lose_one:
+            before = est.counters()
+            step = est.feed(rows[2])  # a gap: restart
+            assert step.gap is not None
+            assert est.counters()["batches"] == before["batches"] + 1
+        else:
+            est.reconfigure(node_cfg)  # any accepted parameter update restarts too
+            step = est.feed(rows[1])
+        # the configured omega_z0 stands in for the carried rate: estimates again
+        assert step.estimates.rate.size > 0
+        assert np.all(np.abs(step.estimates.rate - 0.5) < 1e-6)
+
+
+def test_a_refused_restart_leaves_the_counters_alone() -> None:
+    # The restart is built before the counters move: a batch it refuses leaves no trace.
+    cfg = SimConfig(
+        rate_source="parameter", omega_z=0.5, duration=0.5, initial_state=(1e-6, 0, 0, 3e-4)
+    )
+    rows = [np.column_stack((b.t, b.state, b.force)) for b in _drain(SimCore(config=cfg))]
+    est = EstimatorCore(config=EstimatorNodeConfig(omega_z0=0.5))
+    est.feed(rows[0])
+    est._last_angle = math.inf  # a restart from it cannot be configured (phi0 not finite)
+    before = est.counters()
+    with pytest.raises(ValueError, match="^phi0"):
+        est.feed(rows[2])
+    assert est.counters() == before
 
 
 def test_flow_control_waits_for_readers_then_paces_and_leads() -> None:

@@ -659,7 +659,7 @@ class SimCore:
 
     def __post_init__(self) -> None:
         self.follower = ProfileFollower(
-            config=FollowerConfig(omega_limit=self.config.params.omega_min)
+            config=FollowerConfig(omega_limit=_rate_limit(self.config), t_start=0.0)
         )
 
     @property
@@ -719,12 +719,13 @@ class SimCore:
             state0=prop.state, t0=prop.t, omega_z0=prop.omega_z, phi0=prop.phi, drive=drive
         )
 
-    def reconfigure(self, config: SimConfig) -> None:
-        """Apply new parameters from the next block on, continuing the current state.
+    def check_reconfigure(self, config: SimConfig) -> None:
+        """Raise ValueError (naming a parameter) if :meth:`reconfigure` would refuse ``config``.
 
         Only parameters that keep the time grid may change (damping, drive, constant rate,
-        temperature): a different ``dt``, mode, batch size, schedule or noise seed raises
-        ValueError (the node declares those read-only). The run's random streams carry on.
+        temperature): a different ``dt``, mode, batch size, schedule or noise seed is
+        refused (the node declares those read-only). Nor may the resonator's lowest natural
+        frequency fall to the rate it is turning at, or to a profile knot already held.
         """
         old = self.config
         for name in ("mode", "samples_per_period", "batch_samples", "rate_source", "noise_seed"):
@@ -732,6 +733,25 @@ class SimCore:
                 raise ValueError(f"{name}: cannot change while running")
         if config.dt != old.dt or config.schedule() != old.schedule():
             raise ValueError("omega_n: the time grid cannot change while running")
+        limit = _rate_limit(config)
+        held = max(self.follower.max_abs(), abs(self._prop.omega_z) if self._prop else 0.0)
+        if not held < limit:
+            name = next(
+                (n for n in ("temperature", "h", "k_xy") if getattr(config, n) != getattr(old, n)),
+                "temperature",
+            )
+            raise ValueError(
+                f"{name}: would bring the lowest natural frequency to {limit:.6g} rad/s, not "
+                f"above the rate |Ωz| = {held:.6g} rad/s the simulation has reached or holds"
+            )
+
+    def reconfigure(self, config: SimConfig) -> None:
+        """Apply new parameters from the next block on, continuing the current state.
+
+        ValueError as :meth:`check_reconfigure` says. The run's random streams carry on.
+        """
+        self.check_reconfigure(config)
+        self.follower.limit_to(_rate_limit(config))
         self.config = config
         if self._prop is None:
             return
@@ -864,6 +884,15 @@ class SimCore:
         # what the instrument reads: pick-off noise, then the ADC (the truth stays here)
         read = measure(state, cfg.noise, dt=cfg.dt, rng=self._sources().pickoff)
         return SimBlock(t=times, state=read, force=force, omega=omega, phi=phi, true_state=state)
+
+
+def _rate_limit(config: SimConfig) -> float:
+    """The rates the simulation may take: below both the nominal and the true ω_min.
+
+    The propagator runs the true resonator (moved by the temperature model), the estimators
+    the nominal one: a rate must be below the lowest natural frequency of both.
+    """
+    return min(config.params.omega_min, config.true_params.omega_min)
 
 
 def output_indices(*, k0: int, n: int, decimation: int) -> NDArray[np.intp]:
@@ -1044,13 +1073,26 @@ class EstimatorCore:
             # continue from the last estimates, as after a gap but without one
             self._pending_restart = True
 
-    def _restart(self, *, omega_z0: float, phi0: float) -> None:
-        cfg = self.config.estimator_config(omega_z0=omega_z0, phi0=phi0)
-        self._est = (
-            ForcedOscillationEstimator(cfg)
-            if isinstance(cfg, ForcedEstimatorConfig)
-            else FreeOscillationEstimator(cfg)
-        )
+    def _restarted(self, t0: float) -> FreeOscillationEstimator | ForcedOscillationEstimator:
+        """The estimator that takes over at ``t0``: at the start, after a gap or a change.
+
+        After a gap the rate and angle carry on from the last estimates (extrapolated). A
+        carried rate the resonator cannot have (at or beyond its lowest natural frequency:
+        a wild estimate of noisy data) is no knowledge; the configured ``omega_z0`` takes
+        its place, so that one bad estimate cannot refuse every later batch.
+        """
+        if self._last_t is None:
+            w0 = self.config.omega_z0
+        else:
+            w0 = self._last_rate
+            if not abs(w0) < self.config.sim_view().params.omega_min:
+                w0 = self.config.omega_z0
+        elapsed = 0.0 if self._last_t is None else t0 - self._last_t
+        ph0 = self._last_angle + w0 * elapsed
+        cfg = self.config.estimator_config(omega_z0=w0, phi0=ph0)
+        if isinstance(cfg, ForcedEstimatorConfig):
+            return ForcedOscillationEstimator(cfg)
+        return FreeOscillationEstimator(cfg)
 
     def _check_gap(self, t0: float) -> Gap | None:
         dt = self.config.dt
@@ -1072,6 +1114,11 @@ class EstimatorCore:
         t = rows[:, 0]
         self._check_times(t)  # before anything changes: a rejected batch leaves no trace
         gap = self._check_gap(float(t[0]))
+        restart = None
+        if self.config.mode != "identify" and (
+            self._est is None or gap is not None or self._pending_restart
+        ):
+            restart = self._restarted(float(t[0]))  # built first: it may refuse the batch
         if gap is not None:
             self.gaps += 1
             self.missing_samples += max(gap.missing_samples, 0)
@@ -1081,13 +1128,9 @@ class EstimatorCore:
             out = self._identify(rows, restart=gap is not None)
             self._last_t = float(t[-1])
             return EstimatorStep(Estimates.empty(), gap, out)
-        if self._est is None or gap is not None or self._pending_restart:
+        if restart is not None:
             self._pending_restart = False
-            # after a gap the rate and angle carry on from the last estimates (extrapolated)
-            elapsed = 0.0 if self._last_t is None else float(t[0]) - self._last_t
-            w0 = self.config.omega_z0 if self._last_t is None else self._last_rate
-            ph0 = self._last_angle + w0 * elapsed
-            self._restart(omega_z0=w0, phi0=ph0)
+            self._est = restart
         assert self._est is not None
         self._last_t = float(t[-1])
         est = self._est.update(t, rows[:, 1:5], rows[:, 5:7])

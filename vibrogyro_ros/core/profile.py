@@ -22,7 +22,7 @@ import csv
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Protocol
 
@@ -36,6 +36,8 @@ FloatArray = NDArray[np.float64]
 
 #: Profile kinds understood by :func:`make_profile` (the ``profile`` parameter of profile_node).
 PROFILE_KINDS = ("constant", "steps", "ramp", "sine", "chirp", "table")
+#: Largest step between received knots (s): about 11 days of simulation.
+MAX_KNOT_GAP = 1.0e6
 
 
 def _finite_tuple(name: str, values: Sequence[float]) -> tuple[float, ...]:
@@ -343,12 +345,25 @@ class FollowerConfig:
     omega_limit
         Knots with ``|Ωz| >= omega_limit`` are rejected: the lowest natural frequency of the
         resonator, beyond which the model of eq. (2) loses its meaning.
+    t_start
+        The simulation's first sample time. The first knot must not be later: knots only go
+        forward, so the samples before it could never be covered (a stack stamping its
+        knots with wall-clock time, or a clock started elsewhere, would stall the run).
+    max_gap
+        Largest step (s) from the latest knot to the next: a stamp beyond it (``2**31 − 1``
+        as a sentinel, a wall-clock time) would be interpolated towards for as long, and
+        every sane knot after it refused as going backwards.
     """
 
     omega_limit: float
+    t_start: float = 0.0
+    max_gap: float = MAX_KNOT_GAP
 
     def __post_init__(self) -> None:
         _positive("omega_limit", self.omega_limit)
+        if not math.isfinite(self.t_start):
+            raise ValueError(f"t_start: must be finite, got {self.t_start!r}")
+        _positive("max_gap", self.max_gap)
 
 
 @dataclass(kw_only=True)
@@ -362,9 +377,13 @@ class ProfileFollower:
     config: FollowerConfig
     _t: list[float] = field(default_factory=list)
     _v: list[float] = field(default_factory=list)
+    _any: bool = False  # a knot has been accepted (the first-stamp rule is over)
 
     def check(self, t: float, omega_z: float) -> str | None:
         """Reason why the knot ``(t, Ωz)`` would be rejected, or None when it is acceptable."""
+        return self._value_reason(t, omega_z) or self._stamp_reason(t)
+
+    def _value_reason(self, t: float, omega_z: float) -> str | None:
         if not math.isfinite(t):
             return f"stamp {t!r} is not finite"
         if not math.isfinite(omega_z):
@@ -373,6 +392,19 @@ class ProfileFollower:
             return (
                 f"|Ωz| = {abs(omega_z):.6g} rad/s at t={t!r} is not below the lowest natural "
                 f"frequency {self.config.omega_limit:.6g} rad/s"
+            )
+        return None
+
+    def _stamp_reason(self, t: float) -> str | None:
+        if not self._t and not self._any and t > self.config.t_start:
+            return (
+                f"first stamp t={t!r} is after the simulation's start t={self.config.t_start!r}: "
+                "the samples before it could never be covered (stamps are simulation time)"
+            )
+        if self._t and t - self._t[-1] > self.config.max_gap:
+            return (
+                f"stamp t={t!r} is {t - self._t[-1]:.6g} s after the latest knot, more than "
+                f"{self.config.max_gap:.6g} s"
             )
         if self._t and t < self._t[-1]:
             return f"stamp t={t!r} goes backwards (latest knot at t={self._t[-1]!r})"
@@ -386,7 +418,21 @@ class ProfileFollower:
         if reason is None:
             self._t.append(float(t))
             self._v.append(float(omega_z))
+            self._any = True
         return reason
+
+    def max_abs(self) -> float:
+        """Largest ``|Ωz|`` of the knots held (0 with none)."""
+        return max((abs(v) for v in self._v), default=0.0)
+
+    def limit_to(self, omega_limit: float) -> None:
+        """Apply a new ``omega_limit`` (the resonator changed), refused below a held knot."""
+        if not self.max_abs() < omega_limit:
+            raise ValueError(
+                f"omega_limit: {omega_limit:.6g} rad/s is not above |Ωz| = {self.max_abs():.6g} "
+                "of a knot held"
+            )
+        self.config = replace(self.config, omega_limit=omega_limit)
 
     @property
     def first(self) -> float | None:

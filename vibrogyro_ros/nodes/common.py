@@ -22,7 +22,11 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
-from rclpy.exceptions import NotInitializedException, ParameterException
+from rclpy.exceptions import (
+    NotInitializedException,
+    ParameterException,
+    ParameterUninitializedException,
+)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -101,14 +105,17 @@ class ParamSpec:
 
 
 def frame_id_value(values: dict[str, Any]) -> str:
-    """The ``frame_id`` parameter, refused by name unless a string.
+    """The ``frame_id`` parameter, refused by name unless a non-empty name without blanks.
 
     A parameter file for an offline replay can hold anything: ``null`` became the frame
-    ``"None"``.
+    ``"None"``; ``''`` and ``'a b/c'`` were accepted.
     """
     v = values["frame_id"]
     if not isinstance(v, str):
         raise ValueError(f"frame_id: must be a string, got {v!r}")
+    if not v or any(c.isspace() for c in v):
+        # tf2 cannot look up an empty frame, or one with blanks
+        raise ValueError(f"frame_id: must be a non-empty name without blanks, got {v!r}")
     return v
 
 
@@ -119,32 +126,54 @@ def ranged(name: str) -> dict[str, float]:
 
 
 def declare_all(node: Node, specs: Sequence[ParamSpec]) -> None:
-    """Declare every parameter with its default and descriptor."""
+    """Declare every parameter with its default and descriptor.
+
+    A floating-point parameter also takes an integer (``-p duration:=10``, ``eps: 20`` in a
+    file), which rclpy's strict typing refuses: its descriptor allows any type, and
+    :func:`spec_value` admits integers as numbers and names anything else. An empty array
+    default is declared by type (rclpy would type the empty list as a byte array).
+    """
     for s in specs:
-        default = list(s.default) if isinstance(s.default, tuple) else s.default
         desc = s.descriptor()
-        if isinstance(default, list) and not all(isinstance(v, str) for v in default[:1]):
-            # an empty list has no type of its own: the descriptor gives it (string arrays
-            # have non-empty defaults, which type them)
+        if isinstance(s.default, float):
+            desc.dynamic_typing = True
+        if s.default == ():
             desc.type = ParameterType.PARAMETER_DOUBLE_ARRAY
+            node.declare_parameter(s.name, Parameter.Type.DOUBLE_ARRAY, desc)
+            continue
+        default = list(s.default) if isinstance(s.default, tuple) else s.default
         node.declare_parameter(s.name, default, desc)
 
 
-def _plain(value: Any) -> Any:
-    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value[:1]) and value:
+def spec_value(spec: ParamSpec, value: Any) -> Any:
+    """A parameter's value as plain Python: arrays as tuples, numbers for float specs.
+
+    Raises ValueError naming the parameter when a floating-point parameter (declared with
+    dynamic typing, see :func:`declare_all`) holds something other than a number.
+    """
+    if value is None:
+        value = spec.default  # a typed declaration without a value
+    if isinstance(spec.default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{spec.name}: must be a number, got {value!r}")
+        return float(value)
+    if isinstance(value, (list, tuple)) and value and all(isinstance(v, str) for v in value):
         return tuple(value)  # a string array
     if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
         return tuple(float(v) for v in value)
     return value
 
 
+def _current(node: Node, name: str) -> Any:
+    try:
+        return node.get_parameter(name).value
+    except ParameterUninitializedException:
+        return None  # declared by type (an empty array default), never set
+
+
 def read_values(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
-    """Read the current parameter values as plain Python (arrays as tuples of float)."""
-    out: dict[str, Any] = {}
-    for s in specs:
-        v = node.get_parameter(s.name).value
-        out[s.name] = _plain(v if v is not None else s.default)
-    return out
+    """Read the current parameter values as plain Python (:func:`spec_value`)."""
+    return {s.name: spec_value(s, _current(node, s.name)) for s in specs}
 
 
 def check_ranges(specs: Sequence[ParamSpec], values: dict[str, Any]) -> None:
@@ -165,16 +194,16 @@ def install_validator(
     naming the field); ``apply`` receives the new configuration after a successful update.
     """
     pending: list[object] = []
-    names = {s.name for s in specs}
+    by_name = {s.name: s for s in specs}
 
     def on_set(params: list[Parameter]) -> SetParametersResult:
-        values = read_values(node, specs)
-        for p in params:
-            # Only this node's own parameters build its configuration (use_sim_time and
-            # other rclpy parameters are rclpy's to check).
-            if p.name in names:
-                values[p.name] = _plain(p.value)
         try:
+            values = read_values(node, specs)
+            for p in params:
+                # Only this node's own parameters build its configuration (use_sim_time and
+                # other rclpy parameters are rclpy's to check).
+                if p.name in by_name:
+                    values[p.name] = spec_value(by_name[p.name], p.value)
             check_ranges(specs, values)
             cfg = build(values)
         except (ValueError, TypeError) as exc:

@@ -27,6 +27,7 @@ from vibrogyro_ros.nodes.common import (
     STREAM_QOS,
     ParamSpec,
     declare_all,
+    frame_id_value,
     install_validator,
     main_for,
     read_values,
@@ -100,6 +101,10 @@ PROFILE_PARAMS: tuple[ParamSpec, ...] = (
 )
 
 
+#: Most knots published ahead of the clock (``lookahead / knot_spacing``).
+MAX_KNOTS_AHEAD = 100_000
+
+
 @dataclass(frozen=True, kw_only=True)
 class ProfileNodeConfig:
     """profile_node's parameters; building it builds (and so validates) the generator."""
@@ -120,6 +125,12 @@ class ProfileNodeConfig:
             raise ValueError(f"knot_spacing: must be > 0, got {self.knot_spacing!r}")
         if not self.lookahead > 0.0:
             raise ValueError(f"lookahead: must be > 0, got {self.lookahead!r}")
+        if self.lookahead > MAX_KNOTS_AHEAD * self.knot_spacing:
+            # each knot is one message: 1e9 s ahead tried to allocate them all (373 GiB)
+            raise ValueError(
+                f"lookahead: {self.lookahead!r} s is more than {MAX_KNOTS_AHEAD:g} knots of "
+                f"knot_spacing {self.knot_spacing!r} s ahead"
+            )
 
 
 def build_config(values: dict[str, Any]) -> ProfileNodeConfig:
@@ -148,7 +159,7 @@ def build_config(values: dict[str, Any]) -> ProfileNodeConfig:
         omega_y=float(values["omega_y"]),
         knot_spacing=float(values["knot_spacing"]),
         lookahead=float(values["lookahead"]),
-        frame_id=str(values["frame_id"]),
+        frame_id=frame_id_value(values),
         wait_for_subscribers=int(values["wait_for_subscribers"]),
     )
 

@@ -268,12 +268,18 @@ def main(args: list[str] | None = None) -> int:
             if stop["requested"]:
                 raise _StopRequestedError
 
-        node.create_timer(STOP_POLL_S, check_stop, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        stop_timer = node.create_timer(
+            STOP_POLL_S, check_stop, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
         signal.signal(signal.SIGINT, on_signal)
         signal.signal(signal.SIGTERM, on_signal)
         executor.add_node(node)
         with contextlib.suppress(_StopRequestedError, KeyboardInterrupt, ExternalShutdownException):
             executor.spin()
+        # the stop is known: its timer must not raise out of the drain (it cut the drain
+        # short with a traceback, exit 1, whenever messages were still arriving)
+        stop_timer.cancel()
+        node.destroy_timer(stop_timer)
         _drain(executor, node)
     except ValueError as exc:
         sys.stderr.write(f"recorder_node: error: {exc}\n")

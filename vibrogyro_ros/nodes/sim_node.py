@@ -296,7 +296,9 @@ SHELL_PARAMS: tuple[ParamSpec, ...] = (
         description="Publish /clock (sim is the time source); false with use_sim_time follows it",
         read_only=True,
     ),
-    ParamSpec(name="frame_id", default="gyro_link", description="frame_id of imu_truth"),
+    ParamSpec(
+        name="frame_id", default="gyro_link", description="frame_id of imu_truth and mass_state"
+    ),
     ParamSpec(
         name="wait_for_subscribers",
         default=0,
@@ -376,7 +378,7 @@ class SimNode(Node):
         declare_all(self, ALL_PARAMS)
         self._cfg = build_config(read_values(self, ALL_PARAMS))
         self._core = SimCore(config=self._cfg.sim)
-        install_validator(self, ALL_PARAMS, build_config, self._apply)
+        install_validator(self, ALL_PARAMS, self._checked, self._apply)
         self._batch_pub = self.create_publisher(Float64MultiArray, "mass_state_batch", STREAM_QOS)
         self._state_pub = self.create_publisher(JointState, "mass_state", OUTPUT_QOS)
         self._truth_pub = self.create_publisher(Imu, "imu_truth", OUTPUT_QOS)
@@ -449,6 +451,12 @@ class SimNode(Node):
     def _kick(self) -> None:
         self._guard.trigger()
 
+    def _checked(self, values: dict[str, Any]) -> SimNodeConfig:
+        # refused here, with its reason, rather than in the post-set callback
+        cfg = build_config(values)
+        self._core.check_reconfigure(cfg.sim)
+        return cfg
+
     def _apply(self, cfg: object) -> None:
         assert isinstance(cfg, SimNodeConfig)
         self._core.reconfigure(cfg.sim)
@@ -473,7 +481,16 @@ class SimNode(Node):
     def _work(self) -> None:
         if not self._ready():
             return
-        blk = self._core.next_block()
+        try:
+            blk = self._core.next_block()
+        except ValueError as exc:
+            # what the core refuses to integrate (it says why) stops the stream, not the
+            # node: it holds, keeps its publishers, and says so
+            self.get_logger().warning(
+                f"simulation holds at t={self._core.t!r}: {exc}",
+                throttle_duration_sec=WARN_THROTTLE_S,
+            )
+            return
         if blk is None:
             if self._core.done and not self._finished_logged:
                 self._finished_logged = True
@@ -493,7 +510,9 @@ class SimNode(Node):
         cfg = self._cfg
         for i in output_indices(k0=k0, n=blk.t.size, decimation=cfg.decimation):
             t = float(blk.t[i])
-            self._state_pub.publish(cv.joint_state_msg(t, blk.state[i], blk.force[i]))
+            self._state_pub.publish(
+                cv.joint_state_msg(t, blk.state[i], blk.force[i], frame_id=cfg.frame_id)
+            )
             self._truth_pub.publish(
                 cv.imu_truth_msg(
                     t=t, omega=blk.omega[i], phi=float(blk.phi[i]), frame_id=cfg.frame_id
