@@ -236,7 +236,14 @@ def test_estimator_core_rejects_bad_times_without_a_trace() -> None:
             huge = r.copy()
             huge[:, 0] += 3e9  # beyond 2^31 s
             shuffled = r[[1, 0, *range(2, len(r))]]  # out of order
-            for bad, needle in ((shifted, r"\[0,"), (huge, r"\[0,"), (shuffled, "step by dt")):
+            off_grid = r.copy()
+            off_grid[:, 0] += 0.3 * cfg.dt  # between the samples: it was taken as a gap
+            for bad, needle in (
+                (shifted, r"\[0,"),
+                (huge, r"\[0,"),
+                (shuffled, "step by dt"),
+                (off_grid, "lie on the sample grid"),
+            ):
                 with pytest.raises(ValueError, match=f"^rows: times .*{needle}"):
                     est.feed(bad)
                 assert est.counters() == before

@@ -1150,7 +1150,13 @@ class EstimatorCore:
                 f"{float(t[-1])!r}"
             )
         # the estimators' own grid check, so what passes here passes there
-        check_time_steps("rows", t, self.config.dt)
+        dt = self.config.dt
+        tol = check_time_steps("rows", t, dt)
+        # and the simulator's grid k·dt: a batch shifted off it was taken as a gap and the
+        # estimator restarted on a time base of its own (stamps between the samples)
+        t0 = float(t[0])
+        if not abs(t0 - round(t0 / dt) * dt) <= tol:
+            raise ValueError(f"rows: times must lie on the sample grid k·dt, got {t0!r} s")
 
     def _identify(self, rows: FloatArray, *, restart: bool) -> IdentifyOutput | None:
         cfg = self.config
