@@ -196,7 +196,7 @@ class RunOptions:
 
     def initial_rate(self) -> float:
         """Ωz at t = 0 of the run: the profile's first value, or sim_node's ``omega_z``."""
-        sim = sim_config_from_parameters(merged_parameters(self.files(), "sim_node"))
+        sim = sim_config_from_parameters(self.node_parameters("sim_node"))
         if sim.mode == "identify":
             return 0.0
         if not sim.follows_profile or "profile_node" in self.without:
@@ -205,7 +205,7 @@ class RunOptions:
         from vibrogyro_ros.nodes.profile_node import build_config as profile_config
 
         values = {s.name: s.default for s in PROFILE_PARAMS}
-        values.update(merged_parameters(self.files(), "profile_node"))
+        values.update(self.node_parameters("profile_node"))
         return float(profile_config(values).profile.omega_z(np.zeros(1))[0])
 
     def node_parameters(self, name: str) -> dict[str, Any]:
@@ -361,7 +361,16 @@ class Runner:
             f"imu_truth {self._count('sub', 'imu_truth')}, /clock {self._count('sub', '/clock')}, "
             f"angular_rate_profile {self._count('sub', 'angular_rate_profile')}; "
             f"publishers: angular_rate_profile {self._count('pub', 'angular_rate_profile')}"
+            + self._recorder_state()
         )
+
+    def _recorder_state(self) -> str:
+        rec = self.mon.recorder
+        if not self.opt.out:
+            return ""
+        keys = ("messages", "last_t:/mass_state_batch", "count:/mass_state_batch", "count:/imu")
+        seen = ", ".join(f"{k} {rec[k]}" for k in keys if k in rec)
+        return f"; recorder: {seen or 'no recorder_status yet'}, imu seen {len(self.mon.imu)}"
 
     def _spin_until(self, pred: Callable[[], bool], what: str, timeout: float) -> None:
         deadline = time.monotonic() + timeout
@@ -476,7 +485,8 @@ class Runner:
             batch_readers = 2
         for spec in (s for s in opt.nodes() if s != RECORDER):
             if spec.executable == "estimator_node":
-                self._start(spec, {})
+                # imu's readers: this monitor and the recorder; none may miss the first ones
+                self._start(spec, {"wait_for_imu_subscribers": batch_readers})
                 self._spin_until(
                     lambda: (
                         self._count("sub", "mass_state_batch") >= batch_readers

@@ -250,6 +250,27 @@ def test_rate_variance_matches_the_scatter_under_pickoff_noise(params: Resonator
     assert 0.85 < np.mean(e.rate_var) / np.var(e.rate) < 1.15
 
 
+@pytest.mark.parametrize(
+    "params",
+    [
+        ResonatorParams.isotropic(omega_n=WN, eps=EPS),
+        ResonatorParams(k_xx=WN**2, k_yy=WN**2, k_xy=0.1 * EPS * WN, c_xx=EPS, c_yy=EPS),
+    ],
+)
+def test_at_rest_under_noise_the_lower_branch_is_kept(params: ResonatorParams) -> None:
+    # At Ωz = 0 the ratio is noise with a random phase: a branch chosen by the misfit alone
+    # sent 30 % of the outputs to the upper root (10^8 rad/s in the pipeline).
+    cfg = config(params=params, settle_time=0.0)
+    t = grid(400.0)
+    x, y = general_phasors(params, rate=0.0, omega=WN, f=1.0)
+    s = steady_state(t, x, y, WN)
+    s[:, :2] += 1e-4 * abs(y) * np.random.default_rng(5).standard_normal((t.size, 2))
+    e = ForcedOscillationEstimator(cfg).update(t, s)
+    assert not np.any(e.flags & Flag.OUT_OF_RANGE)
+    # the scatter the residuals predict, not a jump: |rate| within 5 of its own sigma
+    assert np.max(np.abs(e.rate) / np.sqrt(e.rate_var)) < 5.0
+
+
 def test_settling_time_follows_the_smaller_damping_eigenvalue() -> None:
     # the slowest free transient decays as e^{-ε_min t/2}
     p = ResonatorParams(k_xx=WN**2, k_yy=WN**2, c_xx=1.2 * EPS, c_yy=0.8 * EPS, c_xy=0.1 * EPS)

@@ -25,7 +25,7 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
 
 from vibrogyro_ros import conversions as cv
-from vibrogyro_ros.core.pipeline import SimConfig, SimCore
+from vibrogyro_ros.core.pipeline import EstimatorCore, EstimatorNodeConfig, SimConfig, SimCore
 from vibrogyro_ros.nodes.common import LATCHED_QOS, OUTPUT_QOS, STREAM_QOS
 from vibrogyro_ros.nodes.estimator_node import EstimatorNode
 from vibrogyro_ros.nodes.profile_node import ProfileNode
@@ -207,12 +207,14 @@ def test_parameters_as_a_user_writes_them_on_the_command_line() -> None:
         context=ctx,
         args=[
             "--ros-args", "-p", "duration:=4", "-p", "eps:=1", "-p", "profile:=steps",
-            "-p", "step_times:=[1.0, 2.5]", "-p", "step_values:=[0.5, -0.25]",
+            "-p", "step_times:=[1, 3]", "-p", "step_values:=[0.5, -0.25]",
+            "-p", "identify_omegas:=[3, 5]",
         ],
     )  # fmt: skip
     try:
         sim, prof = SimNode(context=ctx), ProfileNode(context=ctx)
         assert sim._cfg.sim.duration == 4.0 and sim._cfg.sim.eps == 1.0
+        assert sim._cfg.sim.identify_omegas == (3.0, 5.0)  # an INTEGER_ARRAY literal
         assert prof._cfg.profile.omega_z(np.array([0.0, 1.5, 3.0])).tolist() == [0.0, 0.5, -0.25]
         # at runtime too: an integer is a number, anything else is refused by name
         assert sim.set_parameters([Parameter("eps", value=2)])[0].successful
@@ -225,10 +227,61 @@ def test_parameters_as_a_user_writes_them_on_the_command_line() -> None:
             [Parameter("step_times", value=[0.5]), Parameter("step_values", value=[0.1])]
         )
         assert r.successful, r.reason
+        r = prof.set_parameters([Parameter("step_times", value=["1", "2"])])[0]
+        assert not r.successful and r.reason.startswith("step_times: must be a list of numbers")
+        # dynamic typing let a delete through: the default took over, later updates failed
+        r = sim.set_parameters([Parameter("max_lead", type_=Parameter.Type.NOT_SET)])[0]
+        assert not r.successful and r.reason == "max_lead: cannot be undeclared"
+        assert sim.set_parameters([Parameter("eps", value=3.0)])[0].successful
         for n in (sim, prof):
             n.destroy_node()
     finally:
         ctx.try_shutdown()
+
+
+def test_integer_literals_are_range_checked_at_start_up() -> None:
+    # rclpy applies a floating-point range to doubles only: "-p phase:=1000" passed it
+    ctx = Context()
+    rclpy.init(context=ctx, args=["--ros-args", "-p", "phase:=1000"])
+    try:
+        with pytest.raises(ValueError, match=r"^phase: must be in \[-100, 100\], got 1000"):
+            ProfileNode(context=ctx)
+    finally:
+        ctx.try_shutdown()
+
+
+def test_estimator_holds_batches_until_imu_has_its_readers(ctx: Context) -> None:
+    # An Imu published before the writer matched a reader never reaches it: a recorder
+    # started first lost the first 201 estimates of a run. Held batches come out in order.
+    est = EstimatorNode(
+        context=ctx,
+        parameter_overrides=[
+            Parameter("omega_z0", value=0.5),
+            Parameter("wait_for_imu_subscribers", value=1),
+        ],
+    )
+    probe = Node("probe", context=ctx)
+    pub = probe.create_publisher(Float64MultiArray, "mass_state_batch", STREAM_QOS)
+    ex = _executor(ctx, est, probe)
+    _spin_until(ex, lambda: pub.get_subscription_count() >= 1)
+    for b in _batches(3):
+        pub.publish(b)
+    _spin_until(ex, lambda: est._held is not None and len(est._held) == 3)
+    assert est._core.batches == 0  # nothing estimated, nothing published yet
+    imu: list[tuple[int, float, float]] = []
+    probe.create_subscription(Imu, "imu", lambda m: imu.append(cv.imu_rate_angle(m)), OUTPUT_QOS)
+    _spin_until(ex, lambda: est._core.batches == 3)
+    want = EstimatorCore(config=EstimatorNodeConfig(omega_z0=0.5))
+    n = sum(
+        int(np.count_nonzero(np.isfinite(want.feed(cv.batch_rows_cdr(b)).estimates.rate)))
+        for b in _batches(3)
+    )
+    _spin_until(ex, lambda: len(imu) >= n)
+    stamps = [ns for ns, _, _ in imu]
+    assert len(stamps) == n > 20 and stamps == sorted(stamps)
+    assert est._held is None
+    for n in (est, probe):
+        n.destroy_node()
 
 
 def test_a_temperature_change_that_held_knots_forbid_is_refused_and_the_sim_lives(

@@ -288,19 +288,19 @@ def test_a_wild_last_estimate_does_not_wedge_the_estimator() -> None:
         assert np.all(np.abs(step.estimates.rate - 0.5) < 1e-6)
 
 
-def test_a_refused_restart_leaves_the_counters_alone() -> None:
-    # The restart is built before the counters move: a batch it refuses leaves no trace.
+def test_an_angle_that_is_not_finite_does_not_wedge_the_estimator_either() -> None:
+    # The forced angle integrates every output, so one dead interval leaves it NaN; a
+    # restart from it (phi0 not finite) was refused, and so was every batch after.
     cfg = SimConfig(
         rate_source="parameter", omega_z=0.5, duration=0.5, initial_state=(1e-6, 0, 0, 3e-4)
     )
     rows = [np.column_stack((b.t, b.state, b.force)) for b in _drain(SimCore(config=cfg))]
     est = EstimatorCore(config=EstimatorNodeConfig(omega_z0=0.5))
     est.feed(rows[0])
-    est._last_angle = math.inf  # a restart from it cannot be configured (phi0 not finite)
-    before = est.counters()
-    with pytest.raises(ValueError, match="^phi0"):
-        est.feed(rows[2])
-    assert est.counters() == before
+    est._last_angle = math.nan
+    step = est.feed(rows[2])  # a gap: restart
+    assert step.gap is not None and step.estimates.rate.size > 0
+    assert np.all(np.isfinite(step.estimates.angle))
 
 
 def test_flow_control_waits_for_readers_then_paces_and_leads() -> None:

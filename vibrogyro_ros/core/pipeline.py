@@ -1079,7 +1079,8 @@ class EstimatorCore:
         After a gap the rate and angle carry on from the last estimates (extrapolated). A
         carried rate the resonator cannot have (at or beyond its lowest natural frequency:
         a wild estimate of noisy data) is no knowledge; the configured ``omega_z0`` takes
-        its place, so that one bad estimate cannot refuse every later batch.
+        its place, and an angle that is not finite restarts from 0, so that one bad
+        estimate cannot refuse every later batch.
         """
         if self._last_t is None:
             w0 = self.config.omega_z0
@@ -1089,6 +1090,9 @@ class EstimatorCore:
                 w0 = self.config.omega_z0
         elapsed = 0.0 if self._last_t is None else t0 - self._last_t
         ph0 = self._last_angle + w0 * elapsed
+        if not math.isfinite(ph0):
+            # (the forced angle integrates every output: one dead interval makes it NaN)
+            ph0 = 0.0
         cfg = self.config.estimator_config(omega_z0=w0, phi0=ph0)
         if isinstance(cfg, ForcedEstimatorConfig):
             return ForcedOscillationEstimator(cfg)

@@ -19,14 +19,9 @@ from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
-    ParameterType,
     SetParametersResult,
 )
-from rclpy.exceptions import (
-    NotInitializedException,
-    ParameterException,
-    ParameterUninitializedException,
-)
+from rclpy.exceptions import NotInitializedException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -125,38 +120,52 @@ def ranged(name: str) -> dict[str, float]:
     return {"lo": lo, "hi": hi}
 
 
+def _is_float_array(spec: ParamSpec) -> bool:
+    d = spec.default
+    return isinstance(d, tuple) and all(isinstance(v, float) for v in d)  # () included
+
+
 def declare_all(node: Node, specs: Sequence[ParamSpec]) -> None:
     """Declare every parameter with its default and descriptor.
 
-    A floating-point parameter also takes an integer (``-p duration:=10``, ``eps: 20`` in a
-    file), which rclpy's strict typing refuses: its descriptor allows any type, and
-    :func:`spec_value` admits integers as numbers and names anything else. An empty array
-    default is declared by type (rclpy would type the empty list as a byte array).
+    A floating-point parameter, or array of them, also takes integers (``-p duration:=10``,
+    ``initial_state: [0, 0, 0, 0]`` in a file), which rclpy's strict typing refuses: its
+    descriptor allows any type, and :func:`spec_value` admits integers as numbers and names
+    anything else. An empty array default is declared without a value (rclpy would type the
+    empty list as a byte array); reading it gives the default.
     """
     for s in specs:
         desc = s.descriptor()
-        if isinstance(s.default, float):
+        if isinstance(s.default, float) or _is_float_array(s):
             desc.dynamic_typing = True
         if s.default == ():
-            desc.type = ParameterType.PARAMETER_DOUBLE_ARRAY
-            node.declare_parameter(s.name, Parameter.Type.DOUBLE_ARRAY, desc)
+            node.declare_parameter(s.name, None, desc)
             continue
         default = list(s.default) if isinstance(s.default, tuple) else s.default
         node.declare_parameter(s.name, default, desc)
 
 
+def _number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def spec_value(spec: ParamSpec, value: Any) -> Any:
     """A parameter's value as plain Python: arrays as tuples, numbers for float specs.
 
-    Raises ValueError naming the parameter when a floating-point parameter (declared with
-    dynamic typing, see :func:`declare_all`) holds something other than a number.
+    Raises ValueError naming the parameter when a floating-point parameter or array
+    (declared with dynamic typing, see :func:`declare_all`) holds something other than
+    numbers.
     """
     if value is None:
-        value = spec.default  # a typed declaration without a value
+        value = spec.default  # declared without a value (an empty array default), unset
     if isinstance(spec.default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if not _number(value):
             raise ValueError(f"{spec.name}: must be a number, got {value!r}")
         return float(value)
+    if _is_float_array(spec):
+        if not isinstance(value, (list, tuple)) or not all(_number(v) for v in value):
+            raise ValueError(f"{spec.name}: must be a list of numbers, got {value!r}")
+        return tuple(float(v) for v in value)
     if isinstance(value, (list, tuple)) and value and all(isinstance(v, str) for v in value):
         return tuple(value)  # a string array
     if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
@@ -164,16 +173,15 @@ def spec_value(spec: ParamSpec, value: Any) -> Any:
     return value
 
 
-def _current(node: Node, name: str) -> Any:
-    try:
-        return node.get_parameter(name).value
-    except ParameterUninitializedException:
-        return None  # declared by type (an empty array default), never set
-
-
 def read_values(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
-    """Read the current parameter values as plain Python (:func:`spec_value`)."""
-    return {s.name: spec_value(s, _current(node, s.name)) for s in specs}
+    """The current parameter values as plain Python (:func:`spec_value`), range-checked.
+
+    The check matters at start-up: rclpy applies a descriptor's floating-point range to
+    doubles only, so an integer literal (admitted by dynamic typing) would pass it.
+    """
+    values = {s.name: spec_value(s, node.get_parameter(s.name).value) for s in specs}
+    check_ranges(specs, values)
+    return values
 
 
 def check_ranges(specs: Sequence[ParamSpec], values: dict[str, Any]) -> None:
@@ -202,8 +210,13 @@ def install_validator(
             for p in params:
                 # Only this node's own parameters build its configuration (use_sim_time and
                 # other rclpy parameters are rclpy's to check).
-                if p.name in by_name:
-                    values[p.name] = spec_value(by_name[p.name], p.value)
+                if p.name not in by_name:
+                    continue
+                if p.type_ == Parameter.Type.NOT_SET:
+                    # dynamic typing would let a delete through: the default would take over
+                    # silently, and every later update fail on the missing name
+                    raise ValueError(f"{p.name}: cannot be undeclared")
+                values[p.name] = spec_value(by_name[p.name], p.value)
             check_ranges(specs, values)
             cfg = build(values)
         except (ValueError, TypeError) as exc:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
@@ -81,6 +82,15 @@ ESTIMATOR_PARAMS: tuple[ParamSpec, ...] = (
         "pattern's turning (isotropic resonator only)",
     ),
     ParamSpec(name="frame_id", default="gyro_link", description="frame_id of imu"),
+    ParamSpec(
+        name="wait_for_imu_subscribers",
+        default=0,
+        description="Hold the batches until imu has this many subscribers (vibrogyro run: its "
+        "monitor and recorder, so that neither misses the first estimates)",
+        lo=0,
+        hi=1000,
+        read_only=True,
+    ),
 )
 
 
@@ -90,15 +100,24 @@ class EstimatorShellConfig:
 
     core: EstimatorNodeConfig
     frame_id: str
+    wait_for_imu_subscribers: int = 0
+
+
+#: Parameters of the ROS shell only (not the core's configuration).
+_SHELL = ("frame_id", "wait_for_imu_subscribers")
 
 
 def build_config(values: dict[str, Any]) -> EstimatorShellConfig:
     """Build the configuration from parameter values (raises ValueError naming one)."""
-    kw = {k: v for k, v in values.items() if k != "frame_id"}
+    kw = {k: v for k, v in values.items() if k not in _SHELL}
     if isinstance(kw.get("identify_omegas"), list | tuple):
         # (anything else is left for EstimatorNodeConfig to name)
         kw["identify_omegas"] = tuple(kw["identify_omegas"])
-    return EstimatorShellConfig(core=EstimatorNodeConfig(**kw), frame_id=frame_id_value(values))
+    return EstimatorShellConfig(
+        core=EstimatorNodeConfig(**kw),
+        frame_id=frame_id_value(values),
+        wait_for_imu_subscribers=int(values["wait_for_imu_subscribers"]),
+    )
 
 
 def identification_statuses(
@@ -187,6 +206,12 @@ class EstimatorNode(Node):
         self.create_subscription(
             Float64MultiArray, "mass_state_batch", self._on_batch, STREAM_QOS, raw=True
         )
+        # Batches that arrive before imu has its readers are held, in order: an Imu sample
+        # published before the writer has matched a reader never reaches it (volatile), and
+        # a recorder started first had lost the first 201 estimates of a run.
+        self._held: list[bytes] | None = [] if self._cfg.wait_for_imu_subscribers > 0 else None
+        if self._held is not None:
+            self.create_timer(0.02, self._release, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _apply(self, cfg: object) -> None:
         assert isinstance(cfg, EstimatorShellConfig)
@@ -194,6 +219,22 @@ class EstimatorNode(Node):
         self._core.reconfigure(cfg.core)
 
     def _on_batch(self, raw: bytes) -> None:
+        if self._held is not None:
+            self._held.append(raw)
+            self._release()
+            return
+        self._process(raw)
+
+    def _release(self) -> None:
+        if self._held is None:
+            return
+        if self._imu_pub.get_subscription_count() < self._cfg.wait_for_imu_subscribers:
+            return
+        held, self._held = self._held, None  # from now on, batch by batch
+        for raw in held:
+            self._process(raw)
+
+    def _process(self, raw: bytes) -> None:
         try:
             step = self._core.feed(cv.batch_rows_cdr(raw))
         except ValueError as exc:
