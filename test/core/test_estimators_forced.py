@@ -271,6 +271,25 @@ def test_at_rest_under_noise_the_lower_branch_is_kept(params: ResonatorParams) -
     assert np.max(np.abs(e.rate) / np.sqrt(e.rate_var)) < 5.0
 
 
+def test_just_below_the_lowest_natural_frequency_the_upper_root_is_still_taken() -> None:
+    # forced.yaml's resonator (ωn = 2π·100, ε = 20): a true rate just below ω_min is on the
+    # upper branch; 1 % ratio noise pushes its root over ω_min, and a strict reach limit
+    # then returned the lower root (about max_rate, 5× off) without a flag.
+    wn = 2.0 * math.pi * 100.0
+    p = ResonatorParams.isotropic(omega_n=wn, eps=20.0)
+    cfg = ForcedEstimatorConfig(params=p, dt=2.0 * math.pi / (wn * 32), decimation=32)
+    est = ForcedOscillationEstimator(cfg)
+    rng = np.random.default_rng(8)
+    for rate in (0.99 * wn, 0.995 * wn, 0.999 * wn):
+        x, y = general_phasors(p, rate=rate, omega=wn, f=1.0)
+        noise = 1e-2 * (rng.standard_normal(2000) + 1j * rng.standard_normal(2000))
+        got, _, out = est.invert((x / y) * (1.0 + noise))
+        assert np.all(np.abs(np.abs(got) / rate - 1.0) < 0.1), rate
+        assert np.all(out == 1.0)  # beyond max_rate: flagged
+        # the sign sits in Re(R)/|R| ≈ εω/Ωz² ≈ 0.03 here, 3 σ of this noise: rarely lost
+        assert np.mean(got > 0.0) > 0.99
+
+
 def test_settling_time_follows_the_smaller_damping_eigenvalue() -> None:
     # the slowest free transient decays as e^{-ε_min t/2}
     p = ResonatorParams(k_xx=WN**2, k_yy=WN**2, c_xx=1.2 * EPS, c_yy=0.8 * EPS, c_xy=0.1 * EPS)

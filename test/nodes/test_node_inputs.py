@@ -6,6 +6,7 @@ see conftest.py) and talks to them through topics and the parameter API.
 
 from __future__ import annotations
 
+import array
 import itertools
 import math
 import time
@@ -227,6 +228,15 @@ def test_parameters_as_a_user_writes_them_on_the_command_line() -> None:
             [Parameter("step_times", value=[0.5]), Parameter("step_values", value=[0.1])]
         )
         assert r.successful, r.reason
+        # through the parameter service an array arrives as array.array
+        r = prof.set_parameters_atomically(
+            [
+                Parameter("step_times", value=array.array("d", [0.25])),
+                Parameter("step_values", value=array.array("q", [1])),
+            ]
+        )
+        assert r.successful, r.reason
+        assert prof._cfg.profile.omega_z(np.array([0.5])).tolist() == [1.0]
         r = prof.set_parameters([Parameter("step_times", value=["1", "2"])])[0]
         assert not r.successful and r.reason.startswith("step_times: must be a list of numbers")
         # dynamic typing let a delete through: the default took over, later updates failed

@@ -303,6 +303,23 @@ def test_an_angle_that_is_not_finite_does_not_wedge_the_estimator_either() -> No
     assert np.all(np.isfinite(step.estimates.angle))
 
 
+def test_a_stream_whose_dt_differs_by_rounding_is_not_refused_as_off_grid() -> None:
+    # The off-grid check against k·dt refused every batch after 11 s of a run whose
+    # estimator had omega_n written to 10 digits; it is relative to the last sample now.
+    cfg = SimConfig(
+        rate_source="parameter",
+        omega_z=0.5,
+        duration=20.0,
+        initial_state=(1e-6, 0, 0, 3e-4),
+        batch_samples=3200,
+    )
+    rows = [np.column_stack((b.t, b.state, b.force)) for b in _drain(SimCore(config=cfg))]
+    est = EstimatorCore(config=EstimatorNodeConfig(omega_z0=0.5, omega_n=628.31853))
+    for r in rows:
+        est.feed(r)
+    assert est.batches == len(rows) and est.gaps == 0
+
+
 def test_flow_control_waits_for_readers_then_paces_and_leads() -> None:
     # before the first block: the readers; after it: pace and lead, each 0 = no limit
     f = FlowControl(wait_for_subscribers=1, wait_for_monitors=2, max_real_time_factor=10.0,

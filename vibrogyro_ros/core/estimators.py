@@ -92,8 +92,8 @@ shape), so the outputs are bit-for-bit the same however a stream is cut into blo
     part of x against y). The phase of (4) gives independently ``Ωz = ε / (2 Re(Y/X))``.
     Both roots fit the modulus. The upper one is returned, and :attr:`Flag.OUT_OF_RANGE` set
     (also when ρ exceeds its maximum), where that phase-based rate points beyond the branch
-    point, the upper root fits the complex ratio better (smaller ``|R D + κ − 2iωΩz|``,
-    below), and the rate is one the resonator can have (``|Ωz| < ω_min``).
+    point, unless the lower root fits the complex ratio to rounding (``|R D + κ − 2iωΩz|``,
+    below: a coupling κ makes Ωz = 0 and one upper rate give the same ratio).
 
     *A resonator that is not isotropic*: only the sense (x) row of eq. (1) relates X to Y,
     so (4) holds with ``Δ = k_xx − ω²``, ``ε = c_xx`` and the coupling ``κ = k_xy + iωc_xy``
@@ -470,7 +470,7 @@ class ForcedEstimatorConfig:
         return float((d * d + (eps * self.omega) ** 2) ** 0.25)
 
 
-#: Relative misfit by which the upper root of (4) must beat the lower one to be taken.
+#: Relative misfit of (4) up to which the lower root counts as exact (rounding).
 _BRANCH_TIE = 1e-9
 
 
@@ -1137,18 +1137,17 @@ class ForcedOscillationEstimator:
         with np.errstate(divide="ignore", invalid="ignore"):
             s_hi = np.where(rho2 > 0.0, (bq + sq) / (2.0 * rho2), np.inf)
             lo, phase_lo, miss_lo = self._root(ratio, s_lo)
-            hi, phase_hi, miss_hi = self._root(ratio, s_hi)
-        # Both roots fit the modulus; the phase of (4) tells them apart. The upper one is
-        # taken (and flagged, as is ρ beyond its maximum) only where the phase-based rate
-        # read at the lower root lies beyond the branch point, the upper root fits the
-        # complex ratio clearly better, and the resonator can turn that fast at all. The
-        # phase alone is rounding where a coupling κ makes Ωz = 0 and one upper rate give
-        # the same ratio; the misfit alone is noise at rest (the ratio's phase is then
-        # random, and 30 % of the outputs had jumped to 10^8 rad/s).
+            hi, phase_hi, _ = self._root(ratio, s_hi)
+        # Both roots fit the modulus; the phase of (4) tells them apart: the upper one is
+        # taken (and flagged, as is ρ beyond its maximum) where the phase-based rate read
+        # at the lower root lies beyond the branch point, unless the lower root fits the
+        # complex ratio to rounding. There the phase is rounding itself: a coupling κ makes
+        # Ωz = 0 and one upper rate give the same ratio. (A misfit comparison alone had
+        # followed the noise at rest, where the ratio's phase is random: 30 % of the
+        # outputs jumped to 10^8 rad/s.)
         s_star = math.sqrt(c0)
         beyond = phase_lo * phase_lo > s_star
-        reachable = s_hi < cfg.params.omega_min**2
-        upper = beyond & (miss_hi + _BRANCH_TIE < miss_lo) & reachable & ~over
+        upper = beyond & ~(miss_lo <= _BRANCH_TIE) & ~over
         rate = np.where(upper, hi, lo)
         w_phase = np.where(upper, phase_hi, phase_lo)
         return rate, w_phase, (upper | over).astype(np.float64)

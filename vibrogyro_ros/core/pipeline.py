@@ -1141,9 +1141,10 @@ class EstimatorCore:
         if len(est):
             ok = np.isfinite(est.rate)
             if np.any(ok):
-                i = int(np.flatnonzero(ok)[-1])
-                self._last_rate = float(est.rate[i])
-                self._last_angle = float(est.angle[i])
+                self._last_rate = float(est.rate[np.flatnonzero(ok)[-1]])
+            ok = np.isfinite(est.angle)  # (a NaN angle is no knowledge either)
+            if np.any(ok):
+                self._last_angle = float(est.angle[np.flatnonzero(ok)[-1]])
         return EstimatorStep(est, gap, None)
 
     def _check_times(self, t: FloatArray) -> None:
@@ -1156,11 +1157,18 @@ class EstimatorCore:
         # the estimators' own grid check, so what passes here passes there
         dt = self.config.dt
         tol = check_time_steps("rows", t, dt)
-        # and the simulator's grid k·dt: a batch shifted off it was taken as a gap and the
-        # estimator restarted on a time base of its own (stamps between the samples)
-        t0 = float(t[0])
-        if not abs(t0 - round(t0 / dt) * dt) <= tol:
-            raise ValueError(f"rows: times must lie on the sample grid k·dt, got {t0!r} s")
+        # and on the stream's grid: a whole number of steps after the last sample received.
+        # A batch shifted off it was taken as a gap and the estimator restarted on a time
+        # base of its own, between the samples. (Relative to the last sample, not to k·dt:
+        # a dt a few ulp off the simulator's drifts off k·dt over a long run.)
+        if self._last_t is None:
+            return
+        span = float(t[0]) - self._last_t
+        if not abs(span - round(span / dt) * dt) <= tol:
+            raise ValueError(
+                f"rows: times must lie on the sample grid, a whole number of dt = {dt!r} s "
+                f"after the last sample; got {float(t[0])!r} s"
+            )
 
     def _identify(self, rows: FloatArray, *, restart: bool) -> IdentifyOutput | None:
         cfg = self.config

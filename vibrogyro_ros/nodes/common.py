@@ -163,6 +163,8 @@ def spec_value(spec: ParamSpec, value: Any) -> Any:
             raise ValueError(f"{spec.name}: must be a number, got {value!r}")
         return float(value)
     if _is_float_array(spec):
+        if hasattr(value, "tolist"):
+            value = value.tolist()  # the parameter service hands arrays as array.array
         if not isinstance(value, (list, tuple)) or not all(_number(v) for v in value):
             raise ValueError(f"{spec.name}: must be a list of numbers, got {value!r}")
         return tuple(float(v) for v in value)
