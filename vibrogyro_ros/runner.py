@@ -501,6 +501,8 @@ class Runner:
                     {
                         "wait_for_subscribers": batch_readers,
                         "wait_for_monitors": batch_readers,
+                        # mass_state's reader: the recorder (this monitor does not read it)
+                        "wait_for_state_subscribers": 1 if opt.out else 0,
                         # flow control: at most LEAD_BATCHES batches in flight to the estimator
                         "max_lead": LEAD_BATCHES * sim_cfg.batch_samples * sim_cfg.dt,
                     },

@@ -328,6 +328,9 @@ def test_flow_control_waits_for_readers_then_paces_and_leads() -> None:
     assert not f.may_publish(**kw, batch_readers=0, monitor_readers=5)
     assert not f.may_publish(**kw, batch_readers=1, monitor_readers=1)
     assert f.may_publish(**kw, batch_readers=1, monitor_readers=2)
+    g = FlowControl(wait_for_state_subscribers=1)
+    assert not g.may_publish(**kw, batch_readers=0, monitor_readers=0)
+    assert g.may_publish(**kw, batch_readers=0, monitor_readers=0, state_readers=1)
     run = {"batch_readers": 0, "monitor_readers": 0}  # readers no longer matter
     # 10x real time: 3 s of simulation after 0.3 s of wall time, not after 0.29 s
     assert f.may_publish(sim_t=3.0, wall_elapsed=0.3, consumer_t=2.6, **run)

@@ -330,6 +330,14 @@ SHELL_PARAMS: tuple[ParamSpec, ...] = (
         lo=0,
         hi=1000,
     ),
+    ParamSpec(
+        name="wait_for_state_subscribers",
+        default=0,
+        description="Start only when mass_state has this many subscribers (vibrogyro run: "
+        "its recorder, so that it misses none)",
+        lo=0,
+        hi=1000,
+    ),
 )
 
 ALL_PARAMS = SIM_PARAMS + SHELL_PARAMS
@@ -364,6 +372,7 @@ def build_config(values: dict[str, Any]) -> SimNodeConfig:
         flow=FlowControl(
             wait_for_subscribers=int(values["wait_for_subscribers"]),
             wait_for_monitors=int(values["wait_for_monitors"]),
+            wait_for_state_subscribers=int(values["wait_for_state_subscribers"]),
             max_real_time_factor=float(values["max_real_time_factor"]),
             max_lead=float(values["max_lead"]),
         ),
@@ -476,6 +485,7 @@ class SimNode(Node):
             consumer_t=self._consumer_t,
             batch_readers=self._batch_pub.get_subscription_count(),
             monitor_readers=min(monitors),
+            state_readers=self._state_pub.get_subscription_count(),
         )
 
     def _work(self) -> None:
