@@ -299,6 +299,7 @@ class Runner:
         self.procs: list[NodeProcess] = []
         self.mon = _Monitor()
         self.sim_params = options.node_parameters("sim_node")
+        self._imu_sub: Any = None  # the monitor's imu subscription, once open
 
     # -- rclpy side --------------------------------------------------------------------
     def _open(self) -> None:
@@ -335,7 +336,7 @@ class Runner:
             for st in m.status:
                 mon.recorder = cv.diagnostic_values(st)
 
-        self.node.create_subscription(Imu, "imu", on_imu, OUTPUT_QOS)
+        self._imu_sub = self.node.create_subscription(Imu, "imu", on_imu, OUTPUT_QOS)
         self.node.create_subscription(Imu, "imu_truth", on_truth, OUTPUT_QOS)
         # reliable and deep: every tick counts for the real-time factor and the latency
         self.node.create_subscription(Clock, "/clock", on_clock, OUTPUT_QOS)
@@ -491,6 +492,7 @@ class Runner:
                     lambda: (
                         self._count("sub", "mass_state_batch") >= batch_readers
                         and self._count("pub", "imu") >= 1
+                        and self._imu_matched()
                     ),
                     "estimator_node on the graph",
                     timeout,
@@ -556,6 +558,22 @@ class Runner:
                 timeout,
             )
         return self._summary(sim_cfg, t_start=t_start, t_done=t_done)
+
+    def _imu_matched(self) -> bool:
+        """The imu readers' side of discovery: this monitor's, and the recorder's.
+
+        The estimator waits for its writer's side (``wait_for_imu_subscribers``); a reader
+        that matches the writer back later still starts from the writer's next sample, so
+        the sim, which makes the first estimates possible, starts after both sides.
+        """
+        if self._imu_sub is None or self._imu_sub.get_publisher_count() < 1:
+            return False
+        if not self.opt.out:
+            return True
+        try:
+            return int(self.mon.recorder.get("publishers:/imu", "0")) >= 1
+        except ValueError:
+            return False
 
     def _recorder_caught_up(self, *, end_t: float, dt: float) -> bool:
         rec = self.mon.recorder

@@ -96,6 +96,8 @@ def test_in_process_recorder_writes_every_message(ctx: Context, tmp_path: Path) 
     ex.shutdown()
     values = latest()
     assert values[f"count:/{ns}/imu_truth"] == str(n)
+    # the subscription's side of discovery: one writer matched (what the runner waits for)
+    assert values[f"publishers:/{ns}/imu_truth"] == "1"
     assert float(values[f"last_t:/{ns}/imu_truth"]) == pytest.approx(0.01 * (n - 1))
     got = _stamps(out, strict=True)
     assert got == {f"/{ns}/imu_truth": [round(0.01 * k * 1e9) for k in range(n)]}

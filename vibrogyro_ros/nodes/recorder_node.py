@@ -23,7 +23,8 @@ config_json : string
 
 Publishes ``recorder_status`` (diagnostic_msgs/DiagnosticArray, reliable transient-local,
 at most every 0.2 s wall time when something new was written): ``messages`` and, per
-topic, ``count:<topic>`` and ``last_t:<topic>`` (latest log time, simulation seconds).
+topic, ``count:<topic>``, ``last_t:<topic>`` (latest log time, simulation seconds) and
+``publishers:<topic>`` (writers the subscription has matched).
 """
 
 from __future__ import annotations
@@ -82,12 +83,21 @@ def subscription_qos(spec: QosSpec) -> QoSProfile:
     )
 
 
-def status_message(stats: dict[str, tuple[int, int]], name: str) -> DiagnosticArray:
-    """``recorder_status``: per topic ``count:<topic>`` and ``last_t:<topic>`` (sim s)."""
+def status_message(
+    stats: dict[str, tuple[int, int]], name: str, publishers: dict[str, int] | None = None
+) -> DiagnosticArray:
+    """``recorder_status``: per topic ``count:<topic>`` and ``last_t:<topic>`` (sim s).
+
+    ``publishers:<topic>`` is the number of writers each subscription has matched: the
+    reader's side of discovery, which a runner waits for before the first sample is sent
+    (a volatile reader that matches a writer late starts from its next sample).
+    """
     values = [KeyValue(key="messages", value=str(sum(n for n, _ in stats.values())))]
     for topic, (n, last) in sorted(stats.items()):
         values.append(KeyValue(key=f"count:{topic}", value=str(n)))
         values.append(KeyValue(key=f"last_t:{topic}", value=repr(last * 1e-9)))
+    for topic, count in sorted((publishers or {}).items()):
+        values.append(KeyValue(key=f"publishers:{topic}", value=str(count)))
     msg = DiagnosticArray()
     msg.status = [
         DiagnosticStatus(
@@ -185,14 +195,15 @@ class RecorderNode(Node):
         # What has been written, for a runner that must not stop the producers before the
         # recorder has caught up (reliable repairs die with the publisher's process).
         self._status_pub = self.create_publisher(DiagnosticArray, "recorder_status", STATUS_QOS)
-        self._status_sent: int | None = None
+        self._status_sent: tuple[int, dict[str, int]] | None = None
+        self._subs: dict[str, Any] = {}
         self.create_timer(
             STATUS_PERIOD_S, self._publish_status, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
         for spec in setup.topics:
             resolved = self.resolve_topic_name(spec.name)
             self._writer.add_channel(resolved, spec.type_name, qos=spec.qos)
-            self.create_subscription(
+            self._subs[resolved] = self.create_subscription(
                 message_class(spec.type_name),
                 spec.name,
                 self._writer_callback(resolved),
@@ -209,10 +220,14 @@ class RecorderNode(Node):
         return on_message
 
     def _publish_status(self) -> None:
-        if self._status_sent == self._writer.message_count:
+        publishers = {t: s.get_publisher_count() for t, s in self._subs.items()}
+        now = (self._writer.message_count, publishers)
+        if self._status_sent == now:
             return
-        self._status_sent = self._writer.message_count
-        self._status_pub.publish(status_message(self._writer.topic_stats(), self.get_name()))
+        self._status_sent = now
+        self._status_pub.publish(
+            status_message(self._writer.topic_stats(), self.get_name(), publishers)
+        )
 
     @property
     def message_count(self) -> int:
