@@ -38,7 +38,6 @@ from numpy.typing import NDArray
 
 from vibrogyro_ros.core import limits as lim
 from vibrogyro_ros.core.allan import AllanResult, NoiseTerms, noise_terms, overlapping_adev
-from vibrogyro_ros.core.estimators import forced_settling_time
 from vibrogyro_ros.core.pipeline import sim_config_from_parameters
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message, read_statistics
@@ -488,17 +487,15 @@ def _span_text(span: tuple[float, float] | None) -> str:
 def default_settle(config: dict[str, Any]) -> float | None:
     """Settling time a recorded configuration implies, or None.
 
-    Forced mode: the estimator's :func:`~vibrogyro_ros.core.estimators.forced_settling_time`
-    (≈ 28.5/ε, the transient down to 1e-5), the same figure ``vibrogyro run`` uses.
+    Forced mode: the estimator's settling time (≈ 28.5/ε, the transient down to 1e-5),
+    :attr:`~vibrogyro_ros.core.pipeline.SimConfig.settling_time`, as ``vibrogyro run``.
     """
     try:
         sim = sim_config_from_parameters(node_parameters(config, "sim_node"))
     except (TypeError, ValueError):  # a recording made by another version, or edited
         return None
-    if sim.mode != "forced":
-        return None
-    t = forced_settling_time(sim.params)
-    return t if math.isfinite(t) else None
+    t = sim.settling_time
+    return t if sim.mode == "forced" and math.isfinite(t) else None
 
 
 def _allan(s: BoundedSeries) -> tuple[AllanResult, NoiseTerms, int] | None:

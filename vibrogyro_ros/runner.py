@@ -30,8 +30,9 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +47,6 @@ from sensor_msgs.msg import Imu
 
 from vibrogyro_ros import __version__
 from vibrogyro_ros import conversions as cv
-from vibrogyro_ros.core.estimators import forced_settling_time
 from vibrogyro_ros.core.pipeline import sim_config_from_parameters
 from vibrogyro_ros.mcap_io.runconfig import (
     applying_sections,
@@ -92,9 +92,13 @@ def loopback_env(base: dict[str, str] | None = None) -> dict[str, str]:
 
 def merged_parameters(files: list[Path], node: str) -> dict[str, Any]:
     """Parameters a node gets from ROS 2 parameter files (``/**`` then its name; later wins)."""
+    # each file's structure checked as rcl would
+    return _merged([load_params_file(f) for f in files], node)
+
+
+def _merged(documents: Sequence[dict[str, Any]], node: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for f in files:
-        data = load_params_file(f)  # its structure checked as rcl would
+    for data in documents:
         for key in applying_sections(data, node):  # the sections rcl applies to the node
             out.update(data[key].get("ros__parameters", {}))
     return out
@@ -163,6 +167,11 @@ class RunOptions:
             out.append(Path(self.params_file))
         return out
 
+    @cached_property
+    def _documents(self) -> tuple[dict[str, Any], ...]:
+        # the files parsed once: every node's parameters (and omega_z0's default) read them
+        return tuple(load_params_file(f) for f in self.files())
+
     def nodes(self) -> list[NodeSpec]:
         """The nodes this run starts (the recorder first, with ``out``)."""
         mode = [s for s in MODE_NODES[self.mode] if s.name not in self.without]
@@ -177,7 +186,7 @@ class RunOptions:
             return []
         declared = declared_parameters()
         by_name = {s.name: declared[s.executable] for s in self.nodes()}
-        return unapplied_parameters(load_params_file(self.params_file), by_name)
+        return unapplied_parameters(self._documents[-1], by_name)
 
     def node_overrides(self, name: str) -> dict[str, Any]:
         """``-p`` values for one node (duration included).
@@ -189,7 +198,7 @@ class RunOptions:
         vals: dict[str, Any] = {}
         if self.duration is not None and name in ("sim_node",):
             vals["duration"] = float(self.duration)
-        if name == "estimator_node" and "omega_z0" not in merged_parameters(self.files(), name):
+        if name == "estimator_node" and "omega_z0" not in _merged(self._documents, name):
             vals["omega_z0"] = self.initial_rate()
         vals.update(self.overrides.get(name, {}))
         return vals
@@ -210,7 +219,7 @@ class RunOptions:
 
     def node_parameters(self, name: str) -> dict[str, Any]:
         """What one node runs with: its merged parameter files, then the runner's overrides."""
-        merged = merged_parameters(self.files(), name)
+        merged = _merged(self._documents, name)
         merged.update(self.node_overrides(name))
         return merged
 
@@ -612,24 +621,13 @@ class Runner:
         else:
             out["wall_time"] = t_done - t_start
             out["real_time_factor"] = end_t / max(t_done - t_start, 1e-9)
-        out.update(compare_with_truth(mon.imu, mon.truth, settle=settle_time(sim_cfg)))
+        out.update(compare_with_truth(mon.imu, mon.truth, settle=sim_cfg.settling_time))
         out.update(imu_latency(mon.imu, mon.clock))
         if mon.identification:
             out["identification"] = mon.identification
         if self.opt.out:
             out["recording"] = str(Path(self.opt.out).resolve())
         return out
-
-
-def settle_time(sim_cfg: Any) -> float:
-    """Start-up time excluded from the error figures: the forced estimator's settling time.
-
-    :func:`~vibrogyro_ros.core.estimators.forced_settling_time`, after which the estimator
-    no longer flags its outputs UNSETTLED.
-    """
-    if sim_cfg.mode == "forced":
-        return forced_settling_time(sim_cfg.params)
-    return 0.0
 
 
 def compare_with_truth(

@@ -269,10 +269,6 @@ def build(
     the run's :meth:`~vibrogyro_ros.core.pipeline.SimConfig.forced_experiment`, whose limits
     apply. The seed is ``seed`` or the preset's ``noise_seed``.
     """
-    for key in REQUIRED:
-        # --rate stands in for the preset's omega_z
-        if key not in params and not (key == "omega_z" and rate is not None):
-            raise CliError(f"preset: missing parameter {key!r}")
     given = {
         "samples_per_period": samples_per_period,
         "temperature": temperature,
@@ -280,6 +276,9 @@ def build(
         "omega_z": rate,
     }
     over: dict[str, Any] = {k: v for k, v in given.items() if v is not None}
+    for key in REQUIRED:
+        if key not in params and key not in over:  # (an option stands in: --rate)
+            raise CliError(f"preset: missing parameter {key!r}")
     try:
         cfg = sim_config_from_parameters({**params, **over, "mode": "forced"})
     except ValueError as exc:

@@ -475,7 +475,8 @@ _BRANCH_TIE = 1e-9
 
 
 def _damping_min(p: ResonatorParams) -> float:
-    return 0.5 * (p.c_xx + p.c_yy) - math.hypot(0.5 * (p.c_xx - p.c_yy), p.c_xy)
+    """Smaller principal damping rate: the mean less half of :func:`_damping_split`."""
+    return 0.5 * (p.c_xx + p.c_yy - _damping_split(p))
 
 
 def forced_settling_time(params: ResonatorParams) -> float:
@@ -1136,8 +1137,9 @@ class ForcedOscillationEstimator:
         s_lo = 2.0 * cq / (bq + sq)
         with np.errstate(divide="ignore", invalid="ignore"):
             s_hi = np.where(rho2 > 0.0, (bq + sq) / (2.0 * rho2), np.inf)
-            lo, phase_lo, miss_lo = self._root(ratio, s_lo)
-            hi, phase_hi, _ = self._root(ratio, s_hi)
+            lo, phase_lo = self._root(ratio, s_lo)
+            hi, phase_hi = self._root(ratio, s_hi)
+            miss_lo = self._misfit(ratio, s_lo, lo)
         # Both roots fit the modulus; the phase of (4) tells them apart: the upper one is
         # taken (and flagged, as is ρ beyond its maximum) where the phase-based rate read
         # at the lower root lies beyond the branch point, unless the lower root fits the
@@ -1152,28 +1154,34 @@ class ForcedOscillationEstimator:
         w_phase = np.where(upper, phase_hi, phase_lo)
         return rate, w_phase, (upper | over).astype(np.float64)
 
-    def _root(
-        self, ratio: NDArray[np.complex128], s: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """A root ``s = Ωz²`` as a rate, its phase-based rate, and its misfit.
+    def _denominator(self, s: FloatArray) -> NDArray[np.complex128]:
+        """``D(s) = Δ − s + iεω`` of the sense row (:attr:`ForcedEstimatorConfig.sense_model`)."""
+        delta, eps, _ = self.config.sense_model
+        return np.asarray(delta - s + 1j * eps * self.config.omega, dtype=np.complex128)
+
+    def _root(self, ratio: NDArray[np.complex128], s: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """A root ``s = Ωz²`` as a rate, and its phase-based rate.
 
         ``R' = R + κ/D(s) = 2iωΩz/D`` (``R`` itself for an isotropic resonator), so
-        ``Re R'`` has the sign of Ωz and ``Re(1/R') = ε/(2Ωz)`` is the phase-based rate;
-        the misfit ``|R D + κ − 2iωΩz|`` (relative to the size of its terms) is zero, to
-        rounding, for the root of noise-free data.
+        ``Re R'`` has the sign of Ωz and ``Re(1/R') = ε/(2Ωz)`` is the phase-based rate.
         """
-        delta, eps, kappa = self.config.sense_model
-        w = self.config.omega
-        d = delta - s + 1j * eps * w
-        r = ratio + kappa / d if kappa != 0.0 else ratio
+        _, eps, kappa = self.config.sense_model
+        r = ratio + kappa / self._denominator(s) if kappa != 0.0 else ratio
         rate = np.where(r.real >= 0.0, 1.0, -1.0) * np.sqrt(s)
         rho2 = (r * r.conjugate()).real
         re_yx = (r.conjugate()).real / np.where(rho2 > 0.0, rho2, np.nan)  # Re(1/R')
-        w_phase = np.where(rho2 > 0.0, eps / (2.0 * re_yx), 0.0)
-        lhs = ratio * d + kappa
+        return rate, np.where(rho2 > 0.0, eps / (2.0 * re_yx), 0.0)
+
+    def _misfit(self, ratio: NDArray[np.complex128], s: FloatArray, rate: FloatArray) -> FloatArray:
+        """The misfit ``|R D + κ − 2iωΩz|``, relative to the size of its terms.
+
+        Zero, to rounding, at the root of noise-free data.
+        """
+        kappa, w = self.config.sense_model[2], self.config.omega
+        d = self._denominator(s)
         size = np.abs(ratio) * np.abs(d) + abs(kappa) + 2.0 * w * np.abs(rate)
-        miss = np.abs(lhs - 2j * w * rate) / np.where(size > 0.0, size, 1.0)  # 0 where both are
-        return rate, w_phase, np.where(np.isnan(miss), np.inf, miss)
+        miss = np.abs(ratio * d + kappa - 2j * w * rate) / np.where(size > 0.0, size, 1.0)
+        return np.where(np.isnan(miss), np.inf, miss)  # (0 where every term is)
 
     def update(self, t: ArrayLike, state: ArrayLike, force: ArrayLike | None = None) -> Estimates:
         """Feed the next block; return the outputs of the intervals it completes.

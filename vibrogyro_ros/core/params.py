@@ -25,7 +25,8 @@ MIN_SAMPLES_PER_PERIOD = 8.0
 BOLTZMANN = 1.380649e-23
 
 
-def _is_real(v: object) -> bool:
+def is_real(v: object) -> bool:
+    """A real number (int or float, numpy's too), not a bool."""
     return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
 
 
@@ -59,7 +60,7 @@ def check_field_types(obj: Any) -> None:
             continue
         v = getattr(obj, f.name)
         if kind == "float":
-            ok = _is_real(v)
+            ok = is_real(v)
         elif kind == "int":
             ok = _is_int(v)
         elif kind == "bool":
@@ -67,7 +68,7 @@ def check_field_types(obj: Any) -> None:
         elif kind == "str":
             ok = isinstance(v, str)
         else:
-            ok = isinstance(v, tuple | list) and all(_is_real(x) for x in v)
+            ok = isinstance(v, tuple | list) and all(is_real(x) for x in v)
         if not ok:
             raise ValueError(f"{f.name}: must be {_KINDS[kind]}, got {v!r}")
 
@@ -88,7 +89,7 @@ def check_ranges(values: Mapping[str, Any], ranges: Mapping[str, tuple[float, fl
             continue
         v = values[name]
         for x in v if isinstance(v, tuple | list) else (v,):
-            if not _is_real(x):
+            if not is_real(x):
                 raise ValueError(f"{name}: must be a number, got {x!r}")
             if not lo <= x <= hi:
                 raise ValueError(f"{name}: must be in [{_num(lo)}, {_num(hi)}], got {x!r}")

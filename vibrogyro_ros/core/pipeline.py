@@ -37,6 +37,7 @@ from vibrogyro_ros.core.estimators import (
     ForcedOscillationEstimator,
     FreeEstimatorConfig,
     FreeOscillationEstimator,
+    forced_settling_time,
 )
 from vibrogyro_ros.core.gaussian import NormalStream
 from vibrogyro_ros.core.identification import (
@@ -443,6 +444,15 @@ class SimConfig:
     def follows_profile(self) -> bool:
         """True when Ωz comes from the ``angular_rate_profile`` topic."""
         return self.mode != "identify" and self.rate_source == "profile"
+
+    @property
+    def settling_time(self) -> float:
+        """Start-up time that error figures leave out (s): the forced estimator's, else 0.
+
+        :func:`~vibrogyro_ros.core.estimators.forced_settling_time`, after which the forced
+        estimator no longer flags its outputs UNSETTLED (``vibrogyro run`` and ``analyze``).
+        """
+        return forced_settling_time(self.params) if self.mode == "forced" else 0.0
 
     @cached_property
     def tests(self) -> tuple[IdentifyTest, ...]:
@@ -1106,8 +1116,23 @@ class EstimatorCore:
             return ForcedOscillationEstimator(cfg)
         return FreeOscillationEstimator(cfg)
 
-    def _check_gap(self, t0: float) -> Gap | None:
+    def _check_gap(self, t0: float, tol: float) -> Gap | None:
+        """The gap before a batch starting at ``t0``, if any (ValueError if off the grid).
+
+        A batch must start a whole number of steps after the last sample received (within
+        ``tol``, the batch's own step tolerance). One shifted off that grid was taken as a
+        gap and the estimator restarted on a time base of its own, between the samples.
+        (Relative to the last sample, not to k·dt: a dt a few ulp off the simulator's
+        drifts off k·dt over a long run.)
+        """
         dt = self.config.dt
+        if self._last_t is not None:
+            span = t0 - self._last_t
+            if not abs(span - round(span / dt) * dt) <= tol:
+                raise ValueError(
+                    f"rows: times must lie on the sample grid, a whole number of dt = {dt!r} s "
+                    f"after the last sample; got {t0!r} s"
+                )
         expected = 0.0 if self._last_t is None else self._last_t + dt
         if abs(t0 - expected) <= 1e-6 * dt + 1e-12 * abs(expected):
             return None
@@ -1124,8 +1149,8 @@ class EstimatorCore:
         # the estimators' own input bounds, before anything changes (as the times)
         check_bounded("rows", rows[:, 1:])
         t = rows[:, 0]
-        self._check_times(t)  # before anything changes: a rejected batch leaves no trace
-        gap = self._check_gap(float(t[0]))
+        # before anything changes: a rejected batch leaves no trace
+        gap = self._check_gap(float(t[0]), self._check_times(t))
         restart = None
         if self.config.mode != "identify" and (
             self._est is None or gap is not None or self._pending_restart
@@ -1155,28 +1180,15 @@ class EstimatorCore:
                 self._last_angle = float(est.angle[np.flatnonzero(ok)[-1]])
         return EstimatorStep(est, gap, None)
 
-    def _check_times(self, t: FloatArray) -> None:
-        """The batch's times: within [0, MAX_TIME] and on the sample grid, in order."""
+    def _check_times(self, t: FloatArray) -> float:
+        """The batch's times: within [0, MAX_TIME], stepping by dt in order; their tolerance."""
         if float(t[0]) < 0.0 or float(t[-1]) > MAX_TIME:
             raise ValueError(
                 f"rows: times must lie in [0, {MAX_TIME:.0f}] s, got {float(t[0])!r} .. "
                 f"{float(t[-1])!r}"
             )
         # the estimators' own grid check, so what passes here passes there
-        dt = self.config.dt
-        tol = check_time_steps("rows", t, dt)
-        # and on the stream's grid: a whole number of steps after the last sample received.
-        # A batch shifted off it was taken as a gap and the estimator restarted on a time
-        # base of its own, between the samples. (Relative to the last sample, not to k·dt:
-        # a dt a few ulp off the simulator's drifts off k·dt over a long run.)
-        if self._last_t is None:
-            return
-        span = float(t[0]) - self._last_t
-        if not abs(span - round(span / dt) * dt) <= tol:
-            raise ValueError(
-                f"rows: times must lie on the sample grid, a whole number of dt = {dt!r} s "
-                f"after the last sample; got {float(t[0])!r} s"
-            )
+        return check_time_steps("rows", t, self.config.dt)
 
     def _identify(self, rows: FloatArray, *, restart: bool) -> IdentifyOutput | None:
         cfg = self.config

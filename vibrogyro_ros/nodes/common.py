@@ -145,10 +145,6 @@ def declare_all(node: Node, specs: Sequence[ParamSpec]) -> None:
         node.declare_parameter(s.name, default, desc)
 
 
-def _number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 def spec_value(spec: ParamSpec, value: Any) -> Any:
     """A parameter's value as plain Python: arrays as tuples, numbers for float specs.
 
@@ -159,20 +155,22 @@ def spec_value(spec: ParamSpec, value: Any) -> Any:
     if value is None:
         value = spec.default  # declared without a value (an empty array default), unset
     if isinstance(spec.default, float):
-        if not _number(value):
+        if not params.is_real(value):
             raise ValueError(f"{spec.name}: must be a number, got {value!r}")
         return float(value)
     if _is_float_array(spec):
         if hasattr(value, "tolist"):
             value = value.tolist()  # the parameter service hands arrays as array.array
-        if not isinstance(value, (list, tuple)) or not all(_number(v) for v in value):
+        if not isinstance(value, (list, tuple)) or not all(params.is_real(v) for v in value):
             raise ValueError(f"{spec.name}: must be a list of numbers, got {value!r}")
         return tuple(float(v) for v in value)
-    if isinstance(value, (list, tuple)) and value and all(isinstance(v, str) for v in value):
-        return tuple(value)  # a string array
-    if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
-        return tuple(float(v) for v in value)
+    if isinstance(spec.default, tuple):
+        return tuple(value)  # a string array (rclpy's static typing holds it to strings)
     return value
+
+
+def _current_values(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
+    return {s.name: spec_value(s, node.get_parameter(s.name).value) for s in specs}
 
 
 def read_values(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
@@ -181,7 +179,7 @@ def read_values(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
     The check matters at start-up: rclpy applies a descriptor's floating-point range to
     doubles only, so an integer literal (admitted by dynamic typing) would pass it.
     """
-    values = {s.name: spec_value(s, node.get_parameter(s.name).value) for s in specs}
+    values = _current_values(node, specs)
     check_ranges(specs, values)
     return values
 
@@ -208,7 +206,7 @@ def install_validator(
 
     def on_set(params: list[Parameter]) -> SetParametersResult:
         try:
-            values = read_values(node, specs)
+            values = _current_values(node, specs)  # (range-checked below, once merged)
             for p in params:
                 # Only this node's own parameters build its configuration (use_sim_time and
                 # other rclpy parameters are rclpy's to check).

@@ -209,9 +209,12 @@ class EstimatorNode(Node):
         # Batches that arrive before imu has its readers are held, in order: an Imu sample
         # published before the writer has matched a reader never reaches it (volatile), and
         # a recorder started first had lost the first 201 estimates of a run.
-        self._held: list[bytes] | None = [] if self._cfg.wait_for_imu_subscribers > 0 else None
-        if self._held is not None:
-            self.create_timer(0.02, self._release, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._held: list[bytes] | None = None
+        if self._cfg.wait_for_imu_subscribers > 0:
+            self._held = []
+            self._release_timer = self.create_timer(
+                0.02, self._release, clock=Clock(clock_type=ClockType.STEADY_TIME)
+            )
 
     def _apply(self, cfg: object) -> None:
         assert isinstance(cfg, EstimatorShellConfig)
@@ -231,6 +234,7 @@ class EstimatorNode(Node):
         if self._imu_pub.get_subscription_count() < self._cfg.wait_for_imu_subscribers:
             return
         held, self._held = self._held, None  # from now on, batch by batch
+        self.destroy_timer(self._release_timer)
         for raw in held:
             self._process(raw)
 

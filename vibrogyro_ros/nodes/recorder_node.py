@@ -54,7 +54,7 @@ from rclpy.signals import SignalHandlerOptions
 from vibrogyro_ros.mcap_io.schema import DEFAULT_TOPICS, QosSpec
 from vibrogyro_ros.mcap_io.topics import TopicSpec, message_class, parse_topics
 from vibrogyro_ros.mcap_io.writer import RecordingWriter, WriterOptions
-from vibrogyro_ros.nodes.common import ParamSpec, check_ranges, declare_all, read_values
+from vibrogyro_ros.nodes.common import ParamSpec, declare_all, read_values
 
 #: Subscription queue depth: deep enough that a burst of batches is not dropped.
 QUEUE_DEPTH = 1000
@@ -155,8 +155,10 @@ class RecorderSetup:
 
 
 def recorder_setup(values: dict[str, Any]) -> RecorderSetup:
-    """Check the recorder's parameter values (ValueError naming the parameter)."""
-    check_ranges(RECORDER_PARAMS, values)
+    """Check the recorder's parameter values (ValueError naming the parameter).
+
+    ``values`` as :func:`~vibrogyro_ros.nodes.common.read_values` gives them: in range.
+    """
     try:
         config = json.loads(values["config_json"])
     except json.JSONDecodeError as exc:
