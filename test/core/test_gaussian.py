@@ -1,11 +1,13 @@
 """Box–Muller draws: the N(0, 1) law (KS, moments, tails), independence, determinism, scaling.
 
-And :class:`NormalStream`: the same sequence as one large draw, however it is asked for.
+And :class:`NormalStream`: the same sequence as one large draw, however it is asked for and
+whether or not a worker thread draws it ahead.
 """
 
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -139,6 +141,39 @@ def test_a_stream_hands_out_one_large_draw_in_order(sizes, chunk):
     assert np.array_equal(np.concatenate(parts), whole)
 
 
+@settings(max_examples=40, deadline=None)
+@given(
+    sizes=st.lists(st.integers(min_value=0, max_value=300), min_size=1, max_size=25),
+    chunk=st.sampled_from([2, 6, 64, 256]),
+    ahead=st.integers(min_value=1, max_value=3),
+)
+def test_a_worker_draws_the_same_sequence_ahead(sizes, chunk, ahead):
+    # Two streams on one worker thread, asked in turn, with and without ``out``: each is
+    # its own Generator's single draw, as without the worker.
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        a = NormalStream(np.random.default_rng(17), chunk=chunk, worker=pool, ahead=ahead)
+        b = NormalStream(np.random.default_rng(18), chunk=chunk, worker=pool, ahead=ahead)
+        parts_a, parts_b = [], []
+        for i, k in enumerate(sizes):
+            parts_a.append(a.normal(k) if i % 2 else a.normal(k, out=np.empty(k)))
+            parts_b.append(b.normal((k, 1)).ravel())
+    total = sum(sizes)
+    for parts, seed in ((parts_a, 17), (parts_b, 18)):
+        whole = standard_normal(np.random.default_rng(seed), total + total % 2)[:total]
+        assert np.array_equal(np.concatenate(parts), whole)
+
+
+def test_a_stream_hands_out_views_once():
+    # Requests within a chunk are views of it, never of the same values twice: a consumer
+    # may scale its draws in place without touching the next ones.
+    stream = NormalStream(np.random.default_rng(3), chunk=64)
+    first = stream.normal((4, 4))
+    first *= 0.0
+    second = stream.normal((4, 4))
+    assert not np.shares_memory(first, second)
+    assert np.array_equal(second.ravel(), standard_normal(np.random.default_rng(3), 32)[16:])
+
+
 def test_a_stream_fills_shapes_and_out_and_refuses_bad_input():
     stream = NormalStream(np.random.default_rng(4), chunk=8)
     a = stream.normal((3, 4))
@@ -157,6 +192,9 @@ def test_a_stream_fills_shapes_and_out_and_refuses_bad_input():
     for chunk in (0, 1, 7, 2.0, True):
         with pytest.raises(ValueError, match="^chunk:"):
             NormalStream(np.random.default_rng(1), chunk=chunk)
+    for ahead in (0, -1, 1.0, True):
+        with pytest.raises(ValueError, match="^ahead:"):
+            NormalStream(np.random.default_rng(1), ahead=ahead)
     with pytest.raises(ValueError, match="^shape:"):
         stream.normal((-1, 4))
     with pytest.raises(ValueError, match="^out:"):

@@ -11,6 +11,8 @@ oscillator for the lock-in.
 from __future__ import annotations
 
 import math
+import os
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -23,6 +25,7 @@ from vibrogyro_ros.core.noise import (
     DriveNoise,
     ForcedExperiment,
     NoiseConfig,
+    NoiseStreams,
     PickoffNoise,
     Quantizer,
     TemperatureModel,
@@ -31,6 +34,7 @@ from vibrogyro_ros.core.noise import (
     drive_perturbations,
     forced_steady_state,
     measure,
+    noise_worker,
     quantize,
     run_forced,
     simulate_record,
@@ -181,7 +185,7 @@ def test_drive_perturbations_have_the_stated_density() -> None:
 
 def test_drive_noise_is_applied_as_held_amplitude_and_phase() -> None:
     # The force of the record is f (1 + α_j) sin(ω t + β_j) in hold j, with α, β the first
-    # draws of the same generator (thermal noise off, so the drive draws come first).
+    # draws of the run's drive stream (NoiseStreams seeded from four words of the rng).
     p = ResonatorParams.isotropic(omega_n=WN, eps=0.5)
     dt, hold = 1.0 / 16.0, 32
     noise = NoiseConfig(drive=DriveNoise(amplitude_density=0.02, phase_density=0.05, hold=hold))
@@ -195,7 +199,10 @@ def test_drive_noise_is_applied_as_held_amplitude_and_phase() -> None:
         rng=np.random.default_rng(9),
         drive=drive,
     )
-    a, b = drive_perturbations(noise.drive, n_holds=10, dt=dt, rng=np.random.default_rng(9))
+    words = np.random.default_rng(9).bit_generator.random_raw(4).tolist()
+    a, b = drive_perturbations(
+        noise.drive, n_holds=10, dt=dt, rng=NoiseStreams.from_seed(words).drive
+    )
     j = np.arange(10 * hold) // hold
     expected = 2.0 * (1.0 + a[j]) * np.sin(WN * rec.t + 0.3 + b[j])
     assert np.max(np.abs(rec.force[:, 1] - expected)) < 1e-12
@@ -446,16 +453,20 @@ def test_bench_reports_both_throughputs() -> None:
     out = bench(n_samples=20_000, repeats=2)
     for run in ("noise_free", "all_noise", "all_noise_drive_hold_1"):
         assert out[f"{run}_samples_per_s"] > 0 and out[f"{run}_samples_per_cpu_s"] > 0
-    # the ratios are of CPU-time rates, the wall-clock one beside them
+    # the ratio is of wall-clock rates (throughput), the CPU-time ones beside it
     assert out["ratio"] == pytest.approx(
-        out["all_noise_samples_per_cpu_s"] / out["noise_free_samples_per_cpu_s"]
-    )
-    assert out["ratio_drive_hold_1"] == pytest.approx(
-        out["all_noise_drive_hold_1_samples_per_cpu_s"] / out["noise_free_samples_per_cpu_s"]
-    )
-    assert out["ratio_wall_clock"] == pytest.approx(
         out["all_noise_samples_per_s"] / out["noise_free_samples_per_s"]
     )
+    assert out["ratio_cpu"] == pytest.approx(
+        out["all_noise_samples_per_cpu_s"] / out["noise_free_samples_per_cpu_s"]
+    )
+    assert out["ratio_one_thread"] == pytest.approx(
+        out["all_noise_one_thread_samples_per_cpu_s"] / out["noise_free_samples_per_cpu_s"]
+    )
+    assert out["ratio_drive_hold_1"] == pytest.approx(
+        out["all_noise_drive_hold_1_samples_per_s"] / out["noise_free_samples_per_s"]
+    )
+    assert out["worker_threads"] == (1.0 if out["available_cpus"] >= 2 else 0.0)
     # Two repeats: the medians are means, so the ratio of the mean rates is a mediant of the
     # two repeats' own ratios and lies between them.
     assert out["ratio_repeat_min"] <= out["ratio"] <= out["ratio_repeat_max"]
@@ -465,8 +476,8 @@ def test_bench_reports_both_throughputs() -> None:
     assert out["ratio_normals_only"] == pytest.approx(
         free_s / (free_s + out["normals_cpu_s_per_sample"])
     )
-    # ... and the all-noise time less the normals' time
-    all_s = 1.0 / out["all_noise_samples_per_cpu_s"]
+    # ... and the one-thread all-noise time less the normals' time
+    all_s = 1.0 / out["all_noise_one_thread_samples_per_cpu_s"]
     assert out["ratio_without_normals"] == pytest.approx(
         free_s / (all_s - out["normals_cpu_s_per_sample"])
     )
@@ -522,3 +533,100 @@ def test_drive_perturbations_do_not_depend_on_how_holds_are_grouped() -> None:
     for i in range(2):
         assert np.array_equal(np.concatenate([p[i] for p in parts]), whole[i])
     assert np.all(whole[0] != 0.0) and np.all(whole[1] != 0.0)
+
+
+# --- the run's random streams, and where they are drawn --------------------------------------
+
+
+def _all_sources(**changes: object) -> NoiseConfig:
+    cfg = NoiseConfig(
+        thermal=True,
+        temperature=310.0,
+        mass=1e-6,
+        pickoff=PickoffNoise(position_density=1e-4, velocity_density=1e-3),
+        adc=Quantizer(position_lsb=1e-5, velocity_lsb=1e-4),
+        drive=DriveNoise(amplitude_density=1e-3, phase_density=1e-3, hold=16),
+        temperature_model=TemperatureModel(
+            reference_temperature=300.0, omega_n_coefficient=-1e-4, eps_coefficient=1e-3
+        ),
+        temperature_ramp=2.0,
+        temperature_hold=80,
+    )
+    return replace(cfg, **changes)
+
+
+def _record(noise: NoiseConfig, *, worker: object = None, seed: int = 21):
+    p = ResonatorParams.isotropic(omega_n=WN, eps=0.05)
+    n = 1500
+    return simulate_record(
+        p,
+        dt=1.0 / 32.0,
+        omega_z=0.01 * np.sin(np.arange(1, n + 1) / 200.0),
+        state0=(0.0, -1.0, 0.0, 0.0),
+        noise=noise,
+        rng=np.random.default_rng(seed),
+        drive=Drive.forced_y(omega=WN, f=0.05 * WN),
+        block=320,
+        worker=worker,
+    )
+
+
+def test_a_worker_changes_where_the_draws_are_made_not_the_record() -> None:
+    # Every source on, a varying rate, temperature segments and blocks that are not whole
+    # chunks of the last one: drawing the normals on a worker thread gives the record
+    # bit for bit.
+    cfg = _all_sources()
+    here = _record(cfg)
+    with noise_worker(True) as pool:
+        assert pool is not None
+        there = _record(cfg, worker=pool)
+    for name in ("t", "state", "measured", "force", "omega_z", "phi"):
+        assert np.array_equal(getattr(here, name), getattr(there, name)), name
+    assert not np.array_equal(here.measured, here.state)  # the noise is really on
+
+
+def test_each_source_draws_from_its_own_stream() -> None:
+    # Switching the pick-offs and the ADC off leaves the thermal and drive realization, so
+    # the true state, as it was; the pick-off draws likewise do not depend on the others.
+    both = _record(_all_sources(adc=Quantizer()))
+    no_pickoff = _record(_all_sources(pickoff=PickoffNoise(), adc=Quantizer()))
+    assert np.array_equal(both.state, no_pickoff.state)
+    assert np.array_equal(no_pickoff.measured, no_pickoff.state)
+    quiet = NoiseConfig(pickoff=PickoffNoise(position_density=1e-4, velocity_density=1e-3))
+    pickoff_only = _record(quiet)
+    assert not np.array_equal(pickoff_only.state, both.state)
+    np.testing.assert_allclose(
+        both.measured - both.state, pickoff_only.measured - pickoff_only.state, atol=1e-12
+    )
+    # a different seed, a different realization
+    assert not np.array_equal(_record(_all_sources(), seed=22).state, both.state)
+
+
+def test_a_record_takes_four_words_of_the_callers_generator() -> None:
+    # Whatever the sources and the record's length: the caller's Generator continues from
+    # the same place afterwards.
+    for cfg in (NoiseConfig(), _all_sources()):
+        rng = np.random.default_rng(8)
+        simulate_record(
+            ResonatorParams.isotropic(omega_n=WN, eps=0.05),
+            dt=1.0 / 32.0,
+            omega_z=np.zeros(100),
+            state0=(1.0, 0.0, 0.0, 0.0),
+            noise=cfg,
+            rng=rng,
+        )
+        ref = np.random.default_rng(8)
+        ref.bit_generator.random_raw(4)
+        assert rng.bit_generator.random_raw(2).tolist() == ref.bit_generator.random_raw(2).tolist()
+
+
+def test_noise_worker_is_a_thread_where_there_are_cpus_and_ends_with_its_block() -> None:
+    with noise_worker(False) as none:
+        assert none is None
+    with noise_worker(True) as pool:
+        assert pool is not None
+        assert pool.submit(lambda: 3).result() == 3
+    with pytest.raises(RuntimeError):
+        pool.submit(lambda: 3)  # shut down on leaving the block
+    with noise_worker(None) as auto:
+        assert (auto is not None) == (len(os.sched_getaffinity(0)) >= 2)

@@ -17,6 +17,7 @@ import os
 import subprocess
 import sys
 from collections.abc import Sequence
+from concurrent.futures import Executor
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,7 @@ from vibrogyro_ros.core.noise import (
     Quantizer,
     TemperatureModel,
     bench,
+    noise_worker,
     run_forced,
     run_free,
 )
@@ -316,10 +318,14 @@ def _terms_json(terms: Any) -> dict[str, Any]:
 
 
 def forced_report(
-    exp: ForcedExperiment, noise: NoiseConfig, rng: np.random.Generator
+    exp: ForcedExperiment,
+    noise: NoiseConfig,
+    rng: np.random.Generator,
+    *,
+    worker: Executor | None = None,
 ) -> dict[str, Any]:
     """Run the forced record and compare its Allan deviation with the limits."""
-    est = run_forced(exp, noise, rng)
+    est = run_forced(exp, noise, rng, worker=worker)
     out_of_range = int(np.sum((est.flags & np.uint8(Flag.OUT_OF_RANGE)) != 0))
     rate = est.rate[np.isfinite(est.rate)]
     if rate.size < 8:
@@ -357,7 +363,11 @@ def forced_report(
 
 
 def free_report(
-    exp: ForcedExperiment, noise: NoiseConfig, rng: np.random.Generator
+    exp: ForcedExperiment,
+    noise: NoiseConfig,
+    rng: np.random.Generator,
+    *,
+    worker: Executor | None = None,
 ) -> dict[str, Any]:
     """A free-oscillation record of the same device: per-output scatter vs the CRB."""
     q = exp.quality
@@ -380,11 +390,11 @@ def free_report(
     # One record, through the paper's estimator and the one with angle_average (and
     # rate_fusion, which needs an isotropic resonator).
     seed = int(rng.integers(2**63))
-    est = run_free(free, noise, np.random.default_rng(seed))
+    est = run_free(free, noise, np.random.default_rng(seed), worker=worker)
     p = free.params
     fusion = p.is_isotropic_stiffness and p.is_isotropic_damping
     better = replace(free, angle_average=True, rate_fusion=fusion)
-    est_avg = run_free(better, noise, np.random.default_rng(seed))
+    est_avg = run_free(better, noise, np.random.default_rng(seed), worker=worker)
     t_move = (free.still_periods + 2) * 2.0 * math.pi / exp.params.omega_n
     sel = (est.t > t_move) & np.isfinite(est.rate)
     if int(np.sum(sel)) < 8:
@@ -479,10 +489,12 @@ def run(args: argparse.Namespace) -> int:
             "samples_per_period": exp.samples_per_period,
         },
         "noise": noise.describe(),
-        "forced": forced_report(exp, noise, rng),
     }
-    if args.free:
-        out["free"] = free_report(exp, noise, rng)
+    # The normals drawn on the second core, if any (the same values either way).
+    with noise_worker() as pool:
+        out["forced"] = forced_report(exp, noise, rng, worker=pool)
+        if args.free:
+            out["free"] = free_report(exp, noise, rng, worker=pool)
     if args.json:
         print_json(out)
     else:

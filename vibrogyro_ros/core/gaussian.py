@@ -38,7 +38,9 @@ the requests are sized.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
+from concurrent.futures import Executor, Future
 from functools import lru_cache
 
 import numpy as np
@@ -171,38 +173,79 @@ class NormalStream:
     values, the same words of ``rng``) whatever the sizes of the requests, odd ones included:
     a consumer's results do not depend on how it splits its work. The Generator is the
     stream's own: drawing from it elsewhere would take words the buffer has not handed out.
+
+    With a ``worker`` (an executor of one thread, which may serve several streams), the
+    next ``ahead`` chunks are drawn there while the consumer uses the current one. The
+    draws are the same values: each chunk is the Generator's next, in the order of
+    submission, so only *where* they are computed changes, never what they are. numpy
+    releases the GIL in its random and element-wise kernels, so on a second core the
+    draws, most of the noise's cost, overlap the integration (docs/noise.md).
+
+    A request that fits in the current chunk is handed out as a view of it (never handed
+    out twice, so the consumer may work on it in place); others are copied.
     """
 
-    def __init__(self, rng: np.random.Generator, *, chunk: int = STREAM_CHUNK) -> None:
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        *,
+        chunk: int = STREAM_CHUNK,
+        worker: Executor | None = None,
+        ahead: int = 1,
+    ) -> None:
         if not isinstance(rng, np.random.Generator):
             raise ValueError(f"rng: must be a numpy.random.Generator, got {type(rng).__name__}")
         if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 2 or chunk % 2:
             raise ValueError(f"chunk: must be an even int >= 2, got {chunk!r}")
+        if isinstance(ahead, bool) or not isinstance(ahead, int) or ahead < 1:
+            raise ValueError(f"ahead: must be an int >= 1, got {ahead!r}")
         self.rng = rng
         self._chunk = chunk
+        self._worker = worker
+        self._ahead = ahead
+        self._pending: deque[Future[FloatArray]] = deque()
         self._buf = np.empty(0)
         self._pos = 0
 
     def normal(self, shape: int | tuple[int, ...], *, out: FloatArray | None = None) -> FloatArray:
-        """The stream's next draws, in a new float64 array of ``shape`` (or into ``out``)."""
+        """The stream's next draws, as an array of ``shape`` (or in ``out``), float64."""
         dims = _request(shape, out, even=False)
+        need = math.prod(dims)
+        if need and self._pos == self._buf.shape[0]:
+            self._refill()
+        if out is None and need <= self._buf.shape[0] - self._pos:
+            view = self._buf[self._pos : self._pos + need]
+            self._pos += need
+            return view.reshape(dims)
         res = np.empty(dims) if out is None else out
         flat = res.reshape(-1)
-        need = flat.shape[0]
-        done = min(need, self._buf.shape[0] - self._pos)
-        flat[:done] = self._buf[self._pos : self._pos + done]
-        self._pos += done
-        # The buffer is spent (it ends on a pair): a long request's even part comes
-        # straight from the Generator, which continues the same sequence.
-        direct = (need - done) // 2 * 2 if need - done >= self._chunk else 0
-        if direct:
-            standard_normal(self.rng, direct, out=flat[done : done + direct])
-            done += direct
-        if done < need:
-            self._buf = standard_normal(self.rng, self._chunk)
-            self._pos = need - done
-            flat[done:] = self._buf[: self._pos]
+        done = 0
+        while done < need:
+            if self._pos == self._buf.shape[0]:
+                # The buffer is spent (it ends on a pair): without a worker, a long
+                # request's even part comes straight from the Generator, which continues
+                # the same sequence (with one, the next draws are already in its chunks).
+                direct = (need - done) // 2 * 2
+                if self._worker is None and direct >= self._chunk:
+                    standard_normal(self.rng, direct, out=flat[done : done + direct])
+                    done += direct
+                    continue
+                self._refill()
+            take = min(need - done, self._buf.shape[0] - self._pos)
+            flat[done : done + take] = self._buf[self._pos : self._pos + take]
+            self._pos += take
+            done += take
         return res
+
+    def _refill(self) -> None:
+        """The next chunk as the buffer (drawn here, or the worker's oldest pending one)."""
+        if self._worker is None:
+            self._buf = standard_normal(self.rng, self._chunk)
+        else:
+            while len(self._pending) <= self._ahead:
+                self._pending.append(self._worker.submit(standard_normal, self.rng, self._chunk))
+            self._buf = self._pending.popleft().result()
+        self._pos = 0
 
 
 #: Where noise sources take their normals: a Generator (drawn per request) or a stream.

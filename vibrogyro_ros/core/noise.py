@@ -42,7 +42,11 @@ sources on against the noise-free simulator.
 from __future__ import annotations
 
 import math
+import os
 import time
+from collections.abc import Iterator, Sequence
+from concurrent.futures import Executor, ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, replace
 from functools import lru_cache
 
@@ -57,7 +61,14 @@ from vibrogyro_ros.core.estimators import (
     FreeEstimatorConfig,
     FreeOscillationEstimator,
 )
-from vibrogyro_ros.core.gaussian import NormalSource, check_source, draw_normal, standard_normal
+from vibrogyro_ros.core.gaussian import (
+    STREAM_CHUNK,
+    NormalSource,
+    NormalStream,
+    check_source,
+    draw_normal,
+    standard_normal,
+)
 from vibrogyro_ros.core.limits import (
     forced_crb_arw,
     free_angle_crb,
@@ -77,6 +88,7 @@ __all__ = [
     "ForcedExperiment",
     "FreeExperiment",
     "NoiseConfig",
+    "NoiseStreams",
     "NoisyRecord",
     "PickoffNoise",
     "Quantizer",
@@ -87,6 +99,7 @@ __all__ = [
     "drive_perturbations",
     "forced_steady_state",
     "measure",
+    "noise_worker",
     "quantize",
     "run_forced",
     "run_free",
@@ -246,8 +259,15 @@ def _scaled_draws(
     """
     if isinstance(rng, np.random.Generator) and sig[0] == sig[1] and sig[2] == sig[3]:
         return standard_normal(rng, shape, out=out, pair_scale=(float(sig[0]), float(sig[2])))
+    factors = tuple(float(f) for f in sig)
+    if out is not None and isinstance(rng, NormalStream) and shape[0] > 1:
+        # A stream hands out a view of its chunk: scaled straight into ``out``, one pass
+        # fewer than a copy then a product in place.
+        g = rng.normal(shape)
+        np.multiply(g.reshape(-1), _tiled(factors, shape[0]), out=out.reshape(-1))
+        return out
     res = draw_normal(rng, shape, out=out)
-    _scale_columns(res, tuple(float(f) for f in sig))
+    _scale_columns(res, factors)
     return res
 
 
@@ -665,6 +685,71 @@ class NoisyRecord:
     params: ResonatorParams
 
 
+@dataclass(frozen=True, kw_only=True)
+class NoiseStreams:
+    """The random streams of one simulated run: thermal force, pick-offs, drive errors.
+
+    Three independent children of one ``SeedSequence`` (numpy's way to split one seed into
+    streams that do not overlap), so no source's draws depend on how many another took:
+    switching a source on or off, or changing a block size, leaves the others' noise as it
+    was (a paired comparison of one thermal realization with and without pick-off noise).
+    The thermal and pick-off normals come from :class:`NormalStream` buffers (drawn on
+    ``worker`` ahead of use when one is given; the same values either way); the drive
+    errors, one pair per hold interval, straight from their Generator.
+    """
+
+    thermal: NormalStream
+    pickoff: NormalStream
+    drive: np.random.Generator
+
+    @classmethod
+    def from_seed(
+        cls,
+        seed: int | Sequence[int],
+        *,
+        chunk: int = STREAM_CHUNK,
+        worker: Executor | None = None,
+    ) -> NoiseStreams:
+        """The streams of ``SeedSequence(seed)``'s three children."""
+        thermal, pickoff, drive = (
+            np.random.default_rng(child) for child in np.random.SeedSequence(seed).spawn(3)
+        )
+        return cls(
+            thermal=NormalStream(thermal, chunk=chunk, worker=worker),
+            pickoff=NormalStream(pickoff, chunk=chunk, worker=worker),
+            drive=drive,
+        )
+
+
+@contextmanager
+def noise_worker(enabled: bool | None = None) -> Iterator[Executor | None]:
+    """A one-thread executor for :class:`NormalStream` draws, shut down on exit.
+
+    ``enabled=None`` takes one where this process may run on two or more CPUs (on one it
+    would only add thread switches); ``False`` gives ``None``, drawing in the caller's
+    thread. The draws are the same values either way. On exit, draws not yet started are
+    cancelled (their Generators belong to streams that end with the caller's run).
+    """
+    if enabled is None:
+        enabled = available_cpus() >= 2
+    if not enabled:
+        yield None
+        return
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="vibrogyro-normals")
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
+
+
 #: Rows per piece in :func:`measure` (64 k draws, 512 kB: resident in L2).
 _MEASURE_ROWS = 1 << 14
 
@@ -701,6 +786,7 @@ def simulate_record(
     drive: Drive | None = None,
     omega_z0: float | None = None,
     block: int = 1 << 18,
+    worker: Executor | None = None,
 ) -> NoisyRecord:
     """Simulate ``len(omega_z)`` samples after ``state0`` with every configured error source.
 
@@ -717,14 +803,19 @@ def simulate_record(
     noise
         The error sources.
     rng
-        The one source of randomness (thermal noise, pick-offs, drive noise, in that order
-        per block).
+        Seeds the run's random streams (:class:`NoiseStreams`, from four words of it, the
+        same four whatever the sources): thermal noise, pick-offs and drive errors each
+        draw from their own stream.
     drive
         Nominal drive (``None``: free oscillation).
     omega_z0
         Ωz at t = 0 (default: the first sample, so a constant profile stays constant).
     block
         Samples per propagator step (a multiple of the drive hold when drive noise is on).
+    worker
+        An executor of one thread (:func:`noise_worker`) that draws the thermal and
+        pick-off normals a block ahead, while this thread integrates: the same record,
+        sooner on a second core.
     """
     _check_generator(rng)
     step = _check_dt(dt)
@@ -741,6 +832,11 @@ def simulate_record(
     # sample grid whatever the block size.
     unit = math.lcm(noise.drive.hold if noisy_drive else 1, noise.temperature_hold if ramp else 1)
     per = max(1, block // unit) * unit
+    # A block's requests are whole chunks (views, no copies); a short record draws no more
+    # than it needs.
+    streams = NoiseStreams.from_seed(
+        rng.bit_generator.random_raw(4).tolist(), chunk=4 * max(1, min(per, n)), worker=worker
+    )
     prop = Propagator(
         p,
         dt=step,
@@ -748,9 +844,9 @@ def simulate_record(
         omega_z0=w0,
         drive=drive,
         thermal=noise.thermal_noise,
-        rng=rng,
+        rng=streams.thermal,
     )
-    parts_t, parts_s, parts_f, parts_w, parts_p = [], [], [], [], []
+    parts_t, parts_s, parts_m, parts_f, parts_w, parts_p = [], [], [], [], [], []
     k = 0
     while k < n:
         kk = min(per, n - k)
@@ -760,7 +856,7 @@ def simulate_record(
             # Drive errors: one draw per hold, held over its samples (hold = 1: white up to
             # Nyquist), applied as an input of the linear system. The block starts on a hold.
             n_h = -(-kk // hold)
-            alpha, beta = drive_perturbations(noise.drive, n_holds=n_h, dt=step, rng=rng)
+            alpha, beta = drive_perturbations(noise.drive, n_holds=n_h, dt=step, rng=streams.drive)
             held = drive_gains(alpha, beta)
         if not ramp:
             blocks = [prop.step(w[k : k + kk], drive_error=held, drive_error_hold=hold)]
@@ -786,7 +882,7 @@ def simulate_record(
                     phi0=prop.phi,
                     drive=drive,
                     thermal=seg_th,
-                    rng=rng,
+                    rng=streams.thermal,
                 )
                 # A segment need not start on a drive hold: its holds, and the offset into
                 # the first (the block starts on one).
@@ -803,6 +899,9 @@ def simulate_record(
         for blk in blocks:
             parts_t.append(blk.t)
             parts_s.append(blk.state)
+            # Measured block by block, so that the pick-off draws of the next block are
+            # made (on the worker) while this one integrates.
+            parts_m.append(measure(blk.state, noise, dt=step, rng=streams.pickoff))
             parts_f.append(blk.force)
             parts_w.append(blk.omega_z)
             parts_p.append(blk.phi)
@@ -810,13 +909,13 @@ def simulate_record(
     if n:
         t = np.concatenate(parts_t)
         state = np.concatenate(parts_s)
+        measured = np.concatenate(parts_m)
         force = np.concatenate(parts_f)
         wz = np.concatenate(parts_w)
         phi = np.concatenate(parts_p)
     else:
-        t, state, force = np.empty(0), np.empty((0, 4)), np.empty((0, 2))
-        wz, phi = np.empty(0), np.empty(0)
-    measured = measure(state, noise, dt=step, rng=rng)
+        t, state, measured = np.empty(0), np.empty((0, 4)), np.empty((0, 4))
+        force, wz, phi = np.empty((0, 2)), np.empty(0), np.empty(0)
     return NoisyRecord(
         t=t, state=state, measured=measured, force=force, omega_z=wz, phi=phi, params=p
     )
@@ -955,8 +1054,17 @@ class ForcedExperiment:
         return out
 
 
-def run_forced(exp: ForcedExperiment, noise: NoiseConfig, rng: np.random.Generator) -> Estimates:
-    """Simulate ``exp`` with ``noise`` and return the forced estimator's outputs."""
+def run_forced(
+    exp: ForcedExperiment,
+    noise: NoiseConfig,
+    rng: np.random.Generator,
+    *,
+    worker: Executor | None = None,
+) -> Estimates:
+    """Simulate ``exp`` with ``noise`` and return the forced estimator's outputs.
+
+    ``worker``: as in :func:`simulate_record` (where the draws are made, not what they are).
+    """
     _check_generator(rng)
     p_true = noise.params_at_temperature(exp.params)
     drive = exp.drive
@@ -974,6 +1082,7 @@ def run_forced(exp: ForcedExperiment, noise: NoiseConfig, rng: np.random.Generat
         noise=noise,
         rng=rng,
         drive=drive,
+        worker=worker,
     )
     cfg = ForcedEstimatorConfig(
         params=exp.params,
@@ -1081,15 +1190,31 @@ class FreeExperiment:
         }
 
 
-def run_free(exp: FreeExperiment, noise: NoiseConfig, rng: np.random.Generator) -> Estimates:
-    """Simulate ``exp`` with ``noise`` and return the free estimator's outputs."""
+def run_free(
+    exp: FreeExperiment,
+    noise: NoiseConfig,
+    rng: np.random.Generator,
+    *,
+    worker: Executor | None = None,
+) -> Estimates:
+    """Simulate ``exp`` with ``noise`` and return the free estimator's outputs.
+
+    ``worker``: as in :func:`simulate_record`.
+    """
     _check_generator(rng)
     n = exp.periods * exp.samples_per_period
     w = np.full(n, exp.rate)
     w[: exp.still_periods * exp.samples_per_period] = 0.0
     s0 = (exp.a, 0.0, 0.0, exp.b * exp.params.omega_n)
     rec = simulate_record(
-        exp.params, dt=exp.dt, omega_z=w, state0=s0, noise=noise, rng=rng, omega_z0=0.0
+        exp.params,
+        dt=exp.dt,
+        omega_z=w,
+        state0=s0,
+        noise=noise,
+        rng=rng,
+        omega_z0=0.0,
+        worker=worker,
     )
     cfg = FreeEstimatorConfig(
         params=exp.params,  # the instrument's (nominal) knowledge
@@ -1136,20 +1261,25 @@ def bench(
     quality: float = 5000.0,
     samples_per_period: int = 32,
     seed: int = 0,
+    worker: bool | None = None,
 ) -> dict[str, float]:
     """Throughput of :func:`simulate_record`, all sources on vs none (medians of repeats).
 
-    Ratios from CPU time (``ratio``, ``ratio_drive_hold_1``) and from wall-clock time
-    (``ratio_wall_clock``); ``ratio_varying_rate`` is the same comparison under a varying
-    Ωz (``n_samples / 4`` samples), where the noise-free step is dearer.
-    ``ratio_normals_only`` bounds ``ratio`` from above: the noise-free time plus only the
-    time to draw the eight standard normals a sample that all-noise run needs.
+    Throughput is samples per second of wall-clock time, as a user meets it. ``ratio`` is
+    the all-noise throughput over the noise-free one (issue 5 target ≥ 0.5), the normals
+    drawn on the second core where there is one (:func:`noise_worker`, ``worker`` as
+    there; ``worker_threads`` says which); ``ratio_cpu`` is the same from the process's
+    CPU time (both threads counted: the work, not its spread). ``ratio_one_thread`` is the
+    CPU-time ratio with every draw in the integrating thread: what one core gives.
     ``ratio_repeat_min`` / ``ratio_repeat_max`` are the lowest and highest of the repeats'
-    own ratios (the machine's phases within one run). ``ratio_without_normals`` is the
-    ratio if the normals cost nothing (the all-noise time less their time).
+    own ``ratio`` (the machine's phases within one run). ``ratio_drive_hold_1`` draws the
+    drive errors every sample; ``ratio_varying_rate`` runs under a varying Ωz
+    (``n_samples / 4`` samples), where the noise-free step is dearer.
+    ``ratio_normals_only`` bounds ``ratio_one_thread`` from above: the noise-free time plus
+    only the time to draw the eight standard normals a sample that run needs;
+    ``ratio_without_normals`` is that ratio if the normals cost nothing.
 
     The forced mode of a 10 kHz device (drive on y, constant Ωz), ``n_samples`` per run.
-    Returns samples/s of both, their ratio (issue 5 target ≥ 0.5) and the set-up.
     """
     if n_samples < 1 or repeats < 1:
         raise ValueError("n_samples: and repeats must be >= 1")
@@ -1168,76 +1298,80 @@ def bench(
     n_var = max(1, n_samples // 4)
     t_var = np.arange(1, n_var + 1) * dt
     w_var = 1.0 + 0.2 * np.sin(2.0 * math.pi * 2.0 * t_var)
-    out: dict[str, float] = {}
-    runs = (
-        ("noise_free", NoiseConfig(), w),
-        ("all_noise", all_on, w),
-        ("all_noise_drive_hold_1", per_sample, w),
-        ("noise_free_varying_rate", NoiseConfig(), w_var),
-        ("all_noise_varying_rate", all_on, w_var),
-    )
-    # Interleaved repeats (A B C A B C ...): a change of machine load between figures
-    # then moves all of them alike, and the medians compare like with like. The ratios use
-    # the process's CPU time (one thread: the run's own work, not the other tenants' of a
-    # shared machine); wall-clock rates are reported beside them.
-    rates: dict[str, list[float]] = {name: [] for name, _, _ in runs}
-    cpu_rates: dict[str, list[float]] = {name: [] for name, _, _ in runs}
+    wall: dict[str, list[float]] = {}
+    cpu: dict[str, list[float]] = {}
     # The floor: the eight standard normals a sample that thermal noise (four, the exact
     # rank-4 increment) and pick-offs (four channels) need, drawn and nothing else.
     floor: list[float] = []
-    # One untimed round first: the first run of a process grows the heap and fills the
-    # caches (its noise-free run measured ~1.6x slower), which would flatter its ratio.
-    for r in range(-1, repeats):
-        # (the warm-up round r = -1 draws from its own seed, seed + repeats)
-        run_seed = seed + (r if r >= 0 else repeats)
-        rng = np.random.default_rng(run_seed)
-        c0 = time.process_time()
-        standard_normal(rng, (n_samples, 4))
-        standard_normal(rng, (n_samples, 4))
-        if r >= 0:
-            floor.append(max(time.process_time() - c0, 1e-9) / n_samples)
-        for name, cfg, profile in runs:
+    with noise_worker(worker) as pool:
+        runs = (
+            ("noise_free", NoiseConfig(), w, pool),
+            ("all_noise", all_on, w, pool),
+            ("all_noise_one_thread", all_on, w, None),
+            ("all_noise_drive_hold_1", per_sample, w, pool),
+            ("noise_free_varying_rate", NoiseConfig(), w_var, pool),
+            ("all_noise_varying_rate", all_on, w_var, pool),
+        )
+        # Interleaved repeats (A B C A B C ...): a change of machine load between figures
+        # then moves all of them alike, and the medians compare like with like. One
+        # untimed round first: the first run of a process grows the heap and fills the
+        # caches (its noise-free run measured ~1.6x slower), which would flatter its ratio.
+        for r in range(-1, repeats):
+            # (the warm-up round r = -1 draws from its own seed, seed + repeats)
+            run_seed = seed + (r if r >= 0 else repeats)
             rng = np.random.default_rng(run_seed)
-            t0, c0 = time.perf_counter(), time.process_time()
-            simulate_record(
-                p,
-                dt=dt,
-                omega_z=profile,
-                state0=(0.0, -amp, 0.0, 0.0),
-                noise=cfg,
-                rng=rng,
-                drive=drive,
-            )
-            c1, t1 = time.process_time(), time.perf_counter()
+            c0 = time.process_time()
+            standard_normal(rng, (n_samples, 4))
+            standard_normal(rng, (n_samples, 4))
             if r >= 0:
-                rates[name].append(profile.shape[0] / (t1 - t0))
-                cpu_rates[name].append(profile.shape[0] / max(c1 - c0, 1e-9))
-    for name, values in rates.items():
+                floor.append(max(time.process_time() - c0, 1e-9) / n_samples)
+            for name, cfg, profile, wk in runs:
+                t0, c0 = time.perf_counter(), time.process_time()
+                simulate_record(
+                    p,
+                    dt=dt,
+                    omega_z=profile,
+                    state0=(0.0, -amp, 0.0, 0.0),
+                    noise=cfg,
+                    rng=np.random.default_rng(run_seed),
+                    drive=drive,
+                    worker=wk,
+                )
+                c1, t1 = time.process_time(), time.perf_counter()
+                if r >= 0:
+                    wall.setdefault(name, []).append(profile.shape[0] / max(t1 - t0, 1e-9))
+                    cpu.setdefault(name, []).append(profile.shape[0] / max(c1 - c0, 1e-9))
+        threads = 0.0 if pool is None else 1.0
+    out: dict[str, float] = {}
+    for name, values in wall.items():
         out[f"{name}_samples_per_s"] = float(np.median(values))
-        out[f"{name}_samples_per_cpu_s"] = float(np.median(cpu_rates[name]))
+        out[f"{name}_samples_per_cpu_s"] = float(np.median(cpu[name]))
+    free = out["noise_free_samples_per_s"]
     free_cpu = out["noise_free_samples_per_cpu_s"]
-    out["ratio"] = out["all_noise_samples_per_cpu_s"] / free_cpu
+    out["ratio"] = out["all_noise_samples_per_s"] / free
+    out["ratio_cpu"] = out["all_noise_samples_per_cpu_s"] / free_cpu
+    out["ratio_one_thread"] = out["all_noise_one_thread_samples_per_cpu_s"] / free_cpu
     # The spread: each repeat's own ratio (its two runs seconds apart, so a phase of the
     # machine moves both), lowest and highest.
-    paired = [a / f for a, f in zip(cpu_rates["all_noise"], cpu_rates["noise_free"], strict=True)]
+    paired = [a / f for a, f in zip(wall["all_noise"], wall["noise_free"], strict=True)]
     out["ratio_repeat_min"] = float(min(paired))
     out["ratio_repeat_max"] = float(max(paired))
-    out["ratio_drive_hold_1"] = out["all_noise_drive_hold_1_samples_per_cpu_s"] / free_cpu
-    out["ratio_wall_clock"] = out["all_noise_samples_per_s"] / out["noise_free_samples_per_s"]
+    out["ratio_drive_hold_1"] = out["all_noise_drive_hold_1_samples_per_s"] / free
     out["ratio_varying_rate"] = (
-        out["all_noise_varying_rate_samples_per_cpu_s"]
-        / out["noise_free_varying_rate_samples_per_cpu_s"]
+        out["all_noise_varying_rate_samples_per_s"] / out["noise_free_varying_rate_samples_per_s"]
     )
-    # Noise-free time plus the normals' time alone: the ratio if every other part of the
-    # noise cost nothing.
+    # Noise-free time plus the normals' time alone: the one-thread ratio if every other part
+    # of the noise cost nothing.
     normals = float(np.median(floor))
     out["normals_cpu_s_per_sample"] = normals
     out["ratio_normals_only"] = (1.0 / free_cpu) / (1.0 / free_cpu + normals)
-    # The other way round: the ratio if the normals cost nothing (the all-noise time less
-    # the normals' time), the most a faster normal generator could reach.
-    all_s = 1.0 / out["all_noise_samples_per_cpu_s"]
-    out["ratio_without_normals"] = (1.0 / free_cpu) / max(all_s - normals, 1e-12)
+    # The other way round: the one-thread ratio if the normals cost nothing (its time less
+    # the normals' time), the most a faster normal generator could reach on one core.
+    one_s = 1.0 / out["all_noise_one_thread_samples_per_cpu_s"]
+    out["ratio_without_normals"] = (1.0 / free_cpu) / max(one_s - normals, 1e-12)
     out["target_ratio"] = 0.5
+    out["worker_threads"] = threads
+    out["available_cpus"] = float(available_cpus())
     out["n_samples"] = float(n_samples)
     out["omega_n"] = omega_n
     out["samples_per_period"] = float(samples_per_period)

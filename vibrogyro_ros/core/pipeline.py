@@ -39,7 +39,6 @@ from vibrogyro_ros.core.estimators import (
     FreeOscillationEstimator,
     forced_settling_time,
 )
-from vibrogyro_ros.core.gaussian import NormalStream
 from vibrogyro_ros.core.identification import (
     CandidateSet,
     PaperResult,
@@ -50,6 +49,7 @@ from vibrogyro_ros.core.noise import (
     DriveNoise,
     ForcedExperiment,
     NoiseConfig,
+    NoiseStreams,
     PickoffNoise,
     Quantizer,
     TemperatureModel,
@@ -240,9 +240,9 @@ class SimConfig:
         thermomechanical force noise of the fluctuation–dissipation theorem in the
         propagator (one-sided PSD ``4 k_B T ε / m`` per axis, exact per step).
     noise_seed
-        Seed of the run's random streams, one per source (:class:`RunNoise`): the same
-        parameters and seed give the same batches whatever DDS does, and whatever the
-        batch size.
+        Seed of the run's random streams, one per source
+        (:class:`~vibrogyro_ros.core.noise.NoiseStreams`): the same parameters and seed give
+        the same batches whatever DDS does, and whatever the batch size.
     pickoff_position_density, pickoff_velocity_density
         White pick-off noise on x, y and on ẋ, ẏ, two-sided densities (m/√Hz, m/s/√Hz).
     adc_position_lsb, adc_velocity_lsb, adc_position_full_scale, adc_velocity_full_scale
@@ -626,29 +626,6 @@ class SimBlock:
         return self.state if self.true_state is None else self.true_state
 
 
-@dataclass(frozen=True, kw_only=True)
-class RunNoise:
-    """The random streams of one simulated run: thermal force, pick-offs, drive errors.
-
-    Three independent children of ``SeedSequence(noise_seed)`` (numpy's way to split one
-    seed into streams that do not overlap). The thermal and pick-off normals come from
-    :class:`NormalStream` buffers, so sim_node's short blocks share the fixed cost of a
-    draw; the drive errors, one pair per hold interval, straight from their Generator.
-    """
-
-    thermal: NormalStream
-    pickoff: NormalStream
-    drive: np.random.Generator
-
-    @classmethod
-    def from_seed(cls, seed: int) -> RunNoise:
-        """The run's streams for ``noise_seed``."""
-        thermal, pickoff, drive = (
-            np.random.default_rng(child) for child in np.random.SeedSequence(seed).spawn(3)
-        )
-        return cls(thermal=NormalStream(thermal), pickoff=NormalStream(pickoff), drive=drive)
-
-
 @dataclass(kw_only=True)
 class SimCore:
     """The simulator as a stream: knots and clock in, gap-free blocks out.
@@ -656,10 +633,11 @@ class SimCore:
     Mutable stream state owned by one node; the configuration is frozen.
 
     Randomness: one independent stream per source, spawned from ``noise_seed``
-    (:class:`RunNoise`) when a source first needs it. Each stream is consumed in the
-    samples' order, so the blocks are a pure function of the parameters: the same
-    parameters and seed give the same samples whatever DDS does, and whatever the batch
-    size (tested), since no source's draws depend on how many another one took.
+    (:class:`~vibrogyro_ros.core.noise.NoiseStreams`) when a source first needs it. Each
+    stream is consumed in the samples' order, so the blocks are a pure function of the
+    parameters: the same parameters and seed give the same samples whatever DDS does, and
+    whatever the batch size (tested), since no source's draws depend on how many another
+    one took.
     """
 
     config: SimConfig
@@ -669,7 +647,7 @@ class SimCore:
     _test: int = 0
     _started: bool = False
     _n: int = 0  # samples published
-    _noise: RunNoise | None = None
+    _noise: NoiseStreams | None = None
     _drive: Drive | None = None  # nominal drive of the current segment
     # drive errors of hold intervals _gain0, _gain0 + 1, ... (the ones drawn, not yet done)
     _gains: ComplexArray = field(default_factory=lambda: np.zeros(0, dtype=np.complex128))
@@ -699,10 +677,10 @@ class SimCore:
         # sample k at k·dt (no accumulated round-off), as the Propagator's own times
         return k * self.config.dt
 
-    def _sources(self) -> RunNoise:
+    def _sources(self) -> NoiseStreams:
         # created on first use only: a noise-free run never owns (or draws from) one
         if self._noise is None:
-            self._noise = RunNoise.from_seed(self.config.noise_seed)
+            self._noise = NoiseStreams.from_seed(self.config.noise_seed)
         return self._noise
 
     def _propagator(
@@ -1260,8 +1238,11 @@ def stream_bench(
 
     The device and sources of :func:`vibrogyro_ros.core.noise.bench` (forced mode, constant
     Ωz = 1 rad/s), run as sim_node runs them: ``next_block`` of ``batch_samples`` samples
-    (the node's default 320), each block's fixed cost included. Medians of ``repeats``
-    interleaved runs of CPU time; returns samples/s of both and their ratio.
+    (the node's default 320), each block's fixed cost included, in one thread (a worker
+    for the draws, as :func:`~vibrogyro_ros.core.noise.simulate_record` has, measured no
+    faster here: a block's own Python overhead, not its draws, is most of its noise cost,
+    and the two threads then contend for the GIL). Medians of ``repeats`` interleaved
+    runs: ``ratio_stream`` from CPU time, ``ratio_stream_wall`` from wall-clock time.
     """
     if n_samples < 1 or repeats < 1:
         raise ValueError("n_samples: and repeats must be >= 1")
@@ -1281,20 +1262,29 @@ def stream_bench(
     )
     noisy = replace(base, **_sim_noise_parameters(bench_sources(omega_n=omega_n)))
     blocks = max(1, n_samples // batch_samples)
-    rates: dict[str, list[float]] = {"noise_free": [], "all_noise": []}
+    wall: dict[str, list[float]] = {"noise_free": [], "all_noise": []}
+    cpu: dict[str, list[float]] = {"noise_free": [], "all_noise": []}
     for r in range(-1, repeats):  # an untimed round first (the process's cold start)
         for name, cfg in (("noise_free", base), ("all_noise", noisy)):
             core = SimCore(config=cfg)
-            c0 = time.process_time()
+            t0, c0 = time.perf_counter(), time.process_time()
             done = 0
             for _ in range(blocks):
                 blk = core.next_block()
                 done += 0 if blk is None else blk.t.shape[0]
+            c1, t1 = time.process_time(), time.perf_counter()
             if r >= 0:
-                rates[name].append(done / max(time.process_time() - c0, 1e-9))
-    out = {f"stream_{k}_samples_per_cpu_s": float(np.median(v)) for k, v in rates.items()}
+                wall[name].append(done / max(t1 - t0, 1e-9))
+                cpu[name].append(done / max(c1 - c0, 1e-9))
+    out: dict[str, float] = {}
+    for name, values in cpu.items():
+        out[f"stream_{name}_samples_per_cpu_s"] = float(np.median(values))
+        out[f"stream_{name}_samples_per_s"] = float(np.median(wall[name]))
     out["ratio_stream"] = (
         out["stream_all_noise_samples_per_cpu_s"] / out["stream_noise_free_samples_per_cpu_s"]
+    )
+    out["ratio_stream_wall"] = (
+        out["stream_all_noise_samples_per_s"] / out["stream_noise_free_samples_per_s"]
     )
     out["stream_batch_samples"] = float(batch_samples)
     return out
