@@ -163,6 +163,33 @@ def test_a_worker_draws_the_same_sequence_ahead(sizes, chunk, ahead):
         assert np.array_equal(np.concatenate(parts), whole)
 
 
+@settings(max_examples=40, deadline=None)
+@given(
+    sizes=st.lists(st.integers(min_value=1, max_value=300), min_size=1, max_size=20),
+    chunk=st.sampled_from([2, 6, 64, 256]),
+    threaded=st.booleans(),
+)
+def test_a_stream_told_its_total_draws_no_more_and_the_same(sizes, chunk, threaded):
+    # With ``total`` (the consumer's whole need, an odd one included) the values are the
+    # same, and the Generator has made exactly the draws asked for (rounded up to a pair):
+    # nothing is left running on the worker afterwards.
+    total = sum(sizes)
+    rng = np.random.default_rng(23)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        stream = NormalStream(rng, chunk=chunk, worker=pool if threaded else None, total=total)
+        stream.start()
+        parts = [stream.normal(k) for k in sizes]
+    whole = standard_normal(np.random.default_rng(23), total + total % 2)
+    assert np.array_equal(np.concatenate(parts), whole[:total])
+    ref = np.random.default_rng(23)
+    ref.bit_generator.random_raw((total + total % 2) // 2)
+    assert rng.bit_generator.random_raw(2).tolist() == ref.bit_generator.random_raw(2).tolist()
+    # beyond its total a stream still serves, on demand, the same sequence
+    short = NormalStream(np.random.default_rng(5), chunk=4, total=3)
+    served = np.concatenate([short.normal(3), short.normal(5)])
+    assert np.array_equal(served, standard_normal(np.random.default_rng(5), 8))
+
+
 def test_a_stream_hands_out_views_once():
     # Requests within a chunk are views of it, never of the same values twice: a consumer
     # may scale its draws in place without touching the next ones.
@@ -195,6 +222,9 @@ def test_a_stream_fills_shapes_and_out_and_refuses_bad_input():
     for ahead in (0, -1, 1.0, True):
         with pytest.raises(ValueError, match="^ahead:"):
             NormalStream(np.random.default_rng(1), ahead=ahead)
+    for total in (-1, 2.0, True):
+        with pytest.raises(ValueError, match="^total:"):
+            NormalStream(np.random.default_rng(1), total=total)
     with pytest.raises(ValueError, match="^shape:"):
         stream.normal((-1, 4))
     with pytest.raises(ValueError, match="^out:"):

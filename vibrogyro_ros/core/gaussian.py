@@ -183,6 +183,10 @@ class NormalStream:
 
     A request that fits in the current chunk is handed out as a view of it (never handed
     out twice, so the consumer may work on it in place); others are copied.
+
+    ``total``, when the consumer knows how many draws it will ask for in all: the worker
+    draws no further ahead than that, and the last chunk is cut to it (even-sized), so
+    nothing is drawn in vain (draws beyond it are still served, made on demand).
     """
 
     def __init__(
@@ -192,6 +196,7 @@ class NormalStream:
         chunk: int = STREAM_CHUNK,
         worker: Executor | None = None,
         ahead: int = 1,
+        total: int | None = None,
     ) -> None:
         if not isinstance(rng, np.random.Generator):
             raise ValueError(f"rng: must be a numpy.random.Generator, got {type(rng).__name__}")
@@ -199,10 +204,16 @@ class NormalStream:
             raise ValueError(f"chunk: must be an even int >= 2, got {chunk!r}")
         if isinstance(ahead, bool) or not isinstance(ahead, int) or ahead < 1:
             raise ValueError(f"ahead: must be an int >= 1, got {ahead!r}")
+        if total is not None and (
+            isinstance(total, bool) or not isinstance(total, int) or total < 0
+        ):
+            raise ValueError(f"total: must be an int >= 0 or None, got {total!r}")
         self.rng = rng
         self._chunk = chunk
         self._worker = worker
         self._ahead = ahead
+        self._total = total
+        self._drawn = 0  # draws made or handed to the worker so far
         self._pending: deque[Future[FloatArray]] = deque()
         self._buf = np.empty(0)
         self._pos = 0
@@ -228,6 +239,7 @@ class NormalStream:
                 direct = (need - done) // 2 * 2
                 if self._worker is None and direct >= self._chunk:
                     standard_normal(self.rng, direct, out=flat[done : done + direct])
+                    self._drawn += direct
                     done += direct
                     continue
                 self._refill()
@@ -237,15 +249,36 @@ class NormalStream:
             done += take
         return res
 
+    def start(self) -> None:
+        """Have the worker begin on the first chunk now, before the first request.
+
+        For a consumer that knows it will draw: its first request then waits less (without
+        a worker, or once drawing, nothing happens). The values are the same.
+        """
+        if self._worker is not None and not self._pending and self._drawn == 0 and self._total != 0:
+            self._pending.append(self._worker.submit(standard_normal, self.rng, self._take()))
+
     def _refill(self) -> None:
         """The next chunk as the buffer (drawn here, or the worker's oldest pending one)."""
-        if self._worker is None:
-            self._buf = standard_normal(self.rng, self._chunk)
+        if self._worker is None or not (self._pending or self._within_total()):
+            self._buf = standard_normal(self.rng, self._take())
         else:
-            while len(self._pending) <= self._ahead:
-                self._pending.append(self._worker.submit(standard_normal, self.rng, self._chunk))
+            while len(self._pending) <= self._ahead and self._within_total():
+                self._pending.append(self._worker.submit(standard_normal, self.rng, self._take()))
             self._buf = self._pending.popleft().result()
         self._pos = 0
+
+    def _within_total(self) -> bool:
+        return self._total is None or self._drawn < self._total
+
+    def _take(self) -> int:
+        """The size of the next chunk (counted as drawn): a whole one, or what ``total`` leaves."""
+        size = self._chunk
+        if self._total is not None and self._drawn < self._total:
+            left = self._total - self._drawn
+            size = min(size, left + left % 2)
+        self._drawn += size
+        return size
 
 
 #: Where noise sources take their normals: a Generator (drawn per request) or a stream.

@@ -44,8 +44,9 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections import deque
 from collections.abc import Iterator, Sequence
-from concurrent.futures import Executor, ThreadPoolExecutor
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, replace
 from functools import lru_cache
@@ -693,9 +694,10 @@ class NoiseStreams:
     streams that do not overlap), so no source's draws depend on how many another took:
     switching a source on or off, or changing a block size, leaves the others' noise as it
     was (a paired comparison of one thermal realization with and without pick-off noise).
-    The thermal and pick-off normals come from :class:`NormalStream` buffers (drawn on
-    ``worker`` ahead of use when one is given; the same values either way); the drive
-    errors, one pair per hold interval, straight from their Generator.
+    The thermal and pick-off normals come from :class:`NormalStream` buffers (the thermal
+    ones drawn on ``worker`` ahead of use when one is given, the pick-offs in whichever
+    thread measures; the same values either way); the drive errors, one pair per hold
+    interval, straight from their Generator.
     """
 
     thermal: NormalStream
@@ -709,14 +711,19 @@ class NoiseStreams:
         *,
         chunk: int = STREAM_CHUNK,
         worker: Executor | None = None,
+        total: int | None = None,
     ) -> NoiseStreams:
-        """The streams of ``SeedSequence(seed)``'s three children."""
+        """The streams of ``SeedSequence(seed)``'s three children.
+
+        ``total``: the draws each normal stream will be asked for, where known
+        (:class:`NormalStream`).
+        """
         thermal, pickoff, drive = (
             np.random.default_rng(child) for child in np.random.SeedSequence(seed).spawn(3)
         )
         return cls(
-            thermal=NormalStream(thermal, chunk=chunk, worker=worker),
-            pickoff=NormalStream(pickoff, chunk=chunk, worker=worker),
+            thermal=NormalStream(thermal, chunk=chunk, worker=worker, total=total),
+            pickoff=NormalStream(pickoff, chunk=chunk, total=total),
             drive=drive,
         )
 
@@ -813,9 +820,9 @@ def simulate_record(
     block
         Samples per propagator step (a multiple of the drive hold when drive noise is on).
     worker
-        An executor of one thread (:func:`noise_worker`) that draws the thermal and
-        pick-off normals a block ahead, while this thread integrates: the same record,
-        sooner on a second core.
+        An executor of one thread (:func:`noise_worker`) that draws the thermal normals a
+        block ahead and adds each block's pick-off noise a block behind, while this thread
+        integrates (and applies the ADC): the same record, sooner on a second core.
     """
     _check_generator(rng)
     step = _check_dt(dt)
@@ -832,11 +839,21 @@ def simulate_record(
     # sample grid whatever the block size.
     unit = math.lcm(noise.drive.hold if noisy_drive else 1, noise.temperature_hold if ramp else 1)
     per = max(1, block // unit) * unit
-    # A block's requests are whole chunks (views, no copies); a short record draws no more
-    # than it needs.
+    # A block's requests are whole chunks (views, no copies), and each stream draws the
+    # four a sample it is asked for, no more (none left running on the worker afterwards).
     streams = NoiseStreams.from_seed(
-        rng.bit_generator.random_raw(4).tolist(), chunk=4 * max(1, min(per, n)), worker=worker
+        rng.bit_generator.random_raw(4).tolist(), chunk=4 * per, worker=worker, total=4 * n
     )
+    # The worker begins at once on the first block's thermal draws.
+    if noise.thermal_noise is not None and (p.c_xx > 0.0 or p.c_yy > 0.0):
+        streams.thermal.start()
+    # With a worker, a block's pick-off noise is added there while the next block
+    # integrates here, and its ADC is applied here after that, which evens the two
+    # threads' loads (the bench's ratio, A/B/C in one process: 0.47-0.50 with the whole
+    # reading here, 0.50-0.53 with all of it there, 0.53-0.55 so). The tasks run in order
+    # on its one thread, so the pick-off stream is drawn in the samples' order, as without.
+    analog = replace(noise, adc=Quantizer())
+    read_there = worker is not None and not noise.pickoff.is_zero
     prop = Propagator(
         p,
         dt=step,
@@ -846,7 +863,9 @@ def simulate_record(
         thermal=noise.thermal_noise,
         rng=streams.thermal,
     )
-    parts_t, parts_s, parts_m, parts_f, parts_w, parts_p = [], [], [], [], [], []
+    parts_t, parts_s, parts_f, parts_w, parts_p = [], [], [], [], []
+    parts_m: list[FloatArray] = []
+    reading: deque[tuple[int, Future[FloatArray]]] = deque()
     k = 0
     while k < n:
         kk = min(per, n - k)
@@ -899,13 +918,21 @@ def simulate_record(
         for blk in blocks:
             parts_t.append(blk.t)
             parts_s.append(blk.state)
-            # Measured block by block, so that the pick-off draws of the next block are
-            # made (on the worker) while this one integrates.
-            parts_m.append(measure(blk.state, noise, dt=step, rng=streams.pickoff))
+            if read_there:
+                assert worker is not None
+                fut = worker.submit(measure, blk.state, analog, dt=step, rng=streams.pickoff)
+                reading.append((len(parts_m), fut))
+                parts_m.append(blk.state)  # (a place-holder until read)
+            else:
+                parts_m.append(measure(blk.state, noise, dt=step, rng=streams.pickoff))
             parts_f.append(blk.force)
             parts_w.append(blk.omega_z)
             parts_p.append(blk.phi)
         k += kk
+        # The ADC of the blocks the worker has read before this one (of all, at the end).
+        while len(reading) > 1 or (reading and k >= n):
+            i, fut = reading.popleft()
+            parts_m[i] = quantize(fut.result(), noise.adc, in_place=True)
     if n:
         t = np.concatenate(parts_t)
         state = np.concatenate(parts_s)
