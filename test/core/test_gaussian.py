@@ -177,7 +177,7 @@ def test_a_stream_told_its_total_draws_no_more_and_the_same(sizes, chunk, thread
     rng = np.random.default_rng(23)
     with ThreadPoolExecutor(max_workers=1) as pool:
         stream = NormalStream(rng, chunk=chunk, worker=pool if threaded else None, total=total)
-        stream.start()
+        stream.start(first=2 * (sizes[0] // 2 + 1))  # a first chunk of its own size
         parts = [stream.normal(k) for k in sizes]
     whole = standard_normal(np.random.default_rng(23), total + total % 2)
     assert np.array_equal(np.concatenate(parts), whole[:total])
@@ -225,6 +225,9 @@ def test_a_stream_fills_shapes_and_out_and_refuses_bad_input():
     for total in (-1, 2.0, True):
         with pytest.raises(ValueError, match="^total:"):
             NormalStream(np.random.default_rng(1), total=total)
+    for first in (0, 3, 2.0, True):
+        with pytest.raises(ValueError, match="^first:"):
+            stream.start(first=first)
     with pytest.raises(ValueError, match="^shape:"):
         stream.normal((-1, 4))
     with pytest.raises(ValueError, match="^out:"):

@@ -249,14 +249,21 @@ class NormalStream:
             done += take
         return res
 
-    def start(self) -> None:
+    def start(self, *, first: int | None = None) -> None:
         """Have the worker begin on the first chunk now, before the first request.
 
         For a consumer that knows it will draw: its first request then waits less (without
-        a worker, or once drawing, nothing happens). The values are the same.
+        a worker, or once drawing, nothing happens). ``first`` (even, >= 2) makes the first
+        chunk that size instead of a whole one, for a first request known to be smaller
+        (the wait for it shorter still). The values are the same.
         """
+        if first is not None and (
+            isinstance(first, bool) or not isinstance(first, int) or first < 2 or first % 2
+        ):
+            raise ValueError(f"first: must be an even int >= 2, got {first!r}")
         if self._worker is not None and not self._pending and self._drawn == 0 and self._total != 0:
-            self._pending.append(self._worker.submit(standard_normal, self.rng, self._take()))
+            size = self._take(first)
+            self._pending.append(self._worker.submit(standard_normal, self.rng, size))
 
     def _refill(self) -> None:
         """The next chunk as the buffer (drawn here, or the worker's oldest pending one)."""
@@ -271,9 +278,9 @@ class NormalStream:
     def _within_total(self) -> bool:
         return self._total is None or self._drawn < self._total
 
-    def _take(self) -> int:
+    def _take(self, size: int | None = None) -> int:
         """The size of the next chunk (counted as drawn): a whole one, or what ``total`` leaves."""
-        size = self._chunk
+        size = self._chunk if size is None else size
         if self._total is not None and self._drawn < self._total:
             left = self._total - self._drawn
             size = min(size, left + left % 2)

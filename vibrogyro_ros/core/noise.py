@@ -844,9 +844,12 @@ def simulate_record(
     streams = NoiseStreams.from_seed(
         rng.bit_generator.random_raw(4).tolist(), chunk=4 * per, worker=worker, total=4 * n
     )
-    # The worker begins at once on the first block's thermal draws.
+    # The worker begins at once on the first block's thermal draws, and that block is an
+    # eighth of the others (on the unit): the caller's thread waits for its draws alone.
+    first = per
     if noise.thermal_noise is not None and (p.c_xx > 0.0 or p.c_yy > 0.0):
-        streams.thermal.start()
+        first = max(unit, per // 8 // unit * unit)
+        streams.thermal.start(first=4 * min(first, max(n, 1)))
     # With a worker, a block's pick-off noise is added there while the next block
     # integrates here, and its ADC is applied here after that, which evens the two
     # threads' loads (the bench's ratio, A/B/C in one process: 0.47-0.50 with the whole
@@ -868,7 +871,7 @@ def simulate_record(
     reading: deque[tuple[int, Future[FloatArray]]] = deque()
     k = 0
     while k < n:
-        kk = min(per, n - k)
+        kk = min(per if k else first, n - k)
         held = None
         hold = noise.drive.hold
         if noisy_drive:
