@@ -27,6 +27,7 @@ from std_msgs.msg import Float64MultiArray
 
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.pipeline import EstimatorCore, EstimatorNodeConfig, SimConfig, SimCore
+from vibrogyro_ros.nodes import estimator_node
 from vibrogyro_ros.nodes.common import LATCHED_QOS, OUTPUT_QOS, STREAM_QOS
 from vibrogyro_ros.nodes.estimator_node import EstimatorNode
 from vibrogyro_ros.nodes.profile_node import ProfileNode
@@ -290,6 +291,41 @@ def test_estimator_holds_batches_until_imu_has_its_readers(ctx: Context) -> None
     stamps = [ns for ns, _, _ in imu]
     assert len(stamps) == n > 20 and stamps == sorted(stamps)
     assert est._held is None
+    for n in (est, probe):
+        n.destroy_node()
+
+
+def test_the_estimator_holds_a_bounded_number_of_batches(
+    ctx: Context, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A reader that never comes (wait_for_imu_subscribers set by hand) held every batch of
+    # the run in memory, for good. Past the cap the held batches go out, in order, and the
+    # later ones batch by batch.
+    monkeypatch.setattr(estimator_node, "MAX_HELD_BATCHES", 3)
+    est = EstimatorNode(
+        context=ctx,
+        parameter_overrides=[
+            Parameter("omega_z0", value=0.5),
+            Parameter("wait_for_imu_subscribers", value=2),
+        ],
+    )
+    probe = Node("probe", context=ctx)
+    pub = probe.create_publisher(Float64MultiArray, "mass_state_batch", STREAM_QOS)
+    imu: list[int] = []
+    probe.create_subscription(Imu, "imu", lambda m: imu.append(cv.imu_rate_angle(m)[0]), OUTPUT_QOS)
+    ex = _executor(ctx, est, probe)
+    _spin_until(ex, lambda: pub.get_subscription_count() >= 1)
+    batches = _batches(4)
+    for b in batches[:2]:
+        pub.publish(b)
+    _spin_until(ex, lambda: est._held is not None and len(est._held) == 2)
+    assert est._core.batches == 0  # one reader of two: still held
+    for b in batches[2:]:
+        pub.publish(b)
+    _spin_until(ex, lambda: est._core.batches == 4)
+    assert est._held is None
+    _spin_until(ex, lambda: len(imu) > 20)
+    assert imu == sorted(imu)
     for n in (est, probe):
         n.destroy_node()
 

@@ -86,12 +86,18 @@ ESTIMATOR_PARAMS: tuple[ParamSpec, ...] = (
         name="wait_for_imu_subscribers",
         default=0,
         description="Hold the batches until imu has this many subscribers (vibrogyro run: its "
-        "monitor and recorder, so that neither misses the first estimates)",
+        "monitor and recorder, so that neither misses the first estimates); at most 1000 "
+        "batches are held, then the estimates go out without them",
         lo=0,
         hi=1000,
         read_only=True,
     ),
 )
+
+
+#: Batches held for ``wait_for_imu_subscribers`` at most (about 18 MB at the default 320
+#: samples a batch); then the estimator publishes without the readers it waited for.
+MAX_HELD_BATCHES = 1000
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -231,8 +237,16 @@ class EstimatorNode(Node):
     def _release(self) -> None:
         if self._held is None:
             return
-        if self._imu_pub.get_subscription_count() < self._cfg.wait_for_imu_subscribers:
-            return
+        readers = self._imu_pub.get_subscription_count()
+        if readers < self._cfg.wait_for_imu_subscribers:
+            if len(self._held) < MAX_HELD_BATCHES:
+                return
+            # The wait is a start-up aid, not a reason to hold a run in memory for good.
+            self.get_logger().warning(
+                f"imu has {readers} of wait_for_imu_subscribers="
+                f"{self._cfg.wait_for_imu_subscribers} subscribers after {len(self._held)} "
+                "held batches: publishing without them"
+            )
         held, self._held = self._held, None  # from now on, batch by batch
         self.destroy_timer(self._release_timer)
         for raw in held:
