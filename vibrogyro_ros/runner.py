@@ -345,10 +345,13 @@ class Runner:
             for st in m.status:
                 mon.recorder = cv.diagnostic_values(st)
 
+        # Reliable and deep: every tick counts for the real-time factor and the latency.
+        # Created first: the executor takes ready subscriptions in creation order, so a
+        # tick waiting beside the Imu of its block is stamped before it (created after,
+        # under load an Imu's callback ran first and the latency read negative).
+        self.node.create_subscription(Clock, "/clock", on_clock, OUTPUT_QOS)
         self._imu_sub = self.node.create_subscription(Imu, "imu", on_imu, OUTPUT_QOS)
         self.node.create_subscription(Imu, "imu_truth", on_truth, OUTPUT_QOS)
-        # reliable and deep: every tick counts for the real-time factor and the latency
-        self.node.create_subscription(Clock, "/clock", on_clock, OUTPUT_QOS)
         self.node.create_subscription(DiagnosticArray, "estimator_status", on_status, LATCHED_QOS)
         self.node.create_subscription(DiagnosticArray, "identification", on_ident, LATCHED_QOS)
         self.node.create_subscription(DiagnosticArray, "recorder_status", on_recorder, LATCHED_QOS)
