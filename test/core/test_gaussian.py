@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -15,9 +16,24 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
-from vibrogyro_ros.core.gaussian import MAX_RADIUS, NormalStream, draw_normal, standard_normal
+from vibrogyro_ros.core.gaussian import (
+    MAX_RADIUS,
+    NoiseWorker,
+    NormalStream,
+    draw_normal,
+    standard_normal,
+)
 
 N = 2_000_000
+
+
+@contextmanager
+def _worker():
+    pool = NoiseWorker()
+    try:
+        yield pool
+    finally:
+        pool.shutdown()
 
 
 @pytest.fixture(scope="module")
@@ -150,7 +166,7 @@ def test_a_stream_hands_out_one_large_draw_in_order(sizes, chunk):
 def test_a_worker_draws_the_same_sequence_ahead(sizes, chunk, ahead):
     # Two streams on one worker thread, asked in turn, with and without ``out``: each is
     # its own Generator's single draw, as without the worker.
-    with ThreadPoolExecutor(max_workers=1) as pool:
+    with _worker() as pool:
         a = NormalStream(np.random.default_rng(17), chunk=chunk, worker=pool, ahead=ahead)
         b = NormalStream(np.random.default_rng(18), chunk=chunk, worker=pool, ahead=ahead)
         parts_a, parts_b = [], []
@@ -175,7 +191,7 @@ def test_a_stream_told_its_total_draws_no_more_and_the_same(sizes, chunk, thread
     # nothing is left running on the worker afterwards.
     total = sum(sizes)
     rng = np.random.default_rng(23)
-    with ThreadPoolExecutor(max_workers=1) as pool:
+    with _worker() as pool:
         stream = NormalStream(rng, chunk=chunk, worker=pool if threaded else None, total=total)
         stream.start(first=2 * (sizes[0] // 2 + 1))  # a first chunk of its own size
         parts = [stream.normal(k) for k in sizes]
@@ -197,6 +213,7 @@ def test_a_stream_hands_out_views_once():
     first = stream.normal((4, 4))
     first *= 0.0
     second = stream.normal((4, 4))
+    assert np.shares_memory(first, stream._buf) and np.shares_memory(second, stream._buf)
     assert not np.shares_memory(first, second)
     assert np.array_equal(second.ravel(), standard_normal(np.random.default_rng(3), 32)[16:])
 
@@ -234,3 +251,20 @@ def test_a_stream_fills_shapes_and_out_and_refuses_bad_input():
         stream.normal((2, 2), out=np.empty((2, 2), dtype=np.float32))
     with pytest.raises(ValueError, match="^out:"):
         stream.normal((2, 2), out=np.empty((4, 2))[::2])
+    # Only the one-thread NoiseWorker: a pool of two drew one Generator's chunks at once,
+    # out of order, and a process pool drew the same chunk twice from a pickled copy.
+    with ThreadPoolExecutor(max_workers=1) as pool, pytest.raises(ValueError, match="^worker:"):
+        NormalStream(np.random.default_rng(1), worker=pool)
+
+
+def test_closing_a_stream_leaves_nothing_on_the_worker_and_ends_it():
+    with _worker() as pool:
+        stream = NormalStream(np.random.default_rng(6), chunk=1 << 16, worker=pool, ahead=3)
+        stream.normal(10)  # one chunk handed out, three pending
+        pending = list(stream._pending)
+        assert len(pending) == 3
+        stream.close()
+        assert all(f.done() for f in pending) and not stream._pending
+        with pytest.raises(ValueError, match="^stream: closed"):
+            stream.normal(2)
+        assert pool.submit(lambda: 7).result() == 7  # the worker is free again

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -26,6 +27,7 @@ from vibrogyro_ros.core.noise import (
     ForcedExperiment,
     NoiseConfig,
     NoiseStreams,
+    NoiseWorker,
     PickoffNoise,
     Quantizer,
     TemperatureModel,
@@ -186,6 +188,7 @@ def test_drive_perturbations_have_the_stated_density() -> None:
 def test_drive_noise_is_applied_as_held_amplitude_and_phase() -> None:
     # The force of the record is f (1 + α_j) sin(ω t + β_j) in hold j, with α, β the first
     # draws of the run's drive stream (NoiseStreams seeded from four words of the rng).
+    # Blocks of 10 holds: the first, an eighth of them, must still end on a hold.
     p = ResonatorParams.isotropic(omega_n=WN, eps=0.5)
     dt, hold = 1.0 / 16.0, 32
     noise = NoiseConfig(drive=DriveNoise(amplitude_density=0.02, phase_density=0.05, hold=hold))
@@ -198,6 +201,7 @@ def test_drive_noise_is_applied_as_held_amplitude_and_phase() -> None:
         noise=noise,
         rng=np.random.default_rng(9),
         drive=drive,
+        block=10 * hold,
     )
     words = np.random.default_rng(9).bit_generator.random_raw(4).tolist()
     a, b = drive_perturbations(
@@ -571,6 +575,57 @@ def _record(noise: NoiseConfig, *, worker: object = None, seed: int = 21):
     )
 
 
+class _SlowWorker(NoiseWorker):
+    """A NoiseWorker that keeps every future it hands out, each task 20 ms late.
+
+    (Slow, so that a task left behind is still queued or running when a test looks.)
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.futures: list[object] = []
+
+    def submit(self, fn, /, *args, **kwargs):  # type: ignore[no-untyped-def]
+        def late():  # type: ignore[no-untyped-def]
+            time.sleep(0.02)
+            return fn(*args, **kwargs)
+
+        fut = super().submit(late)
+        self.futures.append(fut)
+        return fut
+
+
+def test_nothing_of_a_record_stays_on_the_worker_when_it_ends_or_fails() -> None:
+    cfg = _all_sources()
+    pool = _SlowWorker()
+    try:
+        _record(cfg, worker=pool)
+        assert pool.futures and all(f.done() and not f.cancelled() for f in pool.futures)
+        # a bad rate sample in the fourth block: the record fails, its queued draws are
+        # cancelled or done, none left to run before the next record's work
+        pool.futures.clear()
+        p = ResonatorParams.isotropic(omega_n=WN, eps=0.05)
+        w = np.full(1600, 0.01)
+        w[1000] = math.nan
+        with pytest.raises(ValueError, match="omega_z"):
+            simulate_record(
+                p,
+                dt=1.0 / 32.0,
+                omega_z=w,
+                state0=(0.0, -1.0, 0.0, 0.0),
+                noise=cfg,
+                rng=np.random.default_rng(1),
+                drive=Drive.forced_y(omega=WN, f=0.05 * WN),
+                block=320,
+                worker=pool,
+            )
+        assert pool.futures and all(f.done() for f in pool.futures)
+    finally:
+        pool.shutdown()
+    with pytest.raises(ValueError, match="^worker:"):
+        _record(cfg, worker=object())
+
+
 def test_a_worker_changes_where_the_draws_are_made_not_the_record() -> None:
     # Every source on, a varying rate, temperature segments and blocks that are not whole
     # chunks of the last one: drawing the normals on a worker thread gives the record
@@ -591,6 +646,10 @@ def test_each_source_draws_from_its_own_stream() -> None:
     both = _record(_all_sources(adc=Quantizer()))
     no_pickoff = _record(_all_sources(pickoff=PickoffNoise(), adc=Quantizer()))
     assert np.array_equal(both.state, no_pickoff.state)
+    # ... and without thermal noise the drive realization and the block partition (so
+    # every rounding of the drive force) are as they were
+    no_thermal = _record(_all_sources(thermal=False, adc=Quantizer()))
+    assert np.array_equal(both.force, no_thermal.force)
     assert np.array_equal(no_pickoff.measured, no_pickoff.state)
     quiet = NoiseConfig(pickoff=PickoffNoise(position_density=1e-4, velocity_density=1e-3))
     pickoff_only = _record(quiet)

@@ -17,7 +17,6 @@ import os
 import subprocess
 import sys
 from collections.abc import Sequence
-from concurrent.futures import Executor
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -30,6 +29,7 @@ from vibrogyro_ros.cli.common import CliError, print_json
 from vibrogyro_ros.core import limits as lim
 from vibrogyro_ros.core.allan import noise_terms, overlapping_adev
 from vibrogyro_ros.core.estimators import Estimates, Flag
+from vibrogyro_ros.core.gaussian import NoiseWorker
 from vibrogyro_ros.core.noise import (
     DriveNoise,
     ForcedExperiment,
@@ -322,7 +322,7 @@ def forced_report(
     noise: NoiseConfig,
     rng: np.random.Generator,
     *,
-    worker: Executor | None = None,
+    worker: NoiseWorker | None = None,
 ) -> dict[str, Any]:
     """Run the forced record and compare its Allan deviation with the limits."""
     est = run_forced(exp, noise, rng, worker=worker)
@@ -367,7 +367,7 @@ def free_report(
     noise: NoiseConfig,
     rng: np.random.Generator,
     *,
-    worker: Executor | None = None,
+    worker: NoiseWorker | None = None,
 ) -> dict[str, Any]:
     """A free-oscillation record of the same device: per-output scatter vs the CRB."""
     q = exp.quality

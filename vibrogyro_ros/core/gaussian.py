@@ -39,9 +39,10 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
-from concurrent.futures import Executor, Future
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from functools import lru_cache
+from typing import ParamSpec, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -166,6 +167,42 @@ def _box_muller(rng: np.random.Generator, buf: FloatArray, r2: NDArray[np.float3
     buf[0::2] = trig
 
 
+_P = ParamSpec("_P")
+_T = TypeVar("_T")
+
+
+class NoiseWorker:
+    """The one thread on which :class:`NormalStream` draws (and a record's noise tasks) run.
+
+    One thread, so that its tasks run one at a time in the order submitted: what keeps a
+    stream's chunks in its Generator's order. (A pool of several threads drew chunks of one
+    Generator at once, out of order; a process pool pickled the Generator and drew the same
+    chunk twice. Neither is accepted.) :func:`~vibrogyro_ros.core.noise.noise_worker` makes
+    one and shuts it down.
+    """
+
+    def __init__(self) -> None:
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="vibrogyro-noise")
+
+    def submit(self, fn: Callable[_P, _T], /, *args: _P.args, **kwargs: _P.kwargs) -> Future[_T]:
+        """Run ``fn(*args, **kwargs)`` after the tasks submitted before it."""
+        return self._pool.submit(fn, *args, **kwargs)
+
+    def shutdown(self) -> None:
+        """Cancel the tasks not started, wait for the one running, end the thread."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+def check_worker(worker: object) -> NoiseWorker | None:
+    """``worker`` as a :class:`NoiseWorker` or ``None``; ``ValueError`` naming it otherwise."""
+    if worker is not None and not isinstance(worker, NoiseWorker):
+        raise ValueError(
+            f"worker: must be a NoiseWorker (one thread, tasks in order) or None, got "
+            f"{type(worker).__name__}"
+        )
+    return worker
+
+
 class NormalStream:
     """N(0, 1) draws of one Generator, made :data:`STREAM_CHUNK` at a time, handed out in order.
 
@@ -174,8 +211,8 @@ class NormalStream:
     a consumer's results do not depend on how it splits its work. The Generator is the
     stream's own: drawing from it elsewhere would take words the buffer has not handed out.
 
-    With a ``worker`` (an executor of one thread, which may serve several streams), the
-    next ``ahead`` chunks are drawn there while the consumer uses the current one. The
+    With a ``worker`` (a :class:`NoiseWorker`, which may serve several streams), the next
+    ``ahead`` chunks are drawn there while the consumer uses the current one. The
     draws are the same values: each chunk is the Generator's next, in the order of
     submission, so only *where* they are computed changes, never what they are. numpy
     releases the GIL in its random and element-wise kernels, so on a second core the
@@ -194,7 +231,7 @@ class NormalStream:
         rng: np.random.Generator,
         *,
         chunk: int = STREAM_CHUNK,
-        worker: Executor | None = None,
+        worker: NoiseWorker | None = None,
         ahead: int = 1,
         total: int | None = None,
     ) -> None:
@@ -210,7 +247,8 @@ class NormalStream:
             raise ValueError(f"total: must be an int >= 0 or None, got {total!r}")
         self.rng = rng
         self._chunk = chunk
-        self._worker = worker
+        self._worker = check_worker(worker)
+        self._closed = False
         self._ahead = ahead
         self._total = total
         self._drawn = 0  # draws made or handed to the worker so far
@@ -220,6 +258,8 @@ class NormalStream:
 
     def normal(self, shape: int | tuple[int, ...], *, out: FloatArray | None = None) -> FloatArray:
         """The stream's next draws, as an array of ``shape`` (or in ``out``), float64."""
+        if self._closed:
+            raise ValueError("stream: closed (its Generator's next words are spent)")
         dims = _request(shape, out, even=False)
         need = math.prod(dims)
         if need and self._pos == self._buf.shape[0]:
@@ -264,6 +304,21 @@ class NormalStream:
         if self._worker is not None and not self._pending and self._drawn == 0 and self._total != 0:
             size = self._take(first)
             self._pending.append(self._worker.submit(standard_normal, self.rng, size))
+
+    def close(self) -> None:
+        """End the stream: cancel the draws queued on the worker, wait for one running.
+
+        Nothing of it is left on the worker afterwards (for a consumer that stops early, on
+        an error say). Drawing from it afterwards is refused: a chunk drawn and dropped
+        would leave a gap in the sequence.
+        """
+        self._closed = True
+        for fut in self._pending:
+            fut.cancel()
+        for fut in self._pending:
+            if not fut.cancelled():
+                fut.exception()  # waits; its error, if any, no longer concerns anyone
+        self._pending.clear()
 
     def _refill(self) -> None:
         """The next chunk as the buffer (drawn here, or the worker's oldest pending one)."""

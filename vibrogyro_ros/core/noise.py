@@ -46,7 +46,7 @@ import os
 import time
 from collections import deque
 from collections.abc import Iterator, Sequence
-from concurrent.futures import Executor, Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, replace
 from functools import lru_cache
@@ -64,9 +64,11 @@ from vibrogyro_ros.core.estimators import (
 )
 from vibrogyro_ros.core.gaussian import (
     STREAM_CHUNK,
+    NoiseWorker,
     NormalSource,
     NormalStream,
     check_source,
+    check_worker,
     draw_normal,
     standard_normal,
 )
@@ -710,27 +712,31 @@ class NoiseStreams:
         seed: int | Sequence[int],
         *,
         chunk: int = STREAM_CHUNK,
-        worker: Executor | None = None,
-        total: int | None = None,
+        worker: NoiseWorker | None = None,
+        thermal_total: int | None = None,
+        pickoff_total: int | None = None,
     ) -> NoiseStreams:
         """The streams of ``SeedSequence(seed)``'s three children.
 
-        ``total``: the draws each normal stream will be asked for, where known
-        (:class:`NormalStream`).
+        ``thermal_total``, ``pickoff_total``: the draws each normal stream will be asked
+        for, where known (:class:`NormalStream`). ``worker`` draws the thermal chunks ahead;
+        the pick-off stream has none of its own: it is drawn in whichever thread measures
+        (a pick-off task on the worker waiting for a chunk queued behind itself on the one
+        thread would never end).
         """
         thermal, pickoff, drive = (
             np.random.default_rng(child) for child in np.random.SeedSequence(seed).spawn(3)
         )
         return cls(
-            thermal=NormalStream(thermal, chunk=chunk, worker=worker, total=total),
-            pickoff=NormalStream(pickoff, chunk=chunk, total=total),
+            thermal=NormalStream(thermal, chunk=chunk, worker=worker, total=thermal_total),
+            pickoff=NormalStream(pickoff, chunk=chunk, total=pickoff_total),
             drive=drive,
         )
 
 
 @contextmanager
-def noise_worker(enabled: bool | None = None) -> Iterator[Executor | None]:
-    """A one-thread executor for :class:`NormalStream` draws, shut down on exit.
+def noise_worker(enabled: bool | None = None) -> Iterator[NoiseWorker | None]:
+    """A :class:`NoiseWorker` for a record's draws, shut down on exit.
 
     ``enabled=None`` takes one where this process may run on two or more CPUs (on one it
     would only add thread switches); ``False`` gives ``None``, drawing in the caller's
@@ -742,11 +748,11 @@ def noise_worker(enabled: bool | None = None) -> Iterator[Executor | None]:
     if not enabled:
         yield None
         return
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="vibrogyro-normals")
+    pool = NoiseWorker()
     try:
         yield pool
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        pool.shutdown()
 
 
 def available_cpus() -> int:
@@ -793,7 +799,7 @@ def simulate_record(
     drive: Drive | None = None,
     omega_z0: float | None = None,
     block: int = 1 << 18,
-    worker: Executor | None = None,
+    worker: NoiseWorker | None = None,
 ) -> NoisyRecord:
     """Simulate ``len(omega_z)`` samples after ``state0`` with every configured error source.
 
@@ -820,43 +826,48 @@ def simulate_record(
     block
         Samples per propagator step (a multiple of the drive hold when drive noise is on).
     worker
-        An executor of one thread (:func:`noise_worker`) that draws the thermal normals a
+        A :class:`NoiseWorker` (:func:`noise_worker`) that draws the thermal normals a
         block ahead and adds each block's pick-off noise a block behind, while this thread
-        integrates (and applies the ADC): the same record, sooner on a second core.
+        integrates (and applies the ADC): the same record, sooner on a second core. Nothing
+        of the record is left on it when this returns or raises.
     """
     _check_generator(rng)
+    check_worker(worker)
     step = _check_dt(dt)
     w = np.asarray(omega_z, dtype=np.float64).reshape(-1)
     n = int(w.shape[0])
     if block < 1:
         raise ValueError(f"block: must be >= 1, got {block!r}")
     p = noise.params_at_temperature(params)
-    first = float(w[0]) if n else 0.0
-    w0 = first if omega_z0 is None else float(omega_z0)
+    w0 = (float(w[0]) if n else 0.0) if omega_z0 is None else float(omega_z0)
     noisy_drive = drive is not None and not drive.is_zero and not noise.drive.is_zero
     ramp = noise.temperature_ramp != 0.0
     # Blocks start on a drive hold and on a temperature hold, so both stay on the global
     # sample grid whatever the block size.
     unit = math.lcm(noise.drive.hold if noisy_drive else 1, noise.temperature_hold if ramp else 1)
     per = max(1, block // unit) * unit
-    # A block's requests are whole chunks (views, no copies), and each stream draws the
-    # four a sample it is asked for, no more (none left running on the worker afterwards).
+    # The first block is an eighth of the others (on the unit), whatever the sources, so
+    # that the partition, and with it every rounding, is the same with a source on or off:
+    # with a worker, this thread then waits for the first block's draws alone.
+    first_block = max(unit, per // 8 // unit * unit)
+    thermal_on = noise.thermal_noise is not None and (p.c_xx > 0.0 or p.c_yy > 0.0)
+    noisy_channels = int(np.count_nonzero(noise.pickoff.densities > 0.0))
+    # A block's requests are whole chunks (views, no copies), and each stream draws what
+    # it will be asked for, no more.
     streams = NoiseStreams.from_seed(
-        rng.bit_generator.random_raw(4).tolist(), chunk=4 * per, worker=worker, total=4 * n
+        rng.bit_generator.random_raw(4).tolist(),
+        chunk=4 * per,
+        worker=worker,
+        thermal_total=4 * n if thermal_on else 0,
+        pickoff_total=noisy_channels * n,
     )
-    # The worker begins at once on the first block's thermal draws, and that block is an
-    # eighth of the others (on the unit): the caller's thread waits for its draws alone.
-    first = per
-    if noise.thermal_noise is not None and (p.c_xx > 0.0 or p.c_yy > 0.0):
-        first = max(unit, per // 8 // unit * unit)
-        streams.thermal.start(first=4 * min(first, max(n, 1)))
     # With a worker, a block's pick-off noise is added there while the next block
     # integrates here, and its ADC is applied here after that, which evens the two
     # threads' loads (the bench's ratio, A/B/C in one process: 0.47-0.50 with the whole
     # reading here, 0.50-0.53 with all of it there, 0.53-0.55 so). The tasks run in order
     # on its one thread, so the pick-off stream is drawn in the samples' order, as without.
     analog = replace(noise, adc=Quantizer())
-    read_there = worker is not None and not noise.pickoff.is_zero
+    read_there = worker is not None and noisy_channels > 0
     prop = Propagator(
         p,
         dt=step,
@@ -866,76 +877,91 @@ def simulate_record(
         thermal=noise.thermal_noise,
         rng=streams.thermal,
     )
+    if thermal_on:
+        # the worker begins at once on the first block's thermal draws
+        streams.thermal.start(first=4 * min(first_block, max(n, 1)))
     parts_t, parts_s, parts_f, parts_w, parts_p = [], [], [], [], []
     parts_m: list[FloatArray] = []
     reading: deque[tuple[int, Future[FloatArray]]] = deque()
     k = 0
-    while k < n:
-        kk = min(per if k else first, n - k)
-        held = None
-        hold = noise.drive.hold
-        if noisy_drive:
-            # Drive errors: one draw per hold, held over its samples (hold = 1: white up to
-            # Nyquist), applied as an input of the linear system. The block starts on a hold.
-            n_h = -(-kk // hold)
-            alpha, beta = drive_perturbations(noise.drive, n_holds=n_h, dt=step, rng=streams.drive)
-            held = drive_gains(alpha, beta)
-        if not ramp:
-            blocks = [prop.step(w[k : k + kk], drive_error=held, drive_error_hold=hold)]
-        else:
-            thold = noise.temperature_hold
-            blocks = []
-            for lo in range(k, k + kk, thold):
-                hi = min(lo + thold, k + kk)
-                # The temperature of the segment's middle sets ωn, ε and k_B T.
-                temp = noise.temperature_at(0.5 * (lo + hi + 1) * step)
-                seg_p = noise.temperature_model.params_at(params, temperature=temp)
-                seg_th = noise.thermal_noise
-                if seg_th is not None:
-                    seg_th = ThermalNoise(temperature=temp, mass=noise.mass)
-                # A new propagator per segment continues the previous one exactly (state,
-                # time, Ωz, φ); only the resonator's parameters change.
-                prop = Propagator(
-                    seg_p,
-                    dt=step,
-                    state0=prop.state,
-                    t0=prop.t,
-                    omega_z0=prop.omega_z,
-                    phi0=prop.phi,
-                    drive=drive,
-                    thermal=seg_th,
-                    rng=streams.thermal,
+    try:
+        while k < n:
+            kk = min(per if k else first_block, n - k)
+            held = None
+            hold = noise.drive.hold
+            if noisy_drive:
+                # Drive errors: one draw per hold, held over its samples (hold = 1: white
+                # up to Nyquist), applied as an input of the linear system. The block
+                # starts on a hold.
+                n_h = -(-kk // hold)
+                alpha, beta = drive_perturbations(
+                    noise.drive, n_holds=n_h, dt=step, rng=streams.drive
                 )
-                # A segment need not start on a drive hold: its holds, and the offset into
-                # the first (the block starts on one).
-                first, offset = divmod(lo - k, hold)
-                seg_gain = None if held is None else held[first : (hi - k - 1) // hold + 1]
-                blocks.append(
-                    prop.step(
-                        w[lo:hi],
-                        drive_error=seg_gain,
-                        drive_error_hold=hold,
-                        drive_error_offset=offset,
-                    )
-                )
-        for blk in blocks:
-            parts_t.append(blk.t)
-            parts_s.append(blk.state)
-            if read_there:
-                assert worker is not None
-                fut = worker.submit(measure, blk.state, analog, dt=step, rng=streams.pickoff)
-                reading.append((len(parts_m), fut))
-                parts_m.append(blk.state)  # (a place-holder until read)
+                held = drive_gains(alpha, beta)
+            if not ramp:
+                blocks = [prop.step(w[k : k + kk], drive_error=held, drive_error_hold=hold)]
             else:
-                parts_m.append(measure(blk.state, noise, dt=step, rng=streams.pickoff))
-            parts_f.append(blk.force)
-            parts_w.append(blk.omega_z)
-            parts_p.append(blk.phi)
-        k += kk
-        # The ADC of the blocks the worker has read before this one (of all, at the end).
-        while len(reading) > 1 or (reading and k >= n):
-            i, fut = reading.popleft()
-            parts_m[i] = quantize(fut.result(), noise.adc, in_place=True)
+                thold = noise.temperature_hold
+                blocks = []
+                for lo in range(k, k + kk, thold):
+                    hi = min(lo + thold, k + kk)
+                    # The temperature of the segment's middle sets ωn, ε and k_B T.
+                    temp = noise.temperature_at(0.5 * (lo + hi + 1) * step)
+                    seg_p = noise.temperature_model.params_at(params, temperature=temp)
+                    seg_th = noise.thermal_noise
+                    if seg_th is not None:
+                        seg_th = ThermalNoise(temperature=temp, mass=noise.mass)
+                    # A new propagator per segment continues the previous one exactly
+                    # (state, time, Ωz, φ); only the resonator's parameters change.
+                    prop = Propagator(
+                        seg_p,
+                        dt=step,
+                        state0=prop.state,
+                        t0=prop.t,
+                        omega_z0=prop.omega_z,
+                        phi0=prop.phi,
+                        drive=drive,
+                        thermal=seg_th,
+                        rng=streams.thermal,
+                    )
+                    # A segment need not start on a drive hold: its holds, and the offset
+                    # into the first (the block starts on one).
+                    first_hold, offset = divmod(lo - k, hold)
+                    seg_gain = None if held is None else held[first_hold : (hi - k - 1) // hold + 1]
+                    blocks.append(
+                        prop.step(
+                            w[lo:hi],
+                            drive_error=seg_gain,
+                            drive_error_hold=hold,
+                            drive_error_offset=offset,
+                        )
+                    )
+            for blk in blocks:
+                parts_t.append(blk.t)
+                parts_s.append(blk.state)
+                if read_there:
+                    assert worker is not None
+                    fut = worker.submit(measure, blk.state, analog, dt=step, rng=streams.pickoff)
+                    reading.append((len(parts_m), fut))
+                    parts_m.append(blk.state)  # (a place-holder until read)
+                else:
+                    parts_m.append(measure(blk.state, noise, dt=step, rng=streams.pickoff))
+                parts_f.append(blk.force)
+                parts_w.append(blk.omega_z)
+                parts_p.append(blk.phi)
+            k += kk
+            # The ADC of the blocks the worker has read before this one (of all, at the end).
+            while len(reading) > 1 or (reading and k >= n):
+                i, fut = reading.popleft()
+                parts_m[i] = quantize(fut.result(), noise.adc, in_place=True)
+    finally:
+        # On an error (a bad rate sample, say) nothing of this record stays on the worker.
+        streams.thermal.close()
+        for _, fut in reading:
+            fut.cancel()
+        for _, fut in reading:
+            if not fut.cancelled():
+                fut.exception()
     if n:
         t = np.concatenate(parts_t)
         state = np.concatenate(parts_s)
@@ -1089,7 +1115,7 @@ def run_forced(
     noise: NoiseConfig,
     rng: np.random.Generator,
     *,
-    worker: Executor | None = None,
+    worker: NoiseWorker | None = None,
 ) -> Estimates:
     """Simulate ``exp`` with ``noise`` and return the forced estimator's outputs.
 
@@ -1225,7 +1251,7 @@ def run_free(
     noise: NoiseConfig,
     rng: np.random.Generator,
     *,
-    worker: Executor | None = None,
+    worker: NoiseWorker | None = None,
 ) -> Estimates:
     """Simulate ``exp`` with ``noise`` and return the free estimator's outputs.
 
