@@ -206,6 +206,33 @@ def test_a_stream_told_its_total_draws_no_more_and_the_same(sizes, chunk, thread
     assert np.array_equal(served, standard_normal(np.random.default_rng(5), 8))
 
 
+@settings(max_examples=30, deadline=None)
+@given(
+    rows=st.lists(st.integers(min_value=1, max_value=80), min_size=1, max_size=15),
+    chunk_rows=st.sampled_from([1, 3, 16]),
+    threaded=st.booleans(),
+)
+def test_a_scaled_stream_is_the_scaled_draw_in_rows(rows, chunk_rows, threaded):
+    # pair_scale folded into the radius: asked in rows of four, the stream is the single
+    # scaled draw, the first pair of each row at s0 and the second at s1.
+    scale = (2.0, 0.25)
+    total = 4 * sum(rows)
+    with _worker() as pool:
+        stream = NormalStream(
+            np.random.default_rng(31),
+            chunk=4 * chunk_rows,
+            worker=pool if threaded else None,
+            total=total,
+            pair_scale=scale,
+        )
+        stream.start(first=4)
+        parts = [stream.normal((r, 4)) for r in rows]
+    whole = standard_normal(np.random.default_rng(31), (total // 4, 4), pair_scale=scale)
+    assert np.array_equal(np.concatenate(parts), whole)
+    unit = standard_normal(np.random.default_rng(31), (total // 4, 4))
+    np.testing.assert_allclose(whole, unit * np.array([2.0, 2.0, 0.25, 0.25]), rtol=1e-6)
+
+
 def test_a_stream_hands_out_views_once():
     # Requests within a chunk are views of it, never of the same values twice: a consumer
     # may scale its draws in place without touching the next ones.
@@ -245,6 +272,12 @@ def test_a_stream_fills_shapes_and_out_and_refuses_bad_input():
     for first in (0, 3, 2.0, True):
         with pytest.raises(ValueError, match="^first:"):
             stream.start(first=first)
+    with pytest.raises(ValueError, match="^chunk:"):
+        NormalStream(np.random.default_rng(1), chunk=6, pair_scale=(1.0, 2.0))
+    with pytest.raises(ValueError, match="^pair_scale:"):
+        NormalStream(np.random.default_rng(1), chunk=8, pair_scale=(1.0, -2.0))
+    with pytest.raises(ValueError, match="^first:"):
+        NormalStream(np.random.default_rng(1), chunk=8, pair_scale=(1.0, 2.0)).start(first=6)
     with pytest.raises(ValueError, match="^shape:"):
         stream.normal((-1, 4))
     with pytest.raises(ValueError, match="^out:"):

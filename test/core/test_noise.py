@@ -630,14 +630,17 @@ def test_a_worker_changes_where_the_draws_are_made_not_the_record() -> None:
     # Every source on, a varying rate, temperature segments and blocks that are not whole
     # chunks of the last one: drawing the normals on a worker thread gives the record
     # bit for bit.
-    cfg = _all_sources()
-    here = _record(cfg)
-    with noise_worker(True) as pool:
-        assert pool is not None
-        there = _record(cfg, worker=pool)
-    for name in ("t", "state", "measured", "force", "omega_z", "phi"):
-        assert np.array_equal(getattr(here, name), getattr(there, name)), name
-    assert not np.array_equal(here.measured, here.state)  # the noise is really on
+    # Both ways of reading: the pick-off σ folded into the draws (x like y, ẋ like ẏ), and
+    # measure() for per-axis densities.
+    per_axis = PickoffNoise(position_density=1e-4, velocity_density=1e-3, y_position_density=3e-4)
+    for cfg in (_all_sources(), _all_sources(pickoff=per_axis)):
+        here = _record(cfg)
+        with noise_worker(True) as pool:
+            assert pool is not None
+            there = _record(cfg, worker=pool)
+        for name in ("t", "state", "measured", "force", "omega_z", "phi"):
+            assert np.array_equal(getattr(here, name), getattr(there, name)), name
+        assert not np.array_equal(here.measured, here.state)  # the noise is really on
 
 
 def test_each_source_draws_from_its_own_stream() -> None:

@@ -221,6 +221,11 @@ class NormalStream:
     A request that fits in the current chunk is handed out as a view of it (never handed
     out twice, so the consumer may work on it in place); others are copied.
 
+    With ``pair_scale`` (as in :func:`standard_normal`) the draws are N(0, s²), folded into
+    the Box–Muller radius at no cost: draw ``i`` of the stream (counted from its start)
+    has ``s`` = ``pair_scale[(i // 2) mod p]``, so a consumer that asks in rows of ``2p``
+    gets the same scales in the same columns; chunk sizes are then multiples of ``2p``.
+
     ``total``, when the consumer knows how many draws it will ask for in all: the worker
     draws no further ahead than that, and the last chunk is cut to it (even-sized), so
     nothing is drawn in vain (draws beyond it are still served, made on demand).
@@ -234,6 +239,7 @@ class NormalStream:
         worker: NoiseWorker | None = None,
         ahead: int = 1,
         total: int | None = None,
+        pair_scale: Sequence[float] | None = None,
     ) -> None:
         if not isinstance(rng, np.random.Generator):
             raise ValueError(f"rng: must be a numpy.random.Generator, got {type(rng).__name__}")
@@ -245,6 +251,12 @@ class NormalStream:
             isinstance(total, bool) or not isinstance(total, int) or total < 0
         ):
             raise ValueError(f"total: must be an int >= 0 or None, got {total!r}")
+        self._scale = None if pair_scale is None else tuple(float(f) for f in pair_scale)
+        self._quantum = 2 if self._scale is None else 2 * len(self._scale)
+        if self._scale is not None:
+            _radius_factors(self._scale, self._quantum)  # checks the factors by name
+        if chunk % self._quantum:
+            raise ValueError(f"chunk: must be a multiple of 2 x len(pair_scale), got {chunk!r}")
         self.rng = rng
         self._chunk = chunk
         self._worker = check_worker(worker)
@@ -276,9 +288,9 @@ class NormalStream:
                 # The buffer is spent (it ends on a pair): without a worker, a long
                 # request's even part comes straight from the Generator, which continues
                 # the same sequence (with one, the next draws are already in its chunks).
-                direct = (need - done) // 2 * 2
+                direct = (need - done) // self._quantum * self._quantum
                 if self._worker is None and direct >= self._chunk:
-                    standard_normal(self.rng, direct, out=flat[done : done + direct])
+                    self._draw(direct, out=flat[done : done + direct])
                     self._drawn += direct
                     done += direct
                     continue
@@ -298,12 +310,17 @@ class NormalStream:
         (the wait for it shorter still). The values are the same.
         """
         if first is not None and (
-            isinstance(first, bool) or not isinstance(first, int) or first < 2 or first % 2
+            isinstance(first, bool)
+            or not isinstance(first, int)
+            or first < 2
+            or first % self._quantum
         ):
-            raise ValueError(f"first: must be an even int >= 2, got {first!r}")
+            raise ValueError(
+                f"first: must be a positive multiple of {self._quantum} (even), got {first!r}"
+            )
         if self._worker is not None and not self._pending and self._drawn == 0 and self._total != 0:
             size = self._take(first)
-            self._pending.append(self._worker.submit(standard_normal, self.rng, size))
+            self._pending.append(self._worker.submit(self._draw, size))
 
     def close(self) -> None:
         """End the stream: cancel the draws queued on the worker, wait for one running.
@@ -323,12 +340,16 @@ class NormalStream:
     def _refill(self) -> None:
         """The next chunk as the buffer (drawn here, or the worker's oldest pending one)."""
         if self._worker is None or not (self._pending or self._within_total()):
-            self._buf = standard_normal(self.rng, self._take())
+            self._buf = self._draw(self._take())
         else:
             while len(self._pending) <= self._ahead and self._within_total():
-                self._pending.append(self._worker.submit(standard_normal, self.rng, self._take()))
+                self._pending.append(self._worker.submit(self._draw, self._take()))
             self._buf = self._pending.popleft().result()
         self._pos = 0
+
+    def _draw(self, size: int, *, out: FloatArray | None = None) -> FloatArray:
+        """The Generator's next ``size`` draws (a multiple of the quantum), scaled."""
+        return standard_normal(self.rng, size, out=out, pair_scale=self._scale)
 
     def _within_total(self) -> bool:
         return self._total is None or self._drawn < self._total
@@ -338,7 +359,7 @@ class NormalStream:
         size = self._chunk if size is None else size
         if self._total is not None and self._drawn < self._total:
             left = self._total - self._drawn
-            size = min(size, left + left % 2)
+            size = min(size, -(-left // self._quantum) * self._quantum)
         self._drawn += size
         return size
 

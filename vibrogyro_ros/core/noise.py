@@ -44,9 +44,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections import deque
 from collections.abc import Iterator, Sequence
-from concurrent.futures import Future
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, replace
 from functools import lru_cache
@@ -715,21 +713,23 @@ class NoiseStreams:
         worker: NoiseWorker | None = None,
         thermal_total: int | None = None,
         pickoff_total: int | None = None,
+        pickoff_scale: tuple[float, float] | None = None,
     ) -> NoiseStreams:
         """The streams of ``SeedSequence(seed)``'s three children.
 
-        ``thermal_total``, ``pickoff_total``: the draws each normal stream will be asked
-        for, where known (:class:`NormalStream`). ``worker`` draws the thermal chunks ahead;
-        the pick-off stream has none of its own: it is drawn in whichever thread measures
-        (a pick-off task on the worker waiting for a chunk queued behind itself on the one
-        thread would never end).
+        ``worker`` draws both normal streams' chunks ahead; ``thermal_total``,
+        ``pickoff_total``: the draws each will be asked for, where known; ``pickoff_scale``
+        (σ of x and y, σ of ẋ and ẏ) makes the pick-off draws N(0, σ²) for rows of four
+        (:class:`NormalStream`'s ``pair_scale``).
         """
         thermal, pickoff, drive = (
             np.random.default_rng(child) for child in np.random.SeedSequence(seed).spawn(3)
         )
         return cls(
             thermal=NormalStream(thermal, chunk=chunk, worker=worker, total=thermal_total),
-            pickoff=NormalStream(pickoff, chunk=chunk, total=pickoff_total),
+            pickoff=NormalStream(
+                pickoff, chunk=chunk, worker=worker, total=pickoff_total, pair_scale=pickoff_scale
+            ),
             drive=drive,
         )
 
@@ -826,10 +826,10 @@ def simulate_record(
     block
         Samples per propagator step (a multiple of the drive hold when drive noise is on).
     worker
-        A :class:`NoiseWorker` (:func:`noise_worker`) that draws the thermal normals a
-        block ahead and adds each block's pick-off noise a block behind, while this thread
-        integrates (and applies the ADC): the same record, sooner on a second core. Nothing
-        of the record is left on it when this returns or raises.
+        A :class:`NoiseWorker` (:func:`noise_worker`) that draws the thermal and pick-off
+        normals a block ahead while this thread integrates, adds the pick-offs and applies
+        the ADC: the same record, sooner on a second core. Nothing of the record is left on
+        it when this returns or raises.
     """
     _check_generator(rng)
     check_worker(worker)
@@ -851,7 +851,12 @@ def simulate_record(
     # with a worker, this thread then waits for the first block's draws alone.
     first_block = max(unit, per // 8 // unit * unit)
     thermal_on = noise.thermal_noise is not None and (p.c_xx > 0.0 or p.c_yy > 0.0)
-    noisy_channels = int(np.count_nonzero(noise.pickoff.densities > 0.0))
+    sig = noise.pickoff.sigmas(dt=step)
+    noisy_channels = int(np.count_nonzero(sig > 0.0))
+    # All four pick-offs, x like y and ẋ like ẏ (the usual case): their σ rides in the
+    # Box–Muller radius (on the worker, if any), and a block's reading here is one sum and
+    # the ADC. Otherwise measure() scales the draws itself.
+    folded = noisy_channels == 4 and sig[0] == sig[1] and sig[2] == sig[3]
     # A block's requests are whole chunks (views, no copies), and each stream draws what
     # it will be asked for, no more.
     streams = NoiseStreams.from_seed(
@@ -860,14 +865,8 @@ def simulate_record(
         worker=worker,
         thermal_total=4 * n if thermal_on else 0,
         pickoff_total=noisy_channels * n,
+        pickoff_scale=(float(sig[0]), float(sig[2])) if folded else None,
     )
-    # With a worker, a block's pick-off noise is added there while the next block
-    # integrates here, and its ADC is applied here after that, which evens the two
-    # threads' loads (the bench's ratio, A/B/C in one process: 0.47-0.50 with the whole
-    # reading here, 0.50-0.53 with all of it there, 0.53-0.55 so). The tasks run in order
-    # on its one thread, so the pick-off stream is drawn in the samples' order, as without.
-    analog = replace(noise, adc=Quantizer())
-    read_there = worker is not None and noisy_channels > 0
     prop = Propagator(
         p,
         dt=step,
@@ -877,12 +876,14 @@ def simulate_record(
         thermal=noise.thermal_noise,
         rng=streams.thermal,
     )
+    # The worker begins at once on the first block's draws, in the order they are needed.
+    first_draws = 4 * min(first_block, max(n, 1))
     if thermal_on:
-        # the worker begins at once on the first block's thermal draws
-        streams.thermal.start(first=4 * min(first_block, max(n, 1)))
+        streams.thermal.start(first=first_draws)
+    if folded:
+        streams.pickoff.start(first=first_draws)
     parts_t, parts_s, parts_f, parts_w, parts_p = [], [], [], [], []
     parts_m: list[FloatArray] = []
-    reading: deque[tuple[int, Future[FloatArray]]] = deque()
     k = 0
     try:
         while k < n:
@@ -939,29 +940,19 @@ def simulate_record(
             for blk in blocks:
                 parts_t.append(blk.t)
                 parts_s.append(blk.state)
-                if read_there:
-                    assert worker is not None
-                    fut = worker.submit(measure, blk.state, analog, dt=step, rng=streams.pickoff)
-                    reading.append((len(parts_m), fut))
-                    parts_m.append(blk.state)  # (a place-holder until read)
+                if folded:
+                    read = np.add(blk.state, streams.pickoff.normal(blk.state.shape))
+                    parts_m.append(quantize(read, noise.adc, in_place=True))
                 else:
                     parts_m.append(measure(blk.state, noise, dt=step, rng=streams.pickoff))
                 parts_f.append(blk.force)
                 parts_w.append(blk.omega_z)
                 parts_p.append(blk.phi)
             k += kk
-            # The ADC of the blocks the worker has read before this one (of all, at the end).
-            while len(reading) > 1 or (reading and k >= n):
-                i, fut = reading.popleft()
-                parts_m[i] = quantize(fut.result(), noise.adc, in_place=True)
     finally:
         # On an error (a bad rate sample, say) nothing of this record stays on the worker.
         streams.thermal.close()
-        for _, fut in reading:
-            fut.cancel()
-        for _, fut in reading:
-            if not fut.cancelled():
-                fut.exception()
+        streams.pickoff.close()
     if n:
         t = np.concatenate(parts_t)
         state = np.concatenate(parts_s)
