@@ -21,6 +21,7 @@ from scipy.integrate import solve_ivp
 
 from vibrogyro_ros.core.allan import overlapping_adev
 from vibrogyro_ros.core.estimators import FreeEstimatorConfig, FreeOscillationEstimator
+from vibrogyro_ros.core.gaussian import NormalStream
 from vibrogyro_ros.core.limits import adev_white, allan_ratio, forced_crb_arw
 from vibrogyro_ros.core.noise import (
     DriveNoise,
@@ -680,6 +681,23 @@ def test_a_record_takes_four_words_of_the_callers_generator() -> None:
         ref = np.random.default_rng(8)
         ref.bit_generator.random_raw(4)
         assert rng.bit_generator.random_raw(2).tolist() == ref.bit_generator.random_raw(2).tolist()
+
+
+def test_a_scaled_stream_gives_pickoff_noise_of_its_own_sigma_only() -> None:
+    # A stream that carries σ in its draws is used as it is, for the σ it carries: the same
+    # values as scaling unit draws (to rounding); any other σ would be scaled twice, refused.
+    noise = PickoffNoise(position_density=1e-3, velocity_density=4e-2)
+    dt = 1e-3
+    sig = noise.sigmas(dt=dt)
+    state = np.random.default_rng(2).standard_normal((64, 4))
+    scaled = NormalStream(np.random.default_rng(12), chunk=64, pair_scale=(sig[0], sig[2]))
+    got = add_pickoff_noise(state, noise, dt=dt, rng=scaled, out=np.empty((64, 4)))
+    unit = NormalStream(np.random.default_rng(12), chunk=64)
+    want = add_pickoff_noise(state, noise, dt=dt, rng=unit)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-6 * float(sig.max()))
+    for other in (replace(noise, velocity_density=5e-2), replace(noise, y_position_density=0.0)):
+        with pytest.raises(ValueError, match="^rng: a stream scaled by"):
+            add_pickoff_noise(state, other, dt=dt, rng=scaled)
 
 
 def test_noise_worker_is_a_thread_where_there_are_cpus_and_ends_with_its_block() -> None:

@@ -301,6 +301,11 @@ class NormalStream:
             done += take
         return res
 
+    @property
+    def pair_scale(self) -> tuple[float, ...] | None:
+        """The factors folded into the draws (``None``: N(0, 1) draws)."""
+        return self._scale
+
     def start(self, *, first: int | None = None) -> None:
         """Have the worker begin on the first chunk now, before the first request.
 

@@ -66,7 +66,6 @@ from vibrogyro_ros.core.gaussian import (
     NormalSource,
     NormalStream,
     check_source,
-    check_worker,
     draw_normal,
     standard_normal,
 )
@@ -223,7 +222,9 @@ def add_pickoff_noise(
     """Measured state: ``state`` (N, 4) plus white pick-off noise of the given densities.
 
     Only the noisy channels draw random numbers (a channel at density 0 is copied exactly).
-    ``out`` (C-contiguous (N, 4) float64, not ``state``) receives the result.
+    ``out`` (C-contiguous (N, 4) float64, not ``state``) receives the result. A stream
+    whose draws carry a scale already (``pair_scale``) must carry these densities' σ
+    (x like y, ẋ like ẏ); its draws are then used as they are.
     """
     s = _as_states(state)
     check_source(rng)
@@ -231,9 +232,16 @@ def add_pickoff_noise(
     cols = [j for j in range(4) if sig[j] > 0.0]
     if out is not None and (out.shape != s.shape or not out.flags.c_contiguous):
         raise ValueError(f"out: must be a C-contiguous array of shape {s.shape}")
+    if isinstance(rng, NormalStream) and rng.pair_scale is not None and not _folds(rng, sig):
+        raise ValueError(
+            f"rng: a stream scaled by {rng.pair_scale} cannot give pick-off noise of σ "
+            f"{tuple(float(f) for f in sig)}"
+        )
     if len(cols) == 4 and s.shape[0]:
-        # All four channels: one draw, scaled and shifted in place (no scatter copy).
+        # All four channels: one draw, scaled, plus the state (no scatter copy).
         res = _scaled_draws(rng, s.shape, sig, out=out)
+        if out is not None and res is not out:
+            return np.add(res, s, out=out)
         res += s
         return res
     res = np.array(s, dtype=np.float64, copy=True) if out is None else out
@@ -253,13 +261,16 @@ def _scaled_draws(
     *,
     out: FloatArray | None = None,
 ) -> FloatArray:
-    """N(0, sig²) draws (N, 4), ``sig`` per column.
+    """N(0, sig²) draws (N, 4), ``sig`` per column, in ``out`` or (a stream's) its own array.
 
     With x, y (ẋ, ẏ) alike the scale rides in the Box–Muller radius (the pairs are (x, y)
-    and (ẋ, ẏ)) instead of a pass of its own.
+    and (ẋ, ẏ)) instead of a pass of its own: drawn so from a Generator, or already so in
+    a stream made with that ``pair_scale``.
     """
     if isinstance(rng, np.random.Generator) and sig[0] == sig[1] and sig[2] == sig[3]:
         return standard_normal(rng, shape, out=out, pair_scale=(float(sig[0]), float(sig[2])))
+    if isinstance(rng, NormalStream) and rng.pair_scale is not None:
+        return rng.normal(shape)  # (σ checked by the caller)
     factors = tuple(float(f) for f in sig)
     if out is not None and isinstance(rng, NormalStream) and shape[0] > 1:
         # A stream hands out a view of its chunk: scaled straight into ``out``, one pass
@@ -270,6 +281,16 @@ def _scaled_draws(
     res = draw_normal(rng, shape, out=out)
     _scale_columns(res, factors)
     return res
+
+
+def _folds(stream: NormalStream, sig: FloatArray) -> bool:
+    """Whether ``stream``'s draws carry the pick-off σ ``sig`` (all four, pairs alike)."""
+    return bool(
+        np.all(sig > 0.0)
+        and sig[0] == sig[1]
+        and sig[2] == sig[3]
+        and stream.pair_scale == (float(sig[0]), float(sig[2]))
+    )
 
 
 # --- ADC quantization ------------------------------------------------------------------------
@@ -694,10 +715,9 @@ class NoiseStreams:
     streams that do not overlap), so no source's draws depend on how many another took:
     switching a source on or off, or changing a block size, leaves the others' noise as it
     was (a paired comparison of one thermal realization with and without pick-off noise).
-    The thermal and pick-off normals come from :class:`NormalStream` buffers (the thermal
-    ones drawn on ``worker`` ahead of use when one is given, the pick-offs in whichever
-    thread measures; the same values either way); the drive errors, one pair per hold
-    interval, straight from their Generator.
+    The thermal and pick-off normals come from :class:`NormalStream` buffers (drawn on
+    ``worker`` ahead of use when one is given; the same values either way); the drive
+    errors, one pair per hold interval, straight from their Generator.
     """
 
     thermal: NormalStream
@@ -832,7 +852,6 @@ def simulate_record(
         it when this returns or raises.
     """
     _check_generator(rng)
-    check_worker(worker)
     step = _check_dt(dt)
     w = np.asarray(omega_z, dtype=np.float64).reshape(-1)
     n = int(w.shape[0])
@@ -855,7 +874,7 @@ def simulate_record(
     noisy_channels = int(np.count_nonzero(sig > 0.0))
     # All four pick-offs, x like y and ẋ like ẏ (the usual case): their σ rides in the
     # Box–Muller radius (on the worker, if any), and a block's reading here is one sum and
-    # the ADC. Otherwise measure() scales the draws itself.
+    # the ADC. Otherwise measure() scales the draws here.
     folded = noisy_channels == 4 and sig[0] == sig[1] and sig[2] == sig[3]
     # A block's requests are whole chunks (views, no copies), and each stream draws what
     # it will be asked for, no more.
@@ -940,11 +959,7 @@ def simulate_record(
             for blk in blocks:
                 parts_t.append(blk.t)
                 parts_s.append(blk.state)
-                if folded:
-                    read = np.add(blk.state, streams.pickoff.normal(blk.state.shape))
-                    parts_m.append(quantize(read, noise.adc, in_place=True))
-                else:
-                    parts_m.append(measure(blk.state, noise, dt=step, rng=streams.pickoff))
+                parts_m.append(measure(blk.state, noise, dt=step, rng=streams.pickoff))
                 parts_f.append(blk.force)
                 parts_w.append(blk.omega_z)
                 parts_p.append(blk.phi)

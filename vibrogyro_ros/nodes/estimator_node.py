@@ -49,6 +49,11 @@ _SHARED = {"mode", "omega_n", "h", "k_xy", "eps", "samples_per_period", "drive_o
 _SHARED |= {"drive_amplitude", "identify_omegas", "identify_periods"}
 
 #: Parameters of estimator_node: the resonator ones are the sim's (same names, one file).
+#: Batches held for ``wait_for_imu_subscribers`` at most (about 18 MB at the default 320
+#: samples a batch); then the estimator publishes without the readers it waited for.
+MAX_HELD_BATCHES = 1000
+
+
 ESTIMATOR_PARAMS: tuple[ParamSpec, ...] = (
     *(p for p in SIM_PARAMS if p.name in _SHARED),
     ParamSpec(
@@ -86,18 +91,13 @@ ESTIMATOR_PARAMS: tuple[ParamSpec, ...] = (
         name="wait_for_imu_subscribers",
         default=0,
         description="Hold the batches until imu has this many subscribers (vibrogyro run: its "
-        "monitor and recorder, so that neither misses the first estimates); at most 1000 "
-        "batches are held, then the estimates go out without them",
+        "monitor and recorder, so that neither misses the first estimates); at most "
+        f"{MAX_HELD_BATCHES} batches are held, then the estimates go out without them",
         lo=0,
         hi=1000,
         read_only=True,
     ),
 )
-
-
-#: Batches held for ``wait_for_imu_subscribers`` at most (about 18 MB at the default 320
-#: samples a batch); then the estimator publishes without the readers it waited for.
-MAX_HELD_BATCHES = 1000
 
 
 @dataclass(frozen=True, kw_only=True)
