@@ -1,7 +1,7 @@
 """launch_scripts/*.launch.py, checked statically (``launch`` is not installable here).
 
 Every launch file is parsed with :mod:`ast`: the nodes it starts must be the node set of
-its mode in :data:`vibrogyro_ros.nodes.MODE_NODES` (the description the standalone runner
+its mode in :data:`vibrogyro_ros.contract.MODE_NODES` (the description the standalone runner
 uses), every executable must be a console script of the package, every parameter (in the
 mode's YAML file and in inline dicts) must be declared by the node it goes to, and every
 remapped topic must be one the node really uses (read from the node's source).
@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from vibrogyro_ros.nodes import MODE_NODES, MODES, params_file_name
+from vibrogyro_ros import contract
+from vibrogyro_ros.contract import MODE_NODES, MODES, params_file_name
 from vibrogyro_ros.nodes.estimator_node import ESTIMATOR_PARAMS
 from vibrogyro_ros.nodes.profile_node import PROFILE_PARAMS
 from vibrogyro_ros.nodes.sim_node import ALL_PARAMS as SIM_PARAMS
@@ -41,8 +42,22 @@ def _console_scripts() -> dict[str, str]:
     raise AssertionError("no console_scripts in setup.py")
 
 
+def _topic_name(arg: ast.expr) -> str | None:
+    """A topic argument: a string literal or a contract topic's name (``ct.IMU.name``)."""
+    if isinstance(arg, ast.Constant):
+        return str(arg.value)
+    if (
+        isinstance(arg, ast.Attribute)
+        and arg.attr == "name"
+        and isinstance(arg.value, ast.Attribute)
+        and isinstance(getattr(contract, arg.value.attr, None), contract.Topic)
+    ):
+        return str(getattr(contract, arg.value.attr).name)
+    return None
+
+
 def _topics_of(executable: str) -> set[str]:
-    """Topic names a node module publishes or subscribes (string literals in its calls)."""
+    """Topic names a node module publishes or subscribes (literals or contract topics)."""
     src = ROOT / "vibrogyro_ros" / "nodes" / f"{executable}.py"
     topics = set()
     for node in ast.walk(ast.parse(src.read_text())):
@@ -51,9 +66,9 @@ def _topics_of(executable: str) -> set[str]:
             and isinstance(node.func, ast.Attribute)
             and node.func.attr in ("create_publisher", "create_subscription")
             and len(node.args) >= 2
-            and isinstance(node.args[1], ast.Constant)
+            and (name := _topic_name(node.args[1])) is not None
         ):
-            topics.add(node.args[1].value)
+            topics.add(name)
     return topics
 
 

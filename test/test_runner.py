@@ -129,8 +129,8 @@ def test_unapplied_parameters_name_what_no_node_takes() -> None:
 
 def test_the_packages_own_parameter_files_set_only_declared_names() -> None:
     # every mode file and device preset, against the nodes of every mode it can run in
+    from vibrogyro_ros.contract import MODES
     from vibrogyro_ros.mcap_io.runconfig import load_params_file
-    from vibrogyro_ros.nodes import MODES
     from vibrogyro_ros.runner import CONFIG_DIR, RunOptions
 
     files = sorted(CONFIG_DIR.glob("*.yaml")) + sorted((CONFIG_DIR / "presets").glob("*.yaml"))

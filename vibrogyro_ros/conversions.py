@@ -32,11 +32,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from vibrogyro_ros.contract import BATCH_FIELDS, BATCH_LABEL, BATCH_ROWS_LABEL
+
 FloatArray = NDArray[np.float64]
 
 #: Column labels of a full-rate batch (also the ``dim[1]`` label, comma-joined).
-BATCH_FIELDS = ("t", "x", "y", "vx", "vy", "fx", "fy")
-BATCH_LABEL = ",".join(BATCH_FIELDS)
 #: Joint names of ``mass_state``.
 JOINT_NAMES = ("x", "y")
 #: Variance reported for the axes a single-axis gyroscope does not measure (x, y rotation
@@ -102,7 +102,7 @@ def batch_msg(t: ArrayLike, state: ArrayLike, force: ArrayLike | None = None) ->
     msg = Float64MultiArray()
     f = len(BATCH_FIELDS)
     msg.layout.dim = [
-        MultiArrayDimension(label="samples", size=n, stride=n * f),
+        MultiArrayDimension(label=BATCH_ROWS_LABEL, size=n, stride=n * f),
         MultiArrayDimension(label=BATCH_LABEL, size=f, stride=f),
     ]
     # array.array from raw bytes is a memcpy; assigning the ndarray would copy element-wise
@@ -138,7 +138,7 @@ def batch_cdr(t: ArrayLike, state: ArrayLike, force: ArrayLike | None = None) ->
         head.extend(raw)
 
     u32(2)  # layout.dim: two MultiArrayDimension
-    for name, size, stride in (("samples", n, n * f), (BATCH_LABEL, f, f)):
+    for name, size, stride in ((BATCH_ROWS_LABEL, n, n * f), (BATCH_LABEL, f, f)):
         label(name)
         u32(size)
         u32(stride)

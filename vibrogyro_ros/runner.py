@@ -46,31 +46,28 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
 from vibrogyro_ros import __version__
+from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
+from vibrogyro_ros.contract import (
+    MODE_NODES,
+    RECORD_TOPICS,
+    RECORDER_NODE,
+    NodeSpec,
+    params_file_name,
+)
 from vibrogyro_ros.core.pipeline import sim_config_from_parameters
 from vibrogyro_ros.mcap_io.runconfig import (
     applying_sections,
     load_params_file,
     unapplied_parameters,
 )
-from vibrogyro_ros.nodes import MODE_NODES, NodeSpec, params_file_name
-from vibrogyro_ros.nodes.common import LATCHED_QOS, OUTPUT_QOS
+from vibrogyro_ros.nodes.common import qos_profile
 
 CONFIG_DIR = Path(__file__).resolve().parent / "config"
 FASTDDS_PROFILE = CONFIG_DIR / "fastdds_localhost.xml"
 #: Flow control of runs: sim_node stays this many batches ahead of the estimator at most
 #: (bounded memory in DDS, and the Imu latency then measures the pipeline, not a backlog).
 LEAD_BATCHES = 8
-#: Topics the runner asks recorder_node to record (the topic contract).
-RECORD_TOPICS = (
-    "angular_rate_profile",
-    "mass_state",
-    "mass_state_batch",
-    "imu_truth",
-    "imu",
-    "identification",
-    "/clock",
-)
 
 
 def loopback_env(base: dict[str, str] | None = None) -> dict[str, str]:
@@ -105,7 +102,6 @@ def _merged(documents: Sequence[dict[str, Any]], node: str) -> dict[str, Any]:
 
 
 #: The recorder of runs with ``--out``.
-RECORDER = NodeSpec(executable="recorder_node", name="recorder_node")
 #: Parameters rclpy declares on every node itself.
 RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
 
@@ -130,7 +126,7 @@ class RunOptions:
     Parameters
     ----------
     mode
-        One of :data:`vibrogyro_ros.nodes.MODES`.
+        One of :data:`vibrogyro_ros.contract.MODES`.
     duration
         Simulated seconds (overrides the parameter files); None keeps them.
     params_file
@@ -175,7 +171,7 @@ class RunOptions:
     def nodes(self) -> list[NodeSpec]:
         """The nodes this run starts (the recorder first, with ``out``)."""
         mode = [s for s in MODE_NODES[self.mode] if s.name not in self.without]
-        return ([RECORDER] if self.out else []) + mode
+        return ([RECORDER_NODE] if self.out else []) + mode
 
     def unapplied_parameters(self) -> list[str]:
         """What of ``params_file`` none of the run's nodes takes, one line per finding.
@@ -349,12 +345,16 @@ class Runner:
         # Created first: the executor takes ready subscriptions in creation order, so a
         # tick waiting beside the Imu of its block is stamped before it (created after,
         # under load an Imu's callback ran first and the latency read negative).
-        self.node.create_subscription(Clock, "/clock", on_clock, OUTPUT_QOS)
-        self._imu_sub = self.node.create_subscription(Imu, "imu", on_imu, OUTPUT_QOS)
-        self.node.create_subscription(Imu, "imu_truth", on_truth, OUTPUT_QOS)
-        self.node.create_subscription(DiagnosticArray, "estimator_status", on_status, LATCHED_QOS)
-        self.node.create_subscription(DiagnosticArray, "identification", on_ident, LATCHED_QOS)
-        self.node.create_subscription(DiagnosticArray, "recorder_status", on_recorder, LATCHED_QOS)
+        every = qos_profile(ct.OUTPUT)
+        latched = qos_profile(ct.LATCHED)
+        self.node.create_subscription(Clock, ct.CLOCK_TOPIC.name, on_clock, every)
+        self._imu_sub = self.node.create_subscription(Imu, ct.IMU.name, on_imu, every)
+        self.node.create_subscription(Imu, ct.IMU_TRUTH.name, on_truth, every)
+        self.node.create_subscription(DiagnosticArray, ct.ESTIMATOR_STATUS.name, on_status, latched)
+        self.node.create_subscription(DiagnosticArray, ct.IDENTIFICATION.name, on_ident, latched)
+        self.node.create_subscription(
+            DiagnosticArray, ct.RECORDER_STATUS.name, on_recorder, latched
+        )
 
     def _close(self) -> None:
         self.exec.shutdown()
@@ -481,7 +481,7 @@ class Runner:
         batch_readers = 1
         if opt.out:
             self._start(
-                RECORDER,
+                RECORDER_NODE,
                 {
                     "output": str(Path(opt.out).resolve()),
                     "topics": RECORD_TOPICS,
@@ -496,7 +496,7 @@ class Runner:
                 timeout,
             )
             batch_readers = 2
-        for spec in (s for s in opt.nodes() if s != RECORDER):
+        for spec in (s for s in opt.nodes() if s != RECORDER_NODE):
             if spec.executable == "estimator_node":
                 # imu's readers: this monitor and the recorder; none may miss the first ones
                 self._start(spec, {"wait_for_imu_subscribers": batch_readers})

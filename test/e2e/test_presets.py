@@ -61,7 +61,7 @@ def test_every_preset_is_tested() -> None:
 @pytest.mark.parametrize("name", PRESETS)
 def test_preset_keys_are_declared_by_the_nodes_that_read_them(name: str) -> None:
     pytest.importorskip("rclpy")
-    from vibrogyro_ros.nodes import MODE_NODES
+    from vibrogyro_ros.contract import MODE_NODES
     from vibrogyro_ros.nodes.estimator_node import ESTIMATOR_PARAMS
     from vibrogyro_ros.nodes.profile_node import PROFILE_PARAMS
     from vibrogyro_ros.nodes.sim_node import ALL_PARAMS

@@ -24,6 +24,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from scipy.optimize import brentq
 
 from vibrogyro_ros.analysis import analyze_file
+from vibrogyro_ros.contract import MODES
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapStream, read_statistics
 from vibrogyro_ros.mcap_io.replay import replay
@@ -31,7 +32,6 @@ from vibrogyro_ros.mcap_io.runconfig import load_params_file, true_stiffness
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 CONFIG = Path(__file__).resolve().parents[2] / "vibrogyro_ros" / "config"
-MODES = ("rate", "angle", "forced", "identify")
 SEP = "\n" + "=" * 80 + "\n"
 
 

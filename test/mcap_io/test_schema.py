@@ -6,8 +6,8 @@ import pytest
 from rosbags.rosbag2.metadata import parse_qos
 from rosbags.typesys import get_types_from_msg
 
+from vibrogyro_ros.contract import QosSpec
 from vibrogyro_ros.mcap_io.schema import (
-    QosSpec,
     SchemaError,
     normalize_type,
     offered_qos_yaml,
@@ -63,8 +63,10 @@ def test_qos_yaml_reads_back_with_rosbags() -> None:
     qos = parse_qos(offered_qos_yaml([qos_for("/gyro/identification"), QosSpec()]))
     assert [q.durability.name for q in qos] == ["TRANSIENT_LOCAL", "VOLATILE"]
     assert [q.reliability.name for q in qos] == ["RELIABLE", "RELIABLE"]
-    assert [q.depth for q in qos] == [1, 10]
-    assert qos_for("/clock").reliability == "best_effort"
+    assert [q.depth for q in qos] == [10, 10]
+    # what sim_node offers, not what its followers subscribe with
+    assert qos_for("/clock").reliability == "reliable"
+    assert parse_qos(offered_qos_yaml([qos_for("mass_state_batch")]))[0].history.name == "KEEP_ALL"
     with pytest.raises(ValueError, match="^history:"):
         QosSpec(history="forever")
 

@@ -25,13 +25,18 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
 
+from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.pipeline import EstimatorCore, EstimatorNodeConfig, SimConfig, SimCore
 from vibrogyro_ros.nodes import estimator_node
-from vibrogyro_ros.nodes.common import LATCHED_QOS, OUTPUT_QOS, STREAM_QOS
+from vibrogyro_ros.nodes.common import qos_profile
 from vibrogyro_ros.nodes.estimator_node import EstimatorNode
 from vibrogyro_ros.nodes.profile_node import ProfileNode
 from vibrogyro_ros.nodes.sim_node import SimNode
+
+STREAM_QOS = qos_profile(ct.STREAM)
+OUTPUT_QOS = qos_profile(ct.OUTPUT)
+LATCHED_QOS = qos_profile(ct.LATCHED)
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -12,7 +12,7 @@ import sys
 from typing import Any
 
 from vibrogyro_ros.cli.common import CliError, print_json
-from vibrogyro_ros.nodes import MODES
+from vibrogyro_ros.contract import MODES
 
 DESCRIPTION = """\
 Run the simulated gyroscope as ROS 2 nodes in separate processes (profile_node -> sim_node ->

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vibrogyro_ros.contract import MODES
 from vibrogyro_ros.core.estimators import (
     Estimates,
     ForcedEstimatorConfig,
@@ -115,8 +116,6 @@ PARAM_RANGES: dict[str, tuple[float, float]] = {
     "poly_degree": (0, 4),
 }
 
-#: Operating modes of sim_node and estimator_node.
-MODES = ("rate", "angle", "forced", "identify")
 #: Where sim_node takes Ωz from.
 RATE_SOURCES = ("profile", "parameter")
 

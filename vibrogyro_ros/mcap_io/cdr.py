@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from vibrogyro_ros.contract import BATCH_FIELDS, BATCH_LABEL
+
 _ENCAP_LE = b"\x00\x01"
 _NS = 1_000_000_000
 
@@ -232,7 +234,6 @@ def decode_float64_multiarray(raw: bytes | memoryview) -> MultiArray:
 
 
 #: Column order of a ``mass_state_batch`` row.
-BATCH_COLUMNS = ("t", "x", "y", "vx", "vy", "fx", "fy")
 
 
 def decode_mass_state_batch(raw: bytes | memoryview) -> NDArray[np.float64]:
@@ -242,9 +243,9 @@ def decode_mass_state_batch(raw: bytes | memoryview) -> NDArray[np.float64]:
     labelled ``t,x,y,vx,vy,fx,fy`` (7, stride 7), no data offset, ``N * 7`` values.
     """
     arr = decode_float64_multiarray(raw)
-    if len(arr.sizes) != 2 or arr.sizes[1] != len(BATCH_COLUMNS):
+    if len(arr.sizes) != 2 or arr.sizes[1] != len(BATCH_FIELDS):
         raise CdrError(f"mass_state_batch layout {arr.sizes} is not (N, 7)")
-    if arr.labels[1] != ",".join(BATCH_COLUMNS) or arr.data_offset != 0:
+    if arr.labels[1] != BATCH_LABEL or arr.data_offset != 0:
         raise CdrError(f"mass_state_batch columns {arr.labels[1]!r} are not t,x,y,vx,vy,fx,fy")
     n = arr.sizes[0]
     if arr.data.size != n * 7:

@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
+from vibrogyro_ros.contract import ESTIMATOR_NODE, ESTIMATOR_OUTPUTS
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message
 from vibrogyro_ros.mcap_io.runconfig import node_parameters, read_config
@@ -31,8 +32,9 @@ from vibrogyro_ros.mcap_io.writer import (
 )
 
 #: Topics estimator_node publishes: replaced, not copied, by a replay.
-ESTIMATOR_OUTPUTS = ("imu", "identification", "estimator_status")
-ESTIMATOR_NODE = "estimator_node"
+
+
+_OUTPUT_NAMES = frozenset(t.name for t in ESTIMATOR_OUTPUTS)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -69,7 +71,9 @@ def estimator_values(config: dict[str, Any], overrides: dict[str, Any] | None) -
     names = {p.name for p in ESTIMATOR_PARAMS}
     values = {p.name: p.default for p in ESTIMATOR_PARAMS}
     for src in (config, overrides or {}):
-        values.update({k: v for k, v in node_parameters(src, ESTIMATOR_NODE).items() if k in names})
+        values.update(
+            {k: v for k, v in node_parameters(src, ESTIMATOR_NODE.name).items() if k in names}
+        )
     return values
 
 
@@ -126,13 +130,13 @@ def replay(
                     frame_id = shell.frame_id
                     new_cfg = {
                         **cfg,
-                        ESTIMATOR_NODE: {"ros__parameters": values},
+                        ESTIMATOR_NODE.name: {"ros__parameters": values},
                         "replayed_from": str(src),
                     }
                     writer = RecordingWriter(dst, options=options, config=new_cfg, atomic=True)
                 assert core is not None
                 base = _base(m.channel.topic)
-                if base in ESTIMATOR_OUTPUTS:
+                if base in _OUTPUT_NAMES:
                     continue
                 _copy(writer, m)
                 counts["copied"] += 1
@@ -148,7 +152,7 @@ def replay(
                             first_rejection = str(exc)
                         continue
                     for out_base, msg, stamp in _outputs(
-                        step, frame_id, ESTIMATOR_NODE, core.last_t
+                        step, frame_id, ESTIMATOR_NODE.name, core.last_t
                     ):
                         topic = out_topics.get(out_base)
                         if topic is None:

@@ -9,30 +9,17 @@
   recording byte for byte.
 * :func:`offered_qos_yaml` renders the ``offered_qos_profiles`` channel metadata in the
   rosbag2 "version 9" YAML form (lower-case policy names, ``sec``/``nsec`` durations).
-* :data:`TOPIC_TYPES` and :data:`TOPIC_QOS` are the project's topic contract.
+* :func:`qos_for` is the QoS a topic's publisher offers (:mod:`vibrogyro_ros.contract`).
 """
 
 from __future__ import annotations
 
 import os
 import re
-from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-#: Type of every topic of the project's contract (relative names, as recorded).
-TOPIC_TYPES: dict[str, str] = {
-    "angular_rate_profile": "geometry_msgs/msg/Vector3Stamped",
-    "mass_state": "sensor_msgs/msg/JointState",
-    "mass_state_batch": "std_msgs/msg/Float64MultiArray",
-    "imu_truth": "sensor_msgs/msg/Imu",
-    "imu": "sensor_msgs/msg/Imu",
-    "identification": "diagnostic_msgs/msg/DiagnosticArray",
-    "/clock": "rosgraph_msgs/msg/Clock",
-}
-
-#: Default topics a recording holds (every topic of the contract).
-DEFAULT_TOPICS: tuple[str, ...] = tuple(TOPIC_TYPES)
+from vibrogyro_ros.contract import QosSpec, contract_topic
 
 _PRIMITIVES = frozenset(
     {
@@ -124,51 +111,10 @@ def ros2msg_definition(type_name: str, *, prefixes: list[Path] | None = None) ->
     return expand(type_name, _MAX_DEPTH)
 
 
-@dataclass(frozen=True, kw_only=True)
-class QosSpec:
-    """The QoS a recorded publisher offered, as rosbag2 stores it.
-
-    Durations are ``(sec, nsec)``; ``(0, 0)`` is the rmw "default/unspecified" value.
-    """
-
-    history: str = "keep_last"
-    depth: int = 10
-    reliability: str = "reliable"
-    durability: str = "volatile"
-    deadline: tuple[int, int] = (0, 0)
-    lifespan: tuple[int, int] = (0, 0)
-    liveliness: str = "automatic"
-    liveliness_lease_duration: tuple[int, int] = (0, 0)
-    avoid_ros_namespace_conventions: bool = False
-
-    def __post_init__(self) -> None:
-        allowed = {
-            "history": ("keep_last", "keep_all", "system_default", "unknown"),
-            "reliability": ("reliable", "best_effort", "system_default", "unknown"),
-            "durability": ("volatile", "transient_local", "system_default", "unknown"),
-            "liveliness": ("automatic", "manual_by_topic", "system_default", "unknown"),
-        }
-        for name, values in allowed.items():
-            if getattr(self, name) not in values:
-                raise ValueError(f"{name}: must be one of {values}, got {getattr(self, name)!r}")
-        if self.depth < 0:
-            raise ValueError(f"depth: must be >= 0, got {self.depth!r}")
-
-
-#: QoS of the contract's topics (identification is latched: reliable + transient local).
-TOPIC_QOS: dict[str, QosSpec] = {
-    "identification": QosSpec(depth=1, durability="transient_local"),
-    "/clock": QosSpec(depth=1, reliability="best_effort"),
-}
-
-
 def qos_for(topic: str) -> QosSpec:
-    """Return the contract QoS of ``topic`` (reliable, volatile, depth 10 unless listed).
-
-    Namespaced names (``/gyro/identification``) match by their last component.
-    """
-    key = topic if topic == "/clock" else topic.rsplit("/", 1)[-1]
-    return TOPIC_QOS.get(key, QosSpec())
+    """The QoS the publisher of ``topic`` offers: the contract's, else rclpy's default."""
+    t = contract_topic(topic)
+    return t.qos if t is not None else QosSpec()
 
 
 def offered_qos_yaml(profiles: list[QosSpec]) -> str:

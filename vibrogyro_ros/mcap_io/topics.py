@@ -1,7 +1,7 @@
 """Which topics a recording holds and with which type and subscription QoS (pure logic).
 
 A ``topics`` entry is a contract topic name (``imu``, ``/clock``; its type comes from
-:data:`~vibrogyro_ros.mcap_io.schema.TOPIC_TYPES`, matched by the last name component so
+:data:`~vibrogyro_ros.contract.TOPICS`, matched by the last name component so
 that namespaced names work) or ``name:pkg/msg/Type`` for anything else.
 """
 
@@ -11,7 +11,8 @@ import importlib
 from dataclasses import dataclass
 from typing import Any
 
-from vibrogyro_ros.mcap_io.schema import TOPIC_TYPES, QosSpec, normalize_type, qos_for
+from vibrogyro_ros.contract import QosSpec, contract_topic
+from vibrogyro_ros.mcap_io.schema import normalize_type, qos_for
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -25,11 +26,8 @@ class TopicSpec:
 
 def contract_type(topic: str) -> str | None:
     """Type of a contract topic (also when namespaced), else ``None``."""
-    if topic in TOPIC_TYPES:
-        return TOPIC_TYPES[topic]
-    if topic.endswith("/clock"):
-        return TOPIC_TYPES["/clock"]
-    return TOPIC_TYPES.get(topic.rsplit("/", 1)[-1])
+    t = contract_topic(topic)
+    return t.type_name if t is not None else None
 
 
 def parse_topics(entries: list[str]) -> list[TopicSpec]:

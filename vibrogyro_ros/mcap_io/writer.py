@@ -32,10 +32,10 @@ from typing import IO, Any
 
 from mcap.writer import CompressionType, Writer
 
+from vibrogyro_ros.contract import QosSpec
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapError
 from vibrogyro_ros.mcap_io.schema import (
-    QosSpec,
     normalize_type,
     offered_qos_yaml,
     qos_for,

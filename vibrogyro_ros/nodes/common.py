@@ -28,6 +28,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from vibrogyro_ros.allocator import tune_allocator
+from vibrogyro_ros.contract import QosSpec
 from vibrogyro_ros.core import params
 from vibrogyro_ros.core.pipeline import PARAM_RANGES
 
@@ -36,35 +37,25 @@ WARN_THROTTLE_S = 2.0
 #: Largest magnitude accepted by unbounded floating-point parameters.
 BIG = 1.0e12
 
-#: Full-rate streams (``mass_state_batch``, ``angular_rate_profile``): every sample must
-#: arrive, so reliable KEEP_ALL; the publisher blocks rather than drops when a reader lags.
-STREAM_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_ALL,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-#: Decimated outputs (``mass_state``, ``imu``, ``imu_truth``): reliable with a deep history, so
-#: a reader that keeps up loses nothing while a slow one (a viewer) never stalls the pipeline.
-OUTPUT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-#: Results that late joiners must still get (``identification``, ``estimator_status``).
-LATCHED_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-#: ``/clock`` as rclpy's own time source subscribes to it.
-CLOCK_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.BEST_EFFORT,
-    durability=DurabilityPolicy.VOLATILE,
-)
+_HISTORY = {"keep_last": HistoryPolicy.KEEP_LAST, "keep_all": HistoryPolicy.KEEP_ALL}
+_RELIABILITY = {
+    "reliable": ReliabilityPolicy.RELIABLE,
+    "best_effort": ReliabilityPolicy.BEST_EFFORT,
+}
+_DURABILITY = {
+    "volatile": DurabilityPolicy.VOLATILE,
+    "transient_local": DurabilityPolicy.TRANSIENT_LOCAL,
+}
+
+
+def qos_profile(spec: QosSpec) -> QoSProfile:
+    """The rclpy profile of a contract QoS (:mod:`vibrogyro_ros.contract`)."""
+    return QoSProfile(
+        history=_HISTORY[spec.history],
+        depth=spec.depth,
+        reliability=_RELIABILITY[spec.reliability],
+        durability=_DURABILITY[spec.durability],
+    )
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -26,19 +26,18 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
 
+from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.identification import CandidateSet, PaperResult
 from vibrogyro_ros.core.pipeline import EstimatorCore, EstimatorNodeConfig, EstimatorStep
 from vibrogyro_ros.nodes.common import (
-    LATCHED_QOS,
-    OUTPUT_QOS,
-    STREAM_QOS,
     WARN_THROTTLE_S,
     ParamSpec,
     declare_all,
     frame_id_value,
     install_validator,
     main_for,
+    qos_profile,
     ranged,
     read_values,
 )
@@ -205,12 +204,20 @@ class EstimatorNode(Node):
         self._cfg = build_config(read_values(self, ESTIMATOR_PARAMS))
         self._core = EstimatorCore(config=self._cfg.core)
         install_validator(self, ESTIMATOR_PARAMS, build_config, self._apply)
-        self._imu_pub = self.create_publisher(Imu, "imu", OUTPUT_QOS)
-        self._id_pub = self.create_publisher(DiagnosticArray, "identification", LATCHED_QOS)
-        self._status_pub = self.create_publisher(DiagnosticArray, "estimator_status", LATCHED_QOS)
+        self._imu_pub = self.create_publisher(Imu, ct.IMU.name, qos_profile(ct.IMU.qos))
+        self._id_pub = self.create_publisher(
+            DiagnosticArray, ct.IDENTIFICATION.name, qos_profile(ct.IDENTIFICATION.qos)
+        )
+        self._status_pub = self.create_publisher(
+            DiagnosticArray, ct.ESTIMATOR_STATUS.name, qos_profile(ct.ESTIMATOR_STATUS.qos)
+        )
         # raw: the CDR bytes are decoded straight into a numpy view (no Python message)
         self.create_subscription(
-            Float64MultiArray, "mass_state_batch", self._on_batch, STREAM_QOS, raw=True
+            Float64MultiArray,
+            ct.MASS_STATE_BATCH.name,
+            self._on_batch,
+            qos_profile(ct.MASS_STATE_BATCH.qos),
+            raw=True,
         )
         # Batches that arrive before imu has its readers are held, in order: an Imu sample
         # published before the writer has matched a reader never reaches it (volatile), and

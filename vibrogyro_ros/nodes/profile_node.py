@@ -18,18 +18,18 @@ from typing import Any
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.profile import PROFILE_KINDS, KnotStream, RateProfile, make_profile
 from vibrogyro_ros.nodes.common import (
-    STREAM_QOS,
     ParamSpec,
     declare_all,
     frame_id_value,
     install_validator,
     main_for,
+    qos_profile,
     read_values,
 )
 
@@ -173,14 +173,16 @@ class ProfileNode(Node):
         self._cfg = build_config(read_values(self, PROFILE_PARAMS))
         self._stream = KnotStream(profile=self._cfg.profile, spacing=self._cfg.knot_spacing)
         install_validator(self, PROFILE_PARAMS, build_config, self._apply)
-        self._pub = self.create_publisher(Vector3Stamped, "angular_rate_profile", STREAM_QOS)
+        self._pub = self.create_publisher(
+            Vector3Stamped, ct.ANGULAR_RATE_PROFILE.name, qos_profile(ct.ANGULAR_RATE_PROFILE.qos)
+        )
         self._clock_t: float | None = None
         self._started = False
         self.create_subscription(
             ClockMsg,
-            "/clock",
+            ct.CLOCK_TOPIC.name,
             self._on_clock,
-            QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT),
+            qos_profile(ct.CLOCK_FOLLOWER),
         )
         # wall-time poll only to notice the simulator's subscription (discovery)
         self.create_timer(0.05, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))

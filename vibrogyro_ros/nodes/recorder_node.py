@@ -51,32 +51,28 @@ from rclpy.qos import (
 )
 from rclpy.signals import SignalHandlerOptions
 
-from vibrogyro_ros.mcap_io.schema import DEFAULT_TOPICS, QosSpec
+from vibrogyro_ros.contract import CLOCK_TOPIC, RECORD_TOPICS, RECORDER_STATUS, QosSpec
 from vibrogyro_ros.mcap_io.topics import TopicSpec, message_class, parse_topics
 from vibrogyro_ros.mcap_io.writer import RecordingWriter, WriterOptions
-from vibrogyro_ros.nodes.common import ParamSpec, declare_all, read_values
+from vibrogyro_ros.nodes.common import ParamSpec, declare_all, qos_profile, read_values
 
 #: Subscription queue depth: deep enough that a burst of batches is not dropped.
 QUEUE_DEPTH = 1000
 #: Wall-clock period of ``recorder_status`` (published only when something was written).
 STATUS_PERIOD_S = 0.2
-#: ``recorder_status`` is latched: a late runner still gets the latest counts.
-STATUS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
 
 
-def subscription_qos(spec: QosSpec) -> QoSProfile:
-    """QoS that matches a publisher offering ``spec`` and loses nothing it can avoid."""
+def subscription_qos(spec: QosSpec, type_name: str = "") -> QoSProfile:
+    """QoS that matches a publisher offering ``spec`` and loses nothing it can avoid.
+
+    A clock is read best effort, as its followers read it: other clock sources (a bag
+    player, a simulator) publish it best effort, and a reliable reader would not match them.
+    """
+    best_effort = spec.reliability == "best_effort" or type_name == CLOCK_TOPIC.type_name
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=max(QUEUE_DEPTH, spec.depth),
-        reliability=ReliabilityPolicy.BEST_EFFORT
-        if spec.reliability == "best_effort"
-        else ReliabilityPolicy.RELIABLE,
+        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL
         if spec.durability == "transient_local"
         else DurabilityPolicy.VOLATILE,
@@ -117,7 +113,7 @@ RECORDER_PARAMS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec(
         name="topics",
-        default=DEFAULT_TOPICS,
+        default=RECORD_TOPICS,
         description="Topics to record: contract names or name:pkg/msg/Type.",
         read_only=True,
     ),
@@ -196,7 +192,9 @@ class RecorderNode(Node):
         self._writer = RecordingWriter(setup.output, options=setup.options, config=setup.config)
         # What has been written, for a runner that must not stop the producers before the
         # recorder has caught up (reliable repairs die with the publisher's process).
-        self._status_pub = self.create_publisher(DiagnosticArray, "recorder_status", STATUS_QOS)
+        self._status_pub = self.create_publisher(
+            DiagnosticArray, RECORDER_STATUS.name, qos_profile(RECORDER_STATUS.qos)
+        )
         self._status_sent: tuple[int, dict[str, int]] | None = None
         self._subs: dict[str, Any] = {}
         self.create_timer(
@@ -209,7 +207,7 @@ class RecorderNode(Node):
                 message_class(spec.type_name),
                 spec.name,
                 self._writer_callback(resolved),
-                subscription_qos(spec.qos),
+                subscription_qos(spec.qos, spec.type_name),
                 raw=True,
             )
 

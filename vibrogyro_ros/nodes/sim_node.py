@@ -34,12 +34,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
+from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.pipeline import (
     FlowControl,
@@ -50,15 +50,13 @@ from vibrogyro_ros.core.pipeline import (
     sim_config_from_parameters,
 )
 from vibrogyro_ros.nodes.common import (
-    LATCHED_QOS,
-    OUTPUT_QOS,
-    STREAM_QOS,
     WARN_THROTTLE_S,
     ParamSpec,
     declare_all,
     frame_id_value,
     install_validator,
     main_for,
+    qos_profile,
     ranged,
     read_values,
 )
@@ -388,32 +386,42 @@ class SimNode(Node):
         self._cfg = build_config(read_values(self, ALL_PARAMS))
         self._core = SimCore(config=self._cfg.sim)
         install_validator(self, ALL_PARAMS, self._checked, self._apply)
-        self._batch_pub = self.create_publisher(Float64MultiArray, "mass_state_batch", STREAM_QOS)
-        self._state_pub = self.create_publisher(JointState, "mass_state", OUTPUT_QOS)
-        self._truth_pub = self.create_publisher(Imu, "imu_truth", OUTPUT_QOS)
+        self._batch_pub = self.create_publisher(
+            Float64MultiArray, ct.MASS_STATE_BATCH.name, qos_profile(ct.MASS_STATE_BATCH.qos)
+        )
+        self._state_pub = self.create_publisher(
+            JointState, ct.MASS_STATE.name, qos_profile(ct.MASS_STATE.qos)
+        )
+        self._truth_pub = self.create_publisher(
+            Imu, ct.IMU_TRUTH.name, qos_profile(ct.IMU_TRUTH.qos)
+        )
         self._clock_pub = (
-            self.create_publisher(
-                ClockMsg, "/clock", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-            )
+            self.create_publisher(ClockMsg, ct.CLOCK_TOPIC.name, qos_profile(ct.CLOCK_TOPIC.qos))
             if self._cfg.publish_clock
             else None
         )
         if self._cfg.sim.follows_profile:
             self.create_subscription(
-                Vector3Stamped, "angular_rate_profile", self._on_knot, STREAM_QOS
+                Vector3Stamped,
+                ct.ANGULAR_RATE_PROFILE.name,
+                self._on_knot,
+                qos_profile(ct.ANGULAR_RATE_PROFILE.qos),
             )
         if self.get_parameter("use_sim_time").value and not self._cfg.publish_clock:
             self._core.clock_limit = -math.inf
             self.create_subscription(
                 ClockMsg,
-                "/clock",
+                ct.CLOCK_TOPIC.name,
                 self._on_clock,
-                QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT),
+                qos_profile(ct.CLOCK_FOLLOWER),
             )
         # flow control: the consumer's progress, from its status (DiagnosticArray key last_t)
         self._consumer_t: float | None = None
         self.create_subscription(
-            DiagnosticArray, "estimator_status", self._on_consumer, LATCHED_QOS
+            DiagnosticArray,
+            ct.ESTIMATOR_STATUS.name,
+            self._on_consumer,
+            qos_profile(ct.ESTIMATOR_STATUS.qos),
         )
         self._guard = self.create_guard_condition(self._work)
         # wall clock: a poll that notices new subscribers and the pacing (never in the data)

@@ -1,0 +1,166 @@
+"""The interface the nodes, the runner and the recordings share: modes, nodes, topics, QoS.
+
+Pure data, no rclpy: the nodes build their ``QoSProfile`` objects from these specs
+(:func:`vibrogyro_ros.nodes.common.qos_profile`), the recorder writes the same specs as the
+``offered_qos_profiles`` of its channels, and the offline tools look types up here. This
+module is the bottom layer of the package: everything may import it, it imports nothing of
+the project.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: Operating modes (sim_node's and estimator_node's ``mode`` parameter).
+MODES = ("rate", "angle", "forced", "identify")
+
+#: Columns of a ``mass_state_batch`` row: time (s), position (m), velocity (m/s) and the
+#: drive force per unit mass (m/s^2) in the case frame.
+BATCH_FIELDS = ("t", "x", "y", "vx", "vy", "fx", "fy")
+#: Label of the batch's second dimension (``MultiArrayDimension.label``).
+BATCH_LABEL = ",".join(BATCH_FIELDS)
+#: Label of the batch's first dimension.
+BATCH_ROWS_LABEL = "samples"
+
+
+@dataclass(frozen=True, kw_only=True)
+class QosSpec:
+    """The QoS a publisher offers, in rosbag2's terms (as recorded in MCAP metadata).
+
+    Durations are ``(sec, nsec)``; ``(0, 0)`` is the rmw "default/unspecified" value.
+    """
+
+    history: str = "keep_last"
+    depth: int = 10
+    reliability: str = "reliable"
+    durability: str = "volatile"
+    deadline: tuple[int, int] = (0, 0)
+    lifespan: tuple[int, int] = (0, 0)
+    liveliness: str = "automatic"
+    liveliness_lease_duration: tuple[int, int] = (0, 0)
+    avoid_ros_namespace_conventions: bool = False
+
+    def __post_init__(self) -> None:
+        allowed = {
+            "history": ("keep_last", "keep_all", "system_default", "unknown"),
+            "reliability": ("reliable", "best_effort", "system_default", "unknown"),
+            "durability": ("volatile", "transient_local", "system_default", "unknown"),
+            "liveliness": ("automatic", "manual_by_topic", "system_default", "unknown"),
+        }
+        for name, values in allowed.items():
+            if getattr(self, name) not in values:
+                raise ValueError(f"{name}: must be one of {values}, got {getattr(self, name)!r}")
+        if self.depth < 0:
+            raise ValueError(f"depth: must be >= 0, got {self.depth!r}")
+
+
+#: Full-rate streams: every sample must arrive, so the publisher blocks rather than drops
+#: when a reader lags.
+STREAM = QosSpec(history="keep_all", depth=0)
+#: Decimated outputs: a reader that keeps up loses nothing, a slow one (a viewer) never
+#: stalls the pipeline.
+OUTPUT = QosSpec(depth=10000)
+#: Results that late joiners must still get.
+LATCHED = QosSpec(depth=10, durability="transient_local")
+#: A status of which only the latest matters, latched for a late reader.
+STATUS = QosSpec(depth=1, durability="transient_local")
+#: ``/clock`` as sim_node publishes it.
+CLOCK = QosSpec(depth=10)
+#: How the nodes that follow ``/clock`` subscribe to it (as rclpy's own time source does).
+CLOCK_FOLLOWER = QosSpec(depth=10, reliability="best_effort")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Topic:
+    """A topic of the contract: its relative name, message type and offered QoS."""
+
+    name: str
+    type_name: str
+    qos: QosSpec
+
+
+ANGULAR_RATE_PROFILE = Topic(
+    name="angular_rate_profile", type_name="geometry_msgs/msg/Vector3Stamped", qos=STREAM
+)
+MASS_STATE = Topic(name="mass_state", type_name="sensor_msgs/msg/JointState", qos=OUTPUT)
+MASS_STATE_BATCH = Topic(
+    name="mass_state_batch", type_name="std_msgs/msg/Float64MultiArray", qos=STREAM
+)
+IMU_TRUTH = Topic(name="imu_truth", type_name="sensor_msgs/msg/Imu", qos=OUTPUT)
+IMU = Topic(name="imu", type_name="sensor_msgs/msg/Imu", qos=OUTPUT)
+IDENTIFICATION = Topic(
+    name="identification", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=LATCHED
+)
+CLOCK_TOPIC = Topic(name="/clock", type_name="rosgraph_msgs/msg/Clock", qos=CLOCK)
+ESTIMATOR_STATUS = Topic(
+    name="estimator_status", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=LATCHED
+)
+RECORDER_STATUS = Topic(
+    name="recorder_status", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=STATUS
+)
+
+#: The topics a recording holds by default, in this order.
+RECORDED: tuple[Topic, ...] = (
+    ANGULAR_RATE_PROFILE,
+    MASS_STATE,
+    MASS_STATE_BATCH,
+    IMU_TRUTH,
+    IMU,
+    IDENTIFICATION,
+    CLOCK_TOPIC,
+)
+#: Every topic of the contract by name.
+TOPICS: dict[str, Topic] = {t.name: t for t in (*RECORDED, ESTIMATOR_STATUS, RECORDER_STATUS)}
+#: Names of :data:`RECORDED` (the recorder's default ``topics``).
+RECORD_TOPICS: tuple[str, ...] = tuple(t.name for t in RECORDED)
+#: What estimator_node publishes: replay recomputes these from the recorded batches.
+ESTIMATOR_OUTPUTS: tuple[Topic, ...] = (IMU, IDENTIFICATION, ESTIMATOR_STATUS)
+
+
+def contract_topic(topic: str) -> Topic | None:
+    """The contract topic of ``topic``, also when namespaced (``/gyro/imu``), else ``None``."""
+    if topic in TOPICS:
+        return TOPICS[topic]
+    if topic.endswith("/clock"):
+        return CLOCK_TOPIC
+    return TOPICS.get(topic.rsplit("/", 1)[-1])
+
+
+@dataclass(frozen=True, kw_only=True)
+class NodeSpec:
+    """One node of a mode: executable (= module under ``vibrogyro_ros.nodes``) and name."""
+
+    executable: str
+    name: str
+
+    @property
+    def module(self) -> str:
+        """Python module run by ``python -m`` in the standalone runner."""
+        return f"vibrogyro_ros.nodes.{self.executable}"
+
+
+PROFILE_NODE = NodeSpec(executable="profile_node", name="profile_node")
+SIM_NODE = NodeSpec(executable="sim_node", name="sim_node")
+ESTIMATOR_NODE = NodeSpec(executable="estimator_node", name="estimator_node")
+RECORDER_NODE = NodeSpec(executable="recorder_node", name="recorder_node")
+
+#: Nodes per mode, in start order (consumers first, the rate source last). identify has no
+#: profile: the base is at rest during the identification forcing (27)/(28).
+MODE_NODES: dict[str, tuple[NodeSpec, ...]] = {
+    "rate": (ESTIMATOR_NODE, SIM_NODE, PROFILE_NODE),
+    "angle": (ESTIMATOR_NODE, SIM_NODE, PROFILE_NODE),
+    "forced": (ESTIMATOR_NODE, SIM_NODE, PROFILE_NODE),
+    "identify": (ESTIMATOR_NODE, SIM_NODE),
+}
+
+
+def check_mode(mode: object) -> str:
+    """Return ``mode`` if it is one of :data:`MODES`, else raise ``ValueError`` naming it."""
+    if mode not in MODES:
+        raise ValueError(f"mode: must be one of {', '.join(MODES)}, got {mode!r}")
+    return str(mode)
+
+
+def params_file_name(mode: str) -> str:
+    """File name of a mode's parameter file under the package's ``config`` directory."""
+    return f"{check_mode(mode)}.yaml"
