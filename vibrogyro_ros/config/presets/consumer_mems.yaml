@@ -1,7 +1,7 @@
 # Preset: a consumer-grade MEMS vibratory gyroscope in physical (SI) units, forced mode,
 # open loop, mode matched. Where the numbers come from:
-#   mass 2 ug, resonance 20 kHz, Q = 5000, drive amplitude A = 1 um: the ranges of issue 5
-#   (a few ug, 10-30 kHz, Q 1e3-1e4, um drive), typical of vacuum-packaged silicon tuning-fork
+#   mass 2 ug, resonance 20 kHz, Q = 5000, drive amplitude A = 1 um: the consumer-grade
+#   ranges (a few ug, 10-30 kHz, Q 1e3-1e4, um drive), typical of vacuum-packaged silicon tuning-fork
 #   and frame gyros (Acar & Shkel, "MEMS Vibratory Gyroscopes: Structural Approaches to Improve
 #   Robustness", Springer 2009, ISBN 978-1-4419-3489-5 (softcover), ch. 2 and 6).
 #   eps = omega_n/Q = 25.13 1/s; drive_amplitude f = A eps omega_n = 3.158 m/s^2 (y drive force
@@ -11,12 +11,10 @@
 #   doi:10.1109/JSEN.2005.844538; derivation and factor in core/limits.py). Consumer datasheets
 #   quote 0.1-0.5 deg/sqrt(h) (e.g. a rate noise density of 0.005 deg/s/sqrt(Hz) = 0.3 deg/sqrt(h)
 #   in the InvenSense MPU-6050 product specification, rev. 3.4, 2013, table 6.1 "at 10 Hz";
-#   the same table gives its mechanical frequencies as 24-36 kHz. Both re-read from a stored
-#   copy of the specification in the second session. Leland's title, journal, pages and doi,
-#   Hopcroft et al.'s and the Kim et al. abstract below were checked against stored copies in
-#   the third session; Acar & Shkel's title, ISBN and scope (sensing-element dynamics,
-#   linear and torsional structures, characterization) against a stored listing in the fourth,
-#   its year and chapter numbers as recalled.
+#   the same table gives its mechanical frequencies as 24-36 kHz). Leland's title, journal,
+#   pages and doi, Hopcroft et al.'s and the Kim et al. abstract below are checked against
+#   stored copies; Acar & Shkel's title, ISBN and scope against a stored listing, its year and
+#   chapter numbers as recalled.
 #   Pick-off: 2 pm/sqrt(Hz) (two-sided) on x, y (a capacitive readout resolving ~1 aF/sqrt(Hz) at
 #   dC/dx ~ 0.5 uF/m; order of magnitude, device specific): Cramer-Rao ARW 3.6e-5 rad/sqrt(s) =
 #   0.122 deg/sqrt(h); total 0.23 deg/sqrt(h). Velocity pick-off: the same relative resolution
@@ -46,7 +44,7 @@
     omega_z: 0.25132741228718347
     initial_state: [-1.9992003198720486e-08, -9.99600159936025e-07, -1.0045090087085341e-10, -2.5102680127626276e-09]
     duration: 2.0
-    # --- physical parameters and error sources (issue 5; names proposed for sim_node) ---
+    # --- physical parameters and error sources (sim_node's parameter names) ---
     temperature: 300.0
     mass: 2.0e-9
     thermal_noise: true

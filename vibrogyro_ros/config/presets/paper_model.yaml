@@ -30,7 +30,7 @@
     omega_z: 0.02
     initial_state: [-0.0030922042072761844, -0.1546102115469548, -1.2363871327925493e-06, -3.089731456680037e-05]
     duration: 200.0
-    # --- physical parameters and error sources (issue 5; names proposed for sim_node) ---
+    # --- physical parameters and error sources (sim_node's parameter names) ---
     temperature: 300.0
     mass: 4.141947e-13
     thermal_noise: true

@@ -6,13 +6,13 @@
 #   "What is MEMS gyrocompassing? Comparative analysis of maytagging and carouseling", JMEMS
 #   22(6):1257, 2013, doi:10.1109/JMEMS.2013.2282936, reports a vacuum-packaged QMG with an
 #   isotropic Q of 1.2 million and 0.2 deg/h bias instability: checked against a stored
-#   abstract in the third session).
+#   abstract).
 #   Mass 10 ug and drive amplitude A = 2 um: chosen so that the thermomechanical ARW
 #   sqrt(k_B T/(m A^2 omega Q)) at 300 K is 2.87e-6 rad/sqrt(s) = 0.0099 deg/sqrt(h), the ~0.01
-#   deg/sqrt(h) of issue 5 (tactical grade 0.5-0.05, navigation grade < 0.001 deg/sqrt(h):
+#   deg/sqrt(h) of a tactical device (tactical grade 0.5-0.05, navigation grade < 0.001 deg/sqrt(h):
 #   Norouzpour-Shirazi, "Interface circuits and systems for inertial sensors", IEEE Sensors 2013
-#   tutorial, slide 2; re-read from a stored copy in the second session, as were not the
-#   Transducers paper's figures). A heavier mass lowers the thermal limit (N ~ 1/sqrt(m)).
+#   tutorial, slide 2, checked against a stored copy; the Transducers paper's figures are
+#   as recalled). A heavier mass lowers the thermal limit (N ~ 1/sqrt(m)).
 #   eps = omega_n/Q = 0.01257 1/s: the sense envelope's time constant 2/eps = 159 s, so this
 #   open-loop device shows its thermal ARW (slope -1/2) only at tau >> 159 s; below it the
 #   thermal Allan curve rises as sqrt(tau) (core/limits.adev_thermal). Settling from rest takes
@@ -38,7 +38,7 @@
     omega_z: 0.0001256637061435917
     initial_state: [-3.998400639744102e-08, -1.999200319872051e-06, -1.8957578598388576e-13, -4.737498891737307e-12]
     duration: 20.0
-    # --- physical parameters and error sources (issue 5; names proposed for sim_node) ---
+    # --- physical parameters and error sources (sim_node's parameter names) ---
     temperature: 300.0
     mass: 1.0e-8
     thermal_noise: true
