@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Regenerate the committed MCAP fixtures with the project's own pipeline (vibrogyro run:
 # profile_node -> sim_node -> estimator_node + recorder_node over loopback DDS).
-#   VIRTUAL_ENV=/work/venv test/data/regenerate.sh [MODE ...]     (default: all four modes)
+#   test/data/regenerate.sh [MODE ...]     (default: all four modes; the venv in $VIRTUAL_ENV,
+#   else $VIBROGYRO_VENV, else .venv)
 # Each fixture is written to a temporary file and moved into place only when the run and
 # its analysis succeeded. Review the diff of test/data/*.summary.json afterwards: it shows
 # how the estimates moved.
