@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from vibrogyro_ros.core import limits as lim
 from vibrogyro_ros.core.allan import AllanResult, NoiseTerms, noise_terms, overlapping_adev
-from vibrogyro_ros.core.pipeline import sim_config_from_parameters
+from vibrogyro_ros.core.config import sim_config_from_parameters
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message, read_statistics
 from vibrogyro_ros.mcap_io.runconfig import node_parameters, read_config, true_stiffness
@@ -488,7 +488,7 @@ def default_settle(config: dict[str, Any]) -> float | None:
     """Settling time a recorded configuration implies, or None.
 
     Forced mode: the estimator's settling time (≈ 28.5/ε, the transient down to 1e-5),
-    :attr:`~vibrogyro_ros.core.pipeline.SimConfig.settling_time`, as ``vibrogyro run``.
+    :attr:`~vibrogyro_ros.core.config.SimConfig.settling_time`, as ``vibrogyro run``.
     """
     try:
         sim = sim_config_from_parameters(node_parameters(config, "sim_node"))

@@ -55,7 +55,7 @@ from vibrogyro_ros.contract import (
     NodeSpec,
     params_file_name,
 )
-from vibrogyro_ros.core.pipeline import sim_config_from_parameters
+from vibrogyro_ros.core.config import sim_config_from_parameters
 from vibrogyro_ros.mcap_io.runconfig import (
     applying_sections,
     load_params_file,

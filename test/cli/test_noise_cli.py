@@ -26,10 +26,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy import stats
+from vibrogyro_ros.core.pipeline import EstimatorCore, EstimatorNodeConfig, SimConfig, SimCore
 
 from vibrogyro_ros.cli import noise as cli
 from vibrogyro_ros.core.limits import arw_to_deg_per_sqrt_h, thermal_arw
-from vibrogyro_ros.core.pipeline import EstimatorCore, EstimatorNodeConfig, SimConfig, SimCore
 
 PRESETS = ("paper_model", "consumer_mems", "tactical_high_q")
 

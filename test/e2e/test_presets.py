@@ -33,9 +33,9 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from vibrogyro_ros.core.pipeline import NOISE_FIELDS, SimConfig, SimCore, sim_config_from_parameters
 
 from vibrogyro_ros.analysis import AnalysisOptions, analyze_file
-from vibrogyro_ros.core.pipeline import NOISE_FIELDS, SimConfig, SimCore, sim_config_from_parameters
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapStream
 from vibrogyro_ros.runner import CONFIG_DIR, merged_parameters

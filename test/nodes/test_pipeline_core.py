@@ -8,8 +8,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
-from vibrogyro_ros.core.noise import PickoffNoise, bench_sources
 from vibrogyro_ros.core.pipeline import (
     CLOCK_HEARTBEAT_S,
     EstimatorCore,
@@ -24,6 +22,8 @@ from vibrogyro_ros.core.pipeline import (
     sim_config_from_parameters,
     stream_bench,
 )
+
+from vibrogyro_ros.core.noise import PickoffNoise, bench_sources
 
 
 def _drain(core: SimCore) -> list:  # type: ignore[type-arg]

@@ -15,11 +15,11 @@ from dataclasses import fields, replace
 
 import numpy as np
 import pytest
+from vibrogyro_ros.core.pipeline import NOISE_FIELDS, SimBlock, SimConfig, SimCore
 
 from vibrogyro_ros.cli.noise import NOISE_PARAMS
 from vibrogyro_ros.core.noise import PickoffNoise, TemperatureModel
 from vibrogyro_ros.core.params import BOLTZMANN
-from vibrogyro_ros.core.pipeline import NOISE_FIELDS, SimBlock, SimConfig, SimCore
 from vibrogyro_ros.core.propagator import Propagator
 
 pytestmark = pytest.mark.timeout(120)

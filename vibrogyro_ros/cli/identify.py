@@ -15,8 +15,8 @@ from typing import Any
 
 from vibrogyro_ros.cli.common import CliError, print_json
 from vibrogyro_ros.core import identification as ident
+from vibrogyro_ros.core.parameters import value_range
 from vibrogyro_ros.core.params import Drive, ResonatorParams
-from vibrogyro_ros.core.pipeline import PARAM_RANGES
 
 DESCRIPTION = """\
 Simulate the stiffness-identification test of Bugrov (2005), section 6, and identify the
@@ -174,8 +174,8 @@ MAX_SAMPLES = 10_000_000
 
 
 def _within(flag: str, value: float, name: str) -> None:
-    """The range of sim_node's parameter ``name`` (``PARAM_RANGES``) for an option."""
-    lo, hi = PARAM_RANGES[name]
+    """The range of sim_node's parameter ``name`` (the parameter table's) for an option."""
+    lo, hi = value_range("sim_node", name)
     if not lo <= value <= hi:
         raise CliError(f"{flag}: must be in [{lo:g}, {hi:g}] (as {name}), got {value:g}")
 
@@ -188,7 +188,7 @@ def _check(args: argparse.Namespace) -> None:
     for w in args.omega:
         _within("--omega", w, "identify_omegas")
     # k = ωn² ± h per unit mass: ωn and h in their ranges
-    kmax = PARAM_RANGES["omega_n"][1] ** 2 + PARAM_RANGES["h"][1]
+    kmax = value_range("sim_node", "omega_n")[1] ** 2 + value_range("sim_node", "h")[1]
     for flag, k in (("--k-xx", args.k_xx), ("--k-yy", args.k_yy)):
         if not abs(k) <= kmax:
             raise CliError(f"{flag}: must be within ±{kmax:g}, got {k:g}")

@@ -25,9 +25,11 @@ import numpy as np
 import yaml
 
 from vibrogyro_ros.allocator import tune_allocator
+from vibrogyro_ros.bench.pipeline import stream_bench
 from vibrogyro_ros.cli.common import CliError, print_json
 from vibrogyro_ros.core import limits as lim
 from vibrogyro_ros.core.allan import noise_terms, overlapping_adev
+from vibrogyro_ros.core.config import sim_config_from_parameters
 from vibrogyro_ros.core.estimators import Estimates, Flag
 from vibrogyro_ros.core.gaussian import NoiseWorker
 from vibrogyro_ros.core.noise import (
@@ -44,7 +46,6 @@ from vibrogyro_ros.core.noise import (
     run_free,
 )
 from vibrogyro_ros.core.params import ResonatorParams
-from vibrogyro_ros.core.pipeline import sim_config_from_parameters, stream_bench
 from vibrogyro_ros.mcap_io.runconfig import load_yaml
 
 PRESET_DIR = Path(__file__).resolve().parents[1] / "config" / "presets"
@@ -268,7 +269,7 @@ def build(
 
     The preset is read as sim_node reads its parameters (:func:`sim_config_from_parameters`,
     the same checks and messages, an option's value named by its option); the experiment is
-    the run's :meth:`~vibrogyro_ros.core.pipeline.SimConfig.forced_experiment`, whose limits
+    the run's :meth:`~vibrogyro_ros.core.config.SimConfig.forced_experiment`, whose limits
     apply. The seed is ``seed`` or the preset's ``noise_seed``.
     """
     given = {

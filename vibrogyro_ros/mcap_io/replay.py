@@ -1,7 +1,7 @@
 """Offline replay: run the estimator over a recording's ``mass_state_batch`` messages.
 
 :func:`replay` streams a recording, feeds every batch, in file order, to the same
-:class:`~vibrogyro_ros.core.pipeline.EstimatorCore` that estimator_node runs, turns each
+:class:`~vibrogyro_ros.core.estimator_stream.EstimatorCore` that estimator_node runs, turns each
 step into ``imu`` (and ``identification``) messages with the same pure mappings the node
 uses (:func:`vibrogyro_ros.conversions.imu_fields` / ``imu_msg`` and
 :func:`vibrogyro_ros.nodes.estimator_node.identification_statuses`), serializes them with
@@ -106,7 +106,7 @@ def replay(
     from rclpy.serialization import serialize_message
 
     from vibrogyro_ros.conversions import batch_rows_cdr
-    from vibrogyro_ros.core.pipeline import EstimatorCore
+    from vibrogyro_ros.core.estimator_stream import EstimatorCore
     from vibrogyro_ros.nodes.estimator_node import build_config
 
     check_distinct_output(src, dst)

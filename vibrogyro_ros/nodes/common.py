@@ -1,7 +1,8 @@
 """Shared wiring of the vibrogyro nodes: parameter declaration, validation, QoS and main().
 
-Each node describes its parameters as a tuple of :class:`ParamSpec`; :func:`declare_all`
-declares them with descriptors and ranges, :func:`read_values` reads them back, and
+Each node declares its rows of the parameter table
+(:func:`vibrogyro_ros.core.parameters.node_parameters`); :func:`declare_all` declares them
+with descriptors and ranges (:func:`descriptor`), :func:`read_values` reads them back, and
 :func:`install_validator` refuses any runtime update whose merged parameter set does not
 build the node's frozen configuration (the dataclass's own ValueError becomes the
 ``SetParametersResult.reason``). Nothing here computes anything about the gyroscope.
@@ -11,7 +12,6 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import rclpy
@@ -24,13 +24,13 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import NotInitializedException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
+from rclpy.parameter import Parameter as RclpyParameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from vibrogyro_ros.allocator import tune_allocator
 from vibrogyro_ros.contract import QosSpec
-from vibrogyro_ros.core import params
-from vibrogyro_ros.core.pipeline import PARAM_RANGES
+from vibrogyro_ros.core.parameters import Parameter, ranges
+from vibrogyro_ros.core.params import check_ranges, is_real
 
 #: Rate limit of the warnings about rejected input (s, wall time).
 WARN_THROTTLE_S = 2.0
@@ -58,43 +58,30 @@ def qos_profile(spec: QosSpec) -> QoSProfile:
     )
 
 
-@dataclass(frozen=True, kw_only=True)
-class ParamSpec:
-    """One ROS parameter: name, default (which fixes its type), description and range."""
-
-    name: str
-    default: Any
-    description: str
-    lo: float | None = None
-    hi: float | None = None
-    read_only: bool = False
-
-    def descriptor(self) -> ParameterDescriptor:
-        """ParameterDescriptor with a FloatingPointRange / IntegerRange for numbers."""
-        d = ParameterDescriptor(
-            name=self.name, description=self.description, read_only=self.read_only
-        )
-        if isinstance(self.default, (bool, str)):
-            return d
-        if isinstance(self.default, int):
-            lo = int(self.lo) if self.lo is not None else -(2**62)
-            hi = int(self.hi) if self.hi is not None else 2**62
-            d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=0)]
-        elif isinstance(self.default, float):
-            lo_f = float(self.lo) if self.lo is not None else -BIG
-            hi_f = float(self.hi) if self.hi is not None else BIG
-            d.floating_point_range = [FloatingPointRange(from_value=lo_f, to_value=hi_f, step=0.0)]
-        elif self.lo is not None or self.hi is not None:
-            # arrays: the range is documented and checked by the configuration's validator
-            d.additional_constraints = f"each element in [{self.lo}, {self.hi}]"
+def descriptor(spec: Parameter) -> ParameterDescriptor:
+    """ParameterDescriptor of a table row, with a FloatingPointRange / IntegerRange for numbers."""
+    d = ParameterDescriptor(name=spec.name, description=spec.text, read_only=spec.read_only)
+    if isinstance(spec.default, (bool, str)):
         return d
+    if isinstance(spec.default, int):
+        lo = int(spec.lo) if spec.lo is not None else -(2**62)
+        hi = int(spec.hi) if spec.hi is not None else 2**62
+        d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=0)]
+    elif isinstance(spec.default, float):
+        lo_f = float(spec.lo) if spec.lo is not None else -BIG
+        hi_f = float(spec.hi) if spec.hi is not None else BIG
+        d.floating_point_range = [FloatingPointRange(from_value=lo_f, to_value=hi_f, step=0.0)]
+    elif spec.lo is not None or spec.hi is not None:
+        # arrays: the range is documented here and checked by read_values / the validator
+        d.additional_constraints = f"each element in [{spec.lo}, {spec.hi}]"
+    return d
 
 
 def frame_id_value(values: dict[str, Any]) -> str:
     """The ``frame_id`` parameter, refused by name unless a non-empty name without blanks.
 
-    A parameter file for an offline replay can hold anything: ``null`` became the frame
-    ``"None"``; ``''`` and ``'a b/c'`` were accepted.
+    Checked here because a parameter file for an offline replay can hold anything: the value
+    must be a string (not null, not a number) that tf2 can look up.
     """
     v = values["frame_id"]
     if not isinstance(v, str):
@@ -105,18 +92,12 @@ def frame_id_value(values: dict[str, Any]) -> str:
     return v
 
 
-def ranged(name: str) -> dict[str, float]:
-    """``lo`` and ``hi`` of a core parameter (``PARAM_RANGES``) for its :class:`ParamSpec`."""
-    lo, hi = PARAM_RANGES[name]
-    return {"lo": lo, "hi": hi}
-
-
-def _is_float_array(spec: ParamSpec) -> bool:
+def _is_float_array(spec: Parameter) -> bool:
     d = spec.default
     return isinstance(d, tuple) and all(isinstance(v, float) for v in d)  # () included
 
 
-def declare_all(node: Node, specs: Sequence[ParamSpec]) -> None:
+def declare_all(node: Node, specs: Sequence[Parameter]) -> None:
     """Declare every parameter with its default and descriptor.
 
     A floating-point parameter, or array of them, also takes integers (``-p duration:=10``,
@@ -126,7 +107,7 @@ def declare_all(node: Node, specs: Sequence[ParamSpec]) -> None:
     empty list as a byte array); reading it gives the default.
     """
     for s in specs:
-        desc = s.descriptor()
+        desc = descriptor(s)
         if isinstance(s.default, float) or _is_float_array(s):
             desc.dynamic_typing = True
         if s.default == ():
@@ -136,7 +117,7 @@ def declare_all(node: Node, specs: Sequence[ParamSpec]) -> None:
         node.declare_parameter(s.name, default, desc)
 
 
-def spec_value(spec: ParamSpec, value: Any) -> Any:
+def spec_value(spec: Parameter, value: Any) -> Any:
     """A parameter's value as plain Python: arrays as tuples, numbers for float specs.
 
     Raises ValueError naming the parameter when a floating-point parameter or array
@@ -146,13 +127,13 @@ def spec_value(spec: ParamSpec, value: Any) -> Any:
     if value is None:
         value = spec.default  # declared without a value (an empty array default), unset
     if isinstance(spec.default, float):
-        if not params.is_real(value):
+        if not is_real(value):
             raise ValueError(f"{spec.name}: must be a number, got {value!r}")
         return float(value)
     if _is_float_array(spec):
         if hasattr(value, "tolist"):
             value = value.tolist()  # the parameter service hands arrays as array.array
-        if not isinstance(value, (list, tuple)) or not all(params.is_real(v) for v in value):
+        if not isinstance(value, (list, tuple)) or not all(is_real(v) for v in value):
             raise ValueError(f"{spec.name}: must be a list of numbers, got {value!r}")
         return tuple(float(v) for v in value)
     if isinstance(spec.default, tuple):
@@ -160,30 +141,24 @@ def spec_value(spec: ParamSpec, value: Any) -> Any:
     return value
 
 
-def _current_values(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
+def _current_values(node: Node, specs: Sequence[Parameter]) -> dict[str, Any]:
     return {s.name: spec_value(s, node.get_parameter(s.name).value) for s in specs}
 
 
-def read_values(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
+def read_values(node: Node, specs: Sequence[Parameter]) -> dict[str, Any]:
     """The current parameter values as plain Python (:func:`spec_value`), range-checked.
 
     The check matters at start-up: rclpy applies a descriptor's floating-point range to
     doubles only, so an integer literal (admitted by dynamic typing) would pass it.
     """
     values = _current_values(node, specs)
-    check_ranges(specs, values)
+    check_ranges(values, ranges(specs))
     return values
-
-
-def check_ranges(specs: Sequence[ParamSpec], values: dict[str, Any]) -> None:
-    """Raise ValueError (starting with the name) for values outside a spec's range."""
-    ranges = {s.name: (s.lo, s.hi) for s in specs if s.lo is not None and s.hi is not None}
-    params.check_ranges(values, ranges)
 
 
 def install_validator(
     node: Node,
-    specs: Sequence[ParamSpec],
+    specs: Sequence[Parameter],
     build: Callable[[dict[str, Any]], object],
     apply: Callable[[object], None],
 ) -> None:
@@ -195,7 +170,7 @@ def install_validator(
     pending: list[object] = []
     by_name = {s.name: s for s in specs}
 
-    def on_set(params: list[Parameter]) -> SetParametersResult:
+    def on_set(params: list[RclpyParameter]) -> SetParametersResult:
         try:
             values = _current_values(node, specs)  # (range-checked below, once merged)
             for p in params:
@@ -203,19 +178,19 @@ def install_validator(
                 # other rclpy parameters are rclpy's to check).
                 if p.name not in by_name:
                     continue
-                if p.type_ == Parameter.Type.NOT_SET:
+                if p.type_ == RclpyParameter.Type.NOT_SET:
                     # dynamic typing would let a delete through: the default would take over
                     # silently, and every later update fail on the missing name
                     raise ValueError(f"{p.name}: cannot be undeclared")
                 values[p.name] = spec_value(by_name[p.name], p.value)
-            check_ranges(specs, values)
+            check_ranges(values, ranges(specs))
             cfg = build(values)
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         pending.append(cfg)
         return SetParametersResult(successful=True)
 
-    def post_set(params: list[Parameter]) -> None:
+    def post_set(params: list[RclpyParameter]) -> None:
         del params
         if pending:
             apply(pending.pop())

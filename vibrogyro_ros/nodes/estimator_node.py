@@ -1,6 +1,6 @@
 """estimator_node: turns the full-rate proof-mass batches into angular rate, angle and Imu.
 
-Thin ROS shell around :class:`vibrogyro_ros.core.pipeline.EstimatorCore`.
+Thin ROS shell around :class:`vibrogyro_ros.core.estimator_stream.EstimatorCore`.
 
 Subscribes
     ``mass_state_batch`` (std_msgs/Float64MultiArray, reliable KEEP_ALL).
@@ -17,7 +17,7 @@ on input.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -28,75 +28,23 @@ from std_msgs.msg import Float64MultiArray
 
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
+from vibrogyro_ros.core.config import EstimatorNodeConfig
+from vibrogyro_ros.core.estimator_stream import EstimatorCore, EstimatorStep
 from vibrogyro_ros.core.identification import CandidateSet, PaperResult
-from vibrogyro_ros.core.pipeline import EstimatorCore, EstimatorNodeConfig, EstimatorStep
+from vibrogyro_ros.core.parameters import MAX_HELD_BATCHES, node_parameters
 from vibrogyro_ros.nodes.common import (
     WARN_THROTTLE_S,
-    ParamSpec,
     declare_all,
     frame_id_value,
     install_validator,
     main_for,
     qos_profile,
-    ranged,
     read_values,
 )
-from vibrogyro_ros.nodes.sim_node import SIM_PARAMS
 
-_D = EstimatorNodeConfig()
-_SHARED = {"mode", "omega_n", "h", "k_xy", "eps", "samples_per_period", "drive_omega"}
-_SHARED |= {"drive_amplitude", "identify_omegas", "identify_periods"}
-
-#: Parameters of estimator_node: the resonator ones are the sim's (same names, one file).
-#: Batches held for ``wait_for_imu_subscribers`` at most (about 18 MB at the default 320
-#: samples a batch); then the estimator publishes without the readers it waited for.
-MAX_HELD_BATCHES = 1000
-
-
-ESTIMATOR_PARAMS: tuple[ParamSpec, ...] = (
-    *(p for p in SIM_PARAMS if p.name in _SHARED),
-    ParamSpec(
-        name="decimation",
-        default=_D.decimation,
-        description="Samples per output interval (>= half a period free, one period forced)",
-        **ranged("decimation"),
-    ),
-    ParamSpec(
-        name="omega_z0",
-        default=_D.omega_z0,
-        description="Base rate at t = 0, needed for h0 of eq. (22) (rad/s); 0 = base at rest",
-        **ranged("omega_z0"),
-    ),
-    ParamSpec(
-        name="poly_degree",
-        default=_D.poly_degree,
-        description="Degree of the local polynomial rate model of the free estimator",
-        **ranged("poly_degree"),
-    ),
-    ParamSpec(
-        name="angle_average",
-        default=_D.angle_average,
-        description="Free modes: angle from every sample of the interval (efficient under "
-        "pick-off noise) instead of eq. (8) at the reference sample",
-    ),
-    ParamSpec(
-        name="rate_fusion",
-        default=_D.rate_fusion,
-        description="Free modes, with angle_average: rate from eq. (22) combined with the "
-        "pattern's turning (isotropic resonator only)",
-    ),
-    ParamSpec(name="frame_id", default="gyro_link", description="frame_id of imu"),
-    ParamSpec(
-        name="wait_for_imu_subscribers",
-        default=0,
-        description="Hold the batches until imu has this many subscribers (vibrogyro run: its "
-        "monitor and recorder, so that neither misses the first estimates); at most "
-        f"{MAX_HELD_BATCHES} batches are held, then the estimates go out without them",
-        lo=0,
-        hi=1000,
-        read_only=True,
-    ),
-)
+#: estimator_node's parameters: its rows of the parameter table (the resonator ones are
+#: the sim's: same names, one file).
+ESTIMATOR_PARAMS = node_parameters("estimator_node")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -109,7 +57,9 @@ class EstimatorShellConfig:
 
 
 #: Parameters of the ROS shell only (not the core's configuration).
-_SHELL = ("frame_id", "wait_for_imu_subscribers")
+_SHELL = tuple(
+    p.name for p in ESTIMATOR_PARAMS if p.name not in {f.name for f in fields(EstimatorNodeConfig)}
+)
 
 
 def build_config(values: dict[str, Any]) -> EstimatorShellConfig:

@@ -22,9 +22,9 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
-from vibrogyro_ros.core.profile import PROFILE_KINDS, KnotStream, RateProfile, make_profile
+from vibrogyro_ros.core.parameters import node_parameters
+from vibrogyro_ros.core.profile import KnotStream, RateProfile, make_profile
 from vibrogyro_ros.nodes.common import (
-    ParamSpec,
     declare_all,
     frame_id_value,
     install_validator,
@@ -33,72 +33,8 @@ from vibrogyro_ros.nodes.common import (
     read_values,
 )
 
-#: Parameters of profile_node.
-PROFILE_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec(
-        name="profile", default="sine", description=f"Profile kind: {', '.join(PROFILE_KINDS)}"
-    ),
-    ParamSpec(
-        name="value",
-        default=0.0,
-        description="constant: Ωz; steps: Ωz before the first step",
-        lo=-1e7,
-        hi=1e7,
-    ),
-    ParamSpec(
-        name="amplitude", default=1.0, description="sine/chirp amplitude (rad/s)", lo=-1e7, hi=1e7
-    ),
-    ParamSpec(name="frequency", default=1.0, description="sine frequency (Hz)", lo=1e-9, hi=1e7),
-    ParamSpec(name="offset", default=0.0, description="sine/chirp offset (rad/s)", lo=-1e7, hi=1e7),
-    ParamSpec(name="phase", default=0.0, description="sine phase (rad)", lo=-100.0, hi=100.0),
-    ParamSpec(name="f0", default=0.1, description="chirp start frequency (Hz)", lo=1e-9, hi=1e7),
-    ParamSpec(name="f1", default=10.0, description="chirp end frequency (Hz)", lo=1e-9, hi=1e7),
-    ParamSpec(
-        name="chirp_duration", default=10.0, description="chirp sweep time (s)", lo=1e-9, hi=1e9
-    ),
-    ParamSpec(name="t_start", default=0.0, description="ramp start time (s)", lo=0.0, hi=1e9),
-    ParamSpec(name="t_end", default=1.0, description="ramp end time (s)", lo=0.0, hi=1e9),
-    ParamSpec(name="start", default=0.0, description="ramp start rate (rad/s)", lo=-1e7, hi=1e7),
-    ParamSpec(name="end", default=1.0, description="ramp end rate (rad/s)", lo=-1e7, hi=1e7),
-    ParamSpec(name="step_times", default=(), description="steps: step times (s)", lo=0.0, hi=1e9),
-    ParamSpec(
-        name="step_values",
-        default=(),
-        description="steps: rates from each step (rad/s)",
-        lo=-1e7,
-        hi=1e7,
-    ),
-    ParamSpec(name="table_file", default="", description="table: CSV file 't, omega_z'"),
-    ParamSpec(
-        name="omega_x", default=0.0, description="Constant Ωx published (rad/s)", lo=-1e7, hi=1e7
-    ),
-    ParamSpec(
-        name="omega_y", default=0.0, description="Constant Ωy published (rad/s)", lo=-1e7, hi=1e7
-    ),
-    ParamSpec(
-        name="knot_spacing",
-        default=0.02,
-        description="Knot grid of the published profile (s, simulation time)",
-        lo=1e-9,
-        hi=1e6,
-        read_only=True,
-    ),
-    ParamSpec(
-        name="lookahead",
-        default=0.5,
-        description="How far ahead of /clock knots are published (s, simulation time)",
-        lo=1e-9,
-        hi=1e9,
-    ),
-    ParamSpec(name="frame_id", default="gyro_link", description="header.frame_id of the knots"),
-    ParamSpec(
-        name="wait_for_subscribers",
-        default=1,
-        description="Start publishing when angular_rate_profile has this many subscribers",
-        lo=0,
-        hi=1000,
-    ),
-)
+#: profile_node's parameters: its rows of the parameter table.
+PROFILE_PARAMS = node_parameters("profile_node")
 
 
 #: Most knots published ahead of the clock (``lookahead / knot_spacing``).

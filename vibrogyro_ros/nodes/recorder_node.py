@@ -8,18 +8,8 @@ every message received — including those still queued in the subscriptions whe
 signal came, which are taken first; after a SIGKILL the chunks already closed are on disk
 (see docs/mcap.md for recovery).
 
-Parameters
-----------
-output : string
-    Path of the ``.mcap`` file (overwritten).
-topics : string[]
-    Topics to record (contract names, or ``name:pkg/msg/Type``).
-compression : string
-    ``none``, ``zstd`` or ``lz4``.
-chunk_duration : double
-    Simulation seconds per chunk (bounds what a crash can lose).
-config_json : string
-    JSON object stored in the recording's ``vibrogyro`` metadata record.
+Its parameters (``output``, ``topics``, ``compression``, ``chunk_duration``,
+``config_json``) are the parameter table's (:mod:`vibrogyro_ros.core.parameters`).
 
 Publishes ``recorder_status`` (diagnostic_msgs/DiagnosticArray, reliable transient-local,
 at most every 0.2 s wall time when something new was written): ``messages`` and, per
@@ -51,10 +41,11 @@ from rclpy.qos import (
 )
 from rclpy.signals import SignalHandlerOptions
 
-from vibrogyro_ros.contract import CLOCK_TOPIC, RECORD_TOPICS, RECORDER_STATUS, QosSpec
+from vibrogyro_ros.contract import CLOCK_TOPIC, RECORDER_STATUS, QosSpec
+from vibrogyro_ros.core.parameters import node_parameters
 from vibrogyro_ros.mcap_io.topics import TopicSpec, message_class, parse_topics
 from vibrogyro_ros.mcap_io.writer import RecordingWriter, WriterOptions
-from vibrogyro_ros.nodes.common import ParamSpec, declare_all, qos_profile, read_values
+from vibrogyro_ros.nodes.common import declare_all, qos_profile, read_values
 
 #: Subscription queue depth: deep enough that a burst of batches is not dropped.
 QUEUE_DEPTH = 1000
@@ -103,41 +94,9 @@ def status_message(
     return msg
 
 
-#: The recorder's parameters: fixed for the recording (a file cannot change while open).
-RECORDER_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec(
-        name="output",
-        default="recording.mcap",
-        description="Path of the .mcap file to write (overwritten).",
-        read_only=True,
-    ),
-    ParamSpec(
-        name="topics",
-        default=RECORD_TOPICS,
-        description="Topics to record: contract names or name:pkg/msg/Type.",
-        read_only=True,
-    ),
-    ParamSpec(
-        name="compression",
-        default="none",
-        description="Chunk compression: none, zstd or lz4.",
-        read_only=True,
-    ),
-    ParamSpec(
-        name="chunk_duration",
-        default=1.0,
-        description="Simulation seconds per chunk (crash loses at most one).",
-        lo=1e-3,
-        hi=3600.0,
-        read_only=True,
-    ),
-    ParamSpec(
-        name="config_json",
-        default="{}",
-        description="JSON object stored in the 'vibrogyro' metadata record.",
-        read_only=True,
-    ),
-)
+#: The recorder's parameters: its rows of the parameter table (all read-only: a file cannot
+#: change while open).
+RECORDER_PARAMS = node_parameters("recorder_node")
 
 
 @dataclass(frozen=True, kw_only=True)

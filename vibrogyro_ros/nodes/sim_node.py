@@ -1,6 +1,7 @@
 """sim_node: integrates the proof-mass model under the rate profile and publishes its motion.
 
-Thin ROS shell around :class:`vibrogyro_ros.core.pipeline.SimCore`.
+Thin ROS shell around :class:`vibrogyro_ros.core.sim_stream.SimCore`; its flow control and
+/clock heartbeat are :mod:`vibrogyro_ros.nodes.flow`.
 
 Subscribes
     ``angular_rate_profile`` (geometry_msgs/Vector3Stamped, reliable KEEP_ALL) when
@@ -13,7 +14,7 @@ Publishes
     configured), ``imu_truth`` always the truth,
     ``/clock`` (rosgraph_msgs/Clock, the time of the last sample of each block) when
     ``publish_clock = true``; while the simulation waits for profile knots the last
-    tick is re-sent every ``core.pipeline.CLOCK_HEARTBEAT_S`` of wall time, so a
+    tick is re-sent every ``nodes.flow.CLOCK_HEARTBEAT_S`` of wall time, so a
     subscriber that matched late or lost ticks (``/clock`` is best effort for rclpy's time
     source and for profile_node) still learns the time: otherwise a profile publisher that
     missed the first ticks would wait for a clock that waits for its knots.
@@ -27,7 +28,7 @@ under an external clock, once that clock has reached the block's end.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -41,304 +42,26 @@ from std_msgs.msg import Float64MultiArray
 
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
-from vibrogyro_ros.core.pipeline import (
-    FlowControl,
-    SimConfig,
-    SimCore,
-    heartbeat_due,
-    output_indices,
-    sim_config_from_parameters,
-)
+from vibrogyro_ros.core.config import SimConfig, sim_config_from_parameters
+from vibrogyro_ros.core.parameters import node_parameters
+from vibrogyro_ros.core.sim_stream import SimCore, output_indices
 from vibrogyro_ros.nodes.common import (
     WARN_THROTTLE_S,
-    ParamSpec,
     declare_all,
     frame_id_value,
     install_validator,
     main_for,
     qos_profile,
-    ranged,
     read_values,
 )
+from vibrogyro_ros.nodes.flow import FlowControl, heartbeat_due
 
-_D = SimConfig()
-
-#: Parameters of sim_node (names shared with estimator_node where they mean the same thing).
-SIM_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec(
-        name="mode",
-        default=_D.mode,
-        description="rate | angle (free oscillation), forced (drive y, eqs. 3-5), identify (28)",
-        read_only=True,
-    ),
-    ParamSpec(
-        name="omega_n",
-        default=_D.omega_n,
-        description="Mean natural frequency sqrt((k_xx+k_yy)/2) (rad/s)",
-        read_only=True,
-        **ranged("omega_n"),
-    ),
-    ParamSpec(
-        name="h",
-        default=_D.h,
-        description="Stiffness anisotropy (k_xx-k_yy)/2 per unit mass (rad^2/s^2), eq. (38)",
-        read_only=True,
-        **ranged("h"),
-    ),
-    ParamSpec(
-        name="k_xy",
-        default=_D.k_xy,
-        description="Cross stiffness per unit mass (rad^2/s^2)",
-        read_only=True,
-        **ranged("k_xy"),
-    ),
-    ParamSpec(
-        name="eps",
-        default=_D.eps,
-        description="Isotropic damping per unit mass epsilon = r/m (1/s)",
-        **ranged("eps"),
-    ),
-    ParamSpec(
-        name="samples_per_period",
-        default=_D.samples_per_period,
-        description="Samples per period of the fastest mode (dt = 2 pi / (omega_max * this))",
-        read_only=True,
-        **ranged("samples_per_period"),
-    ),
-    ParamSpec(
-        name="batch_samples",
-        default=_D.batch_samples,
-        description="Samples per mass_state_batch message (integration block)",
-        read_only=True,
-        **ranged("batch_samples"),
-    ),
-    ParamSpec(
-        name="initial_state",
-        default=_D.initial_state,
-        description="Initial x, y (m), vx, vy (m/s), case frame",
-        read_only=True,
-        **ranged("initial_state"),
-    ),
-    ParamSpec(
-        name="rate_source",
-        default=_D.rate_source,
-        description="profile: follow angular_rate_profile; parameter: constant omega_z",
-        read_only=True,
-    ),
-    ParamSpec(
-        name="omega_z",
-        default=_D.omega_z,
-        description="Constant base rate when rate_source = parameter (rad/s)",
-        **ranged("omega_z"),
-    ),
-    ParamSpec(
-        name="drive_amplitude",
-        default=_D.drive_amplitude,
-        description="Drive force per unit mass f (m/s^2): forced mode y drive, identify (28)",
-        **ranged("drive_amplitude"),
-    ),
-    ParamSpec(
-        name="drive_omega",
-        default=_D.drive_omega,
-        description="Forced-mode drive frequency (rad/s); 0 means omega_n",
-        **ranged("drive_omega"),
-    ),
-    ParamSpec(
-        name="drive_phase",
-        default=_D.drive_phase,
-        description="Forced-mode drive phase phi1 (rad)",
-        **ranged("drive_phase"),
-    ),
-    ParamSpec(
-        name="identify_omegas",
-        default=_D.identify_omegas,
-        description="Identification test frequencies omega (rad/s), one test each",
-        read_only=True,
-        **ranged("identify_omegas"),
-    ),
-    ParamSpec(
-        name="identify_periods",
-        default=_D.identify_periods,
-        description="Forcing periods per identification test (measured at the end)",
-        read_only=True,
-        **ranged("identify_periods"),
-    ),
-    ParamSpec(
-        name="duration",
-        default=_D.duration,
-        description="Simulated time to stop at (s); 0 runs until stopped",
-        read_only=True,
-        **ranged("duration"),
-    ),
-    # --- error sources (issue 5), all off by default; names as the device presets' ---
-    ParamSpec(
-        name="temperature",
-        default=_D.temperature,
-        description="Device temperature T (K): thermal noise level and, with the temperature "
-        "coefficients, the simulated omega_n and eps (the estimator keeps the nominal ones)",
-        **ranged("temperature"),
-    ),
-    ParamSpec(
-        name="mass",
-        default=_D.mass,
-        description="Proof mass m (kg; model units in the paper preset), for the thermal noise",
-        read_only=True,
-        **ranged("mass"),
-    ),
-    ParamSpec(
-        name="thermal_noise",
-        default=_D.thermal_noise,
-        description="Thermomechanical force noise, one-sided PSD 4 k_B T eps / m per axis, "
-        "integrated exactly over each step (needs eps > 0)",
-        read_only=True,
-    ),
-    ParamSpec(
-        name="noise_seed",
-        default=_D.noise_seed,
-        description="Seed of the run's random streams, one per noise source (same parameters "
-        "and seed: same batches, whatever the batch size)",
-        read_only=True,
-        **ranged("noise_seed"),
-    ),
-    ParamSpec(
-        name="pickoff_position_density",
-        default=_D.pickoff_position_density,
-        description="White pick-off noise on x, y, two-sided density (m/sqrt(Hz)); 0 = off",
-        **ranged("pickoff_position_density"),
-    ),
-    ParamSpec(
-        name="pickoff_velocity_density",
-        default=_D.pickoff_velocity_density,
-        description="White pick-off noise on vx, vy, two-sided density (m/s/sqrt(Hz)); 0 = off",
-        **ranged("pickoff_velocity_density"),
-    ),
-    ParamSpec(
-        name="adc_position_lsb",
-        default=_D.adc_position_lsb,
-        description="ADC step of the measured x, y (m); 0 = not quantized",
-        **ranged("adc_position_lsb"),
-    ),
-    ParamSpec(
-        name="adc_velocity_lsb",
-        default=_D.adc_velocity_lsb,
-        description="ADC step of the measured vx, vy (m/s); 0 = not quantized",
-        **ranged("adc_velocity_lsb"),
-    ),
-    ParamSpec(
-        name="adc_position_full_scale",
-        default=_D.adc_position_full_scale,
-        description="ADC saturation of the measured x, y (+- m); 0 = none",
-        **ranged("adc_position_full_scale"),
-    ),
-    ParamSpec(
-        name="adc_velocity_full_scale",
-        default=_D.adc_velocity_full_scale,
-        description="ADC saturation of the measured vx, vy (+- m/s); 0 = none",
-        **ranged("adc_velocity_full_scale"),
-    ),
-    ParamSpec(
-        name="drive_amplitude_noise",
-        default=_D.drive_amplitude_noise,
-        description="Relative drive amplitude noise, two-sided density (1/sqrt(Hz)); 0 = off",
-        read_only=True,
-        **ranged("drive_amplitude_noise"),
-    ),
-    ParamSpec(
-        name="drive_phase_noise",
-        default=_D.drive_phase_noise,
-        description="Drive phase noise, two-sided density (rad/sqrt(Hz)); 0 = off",
-        read_only=True,
-        **ranged("drive_phase_noise"),
-    ),
-    ParamSpec(
-        name="drive_noise_hold",
-        default=_D.drive_noise_hold,
-        description="Samples per drive-noise value (zero-order hold: white up to 1/(2 hold dt) Hz)",
-        read_only=True,
-        **ranged("drive_noise_hold"),
-    ),
-    ParamSpec(
-        name="reference_temperature",
-        default=_D.reference_temperature,
-        description="Temperature T0 (K) at which omega_n and eps hold",
-        read_only=True,
-        **ranged("reference_temperature"),
-    ),
-    ParamSpec(
-        name="temperature_coeff_omega_n",
-        default=_D.temperature_coeff_omega_n,
-        description="a_w (1/K): omega_n(T) = omega_n (1 + a_w (T - T0)); silicon ~ -30e-6",
-        read_only=True,
-        **ranged("temperature_coeff_omega_n"),
-    ),
-    ParamSpec(
-        name="temperature_coeff_eps",
-        default=_D.temperature_coeff_eps,
-        description="a_e (1/K): eps(T) = eps (1 + a_e (T - T0))",
-        read_only=True,
-        **ranged("temperature_coeff_eps"),
-    ),
-)
-
-#: Parameters of the ROS shell only.
-SHELL_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec(
-        name="decimation",
-        default=32,
-        description="Samples per output of mass_state / imu_truth (as the estimator's)",
-        **ranged("decimation"),
-    ),
-    ParamSpec(
-        name="publish_clock",
-        default=True,
-        description="Publish /clock (sim is the time source); false with use_sim_time follows it",
-        read_only=True,
-    ),
-    ParamSpec(
-        name="frame_id", default="gyro_link", description="frame_id of imu_truth and mass_state"
-    ),
-    ParamSpec(
-        name="wait_for_subscribers",
-        default=0,
-        description="Start only when mass_state_batch has this many subscribers",
-        lo=0,
-        hi=1000,
-    ),
-    ParamSpec(
-        name="max_real_time_factor",
-        default=0.0,
-        description="Pace the simulation to at most this many times wall-clock speed; 0 = as "
-        "fast as possible (free-running runs must be bounded by duration or paced)",
-        lo=0.0,
-        hi=1e9,
-    ),
-    ParamSpec(
-        name="max_lead",
-        default=0.0,
-        description="Flow control: stay at most this far (s, simulation time) ahead of the "
-        "last sample estimator_status reports; 0 = off",
-        lo=0.0,
-        hi=1e9,
-    ),
-    ParamSpec(
-        name="wait_for_monitors",
-        default=0,
-        description="Start only when imu_truth (and /clock, if published) have this many "
-        "subscribers",
-        lo=0,
-        hi=1000,
-    ),
-    ParamSpec(
-        name="wait_for_state_subscribers",
-        default=0,
-        description="Start only when mass_state has this many subscribers (vibrogyro run: "
-        "its recorder, so that it misses none)",
-        lo=0,
-        hi=1000,
-    ),
-)
-
-ALL_PARAMS = SIM_PARAMS + SHELL_PARAMS
+#: sim_node's parameters: its rows of the parameter table, in declaration order.
+ALL_PARAMS = node_parameters("sim_node")
+#: Those that build its :class:`SimConfig` (names shared with estimator_node mean the same).
+SIM_PARAMS = tuple(p for p in ALL_PARAMS if p.name in {f.name for f in fields(SimConfig)})
+#: Those of the ROS shell only.
+SHELL_PARAMS = tuple(p for p in ALL_PARAMS if p not in SIM_PARAMS)
 
 
 @dataclass(frozen=True, kw_only=True)
