@@ -150,13 +150,10 @@ def test_the_estimator_starts_from_the_rate_the_simulation_starts_at(tmp_path) -
     # was estimated with a lasting bias. The runner gives the estimator the run's Ωz(0),
     # unless a file sets omega_z0 (and records it, so a replay starts the same way).
     import numpy as np
-    from vibrogyro_ros.core.pipeline import (
-        EstimatorCore,
-        EstimatorNodeConfig,
-        SimCore,
-        sim_config_from_parameters,
-    )
 
+    from vibrogyro_ros.core.config import EstimatorNodeConfig, sim_config_from_parameters
+    from vibrogyro_ros.core.estimator_stream import EstimatorCore
+    from vibrogyro_ros.core.sim_stream import SimCore
     from vibrogyro_ros.runner import RunOptions
 
     f = tmp_path / "offset.yaml"

@@ -26,10 +26,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy import stats
-from vibrogyro_ros.core.pipeline import EstimatorCore, EstimatorNodeConfig, SimConfig, SimCore
 
 from vibrogyro_ros.cli import noise as cli
+from vibrogyro_ros.core.config import EstimatorNodeConfig, SimConfig
+from vibrogyro_ros.core.estimator_stream import EstimatorCore
 from vibrogyro_ros.core.limits import arw_to_deg_per_sqrt_h, thermal_arw
+from vibrogyro_ros.core.sim_stream import SimCore
 
 PRESETS = ("paper_model", "consumer_mems", "tactical_high_q")
 

@@ -16,15 +16,12 @@ from typing import Any
 import numpy as np
 import pytest
 from scipy.optimize import brentq
-from vibrogyro_ros.core.pipeline import (
-    EstimatorCore,
-    EstimatorNodeConfig,
-    SimCore,
-    sim_config_from_parameters,
-)
 
 from vibrogyro_ros import conversions as cv
+from vibrogyro_ros.core.config import EstimatorNodeConfig, sim_config_from_parameters
+from vibrogyro_ros.core.estimator_stream import EstimatorCore
 from vibrogyro_ros.core.profile import KnotStream
+from vibrogyro_ros.core.sim_stream import SimCore
 from vibrogyro_ros.nodes.profile_node import PROFILE_PARAMS
 from vibrogyro_ros.nodes.profile_node import build_config as build_profile
 from vibrogyro_ros.runner import Runner, RunOptions, merged_parameters

@@ -33,9 +33,10 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from vibrogyro_ros.core.pipeline import NOISE_FIELDS, SimConfig, SimCore, sim_config_from_parameters
 
 from vibrogyro_ros.analysis import AnalysisOptions, analyze_file
+from vibrogyro_ros.core.config import NOISE_FIELDS, SimConfig, sim_config_from_parameters
+from vibrogyro_ros.core.sim_stream import SimCore
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapStream
 from vibrogyro_ros.runner import CONFIG_DIR, merged_parameters
@@ -103,7 +104,7 @@ def test_preset_loads_into_a_real_sim_node(name: str) -> None:
                 else:
                     assert got == value and type(got) is type(value), key
             cfg = node._core.config
-            assert cfg.thermal is not None and cfg.measures and cfg.random
+            assert cfg.thermal is not None and cfg.measures and cfg.draws_random
             assert cfg.noise_seed == params["noise_seed"]
         finally:
             node.destroy_node()
@@ -176,7 +177,7 @@ def test_preset_runs_through_the_pipeline(name: str, tmp_path: Path) -> None:
     rows = np.concatenate(batches)
     rows = rows[np.argsort(rows[:, 0], kind="stable")]
     cfg = _sim_config(name, duration)
-    assert cfg.random and cfg.measures
+    assert cfg.draws_random and cfg.measures
     assert np.array_equal(rows, _rows(cfg))
     quiet = replace(
         cfg,

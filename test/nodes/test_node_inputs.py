@@ -24,10 +24,12 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
-from vibrogyro_ros.core.pipeline import EstimatorCore, EstimatorNodeConfig, SimConfig, SimCore
 
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
+from vibrogyro_ros.core.config import EstimatorNodeConfig, SimConfig
+from vibrogyro_ros.core.estimator_stream import EstimatorCore
+from vibrogyro_ros.core.sim_stream import SimCore
 from vibrogyro_ros.nodes import estimator_node
 from vibrogyro_ros.nodes.common import qos_profile
 from vibrogyro_ros.nodes.estimator_node import EstimatorNode

@@ -15,12 +15,13 @@ from dataclasses import fields, replace
 
 import numpy as np
 import pytest
-from vibrogyro_ros.core.pipeline import NOISE_FIELDS, SimBlock, SimConfig, SimCore
 
 from vibrogyro_ros.cli.noise import NOISE_PARAMS
+from vibrogyro_ros.core.config import NOISE_FIELDS, SimConfig
 from vibrogyro_ros.core.noise import PickoffNoise, TemperatureModel
 from vibrogyro_ros.core.params import BOLTZMANN
 from vibrogyro_ros.core.propagator import Propagator
+from vibrogyro_ros.core.sim_stream import SimBlock, SimCore
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -56,7 +57,7 @@ def test_noise_fields_are_the_presets_names_and_default_off() -> None:
     assert set(NOISE_FIELDS) == set(NOISE_PARAMS)
     assert set(NOISE_FIELDS) <= {f.name for f in fields(SimConfig)}
     d = SimConfig()
-    assert not d.random and not d.measures and not d.drive_noisy
+    assert not d.draws_random and not d.measures and not d.drive_noisy
     assert d.thermal is None
     assert d.true_params is d.params
 
@@ -139,7 +140,7 @@ def test_pickoff_noise_is_measured_only_and_the_truth_is_untouched() -> None:
 def test_adc_rounds_and_saturates_the_published_state() -> None:
     lsb, fs = 1e-6, 5e-5
     cfg = SimConfig(**FORCED, adc_position_lsb=lsb, adc_position_full_scale=fs)
-    assert not cfg.random  # a noise-free ADC draws nothing
+    assert not cfg.draws_random  # a noise-free ADC draws nothing
     blocks = _blocks(cfg)
     pos = _stack(blocks, "state")[:, :2]
     true = _stack(blocks, "truth")[:, :2]
@@ -300,7 +301,7 @@ def test_temperature_moves_the_simulated_resonator_not_the_grid() -> None:
     )
     assert cfg.true_params == model.params_at(nominal.params, temperature=320.0)
     assert cfg.true_params.omega_n == pytest.approx(nominal.params.omega_n * 0.98, rel=1e-12)
-    assert not cfg.random  # deterministic: no generator
+    assert not cfg.draws_random  # deterministic: no generator
     blocks = _blocks(cfg)
     p = Propagator(cfg.true_params, dt=cfg.dt, drive=cfg.drive_at(), omega_z0=1.5)
     sizes = [blocks[0].t.size - 1] + [b.t.size for b in blocks[1:]]
@@ -346,7 +347,7 @@ def test_drive_noise_is_held_per_interval_and_independent_of_the_batch_size() ->
         "noise_seed": 2,
     }
     cfg = SimConfig(**kw)  # type: ignore[arg-type]
-    assert cfg.drive_noisy and cfg.random and not cfg.measures
+    assert cfg.drive_noisy and cfg.draws_random and not cfg.measures
     blocks = _blocks(cfg)
     t = _stack(blocks, "t")
     fy = _stack(blocks, "force")[:, 1]
@@ -400,7 +401,7 @@ def test_identify_mode_runs_with_all_sources_on() -> None:
         temperature_coeff_eps=1e-3,
         noise_seed=1,
     )
-    assert cfg.random and cfg.measures and cfg.drive_noisy
+    assert cfg.draws_random and cfg.measures and cfg.drive_noisy
     blocks = _blocks(cfg)
     t = _stack(blocks, "t")
     assert np.allclose(np.diff(t), cfg.dt)
@@ -452,7 +453,7 @@ def test_node_declares_every_noise_parameter_with_descriptor_and_range(ctx: obje
                 assert desc.integer_range, name
             else:
                 assert desc.type == ParameterType.PARAMETER_BOOL, name
-        assert not node._core.config.random
+        assert not node._core.config.draws_random
     finally:
         node.destroy_node()
 

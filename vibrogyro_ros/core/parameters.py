@@ -622,7 +622,7 @@ with `python -m vibrogyro_ros.core.parameters --markdown docs/parameters.md`
 
 
 def _number(v: float) -> str:
-    if isinstance(v, int) or (float(v).is_integer() and abs(v) < 1e15):
+    if isinstance(v, int) or (float(v).is_integer() and abs(v) < 1e10):
         return str(int(v))
     return f"{v:g}"
 
