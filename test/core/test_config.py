@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import replace
+from dataclasses import fields, replace
 
 import pytest
 
@@ -41,8 +41,8 @@ def test_sim_config_validates(kwargs: dict, field: str) -> None:  # type: ignore
 @pytest.mark.parametrize(
     ("kwargs", "needle"),
     [
-        # values as a YAML file or a recording can hold them: these raised TypeErrors or
-        # float()'s unnamed "could not convert string to float"
+        # values as a YAML file or a recording can hold them: refused by name, not by a
+        # TypeError or float()'s unnamed "could not convert string to float"
         ({"mass": None}, "mass: must be a number, got None"),
         ({"eps": "fast"}, "eps: must be a number, got 'fast'"),
         ({"omega_n": True}, "omega_n: must be a number, got True"),
@@ -76,3 +76,19 @@ def testsim_noise_parameters_invert_simconfig_noise() -> None:
         sim_noise_parameters(replace(sources, pickoff=PickoffNoise(y_position_density=1.0)))
     with pytest.raises(ValueError, match="^temperature_ramp:"):
         sim_noise_parameters(replace(sources, temperature_ramp=1.0))
+
+
+def test_the_estimator_s_sim_config_is_built_once_and_matches() -> None:
+    cfg = EstimatorNodeConfig(mode="forced", eps=20.0, drive_amplitude=1.0, omega_n=700.0)
+    sim = cfg.sim_config
+    assert sim is cfg.sim_config  # cached, not rebuilt per batch
+    assert sim.mode == "forced" and sim.omega_n == 700.0 and sim.eps == 20.0
+    assert cfg.dt == sim.dt == SimConfig(mode="forced", eps=20.0, omega_n=700.0).dt
+    names = {f.name for f in fields(SimConfig)}
+    assert {f.name for f in fields(EstimatorNodeConfig)} - names == {
+        "decimation",
+        "omega_z0",
+        "poly_degree",
+        "angle_average",
+        "rate_fusion",
+    }

@@ -62,7 +62,7 @@ def test_estimator_core_rejects_bad_times_without_a_trace() -> None:
             huge[:, 0] += 3e9  # beyond 2^31 s
             shuffled = r[[1, 0, *range(2, len(r))]]  # out of order
             off_grid = r.copy()
-            off_grid[:, 0] += 0.3 * cfg.dt  # between the samples: it was taken as a gap
+            off_grid[:, 0] += 0.3 * cfg.dt  # between the samples: not a gap
             for bad, needle in (
                 (shifted, r"\[0,"),
                 (huge, r"\[0,"),
@@ -87,9 +87,9 @@ def test_estimator_core_rejects_bad_times_without_a_trace() -> None:
 
 
 def test_a_wild_last_estimate_does_not_wedge_the_estimator() -> None:
-    # A restart (after a lost batch, or any parameter change) carried the last rate into
-    # omega_z0; an estimate beyond ω_min (noisy eq. (22) data reaches it) made every later
-    # batch "rejected" for good, and the rejected batch had moved the counters.
+    # A restart (after a lost batch, or any parameter change) carries the last rate into
+    # omega_z0; an estimate beyond ω_min (noisy eq. (22) data reaches it) must neither get
+    # every later batch rejected nor move the counters of a rejected one.
     cfg = SimConfig(
         rate_source="parameter", omega_z=0.5, duration=0.5, initial_state=(1e-6, 0, 0, 3e-4)
     )
@@ -115,7 +115,7 @@ def test_a_wild_last_estimate_does_not_wedge_the_estimator() -> None:
 
 def test_an_angle_that_is_not_finite_does_not_wedge_the_estimator_either() -> None:
     # The forced angle integrates every output, so one dead interval leaves it NaN; a
-    # restart from it (phi0 not finite) was refused, and so was every batch after.
+    # restart from it (phi0 not finite) restarts from 0 rather than refuse every batch.
     cfg = SimConfig(
         rate_source="parameter", omega_z=0.5, duration=0.5, initial_state=(1e-6, 0, 0, 3e-4)
     )
@@ -129,8 +129,8 @@ def test_an_angle_that_is_not_finite_does_not_wedge_the_estimator_either() -> No
 
 
 def test_a_stream_whose_dt_differs_by_rounding_is_not_refused_as_off_grid() -> None:
-    # The off-grid check against k·dt refused every batch after 11 s of a run whose
-    # estimator had omega_n written to 10 digits; it is relative to the last sample now.
+    # The grid check is relative to the last sample, not to k·dt: an estimator with
+    # omega_n written to 10 digits drifts off k·dt after about 11 s of this run.
     cfg = SimConfig(
         rate_source="parameter",
         omega_z=0.5,

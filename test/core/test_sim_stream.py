@@ -53,8 +53,8 @@ def test_blocks_wait_for_covering_knots_and_are_independent_of_their_arrival() -
 
 def test_knots_the_true_resonator_cannot_take_are_refused_not_fatal() -> None:
     # With the temperature model on, the propagator runs a resonator whose ω_min is lower
-    # than the nominal one: a knot between the two was accepted, then the next block raised
-    # out of the node (sim_node exited 2). It is refused on arrival now.
+    # than the nominal one: a knot between the two is refused on arrival, and the stream
+    # goes on.
     cfg = SimConfig(duration=0.2, temperature=301.0, temperature_coeff_omega_n=-0.5)
     assert cfg.true_params.omega_min < 440.0 < cfg.params.omega_min
     core = SimCore(config=cfg)
@@ -65,8 +65,8 @@ def test_knots_the_true_resonator_cannot_take_are_refused_not_fatal() -> None:
 
 
 def test_a_parameter_change_that_the_held_rates_forbid_is_refused_before_it_applies() -> None:
-    # Setting temperature at runtime with knots at 440 rad/s held: SimConfig alone accepted
-    # it (omega_z = 0), and the post-set reconfigure raised out of the node.
+    # Setting temperature at runtime with knots at 440 rad/s held: SimConfig alone accepts
+    # it (omega_z = 0); check_reconfigure refuses it before it applies.
     cfg = SimConfig(duration=0.2, temperature_coeff_omega_n=-0.5)
     core = SimCore(config=cfg)
     for t in (0.0, 1.0):
@@ -87,12 +87,12 @@ def test_a_parameter_change_that_the_held_rates_forbid_is_refused_before_it_appl
 
 def test_knots_that_would_stall_or_run_away_are_refused() -> None:
     core = SimCore(config=SimConfig(duration=0.2))
-    # a first knot after t = 0 (wall-clock stamps, a clock started elsewhere) left the
-    # samples before it uncoverable: the run waited forever without a word
+    # a first knot after t = 0 (wall-clock stamps, a clock started elsewhere) would leave
+    # the samples before it uncoverable: the run would wait forever without a word
     reason = core.push_knot(1.7e9, 0.1)
     assert reason is not None and "after the simulation's start" in reason
     assert core.push_knot(0.0, 0.1) is None
-    # a sentinel stamp (2**31 - 1) was interpolated towards, locking out every later knot
+    # a sentinel stamp (2**31 - 1) would be interpolated towards, locking out later knots
     reason = core.push_knot(2.0**31 - 1.0, 0.1)
     assert reason is not None and "more than" in reason
     assert core.push_knot(0.5, 0.1) is None

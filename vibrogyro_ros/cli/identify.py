@@ -181,8 +181,7 @@ def _within(flag: str, value: float, name: str) -> None:
 
 
 def _check(args: argparse.Namespace) -> None:
-    # the simulator's own ranges: beyond them the squares and products overflow (an
-    # --f of 1e308 ended in "t: samples must be finite", an --eps of 1e308 in exit 0)
+    # the simulator's own ranges: beyond them the squares and products overflow
     _within("--eps", args.eps, "eps")
     _within("--f", args.f, "drive_amplitude")
     for w in args.omega:

@@ -150,10 +150,10 @@ class EstimatorCore:
         """The gap before a batch starting at ``t0``, if any (ValueError if off the grid).
 
         A batch must start a whole number of steps after the last sample received (within
-        ``tol``, the batch's own step tolerance). One shifted off that grid was taken as a
-        gap and the estimator restarted on a time base of its own, between the samples.
-        (Relative to the last sample, not to k·dt: a dt a few ulp off the simulator's
-        drifts off k·dt over a long run.)
+        ``tol``, the batch's own step tolerance): one shifted off that grid is refused, not
+        taken as a gap (the estimator would restart between the samples). Relative to the
+        last sample, not to k·dt: a dt a few ulp off the simulator's drifts off k·dt over a
+        long run.
         """
         dt = self.config.dt
         if self._last_t is not None:

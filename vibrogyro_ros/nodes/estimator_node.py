@@ -170,8 +170,7 @@ class EstimatorNode(Node):
             raw=True,
         )
         # Batches that arrive before imu has its readers are held, in order: an Imu sample
-        # published before the writer has matched a reader never reaches it (volatile), and
-        # a recorder started first had lost the first 201 estimates of a run.
+        # published before the writer has matched a reader never reaches it (volatile).
         self._held: list[bytes] | None = None
         if self._cfg.wait_for_imu_subscribers > 0:
             self._held = []

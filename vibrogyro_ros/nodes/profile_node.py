@@ -62,7 +62,7 @@ class ProfileNodeConfig:
         if not self.lookahead > 0.0:
             raise ValueError(f"lookahead: must be > 0, got {self.lookahead!r}")
         if self.lookahead > MAX_KNOTS_AHEAD * self.knot_spacing:
-            # each knot is one message: 1e9 s ahead tried to allocate them all (373 GiB)
+            # each knot is one message, all of them allocated at once
             raise ValueError(
                 f"lookahead: {self.lookahead!r} s is more than {MAX_KNOTS_AHEAD:g} knots of "
                 f"knot_spacing {self.knot_spacing!r} s ahead"

@@ -250,8 +250,8 @@ def main(args: list[str] | None = None) -> int:
         executor.add_node(node)
         with contextlib.suppress(_StopRequestedError, KeyboardInterrupt, ExternalShutdownException):
             executor.spin()
-        # the stop is known: its timer must not raise out of the drain (it cut the drain
-        # short with a traceback, exit 1, whenever messages were still arriving)
+        # the stop is known: its timer must not raise out of the drain, which takes the
+        # messages still arriving
         stop_timer.cancel()
         node.destroy_timer(stop_timer)
         _drain(executor, node)
