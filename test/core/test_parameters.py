@@ -48,22 +48,15 @@ SIM_DEFAULTS = {
     "temperature_coeff_omega_n": 0.0,
     "temperature_coeff_eps": 0.0,
 }
+_SHARED = ("mode", "omega_n", "h", "k_xy", "eps", "samples_per_period", "drive_omega")
 ESTIMATOR_DEFAULTS = {
-    "mode": "rate",
-    "omega_n": 2.0 * math.pi * 100.0,
-    "h": 0.0,
-    "k_xy": 0.0,
-    "eps": 0.0,
-    "samples_per_period": 32,
+    **{k: SIM_DEFAULTS[k] for k in _SHARED},
     "decimation": 32,
     "omega_z0": 0.0,
     "poly_degree": 2,
     "angle_average": False,
     "rate_fusion": False,
-    "drive_omega": 0.0,
-    "drive_amplitude": 0.0,
-    "identify_omegas": (3.0, 4.0),
-    "identify_periods": 30.0,
+    **{k: SIM_DEFAULTS[k] for k in ("drive_amplitude", "identify_omegas", "identify_periods")},
 }
 
 
