@@ -81,8 +81,9 @@ def check_ranges(values: Mapping[str, Any], ranges: Mapping[str, tuple[float, fl
     """``ValueError`` naming the first of ``values`` outside its ``[lo, hi]`` in ``ranges``.
 
     A list value has each element checked; NaN is outside every range, and a value that is
-    not a number is refused too. Names absent from ``values`` are skipped. Serves the
-    configurations (``PARAM_RANGES``) and the nodes' parameter specs alike.
+    not a number is refused too. Names absent from ``values`` are skipped. The one range
+    check of the configurations and the nodes alike, with the parameter table's ranges
+    (:func:`vibrogyro_ros.core.parameters.ranges`).
     """
     for name, (lo, hi) in ranges.items():
         if name not in values:
