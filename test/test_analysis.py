@@ -221,29 +221,6 @@ def test_no_limits_without_a_modelled_source_or_outside_the_forced_model(tmp_pat
         assert analyze_file(rec, options=AnalysisOptions(settle=1.0)).summary["limits"] is None
 
 
-def test_error_statistics_over_blocks_and_at_huge_magnitudes() -> None:
-    import warnings
-
-    from vibrogyro_ros.analysis import _ErrorStats
-
-    rng = np.random.default_rng(3)
-    blocks = [rng.normal(size=n) * s for n, s in ((100, 1.0), (7, 50.0), (300, 0.01))]
-    st = _ErrorStats()
-    for b in blocks:
-        st.add(b)
-    e = np.concatenate(blocks)
-    d = st.as_dict()
-    assert d["n"] == e.size and d["max_abs"] == np.max(np.abs(e))
-    assert d["rms"] == pytest.approx(float(np.sqrt(np.mean(e**2))), rel=1e-13)
-    assert d["mean"] == pytest.approx(float(np.mean(e)), rel=1e-12)
-    # errors of 1e200 (a damaged recording): squares would overflow; the rms does not
-    big = _ErrorStats()
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        big.add(np.array([1e200, -1e200, 0.0, 3e199]))
-    assert big.as_dict()["rms"] == pytest.approx(math.sqrt((1.0 + 1.0 + 0.0 + 0.09) / 4) * 1e200)
-
-
 def test_a_recorded_truth_that_is_not_finite_is_no_truth() -> None:
     from vibrogyro_ros.mcap_io.runconfig import true_stiffness
 

@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 
 from vibrogyro_ros.core import limits as lim
 from vibrogyro_ros.core.allan import AllanResult, NoiseTerms, noise_terms, overlapping_adev
+from vibrogyro_ros.core.error_stats import ErrorTotals, Pairs, Reading, TruthPairer, reading
 from vibrogyro_ros.core.pipeline import sim_config_from_parameters
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message, read_statistics
@@ -129,120 +130,10 @@ class BoundedSeries:
         return self._rows[0]
 
 
-class _ErrorStats:
-    """Streaming count / mean / RMS / max |·| of an error signal."""
-
-    def __init__(self) -> None:
-        self.n = 0
-        self.s = 0.0
-        self.ss = 0.0
-        self.mx = 0.0
-
-    def add(self, e: FloatArray) -> None:
-        if e.size:
-            self.n += e.size
-            top = float(np.max(np.abs(e)))
-            if top > self.mx:
-                # sums kept relative to the largest |e| seen: errors of 1e200 (a damaged
-                # recording) gave an overflow warning and an rms of inf
-                self.s *= self.mx / top
-                self.ss *= (self.mx / top) ** 2
-                self.mx = top
-            if self.mx > 0.0:
-                u = e / self.mx
-                self.s += float(u.sum())
-                self.ss += float(np.dot(u, u))
-
-    def as_dict(self) -> dict[str, float | int | None]:
-        if self.n == 0:
-            return {"n": 0, "rms": None, "max_abs": None, "mean": None}
-        return {
-            "n": self.n,
-            "rms": self.mx * math.sqrt(self.ss / self.n),
-            "max_abs": self.mx,
-            "mean": self.mx * (self.s / self.n),
-        }
-
-
-def _wrap(a: FloatArray) -> FloatArray:
-    return np.asarray((a + math.pi) % _TWO_PI - math.pi, dtype=np.float64)
-
-
-def _imu_row(raw: bytes) -> tuple[float, float, float]:
-    """``(t, Ωz, yaw)`` of an Imu, NaN where REP 145 says "no estimate" (covariance −1)."""
+def _imu_reading(raw: bytes) -> Reading:
+    """``(t, Ωz, yaw)`` of a recorded Imu (:func:`~vibrogyro_ros.core.error_stats.reading`)."""
     t, rate, yaw, qcov0, wcov0 = cdr.imu_numbers(raw)
-    return t * 1e-9, rate if wcov0 != -1.0 else math.nan, yaw if qcov0 != -1.0 else math.nan
-
-
-class _Pairer:
-    """Pairs estimates with the truth interpolated at their stamps, in bounded memory."""
-
-    BLOCK = 4096
-
-    def __init__(self) -> None:
-        self.truth = np.empty((0, 3))  # rows t, rate, yaw unwrapped (sorted by t)
-        self._truth_buf: list[tuple[float, float, float]] = []
-        self._last_yaw: float | None = None
-        self._turns = 0.0
-        self.pending: list[tuple[float, float, float]] = []
-        self.unmatched = 0
-        self.nonfinite_truth = 0
-
-    def add_truth(self, row: tuple[float, float, float]) -> bool:
-        """Take one truth sample; False (and not taken) if any of its values is not finite.
-
-        A damaged truth sample is no truth: interpolating through it would turn its
-        neighbours' estimates into errors of NaN, counted as missing estimates.
-        """
-        t, rate, yaw = row
-        if not (math.isfinite(t) and math.isfinite(rate) and math.isfinite(yaw)):
-            self.nonfinite_truth += 1
-            return False
-        if self._last_yaw is not None:
-            self._turns -= _TWO_PI * round((yaw - self._last_yaw) / _TWO_PI)
-        self._last_yaw = yaw
-        self._truth_buf.append((t, rate, yaw + self._turns))
-        return True
-
-    def _truth_array(self) -> FloatArray:
-        if self._truth_buf:
-            new = np.asarray(self._truth_buf, dtype=np.float64)
-            self._truth_buf = []
-            tr = np.concatenate([self.truth, new])
-            if tr.shape[0] > 1 and np.any(np.diff(tr[:, 0]) < 0):
-                tr = tr[np.argsort(tr[:, 0], kind="stable")]
-            self.truth = tr
-        return self.truth
-
-    def drain(self, *, final: bool) -> FloatArray | None:
-        """Pair what can be paired → rows ``t, est_rate, true_rate, est_yaw, true_yaw``."""
-        if not self.pending or (not final and len(self.pending) < self.BLOCK):
-            return None
-        est = np.asarray(self.pending, dtype=np.float64).reshape(-1, 3)
-        tr = self._truth_array()
-        if tr.shape[0] == 0:
-            if final:
-                self.unmatched += est.shape[0]
-                self.pending = []
-            return None
-        last = tr[-1, 0]
-        ready = est[:, 0] <= last if not final else np.ones(est.shape[0], dtype=bool)
-        use = est[ready]
-        rest = est[~ready]
-        self.pending = [tuple(r) for r in rest.tolist()]  # type: ignore[misc]
-        inside = (use[:, 0] >= tr[0, 0]) & (use[:, 0] <= last)
-        self.unmatched += int(np.count_nonzero(~inside))
-        use = use[inside]
-        # Keep truth from just before the oldest estimate still waiting.
-        keep_from = float(rest[:, 0].min()) if rest.shape[0] else last
-        i = max(int(np.searchsorted(tr[:, 0], keep_from)) - 1, 0)
-        self.truth = tr[i:]
-        if use.shape[0] == 0:
-            return None
-        t = use[:, 0]
-        true_rate = np.interp(t, tr[:, 0], tr[:, 1])
-        true_yaw = np.interp(t, tr[:, 0], tr[:, 2])
-        return np.column_stack([t, use[:, 1], true_rate, use[:, 2], true_yaw])
+    return reading(t, rate, yaw, rate_cov0=wcov0, yaw_cov0=qcov0)
 
 
 @dataclass
@@ -313,18 +204,15 @@ def analyze_file(
         For an unreadable, truncated, non-ros2 file or one without the needed topics.
     """
     opts = options or AnalysisOptions()
-    pairer = _Pairer()
+    pairer = TruthPairer()
     series = Series(
         paired=BoundedSeries(7, opts.plot_points),
         allan_input=BoundedSeries(2, opts.max_points),
         trajectory=deque(maxlen=opts.trajectory_points),
         raw_states=deque(maxlen=opts.trajectory_points),
     )
-    rate_stats, angle_stats, truth_stats = _ErrorStats(), _ErrorStats(), _ErrorStats()
+    totals = ErrorTotals()
     counts = {"imu": 0, "imu_truth": 0, "identification": 0, "mass_state": 0}
-    # paired (after settling) estimates without a finite rate or angle: REP 145's "no
-    # estimate", or a damaged value; counted, not hidden from the statistics' n
-    no_estimate = {"rate": 0, "angle": 0}
     last_id: dict[str, float] | None = None
     t_first: float | None = None
     settle: float | None = opts.settle
@@ -332,16 +220,16 @@ def analyze_file(
     with McapStream(path) as stream:
         span = _time_span(path)
 
-        def consume(rows: FloatArray | None) -> None:
+        def consume(pairs: Pairs | None) -> None:
             nonlocal settle
-            if rows is None:
+            if pairs is None:
                 return
             if settle is None:
                 # decided at the first pair: the metadata record precedes every message
                 forced = default_settle(read_config(stream.metadata, path)) or 0.0
                 settle = max(0.1 * (span[1] - span[0]) if span else 0.0, forced)
-            rate_err = rows[:, 1] - rows[:, 2]
-            angle_err = _wrap(rows[:, 3] - rows[:, 4])
+            rows = pairs.rows
+            rate_err, angle_err = pairs.rate_error, pairs.angle_error
             # the plotted estimate angle is continuous (truth + wrapped error), so that
             # pair-averaging the plot series never mixes values across a ±π wrap
             full = np.column_stack(
@@ -349,15 +237,7 @@ def analyze_file(
             )
             series.paired.extend(full)
             assert t_first is not None and settle is not None
-            after = rows[:, 0] >= t_first + settle
-            re = rate_err[after & np.isfinite(rate_err)]
-            ae = angle_err[after & np.isfinite(angle_err)]
-            settled = int(np.count_nonzero(after))
-            no_estimate["rate"] += settled - re.size
-            no_estimate["angle"] += settled - ae.size
-            rate_stats.add(re)
-            angle_stats.add(ae)
-            truth_stats.add(rows[after & np.isfinite(rows[:, 2]), 2])
+            after = totals.add(pairs, from_t=t_first + settle)
             ok = after & np.isfinite(rate_err)
             series.allan_input.extend(np.column_stack([rows[ok, 0], rate_err[ok]]))
 
@@ -387,12 +267,12 @@ def analyze_file(
                 # channels of the first chunk are known now (not before the first message)
                 has_state = any(_match(c.topic, "mass_state") for c in stream.channels.values())
             if kind == "imu":
-                pairer.pending.append(_decode(m, _imu_row))
+                pairer.pending.append(_decode(m, _imu_reading))
                 counts["imu"] += 1
                 if len(pairer.pending) >= pairer.BLOCK:
                     consume(pairer.drain(final=False))
             elif kind == "imu_truth":
-                row = _decode(m, _imu_row)
+                row = _decode(m, _imu_reading)
                 if pairer.add_truth(row) and t_first is None:
                     t_first = row[0]
                 counts["imu_truth"] += 1
@@ -437,7 +317,7 @@ def analyze_file(
     if (
         opts.settle is not None
         and t_first is not None  # (estimates that never meet the truth are not --settle's)
-        and _pairs_after_settling(rate_stats, no_estimate) == 0
+        and totals.rate.n + totals.no_rate_estimate == 0
         and counts["imu"]
     ):
         raise McapError(
@@ -459,25 +339,20 @@ def analyze_file(
         "settle_s": settle,
         "counts": {
             **counts,
-            "paired": rate_stats.n,
+            "paired": totals.paired,
             "unmatched": pairer.unmatched,
-            "no_rate_estimate": no_estimate["rate"],
-            "no_angle_estimate": no_estimate["angle"],
+            "no_rate_estimate": totals.no_rate_estimate,
+            "no_angle_estimate": totals.no_angle_estimate,
             "nonfinite_truth": pairer.nonfinite_truth,
         },
-        "rate_error": rate_stats.as_dict(),
-        "angle_error": angle_stats.as_dict(),
+        "rate_error": totals.rate.as_dict(),
+        "angle_error": totals.angle.as_dict(),
         "allan": None if allan is None else _allan_summary(*allan),
-        "limits": _limits_summary(cfg, allan, truth_stats.as_dict()["mean"]),
+        "limits": _limits_summary(cfg, allan, totals.true_rate.as_dict()["mean"]),
         "identification": _identification_summary(last_id, cfg),
         "config": cfg,
     }
     return Analysis(summary=summary, series=series)
-
-
-def _pairs_after_settling(rate_stats: _ErrorStats, no_estimate: dict[str, int]) -> int:
-    """Estimates paired with the truth after settling, with or without a finite rate."""
-    return rate_stats.n + no_estimate["rate"]
 
 
 def _span_text(span: tuple[float, float] | None) -> str:

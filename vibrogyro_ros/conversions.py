@@ -239,12 +239,12 @@ def yaw_quaternion(angle: float) -> tuple[float, float, float, float]:
 
 
 def quaternion_yaw(x: float, y: float, z: float, w: float) -> float:
-    """Rotation angle about z of a quaternion that rotates about z only."""
-    return (
-        2.0 * math.atan2(z, w)
-        if (x == 0.0 and y == 0.0)
-        else math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    )
+    """Rotation angle about z of a quaternion that rotates about z only (rad, in (−π, π]).
+
+    The formula of the recording's reader (:attr:`vibrogyro_ros.mcap_io.cdr.ImuSample.yaw`),
+    bit for bit, so that ``vibrogyro run`` and ``vibrogyro analyze`` compare the same angles.
+    """
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 @dataclass(frozen=True, kw_only=True)

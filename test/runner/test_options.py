@@ -1,31 +1,6 @@
-"""runner.loopback_env: the runner's node set stays on loopback whatever the shell had."""
+"""runner.options: parameter files merged as rclpy applies them, the nodes' declared names."""
 
 from __future__ import annotations
-
-from vibrogyro_ros.runner import FASTDDS_PROFILE, loopback_env
-
-
-def test_loopback_is_forced_over_the_callers_settings() -> None:
-    env = loopback_env(
-        {
-            "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
-            "FASTDDS_DEFAULT_PROFILES_FILE": "/elsewhere/wide_open.xml",
-            "ROS_DOMAIN_ID": "42",
-        }
-    )
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(FASTDDS_PROFILE)
-    assert env["ROS_DOMAIN_ID"] == "42"  # a chosen domain is kept
-    # the profile: UDPv4 whitelisted to 127.0.0.1 (no other address), no built-in transports
-    import xml.etree.ElementTree as ET
-
-    root = ET.parse(FASTDDS_PROFILE).getroot()
-    addresses = [e.text for e in root.iter() if e.tag.endswith("address")]
-    assert addresses == ["127.0.0.1"]
-    builtin = [e.text for e in root.iter() if e.tag.endswith("useBuiltinTransports")]
-    assert builtin and all(b == "false" for b in builtin)
-    fresh = loopback_env({})
-    assert 1 <= int(fresh["ROS_DOMAIN_ID"]) <= 100
 
 
 def test_parameter_file_sections_reach_the_nodes_as_rclpy_applies_them(tmp_path) -> None:  # type: ignore[no-untyped-def]
@@ -36,7 +11,7 @@ def test_parameter_file_sections_reach_the_nodes_as_rclpy_applies_them(tmp_path)
     from rclpy.context import Context
     from rclpy.node import Node
 
-    from vibrogyro_ros.runner import merged_parameters
+    from vibrogyro_ros.runner.options import merged_parameters
 
     f = tmp_path / "wild.yaml"
     f.write_text(
@@ -63,7 +38,7 @@ def test_parameter_file_sections_reach_the_nodes_as_rclpy_applies_them(tmp_path)
 
 def test_an_empty_or_comment_only_parameter_file_sets_nothing(tmp_path) -> None:  # type: ignore[no-untyped-def]
     # rclpy accepts such a file; the stricter structure check had refused it
-    from vibrogyro_ros.runner import merged_parameters
+    from vibrogyro_ros.runner.options import merged_parameters
 
     for text in ("", "# only a comment\n"):
         f = tmp_path / "e.yaml"
@@ -82,7 +57,7 @@ def test_declared_parameters_are_what_the_nodes_declare(tmp_path) -> None:  # ty
     from vibrogyro_ros.nodes.profile_node import ProfileNode
     from vibrogyro_ros.nodes.recorder_node import RecorderNode
     from vibrogyro_ros.nodes.sim_node import SimNode
-    from vibrogyro_ros.runner import declared_parameters
+    from vibrogyro_ros.runner.options import declared_parameters
 
     ctx = Context()
     rclpy.init(context=ctx, args=[])
@@ -131,7 +106,7 @@ def test_the_packages_own_parameter_files_set_only_declared_names() -> None:
     # every mode file and device preset, against the nodes of every mode it can run in
     from vibrogyro_ros.contract import MODES
     from vibrogyro_ros.mcap_io.runconfig import load_params_file
-    from vibrogyro_ros.runner import CONFIG_DIR, RunOptions
+    from vibrogyro_ros.runner.options import CONFIG_DIR, RunOptions
 
     files = sorted(CONFIG_DIR.glob("*.yaml")) + sorted((CONFIG_DIR / "presets").glob("*.yaml"))
     assert len(files) >= 7
@@ -157,7 +132,7 @@ def test_the_estimator_starts_from_the_rate_the_simulation_starts_at(tmp_path) -
         SimCore,
         sim_config_from_parameters,
     )
-    from vibrogyro_ros.runner import RunOptions
+    from vibrogyro_ros.runner.options import RunOptions
 
     f = tmp_path / "offset.yaml"
     f.write_text("/**:\n  ros__parameters:\n    offset: 1.0\n    duration: 0.3\n", "utf-8")

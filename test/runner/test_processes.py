@@ -1,0 +1,28 @@
+"""runner.processes.loopback_env: the runner's node set stays on loopback whatever the shell had."""
+
+from __future__ import annotations
+
+from vibrogyro_ros.runner.processes import FASTDDS_PROFILE, loopback_env
+
+
+def test_loopback_is_forced_over_the_callers_settings() -> None:
+    env = loopback_env(
+        {
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+            "FASTDDS_DEFAULT_PROFILES_FILE": "/elsewhere/wide_open.xml",
+            "ROS_DOMAIN_ID": "42",
+        }
+    )
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(FASTDDS_PROFILE)
+    assert env["ROS_DOMAIN_ID"] == "42"  # a chosen domain is kept
+    # the profile: UDPv4 whitelisted to 127.0.0.1 (no other address), no built-in transports
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(FASTDDS_PROFILE).getroot()
+    addresses = [e.text for e in root.iter() if e.tag.endswith("address")]
+    assert addresses == ["127.0.0.1"]
+    builtin = [e.text for e in root.iter() if e.tag.endswith("useBuiltinTransports")]
+    assert builtin and all(b == "false" for b in builtin)
+    fresh = loopback_env({})
+    assert 1 <= int(fresh["ROS_DOMAIN_ID"]) <= 100

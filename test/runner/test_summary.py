@@ -1,0 +1,137 @@
+"""runner.summary: ``vibrogyro run`` reports the errors ``vibrogyro analyze`` reports.
+
+Both go through :mod:`vibrogyro_ros.core.error_stats`. Here the messages of a recording are
+fed to the runner's own subscriber callbacks (:class:`~vibrogyro_ros.runner.Monitor`, as
+rclpy hands them over) and the runner's figures are compared with the analysis of the same
+file: equal, bit for bit, on the same time window, NaN samples included.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import Imu
+
+from vibrogyro_ros import conversions as cv
+from vibrogyro_ros.analysis import AnalysisOptions, analyze_file
+from vibrogyro_ros.mcap_io.reader import McapStream
+from vibrogyro_ros.mcap_io.writer import RecordingWriter
+from vibrogyro_ros.runner import Monitor, compare_with_truth, format_summary
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+
+def _monitor_of(path: Path) -> Monitor:
+    """What the runner's subscriber would have seen of the recording's imu and imu_truth."""
+    mon = Monitor()
+    with McapStream(path) as stream:
+        for m in stream.messages(topics=lambda t: t.rsplit("/", 1)[-1] in ("imu", "imu_truth")):
+            msg = deserialize_message(m.data, Imu)
+            if m.channel.topic.endswith("imu_truth"):
+                mon.on_truth(msg)
+            else:
+                mon.on_imu(msg)
+    return mon
+
+
+def _agree(run: dict[str, Any], analysis: dict[str, Any]) -> None:
+    counts = analysis["counts"]
+    assert run["matched"] == counts["paired"] == analysis["rate_error"]["n"]
+    assert run["rate_error_rms"] == analysis["rate_error"]["rms"]
+    assert run["rate_error_max"] == analysis["rate_error"]["max_abs"]
+    assert run["angle_error_rms"] == analysis["angle_error"]["rms"]
+    assert run["angle_error_max"] == analysis["angle_error"]["max_abs"]
+    for key in ("no_rate_estimate", "no_angle_estimate", "nonfinite_truth"):
+        assert run[key] == counts[key], key
+
+
+@pytest.mark.parametrize("mode", ["rate", "angle", "forced"])
+def test_run_and_analyze_report_the_same_errors_of_a_recorded_run(mode: str) -> None:
+    path = DATA / f"{mode}.mcap"
+    recorded = json.loads((DATA / f"{mode}.run.json").read_text())  # the run's own summary
+    mon = _monitor_of(path)
+    assert len(mon.imu) == recorded["imu_messages"]
+    assert len(mon.truth) == recorded["imu_truth_messages"]
+    # the run's window: sim time >= its settling time; analyze's: after the first truth sample
+    settle = float(recorded["error_from_t"])
+    t_first = mon.truth_readings[0][0]
+    for s in (0.0, settle, 0.25):
+        a = analyze_file(path, options=AnalysisOptions(settle=s)).summary
+        r = compare_with_truth(mon.imu_readings, mon.truth_readings, settle=t_first + s)
+        _agree(r, a)
+        assert r["matched"] >= 20
+    # and what the run printed then: the same counts and rate figures; the angle figures
+    # to rounding (the run unwrapped and wrapped angles by other formulas then)
+    r = compare_with_truth(mon.imu_readings, mon.truth_readings, settle=settle)
+    for key in ("matched", "error_from_t", "rate_error_rms", "rate_error_max", "rate_true_max"):
+        assert r[key] == recorded[key], key
+    for key in ("angle_error_rms", "angle_error_max"):
+        assert r[key] == pytest.approx(recorded[key], rel=1e-12, abs=1e-15), key
+
+
+def _imu_msg(t: float, rate: float, yaw: float, *, no_rate: bool = False) -> Imu:
+    m = cv.imu_truth_msg(t=t, omega=(0.0, 0.0, rate), phi=yaw, frame_id="g")
+    if no_rate:
+        m.angular_velocity_covariance[0] = -1.0  # REP 145: not provided
+    return m
+
+
+def test_run_and_analyze_leave_out_and_count_the_same_nan_samples(tmp_path: Path) -> None:
+    path = tmp_path / "nan.mcap"
+    with RecordingWriter(path, config={}) as w:
+        w.add_channel("/imu", "sensor_msgs/msg/Imu")
+        w.add_channel("/imu_truth", "sensor_msgs/msg/Imu")
+        for k in range(200):
+            t = 0.01 * k
+            true_rate, true_yaw = 1.0 + 0.5 * math.sin(t), 3.0 * t  # the yaw wraps
+            truth = _imu_msg(t, true_rate, true_yaw if k != 50 else math.nan)
+            w.write("/imu_truth", bytes(serialize_message(truth)))
+            te = t + 0.002  # between truth samples
+            est_rate = 1.0 + 0.5 * math.sin(te) + 1e-4 * math.cos(7 * k)
+            est_yaw = 3.0 * te + 1e-5 * math.sin(5 * k)
+            est = _imu_msg(
+                te,
+                math.nan if k % 17 == 3 else est_rate,
+                math.nan if k % 23 == 5 else est_yaw,
+                no_rate=k % 31 == 7,
+            )
+            w.write("/imu", bytes(serialize_message(est)))
+    mon = _monitor_of(path)
+    t_first = mon.truth_readings[0][0]
+    for s in (0.0, 0.5):
+        a = analyze_file(path, options=AnalysisOptions(settle=s)).summary
+        r = compare_with_truth(mon.imu_readings, mon.truth_readings, settle=t_first + s)
+        _agree(r, a)
+        assert r["no_rate_estimate"] > 5 and r["no_angle_estimate"] > 5
+        assert r["nonfinite_truth"] == 1
+        assert math.isfinite(r["rate_error_rms"]) and math.isfinite(r["angle_error_rms"])
+        assert r["rate_error_max"] < 2e-4 and r["angle_error_max"] < 1e-4
+    text = format_summary({**_base_summary(), **r})
+    assert f"left out: {r['no_rate_estimate']} without a rate" in text
+    assert "1 non-finite truth samples" in text
+
+
+def _base_summary() -> dict[str, Any]:
+    return {
+        "mode": "rate",
+        "sim_time": 2.0,
+        "dt": 1e-3,
+        "samples": 2001,
+        "samples_expected": 2001,
+        "batches": 2,
+        "dropped_batches": 0,
+        "missing_samples": 0,
+        "logs": "logs",
+        "exit_codes": {},
+    }
+
+
+def test_no_estimate_to_compare() -> None:
+    assert compare_with_truth([], [(0.0, 1.0, 0.0), (1.0, 1.0, 0.0)], settle=0.0) == {"matched": 0}
+    text = format_summary({**_base_summary(), "matched": 0})
+    assert "error vs imu_truth" not in text

@@ -1,0 +1,158 @@
+"""The run's summary: counts, real-time factor, errors against the truth, Imu latency, text.
+
+:func:`summarize` turns what the :class:`~vibrogyro_ros.runner.monitor.Monitor` saw into the
+dictionary ``vibrogyro run --json`` prints; :func:`format_summary` is its text form. The
+errors come from :mod:`vibrogyro_ros.core.error_stats`, the computation ``vibrogyro
+analyze`` makes of the recording.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from vibrogyro_ros.core.error_stats import Reading, compare
+from vibrogyro_ros.runner.monitor import Monitor
+
+
+def summarize(
+    mon: Monitor, sim_cfg: Any, *, t_start: float, t_done: float, recording: str | None
+) -> dict[str, Any]:
+    """The summary of a completed run (wall times from ``time.monotonic``)."""
+    st = mon.status
+    dt = float(sim_cfg.dt)
+    end_t = float(sim_cfg.end_time)
+    out: dict[str, Any] = {
+        "mode": sim_cfg.mode,
+        "sim_time": end_t,
+        "dt": dt,
+        "samples": int(st.get("samples", "0")),
+        "samples_expected": round(end_t / dt) + 1,
+        "batches": int(st.get("batches", "0")),
+        "dropped_batches": int(st.get("gaps", "0")),
+        "missing_samples": int(st.get("missing_samples", "0")),
+        "imu_messages": len(mon.imu),
+        "imu_truth_messages": len(mon.truth),
+    }
+    if mon.clock:
+        t0_sim, t0_wall = mon.clock[0]
+        wall = max(t_done - t0_wall, 1e-9)
+        out["wall_time"] = wall
+        out["real_time_factor"] = (end_t - t0_sim) / wall
+    else:
+        out["wall_time"] = t_done - t_start
+        out["real_time_factor"] = end_t / max(t_done - t_start, 1e-9)
+    out.update(
+        compare_with_truth(mon.imu_readings, mon.truth_readings, settle=sim_cfg.settling_time)
+    )
+    out.update(imu_latency(mon.imu, mon.clock))
+    if mon.identification:
+        out["identification"] = mon.identification
+    if recording is not None:
+        out["recording"] = recording
+    return out
+
+
+def compare_with_truth(
+    imu: Sequence[Reading], truth: Sequence[Reading], *, settle: float
+) -> dict[str, Any]:
+    """Rate and angle errors of the estimates stamped at ``settle`` s or later.
+
+    :func:`vibrogyro_ros.core.error_stats.compare`: the truth interpolated at the
+    estimates' stamps, angles modulo 2π; estimates without a finite rate (angle) are left
+    out of its statistics and counted, truth samples with a non-finite value likewise.
+    """
+    cmp = compare(imu, truth, from_t=settle)
+    tot = cmp.totals
+    if tot.rate.n + tot.no_rate_estimate == 0:
+        return {"matched": 0}
+    rate, angle = tot.rate.as_dict(), tot.angle.as_dict()
+    return {
+        "matched": tot.paired,
+        "error_from_t": settle,
+        "rate_error_rms": rate["rms"],
+        "rate_error_max": rate["max_abs"],
+        "angle_error_rms": angle["rms"],
+        "angle_error_max": angle["max_abs"],
+        "rate_true_max": cmp.truth_rate_max_abs,
+        "no_rate_estimate": tot.no_rate_estimate,
+        "no_angle_estimate": tot.no_angle_estimate,
+        "nonfinite_truth": cmp.nonfinite_truth,
+    }
+
+
+def imu_latency(
+    imu: list[tuple[int, float, float, float]], clock: list[tuple[float, float]]
+) -> dict[str, Any]:
+    """Latency from the publication of a state (its block's /clock tick) to its Imu's arrival."""
+    if not imu or not clock:
+        return {}
+    ck = np.array(clock)
+    order = np.argsort(ck[:, 0], kind="stable")
+    ck = ck[order]
+    st = np.array([ns * 1e-9 for ns, *_ in imu])
+    recv = np.array([r for *_, r in imu])
+    idx = np.searchsorted(ck[:, 0], st - 1e-12, side="left")
+    ok = idx < ck.shape[0]
+    lat = recv[ok] - ck[idx[ok], 1]
+    if lat.size == 0:
+        return {}
+    return {
+        "imu_latency_median_s": float(np.median(lat)),
+        "imu_latency_p99_s": float(np.percentile(lat, 99)),
+        "imu_latency_samples": int(lat.size),
+    }
+
+
+def _left_out(s: dict[str, Any]) -> str:
+    parts = [
+        f"{s[k]} without {what}"
+        for k, what in (("no_rate_estimate", "a rate"), ("no_angle_estimate", "an angle"))
+        if s.get(k)
+    ]
+    if s.get("nonfinite_truth"):
+        parts.append(f"{s['nonfinite_truth']} non-finite truth samples")
+    return f"; left out: {', '.join(parts)}" if parts else ""
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """Human-readable form of a run's summary."""
+    lines = [
+        f"vibrogyro run: mode {s['mode']}, {s['sim_time']:.6g} s simulated "
+        f"(dt = {s['dt']:.6g} s) in {s.get('wall_time', float('nan')):.3g} s wall "
+        f"-> real-time factor {s.get('real_time_factor', float('nan')):.3g}",
+        f"  samples: {s['samples']} received by the estimator of {s['samples_expected']} "
+        f"simulated, {s['batches']} batches, dropped batches: {s['dropped_batches']} "
+        f"(missing samples: {s['missing_samples']})",
+    ]
+    if s.get("matched"):
+        lines.append(
+            f"  rate  error vs imu_truth over {s['matched']} Imu samples"
+            + (f" (t >= {s['error_from_t']:.3g} s)" if s["error_from_t"] else "")
+            + f": rms {s['rate_error_rms']:.3e} rad/s, max {s['rate_error_max']:.3e} rad/s"
+            + f" (|true rate| up to {s['rate_true_max']:.3g} rad/s)"
+            + _left_out(s)
+        )
+        if s.get("angle_error_rms") is not None:
+            lines.append(
+                f"  angle error vs imu_truth: rms {s['angle_error_rms']:.3e} rad, "
+                f"max {s['angle_error_max']:.3e} rad"
+            )
+    if "imu_latency_median_s" in s:
+        lines.append(
+            f"  imu latency (state published -> Imu received): median "
+            f"{1e3 * s['imu_latency_median_s']:.3g} ms, p99 {1e3 * s['imu_latency_p99_s']:.3g} ms"
+        )
+    sol = s.get("identification", {}).get("identification/solution")
+    if sol:
+        lines.append(
+            f"  identification: {sol.get('status')}: h = {sol.get('h')}, "
+            f"omega_n^2 = {sol.get('omega_n_sq')}, k_xy = {sol.get('k_xy')} "
+            f"(k_xx = {sol.get('k_xx')}, k_yy = {sol.get('k_yy')})"
+        )
+    if "recording" in s:
+        lines.append(f"  recording: {s['recording']}")
+    lines.append(f"  node logs: {s['logs']}; exit codes {s['exit_codes']}")
+    return "\n".join(lines)
