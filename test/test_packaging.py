@@ -97,7 +97,12 @@ def test_colcon_installs_the_executables_launch_and_config(workspace: Path) -> N
     ).is_file()
     assert (prefix / "share" / "vibrogyro" / "package.xml").is_file()
     launch = sorted(p.name for p in (prefix / "share" / "vibrogyro" / "launch").iterdir())
-    assert launch == [f"{m}.launch.py" for m in ("angle", "forced", "identify", "rate")]
+    assert launch == sorted(
+        [
+            *(f"{m}.launch.py" for m in ("angle", "forced", "identify", "rate")),
+            "vibrogyro.launch.py",
+        ]
+    )
     config = {p.name for p in (prefix / "share" / "vibrogyro" / "config").iterdir()}
     assert {"rate.yaml", "angle.yaml", "forced.yaml", "identify.yaml"} <= config
     assert "fastdds_localhost.xml" in config

@@ -1,0 +1,67 @@
+"""``ros2 launch vibrogyro vibrogyro.launch.py mode:=rate``: the simulated gyroscope of one mode.
+
+Launch arguments:
+
+* ``mode`` (default ``rate``): ``rate`` (free oscillation, rate by eq. (22)), ``angle`` (free
+  line oscillation, angle by eq. (8)), ``forced`` (y driven at the resonance, rate by eqs.
+  (3)-(5)) or ``identify`` (forcing (28), stiffness identification of section 6);
+* ``duration``: simulated seconds, 0 = until stopped;
+* ``max_real_time_factor``: 0 = as fast as possible; the default 1 paces the simulation to
+  wall-clock time so an unbounded run does not outrun its readers.
+
+Every node reads ``config/<mode>.yaml``. The node set of a mode is the standalone runner's
+(``vibrogyro run --mode <mode>``): estimator_node and sim_node, and profile_node except in
+identify mode, whose forcing needs no rate profile (checked by test/test_launch_files.py).
+"""
+
+from __future__ import annotations
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.conditions import UnlessCondition
+from launch.substitutions import EqualsSubstitution, LaunchConfiguration, PathJoinSubstitution
+from launch_ros.actions import Node
+from launch_ros.substitutions import FindPackageShare
+
+
+def generate_launch_description():
+    mode = LaunchConfiguration("mode")
+    params = PathJoinSubstitution([FindPackageShare("vibrogyro"), "config", [mode, ".yaml"]])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                "mode", default_value="rate", choices=["rate", "angle", "forced", "identify"]
+            ),
+            DeclareLaunchArgument("duration", default_value="0.0"),
+            DeclareLaunchArgument("max_real_time_factor", default_value="1.0"),
+            Node(
+                package="vibrogyro",
+                executable="estimator_node",
+                name="estimator_node",
+                parameters=[params],
+                output="screen",
+            ),
+            Node(
+                package="vibrogyro",
+                executable="sim_node",
+                name="sim_node",
+                parameters=[
+                    params,
+                    {
+                        "duration": LaunchConfiguration("duration"),
+                        "max_real_time_factor": LaunchConfiguration("max_real_time_factor"),
+                        "wait_for_subscribers": 1,
+                    },
+                ],
+                output="screen",
+            ),
+            Node(
+                package="vibrogyro",
+                executable="profile_node",
+                name="profile_node",
+                parameters=[params],
+                output="screen",
+                condition=UnlessCondition(EqualsSubstitution(mode, "identify")),
+            ),
+        ]
+    )
