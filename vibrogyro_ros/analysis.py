@@ -4,7 +4,8 @@
 (:class:`~vibrogyro_ros.mcap_io.reader.McapStream`) and returns an :class:`Analysis`:
 
 * rate and angle error (estimate − truth, the truth linearly interpolated at the
-  estimate's stamp, angles compared modulo 2π) after the settling time: RMS, max |·|, mean;
+  estimate's stamp, angles compared modulo 2π) after the settling time: RMS, max |·|, mean,
+  by :mod:`vibrogyro_ros.core.error_stats` (the computation ``vibrogyro run`` reports);
 * the overlapping Allan deviation of the rate error with the IEEE 952 noise terms
   (:mod:`vibrogyro_ros.core.allan`);
 * for a recorded forced-mode run with known noise parameters (open loop, mode matched, ideal

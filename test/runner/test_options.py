@@ -4,9 +4,9 @@ from __future__ import annotations
 
 
 def test_parameter_file_sections_reach_the_nodes_as_rclpy_applies_them(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    # Wildcard sections ("/**/sim_node", "/*") reach a root-namespace node in rclpy; the
-    # runner read only "/**" and the exact name, so its up-front checks and the recorded
-    # configuration saw other values than the nodes ran with. rclpy is the oracle here.
+    # Wildcard sections ("/**/sim_node", "/*") reach a root-namespace node in rclpy, and the
+    # runner's merge (its up-front checks, the recorded configuration) must see the values
+    # the nodes run with. rclpy is the oracle here.
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node
@@ -37,7 +37,7 @@ def test_parameter_file_sections_reach_the_nodes_as_rclpy_applies_them(tmp_path)
 
 
 def test_an_empty_or_comment_only_parameter_file_sets_nothing(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    # rclpy accepts such a file; the stricter structure check had refused it
+    # rclpy accepts such a file, so the runner does too
     from vibrogyro_ros.runner.options import merged_parameters
 
     for text in ("", "# only a comment\n"):
@@ -83,7 +83,7 @@ def test_declared_parameters_are_what_the_nodes_declare(tmp_path) -> None:  # ty
 
 
 def test_unapplied_parameters_name_what_no_node_takes() -> None:
-    # ROS 2 drops an undeclared name silently: a misspelt omega_n ran on the default
+    # ROS 2 drops an undeclared name silently: a misspelt omega_n must be named
     from vibrogyro_ros.mcap_io.runconfig import unapplied_parameters
 
     declared = {"sim_node": {"omega_n", "eps"}, "estimator_node": {"eps", "frame_id"}}
@@ -121,8 +121,8 @@ def test_the_packages_own_parameter_files_set_only_declared_names() -> None:
 
 
 def test_the_estimator_starts_from_the_rate_the_simulation_starts_at(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    # eq. (22)'s h0 needs Ωz(0): with the default omega_z0 = 0 a profile starting at 1 rad/s
-    # was estimated with a lasting bias. The runner gives the estimator the run's Ωz(0),
+    # eq. (22)'s h0 needs Ωz(0): with omega_z0 = 0 a profile starting at 1 rad/s is
+    # estimated with a lasting bias. The runner gives the estimator the run's Ωz(0),
     # unless a file sets omega_z0 (and records it, so a replay starts the same way).
     import numpy as np
 

@@ -22,12 +22,14 @@ from vibrogyro_ros.core.error_stats import Reading, reading
 from vibrogyro_ros.nodes.common import qos_profile
 
 
-def imu_reading(m: Imu) -> Reading:
+def imu_reading(m: Imu, rate_angle: tuple[int, float, float] | None = None) -> Reading:
     """``(t, Ωz, yaw)`` of an Imu as the analysis reads it from a recording.
 
-    See :func:`~vibrogyro_ros.core.error_stats.reading`: NaN where REP 145 says "no estimate".
+    See :func:`~vibrogyro_ros.core.error_stats.reading`: NaN where REP 145 says "no
+    estimate". ``rate_angle``: the message's :func:`~vibrogyro_ros.conversions.imu_rate_angle`
+    if already at hand.
     """
-    ns, w, a = cv.imu_rate_angle(m)
+    ns, w, a = cv.imu_rate_angle(m) if rate_angle is None else rate_angle
     return reading(
         ns,
         w,
@@ -61,17 +63,18 @@ class Monitor:
 
     def on_imu(self, m: Imu) -> None:
         """An estimate."""
-        ns, w, a = cv.imu_rate_angle(m)
+        ns, w, a = row = cv.imu_rate_angle(m)
         self.last_msg_wall = time.monotonic()
         self.imu.append((ns, w, a, self.last_msg_wall))
-        self.imu_readings.append(imu_reading(m))
+        self.imu_readings.append(imu_reading(m, row))
         if self.keep_messages:
             self.imu_msgs.append(m)
 
     def on_truth(self, m: Imu) -> None:
         """A truth sample."""
-        self.truth.append(cv.imu_rate_angle(m))
-        self.truth_readings.append(imu_reading(m))
+        row = cv.imu_rate_angle(m)
+        self.truth.append(row)
+        self.truth_readings.append(imu_reading(m, row))
 
     def on_clock(self, m: Clock) -> None:
         """A ``/clock`` tick, stamped with its arrival."""
