@@ -234,8 +234,8 @@ def test_a_recorded_truth_that_is_not_finite_is_no_truth() -> None:
 
 
 def test_a_truth_sample_that_is_not_finite_is_left_out_and_counted(tmp_path: Path) -> None:
-    # A NaN yaw in imu_truth crashed the angle unwrapping (round(NaN)); a NaN rate turned
-    # the neighbouring estimates' errors into NaN, counted as missing estimates.
+    # A NaN yaw or rate in imu_truth is no truth: left out of the unwrapping and the
+    # interpolation (counted), so the neighbouring estimates keep finite errors.
     p = tmp_path / "t.mcap"
     with RecordingWriter(p, config={}) as w:
         w.add_channel("/imu", "sensor_msgs/msg/Imu")
