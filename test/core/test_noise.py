@@ -19,21 +19,20 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from vibrogyro_ros.bench.noise import bench
 from vibrogyro_ros.core.allan import overlapping_adev
 from vibrogyro_ros.core.estimators import FreeEstimatorConfig, FreeOscillationEstimator
-from vibrogyro_ros.core.gaussian import NormalStream
+from vibrogyro_ros.core.gaussian import NoiseWorker, NormalStream
 from vibrogyro_ros.core.limits import adev_white, allan_ratio, forced_crb_arw
 from vibrogyro_ros.core.noise import (
     DriveNoise,
     ForcedExperiment,
     NoiseConfig,
     NoiseStreams,
-    NoiseWorker,
     PickoffNoise,
     Quantizer,
     TemperatureModel,
     add_pickoff_noise,
-    bench,
     drive_perturbations,
     forced_steady_state,
     measure,

@@ -6,7 +6,8 @@ files) with the selected noise sources, estimates the rate with the project's es
 computes the overlapping Allan deviation (:mod:`vibrogyro_ros.core.allan`) and reports the
 angle random walk, bias instability and rate random walk beside the theoretical limits of
 :mod:`vibrogyro_ros.core.limits` and their ratios. ``--bench`` prints the simulator
-throughput with all sources on against the noise-free one (:func:`~vibrogyro_ros.core.noise.bench`).
+throughput with all sources on against the noise-free one
+(:func:`~vibrogyro_ros.bench.noise.bench`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 import yaml
 
 from vibrogyro_ros.allocator import tune_allocator
+from vibrogyro_ros.bench.noise import bench
 from vibrogyro_ros.cli.common import CliError, print_json
 from vibrogyro_ros.core import limits as lim
 from vibrogyro_ros.core.allan import noise_terms, overlapping_adev
@@ -38,7 +40,6 @@ from vibrogyro_ros.core.noise import (
     PickoffNoise,
     Quantizer,
     TemperatureModel,
-    bench,
     noise_worker,
     run_forced,
     run_free,
