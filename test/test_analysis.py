@@ -160,15 +160,15 @@ def _forced_recording(path: Path, *, sources: tuple[str, ...]) -> tuple[Path, di
     The estimates are the forced estimator's offline outputs (noise.run_forced); the recorded
     configuration is the preset's parameter file with the other sources switched off.
     """
-    from vibrogyro_ros.cli import noise as cli
     from vibrogyro_ros.core.noise import run_forced
+    from vibrogyro_ros.core.noise.presets import build, load_preset
 
-    params = dict(cli.load_preset("consumer_mems"))
+    params = dict(load_preset("consumer_mems"))
     params.update(samples_per_period=8, decimation=8, thermal_noise="thermal" in sources)
     if "pickoff" not in sources:
         params.update(pickoff_position_density=0.0, pickoff_velocity_density=0.0)
     params.update(adc_position_lsb=0.0, adc_velocity_lsb=0.0, drive_amplitude_noise=0.0)
-    exp, noise, _ = cli.build(params, sources=sources, periods=4000, samples_per_period=8)
+    exp, noise, _ = build(params, sources=sources, periods=4000, samples_per_period=8)
     est = run_forced(exp, noise, np.random.default_rng(1))
     config = {"mode": "forced", "sim_node": {"ros__parameters": params}}
     with RecordingWriter(path, config=config) as w:
@@ -181,7 +181,7 @@ def _forced_recording(path: Path, *, sources: tuple[str, ...]) -> tuple[Path, di
 
 
 def test_limits_of_a_recorded_noisy_forced_run(tmp_path: Path) -> None:
-    from vibrogyro_ros.cli import noise as cli
+    from vibrogyro_ros.core.noise.reports import forced_report
 
     path, run = _forced_recording(tmp_path / "f.mcap", sources=("thermal", "pickoff"))
     s = analyze_file(path, options=AnalysisOptions(settle=0.0)).summary
@@ -200,7 +200,7 @@ def test_limits_of_a_recorded_noisy_forced_run(tmp_path: Path) -> None:
     assert len(lim["theory"]) == len(s["allan"]["tau_s"])
     # The recording gives the figures `vibrogyro noise` computes from the same run directly,
     # and the round trip closes (the estimator adds less than 10 %).
-    direct = cli.forced_report(run["exp"], run["noise"], np.random.default_rng(1))
+    direct = forced_report(run["exp"], run["noise"], np.random.default_rng(1))
     assert lim["allan_ratio"] == pytest.approx(direct["allan_ratio"], rel=1e-6)
     assert 0.9 < lim["allan_ratio"] < 1.1
 
@@ -212,9 +212,9 @@ def test_no_limits_without_a_modelled_source_or_outside_the_forced_model(tmp_pat
     # no configuration recorded at all
     assert analyze_file(_record(tmp_path / "r.mcap")).summary["limits"] is None
     # forced, with pick-off noise, but an anisotropic suspension (h ≠ 0), or a free mode
-    from vibrogyro_ros.cli import noise as cli
+    from vibrogyro_ros.core.noise.presets import load_preset
 
-    preset = dict(cli.load_preset("consumer_mems"))
+    preset = dict(load_preset("consumer_mems"))
     for change in ({"h": 1e6}, {"mode": "rate"}):
         cfg = {"sim_node": {"ros__parameters": {**preset, **change}}}
         rec = _record(tmp_path / "s.mcap", config=cfg)

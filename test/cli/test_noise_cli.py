@@ -1,16 +1,7 @@
-"""``vibrogyro noise`` and the device presets (config/presets/*.yaml).
+"""``vibrogyro noise`` as a subprocess.
 
-* Every preset is a standard ROS 2 parameter file whose names are sim_node's declared
-  parameters or the documented noise parameters, loads into the pipeline's SimConfig /
-  EstimatorNodeConfig and runs through SimCore → EstimatorCore (noise-free: the steady-state
-  start gives the configured rate at once).
-* The presets' documented figures are the issue's: consumer thermal ARW in 0.1–0.5 °/√h,
-  tactical ≈ 0.01 °/√h, Q ~ 1e6 at ~2 kHz.
-* The Allan round trip for each preset: thermal noise only → measured / theoretical Allan
-  deviation in [0.9, 1.1]; pick-off noise only → within 10 % of the Cramér–Rao curve. Four
-  fixed seeds each; the stated confidence is the 99 % Student-t interval of the mean ratio,
-  which must lie inside the band.
-* The command as a subprocess: JSON keys, --bench JSON, bad arguments → one line, exit 2.
+JSON keys, the text form stating the JSON figures, --bench JSON, bad arguments and broken
+preset files → one line, exit 2. (The presets themselves: test/core/noise/.)
 """
 
 from __future__ import annotations
@@ -20,18 +11,11 @@ import math
 import re
 import subprocess
 import sys
-from dataclasses import fields
 from pathlib import Path
 
-import numpy as np
 import pytest
-from scipy import stats
 
-from vibrogyro_ros.cli import noise as cli
-from vibrogyro_ros.core.limits import arw_to_deg_per_sqrt_h, thermal_arw
-from vibrogyro_ros.core.pipeline import EstimatorCore, EstimatorNodeConfig, SimConfig, SimCore
-
-PRESETS = ("paper_model", "consumer_mems", "tactical_high_q")
+from vibrogyro_ros.core.noise.presets import preset_path
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -42,99 +26,6 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
         timeout=120,
         check=False,
     )
-
-
-def _sim_node_names() -> set[str]:
-    pytest.importorskip("rclpy")
-    from vibrogyro_ros.nodes.sim_node import ALL_PARAMS
-
-    return {p.name for p in ALL_PARAMS}
-
-
-@pytest.mark.parametrize("name", PRESETS)
-def test_preset_names_are_sim_node_parameters_or_documented_noise_ones(name: str) -> None:
-    params = cli.load_preset(name)
-    unknown = set(params) - _sim_node_names() - set(cli.NOISE_PARAMS)
-    assert not unknown
-    assert set(cli.NOISE_PARAMS) <= set(params)  # every preset states its physics
-
-
-@pytest.mark.parametrize("name", PRESETS)
-def test_preset_runs_through_the_pipeline(name: str) -> None:
-    params = cli.load_preset(name)
-    sim_keys = {f.name for f in fields(SimConfig)}
-    est_keys = {f.name for f in fields(EstimatorNodeConfig)}
-    wn = float(params["omega_n"])
-    # A short run: 40 periods (the presets start on their steady state), noise sources off:
-    # this checks the presets' physics against the exact steady state (test_presets.py runs
-    # them with their noise through DDS).
-    sim_kw = {k: v for k, v in params.items() if k in sim_keys and k not in cli.NOISE_PARAMS}
-    sim_kw["initial_state"] = tuple(sim_kw["initial_state"])
-    sim_kw["duration"] = 40 * 2.0 * math.pi / wn
-    sim = SimCore(config=SimConfig(**sim_kw))
-    est_kw = {k: v for k, v in params.items() if k in est_keys}
-    est = EstimatorCore(config=EstimatorNodeConfig(**est_kw))
-    rates = []
-    while (blk := sim.next_block()) is not None:
-        rows = np.column_stack([blk.t, blk.state, blk.force])
-        rates.append(est.feed(rows).estimates.rate)
-    rate = np.concatenate(rates)
-    assert rate.size >= 30
-    # The pipeline's forced estimator starts with the start sample's transient window;
-    # after the first outputs it reads the configured rate (exact steady state, eq. (4)).
-    assert np.allclose(rate[5:], float(params["omega_z"]), rtol=1e-6)
-
-
-def test_preset_figures_are_the_issues() -> None:
-    def arw(name: str) -> float:
-        p = cli.load_preset(name)
-        wn, eps = float(p["omega_n"]), float(p["eps"])
-        return arw_to_deg_per_sqrt_h(
-            thermal_arw(
-                temperature=float(p["temperature"]),
-                mass=float(p["mass"]),
-                amplitude=float(p["drive_amplitude"]) / (eps * wn),
-                omega=wn,
-                quality=wn / eps,
-            )
-        )
-
-    c = cli.load_preset("consumer_mems")
-    assert 1e-9 <= float(c["mass"]) <= 1e-8  # a few µg
-    assert 10e3 <= float(c["omega_n"]) / (2 * math.pi) <= 30e3
-    assert 1e3 <= float(c["omega_n"]) / float(c["eps"]) <= 1e4
-    assert 0.1 <= arw("consumer_mems") <= 0.5
-    t = cli.load_preset("tactical_high_q")
-    assert float(t["omega_n"]) / float(t["eps"]) == pytest.approx(1e6)
-    assert float(t["omega_n"]) / (2 * math.pi) == pytest.approx(2e3)
-    assert arw("tactical_high_q") == pytest.approx(0.01, rel=0.1)
-    m = cli.load_preset("paper_model")
-    assert float(m["omega_n"]) ** 2 == pytest.approx(10.45)
-    assert float(m["eps"]) == 2.0 and float(m["drive_amplitude"]) == 1.0
-
-
-def _ci99(r: np.ndarray) -> tuple[float, float]:
-    half = stats.t.ppf(0.995, r.size - 1) * float(np.std(r, ddof=1)) / math.sqrt(r.size)
-    return float(np.mean(r)) - half, float(np.mean(r)) + half
-
-
-@pytest.mark.parametrize("name", PRESETS)
-@pytest.mark.parametrize("source", ["thermal", "pickoff"])
-def test_preset_allan_round_trip(name: str, source: str) -> None:
-    # 20000 periods at 8 samples per period: the paper model (Q = 1.6) shows the white ARW
-    # over three decades; the high-Q presets the √τ rise of their thermal curve (τ ≪ 2Q/ω),
-    # which measures the same N. Pick-off noise is white at every τ.
-    exp, noise, _ = cli.build(
-        cli.load_preset(name), sources=(source,), periods=20000, samples_per_period=8
-    )
-    r = np.asarray(
-        [
-            cli.forced_report(exp, noise, np.random.default_rng(seed))["allan_ratio"]
-            for seed in range(4)
-        ]
-    )
-    lo, hi = _ci99(r)
-    assert lo > 0.9 and hi < 1.1, (r, lo, hi)
 
 
 def test_cli_json_reports_terms_limits_and_ratios() -> None:
@@ -218,7 +109,7 @@ def test_cli_bad_arguments_one_line_exit_2(args: tuple[str, ...], needle: str) -
 
 def _broken_preset(text: str, tmp_path: Path) -> str:
     """``consumer_mems`` with its lines edited by ``text`` (``key: value`` replacements)."""
-    src = cli.preset_path("consumer_mems").read_text(encoding="utf-8").splitlines()
+    src = preset_path("consumer_mems").read_text(encoding="utf-8").splitlines()
     edits = dict(line.split(":", 1) for line in text.splitlines() if line.strip())
     out = []
     for line in src:
@@ -266,11 +157,3 @@ def test_cli_preset_not_yaml_one_line_exit_2(tmp_path: Path) -> None:
     assert proc.returncode == 2
     assert "not valid YAML" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
-
-
-def test_rate_option_stands_in_for_the_presets_omega_z() -> None:
-    params = {k: v for k, v in cli.load_preset("consumer_mems").items() if k != "omega_z"}
-    exp, _, _ = cli.build(params, sources=("thermal",), periods=100, rate=0.25)
-    assert exp.rate == 0.25
-    with pytest.raises(cli.CliError, match="missing parameter 'omega_z'"):
-        cli.build(params, sources=("thermal",), periods=100)

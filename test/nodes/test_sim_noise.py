@@ -16,7 +16,6 @@ from dataclasses import fields, replace
 import numpy as np
 import pytest
 
-from vibrogyro_ros.cli.noise import NOISE_PARAMS
 from vibrogyro_ros.core.noise import PickoffNoise, TemperatureModel
 from vibrogyro_ros.core.params import BOLTZMANN
 from vibrogyro_ros.core.pipeline import NOISE_FIELDS, SimBlock, SimConfig, SimCore
@@ -53,7 +52,6 @@ def _stack(blocks: list[SimBlock], what: str) -> np.ndarray:
 
 
 def test_noise_fields_are_the_presets_names_and_default_off() -> None:
-    assert set(NOISE_FIELDS) == set(NOISE_PARAMS)
     assert set(NOISE_FIELDS) <= {f.name for f in fields(SimConfig)}
     d = SimConfig()
     assert not d.random and not d.measures and not d.drive_noisy

@@ -1,13 +1,10 @@
 """``vibrogyro noise``: a device preset with chosen error sources, its Allan deviation and limits.
 
-Runs an open-loop, mode-matched forced-mode record (and, with ``--free``, a free-oscillation
-record) of a device preset (``vibrogyro_ros/config/presets/*.yaml``, standard ROS 2 parameter
-files) with the selected noise sources, estimates the rate with the project's estimators,
-computes the overlapping Allan deviation (:mod:`vibrogyro_ros.core.allan`) and reports the
-angle random walk, bias instability and rate random walk beside the theoretical limits of
-:mod:`vibrogyro_ros.core.limits` and their ratios. ``--bench`` prints the simulator
-throughput with all sources on against the noise-free one
-(:func:`~vibrogyro_ros.bench.noise.bench`).
+Arguments and printing only. The preset is read into a forced experiment by
+:mod:`vibrogyro_ros.core.noise.presets`, run and reported (Allan terms, limits, their
+ratios; with ``--free`` a free-oscillation record too) by :mod:`vibrogyro_ros.core.noise.reports`.
+``--bench`` prints the simulator throughput with all sources on against the noise-free one
+(:func:`~vibrogyro_ros.bench.noise.bench`, and sim_node's stream core).
 """
 
 from __future__ import annotations
@@ -18,58 +15,17 @@ import os
 import subprocess
 import sys
 from collections.abc import Sequence
-from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from vibrogyro_ros.allocator import tune_allocator
 from vibrogyro_ros.bench.noise import bench
 from vibrogyro_ros.cli.common import CliError, print_json
-from vibrogyro_ros.core import limits as lim
-from vibrogyro_ros.core.allan import noise_terms, overlapping_adev
-from vibrogyro_ros.core.estimators import Estimates, Flag
-from vibrogyro_ros.core.gaussian import NoiseWorker
-from vibrogyro_ros.core.noise import (
-    DriveNoise,
-    ForcedExperiment,
-    FreeExperiment,
-    NoiseConfig,
-    PickoffNoise,
-    Quantizer,
-    TemperatureModel,
-    noise_worker,
-    run_forced,
-    run_free,
-)
-from vibrogyro_ros.core.params import ResonatorParams
-from vibrogyro_ros.core.pipeline import sim_config_from_parameters, stream_bench
-from vibrogyro_ros.mcap_io.runconfig import load_yaml
-
-PRESET_DIR = Path(__file__).resolve().parents[1] / "config" / "presets"
-#: Parameters the presets add to sim_node's (proposed names for the ROS side, issue 5).
-NOISE_PARAMS = (
-    "temperature",  # K
-    "mass",  # kg
-    "thermal_noise",  # bool
-    "noise_seed",  # int
-    "pickoff_position_density",  # m/√Hz, two-sided
-    "pickoff_velocity_density",  # m/s/√Hz, two-sided
-    "adc_position_lsb",  # m, 0 = off
-    "adc_velocity_lsb",  # m/s, 0 = off
-    "adc_position_full_scale",  # m, 0 = no saturation
-    "adc_velocity_full_scale",  # m/s, 0 = no saturation
-    "drive_amplitude_noise",  # 1/√Hz
-    "drive_phase_noise",  # rad/√Hz
-    "drive_noise_hold",  # samples
-    "reference_temperature",  # K
-    "temperature_coeff_omega_n",  # 1/K
-    "temperature_coeff_eps",  # 1/K
-)
-#: Error sources selectable with --sources.
-SOURCES = ("thermal", "pickoff", "adc", "drive", "temperature")
+from vibrogyro_ros.core.noise import noise_worker
+from vibrogyro_ros.core.noise.presets import SOURCES, OverrideError, build, load_preset
+from vibrogyro_ros.core.noise.reports import forced_report, free_report
+from vibrogyro_ros.core.pipeline import stream_bench
 
 DESCRIPTION = """\
 Simulate a device preset with the selected error sources and compare the Allan deviation of
@@ -207,44 +163,6 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-# --- presets --------------------------------------------------------------------------------
-
-
-def preset_path(name: str) -> Path:
-    """The parameter file of a preset name, or ``name`` itself when it is a path."""
-    path = Path(name)
-    if path.suffix in (".yaml", ".yml") or path.exists():
-        return path
-    return PRESET_DIR / f"{name}.yaml"
-
-
-def load_preset(name: str) -> dict[str, Any]:
-    """The ``ros__parameters`` of a preset file (``/**`` or the first node's section)."""
-    path = preset_path(name)
-    try:
-        doc = load_yaml(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        names = sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
-        raise CliError(f"no preset {name!r} (known: {', '.join(names) or 'none'})") from None
-    except UnicodeDecodeError:
-        raise CliError(f"{path}: not UTF-8 text") from None
-    except yaml.YAMLError as exc:
-        raise CliError(f"{path}: not valid YAML ({exc.__class__.__name__})") from None
-    if not isinstance(doc, dict) or not doc:
-        raise CliError(f"{path}: not a ROS 2 parameter file")
-    section = doc.get("/**", next(iter(doc.values())))
-    params = section.get("ros__parameters") if isinstance(section, dict) else None
-    if not isinstance(params, dict):
-        raise CliError(f"{path}: no ros__parameters section")
-    if params.get("mode", "forced") != "forced":
-        raise CliError(f"{path}: mode {params.get('mode')!r}: noise presets use mode forced")
-    return params
-
-
-#: What a noise preset must state (the rest has sim_node's defaults).
-REQUIRED = ("omega_n", "eps", "mass", "drive_amplitude", "omega_z")
-
-
 #: The options that stand in for a preset's parameters, by parameter name.
 OPTION_OF = {
     "samples_per_period": "--samples-per-period",
@@ -252,194 +170,6 @@ OPTION_OF = {
     "noise_seed": "--seed",
     "omega_z": "--rate",
 }
-
-
-def build(
-    params: dict[str, Any],
-    *,
-    sources: Sequence[str],
-    periods: int,
-    samples_per_period: int | None = None,
-    rate: float | None = None,
-    temperature: float | None = None,
-    temperature_ramp: float = 0.0,
-    seed: int | None = None,
-) -> tuple[ForcedExperiment, NoiseConfig, int]:
-    """The forced experiment, noise configuration and seed of a preset and selected sources.
-
-    The preset is read as sim_node reads its parameters (:func:`sim_config_from_parameters`,
-    the same checks and messages, an option's value named by its option); the experiment is
-    the run's :meth:`~vibrogyro_ros.core.pipeline.SimConfig.forced_experiment`, whose limits
-    apply. The seed is ``seed`` or the preset's ``noise_seed``.
-    """
-    given = {
-        "samples_per_period": samples_per_period,
-        "temperature": temperature,
-        "noise_seed": seed,
-        "omega_z": rate,
-    }
-    over: dict[str, Any] = {k: v for k, v in given.items() if v is not None}
-    for key in REQUIRED:
-        if key not in params and key not in over:  # (an option stands in: --rate)
-            raise CliError(f"preset: missing parameter {key!r}")
-    try:
-        cfg = sim_config_from_parameters({**params, **over, "mode": "forced"})
-    except ValueError as exc:
-        name, _, why = str(exc).partition(":")
-        if name in over:
-            raise CliError(f"{OPTION_OF[name]}:{why}") from None
-        raise
-    exp = cfg.forced_experiment(rate=rate)
-    if exp is None:
-        raise CliError(
-            "preset: noise presets need the open-loop, mode-matched forced mode (h = 0, "
-            "k_xy = 0, drive_omega 0 = omega_n)"
-        )
-    base = cfg.noise
-    noise = replace(
-        base,
-        thermal="thermal" in sources,
-        pickoff=base.pickoff if "pickoff" in sources else PickoffNoise(),
-        adc=base.adc if "adc" in sources else Quantizer(),
-        drive=base.drive if "drive" in sources else DriveNoise(),
-        temperature_model=base.temperature_model
-        if "temperature" in sources
-        else TemperatureModel(reference_temperature=base.temperature_model.reference_temperature),
-        temperature_ramp=temperature_ramp,
-    )
-    return replace(exp, periods=periods), noise, cfg.noise_seed
-
-
-# --- analysis -------------------------------------------------------------------------------
-
-
-def _terms_json(terms: Any) -> dict[str, Any]:
-    out: dict[str, Any] = terms.as_dict()
-    return out
-
-
-def forced_report(
-    exp: ForcedExperiment,
-    noise: NoiseConfig,
-    rng: np.random.Generator,
-    *,
-    worker: NoiseWorker | None = None,
-) -> dict[str, Any]:
-    """Run the forced record and compare its Allan deviation with the limits."""
-    est = run_forced(exp, noise, rng, worker=worker)
-    out_of_range = int(np.sum((est.flags & np.uint8(Flag.OUT_OF_RANGE)) != 0))
-    rate = est.rate[np.isfinite(est.rate)]
-    if rate.size < 8:
-        raise CliError("record too short for an Allan deviation (raise --periods)")
-    tau0 = exp.output_step * exp.dt
-    res = overlapping_adev(rate, tau0=tau0)
-    terms = noise_terms(res)
-    limits = exp.limits(noise)
-    cmp = lim.compare_with_limits(res, arw=terms.arw, limits=limits, eps=exp.eps)
-    return {
-        "samples": exp.n_samples,
-        "outputs": int(rate.size),
-        "output_interval": tau0,
-        "record_duration": exp.n_samples * exp.dt,
-        "mean_rate": float(np.mean(rate)),
-        "true_rate": exp.rate,
-        "scale_factor_error": float(np.mean(rate)) / exp.rate - 1.0 if exp.rate else None,
-        # Outputs on the wrong branch of (4) (e.g. a detuned, uncompensated device).
-        "out_of_range_outputs": out_of_range,
-        "terms": _terms_json(terms),
-        "limits": {
-            **limits,
-            # τ ≪ 2/ε: σ = N √(τ/3)/T_c, the IEEE rate-random-walk form with K = N/T_c.
-            "thermal_rrw_short_tau": limits["thermal_arw"] / limits["correlation_time"],
-            **lim.limits_deg_per_sqrt_h(limits),
-        },
-        "allan_ratio": math.nan if cmp.allan_ratio is None else cmp.allan_ratio,
-        "arw_ratio": cmp.arw_ratio,
-        "allan": {
-            "tau": res.tau.tolist(),
-            "adev": res.adev.tolist(),
-            "theory": cmp.theory.tolist(),
-        },
-    }
-
-
-def free_report(
-    exp: ForcedExperiment,
-    noise: NoiseConfig,
-    rng: np.random.Generator,
-    *,
-    worker: NoiseWorker | None = None,
-) -> dict[str, Any]:
-    """A free-oscillation record of the same device: per-output scatter vs the CRB."""
-    q = exp.quality
-    # The free oscillation decays as e^{−εt/2}: keep the record within ~2/ε (Q/π periods).
-    # Below Q = 100 that is too short for a free record: use the paper's free modes (§3–4,
-    # ε = 0, so no thermal noise either: no dissipation, no fluctuation).
-    undamped = q < 100.0
-    params = ResonatorParams.isotropic(omega_n=exp.omega) if undamped else exp.params
-    cap = exp.periods if undamped else math.ceil(q / math.pi)
-    periods = int(max(64, min(exp.periods, cap)))
-    free = FreeExperiment(
-        params=params,
-        a=exp.amplitude,
-        b=0.2 * exp.amplitude,
-        rate=exp.rate,
-        samples_per_period=max(32, exp.samples_per_period),
-        periods=periods,
-        still_periods=16,
-    )
-    # One record, through the paper's estimator and the one with angle_average (and
-    # rate_fusion, which needs an isotropic resonator).
-    seed = int(rng.integers(2**63))
-    est = run_free(free, noise, np.random.default_rng(seed), worker=worker)
-    p = free.params
-    fusion = p.is_isotropic_stiffness and p.is_isotropic_damping
-    better = replace(free, angle_average=True, rate_fusion=fusion)
-    est_avg = run_free(better, noise, np.random.default_rng(seed), worker=worker)
-    t_move = (free.still_periods + 2) * 2.0 * math.pi / exp.params.omega_n
-    sel = (est.t > t_move) & np.isfinite(est.rate)
-    if int(np.sum(sel)) < 8:
-        raise CliError("free record too short (raise --periods)")
-    rate = est.rate[sel]
-    t_still = free.still_periods * 2.0 * math.pi / exp.omega
-
-    def angle_scatter(e: Estimates) -> float:
-        ang = e.angle[sel] + exp.rate * (e.t[sel] - t_still)
-        return float(np.std(np.diff(ang))) / math.sqrt(2.0)
-
-    angle_std = angle_scatter(est)
-    angle_avg_std = angle_scatter(est_avg)
-    bounds = free.limits(noise)
-    # The bounds are for the starting amplitude; a damped pattern decays as e^{−εt/2} and
-    # both bounds scale as 1/amplitude: compare with their RMS over the outputs used.
-    eps = 0.0 if undamped else exp.eps
-    decay = float(np.sqrt(np.mean(np.exp(eps * est.t[sel]))))
-    rate_b, angle_b = bounds["rate_std"] * decay, bounds["angle_std"] * decay
-
-    fused_std = float(np.std(est_avg.rate[sel])) if fusion else None
-
-    def ratio(std: float, bound: float) -> float | None:
-        return std / bound if bound > 0.0 else None
-
-    return {
-        "periods": periods,
-        "damping": eps,
-        "outputs": int(rate.size),
-        "rate_bias": float(np.mean(rate)) - exp.rate,
-        "rate_std": float(np.std(rate)),
-        "angle_std": angle_std,
-        "angle_average_std": angle_avg_std,
-        "crb": bounds,
-        "crb_decay_factor": decay,
-        "rate_std_ratio": ratio(float(np.std(rate)), rate_b),
-        "angle_std_ratio": ratio(angle_std, angle_b),
-        "angle_average_std_ratio": ratio(angle_avg_std, angle_b),
-        "rate_fusion_std": fused_std,
-        "rate_fusion_std_ratio": None if fused_std is None else ratio(fused_std, rate_b),
-        "note": "per-output scatter against the bounds at the outputs' (decayed) amplitude; "
-        "the Cramér–Rao bounds count pick-off and ADC noise only; angle: eq. (8) at the "
-        "reference sample, angle_average / rate_fusion: the estimator's options",
-    }
 
 
 def run(args: argparse.Namespace) -> int:
@@ -464,16 +194,19 @@ def run(args: argparse.Namespace) -> int:
         print_json(result)
         return 0
     params = load_preset(args.preset)
-    exp, noise, seed = build(
-        params,
-        sources=args.sources,
-        periods=args.periods,
-        samples_per_period=args.samples_per_period,
-        rate=args.rate,
-        temperature=args.temperature,
-        temperature_ramp=args.temperature_ramp,
-        seed=args.seed,
-    )
+    try:
+        exp, noise, seed = build(
+            params,
+            sources=args.sources,
+            periods=args.periods,
+            samples_per_period=args.samples_per_period,
+            rate=args.rate,
+            temperature=args.temperature,
+            temperature_ramp=args.temperature_ramp,
+            seed=args.seed,
+        )
+    except OverrideError as exc:  # named by its option, not by the preset parameter
+        raise CliError(f"{OPTION_OF[exc.parameter]}:{exc.reason}") from None
     rng = np.random.default_rng(seed)
     out: dict[str, Any] = {
         "preset": args.preset,
