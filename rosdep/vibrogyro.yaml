@@ -1,9 +1,20 @@
 # rosdep keys that vibrogyro's package.xml names and ros/rosdistro does not define (checked
-# against rosdistro's rosdep/python.yaml: no key installs the mcap, mcap-ros2-support or
-# rosbags pip packages). Register this file once, then `rosdep update` (README, Installing):
+# against rosdistro's rosdep/python.yaml: no key installs the allantools, mcap,
+# mcap-ros2-support or rosbags pip packages). Register this file once, then `rosdep update`
+# (README, Installing):
 #   echo "yaml file://$PWD/rosdep/vibrogyro.yaml" \
 #     | sudo tee /etc/ros/rosdep/sources.list.d/50-vibrogyro.list
 # test/test_rosdep.py resolves every key with rosdep itself.
+python3-allantools-pip:
+  debian:
+    pip:
+      packages: [allantools]
+  fedora:
+    pip:
+      packages: [allantools]
+  ubuntu:
+    pip:
+      packages: [allantools]
 python3-mcap-pip:
   debian:
     pip:

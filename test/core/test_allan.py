@@ -193,6 +193,10 @@ def test_units_in_the_json_form() -> None:
         ({"y": list(range(20)), "tau0": 1.0, "m": [8, 4, 2, 1]}, "m: .*strictly increasing"),
         ({"y": list(range(20)), "tau0": 1.0, "m": [1, 4, 4, 8]}, "m: .*strictly increasing"),
         ({"y": [1.0, 2.0, 3.0], "tau0": 1.0, "confidence": 1.0}, "confidence:"),
+        # allantools reads a level below 1/2 as its complement, and drops a cluster size
+        # with a single second difference (2m = n)
+        ({"y": [1.0, 2.0, 3.0], "tau0": 1.0, "confidence": 0.3}, "confidence:"),
+        ({"y": list(range(20)), "tau0": 1.0, "m": [1, 10]}, r"m: .*\[1, 9\]"),
     ],
 )
 def test_bad_input_names_the_field(kwargs: dict[str, object], msg: str) -> None:

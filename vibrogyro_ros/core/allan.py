@@ -2,8 +2,25 @@
 
 :func:`overlapping_adev` computes the fully overlapping Allan deviation of rate samples
 ``y`` (rad/s) taken every ``tau0`` seconds, at octave-spaced cluster times (or given ones),
-with χ² confidence bounds from the equivalent degrees of freedom of Howe, Allan & Barnes
-(1981) for white rate noise — the noise that dominates where the terms below are read.
+with χ² confidence bounds from the equivalent degrees of freedom (EDF) for white rate
+noise, the noise that dominates where the terms below are read. The deviation, the EDF and
+the bounds are allantools' (``oadev``, ``edf_simple``, ``confidence_interval``; NIST SP 1065
+eqs. (11), (45) and Table 5).
+
+The EDF is the Howe, Allan & Barnes (1981) approximation for white FM (``edf_simple``), not
+Greenhall's computed EDF (``edf_greenhall``), which for the same noise differs by +17 % at
+m = 1, −12 % at m = 4, −5 % at m = 16 and < 1 % from m = 64 on (N = 10³–2·10⁵): the
+approximation is what every committed analysis and ``vibrogyro noise`` report have used, and
+its bounds are checked for coverage at m = 16 (test_allan.py).
+
+The deviation agrees with the direct numpy form (the phase as a cumulative sum, one dot
+product of its second differences per cluster) to 3e-14 relative, the last bits of the sums.
+It is slower than that form: on this 2-core machine, interleaved medians of 21 calls at
+octave clusters, 1.0 ms against 0.09 ms for 10³ samples,
+1.45 against 0.20 ms for 10⁴ (the fixed cost is the per-point χ² quantiles of
+``confidence_interval``), 12 against 6 ms for 10⁵ and 164 against 82 ms for 10⁶ (2.0×:
+``oadev``'s temporaries per cluster). Importing allantools (it loads scipy.stats) adds about
+1 s, paid on the first call, not at import of this module.
 
 :func:`noise_terms` reads the log–log curve as the standards do:
 
@@ -24,7 +41,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import gammaincinv
 
 FloatArray = NDArray[np.float64]
 
@@ -72,14 +88,16 @@ def octave_clusters(n: int) -> NDArray[np.int64]:
 def edf_white_fm(n_phase: int, m: ArrayLike) -> FloatArray:
     """EDF of the overlapping Allan variance for white rate noise (Howe, Allan & Barnes 1981).
 
-    ``n_phase`` is the number of phase (integrated) points, ``len(y) + 1``.
+    allantools' ``edf_simple`` for white FM, at least 1. ``n_phase`` is the number of phase
+    (integrated) points, ``len(y) + 1``.
     """
-    mm = np.asarray(m, dtype=np.float64)
-    n = float(n_phase)
-    edf = (3.0 * (n - 1.0) / (2.0 * mm) - 2.0 * (n - 2.0) / n) * (4.0 * mm**2) / (4.0 * mm**2 + 5.0)
+    import allantools  # (imports scipy.stats: ~1 s, paid by the first analysis only)
+
+    mm = np.asarray(m, dtype=np.float64).reshape(-1)
+    edf = np.asarray([allantools.edf_simple(n_phase, float(k), 0) for k in mm], dtype=np.float64)
     # The approximation falls apart for the last one or two clusters; one degree of
     # freedom is the honest floor there.
-    return np.asarray(np.maximum(edf, 1.0), dtype=np.float64)
+    return np.asarray(np.maximum(edf, 1.0), dtype=np.float64).reshape(np.shape(m))
 
 
 def overlapping_adev(
@@ -89,7 +107,7 @@ def overlapping_adev(
     m: ArrayLike | None = None,
     confidence: float = 0.683,
 ) -> AllanResult:
-    """Fully overlapping Allan deviation of rate samples.
+    """Fully overlapping Allan deviation of rate samples (allantools ``oadev``).
 
     Parameters
     ----------
@@ -98,17 +116,21 @@ def overlapping_adev(
     tau0
         Sample interval (s, > 0).
     m
-        Cluster sizes (samples); default :func:`octave_clusters`.
+        Cluster sizes (samples); default :func:`octave_clusters`. Each needs at least two
+        overlapping second differences (``2m ≤ n − 1``): allantools drops a size with one.
     confidence
-        Two-sided confidence level of the bounds, in (0, 1).
+        Two-sided confidence level of the bounds, in [0.5, 1) (allantools reads a level
+        c < 0.5 as 1 − c).
 
     Raises
     ------
     ValueError
         ``y: ...`` for fewer than 3 samples or non-finite values, ``tau0: ...``,
         ``m: ...`` for cluster sizes that are not whole, not strictly increasing, or outside
-        ``1 ≤ m ≤ n/2``, ``confidence: ...``.
+        ``1 ≤ m ≤ (n − 1)/2``, ``confidence: ...``.
     """
+    import allantools
+
     data = np.asarray(y, dtype=np.float64).reshape(-1)
     if data.size < 3:
         raise ValueError(f"y: at least 3 samples are needed, got {data.size}")
@@ -116,8 +138,8 @@ def overlapping_adev(
         raise ValueError("y: samples must be finite")
     if not (math.isfinite(tau0) and tau0 > 0.0):
         raise ValueError(f"tau0: must be finite and > 0, got {tau0!r}")
-    if not 0.0 < confidence < 1.0:
-        raise ValueError(f"confidence: must be in (0, 1), got {confidence!r}")
+    if not 0.5 <= confidence < 1.0:
+        raise ValueError(f"confidence: must be in [0.5, 1), got {confidence!r}")
     n = data.size
     if m is None:
         ms = octave_clusters(n)
@@ -129,24 +151,28 @@ def overlapping_adev(
         ms = raw.astype(np.int64)
         if np.any(np.diff(ms) <= 0):
             raise ValueError(f"m: cluster sizes must be strictly increasing, got {ms.tolist()}")
-    if ms.size and (ms.min() < 1 or 2 * ms.max() > n):
-        raise ValueError(f"m: cluster sizes must be in [1, {(n) // 2}], got {ms.tolist()}")
-    # Phase (integrated rate) in units of tau0, mean removed first for numerical range.
-    x = np.concatenate(([0.0], np.cumsum(data - data.mean())))
-    avar = np.empty(ms.size)
-    for i, k in enumerate(ms.tolist()):
-        d = x[2 * k :] - 2.0 * x[k:-k] + x[: -2 * k]
-        avar[i] = float(np.dot(d, d)) / (2.0 * k * k * d.size)
-    adev = np.sqrt(avar)
+    if ms.size and (ms.min() < 1 or 2 * ms.max() > n - 1):
+        raise ValueError(f"m: cluster sizes must be in [1, {(n - 1) // 2}], got {ms.tolist()}")
+    adev = np.empty(0)
+    if ms.size:
+        # rate = 1: τ in samples, and the deviation in the units of y whatever tau0 is
+        taus, adev, _, _ = allantools.oadev(
+            data, rate=1.0, data_type="freq", taus=ms.astype(np.float64)
+        )
+        if not np.array_equal(taus, ms):  # (a size allantools dropped or merged)
+            raise ValueError(f"m: allantools evaluated {taus.tolist()}, not {ms.tolist()}")
+    adev = np.asarray(adev, dtype=np.float64)
     edf = edf_white_fm(n + 1, ms)
-    # χ² quantiles: chi2.ppf(p, k) = 2 P⁻¹(k/2, p) (regularized incomplete gamma inverse)
-    lo = adev * np.sqrt(edf / (2.0 * gammaincinv(edf / 2.0, 0.5 + confidence / 2.0)))
-    hi = adev * np.sqrt(edf / (2.0 * gammaincinv(edf / 2.0, 0.5 - confidence / 2.0)))
+    bounds = [
+        allantools.confidence_interval(a, k, ci=confidence) for a, k in zip(adev, edf, strict=True)
+    ]
+    lo = np.asarray([b[0] for b in bounds], dtype=np.float64)
+    hi = np.asarray([b[1] for b in bounds], dtype=np.float64)
     return AllanResult(
         tau=ms.astype(np.float64) * tau0,
         adev=adev,
-        lo=np.asarray(lo, dtype=np.float64),
-        hi=np.asarray(hi, dtype=np.float64),
+        lo=lo,
+        hi=hi,
         edf=edf,
         n_samples=n,
         tau0=float(tau0),
