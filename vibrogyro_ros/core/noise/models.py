@@ -63,7 +63,7 @@ from vibrogyro_ros.core.propagator import unit_turn
 FloatArray = NDArray[np.float64]
 
 
-# --- pick-off noise ---------------------------------------------------------------------
+# --- pick-off noise ---------------------------------------------------------------------------
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -219,7 +219,7 @@ def _folds(stream: NormalStream, sig: FloatArray) -> bool:
     )
 
 
-# --- ADC quantization ------------------------------------------------------------------------
+# --- ADC quantization -------------------------------------------------------------------------
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -355,7 +355,7 @@ def drive_gains(alpha: FloatArray, beta: FloatArray) -> NDArray[np.complex128]:
     return g
 
 
-# --- temperature -----------------------------------------------------------------------------
+# --- temperature ------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -412,7 +412,7 @@ class TemperatureModel:
         )
 
 
-# --- a noisy record ---------------------------------------------------------------------------
+# --- every source of a record -----------------------------------------------------------------
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -506,7 +506,7 @@ class NoiseConfig:
         return out
 
 
-# --- the benchmarks' sources ------------------------------------------------------------
+# --- the benchmarks' sources ------------------------------------------------------------------
 
 
 def bench_sources(*, omega_n: float) -> NoiseConfig:
