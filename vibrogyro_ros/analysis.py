@@ -61,7 +61,7 @@ class AnalysisOptions:
     ----------
     settle
         Seconds after the first truth sample excluded from the error statistics and the
-        Allan deviation; ``None``: 10 % of the recording.
+        Allan deviation; ``None``: the recorded run's settling time (:func:`default_settle`).
     max_points
         Cap of the rate-error series kept for the Allan deviation (memory bound).
     plot_points
@@ -227,8 +227,7 @@ def analyze_file(
                 return
             if settle is None:
                 # decided at the first pair: the metadata record precedes every message
-                forced = default_settle(read_config(stream.metadata, path)) or 0.0
-                settle = max(0.1 * (span[1] - span[0]) if span else 0.0, forced)
+                settle = default_settle(read_config(stream.metadata, path))
             rows = pairs.rows
             rate_err, angle_err = pairs.rate_error, pairs.angle_error
             # the plotted estimate angle is continuous (truth + wrapped error), so that
@@ -360,18 +359,19 @@ def _span_text(span: tuple[float, float] | None) -> str:
     return "no messages" if span is None else f"{span[0]:.6g} .. {span[1]:.6g} s"
 
 
-def default_settle(config: dict[str, Any]) -> float | None:
-    """Settling time a recorded configuration implies, or None.
+def default_settle(config: dict[str, Any]) -> float:
+    """The start-up time the error figures leave out, as ``vibrogyro run`` leaves it out.
 
-    Forced mode: the estimator's settling time (≈ 28.5/ε, the transient down to 1e-5),
-    :attr:`~vibrogyro_ros.core.config.SimConfig.settling_time`, as ``vibrogyro run``.
+    :attr:`~vibrogyro_ros.core.config.SimConfig.settling_time` of the recorded sim_node
+    configuration (the forced estimator's, ≈ 28.5/ε; 0 in the free modes), or 0 when the
+    recording holds no configuration this version reads.
     """
     try:
         sim = sim_config_from_parameters(node_parameters(config, "sim_node"))
     except (TypeError, ValueError):  # a recording made by another version, or edited
-        return None
+        return 0.0
     t = sim.settling_time
-    return t if sim.mode == "forced" and math.isfinite(t) else None
+    return t if math.isfinite(t) else 0.0
 
 
 def _allan(s: BoundedSeries) -> tuple[AllanResult, NoiseTerms, int] | None:

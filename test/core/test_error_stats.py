@@ -90,9 +90,13 @@ def test_totals_leave_out_and_count_the_estimates_without_a_finite_value() -> No
     est = [(0.1 * k + 0.05, 1.0 + 0.01 * k, 0.1 * k + 0.05 + 0.001) for k in range(10)]
     est[3] = (est[3][0], math.nan, est[3][2])  # no rate estimate
     est[6] = (est[6][0], est[6][1], math.inf)  # a damaged angle
-    est[0] = (est[0][0], math.nan, math.nan)  # before from_t: not counted at all
-    res = compare(est, truth, from_t=0.1)
+    est[0] = (est[0][0], math.nan, math.nan)  # before the window: not counted at all
+    res = compare(est, truth, settle=0.1)
     tot = res.totals
+    # the window opens settle s after the first finite truth sample, where it lies
+    assert res.from_t == 0.1
+    late = [(math.nan, 1.0, 0.0), *truth[1:]]
+    assert compare(est, late, settle=0.1).from_t == pytest.approx(0.2, rel=1e-15)
     assert tot.no_rate_estimate == 1 and tot.no_angle_estimate == 1
     rate_err = np.array([0.01 * k for k in range(1, 10) if k != 3])
     assert tot.paired == tot.rate.n == rate_err.size
@@ -104,4 +108,4 @@ def test_totals_leave_out_and_count_the_estimates_without_a_finite_value() -> No
     assert res.unmatched == 0 and res.nonfinite_truth == 0 and res.truth_rate_max_abs == 1.0
     empty = ErrorTotals()
     assert empty.rate.as_dict() == {"n": 0, "rms": None, "max_abs": None, "mean": None}
-    assert compare(est, [], from_t=0.0).unmatched == len(est)
+    assert compare(est, [], settle=0.0).unmatched == len(est)

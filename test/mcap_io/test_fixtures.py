@@ -191,18 +191,16 @@ def _imu_arrays(msgs: list[tuple[int, Any]]) -> tuple[np.ndarray, np.ndarray, np
 def test_analysis_agrees_with_an_independent_reading(mode: str) -> None:
     # vibrogyro analyze's counts, settling time and errors, recomputed from the messages as
     # rosbags decodes them: truth interpolated linearly at the estimates' stamps, angles
-    # compared modulo 2π, after max(10 % of the span, the forced transient's fall to 1e-5:
-    # (1 + u) e^-u = 1e-5 at u = εt/2, solved here by brentq).
+    # compared modulo 2π, after the forced transient's fall to 1e-5 ((1 + u) e^-u = 1e-5 at
+    # u = εt/2, solved here by brentq; none in the free modes).
     path = _fixture(mode)
     s = analyze_file(path).summary
     msgs = _rosbags_messages(path)
     for topic in ("imu", "imu_truth", "identification", "mass_state"):
         assert s["counts"][topic] == len(msgs.get(topic, [])), topic
-    log_times = [t for topic in msgs.values() for t, _ in topic]
-    span = 1e-9 * (max(log_times) - min(log_times))
     eps = float(load_params_file(CONFIG / f"{mode}.yaml")["/**"]["ros__parameters"]["eps"])
     u = brentq(lambda u: (1.0 + u) * math.exp(-u) - 1e-5, 1.0, 50.0, xtol=1e-14)
-    settle = max(0.1 * span, 2.0 * u / eps if mode == "forced" else 0.0)
+    settle = 2.0 * u / eps if mode == "forced" else 0.0
     assert s["settle_s"] == pytest.approx(settle, rel=1e-6)
     te, re, ye = _imu_arrays(msgs["imu"])
     tt, rt, yt = _imu_arrays(msgs["imu_truth"])

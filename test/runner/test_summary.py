@@ -57,21 +57,29 @@ def test_run_and_analyze_report_the_same_errors_of_a_recorded_run(mode: str) -> 
     mon = _monitor_of(path)
     assert len(mon.imu) == recorded["imu_messages"]
     assert len(mon.truth) == recorded["imu_truth_messages"]
-    # the run's window: sim time >= its settling time; analyze's: after the first truth sample
-    settle = float(recorded["error_from_t"])
+    # both windows open settle s after the first truth sample; the recorded run opened its
+    # own at error_from_t (sim time), where no estimate before the first truth is paired
     t_first = mon.truth_readings[0][0]
+    settle = max(0.0, float(recorded["error_from_t"]) - t_first)
     for s in (0.0, settle, 0.25):
         a = analyze_file(path, options=AnalysisOptions(settle=s)).summary
-        r = compare_with_truth(mon.imu_readings, mon.truth_readings, settle=t_first + s)
+        r = compare_with_truth(mon.imu_readings, mon.truth_readings, settle=s)
         _agree(r, a)
         assert r["matched"] >= 20
     # and what the run printed then: the same counts and rate figures; the angle figures
     # to rounding (the run unwrapped and wrapped angles by other formulas then)
     r = compare_with_truth(mon.imu_readings, mon.truth_readings, settle=settle)
-    for key in ("matched", "error_from_t", "rate_error_rms", "rate_error_max", "rate_true_max"):
+    assert r["error_from_t"] == pytest.approx(
+        max(t_first, recorded["error_from_t"]), rel=1e-15, abs=1e-15
+    )
+    for key in ("matched", "rate_error_rms", "rate_error_max", "rate_true_max"):
         assert r[key] == recorded[key], key
     for key in ("angle_error_rms", "angle_error_max"):
         assert r[key] == pytest.approx(recorded[key], rel=1e-12, abs=1e-15), key
+    # on their defaults, run and analyze leave out the same start-up time
+    a = analyze_file(path).summary
+    r = compare_with_truth(mon.imu_readings, mon.truth_readings, settle=a["settle_s"])
+    _agree(r, a)
 
 
 def _imu_msg(t: float, rate: float, yaw: float, *, no_rate: bool = False) -> Imu:

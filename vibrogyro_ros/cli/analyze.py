@@ -138,7 +138,7 @@ def register(subparsers: Any) -> None:
         type=float,
         default=None,
         metavar="S",
-        help="seconds excluded at the start (default: max(10%% of the recording, "
-        "the forced estimator's settling time, 28.5/eps, in forced mode))",
+        help="seconds after the first truth sample excluded (default: as vibrogyro run, the "
+        "forced estimator's settling time, 28.5/eps, in forced mode, else 0)",
     )
     p.set_defaults(func=handle)

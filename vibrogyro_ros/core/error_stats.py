@@ -230,26 +230,35 @@ class ErrorTotals:
 
 @dataclass(frozen=True)
 class Comparison:
-    """:func:`compare`'s result: the totals and the pairing's counts."""
+    """:func:`compare`'s result: the totals, the window's start and the pairing's counts."""
 
     totals: ErrorTotals
+    from_t: float
     unmatched: int
     nonfinite_truth: int
     truth_rate_max_abs: float
 
 
-def compare(estimates: Iterable[Reading], truth: Iterable[Reading], *, from_t: float) -> Comparison:
-    """Errors of all ``estimates`` against all ``truth`` samples (arrival order) from ``from_t``."""
+def compare(estimates: Iterable[Reading], truth: Iterable[Reading], *, settle: float) -> Comparison:
+    """Errors of all ``estimates`` against all ``truth`` samples (arrival order).
+
+    The statistics count the estimates stamped ``settle`` s or more after the first finite
+    truth sample, the window ``vibrogyro analyze`` uses for a recording of the same run.
+    """
     pairer = TruthPairer()
+    t_first: float | None = None
     for row in truth:
-        pairer.add_truth(row)
+        if pairer.add_truth(row) and t_first is None:
+            t_first = row[0]
     pairer.pending = list(estimates)
     totals = ErrorTotals()
+    from_t = (t_first if t_first is not None else 0.0) + settle
     pairs = pairer.drain(final=True)
     if pairs is not None:
         totals.add(pairs, from_t=from_t)
     return Comparison(
         totals=totals,
+        from_t=from_t,
         unmatched=pairer.unmatched,
         nonfinite_truth=pairer.nonfinite_truth,
         truth_rate_max_abs=pairer.rate_max_abs,

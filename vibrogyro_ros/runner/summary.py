@@ -58,20 +58,20 @@ def summarize(
 def compare_with_truth(
     imu: Sequence[Reading], truth: Sequence[Reading], *, settle: float
 ) -> dict[str, Any]:
-    """Rate and angle errors of the estimates stamped at ``settle`` s or later.
+    """Rate and angle errors of the estimates stamped ``settle`` s after the first truth or later.
 
     :func:`vibrogyro_ros.core.error_stats.compare`: the truth interpolated at the
     estimates' stamps, angles modulo 2π; estimates without a finite rate (angle) are left
     out of its statistics and counted, truth samples with a non-finite value likewise.
     """
-    cmp = compare(imu, truth, from_t=settle)
+    cmp = compare(imu, truth, settle=settle)
     tot = cmp.totals
     if tot.rate.n + tot.no_rate_estimate == 0:
         return {"matched": 0}
     rate, angle = tot.rate.as_dict(), tot.angle.as_dict()
     return {
         "matched": tot.paired,
-        "error_from_t": settle,
+        "error_from_t": cmp.from_t,
         "rate_error_rms": rate["rms"],
         "rate_error_max": rate["max_abs"],
         "angle_error_rms": angle["rms"],
