@@ -1,20 +1,10 @@
-"""Identification of the suspension stiffness from forced oscillation, section 6 of Bugrov (2005).
+"""The paper's identification procedure, section 6 of Bugrov (2005), reproduced exactly.
 
-Two methods on the same measurements of the forced motion (27)/(28) (base at rest, isotropic
-damping ``ε`` applied as part of the forcing, drive ``f sin ωt`` on both axes):
-
-* **The paper's procedure** (eqs. 31, 32, 39, 40, 43, 38), reproduced exactly:
-  :func:`ellipse_from_state` turns one measured state into the ellipse ``a, b, φ`` (31)/(32);
-  :func:`candidates` gives the four triples ``(h, ωn², k_xy/m)`` of (39)/(40) and of the
-  mirrored parametrization (41)/(43); :func:`common_triple` keeps the triple that repeats in
-  tests at different ``ω``; ``k_xx/m = ωn² + h``, ``k_yy/m = ωn² − h`` (38).
-  :func:`identify_paper` chains them.
-
-* **Beyond the paper**: the elimination of ``ϑ0`` in (35) throws away the phase of the
-  response against the known drive. Keeping it (:func:`demodulate`, or :func:`response_from_state`)
-  gives the complex steady-state amplitudes ``X`` with ``(K − ω² I + iω C) X = F``, which is
-  *linear* in the stiffness (and damping) entries; :func:`identify_least_squares` solves it
-  over one or several frequencies and reports residual, rank and condition number.
+:func:`ellipse_from_state` turns one measured state into the ellipse ``a, b, φ`` (31)/(32);
+:func:`candidates` gives the four triples ``(h, ωn², k_xy/m)`` of (39)/(40) and of the
+mirrored parametrization (41)/(43); :func:`common_triple` keeps the triple that repeats in
+tests at different ``ω``; ``k_xx/m = ωn² + h``, ``k_yy/m = ωn² − h`` (38).
+:func:`identify_paper` chains them; :func:`mean_ellipse` averages many steady samples.
 
 Every formula printed in section 6 ((32), (34), (36), (37), (39), (40), (42), (43)) was checked
 numerically against the exact steady state and found correct as printed. Facts found here
@@ -25,17 +15,11 @@ numerically against the exact steady state and found correct as printed. Facts f
   ``H = +ωab``, (41) has ``H = −ωab``); since (39) gives ``h >= 0`` and (43) ``h <= 0``, the
   measured ``sign H`` is ``sign h`` (see :attr:`CandidateSet.preferred_family`);
 * with ``h = 0`` the drive direction (1, 1) is an eigenvector of the stiffness, the mass moves
-  on a line (``b = 0``) and neither method can identify the suspension from this drive
-  (reported as ``"degenerate"`` / rank-deficient, see :data:`DEGENERATE_RATIO`);
-* floating point makes the formulas scale-free: a 10 kHz device is identified to ~1e-15
-  relative without the dimensionless time the paper recommends.
+  on a line (``b = 0``) and the procedure cannot identify the suspension from this drive
+  (reported as ``"degenerate"``, see :data:`DEGENERATE_RATIO`).
 
 Failures of the data (no real root of (40), no triple common to the tests, a degenerate
-line-shaped ellipse, a rank-deficient least-squares problem) are *results* with a ``status``
-and a ``message``, not exceptions; exceptions are reserved for invalid arguments.
-
-A simulator of the test run, :func:`simulate_forced`, runs the general model through the
-propagator (exact matrix exponential for these constant coefficients).
+line-shaped ellipse) are *results* with a ``status`` and a ``message``, not exceptions.
 """
 
 from __future__ import annotations
@@ -45,17 +29,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from vibrogyro_ros.core.params import (
-    MIN_SAMPLES_PER_PERIOD,
-    Drive,
-    ResonatorParams,
-    check_state,
-)
-from vibrogyro_ros.core.params import check_finite as _finite
-from vibrogyro_ros.core.params import check_positive as _positive
-from vibrogyro_ros.core.propagator import simulate
+from vibrogyro_ros.core.params import check_finite, check_positive, check_state
 
 #: Family label of the triples from parametrization (30), eqs. (39)/(40) (``h >= 0``).
 FAMILY_30 = 1
@@ -70,11 +46,6 @@ DEGENERATE_RATIO = 1e-8
 
 #: Default relative tolerance for two triples of different tests to count as the same.
 DEFAULT_MATCH_TOL = 1e-6
-
-
-# --------------------------------------------------------------------------------------
-# The paper's procedure
-# --------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -101,7 +72,7 @@ class Ellipse:
 
     def __post_init__(self) -> None:
         for name in ("a", "b", "phi", "energy", "momentum"):
-            _finite(name, getattr(self, name))
+            check_finite(name, getattr(self, name))
         if self.b < 0.0:
             raise ValueError(f"b: must be >= 0, got {self.b!r}")
         if self.a < self.b:
@@ -126,8 +97,8 @@ def ellipse_from_state(*, x: float, y: float, vx: float, vy: float, omega: float
         digits by cancellation when the ellipse is thin; ``φ`` from the atan2 of the printed
         ``sin 2φ`` and ``cos 2φ`` (their common positive denominator drops out).
     """
-    w = _positive("omega", omega)
-    xs, ys, us, vs = (_finite(n, v) for n, v in (("x", x), ("y", y), ("vx", vx), ("vy", vy)))
+    w = check_positive("omega", omega)
+    xs, ys, us, vs = (check_finite(n, v) for n, v in (("x", x), ("y", y), ("vx", vx), ("vy", vy)))
     energy = 0.5 * (w * w * (xs * xs + ys * ys) + us * us + vs * vs)
     momentum = xs * vs - ys * us
     # E² − ω²H² = ((ω²(x²−y²) + ẋ²−ẏ²)/2)² + (ω²xy + ẋẏ)², a sum of squares: no negative
@@ -166,7 +137,7 @@ class Triple:
 
     def __post_init__(self) -> None:
         for name in ("h", "omega_n_sq", "k_xy"):
-            _finite(name, getattr(self, name))
+            check_finite(name, getattr(self, name))
         if self.family not in (FAMILY_30, FAMILY_41):
             raise ValueError(f"family: must be {FAMILY_30} or {FAMILY_41}, got {self.family!r}")
 
@@ -290,13 +261,13 @@ def candidates(
     CandidateSet
         With ``status`` ``"ok"`` and four triples, or an empty set and a reason.
     """
-    w = _positive("omega", omega)
-    e = _positive("eps", eps)
-    ff = _positive("f", f)
+    w = check_positive("omega", omega)
+    e = check_positive("eps", eps)
+    ff = check_positive("f", f)
     if momentum is None:
         mom, family = w * a * b, 0
     else:
-        mom = _finite("momentum", momentum)
+        mom = check_finite("momentum", momentum)
         family = FAMILY_30 if mom >= 0.0 else FAMILY_41
     ell = Ellipse(a=a, b=b, phi=phi, energy=0.5 * w * w * (a * a + b * b), momentum=mom)
     return _candidates_of(ell, omega=w, eps=e, f=ff, preferred=family)
@@ -422,7 +393,7 @@ def common_triple(tests: Sequence[CandidateSet], *, tol: float = DEFAULT_MATCH_T
     PaperResult
         Never raises for bad *data*; only for bad arguments.
     """
-    tol = _positive("tol", tol)
+    tol = check_positive("tol", tol)
     sets = tuple(tests)
     if not sets:
         raise ValueError("tests: at least one candidate set is needed")
@@ -541,7 +512,7 @@ def identify_paper(
     tol
         Relative matching tolerance of :func:`common_triple`.
     """
-    w = [_positive("omegas", v) for v in omegas]
+    w = [check_positive("omegas", v) for v in omegas]
     per_test = [np.asarray(s, dtype=np.float64) for s in states]
     if len(per_test) != len(w):
         raise ValueError(f"states: need one entry per frequency ({len(w)}), got {len(per_test)}")
@@ -559,365 +530,3 @@ def identify_paper(
         else:
             raise ValueError(f"states: each entry must have shape (4,) or (k, 4), got {st.shape}")
     return common_triple(sets, tol=tol)
-
-
-# --------------------------------------------------------------------------------------
-# Beyond the paper: phase-keeping linear least squares
-# --------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, kw_only=True)
-class Response:
-    """Steady-state complex amplitudes at one drive frequency: ``x(t) = Re(X e^{iωt})``.
-
-    Parameters
-    ----------
-    omega
-        Drive frequency (rad/s).
-    x, y
-        Complex amplitudes of x and y against ``e^{iωt}`` (drive ``f sin ωt`` is
-        ``Re(−i f e^{iωt})``).
-    fit_residual
-        RMS misfit of the sampled signal to the pure sinusoid (0 for a single state).
-    """
-
-    omega: float
-    x: complex
-    y: complex
-    fit_residual: float = 0.0
-
-    def __post_init__(self) -> None:
-        _positive("omega", self.omega)
-        for name in ("x", "y"):
-            v = complex(getattr(self, name))
-            if not (math.isfinite(v.real) and math.isfinite(v.imag)):
-                raise ValueError(f"{name}: must be finite, got {v!r}")
-
-
-def demodulate(*, t: ArrayLike, x: ArrayLike, y: ArrayLike, omega: float) -> Response:
-    """Demodulate x and y synchronously against ``cos ωt`` and ``sin ωt``.
-
-    Least-squares fit of ``C cos ωt + S sin ωt`` to each signal; over whole periods of
-    uniform samples this equals the classic ``(2/N) Σ x cos ωt``, ``(2/N) Σ x sin ωt``, and it
-    stays exact for a pure sinusoid on any grid. Use samples taken after the free motion has
-    decayed (it decays as ``e^{−εt/2}``).
-
-    Parameters
-    ----------
-    t, x, y
-        Sample times (s) and positions, equal lengths, at least 3 samples.
-    omega
-        Drive frequency (rad/s).
-    """
-    w = _positive("omega", omega)
-    tt = np.asarray(t, dtype=np.float64).reshape(-1)
-    xx = np.asarray(x, dtype=np.float64).reshape(-1)
-    yy = np.asarray(y, dtype=np.float64).reshape(-1)
-    if not (tt.size == xx.size == yy.size):
-        raise ValueError(f"t: t, x, y must have equal lengths, got {tt.size}, {xx.size}, {yy.size}")
-    if tt.size < 3:
-        raise ValueError(f"t: at least 3 samples are needed, got {tt.size}")
-    if not (np.all(np.isfinite(tt)) and np.all(np.isfinite(xx)) and np.all(np.isfinite(yy))):
-        raise ValueError("t: samples must be finite (NaN or inf found)")
-    basis = np.column_stack((np.cos(w * tt), np.sin(w * tt)))
-    coef, _, rank, _ = np.linalg.lstsq(basis, np.column_stack((xx, yy)), rcond=None)
-    if rank < 2:
-        raise ValueError("t: the samples do not resolve the drive (all at the same phase)")
-    misfit = np.column_stack((xx, yy)) - basis @ coef
-    rms = float(np.sqrt(np.mean(misfit * misfit)))
-    # x = C cos ωt + S sin ωt = Re((C − iS) e^{iωt}).
-    return Response(
-        omega=w,
-        x=complex(coef[0, 0], -coef[1, 0]),
-        y=complex(coef[0, 1], -coef[1, 1]),
-        fit_residual=rms,
-    )
-
-
-def response_from_state(*, state: ArrayLike, t: float, omega: float) -> Response:
-    """Return the complex amplitudes from one steady-state sample at a known drive phase ``ωt``.
-
-    ``x − iẋ/ω = X e^{iωt}`` for a pure sinusoid, so one state with its time suffices.
-    """
-    w = _positive("omega", omega)
-    s = check_state(state, name="state")
-    rot = complex(math.cos(w * _finite("t", t)), -math.sin(w * t))
-    return Response(omega=w, x=complex(s[0], -s[2] / w) * rot, y=complex(s[1], -s[3] / w) * rot)
-
-
-@dataclass(frozen=True, kw_only=True)
-class LeastSquaresResult:
-    """Stiffness (and optionally damping) from the linear steady-state equations.
-
-    Parameters
-    ----------
-    status
-        ``"ok"``, ``"underdetermined"`` (rank below the number of unknowns: e.g. the damping
-        from one frequency) or ``"ill_conditioned"`` (condition number above 1e10).
-    message
-        Human-readable explanation of ``status``.
-    k_xx, k_yy, k_xy
-        Stiffness per unit mass (rad²/s²); None unless identifiable.
-    c_xx, c_yy, c_xy
-        Damping per unit mass (1/s): estimated when ``estimate_damping``, else the assumed
-        isotropic ``ε`` (None if not identifiable).
-    residual
-        2-norm of the equation residual ``(K − ω²I + iωC)X − F`` over all frequencies.
-    relative_residual
-        ``residual`` divided by the 2-norm of the right-hand side.
-    condition
-        2-norm condition number of the design matrix (columns scaled to unit norm).
-    rank, n_equations, n_unknowns
-        Numerical rank and size of the real least-squares problem.
-    omegas
-        The frequencies used.
-    """
-
-    status: str
-    message: str
-    k_xx: float | None
-    k_yy: float | None
-    k_xy: float | None
-    c_xx: float | None
-    c_yy: float | None
-    c_xy: float | None
-    residual: float
-    relative_residual: float
-    condition: float
-    rank: int
-    n_equations: int
-    n_unknowns: int
-    estimate_damping: bool
-    omegas: tuple[float, ...]
-
-    @property
-    def ok(self) -> bool:
-        """True when the solution is determined."""
-        return self.status == "ok"
-
-
-#: Condition number above which the least-squares result is flagged.
-ILL_CONDITIONED = 1e10
-
-
-def identify_least_squares(
-    responses: Sequence[Response],
-    *,
-    f: float,
-    eps: float | None = None,
-    estimate_damping: bool = False,
-) -> LeastSquaresResult:
-    """Identify the suspension by linear least squares from steady-state complex amplitudes.
-
-    Per frequency, ``(K − ω² I + iω C) X = F`` with ``F = −i f (1, 1)`` (the drive
-    ``f sin ωt`` of (28) on both axes) gives four real equations, linear in
-    ``k_xx, k_yy, k_xy`` (and ``c_xx, c_yy, c_xy``).
-
-    Parameters
-    ----------
-    responses
-        One :class:`Response` per frequency (at least one).
-    f
-        Drive amplitude per unit mass, > 0.
-    eps
-        Known isotropic damping ``ε`` (``C = ε I``); required unless ``estimate_damping``.
-    estimate_damping
-        Also estimate the damping matrix (six unknowns: needs at least two frequencies).
-    """
-    ff = _positive("f", f)
-    resp = tuple(responses)
-    if not resp:
-        raise ValueError("responses: at least one frequency is needed")
-    if not estimate_damping:
-        if eps is None:
-            raise ValueError("eps: the damping must be given unless estimate_damping=True")
-        e = _finite("eps", eps)
-        if e < 0.0:
-            raise ValueError(f"eps: must be >= 0, got {eps!r}")
-    rows: list[NDArray[np.complex128]] = []
-    rhs: list[complex] = []
-    force = -1j * ff
-    for r in resp:
-        w = r.omega
-        X1, X2 = complex(r.x), complex(r.y)
-        # Unknowns (k_xx, k_yy, k_xy[, c_xx, c_yy, c_xy]); rows = x and y equations.
-        kx = [X1, 0.0, X2]
-        ky = [0.0, X2, X1]
-        if estimate_damping:
-            rows.append(np.array(kx + [1j * w * v for v in kx], dtype=np.complex128))
-            rows.append(np.array(ky + [1j * w * v for v in ky], dtype=np.complex128))
-            rhs += [force + w * w * X1, force + w * w * X2]
-        else:
-            rows.append(np.array(kx, dtype=np.complex128))
-            rows.append(np.array(ky, dtype=np.complex128))
-            rhs += [force + (w * w - 1j * w * e) * X1, force + (w * w - 1j * w * e) * X2]
-    Ac = np.array(rows)
-    bc = np.array(rhs, dtype=np.complex128)
-    A = np.vstack((Ac.real, Ac.imag))
-    bvec = np.concatenate((bc.real, bc.imag))
-    n_unknowns = A.shape[1]
-    norms = np.linalg.norm(A, axis=0)
-    norms[norms == 0.0] = 1.0
-    As = A / norms  # unit columns: the condition number then measures identifiability
-    sol_s, _, rank, sv = np.linalg.lstsq(As, bvec, rcond=None)
-    sol = sol_s / norms
-    cond = float(sv[0] / sv[-1]) if sv.size and sv[-1] > 0.0 else math.inf
-    res = float(np.linalg.norm(A @ sol - bvec))
-    bnorm = float(np.linalg.norm(bvec))
-    omegas = tuple(r.omega for r in resp)
-    base = {
-        "residual": res,
-        "relative_residual": res / bnorm if bnorm > 0.0 else math.inf,
-        "condition": cond,
-        "rank": int(rank),
-        "n_equations": int(A.shape[0]),
-        "n_unknowns": int(n_unknowns),
-        "estimate_damping": estimate_damping,
-        "omegas": omegas,
-    }
-    if rank < n_unknowns:
-        need = " (damping needs at least two frequencies)" if estimate_damping else ""
-        return LeastSquaresResult(
-            status="underdetermined",
-            message=f"rank {rank} < {n_unknowns} unknowns{need}",
-            k_xx=None,
-            k_yy=None,
-            k_xy=None,
-            c_xx=None,
-            c_yy=None,
-            c_xy=None,
-            **base,  # type: ignore[arg-type]
-        )
-    status, message = "ok", f"{A.shape[0]} equations, {n_unknowns} unknowns"
-    if not (math.isfinite(cond) and bool(np.all(np.isfinite(sol)))):
-        # responses at extreme magnitudes (overflow or underflow in the products): no
-        # solution to report as one
-        status, message = "ill_conditioned", "the solution is not finite (responses too extreme)"
-    elif cond > ILL_CONDITIONED:
-        status, message = "ill_conditioned", f"condition number {cond:.3e} > {ILL_CONDITIONED:g}"
-    if estimate_damping:
-        c_xx, c_yy, c_xy = (float(v) for v in sol[3:6])
-    else:
-        c_xx, c_yy, c_xy = e, e, 0.0
-    return LeastSquaresResult(
-        status=status,
-        message=message,
-        k_xx=float(sol[0]),
-        k_yy=float(sol[1]),
-        k_xy=float(sol[2]),
-        c_xx=c_xx,
-        c_yy=c_yy,
-        c_xy=c_xy,
-        **base,  # type: ignore[arg-type]
-    )
-
-
-# --------------------------------------------------------------------------------------
-# Simulation of one test run (27)/(28)
-# --------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, kw_only=True)
-class ForcedRun:
-    """Samples of one simulated identification test.
-
-    Parameters
-    ----------
-    t
-        Sample times (s), shape ``(N,)``, from 0 to ``periods · 2π/ω`` inclusive.
-    state
-        ``(x, y, ẋ, ẏ)`` at the samples, shape ``(N, 4)``.
-    omega
-        Drive frequency (rad/s).
-    samples_per_period
-        Samples per drive period.
-    """
-
-    t: NDArray[np.float64]
-    state: NDArray[np.float64]
-    omega: float
-    samples_per_period: int
-
-    def last_periods(self, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """``(t, state)`` over the last ``n`` whole drive periods (one sample per phase)."""
-        if n < 1:
-            raise ValueError(f"n: must be >= 1, got {n!r}")
-        count = min(n * self.samples_per_period, self.t.size - 1)
-        # Drop the final sample: it repeats the phase of the first one of the window.
-        return self.t[-count - 1 : -1], self.state[-count - 1 : -1]
-
-
-#: Most samples per drive period :func:`min_samples_per_period` returns (exact in float64).
-_MAX_SAMPLES_PER_PERIOD = float(2**53)
-
-
-def min_samples_per_period(params: ResonatorParams, *, omega: float) -> int:
-    """Fewest samples per drive period the propagator accepts for this suspension.
-
-    The propagator needs at least :data:`MIN_SAMPLES_PER_PERIOD` samples per period of the
-    fastest resonance ``ω_max``; a drive slower than the resonance needs proportionally more.
-    """
-    w = _positive("omega", omega)
-    need = MIN_SAMPLES_PER_PERIOD * params.omega_max / w * (1.0 + 1e-12)
-    # a drive 1e300 times slower than the resonance: no grid of ints holds it (ceil of inf
-    # raised an OverflowError)
-    if not need <= _MAX_SAMPLES_PER_PERIOD:
-        raise ValueError(
-            f"omega: {w:g} rad/s is too slow for this suspension: it needs {need:.3g} samples "
-            f"per period (more than {_MAX_SAMPLES_PER_PERIOD:.0e})"
-        )
-    return max(3, math.ceil(need))
-
-
-def simulate_forced(
-    params: ResonatorParams,
-    *,
-    drive: Drive,
-    periods: int,
-    samples_per_period: int = 64,
-    state0: ArrayLike = (0.0, 0.0, 0.0, 0.0),
-) -> ForcedRun:
-    """Simulate one identification test, the model (27)/(28), base at rest (Ωz = 0).
-
-    Runs the general model through :func:`vibrogyro_ros.core.propagator.simulate`; with
-    constant coefficients its step is the exact matrix exponential of the system augmented
-    with the drive oscillator, so the grid only sets where the state is reported.
-
-    Parameters
-    ----------
-    params
-        Suspension and damping (``ResonatorParams.identification`` for (27)/(28));
-        Ωx, Ωy and W must be zero (base at rest).
-    drive
-        The sinusoidal forcing (``Drive.identification`` for (28)).
-    periods
-        Whole drive periods to simulate, >= 1.
-    samples_per_period
-        Samples per drive period, at least :func:`min_samples_per_period`.
-    state0
-        Initial ``(x, y, ẋ, ẏ)`` (the paper: zero).
-    """
-    if params.has_base_extras:
-        raise ValueError("params: the identification test needs the base at rest (Ωx=Ωy=W=0)")
-    if isinstance(periods, bool) or int(periods) != periods or periods < 1:
-        raise ValueError(f"periods: must be a whole number >= 1, got {periods!r}")
-    w = _positive("drive.omega", drive.omega)
-    need = min_samples_per_period(params, omega=w)
-    if (
-        isinstance(samples_per_period, bool)
-        or int(samples_per_period) != samples_per_period
-        or samples_per_period < need
-    ):
-        raise ValueError(
-            f"samples_per_period: must be a whole number >= {need} (at least "
-            f"{MIN_SAMPLES_PER_PERIOD:g} per period of the fastest resonance, "
-            f"{params.omega_max:.6g} rad/s, at the drive {w:.6g} rad/s), "
-            f"got {samples_per_period!r}"
-        )
-    s0 = check_state(state0)
-    m = int(samples_per_period)
-    n = int(periods) * m
-    # Integer multiples of one step: every period ends exactly on a whole period.
-    t = np.arange(n + 1, dtype=np.float64) * (2.0 * math.pi / w / m)
-    blk = simulate(params, t=t, omega_z=np.zeros(n + 1), state0=s0, drive=drive)
-    return ForcedRun(t=blk.t, state=blk.state, omega=w, samples_per_period=m)

@@ -1,0 +1,396 @@
+"""Forced-mode estimator, eqs. (3)–(5): rate by I/Q demodulation and exact inversion of (4).
+
+y is driven at ω (default ωn) with ε > 0. Over each output interval x and y are fitted
+by least squares to ``a cos ωτ + b sin ωτ`` (exact I/Q demodulation for any window
+length; whole drive periods are recommended), giving complex amplitudes X, Y. Only the
+ratio ``X/Y`` is used, so the drive phase never enters: any (known or not) drive phase
+works. With ``Δ = ωn² − ω²`` the steady state (4) is ``X/Y = 2iωΩz / (Δ − Ωz² + iεω)``.
+Its modulus ρ gives the quadratic ``ρ² s² − (2ρ²Δ + 4ω²) s + ρ²(Δ² + ε²ω²) = 0`` in
+``s = Ωz²`` (for ω = ωn the digest's ``Ωz² = (2ωn² − ωn sqrt(4ωn² − ρ⁴ε²))/ρ²``); the
+small root is the branch ``Ωz² < sqrt(Δ² + ε²ω²)`` (``|Ωz| < sqrt(ε ωn)`` at ω = ωn,
+:attr:`ForcedEstimatorConfig.max_rate`). The sign is that of ``Re(X Ȳ)`` (the in-phase
+part of x against y). The phase of (4) gives independently ``Ωz = ε / (2 Re(Y/X))``.
+Both roots fit the modulus. The upper one is returned, and :attr:`Flag.OUT_OF_RANGE` set
+(also when ρ exceeds its maximum), where that phase-based rate points beyond the branch
+point, unless the lower root fits the complex ratio to rounding (``|R D + κ − 2iωΩz|``,
+below: a coupling κ makes Ωz = 0 and one upper rate give the same ratio).
+
+*A resonator that is not isotropic*: only the sense (x) row of eq. (1) relates X to Y,
+so (4) holds with ``Δ = k_xx − ω²``, ``ε = c_xx`` and the coupling ``κ = k_xy + iωc_xy``
+added: ``X/Y = (2iωΩz − κ) / (Δ − Ωz² + iεω)``. Its modulus is again a quadratic in
+``s`` (``|R D + κ|² = 4ω²s``, ``D = Δ − s + iεω``), and sign and phase are read from
+``R + κ/D = 2iωΩz/D``. With an isotropic suspension this is (4) itself. The transients
+decay at least as fast as the damping matrix's smaller eigenvalue ``ε_min`` says, which
+replaces ε in the settling time. (The mean ωn and ε of (4) would read a frequency split
+of ε/4 as a 3 % rate error, and c_xx = 1.1 ε as 9 %.)
+
+``rate_var`` = propagated fit residuals + (amplitude − phase inversion)², so it is
+large while the transient has not settled. ``angle`` is the trapezoidal integral of the
+rate outputs (low accuracy; the free mode measures the angle directly).
+
+*Settling and bandwidth*: the free transient decays as ``e^{−εt/2}``; at resonance the
+degenerate sense/drive pair makes the envelope ``(1 + εt/2) e^{−εt/2}``, so after a start
+or a rate change the estimate settles to a relative δ when ``(1 + u) e^{−u} = δ``,
+``u = εt/2`` (u ≈ 11.8 for 1e-4, 14.2 for 1e-5: :attr:`ForcedEstimatorConfig.
+settling_time` ≈ 28.5/ε by default). The sense envelope is a first-order lag of time
+constant 2/ε, i.e. a rate bandwidth of about ``ε/2`` rad/s = ``ε/(4π)`` Hz
+(:attr:`ForcedEstimatorConfig.bandwidth_hz`). Outputs earlier than the settling time
+after the start are flagged :attr:`Flag.UNSETTLED`. Accuracy after settling: relative
+error ≤ 1e-5 from rest (DOP853 and the propagator), 1e-9 on an exact steady state, for
+ω = ωn and ω ≠ ωn, whole or fractional drive periods per interval.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vibrogyro_ros.core.estimators.common import (
+    CHUNK,
+    MAX_DECIMATION,
+    FloatArray,
+    Grid,
+    as_block,
+    check_params,
+    damping_min,
+    transpose_into,
+)
+from vibrogyro_ros.core.estimators.results import Estimates, Flag
+from vibrogyro_ros.core.params import ResonatorParams, check_finite, check_int
+
+__all__ = ["ForcedEstimatorConfig", "ForcedOscillationEstimator", "forced_settling_time"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class ForcedEstimatorConfig:
+    """Configuration of :class:`ForcedOscillationEstimator`.
+
+    Parameters
+    ----------
+    params
+        The resonator; its sense (x) row enters (4): ``k_xx``, ``c_xx > 0``, ``k_xy`` and
+        ``c_xy`` (:attr:`sense_model`). The mean damping
+        ``ε = (c_xx + c_yy)/2`` sets the settling time and bandwidth.
+    dt
+        Sample step (s).
+    decimation
+        Samples per output interval; must span at least one drive period (whole periods
+        recommended).
+    drive_omega
+        Drive frequency ω (rad/s); default ωn.
+    phi0
+        Base angle at the first sample (rad), start of the integrated angle.
+    settle_time
+        Outputs earlier than this after the first sample are flagged UNSETTLED; default
+        ``2u/ε_min`` with ``(1 + u) e^{−u} = 1e-5`` (u ≈ 14.2: the transient down to 1e-5;
+        ``ε_min`` = ε for isotropic damping, :attr:`eps_min`).
+    """
+
+    params: ResonatorParams
+    dt: float
+    decimation: int
+    drive_omega: float | None = None
+    phi0: float = 0.0
+    settle_time: float | None = None
+
+    def __post_init__(self) -> None:
+        p = check_params(self.params)
+        p.check_sample_step(self.dt, name="dt")
+        if not self.eps_min > 0.0:
+            # (c_xx > 0 among them: the sense row's ε)
+            raise ValueError(
+                "params: the forced mode (4) needs a positive definite damping matrix "
+                "(c_xx c_yy > c_xy², c_xx > 0): a transient that does not decay never settles"
+            )
+        w = self.omega
+        if not (math.isfinite(w) and w > 0.0):
+            raise ValueError(f"drive_omega: must be finite and > 0, got {self.drive_omega!r}")
+        if w * self.dt > math.pi / 4.0:
+            raise ValueError("drive_omega: fewer than 8 samples per drive period")
+        m = check_int("decimation", self.decimation, 3, MAX_DECIMATION)
+        if m * self.dt * w < 2.0 * math.pi * (1.0 - 1e-9):
+            raise ValueError(
+                f"decimation: {m} samples span less than one drive period "
+                f"(need >= {math.ceil(2.0 * math.pi / (w * self.dt) - 1e-9)})"
+            )
+        check_finite("phi0", self.phi0)
+        if self.settle_time is not None and not (
+            math.isfinite(self.settle_time) and self.settle_time >= 0.0
+        ):
+            raise ValueError(f"settle_time: must be finite and >= 0, got {self.settle_time!r}")
+
+    @property
+    def eps(self) -> float:
+        """Mean damping ε per unit mass (1/s)."""
+        return 0.5 * (self.params.c_xx + self.params.c_yy)
+
+    @property
+    def eps_min(self) -> float:
+        """Smaller eigenvalue of the damping matrix (1/s): the slowest decay is e^{−ε_min t/2}."""
+        return damping_min(self.params)
+
+    @property
+    def omega(self) -> float:
+        """Drive frequency ω (rad/s)."""
+        return self.params.omega_n if self.drive_omega is None else float(self.drive_omega)
+
+    @property
+    def sense_model(self) -> tuple[float, float, complex]:
+        """``(Δ, ε, κ)`` of the sense row: ``X/Y = (2iωΩz − κ)/(Δ − Ωz² + iεω)``.
+
+        ``Δ = k_xx − ω²``, ``ε = c_xx``, ``κ = k_xy + iωc_xy`` (eq. (1)'s x row at the drive
+        frequency; (4) for an isotropic resonator).
+        """
+        p, w = self.params, self.omega
+        return p.k_xx - w * w, p.c_xx, complex(p.k_xy, w * p.c_xy)
+
+    @property
+    def settling_time(self) -> float:
+        """Time after which outputs are considered settled (s)."""
+        if self.settle_time is not None:
+            return float(self.settle_time)
+        return forced_settling_time(self.params)
+
+    @property
+    def bandwidth_hz(self) -> float:
+        """Approximate rate bandwidth ε/(4π) Hz (first-order lag of time constant 2/ε)."""
+        return self.eps / (4.0 * math.pi)
+
+    @property
+    def max_rate(self) -> float:
+        """Upper end of the invertible branch of (4): ``(Δ² + ε²ω²)^¼`` (rad/s).
+
+        With :attr:`sense_model`'s Δ and ε (the coupling κ moves it by a relative κ/(εω)).
+        """
+        d, eps, _ = self.sense_model
+        return float((d * d + (eps * self.omega) ** 2) ** 0.25)
+
+
+#: Relative misfit of (4) up to which the lower root counts as exact (rounding).
+BRANCH_TIE = 1e-9
+
+
+def forced_settling_time(params: ResonatorParams) -> float:
+    """Time (s) after a start or a rate step for the forced mode's transient to fall to 1e-5.
+
+    At resonance the sense transient of the degenerate pair is ``(1 + u) e^{−u}``,
+    ``u = εt/2``: ``(1 + u) e^{−u} = 1e-5`` gives u ≈ 14.2, 28.5/ε (the default of
+    :attr:`ForcedEstimatorConfig.settling_time`, and what ``vibrogyro run`` and
+    ``analyze`` leave out). An anisotropic damping decays no slower than its smaller
+    eigenvalue ε_min says, which takes ε's place. ``inf`` for ε_min ≤ 0.
+    """
+    eps = damping_min(params)
+    if not eps > 0.0:
+        return math.inf
+    u = math.log(1e5)
+    for _ in range(50):  # fixed-point iteration of u = ln(1e5 (1 + u))
+        u = math.log(1e5 * (1.0 + u))
+    return 2.0 * u / eps
+
+
+class ForcedOscillationEstimator:
+    """Rate from the forced mode, eqs. (3)–(5), by I/Q demodulation and exact inversion of (4).
+
+    See the module docstring. The output time is the centre of each interval (the time the
+    demodulated amplitudes refer to); an output appears as soon as its interval is complete.
+    """
+
+    def __init__(self, config: ForcedEstimatorConfig) -> None:
+        if not isinstance(config, ForcedEstimatorConfig):
+            raise ValueError("config: must be a ForcedEstimatorConfig")
+        self.config = config
+        m = config.decimation
+        tau = (np.arange(m) - 0.5 * (m - 1)) * config.dt
+        basis = np.stack([np.cos(config.omega * tau), np.sin(config.omega * tau)], axis=1)
+        # Least-squares projector: exact I/Q for any window length (no leakage).
+        proj = np.linalg.pinv(basis)  # (2, M)
+        self._proj0 = np.ascontiguousarray(proj[0])
+        self._proj1 = np.ascontiguousarray(proj[1])
+        self._gram = basis.T @ basis
+        cov = np.linalg.inv(self._gram)
+        self._coef_var = float(np.trace(cov)) / 2.0  # per unit residual variance, per axis
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the stream."""
+        self._grid = Grid(self.config.dt)
+        self._t_first: float | None = None
+        self._buf = np.empty((3, 0))  # rows t, x, y of the incomplete interval
+        self._angle = self.config.phi0
+        self._angle_var = 0.0
+        self._last: tuple[float, float] | None = None  # (t, rate) of the last output
+
+    def invert(self, ratio: NDArray[np.complex128]) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Exact inversion of eq. (4) for complex ratios ``X/Y``.
+
+        Returns
+        -------
+        rate, rate_phase, out_of_range
+            The amplitude-based rate (branch chosen by the phase), the phase-based rate
+            ``ε/(2 Re(Y/X))`` and a 0/1 array marking the upper branch or ρ > ρ_max.
+        """
+        cfg = self.config
+        w = cfg.omega
+        delta, eps, kappa = cfg.sense_model
+        c0 = delta * delta + (eps * w) ** 2
+        rho2 = (ratio * ratio.conjugate()).real
+        bq = 2.0 * rho2 * delta + 4.0 * w * w
+        cq = rho2 * c0
+        if kappa != 0.0:
+            # |R D + κ|² = 4ω² s (class docstring): R κ̄'s share of the linear coefficient,
+            # and the constant |R D(0) + κ|² formed as one modulus (no cancellation below 0)
+            bq = bq + 2.0 * (ratio * kappa.conjugate()).real
+            r0 = ratio * complex(delta, eps * w) + kappa
+            cq = (r0 * r0.conjugate()).real
+        disc = bq * bq - 4.0 * rho2 * cq
+        over = disc < 0.0
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        # Small root in the cancellation-free form 2c/(b + sqrt(b² − 4ac)).
+        s_lo = 2.0 * cq / (bq + sq)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_hi = np.where(rho2 > 0.0, (bq + sq) / (2.0 * rho2), np.inf)
+            lo, phase_lo = self._root(ratio, s_lo)
+            hi, phase_hi = self._root(ratio, s_hi)
+            miss_lo = self._misfit(ratio, s_lo, lo)
+        # Both roots fit the modulus; the phase of (4) tells them apart: the upper one is
+        # taken (and flagged, as is ρ beyond its maximum) where the phase-based rate read
+        # at the lower root lies beyond the branch point, unless the lower root fits the
+        # complex ratio to rounding. There the phase is rounding itself: a coupling κ makes
+        # Ωz = 0 and one upper rate give the same ratio. (A misfit comparison alone would
+        # follow the noise at rest, where the ratio's phase is random.)
+        s_star = math.sqrt(c0)
+        beyond = phase_lo * phase_lo > s_star
+        upper = beyond & ~(miss_lo <= BRANCH_TIE) & ~over
+        rate = np.where(upper, hi, lo)
+        w_phase = np.where(upper, phase_hi, phase_lo)
+        return rate, w_phase, (upper | over).astype(np.float64)
+
+    def _denominator(self, s: FloatArray) -> NDArray[np.complex128]:
+        """``D(s) = Δ − s + iεω`` of the sense row (:attr:`ForcedEstimatorConfig.sense_model`)."""
+        delta, eps, _ = self.config.sense_model
+        return np.asarray(delta - s + 1j * eps * self.config.omega, dtype=np.complex128)
+
+    def _root(self, ratio: NDArray[np.complex128], s: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """A root ``s = Ωz²`` as a rate, and its phase-based rate.
+
+        ``R' = R + κ/D(s) = 2iωΩz/D`` (``R`` itself for an isotropic resonator), so
+        ``Re R'`` has the sign of Ωz and ``Re(1/R') = ε/(2Ωz)`` is the phase-based rate.
+        """
+        _, eps, kappa = self.config.sense_model
+        r = ratio + kappa / self._denominator(s) if kappa != 0.0 else ratio
+        rate = np.where(r.real >= 0.0, 1.0, -1.0) * np.sqrt(s)
+        rho2 = (r * r.conjugate()).real
+        re_yx = (r.conjugate()).real / np.where(rho2 > 0.0, rho2, np.nan)  # Re(1/R')
+        return rate, np.where(rho2 > 0.0, eps / (2.0 * re_yx), 0.0)
+
+    def _misfit(self, ratio: NDArray[np.complex128], s: FloatArray, rate: FloatArray) -> FloatArray:
+        """The misfit ``|R D + κ − 2iωΩz|``, relative to the size of its terms.
+
+        Zero, to rounding, at the root of noise-free data.
+        """
+        kappa, w = self.config.sense_model[2], self.config.omega
+        d = self._denominator(s)
+        size = np.abs(ratio) * np.abs(d) + abs(kappa) + 2.0 * w * np.abs(rate)
+        miss = np.abs(ratio * d + kappa - 2j * w * rate) / np.where(size > 0.0, size, 1.0)
+        return np.where(np.isnan(miss), np.inf, miss)  # (0 where every term is)
+
+    def update(self, t: ArrayLike, state: ArrayLike, force: ArrayLike | None = None) -> Estimates:
+        """Feed the next block; return the outputs of the intervals it completes.
+
+        ``force`` is accepted for a uniform API and not used: only the drive frequency
+        matters, because the ratio X/Y does not depend on the drive phase.
+        """
+        tt, ss, _ = as_block(t, state, force)
+        self._grid.check(tt)
+        n_new = tt.size
+        if n_new == 0:
+            return Estimates.empty()
+        if self._t_first is None:
+            self._t_first = float(tt[0])
+        old = self._buf.shape[1]
+        buf = np.empty((3, old + n_new))
+        buf[:, :old] = self._buf
+        buf[0, old:] = tt
+        transpose_into(buf[1:3, old:], ss[:, :2])
+        m = self.config.decimation
+        k_all = buf.shape[1] // m
+        per = max(1, CHUNK // m)
+        parts = [
+            self._intervals(buf[:, k0 * m : (k0 + min(per, k_all - k0)) * m])
+            for k0 in range(0, k_all, per)
+        ]
+        self._buf = buf[:, k_all * m :].copy()
+        if not parts:
+            return Estimates.empty()
+        return parts[0] if len(parts) == 1 else Estimates.concat(parts)
+
+    def _intervals(self, rows: FloatArray) -> Estimates:
+        """Estimate over whole intervals ``rows`` (t, x, y rows; a multiple of M samples)."""
+        cfg = self.config
+        m = cfg.decimation
+        k = rows.shape[1] // m
+        tv = rows[0].reshape(k, m)
+        tc = 0.5 * (tv[:, 0] + tv[:, -1])
+        p0, p1 = self._proj0, self._proj1
+        gram = self._gram
+
+        def demod(v: FloatArray) -> tuple[NDArray[np.complex128], FloatArray]:
+            a = np.einsum("km,m->k", v, p0)
+            b = np.einsum("km,m->k", v, p1)
+            # Σ res² = Σ v² − cᵀ G c at the least-squares solution c = (a, b).
+            fit = gram[0, 0] * a * a + 2.0 * gram[0, 1] * a * b + gram[1, 1] * b * b
+            sse = np.maximum(np.einsum("km,km->k", v, v) - fit, 0.0)
+            return a - 1j * b, sse / (m - 2) * self._coef_var
+
+        big_x, var_x = demod(rows[1].reshape(k, m))
+        big_y, var_y = demod(rows[2].reshape(k, m))
+        ry = (big_y * big_y.conjugate()).real
+        dead = ~(ry > 0.0)
+        ratio = big_x / np.where(dead, 1.0, big_y)
+        rate, w_phase, out = self.invert(ratio)
+
+        # Residual-based variance, propagated to first order through the inversion of (4):
+        # dΩ/dρ = Q^{3/2} / (2ω (Δ² + ε²ω² − Ω⁴)), Q = (Δ − Ω²)² + ε²ω².
+        w = cfg.omega
+        delta, eps, _ = cfg.sense_model  # (κ's share of the slope neglected: κ ≪ εω)
+        s2 = rate * rate
+        qd = (delta - s2) ** 2 + (eps * w) ** 2
+        den = np.maximum(np.abs(delta * delta + (eps * w) ** 2 - s2 * s2), 1e-300)
+        slope = qd**1.5 / (2.0 * w * den)
+        rho2 = (ratio * ratio.conjugate()).real
+        rx2 = (big_x * big_x.conjugate()).real
+        rel = var_y / np.where(dead, 1.0, ry) + var_x / np.where(rx2 > 0.0, rx2, np.inf)
+        rate_var = slope * slope * rho2 * rel + (rate - w_phase) ** 2
+        rate = np.where(dead, np.nan, rate)
+        rate_var = np.where(dead, np.nan, rate_var)
+
+        # Angle: trapezoidal integral of the outputs, carried between blocks; its variance
+        # accumulates the per-output rate variances as a random walk.
+        t_first = float(self._t_first) if self._t_first is not None else float(tc[0])
+        last = self._last if self._last is not None else (t_first, float(rate[0]))
+        t_prev = np.concatenate([[last[0]], tc[:-1]])
+        r_prev = np.concatenate([[last[1]], rate[:-1]])
+        steps = 0.5 * (tc - t_prev) * (r_prev + rate)
+        angle = np.cumsum(np.concatenate([[self._angle], steps]))[1:]
+        angle_var = np.cumsum(np.concatenate([[self._angle_var], (tc - t_prev) ** 2 * rate_var]))[
+            1:
+        ]
+        self._angle = float(angle[-1])
+        self._angle_var = float(angle_var[-1])
+        self._last = (float(tc[-1]), float(rate[-1]))
+
+        flags = np.zeros(k, dtype=np.uint8)
+        flags[dead] |= np.uint8(Flag.ILL_CONDITIONED)
+        flags[out > 0.0] |= np.uint8(Flag.OUT_OF_RANGE)
+        flags[tc - t_first < cfg.settling_time] |= np.uint8(Flag.UNSETTLED)
+        return Estimates(
+            t=tc,
+            rate=rate,
+            angle=angle,
+            rate_var=rate_var,
+            angle_var=angle_var,
+            flags=flags,
+        )

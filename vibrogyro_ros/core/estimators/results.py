@@ -1,0 +1,85 @@
+"""What the estimators output: :class:`Estimates` (rate, angle, variances) and :class:`Flag`."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vibrogyro_ros.core.estimators.common import FloatArray
+
+__all__ = ["Estimates", "Flag"]
+
+
+class Flag(enum.IntFlag):
+    """Bit flags attached to every output sample (``Estimates.flags``)."""
+
+    #: The rate fit has (almost) no signal: the mass is (nearly) at rest.
+    ILL_CONDITIONED = 1
+    #: Pattern nearly circular (a ≈ b): the angle of eq. (8) is ill-defined.
+    NEAR_CIRCULAR = 2
+    #: |Ωz| below half the frequency split: the pattern can lock to a stiffness axis.
+    LOCK_IN = 4
+    #: Anisotropic stiffness or damping: whole-angle imperfections affect the angle.
+    IMPERFECT = 8
+    #: Forced mode: less than ``ForcedEstimatorConfig.settling_time`` since the start.
+    UNSETTLED = 16
+    #: Forced mode: amplitude ratio outside the invertible branch of eq. (4).
+    OUT_OF_RANGE = 32
+
+
+@dataclass(frozen=True, kw_only=True)
+class Estimates:
+    """Output samples of an estimator (all arrays of equal length K).
+
+    Attributes
+    ----------
+    t
+        Simulation time of the state each estimate refers to (s).
+    rate
+        Estimated Ωz (rad/s); NaN where :attr:`Flag.ILL_CONDITIONED`.
+    angle
+        Estimated case rotation angle φ (rad).
+    rate_var, angle_var
+        Variances (rad²/s², rad²) from the estimator's own residuals (for Imu covariances).
+    flags
+        :class:`Flag` bits, ``uint8``.
+    """
+
+    t: FloatArray
+    rate: FloatArray
+    angle: FloatArray
+    rate_var: FloatArray
+    angle_var: FloatArray
+    flags: NDArray[np.uint8]
+
+    def __post_init__(self) -> None:
+        n = self.t.shape
+        for name in ("rate", "angle", "rate_var", "angle_var", "flags"):
+            if getattr(self, name).shape != n:
+                raise ValueError(f"{name}: shape {getattr(self, name).shape} differs from t {n}")
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @classmethod
+    def empty(cls) -> Estimates:
+        """No output samples."""
+        z = np.empty(0)
+        return cls(t=z, rate=z, angle=z, rate_var=z, angle_var=z, flags=np.empty(0, dtype=np.uint8))
+
+    @classmethod
+    def concat(cls, parts: list[Estimates]) -> Estimates:
+        """Join the outputs of successive updates."""
+        if not parts:
+            return cls.empty()
+        return cls(
+            t=np.concatenate([p.t for p in parts]),
+            rate=np.concatenate([p.rate for p in parts]),
+            angle=np.concatenate([p.angle for p in parts]),
+            rate_var=np.concatenate([p.rate_var for p in parts]),
+            angle_var=np.concatenate([p.angle_var for p in parts]),
+            flags=np.concatenate([p.flags for p in parts]),
+        )
