@@ -13,10 +13,14 @@ import math
 import sys
 from typing import Any
 
-from vibrogyro_ros.cli.common import CliError, print_json
+from vibrogyro_ros.cli.common import print_json
 from vibrogyro_ros.core import identification as ident
-from vibrogyro_ros.core.params import Drive, ResonatorParams
-from vibrogyro_ros.core.pipeline import PARAM_RANGES
+from vibrogyro_ros.core.identification.campaign import (
+    INITIAL_STATE,
+    CampaignResult,
+    plan_campaign,
+    run_campaign,
+)
 
 DESCRIPTION = """\
 Simulate the stiffness-identification test of Bugrov (2005), section 6, and identify the
@@ -158,64 +162,13 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _params(args: argparse.Namespace) -> ResonatorParams:
-    try:
-        return ResonatorParams(
-            k_xx=args.k_xx, k_yy=args.k_yy, k_xy=args.k_xy, c_xx=args.eps, c_yy=args.eps
-        )
-    except ValueError as exc:
-        # Field names of the dataclass -> the option names the user typed.
-        field, _, rest = str(exc).partition(":")
-        raise CliError(f"--{field.replace('_', '-')}:{rest}") from None
+#: The option that sets each input of :func:`plan_campaign`.
+_OPTIONS = {"omegas": "--omega"}
 
 
-#: Samples of one simulated identification test at most (4 states: 320 MB).
-MAX_SAMPLES = 10_000_000
-
-
-def _within(flag: str, value: float, name: str) -> None:
-    """The range of sim_node's parameter ``name`` (``PARAM_RANGES``) for an option."""
-    lo, hi = PARAM_RANGES[name]
-    if not lo <= value <= hi:
-        raise CliError(f"{flag}: must be in [{lo:g}, {hi:g}] (as {name}), got {value:g}")
-
-
-def _check(args: argparse.Namespace) -> None:
-    # the simulator's own ranges: beyond them the squares and products overflow (an
-    # --f of 1e308 ended in "t: samples must be finite", an --eps of 1e308 in exit 0)
-    _within("--eps", args.eps, "eps")
-    _within("--f", args.f, "drive_amplitude")
-    for w in args.omega:
-        _within("--omega", w, "identify_omegas")
-    # k = ωn² ± h per unit mass: ωn and h in their ranges
-    kmax = PARAM_RANGES["omega_n"][1] ** 2 + PARAM_RANGES["h"][1]
-    for flag, k in (("--k-xx", args.k_xx), ("--k-yy", args.k_yy)):
-        if not abs(k) <= kmax:
-            raise CliError(f"{flag}: must be within ±{kmax:g}, got {k:g}")
-    _within("--k-xy", args.k_xy, "k_xy")
-    if args.eps <= 0.0:
-        raise CliError(f"--eps: must be > 0 (the free motion must decay), got {args.eps:g}")
-    if args.f <= 0.0:
-        raise CliError(f"--f: must be > 0, got {args.f:g}")
-    if any(w <= 0.0 for w in args.omega):
-        raise CliError(f"--omega: frequencies must be > 0, got {args.omega}")
-    if len(set(args.omega)) != len(args.omega):
-        raise CliError(f"--omega: frequencies must be distinct, got {args.omega}")
-    if args.periods < 1:
-        raise CliError(f"--periods: must be >= 1, got {args.periods}")
-    if args.samples_per_period is not None and args.samples_per_period < 8:
-        raise CliError(f"--samples-per-period: must be >= 8, got {args.samples_per_period}")
-    if args.demod_periods is not None and not 1 <= args.demod_periods <= args.periods:
-        raise CliError(
-            f"--demod-periods: must be between 1 and --periods ({args.periods}), "
-            f"got {args.demod_periods}"
-        )
-    if args.tol <= 0.0:
-        raise CliError(f"--tol: must be > 0, got {args.tol:g}")
-
-
-#: Equation of each candidate family: (30) -> (39), mirrored (41) -> (43).
-_EQUATION = {ident.FAMILY_30: "39", ident.FAMILY_41: "43"}
+def _option(name: str) -> str:
+    """The command-line option of a campaign input (``k_xx`` -> ``--k-xx``)."""
+    return _OPTIONS.get(name, "--" + name.replace("_", "-"))
 
 
 def _triple(t: ident.Triple | None) -> dict[str, Any]:
@@ -227,7 +180,7 @@ def _triple(t: ident.Triple | None) -> dict[str, Any]:
         "k_xx": t.k_xx,
         "k_yy": t.k_yy,
         "k_xy": t.k_xy,
-        "equation": _EQUATION[t.family],
+        "equation": ident.FAMILY_EQUATION[t.family],
     }
 
 
@@ -251,47 +204,11 @@ def _least_squares(r: ident.LeastSquaresResult) -> dict[str, Any]:
     }
 
 
-def identify(args: argparse.Namespace) -> dict[str, Any]:
-    """Simulate the runs and identify; return the JSON-ready result."""
-    _check(args)
-    params = _params(args)
-    demod = args.demod_periods or max(1, args.periods // 2)
-    states = []
-    responses = []
-    grids = []
-    for w in args.omega:
-        # Sized before anything is allocated: a slow drive needs many samples per period,
-        # and --periods multiplies them.
-        need = ident.min_samples_per_period(params, omega=w)
-        total = args.periods * max(args.samples_per_period or 64, need)
-        if not total <= MAX_SAMPLES:
-            raise CliError(
-                f"--periods: {args.periods} periods at omega={w:g} need {total:.3g} samples, "
-                f"more than {MAX_SAMPLES:.0e} (fewer periods, or a faster --omega)"
-            )
-        spp = args.samples_per_period or max(64, need)
-        if spp < need:
-            raise CliError(
-                f"--samples-per-period: {spp} is too coarse at omega={w:g}: the fastest "
-                f"natural frequency ({params.omega_max:.6g} rad/s) needs at least {need}"
-            )
-        grids.append(spp)
-        run_ = ident.simulate_forced(
-            params,
-            drive=Drive.identification(omega=w, f=args.f),
-            periods=args.periods,
-            samples_per_period=spp,
-        )
-        states.append(run_.state[-1])
-        t, s = run_.last_periods(demod)
-        responses.append(ident.demodulate(t=t, x=s[:, 0], y=s[:, 1], omega=w))
-    paper = ident.identify_paper(
-        omegas=args.omega, states=states, eps=args.eps, f=args.f, tol=args.tol
-    )
-    ls = ident.identify_least_squares(responses, f=args.f, eps=args.eps)
-    lsd = ident.identify_least_squares(responses, f=args.f, estimate_damping=True)
+def _as_json(result: CampaignResult) -> dict[str, Any]:
+    """The JSON object of a campaign (also what the tables print)."""
+    plan, paper = result.plan, result.paper
     tests = []
-    for cs, state in zip(paper.tests, states, strict=True):
+    for cs, state in zip(paper.tests, result.states, strict=True):
         e = cs.ellipse
         tests.append(
             {
@@ -305,7 +222,7 @@ def identify(args: argparse.Namespace) -> dict[str, Any]:
                 "status": cs.status,
                 "message": cs.message,
                 "discriminant": cs.discriminant,
-                "preferred_equation": _EQUATION.get(cs.preferred_family),
+                "preferred_equation": ident.FAMILY_EQUATION.get(cs.preferred_family),
                 "candidates": [_triple(t) for t in cs.triples],
             }
         )
@@ -315,27 +232,45 @@ def identify(args: argparse.Namespace) -> dict[str, Any]:
     solution["tol"] = paper.tol
     if not paper.ok and paper.solution is not None:
         solution["best_match"] = _triple(paper.solution)
-    least = _least_squares(ls)
-    least["demod_periods"] = demod
-    least["with_damping"] = _least_squares(lsd)
+    least = _least_squares(result.least_squares)
+    least["demod_periods"] = plan.demod_periods
+    least["with_damping"] = _least_squares(result.with_damping)
     return {
         "simulated": {
-            "k_xx": params.k_xx,
-            "k_yy": params.k_yy,
-            "k_xy": params.k_xy,
-            "h": 0.5 * (params.k_xx - params.k_yy),
-            "omega_n_sq": 0.5 * (params.k_xx + params.k_yy),
-            "eps": args.eps,
-            "f": args.f,
-            "omega": list(args.omega),
-            "periods": args.periods,
-            "samples_per_period": grids,
-            "initial_state": [0.0, 0.0, 0.0, 0.0],
+            "k_xx": plan.params.k_xx,
+            "k_yy": plan.params.k_yy,
+            "k_xy": plan.params.k_xy,
+            "h": plan.h,
+            "omega_n_sq": plan.omega_n_sq,
+            "eps": plan.eps,
+            "f": plan.f,
+            "omega": list(plan.omegas),
+            "periods": plan.periods,
+            "samples_per_period": list(plan.samples_per_period),
+            "initial_state": list(INITIAL_STATE),
         },
         "tests": tests,
         "solution": solution,
         "least_squares": least,
     }
+
+
+def identify(args: argparse.Namespace) -> dict[str, Any]:
+    """Validate the options, run the campaign; return the JSON-ready result."""
+    plan = plan_campaign(
+        k_xx=args.k_xx,
+        k_yy=args.k_yy,
+        k_xy=args.k_xy,
+        eps=args.eps,
+        f=args.f,
+        omegas=args.omega,
+        periods=args.periods,
+        samples_per_period=args.samples_per_period,
+        demod_periods=args.demod_periods,
+        tol=args.tol,
+        label=_option,
+    )
+    return _as_json(run_campaign(plan))
 
 
 def _g(v: Any, spec: str = ".10g") -> str:

@@ -53,7 +53,7 @@ has decayed). ``start_window`` averages h0 and θ0 over a still start: a single 
 first sample otherwise biases every later rate by δh0/r².
 
 *Accuracy* (noise-free, 32 samples/period, decimation = half a period, degree 2,
-profiles up to 5 % of ωn, sine plus steps; ``test/core/estimators/test_free.py``):
+profiles up to 5 % of ωn, sine plus steps; ``test/core/estimators/test_estimators_free.py``):
 rate error / peak |Ωz| ≤ 2e-8 undamped; with damping on propagator data ≤ 4e-8 for
 Q ≥ 300 and ≤ 1.4e-6 at Q = 100 (without the kink correction: 1.6e-5 at Q = 100,
 3e-6 at Q = 300, 7e-7 at Q = 1000); on DOP853 data with a smooth sine ≤ 3e-8 at Q = 100

@@ -37,6 +37,8 @@ from vibrogyro_ros.core.params import check_finite, check_positive, check_state
 FAMILY_30 = 1
 #: Family label of the triples from the mirrored parametrization (41), eqs. (43)/(40) (``h <= 0``).
 FAMILY_41 = -1
+#: The equation that gives each family's ``h``: (30) -> (39), mirrored (41) -> (43).
+FAMILY_EQUATION = {FAMILY_30: "39", FAMILY_41: "43"}
 
 #: Ellipses with ``b/a`` below this are treated as lines: (39) would divide by ``a b ≈ 0``.
 #: The drive (28) pushes along (1, 1); it moves on a line exactly when (1, 1) is an

@@ -1,8 +1,8 @@
-"""Tests of the stiffness identification of section 6 (eqs. 26-43) and its least-squares extension.
+"""Tests of the paper's procedure of section 6 (eqs. 26-43), :mod:`...identification.paper`.
 
 Expected values come from outside the code under test: the paper's printed tables (digest §6),
-the true stiffness of the simulated suspension, closed-form steady states (a 2x2 complex solve
-of ``(K − ω²I + iωε I) X = F``), explicit ellipse parametrizations (30)/(41), and scipy DOP853.
+the true stiffness of the simulated suspension, closed-form steady states, explicit ellipse
+parametrizations (30)/(41). The tests that run both methods on simulated runs are here too.
 """
 
 from __future__ import annotations
@@ -11,14 +11,12 @@ import math
 
 import numpy as np
 import pytest
+from _identification_cases import EPS, PERIODS, F, paper_state, steady_amplitudes, steady_state_at
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from scipy.integrate import solve_ivp
 
 from vibrogyro_ros.core import identification as ident
 from vibrogyro_ros.core.params import Drive, ResonatorParams
-
-EPS, F, PERIODS = 2.0, 1.0, 30
 
 # Digest §6, rows in the printed order: (omega, h, omega_n^2, k_xy/m), as printed strings so
 # that the comparison is "to every printed digit". Case 2 row 2 carries the digest's
@@ -33,6 +31,8 @@ CASE_1 = [
     ("4", "-0.5", "16.515", "-5.535"),
     ("4", "-0.5", "21.55", "-0.5"),
 ]
+
+
 CASE_2 = [
     ("3", "0.5", "7.55", "-0.5"),
     ("3", "0.5", "9.4936", "1.4436"),
@@ -54,40 +54,11 @@ def _printed(value: float, like: str) -> str:
     return "0" + out[2:] if out.startswith("-0") and float(out) == 0.0 else out
 
 
-def _paper_state(h: float, omega: float) -> np.ndarray:
-    params = ResonatorParams.identification(h=h, omega_n_sq=10.45, k_xy=0.5, eps=EPS)
-    run = ident.simulate_forced(
-        params, drive=Drive.identification(omega=omega, f=F), periods=PERIODS
-    )
-    assert run.t[-1] == pytest.approx(PERIODS * 2 * math.pi / omega, rel=1e-14)
-    return run.state[-1]
-
-
-def _steady_amplitudes(
-    *, k_xx: float, k_yy: float, k_xy: float, eps: float, f: float, omega: float
-) -> np.ndarray:
-    """Independent closed-form steady state: x(t) = Re(X e^{iωt}) for the drive f sin ωt."""
-    M = np.array(
-        [[k_xx - omega**2 + 1j * omega * eps, k_xy], [k_xy, k_yy - omega**2 + 1j * omega * eps]]
-    )
-    return np.linalg.solve(M, np.array([-1j * f, -1j * f]))
-
-
-def _steady_state_at(X: np.ndarray, omega: float, t: float) -> np.ndarray:
-    z = X * np.exp(1j * omega * t)
-    return np.array([z[0].real, z[1].real, (1j * omega * z[0]).real, (1j * omega * z[1]).real])
-
-
-# ----------------------------------------------------------------------------------------
-# Acceptance: the paper's tables from simulated runs
-# ----------------------------------------------------------------------------------------
-
-
 @pytest.mark.parametrize(("h_true", "table"), [(0.5, CASE_1), (-0.5, CASE_2)])
 def test_paper_tables_reproduced_to_every_printed_digit(h_true, table):
     for omega in (3.0, 4.0):
         cs = ident.candidates_from_state(
-            state=_paper_state(h_true, omega), omega=omega, eps=EPS, f=F
+            state=paper_state(h_true, omega), omega=omega, eps=EPS, f=F
         )
         assert cs.status == "ok"
         rows = [r for r in table if float(r[0]) == omega]
@@ -103,7 +74,7 @@ def test_paper_tables_reproduced_to_every_printed_digit(h_true, table):
 
 
 def test_case_2_printed_9_4636_is_a_misprint():
-    cs = ident.candidates_from_state(state=_paper_state(-0.5, 3.0), omega=3.0, eps=EPS, f=F)
+    cs = ident.candidates_from_state(state=paper_state(-0.5, 3.0), omega=3.0, eps=EPS, f=F)
     assert _printed(cs.triples[1].omega_n_sq, "9.4636") != "9.4636"
     # the mirror image of case 1's 8.5064 about omega^2 = 9: 18 - 8.5064
     assert _printed(cs.triples[1].omega_n_sq, "9.4936") == "9.4936"
@@ -111,7 +82,7 @@ def test_case_2_printed_9_4636_is_a_misprint():
 
 @pytest.mark.parametrize(("h_true", "k_xx", "k_yy"), [(0.5, 10.95, 9.95), (-0.5, 9.95, 10.95)])
 def test_paper_selection_gives_true_suspension(h_true, k_xx, k_yy):
-    states = [_paper_state(h_true, w) for w in (3.0, 4.0)]
+    states = [paper_state(h_true, w) for w in (3.0, 4.0)]
     res = ident.identify_paper(omegas=[3.0, 4.0], states=states, eps=EPS, f=F)
     assert res.status == "ok", res.message
     sol = res.solution
@@ -125,97 +96,6 @@ def test_paper_selection_gives_true_suspension(h_true, k_xx, k_yy):
     # the direction of travel (sign of H) picks the family without a second test
     assert all(t.preferred_family == sol.family for t in res.tests)
 
-
-def test_paper_run_is_the_forced_solution_to_rounding():
-    # Zero start: after 30 periods the free part has decayed by e^{-eps t/2} = e^{-20 pi}.
-    omega = 3.0
-    X = _steady_amplitudes(k_xx=10.95, k_yy=9.95, k_xy=0.5, eps=EPS, f=F, omega=omega)
-    ref = _steady_state_at(X, omega, PERIODS * 2 * math.pi / omega)
-    got = _paper_state(0.5, omega)
-    assert np.max(np.abs(got - ref)) < 1e-12
-
-
-# ----------------------------------------------------------------------------------------
-# The simulator against DOP853
-# ----------------------------------------------------------------------------------------
-
-
-def test_simulator_matches_dop853():
-    params = ResonatorParams(k_xx=10.95, k_yy=9.95, k_xy=0.5, c_xx=2.0, c_yy=2.0)
-    omega = 3.0
-    run = ident.simulate_forced(
-        params,
-        drive=Drive.identification(omega=omega, f=F),
-        periods=10,
-        samples_per_period=16,
-        state0=(0.1, -0.2, 0.3, 0.05),
-    )
-
-    def rhs(t, s):
-        x, y, vx, vy = s
-        fd = F * math.sin(omega * t)
-        return [
-            vx,
-            vy,
-            -10.95 * x - 0.5 * y - 2.0 * vx + fd,
-            -0.5 * x - 9.95 * y - 2.0 * vy + fd,
-        ]
-
-    sol = solve_ivp(
-        rhs, (0.0, run.t[-1]), run.state[0], method="DOP853", t_eval=run.t, rtol=1e-12, atol=1e-14
-    )
-    assert sol.success
-    assert np.max(np.abs(sol.y.T - run.state)) < 1e-10
-
-
-def test_simulator_with_cross_damping_and_drive_phase_matches_dop853():
-    params = ResonatorParams(k_xx=5.0, k_yy=7.0, k_xy=-0.8, c_xx=0.3, c_yy=0.5, c_xy=0.1)
-    drive = Drive(omega=2.2, amp_x=0.7, phase_x=0.4, amp_y=-0.3, phase_y=-1.1)
-    run = ident.simulate_forced(params, drive=drive, periods=6, samples_per_period=12)
-    K = np.array([[5.0, -0.8], [-0.8, 7.0]])
-    C = np.array([[0.3, 0.1], [0.1, 0.5]])
-
-    def rhs(t, s):
-        q, v = s[:2], s[2:]
-        force = [0.7 * math.sin(2.2 * t + 0.4), -0.3 * math.sin(2.2 * t - 1.1)]
-        return np.concatenate((v, -K @ q - C @ v + force))
-
-    sol = solve_ivp(
-        rhs, (0.0, run.t[-1]), np.zeros(4), method="DOP853", t_eval=run.t, rtol=1e-12, atol=1e-14
-    )
-    assert np.max(np.abs(sol.y.T - run.state)) < 1e-10
-
-
-def test_simulator_rejects_bad_arguments():
-    params = ResonatorParams.identification(h=0.5, omega_n_sq=10.45, k_xy=0.5, eps=2.0)
-    drive = Drive.identification(omega=3.0, f=1.0)
-    with pytest.raises(ValueError, match=r"^periods"):
-        ident.simulate_forced(params, drive=drive, periods=0)
-    with pytest.raises(ValueError, match=r"^periods"):
-        ident.simulate_forced(params, drive=drive, periods=2.5)  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match=r"^samples_per_period"):
-        ident.simulate_forced(params, drive=drive, periods=3, samples_per_period=2)
-    # the fastest resonance, sqrt(10.45 + hypot(0.5, 0.5)) = 3.3402 rad/s, needs 8 samples per its
-    # period: at a drive of 1 rad/s that is ceil(8 * 3.3402 / 1) = 27 per drive period
-    slow = Drive.identification(omega=1.0, f=1.0)
-    assert ident.min_samples_per_period(params, omega=1.0) == 27
-    # a drive so slow that no integer grid holds it (ceil of inf was an OverflowError)
-    with pytest.raises(ValueError, match=r"^omega: 1e-300 rad/s is too slow"):
-        ident.min_samples_per_period(params, omega=1e-300)
-    with pytest.raises(ValueError, match=r"^samples_per_period: must be a whole number >= 27"):
-        ident.simulate_forced(params, drive=slow, periods=3, samples_per_period=26)
-    assert ident.simulate_forced(params, drive=slow, periods=3, samples_per_period=27).t.size == 82
-    with pytest.raises(ValueError, match=r"^params"):
-        ident.simulate_forced(
-            ResonatorParams(k_xx=10.0, k_yy=10.0, omega_x=0.1), drive=drive, periods=3
-        )
-    with pytest.raises(ValueError, match=r"^state0"):
-        ident.simulate_forced(params, drive=drive, periods=3, state0=(0.0, math.nan, 0, 0))
-
-
-# ----------------------------------------------------------------------------------------
-# Every printed formula of section 6, checked on the exact steady state
-# ----------------------------------------------------------------------------------------
 
 _formula_params = st.tuples(
     st.floats(-1.5, 1.5),  # h
@@ -235,8 +115,8 @@ def test_printed_section_6_formulas_hold(p):
     if abs(h) < 0.1:
         return  # h = 0 makes the (1, 1) drive a line: a*b -> 0 and the printed b loses digits
     kxx, kyy = wn2 + h, wn2 - h
-    state = _steady_state_at(
-        _steady_amplitudes(k_xx=kxx, k_yy=kyy, k_xy=kxy, eps=eps, f=f, omega=w), w, t
+    state = steady_state_at(
+        steady_amplitudes(k_xx=kxx, k_yy=kyy, k_xy=kxy, eps=eps, f=f, omega=w), w, t
     )
     x, y, vx, vy = state
     # (31)/(32) exactly as printed
@@ -323,11 +203,6 @@ def test_printed_section_6_formulas_hold(p):
     assert q40 == pytest.approx(0.0, abs=1e-6 * f * f)
 
 
-# ----------------------------------------------------------------------------------------
-# Pieces
-# ----------------------------------------------------------------------------------------
-
-
 @settings(max_examples=100, deadline=None, derandomize=True)
 @given(
     a=st.floats(0.01, 10.0),
@@ -405,20 +280,20 @@ def test_candidates_preferred_family_needs_momentum():
 
 
 def test_single_test_cannot_select():
-    cs = ident.candidates_from_state(state=_paper_state(0.5, 3.0), omega=3.0, eps=EPS, f=F)
+    cs = ident.candidates_from_state(state=paper_state(0.5, 3.0), omega=3.0, eps=EPS, f=F)
     res = ident.common_triple([cs])
     assert res.status == "single_test" and res.solution is None and not res.ok
 
 
 def test_equal_frequencies_are_ambiguous():
-    cs = ident.candidates_from_state(state=_paper_state(0.5, 3.0), omega=3.0, eps=EPS, f=F)
+    cs = ident.candidates_from_state(state=paper_state(0.5, 3.0), omega=3.0, eps=EPS, f=F)
     res = ident.common_triple([cs, cs])
     assert res.status == "ambiguous"
 
 
 def test_noisy_measurements_give_no_common_triple_at_tight_tolerance():
     rng = np.random.default_rng(7)
-    states = [_paper_state(0.5, w) * (1 + 1e-3 * rng.standard_normal(4)) for w in (3.0, 4.0)]
+    states = [paper_state(0.5, w) * (1 + 1e-3 * rng.standard_normal(4)) for w in (3.0, 4.0)]
     res = ident.identify_paper(omegas=[3.0, 4.0], states=states, eps=EPS, f=F, tol=1e-6)
     assert res.status == "no_common_triple"
     assert res.solution is not None  # the best match, for inspection
@@ -472,18 +347,6 @@ def test_averaging_noisy_ellipses_recovers_the_suspension():
     assert ls.relative_residual > 1e-6  # noise shows in the residual
 
 
-def test_least_squares_never_reports_a_non_finite_solution_as_ok():
-    # responses so extreme that the products overflow or underflow (a drive at 1e200 rad/s,
-    # an amplitude of 1e-320): the solution is not finite, and not "ok"
-    for r in (
-        ident.Response(omega=1e200, x=1e-3 + 1e-3j, y=2e-3 - 1e-3j),
-        ident.Response(omega=3.0, x=1e-320 + 0j, y=1e-320 + 0j),
-    ):
-        ls = ident.identify_least_squares([r], f=F, eps=EPS)
-        finite = all(v is not None and math.isfinite(v) for v in (ls.k_xx, ls.k_yy, ls.k_xy))
-        assert finite or ls.status != "ok", (ls.status, ls.k_xx, ls.k_yy, ls.k_xy)
-
-
 def test_argument_validation_names_the_field():
     with pytest.raises(ValueError, match=r"^omega"):
         ident.ellipse_from_state(x=1, y=0, vx=0, vy=1, omega=0.0)
@@ -507,69 +370,6 @@ def test_argument_validation_names_the_field():
         ident.Ellipse(a=1.0, b=-0.1, phi=0.0, energy=1.0, momentum=0.0)
     with pytest.raises(ValueError, match=r"^family"):
         ident.Triple(h=0.0, omega_n_sq=1.0, k_xy=0.0, family=2)
-    with pytest.raises(ValueError, match=r"^responses"):
-        ident.identify_least_squares([], f=1.0, eps=1.0)
-    with pytest.raises(ValueError, match=r"^eps"):
-        ident.identify_least_squares([ident.Response(omega=1.0, x=1j, y=1)], f=1.0)
-    with pytest.raises(ValueError, match=r"^t"):
-        ident.demodulate(t=[0, 1], x=[0, 1], y=[0, 1], omega=1.0)
-
-
-# ----------------------------------------------------------------------------------------
-# Least squares with the phase against the drive
-# ----------------------------------------------------------------------------------------
-
-
-def test_demodulation_and_single_state_give_the_closed_form_amplitudes():
-    omega = 3.0
-    params = ResonatorParams.identification(h=0.5, omega_n_sq=10.45, k_xy=0.5, eps=EPS)
-    run = ident.simulate_forced(params, drive=Drive.identification(omega=omega, f=F), periods=30)
-    X = _steady_amplitudes(k_xx=10.95, k_yy=9.95, k_xy=0.5, eps=EPS, f=F, omega=omega)
-    t, s = run.last_periods(10)
-    assert t.size == 10 * run.samples_per_period
-    r = ident.demodulate(t=t, x=s[:, 0], y=s[:, 1], omega=omega)
-    assert abs(r.x - X[0]) < 1e-12 and abs(r.y - X[1]) < 1e-12
-    assert r.fit_residual < 1e-12
-    r1 = ident.response_from_state(state=run.state[-1], t=float(run.t[-1]), omega=omega)
-    assert abs(r1.x - X[0]) < 1e-12 and abs(r1.y - X[1]) < 1e-12
-
-
-def test_least_squares_one_frequency_is_enough_for_the_stiffness():
-    omega = 3.0
-    X = _steady_amplitudes(k_xx=10.95, k_yy=9.95, k_xy=0.5, eps=EPS, f=F, omega=omega)
-    res = ident.identify_least_squares([ident.Response(omega=omega, x=X[0], y=X[1])], f=F, eps=EPS)
-    assert res.status == "ok"
-    assert (res.k_xx, res.k_yy, res.k_xy) == pytest.approx((10.95, 9.95, 0.5), abs=1e-10)
-    assert res.n_equations == 4 and res.n_unknowns == 3 and res.rank == 3
-    assert res.residual < 1e-12 and math.isfinite(res.condition)
-
-
-def test_least_squares_damping_needs_two_frequencies():
-    resp = []
-    for omega in (3.0, 4.0):
-        X = _steady_amplitudes(k_xx=10.95, k_yy=9.95, k_xy=0.5, eps=EPS, f=F, omega=omega)
-        resp.append(ident.Response(omega=omega, x=X[0], y=X[1]))
-    one = ident.identify_least_squares(resp[:1], f=F, estimate_damping=True)
-    assert one.status == "underdetermined" and one.k_xx is None and one.rank < 6
-    two = ident.identify_least_squares(resp, f=F, estimate_damping=True)
-    assert two.status == "ok"
-    assert (two.k_xx, two.k_yy, two.k_xy) == pytest.approx((10.95, 9.95, 0.5), abs=1e-9)
-    assert (two.c_xx, two.c_yy, two.c_xy) == pytest.approx((EPS, EPS, 0.0), abs=1e-9)
-
-
-def test_least_squares_residual_flags_inconsistent_data():
-    X = _steady_amplitudes(k_xx=10.95, k_yy=9.95, k_xy=0.5, eps=EPS, f=F, omega=3.0)
-    good = ident.identify_least_squares([ident.Response(omega=3.0, x=X[0], y=X[1])], f=F, eps=EPS)
-    bad = ident.identify_least_squares(
-        [ident.Response(omega=3.0, x=X[0] * 1.01, y=X[1])], f=F, eps=EPS
-    )
-    assert bad.relative_residual > 1e3 * good.relative_residual
-    assert bad.relative_residual > 1e-4
-
-
-# ----------------------------------------------------------------------------------------
-# Random suspensions, both methods (hypothesis)
-# ----------------------------------------------------------------------------------------
 
 
 @settings(
