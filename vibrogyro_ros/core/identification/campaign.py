@@ -129,29 +129,6 @@ def _within(label: str, value: float, name: str) -> None:
         raise ValueError(f"{label}: must be in [{lo:g}, {hi:g}] (as {name}), got {value:g}")
 
 
-def _check_ranges(
-    *,
-    k_xx: float,
-    k_yy: float,
-    k_xy: float,
-    eps: float,
-    f: float,
-    omegas: Sequence[float],
-    label: Callable[[str], str],
-) -> None:
-    # the simulator's own ranges: beyond them the squares and products overflow
-    _within(label("eps"), eps, "eps")
-    _within(label("f"), f, "drive_amplitude")
-    for w in omegas:
-        _within(label("omegas"), w, "identify_omegas")
-    # k = ωn² ± h per unit mass: ωn and h in their ranges
-    kmax = PARAM_RANGES["omega_n"][1] ** 2 + PARAM_RANGES["h"][1]
-    for name, k in (("k_xx", k_xx), ("k_yy", k_yy)):
-        if not abs(k) <= kmax:
-            raise ValueError(f"{label(name)}: must be within ±{kmax:g}, got {k:g}")
-    _within(label("k_xy"), k_xy, "k_xy")
-
-
 def plan_campaign(
     *,
     k_xx: float,
@@ -190,7 +167,17 @@ def plan_campaign(
         The caller's name of each input, for the messages (input name -> displayed name).
     """
     ws = list(omegas)
-    _check_ranges(k_xx=k_xx, k_yy=k_yy, k_xy=k_xy, eps=eps, f=f, omegas=ws, label=label)
+    # the simulator's own ranges: beyond them the squares and products overflow
+    _within(label("eps"), eps, "eps")
+    _within(label("f"), f, "drive_amplitude")
+    for w in ws:
+        _within(label("omegas"), w, "identify_omegas")
+    # k = ωn² ± h per unit mass: ωn and h in their ranges
+    kmax = PARAM_RANGES["omega_n"][1] ** 2 + PARAM_RANGES["h"][1]
+    for name, k in (("k_xx", k_xx), ("k_yy", k_yy)):
+        if not abs(k) <= kmax:
+            raise ValueError(f"{label(name)}: must be within ±{kmax:g}, got {k:g}")
+    _within(label("k_xy"), k_xy, "k_xy")
     if eps <= 0.0:
         raise ValueError(f"{label('eps')}: must be > 0 (the free motion must decay), got {eps:g}")
     if f <= 0.0:
