@@ -1,0 +1,125 @@
+"""Base class of the solution paths, and what the stepper hands them for a block."""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar, Literal
+
+from vibrogyro_ros.core.gaussian import NormalSource
+from vibrogyro_ros.core.params import Drive, ResonatorParams, ThermalNoise
+from vibrogyro_ros.core.propagator.arrays import ComplexArray, FloatArray
+
+#: Names of the solution paths, as :attr:`Propagator.path` and the benchmarks report them.
+PathName = Literal["inertial", "complex", "general"]
+
+
+@dataclass(frozen=True)
+class Start:
+    """The stepper's state at a block's start (the values it holds, never copies made anew).
+
+    Attributes
+    ----------
+    state
+        Case-frame state ``x, y, ẋ, ẏ``, shape ``(4,)``.
+    t
+        Time (s), ``t0 + n·dt``.
+    omega_z
+        Ωz (rad/s).
+    phi
+        Case rotation angle φ (rad).
+    """
+
+    state: FloatArray
+    t: float
+    omega_z: float
+    phi: float
+
+
+@dataclass(frozen=True)
+class BlockInputs:
+    """What drives one block of ``N ≥ 1`` samples, prepared by :meth:`Propagator.step`.
+
+    Attributes
+    ----------
+    w
+        Ωz at the block's start and at its N samples, shape ``(N + 1,)``: linear in between.
+    phi
+        φ at the N samples (the exact integral of ``w``), shape ``(N,)``.
+    gain
+        Drive error ``g`` (complex), one per hold, or ``None``.
+    hold, offset
+        Samples per value of ``gain``, and how many of the first hold lay before the block.
+    nominal
+        ``e^{iωt}`` of the drive at the samples as rows ``(cos, sin)``, shape ``(N, 2)``,
+        or ``None`` without a drive.
+    drive_state
+        ``nominal`` turned by ``1 + g`` (``nominal`` itself without a drive error).
+    """
+
+    w: FloatArray
+    phi: FloatArray
+    gain: ComplexArray | None = None
+    hold: int = 1
+    offset: int = 0
+    nominal: FloatArray | None = None
+    drive_state: FloatArray | None = None
+
+
+class PathSolver(ABC):
+    """One way of solving eq. (1) over a block, for the models it is chosen for.
+
+    The :class:`~vibrogyro_ros.core.propagator.Propagator` validates its arguments, picks
+    the path by :func:`~vibrogyro_ros.core.propagator.stepper.select_path` and the class
+    from :data:`~vibrogyro_ros.core.propagator.stepper.PATHS`, holds the time, state and
+    rate, and calls :meth:`advance` once per non-empty block. A subclass:
+
+    1. Sets ``name``, its :data:`PathName` (the key of its entry in ``PATHS``).
+    2. Takes the constructor's arguments as the base class does (validated by the
+       propagator: ``drive`` is ``None`` for a zero drive, ``rng`` a checked source or
+       ``None``) and calls ``super().__init__``; it derives what it needs once, here.
+    3. Implements :meth:`advance`: the case-frame states ``(N, 4)`` at the block's samples
+       from a :class:`Start` and the :class:`BlockInputs`, without changing either (the
+       propagator moves its own state on). ``N`` is at least 1.
+    4. Draws its thermal noise from ``rng`` in sample order, one request per block, so
+       that a run's draws do not depend on how it is split into blocks.
+    5. May keep state across blocks only as a memo of values that the inputs determine
+       (an exponential per constant rate, say): splitting a run into blocks changes its
+       states by rounding at most.
+    6. Is exact where the docstring of its class says so, and otherwise keeps the local
+       relative error of its steps below ``rtol`` (:meth:`substeps`).
+    """
+
+    name: ClassVar[PathName]
+
+    def __init__(
+        self,
+        params: ResonatorParams,
+        *,
+        dt: float,
+        drive: Drive | None,
+        thermal: ThermalNoise | None,
+        rng: NormalSource | None,
+        rtol: float,
+    ) -> None:
+        self.params = params
+        self.dt = dt
+        self.drive = drive
+        self.thermal = thermal
+        self.rng = rng
+        self.rtol = rtol
+
+    @abstractmethod
+    def advance(self, start: Start, inputs: BlockInputs) -> FloatArray:
+        """Case-frame states ``x, y, ẋ, ẏ`` at the block's N samples, shape ``(N, 4)``."""
+
+    def substeps(self, *, scale: float) -> int:
+        """Sub-steps per sample so that ``h^5 · scale / 720 <= rtol`` (relative)."""
+        if scale <= 0.0:
+            return 1
+        h = self.dt
+        err = h**5 * scale / 720.0
+        if err <= self.rtol:
+            return 1
+        return min(64, int(math.ceil((err / self.rtol) ** 0.25)))
