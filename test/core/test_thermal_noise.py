@@ -65,7 +65,7 @@ def test_noise_enters_once_per_sample_when_steps_are_split():
     def run(rtol):
         rng = np.random.default_rng(9)
         prop = Propagator(p, dt=1 / 32, thermal=UNIT, rng=rng, rtol=rtol, state0=(0.1, 0, 0, 0))
-        subs = prop._substeps(scale=wn**2 * 0.2 * float(np.max(np.abs(np.diff(w)))) * 32)
+        subs = prop.solver.substeps(scale=wn**2 * 0.2 * float(np.max(np.abs(np.diff(w)))) * 32)
         return prop.step(w).state, subs
 
     coarse, sub_a = run(1e-9)

@@ -21,7 +21,7 @@ from vibrogyro_ros.cli.common import CliError, print_json
 BENCH_OMEGA_N = 2.0 * math.pi * 1.0e4
 BENCH_SAMPLES_PER_PERIOD = 32
 #: Other benchmarks: sub-command -> module providing ``run(args) -> dict``.
-EXTERNAL = {"core": "vibrogyro_ros.bench_core", "mcap": "vibrogyro_ros.mcap_io.bench"}
+EXTERNAL = {"core": "vibrogyro_ros.bench.core", "mcap": "vibrogyro_ros.mcap_io.bench"}
 
 
 def register(subparsers: Any) -> None:
