@@ -39,7 +39,7 @@ sample in Python. The modules:
 from __future__ import annotations
 
 from vibrogyro_ros.core.propagator.arrays import ComplexArray, FloatArray
-from vibrogyro_ros.core.propagator.base import BlockInputs, PathName, PathSolver, Start
+from vibrogyro_ros.core.propagator.base import BlockInputs, PathName, PathSolver
 from vibrogyro_ros.core.propagator.complex_form import ComplexPath
 from vibrogyro_ros.core.propagator.covariance import noise_covariance
 from vibrogyro_ros.core.propagator.filter import filter_constant
@@ -68,7 +68,6 @@ __all__ = [
     "PathName",
     "PathSolver",
     "Propagator",
-    "Start",
     "expm_batched",
     "filter_constant",
     "noise_covariance",

@@ -15,36 +15,26 @@ from vibrogyro_ros.core.propagator.arrays import ComplexArray, FloatArray
 PathName = Literal["inertial", "complex", "general"]
 
 
-@dataclass(frozen=True)
-class Start:
-    """The stepper's state at a block's start (the values it holds, never copies made anew).
+@dataclass(slots=True)
+class BlockInputs:
+    """What the stepper hands a path for one block of ``N ≥ 1`` samples (read-only).
+
+    The start is the stepper's own state (the values it holds, not copies); the rest is
+    prepared by :meth:`Propagator.step`. A plain slotted class, not a frozen one: it is
+    made once per block, and a frozen dataclass costs microseconds a block to build.
 
     Attributes
     ----------
     state
-        Case-frame state ``x, y, ẋ, ẏ``, shape ``(4,)``.
+        Case-frame state ``x, y, ẋ, ẏ`` at the start, shape ``(4,)``.
     t
-        Time (s), ``t0 + n·dt``.
+        Time at the start (s), ``t0 + n·dt``.
     omega_z
-        Ωz (rad/s).
-    phi
-        Case rotation angle φ (rad).
-    """
-
-    state: FloatArray
-    t: float
-    omega_z: float
-    phi: float
-
-
-@dataclass(frozen=True)
-class BlockInputs:
-    """What drives one block of ``N ≥ 1`` samples, prepared by :meth:`Propagator.step`.
-
-    Attributes
-    ----------
+        Ωz at the start (rad/s).
+    phi0
+        Case rotation angle φ at the start (rad).
     w
-        Ωz at the block's start and at its N samples, shape ``(N + 1,)``: linear in between.
+        Ωz at the start and at the N samples, shape ``(N + 1,)``: linear in between.
     phi
         φ at the N samples (the exact integral of ``w``), shape ``(N,)``.
     gain
@@ -58,13 +48,17 @@ class BlockInputs:
         ``nominal`` turned by ``1 + g`` (``nominal`` itself without a drive error).
     """
 
+    state: FloatArray
+    t: float
+    omega_z: float
+    phi0: float
     w: FloatArray
     phi: FloatArray
-    gain: ComplexArray | None = None
-    hold: int = 1
-    offset: int = 0
-    nominal: FloatArray | None = None
-    drive_state: FloatArray | None = None
+    gain: ComplexArray | None
+    hold: int
+    offset: int
+    nominal: FloatArray | None
+    drive_state: FloatArray | None
 
 
 class PathSolver(ABC):
@@ -80,7 +74,7 @@ class PathSolver(ABC):
        propagator: ``drive`` is ``None`` for a zero drive, ``rng`` a checked source or
        ``None``) and calls ``super().__init__``; it derives what it needs once, here.
     3. Implements :meth:`advance`: the case-frame states ``(N, 4)`` at the block's samples
-       from a :class:`Start` and the :class:`BlockInputs`, without changing either (the
+       from its :class:`BlockInputs`, without changing them or the arrays they hold (the
        propagator moves its own state on). ``N`` is at least 1.
     4. Draws its thermal noise from ``rng`` in sample order, one request per block, so
        that a run's draws do not depend on how it is split into blocks.
@@ -111,7 +105,7 @@ class PathSolver(ABC):
         self.rtol = rtol
 
     @abstractmethod
-    def advance(self, start: Start, inputs: BlockInputs) -> FloatArray:
+    def advance(self, block: BlockInputs) -> FloatArray:
         """Case-frame states ``x, y, ẋ, ẏ`` at the block's N samples, shape ``(N, 4)``."""
 
     def substeps(self, *, scale: float) -> int:

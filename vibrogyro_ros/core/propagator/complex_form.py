@@ -8,7 +8,7 @@ import numpy as np
 
 from vibrogyro_ros.core.gaussian import draw_normal
 from vibrogyro_ros.core.propagator.arrays import ComplexArray, FloatArray
-from vibrogyro_ros.core.propagator.base import BlockInputs, PathSolver, Start
+from vibrogyro_ros.core.propagator.base import BlockInputs, PathSolver
 from vibrogyro_ros.core.propagator.covariance import noise_covariance, sqrt_psd
 from vibrogyro_ros.core.propagator.magnus import (
     GL1,
@@ -116,7 +116,7 @@ class ComplexPath(PathSolver):
         u1 = (g[:, 2] + 1j * g[:, 3]) * math.sqrt(0.5)
         return root[0, 0] * u0 + root[0, 1] * u1, root[1, 0] * u0 + root[1, 1] * u1
 
-    def advance(self, start: Start, inputs: BlockInputs) -> FloatArray:
+    def advance(self, block: BlockInputs) -> FloatArray:
         """Magnus-4 steps as a three-term recurrence for the case-frame ``q = x + iy`` alone.
 
         In the inertial frame, with ``M_k = sh_k [[T_k + a_k, h], [·, T_k − a_k]]`` and
@@ -130,10 +130,10 @@ class ComplexPath(PathSolver):
         Thermal increments are circular white noise, so their rotation into the case frame
         has the same law: they are drawn there directly and enter the right-hand side.
         """
-        w = inputs.w
-        x0, y0, vx0, vy0 = start.state
+        w = block.w
+        x0, y0, vx0, vy0 = block.state
         q0 = complex(x0, y0)
-        big_v0 = complex(vx0, vy0) + 1j * start.omega_z * q0  # e^{−iφ} ζ̇ at the start
+        big_v0 = complex(vx0, vy0) + 1j * block.omega_z * q0  # e^{−iφ} ζ̇ at the start
         n = int(w.shape[0] - 1)
         noise = self._complex_noise(w, n)
         if np.all(w == w[0]):

@@ -1,6 +1,6 @@
 """The blocked filter: the response of a constant real matrix to per-sample inputs.
 
-Rows of :data:`FILTER_ROW` samples: a row's response to its own inputs is one GEMM with the
+Rows of ``_FILTER_ROW`` (8) samples: a row's response to its own inputs is one GEMM with the
 row's transfer operator (the mixings folded in), the rows chained by the same filter one
 level down (or, for a few rows, by one cached chaining operator), then each row's free
 response to its entry state added by one more GEMM.

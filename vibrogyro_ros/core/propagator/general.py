@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from vibrogyro_ros.core.gaussian import NormalSource, draw_normal
 from vibrogyro_ros.core.params import Drive, ResonatorParams, ThermalNoise
 from vibrogyro_ros.core.propagator.arrays import ComplexArray, FloatArray
-from vibrogyro_ros.core.propagator.base import BlockInputs, PathSolver, Start
+from vibrogyro_ros.core.propagator.base import BlockInputs, PathSolver
 from vibrogyro_ros.core.propagator.chebyshev import (
     chebyshev_basis,
     chebyshev_eval,
@@ -59,11 +59,11 @@ class GeneralPath(PathSolver):
         # Per-rate memo of a constant block's exponential and noise root (see _memo).
         self._held: dict[tuple[str, float, float], FloatArray] = {}
 
-    def advance(self, start: Start, inputs: BlockInputs) -> FloatArray:
+    def advance(self, block: BlockInputs) -> FloatArray:
         """The states at the samples: matrix powers, the blocked filter or Magnus-4 scans."""
-        w, gain, hold, offset = inputs.w, inputs.gain, inputs.hold, inputs.offset
-        nominal, drive_state = inputs.nominal, inputs.drive_state
-        q0 = self._general_start(start)
+        w, gain, hold, offset = block.w, block.gain, block.hold, block.offset
+        nominal, drive_state = block.nominal, block.drive_state
+        q0 = self._general_start(block)
         n = int(w.shape[0] - 1)
         noise = self._general_noise(w, n)
         if np.all(w == w[0]):
@@ -168,16 +168,16 @@ class GeneralPath(PathSolver):
         scale[:2] = self.params.omega_max
         return scale
 
-    def _general_start(self, start: Start) -> FloatArray:
+    def _general_start(self, block: BlockInputs) -> FloatArray:
         d, has_drive, has_const = self._general_layout()
         q0 = np.zeros(d)
-        q0[:4] = start.state
+        q0[:4] = block.state
         col = 4
         if has_drive:
             assert self.drive is not None
             # Re-seeded from the exact clock each block, so the drive phase never drifts.
-            q0[col] = math.cos(self.drive.omega * start.t)
-            q0[col + 1] = math.sin(self.drive.omega * start.t)
+            q0[col] = math.cos(self.drive.omega * block.t)
+            q0[col + 1] = math.sin(self.drive.omega * block.t)
             col += 2
         if has_const:
             q0[col] = 1.0

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from vibrogyro_ros.core.propagator.arrays import FloatArray
-from vibrogyro_ros.core.propagator.base import BlockInputs, PathSolver, Start
+from vibrogyro_ros.core.propagator.base import BlockInputs, PathSolver
 from vibrogyro_ros.core.propagator.turns import harmonic_table
 
 
@@ -21,11 +21,11 @@ class InertialPath(PathSolver):
 
     name = "inertial"
 
-    def advance(self, start: Start, inputs: BlockInputs) -> FloatArray:
+    def advance(self, block: BlockInputs) -> FloatArray:
         """The states at the samples from the closed form, one harmonic table per length."""
-        w, phi = inputs.w, inputs.phi
+        w, phi = block.w, block.phi
         wn = self.params.omega_n
-        zeta0, zeta_dot0 = self._inertial_start(start)
+        zeta0, zeta_dot0 = self._inertial_start(block)
         table = harmonic_table(wn, self.dt, int(w.shape[0] - 1))
         # ζ = ζ0 cos ωnτ + ζ̇0/ωn sin ωnτ and its derivative, in reals: one (4×2)(2×N)
         # product instead of twelve element-wise passes.
@@ -42,12 +42,12 @@ class InertialPath(PathSolver):
         return self._to_case(zr, zi, vr, vi, w[1:], phi)
 
     @staticmethod
-    def _inertial_start(start: Start) -> tuple[complex, complex]:
-        x, y, vx, vy = start.state
+    def _inertial_start(block: BlockInputs) -> tuple[complex, complex]:
+        x, y, vx, vy = block.state
         z0 = complex(x, y)
-        rot = complex(math.cos(start.phi), math.sin(start.phi))
+        rot = complex(math.cos(block.phi0), math.sin(block.phi0))
         zeta0 = rot * z0
-        zeta_dot0 = rot * (complex(vx, vy) + 1j * start.omega_z * z0)
+        zeta_dot0 = rot * (complex(vx, vy) + 1j * block.omega_z * z0)
         return zeta0, zeta_dot0
 
     @staticmethod

@@ -26,7 +26,7 @@ from vibrogyro_ros.core.params import (
     rotated_drive_state,
 )
 from vibrogyro_ros.core.propagator.arrays import ComplexArray, FloatArray
-from vibrogyro_ros.core.propagator.base import BlockInputs, PathName, PathSolver, Start
+from vibrogyro_ros.core.propagator.base import BlockInputs, PathName, PathSolver
 from vibrogyro_ros.core.propagator.complex_form import ComplexPath
 from vibrogyro_ros.core.propagator.general import GeneralPath
 from vibrogyro_ros.core.propagator.inertial import InertialPath
@@ -210,17 +210,11 @@ class Propagator:
         if n == 0:
             state = np.empty((0, 4))
         else:
-            start = Start(state=self.state, t=self.t, omega_z=self.omega_z, phi=self.phi)
-            inputs = BlockInputs(
-                w=w,
-                phi=phi,
-                gain=gain,
-                hold=hold,
-                offset=offset,
-                nominal=nominal,
-                drive_state=drive_state,
-            )
-            state = self.solver.advance(start, inputs)
+            block = BlockInputs(
+                self.state, self.t, self.omega_z, self.phi, w, phi,
+                gain, hold, offset, nominal, drive_state,
+            )  # fmt: skip
+            state = self.solver.advance(block)
         if self.drive is not None and drive_state is not None:
             force = self.drive.force_at_state(drive_state)
         else:
