@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar, Literal
 
@@ -79,8 +80,8 @@ class PathSolver(ABC):
     4. Draws its thermal noise from ``rng`` in sample order, one request per block, so
        that a run's draws do not depend on how it is split into blocks.
     5. May keep state across blocks only as a memo of values that the inputs determine
-       (an exponential per constant rate, say): splitting a run into blocks changes its
-       states by rounding at most.
+       (an exponential per constant rate, say, through :meth:`memo`): splitting a run
+       into blocks changes its states by rounding at most.
     6. Is exact where the docstring of its class says so, and otherwise keeps the local
        relative error of its steps below ``rtol`` (:meth:`substeps`).
     """
@@ -103,10 +104,27 @@ class PathSolver(ABC):
         self.thermal = thermal
         self.rng = rng
         self.rtol = rtol
+        self._held: dict[tuple[str, float, float], FloatArray] = {}
 
     @abstractmethod
     def advance(self, block: BlockInputs) -> FloatArray:
         """Case-frame states ``x, y, ẋ, ẏ`` at the block's N samples, shape ``(N, 4)``."""
+
+    def memo(self, key: tuple[str, float, float], make: Callable[[], FloatArray]) -> FloatArray:
+        """``make()`` once per key (kind, rate, slope), then the held (read-only) result.
+
+        A run at one constant rate reuses its step exponential and noise root in every
+        block instead of rebuilding them (~0.2 ms a block, more than a short block's
+        samples cost). A few keys at most are held.
+        """
+        value = self._held.get(key)
+        if value is None:
+            if len(self._held) >= 8:
+                self._held.clear()
+            value = make()
+            value.setflags(write=False)
+            self._held[key] = value
+        return value
 
     def substeps(self, *, scale: float) -> int:
         """Sub-steps per sample so that ``h^5 · scale / 720 <= rtol`` (relative)."""

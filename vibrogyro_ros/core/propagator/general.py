@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vibrogyro_ros.core.gaussian import NormalSource, draw_normal
-from vibrogyro_ros.core.params import Drive, ResonatorParams, ThermalNoise
+from vibrogyro_ros.core.gaussian import draw_normal
 from vibrogyro_ros.core.propagator.arrays import ComplexArray, FloatArray
 from vibrogyro_ros.core.propagator.base import BlockInputs, PathSolver
 from vibrogyro_ros.core.propagator.chebyshev import (
@@ -45,20 +43,6 @@ class GeneralPath(PathSolver):
 
     name = "general"
 
-    def __init__(
-        self,
-        params: ResonatorParams,
-        *,
-        dt: float,
-        drive: Drive | None,
-        thermal: ThermalNoise | None,
-        rng: NormalSource | None,
-        rtol: float,
-    ) -> None:
-        super().__init__(params, dt=dt, drive=drive, thermal=thermal, rng=rng, rtol=rtol)
-        # Per-rate memo of a constant block's exponential and noise root (see _memo).
-        self._held: dict[tuple[str, float, float], FloatArray] = {}
-
     def advance(self, block: BlockInputs) -> FloatArray:
         """The states at the samples: matrix powers, the blocked filter or Magnus-4 scans."""
         w, gain, hold, offset = block.w, block.gain, block.hold, block.offset
@@ -67,7 +51,7 @@ class GeneralPath(PathSolver):
         n = int(w.shape[0] - 1)
         noise = self._general_noise(w, n)
         if np.all(w == w[0]):
-            m = self._memo(("step", float(w[0]), 0.0), lambda: self._constant_step(float(w[0])))
+            m = self.memo(("step", float(w[0]), 0.0), lambda: self._constant_step(float(w[0])))
             if noise is None and drive_state is None:
                 q: NDArray[Any] = scan_constant(m, q0, n)
                 return np.ascontiguousarray(q[:, :4])
@@ -100,24 +84,6 @@ class GeneralPath(PathSolver):
             if sub > 1:
                 q = q[sub - 1 :: sub]
         return np.ascontiguousarray(q[:, :4])
-
-    def _memo(self, key: tuple[str, float, float], make: Callable[[], FloatArray]) -> FloatArray:
-        """``make()`` once per key (kind, rate, slope), then the held result.
-
-        A run at one constant rate reuses its step exponential and noise root in every
-        block instead of rebuilding them (~0.2 ms a block, more than a short block's
-        samples cost). A few keys at most are held.
-        """
-        value = self._held.get(key)
-        if value is None:
-            if len(self._held) >= 8:
-                self._held.clear()
-            value = make()
-            value.setflags(write=False)
-            self._held[key] = value
-        return value
-
-    # -- path selection ----------------------------------------------------------------
 
     def _general_layout(self) -> tuple[int, bool, bool]:
         p = self.params
@@ -195,7 +161,7 @@ class GeneralPath(PathSolver):
         # np.mean's own sum and division, without its per-call overhead (asked per block).
         mean = float(np.add.reduce(w)) / w.shape[0]
         slope = float(w[-1] - w[0]) / (self.dt * max(1, w.shape[0] - 1))
-        root = self._memo(("noise", mean, slope), lambda: self._noise_root(mean, slope))
+        root = self.memo(("noise", mean, slope), lambda: self._noise_root(mean, slope))
         return draw_normal(self.rng, (n, 4)), root
 
     def _constant_step(self, rate: float) -> FloatArray:
