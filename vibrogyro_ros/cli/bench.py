@@ -16,7 +16,7 @@ from typing import Any
 from vibrogyro_ros.cli.common import CliError, print_json
 
 #: Other benchmarks: sub-command -> module providing ``run(args) -> dict``.
-EXTERNAL = {"core": "vibrogyro_ros.bench_core", "mcap": "vibrogyro_ros.mcap_io.bench"}
+EXTERNAL = {"core": "vibrogyro_ros.bench.core", "mcap": "vibrogyro_ros.mcap_io.bench"}
 
 
 def register(subparsers: Any) -> None:
