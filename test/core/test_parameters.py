@@ -75,9 +75,8 @@ def test_the_generator_writes_the_file(tmp_path: Path) -> None:
     assert text == pt.markdown()
     for node in pt.NODES:
         assert f"## {node}\n" in text
-    assert (
-        "| `omega_n` | double | `628.3185307179587` | [0.001, 10000000] | rad/s | read-only |"
-        in (text)
+    assert "| `omega_n` | double | `628.3185307179587` | [0.001, 1e+07] | rad/s | read-only |" in (
+        text
     )
     assert (
         "| `initial_state` | double[] | `[1e-06, 0.0, 0.0, 0.0]` | each in [-1e+30, 1e+30] |"

@@ -155,7 +155,9 @@ def test_forced_mode_over_dds() -> None:
     # gives Ωz = 1.5 rad/s
     u = brentq(lambda u: (1.0 + u) * math.exp(-u) - 1e-5, 1.0, 50.0, xtol=1e-14)
     settle = 2.0 * u / 20.0
-    assert s["error_from_t"] == pytest.approx(settle)
+    # the error window opens that long after the first truth sample
+    t_first = min(ns for ns, *_ in runner.mon.truth) * 1e-9
+    assert s["error_from_t"] == pytest.approx(t_first + settle, rel=1e-12)
     n, rate_err, _ = _errors(runner, settle=settle)
     assert n > 50 and rate_err < 1e-3
     assert all(abs(w - 1.5) < 1e-12 for _, w, _ in runner.mon.truth)

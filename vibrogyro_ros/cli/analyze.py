@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from vibrogyro_ros.analysis import AnalysisOptions, analyze_file, write_plots
-from vibrogyro_ros.cli.common import CliError, print_json
+from vibrogyro_ros.cli.common import CliError, number, print_json
 from vibrogyro_ros.mcap_io.reader import McapError
 
 
@@ -42,7 +42,7 @@ class ProgressBar:
 
 
 def _fmt(v: Any) -> str:
-    return "n/a" if v is None else f"{v:.6g}"
+    return number(v, ".6g", missing="n/a")
 
 
 def _human(s: dict[str, Any]) -> str:

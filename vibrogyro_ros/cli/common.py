@@ -22,6 +22,13 @@ def _clean(obj: Any) -> Any:
     return obj
 
 
+def number(v: Any, spec: str, *, missing: str = "-") -> str:
+    """A figure as the text reports print it: ``missing`` for None or a non-finite float."""
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return missing
+    return format(v, spec)
+
+
 def print_json(obj: Any) -> None:
     """Print one JSON object at full float precision (non-finite values become null)."""
     sys.stdout.write(json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")

@@ -13,7 +13,7 @@ import math
 import sys
 from typing import Any
 
-from vibrogyro_ros.cli.common import print_json
+from vibrogyro_ros.cli.common import number, print_json
 from vibrogyro_ros.core import identification as ident
 from vibrogyro_ros.core.identification.campaign import (
     INITIAL_STATE,
@@ -274,7 +274,7 @@ def identify(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _g(v: Any, spec: str = ".10g") -> str:
-    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+    return number(v, spec)
 
 
 def _print_tables(out: dict[str, Any]) -> None:

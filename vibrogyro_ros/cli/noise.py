@@ -22,7 +22,7 @@ import numpy as np
 from vibrogyro_ros.allocator import tune_allocator
 from vibrogyro_ros.bench.noise import bench
 from vibrogyro_ros.bench.pipeline import stream_bench
-from vibrogyro_ros.cli.common import CliError, print_json
+from vibrogyro_ros.cli.common import CliError, number, print_json
 from vibrogyro_ros.core.noise import noise_worker
 from vibrogyro_ros.core.noise.presets import SOURCES, OverrideError, build, load_preset
 from vibrogyro_ros.core.noise.reports import forced_report, free_report
@@ -237,9 +237,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _fmt(v: Any, unit: str = "") -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "-"
-    return f"{v:.4g}{unit}"
+    text = number(v, ".4g")
+    return text if text == "-" else text + unit
 
 
 def _print_text(out: dict[str, Any]) -> None:

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from vibrogyro_ros.contract import RECORD_TOPICS
-from vibrogyro_ros.core.params import MAX_ABS_VALUE
+from vibrogyro_ros.core.params import MAX_ABS_VALUE, format_number
 from vibrogyro_ros.core.profile import PROFILE_KINDS
 
 #: The node executables that declare parameters, in the order of the documentation.
@@ -621,12 +621,6 @@ with `python -m vibrogyro_ros.core.parameters --markdown docs/parameters.md`
 """
 
 
-def _number(v: float) -> str:
-    if isinstance(v, int) or (float(v).is_integer() and abs(v) < 1e10):
-        return str(int(v))
-    return f"{v:g}"
-
-
 def _default_cell(p: Parameter) -> str:
     d = list(p.default) if isinstance(p.default, tuple) else p.default
     return f"`{json.dumps(d)}`"
@@ -635,7 +629,7 @@ def _default_cell(p: Parameter) -> str:
 def _range_cell(p: Parameter) -> str:
     if p.lo is None or p.hi is None:
         return ""
-    span = f"[{_number(p.lo)}, {_number(p.hi)}]"
+    span = f"[{format_number(p.lo)}, {format_number(p.hi)}]"
     return f"each in {span}" if isinstance(p.default, tuple) else span
 
 

@@ -73,7 +73,8 @@ def check_field_types(obj: Any) -> None:
             raise ValueError(f"{f.name}: must be {_KINDS[kind]}, got {v!r}")
 
 
-def _num(v: float) -> str:
+def format_number(v: float) -> str:
+    """A range bound as messages and docs print it: an integer whole, a float in ``g`` form."""
     return str(v) if isinstance(v, int) else f"{v:g}"
 
 
@@ -93,7 +94,9 @@ def check_ranges(values: Mapping[str, Any], ranges: Mapping[str, tuple[float, fl
             if not is_real(x):
                 raise ValueError(f"{name}: must be a number, got {x!r}")
             if not lo <= x <= hi:
-                raise ValueError(f"{name}: must be in [{_num(lo)}, {_num(hi)}], got {x!r}")
+                raise ValueError(
+                    f"{name}: must be in [{format_number(lo)}, {format_number(hi)}], got {x!r}"
+                )
 
 
 def check_finite(name: str, value: float) -> float:

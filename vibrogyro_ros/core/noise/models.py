@@ -158,7 +158,11 @@ def add_pickoff_noise(
     cols = [j for j in range(4) if sig[j] > 0.0]
     if out is not None and (out.shape != s.shape or not out.flags.c_contiguous):
         raise ValueError(f"out: must be a C-contiguous array of shape {s.shape}")
-    if isinstance(rng, NormalStream) and rng.pair_scale is not None and not _folds(rng, sig):
+    if (
+        isinstance(rng, NormalStream)
+        and rng.pair_scale is not None
+        and not _carries_sigma(rng, sig)
+    ):
         raise ValueError(
             f"rng: a stream scaled by {rng.pair_scale} cannot give pick-off noise of σ "
             f"{tuple(float(f) for f in sig)}"
@@ -209,7 +213,7 @@ def _scaled_draws(
     return res
 
 
-def _folds(stream: NormalStream, sig: FloatArray) -> bool:
+def _carries_sigma(stream: NormalStream, sig: FloatArray) -> bool:
     """Whether ``stream``'s draws carry the pick-off σ ``sig`` (all four, pairs alike)."""
     return bool(
         np.all(sig > 0.0)
