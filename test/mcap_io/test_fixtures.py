@@ -27,8 +27,8 @@ from vibrogyro_ros.analysis import analyze_file
 from vibrogyro_ros.contract import MODES
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapStream, read_statistics
-from vibrogyro_ros.mcap_io.replay import replay
 from vibrogyro_ros.mcap_io.runconfig import load_params_file, true_stiffness
+from vibrogyro_ros.replay import replay
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 CONFIG = Path(__file__).resolve().parents[2] / "vibrogyro_ros" / "config"

@@ -3,7 +3,7 @@
 ``pipeline`` (here): sim_node -> estimator_node in separate processes over DDS at
 ωn = 2π·10 kHz, 32 samples per period, every sample on ``mass_state_batch``; reports the
 real-time factor, samples delivered, batches dropped and the Imu latency. ``core`` and
-``mcap`` call ``vibrogyro_ros.bench_core.run(args)`` and ``vibrogyro_ros.mcap_io.bench.run(args)``
+``mcap`` call ``vibrogyro_ros.bench_core.run(args)`` and ``vibrogyro_ros.bench.mcap.run(args)``
 (imported only when chosen; a module may add its options with ``add_arguments(parser)``).
 """
 
@@ -21,7 +21,7 @@ from vibrogyro_ros.cli.common import CliError, print_json
 BENCH_OMEGA_N = 2.0 * math.pi * 1.0e4
 BENCH_SAMPLES_PER_PERIOD = 32
 #: Other benchmarks: sub-command -> module providing ``run(args) -> dict``.
-EXTERNAL = {"core": "vibrogyro_ros.bench_core", "mcap": "vibrogyro_ros.mcap_io.bench"}
+EXTERNAL = {"core": "vibrogyro_ros.bench_core", "mcap": "vibrogyro_ros.bench.mcap"}
 
 
 def register(subparsers: Any) -> None:

@@ -1,7 +1,7 @@
 """``vibrogyro replay IN.mcap --out OUT.mcap [--params-file F.yaml]``: offline estimator run.
 
 Re-runs the estimator over the recorded ``mass_state_batch`` messages
-(:func:`vibrogyro_ros.mcap_io.replay.replay`) and writes a new recording with the replayed
+(:func:`vibrogyro_ros.replay.replay`) and writes a new recording with the replayed
 ``imu`` / ``identification`` in place of the recorded ones. Estimator parameters come from
 the recording's run configuration, overridden by ``--params-file`` (ROS 2 parameter YAML:
 ``/**`` and ``estimator_node`` sections). Prints a JSON report.
@@ -17,9 +17,9 @@ from typing import Any
 from vibrogyro_ros.cli.analyze import ProgressBar
 from vibrogyro_ros.cli.common import CliError, print_json
 from vibrogyro_ros.mcap_io.reader import McapError
-from vibrogyro_ros.mcap_io.replay import replay
 from vibrogyro_ros.mcap_io.runconfig import load_params_file
 from vibrogyro_ros.mcap_io.writer import WriterOptions
+from vibrogyro_ros.replay import replay
 
 
 def handle(args: argparse.Namespace) -> int:

@@ -8,7 +8,8 @@ from pathlib import Path
 from rclpy.serialization import serialize_message
 
 from vibrogyro_ros import conversions as cv
-from vibrogyro_ros.mcap_io import bench, cdr
+from vibrogyro_ros.bench import mcap as bench
+from vibrogyro_ros.mcap_io import cdr
 
 
 def test_imu_encoder_gives_the_serializer_bytes() -> None:

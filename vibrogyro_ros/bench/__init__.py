@@ -1,0 +1,1 @@
+"""Benchmarks: commands that print JSON, each measuring its baseline in the same run."""
