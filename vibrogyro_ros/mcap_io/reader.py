@@ -1,20 +1,28 @@
-"""Streaming, memory-bounded MCAP reader that trusts nothing in the file.
+"""Streaming, memory-bounded MCAP reader: the ``mcap`` package's records under our limits.
 
 The offline tools (``analyze``, ``replay``, ``mcap recover``/``info``) read recordings
-through :class:`McapStream`, never through a reader that loads an index or a whole file:
+through :class:`McapStream`, front to back, one top-level record at a time. Record bodies
+are parsed by the ``mcap`` package (:mod:`mcap.records`, read from a bounded in-memory
+stream); what it lacks, and this module adds, is the part a hostile file needs:
 
-* records are read one at a time, front to back; memory is one record (or one chunk and
-  its decompressed records) at a time, whatever the file length;
-* every length field is checked against the bytes left in the file (or chunk) and against
-  :class:`Limits` *before* anything is allocated; a chunk's declared uncompressed size is
-  capped and its decompression is bounded to that size (no decompression bomb);
-* chunk CRCs, the data-section CRC and the summary CRC are verified when present;
-* every problem is an :class:`McapError` (a :class:`ValueError`) whose message is one
-  line naming the problem and the byte offset, which the command line prints as is.
+* the record size cap: every top-level length is checked against the bytes left in the
+  file and against :class:`Limits` *before* the record is read, and a field that runs past
+  its record is an error, not a short read;
+* the decompressed-size cap: a chunk's declared uncompressed size is checked against
+  ``Limits.max_chunk_bytes`` and its zstd *or lz4* decompression is bounded to that size
+  (``mcap.stream_reader`` inflates lz4 without a bound);
+* strict vs. salvage: ``strict=False`` (used by :mod:`~vibrogyro_ros.mcap_io.recover`) stops
+  at the first damaged or missing record, keeping everything before it, records why in
+  ``end_reason``, and passes over a chunk whose content is damaged inside an intact record;
+* chunk, data-section and summary CRCs are verified when present;
+* every problem is an :class:`~vibrogyro_ros.mcap_io.errors.McapError` whose message is one
+  line naming the problem and the byte offset.
 
-``strict=False`` (used by :mod:`~vibrogyro_ros.mcap_io.recover`) stops quietly at the
-first damaged or missing record instead of raising, and records why in ``end_reason``;
-everything yielded before that point is intact.
+Messages inside a chunk are unpacked here (one ``struct`` call each into the
+:class:`Message` named tuple) rather than by ``mcap.stream_reader.breakup_chunk``, which
+builds a dataclass per record through six stream reads: on the ``vibrogyro bench mcap``
+file that path reads messages at a fraction of this one (``python -m
+vibrogyro_ros.bench.mcap_read``: ``chunk_messages_per_s`` ours vs. ``breakup_chunk``).
 """
 
 from __future__ import annotations
@@ -26,37 +34,39 @@ import zlib
 from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO, NamedTuple
+from typing import BinaryIO, NamedTuple, TypeVar
 
 import lz4.frame
 import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import EndOfFile
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Metadata, Schema, Statistics
+from mcap.stream_reader import StreamReader
+
+from vibrogyro_ros.mcap_io.errors import LimitError, McapError, TruncatedError
+
+__all__ = [
+    "MAGIC",
+    "Channel",
+    "Limits",
+    "McapError",
+    "McapStream",
+    "Message",
+    "ScanResult",
+    "Schema",
+    "TopicInfo",
+    "TruncatedError",
+    "read_statistics",
+    "scan",
+]
 
 MAGIC = b"\x89MCAP0\r\n"
 
-OP_HEADER = 0x01
-OP_FOOTER = 0x02
-OP_SCHEMA = 0x03
-OP_CHANNEL = 0x04
-OP_MESSAGE = 0x05
-OP_CHUNK = 0x06
-OP_METADATA = 0x0C
-OP_DATA_END = 0x0F
-
-_U16 = struct.Struct("<H")
-_U32 = struct.Struct("<I")
-_U64 = struct.Struct("<Q")
 _REC = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")
-_CHUNK = struct.Struct("<QQQI")
-_FOOTER = struct.Struct("<QQI")
-
-
-class McapError(ValueError):
-    """The file is not a readable recording; the message says why in one line."""
-
-
-class TruncatedError(McapError):
-    """The file ends before its footer (interrupted recording)."""
+_FOOTER_RECORD = 9 + 20
+_R = TypeVar("_R")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -81,32 +91,11 @@ class Limits:
             raise ValueError(f"max_chunk_bytes: must be > 0, got {self.max_chunk_bytes!r}")
 
 
-@dataclass(frozen=True, kw_only=True)
-class Schema:
-    """An MCAP schema record."""
-
-    id: int
-    name: str
-    encoding: str
-    data: bytes
-
-
-@dataclass(frozen=True, kw_only=True)
-class Channel:
-    """An MCAP channel record."""
-
-    id: int
-    topic: str
-    schema_id: int
-    message_encoding: str
-    metadata: dict[str, str]
-
-
 class Message(NamedTuple):
     """One message with its channel (and the channel's schema).
 
-    A named tuple rather than a frozen dataclass: one is built per message, and its
-    construction cost is what bounds the reader's message rate.
+    A named tuple rather than a dataclass: one is built per message, and its construction
+    cost is what bounds the reader's message rate.
     """
 
     channel: Channel
@@ -117,60 +106,30 @@ class Message(NamedTuple):
     data: bytes
 
 
-@dataclass
-class _Body:
-    """Cursor over one record body; every read is bounds-checked."""
+class _Exact(ReadDataStream):
+    """``mcap``'s record stream over one record body; a field past its end is an error."""
 
-    buf: memoryview
-    what: str
-    offset: int
-    pos: int = 0
-
-    def _need(self, n: int) -> int:
-        if n < 0 or self.pos + n > len(self.buf):
-            raise McapError(
-                f"corrupt {self.what} record at byte {self.offset}: field runs past its end"
-            )
-        p = self.pos
-        self.pos += n
-        return p
-
-    def u16(self) -> int:
-        return int(_U16.unpack_from(self.buf, self._need(2))[0])
-
-    def u32(self) -> int:
-        return int(_U32.unpack_from(self.buf, self._need(4))[0])
-
-    def u64(self) -> int:
-        return int(_U64.unpack_from(self.buf, self._need(8))[0])
-
-    def raw(self, n: int) -> bytes:
-        p = self._need(n)
-        return bytes(self.buf[p : p + n])
-
-    def string(self) -> str:
-        data = self.raw(self.u32())
-        try:
-            return data.decode("utf-8")
-        except UnicodeDecodeError:
-            raise McapError(
-                f"corrupt {self.what} record at byte {self.offset}: string is not UTF-8"
-            ) from None
-
-    def str_map(self) -> dict[str, str]:
-        n = self.u32()
-        end = self._need(n) + n
-        self.pos -= n
-        out: dict[str, str] = {}
-        while self.pos < end:
-            k = self.string()
-            out[k] = self.string()
-        if self.pos != end:
-            raise McapError(f"corrupt {self.what} record at byte {self.offset}: bad map length")
-        return out
+    def read(self, length: int) -> bytes:
+        data = super().read(length)
+        if len(data) != length:
+            raise EndOfFile()
+        return data
 
 
-def _decompress(compression: str, data: bytes, size: int, offset: int) -> bytes:
+def _parse(kind: Callable[[ReadDataStream], _R], body: bytes, what: str) -> _R:
+    """Parse one record body with ``mcap``'s reader of its kind; one-line errors.
+
+    ``what`` is the start of the message: ``"PATH: corrupt schema record at byte N"``.
+    """
+    try:
+        return kind(_Exact(io.BytesIO(body)))
+    except (EndOfFile, struct.error):
+        raise McapError(f"{what}: field runs past its end") from None
+    except UnicodeDecodeError:
+        raise McapError(f"{what}: string is not UTF-8") from None
+
+
+def _decompress(compression: str, data: bytes, size: int, path: Path, offset: int) -> bytes:
     if compression == "":
         out = data
     elif compression == "zstd":
@@ -179,17 +138,19 @@ def _decompress(compression: str, data: bytes, size: int, offset: int) -> bytes:
             # Read at most one byte more than declared: a bomb is detected, never inflated.
             out = reader.read(size + 1)
         except zstandard.ZstdError as exc:
-            raise McapError(f"corrupt zstd chunk at byte {offset}: {exc}") from None
+            raise McapError(f"{path}: corrupt zstd chunk at byte {offset}: {exc}") from None
     elif compression == "lz4":
         try:
             out = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size + 1)
         except RuntimeError as exc:
-            raise McapError(f"corrupt lz4 chunk at byte {offset}: {exc}") from None
+            raise McapError(f"{path}: corrupt lz4 chunk at byte {offset}: {exc}") from None
     else:
-        raise McapError(f"chunk at byte {offset} uses unsupported compression {compression!r}")
+        raise McapError(
+            f"{path}: chunk at byte {offset} uses unsupported compression {compression!r}"
+        )
     if len(out) != size:
         raise McapError(
-            f"corrupt chunk at byte {offset}: {len(out)} bytes after decompression, "
+            f"{path}: corrupt chunk at byte {offset}: {len(out)} bytes after decompression, "
             f"header says {size}"
         )
     return out
@@ -226,7 +187,7 @@ class McapStream:
     Attributes
     ----------
     schemas, channels
-        Every schema/channel record seen so far, by id.
+        Every schema/channel record seen so far, by id (``mcap.records`` types).
     metadata
         Metadata records seen so far, by name.
     complete
@@ -260,21 +221,19 @@ class McapStream:
         self.skipped_chunks: list[str] = []
         self.chunk_count = 0
         self._f, self.size = _open(self.path)
-        self._crc = 0
         try:
             magic = self._f.read(8)
-            if len(magic) < 8 or magic != MAGIC:
+            if magic != MAGIC:
                 raise McapError(f"{self.path}: not an MCAP file (bad magic)")
             self._crc = zlib.crc32(magic)
             if strict:
                 self._check_tail()
             op, body, off = self._next_record()
-            if op != OP_HEADER or body is None:
+            if op != Opcode.HEADER or body is None:
                 raise McapError(f"{self.path}: MCAP file does not start with a header record")
-            b = _Body(body, "header", off)
-            self.profile = b.string()
-            self.library = b.string()
-            self._crc = zlib.crc32(self._last_raw[1], zlib.crc32(self._last_raw[0], self._crc))
+            header = _parse(Header.read, body, self._at("header", off))
+            self.profile, self.library = header.profile, header.library
+            self._crc = self._record_crc(self._crc)
             if profile is not None and self.profile != profile:
                 raise McapError(
                     f"{self.path}: MCAP profile is {self.profile!r}, not {profile!r} "
@@ -287,55 +246,74 @@ class McapStream:
             self._f.close()
             raise
 
+    def _at(self, what: str, off: int) -> str:
+        return f"{self.path}: corrupt {what} record at byte {off}"
+
     def _preload_definitions(self) -> None:
         """Schemas and channels from an intact summary section, before the data section.
 
         A recording states them once, in its first chunk; when that chunk is damaged, every
         later message was on an "unknown channel" and recovery kept nothing. The summary
         section repeats them. It is used only when its CRC (over the section and the
-        footer's fields before it) checks, its footer well formed; bounded reads, every
-        length checked. Otherwise the data section's own records define them alone.
+        footer's fields before it) checks and its footer is well formed; otherwise the
+        data section's own records define them alone.
         """
         here = self._f.tell()
         try:
-            if self.size < 8 + 9 + 20 + 8:
-                return
-            self._f.seek(self.size - 8 - 29)
-            footer = self._f.read(29 + 8)
-            op, length = _REC.unpack_from(footer, 0)
-            if footer[-8:] != MAGIC or op != OP_FOOTER or length != 20:
-                return
-            start = int(_U64.unpack_from(footer, 9)[0])
-            want = int(struct.unpack_from("<I", footer, 25)[0])
-            end = self.size - 37
-            if not want or not 8 <= start < end:
+            footer = self._footer()
+            if footer is None or not footer.summary_crc:
                 return  # no summary, or no CRC to trust it by
-            self._f.seek(start)
-            crc, pos = 0, start
-            records: list[tuple[int, bytes, int]] = []
-            while pos < end:
-                head = self._f.read(9)
-                if len(head) < 9:
-                    return
-                op, length = _REC.unpack(head)
-                if length > end - pos - 9 or length > self.limits.max_record_bytes:
-                    return
-                body = self._f.read(length)
-                crc = zlib.crc32(body, zlib.crc32(head, crc))
-                if op in (OP_SCHEMA, OP_CHANNEL):
-                    records.append((op, body, pos))
-                pos += 9 + length
-            if zlib.crc32(footer[:25], crc) != want:
+            records = self._summary_records(footer.summary_start)
+            if records is None or zlib.crc32(self._footer_fields, records[1]) != (
+                footer.summary_crc
+            ):
                 return
             try:
-                for op, body, at in records:
-                    (self._schema if op == OP_SCHEMA else self._channel)(memoryview(body), at)
+                for op, body, at in records[0]:
+                    if op == Opcode.SCHEMA:
+                        self._schema(body, at)
+                    elif op == Opcode.CHANNEL:
+                        self._channel(body, at)
             except McapError:
                 # (nothing was defined before: the data section's records decide alone)
                 self.schemas.clear()
                 self.channels.clear()
         finally:
             self._f.seek(here)
+
+    def _footer(self) -> Footer | None:
+        """The footer at the end of the file, if well formed, with a plausible summary start."""
+        if self.size < 8 + 9 + _FOOTER_RECORD + 8:
+            return None
+        self._f.seek(self.size - 8 - _FOOTER_RECORD)
+        tail = self._f.read(_FOOTER_RECORD + 8)
+        op, length = _REC.unpack_from(tail, 0)
+        if tail[-8:] != MAGIC or op != Opcode.FOOTER or length != 20:
+            return None
+        self._footer_fields = tail[:25]  # what the summary CRC covers of the footer
+        footer = _parse(Footer.read, tail[9:29], f"{self.path}: corrupt footer")
+        if not 8 <= footer.summary_start < self.size - 8 - _FOOTER_RECORD:
+            return None
+        return footer
+
+    def _summary_records(self, start: int) -> tuple[list[tuple[int, bytes, int]], int] | None:
+        """``([(opcode, body, offset)], crc)`` of the summary section, or None if damaged."""
+        end = self.size - 8 - _FOOTER_RECORD
+        self._f.seek(start)
+        crc, pos = 0, start
+        records: list[tuple[int, bytes, int]] = []
+        while pos < end:
+            head = self._f.read(9)
+            if len(head) < 9:
+                return None
+            op, length = _REC.unpack(head)
+            if length > end - pos - 9 or length > self.limits.max_record_bytes:
+                return None
+            body = self._f.read(length)
+            crc = zlib.crc32(body, zlib.crc32(head, crc))
+            records.append((op, body, pos))
+            pos += 9 + length
+        return records, crc
 
     # -- plumbing ----------------------------------------------------------------------
     def _check_tail(self) -> None:
@@ -360,8 +338,16 @@ class McapStream:
             raise exc
         self.end_reason = str(exc)
 
-    def _next_record(self) -> tuple[int, memoryview | None, int]:
-        """Read one top-level record → (opcode, body, offset); body None at a clean EOF."""
+    def _record_crc(self, crc: int) -> int:
+        head, body = self._last_raw
+        return zlib.crc32(body, zlib.crc32(head, crc))
+
+    def _next_record(self) -> tuple[int, bytes | None, int]:
+        """Read one top-level record → (opcode, body, offset); body None at a clean EOF.
+
+        The record size cap: the length is checked against the bytes left and the limit
+        before anything is read.
+        """
         off = self._f.tell()
         head = self._f.read(9)
         if len(head) == 0:
@@ -381,7 +367,7 @@ class McapStream:
                 f"{left} left (interrupted recording? try `vibrogyro mcap recover`)"
             )
         if length > self.limits.max_record_bytes:
-            raise McapError(
+            raise LimitError(
                 f"{self.path}: record at byte {off} of {length} bytes exceeds the "
                 f"{self.limits.max_record_bytes}-byte limit"
             )
@@ -389,34 +375,29 @@ class McapStream:
         if len(body) != length:
             raise TruncatedError(f"{self.path}: truncated inside the record at byte {off}")
         self._last_raw = (head, body)
-        return op, memoryview(body), off
+        return op, body, off
 
     # -- record parsers ----------------------------------------------------------------
-    def _schema(self, body: memoryview, off: int) -> None:
-        b = _Body(body, "schema", off)
-        sid = b.u16()
-        name, enc = b.string(), b.string()
-        data = b.raw(b.u32())
-        if sid == 0:
-            raise McapError(f"{self.path}: corrupt schema record at byte {off}: id 0")
-        self.schemas[sid] = Schema(id=sid, name=name, encoding=enc, data=data)
+    def _schema(self, body: bytes | memoryview, off: int) -> None:
+        s = _parse(Schema.read, bytes(body), self._at("schema", off))
+        if s.id == 0:
+            raise McapError(f"{self._at('schema', off)}: id 0")
+        self.schemas[s.id] = s
 
-    def _channel(self, body: memoryview, off: int) -> None:
-        b = _Body(body, "channel", off)
-        cid, sid = b.u16(), b.u16()
-        topic, enc = b.string(), b.string()
-        meta = b.str_map()
-        if sid != 0 and sid not in self.schemas:
+    def _channel(self, body: bytes | memoryview, off: int) -> None:
+        ch = _parse(Channel.read, bytes(body), self._at("channel", off))
+        if ch.schema_id != 0 and ch.schema_id not in self.schemas:
             raise McapError(
-                f"{self.path}: channel {topic!r} at byte {off} refers to unknown schema {sid}"
+                f"{self.path}: channel {ch.topic!r} at byte {off} refers to unknown schema "
+                f"{ch.schema_id}"
             )
-        self.channels[cid] = Channel(
-            id=cid, topic=topic, schema_id=sid, message_encoding=enc, metadata=meta
-        )
+        self.channels[ch.id] = ch
 
-    def _message(self, body: memoryview, off: int, wanted: Callable[[int], bool]) -> Message | None:
+    def _message(
+        self, body: bytes | memoryview, off: int, wanted: Callable[[int], bool]
+    ) -> Message | None:
         if len(body) < _MSG.size:
-            raise McapError(f"{self.path}: corrupt message record at byte {off}: too short")
+            raise McapError(f"{self._at('message', off)}: too short")
         cid, seq, log_time, pub_time = _MSG.unpack_from(body, 0)
         ch = self.channels.get(cid)
         if ch is None:
@@ -424,27 +405,20 @@ class McapStream:
         if not wanted(cid):
             return None
         return Message(
-            channel=ch,
-            schema=self.schemas.get(ch.schema_id),
-            log_time=log_time,
-            publish_time=pub_time,
-            sequence=seq,
-            data=bytes(body[_MSG.size :]),
+            ch, self.schemas.get(ch.schema_id), log_time, pub_time, seq, bytes(body[_MSG.size :])
         )
 
-    def _chunk(self, body: memoryview, off: int, wanted: Callable[[int], bool]) -> list[Message]:
-        b = _Body(body, "chunk", off)
-        _start, _end, size, crc = _CHUNK.unpack_from(body, b._need(_CHUNK.size))
-        compression = b.string()
-        n = b.u64()
-        data = b.raw(n)
+    def _chunk(self, body: bytes, off: int, wanted: Callable[[int], bool]) -> list[Message]:
+        chunk = _parse(Chunk.read, body, self._at("chunk", off))
+        size = chunk.uncompressed_size
         if size > self.limits.max_chunk_bytes:
-            raise McapError(
-                f"{self.path}: chunk at byte {off} declares {size} uncompressed bytes, over "
-                f"the {self.limits.max_chunk_bytes}-byte limit"
+            raise LimitError(
+                f"{self.path}: chunk at byte {off} declares {size} uncompressed bytes, over the "
+                f"{self.limits.max_chunk_bytes}-byte limit"
             )
-        plain = _decompress(compression, data, size, off)
-        del data
+        plain = _decompress(chunk.compression, chunk.data, size, self.path, off)
+        crc = chunk.uncompressed_crc
+        del chunk
         if crc and zlib.crc32(plain) != crc:
             raise McapError(f"{self.path}: corrupt chunk at byte {off}: CRC mismatch")
         view = memoryview(plain)
@@ -457,13 +431,13 @@ class McapStream:
             if length > len(view) - pos - 9:
                 raise McapError(f"{self.path}: corrupt chunk at byte {off}: record overruns it")
             rec = view[pos + 9 : pos + 9 + length]
-            if op == OP_MESSAGE:
+            if op == Opcode.MESSAGE:
                 m = self._message(rec, off, wanted)
                 if m is not None:
                     out.append(m)
-            elif op == OP_SCHEMA:
+            elif op == Opcode.SCHEMA:
                 self._schema(rec, off)
-            elif op == OP_CHANNEL:
+            elif op == Opcode.CHANNEL:
                 self._channel(rec, off)
             pos += 9 + length
         self.chunk_count += 1
@@ -477,20 +451,40 @@ class McapStream:
             op, body, off = self._next_record()
             if body is None:
                 raise TruncatedError(f"{self.path}: ends at byte {off} without a footer record")
-            if op == OP_FOOTER:
-                if len(body) != _FOOTER.size:
+            if op == Opcode.FOOTER:
+                if len(body) != 20:
                     raise McapError(f"{self.path}: corrupt footer at byte {off}")
-                start, _offsets, want = _FOOTER.unpack(body)
-                crc = zlib.crc32(bytes(body[:16]), zlib.crc32(self._last_raw[0], crc))
+                footer = _parse(Footer.read, body, f"{self.path}: corrupt footer at byte {off}")
+                crc = zlib.crc32(body[:16], zlib.crc32(self._last_raw[0], crc))
+                start = footer.summary_start
                 if start not in (0, summary_start) and start != off:
                     raise McapError(f"{self.path}: footer points to a summary at byte {start}")
-                if want and start == summary_start and crc != want:
+                if footer.summary_crc and start == summary_start and crc != footer.summary_crc:
                     raise McapError(f"{self.path}: corrupt summary section (CRC mismatch)")
                 break
-            crc = zlib.crc32(self._last_raw[1], zlib.crc32(self._last_raw[0], crc))
+            crc = self._record_crc(crc)
         if self._f.read(8) != MAGIC or self._f.read(1):
             raise McapError(f"{self.path}: bad MCAP end magic after the footer")
         self.complete = True
+
+    def _data_end(self, body: bytes, off: int) -> None:
+        want = _parse(DataEnd.read, body, self._at("data end", off)).data_section_crc
+        if want and want != self._crc:
+            raise McapError(f"{self.path}: corrupt data section (CRC mismatch)")
+        self.good_offset = self._f.tell()
+        self._summary()
+
+    def _other(self, op: int, body: bytes, off: int) -> None:
+        """Schema, channel and metadata records; header and footer out of place."""
+        if op == Opcode.SCHEMA:
+            self._schema(body, off)
+        elif op == Opcode.CHANNEL:
+            self._channel(body, off)
+        elif op == Opcode.METADATA:
+            md = _parse(Metadata.read, body, self._at("metadata", off))
+            self.metadata[md.name] = md.metadata
+        elif op in (Opcode.HEADER, Opcode.FOOTER):
+            raise McapError(f"{self.path}: unexpected record {op:#04x} at byte {off}")
 
     # -- public ------------------------------------------------------------------------
     def messages(
@@ -508,8 +502,7 @@ class McapStream:
         elif callable(topics):
             keep = topics
         else:
-            names = set(topics)
-            keep = names.__contains__
+            keep = set(topics).__contains__
         wanted_ids: dict[int, bool] = {}
 
         def wanted(cid: int) -> bool:
@@ -522,35 +515,19 @@ class McapStream:
             while True:
                 try:
                     op, body, off = self._next_record()
-                except McapError as exc:
-                    self._fail(exc)
-                    return
-                if body is None:
-                    self._fail(
-                        TruncatedError(
+                    if body is None:
+                        raise TruncatedError(
                             f"{self.path}: ends at byte {off} without data-end/footer "
                             "(interrupted recording? try `vibrogyro mcap recover`)"
                         )
-                    )
-                    return
-                head, raw = self._last_raw
-                if op == OP_DATA_END:
-                    b = _Body(body, "data end", off)
-                    want = b.u32()
-                    if want and want != self._crc:
-                        self._fail(McapError(f"{self.path}: corrupt data section (CRC mismatch)"))
+                    if op == Opcode.DATA_END:
+                        self._data_end(body, off)
                         return
-                    self.good_offset = self._f.tell()
-                    try:
-                        self._summary()
-                    except McapError as exc:
-                        self._fail(exc)
-                    return
-                try:
-                    if op == OP_MESSAGE:
+                    msgs: list[Message] = []
+                    if op == Opcode.MESSAGE:
                         m = self._message(body, off, wanted)
                         msgs = [] if m is None else [m]
-                    elif op == OP_CHUNK:
+                    elif op == Opcode.CHUNK:
                         try:
                             msgs = self._chunk(body, off, wanted)
                         except McapError as exc:
@@ -559,25 +536,12 @@ class McapStream:
                             # The record's length framed it, so the next record is where
                             # it says: one damaged chunk need not lose the ones after it.
                             self.skipped_chunks.append(str(exc))
-                            msgs = []
                     else:
-                        msgs = []
-                        if op == OP_SCHEMA:
-                            self._schema(body, off)
-                        elif op == OP_CHANNEL:
-                            self._channel(body, off)
-                        elif op == OP_METADATA:
-                            b = _Body(body, "metadata", off)
-                            name = b.string()
-                            self.metadata[name] = b.str_map()
-                        elif op in (OP_HEADER, OP_FOOTER):
-                            raise McapError(
-                                f"{self.path}: unexpected record {op:#04x} at byte {off}"
-                            )
+                        self._other(op, body, off)
                 except McapError as exc:
                     self._fail(exc)
                     return
-                self._crc = zlib.crc32(raw, zlib.crc32(head, self._crc))
+                self._crc = self._record_crc(self._crc)
                 self.good_offset = self._f.tell()
                 yield from msgs
         finally:
@@ -656,47 +620,42 @@ def scan(path: str | os.PathLike[str], *, strict: bool = True) -> ScanResult:
         )
 
 
-_OP_STATISTICS = 0x0B
-_STATS = struct.Struct("<QHIIIIQQ")
-
-
-def read_statistics(path: str | os.PathLike[str]) -> tuple[int, int, int] | None:  # noqa: PLR0911
-    """``(message_start_time, message_end_time, message_count)`` from the summary, or None.
-
-    Reads only the footer and the summary section, every length checked; any problem (no
-    summary, no statistics record, damage) gives ``None`` — the caller streams anyway.
-    """
+def _summary_section(path: str | os.PathLike[str], limit: int) -> io.BytesIO | None:
+    """The summary section, footer and end magic of a file, or None if there is none."""
     try:
         f, size = _open(path)
     except McapError:
         return None
     with f:
-        if size < 8 + 9 + 20 + 8:
+        if size < 8 + 9 + _FOOTER_RECORD + 8:
             return None
-        f.seek(size - 8 - 29)
-        tail = f.read(29 + 8)
-        if tail[-8:] != MAGIC or tail[0] != OP_FOOTER:
+        f.seek(size - 8 - _FOOTER_RECORD)
+        tail = f.read(_FOOTER_RECORD + 8)
+        if tail[-8:] != MAGIC or tail[0] != Opcode.FOOTER:
             return None
-        start = int(_U64.unpack_from(tail, 9)[0])
-        if not 8 <= start < size - 37:
+        start = int(struct.unpack_from("<Q", tail, 9)[0])
+        if not 8 <= start < size - 8 - _FOOTER_RECORD or size - start > limit:
             return None
         f.seek(start)
-        pos = start
-        while pos < size - 37:
-            head = f.read(9)
-            if len(head) < 9:
-                return None
-            op, length = _REC.unpack(head)
-            if length > size - pos - 9:
-                return None
-            if op == _OP_STATISTICS:
-                if length < _STATS.size:
-                    return None
-                body = f.read(_STATS.size)
-                count, _s, _c, _a, _m, _ch, t0, t1 = _STATS.unpack(body)
-                return int(t0), int(t1), int(count)
-            if op == OP_FOOTER:
-                return None
-            f.seek(length, 1)
-            pos += 9 + length
+        return io.BytesIO(f.read(size - start))
+
+
+def read_statistics(path: str | os.PathLike[str]) -> tuple[int, int, int] | None:
+    """``(message_start_time, message_end_time, message_count)`` from the summary, or None.
+
+    Reads only the footer and the summary section (at most ``Limits().max_record_bytes``
+    of it, from memory, by ``mcap``'s :class:`~mcap.stream_reader.StreamReader`); any
+    problem (no summary, no statistics record, damage) gives ``None``: the caller streams
+    anyway.
+    """
+    limit = Limits().max_record_bytes
+    section = _summary_section(path, limit)
+    if section is None:
+        return None
+    try:
+        for rec in StreamReader(section, skip_magic=True, record_size_limit=limit).records:
+            if isinstance(rec, Statistics):
+                return rec.message_start_time, rec.message_end_time, rec.message_count
+    except Exception:  # damage of any kind: the caller streams instead
+        return None
     return None

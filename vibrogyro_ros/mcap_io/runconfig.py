@@ -153,10 +153,10 @@ def read_config(
 ) -> dict[str, Any]:
     """The run configuration of the ``vibrogyro`` metadata record (``{}`` if absent).
 
-    Raises :class:`~vibrogyro_ros.mcap_io.reader.McapError` naming ``source`` when the record
+    Raises :class:`~vibrogyro_ros.mcap_io.errors.McapError` naming ``source`` when the record
     holds invalid JSON.
     """
-    from vibrogyro_ros.mcap_io.reader import McapError
+    from vibrogyro_ros.mcap_io.errors import McapError
     from vibrogyro_ros.mcap_io.writer import CONFIG_METADATA_NAME
 
     rec = metadata.get(CONFIG_METADATA_NAME, {})

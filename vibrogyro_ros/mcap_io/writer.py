@@ -34,7 +34,7 @@ from mcap.writer import CompressionType, Writer
 
 from vibrogyro_ros.contract import QosSpec
 from vibrogyro_ros.mcap_io import cdr
-from vibrogyro_ros.mcap_io.reader import McapError
+from vibrogyro_ros.mcap_io.errors import McapError
 from vibrogyro_ros.mcap_io.schema import (
     normalize_type,
     offered_qos_yaml,
