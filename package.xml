@@ -26,14 +26,15 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
+  <!-- the offline tools decode messages with rosbags (vibrogyro_ros/mcap_io/cdr.py) -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>
-  <!-- the MCAP tests' independent readers; these two and python3-mcap-pip are defined in
-       rosdep/vibrogyro.yaml (rosdistro has no key for them) -->
+  <!-- the MCAP tests' independent reader; it, python3-rosbags-pip and python3-mcap-pip are
+       defined in rosdep/vibrogyro.yaml (rosdistro has no key for them) -->
   <test_depend>python3-mcap-ros2-support-pip</test_depend>
-  <test_depend>python3-rosbags-pip</test_depend>
   <!-- test/test_rosdep.py resolves the keys above with rosdep itself -->
   <test_depend>python3-rosdep</test_depend>
 

@@ -28,7 +28,14 @@ setup(
         (f"share/{PACKAGE}/config/presets", glob("vibrogyro_ros/config/presets/*.yaml")),
     ],
     python_requires=">=3.10",
-    install_requires=["setuptools", "numpy>=1.24", "scipy>=1.10", "mcap>=1.1", "PyYAML>=6"],
+    install_requires=[
+        "setuptools",
+        "numpy>=1.24",
+        "scipy>=1.10",
+        "mcap>=1.1",
+        "rosbags>=0.11",
+        "PyYAML>=6",
+    ],
     extras_require={
         "ros": [
             "ros-kilted-rclpy[fastrtps]",

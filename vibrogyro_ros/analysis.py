@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vibrogyro_ros import batch_codec
 from vibrogyro_ros.core import limits as lim
 from vibrogyro_ros.core.allan import AllanResult, NoiseTerms, noise_terms, overlapping_adev
 from vibrogyro_ros.core.pipeline import sim_config_from_parameters
@@ -415,7 +416,7 @@ def analyze_file(
                 series.raw_states.append(m.data)
                 counts["mass_state"] += 1
             elif not has_state:
-                rows = _decode(m, cdr.decode_mass_state_batch)
+                rows = _decode(m, batch_codec.decode)
                 series.trajectory.extend(zip(rows[:, 1].tolist(), rows[:, 2].tolist(), strict=True))
             if progress is not None and stream.position >= next_tick:
                 next_tick = stream.position + every

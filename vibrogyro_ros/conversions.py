@@ -10,7 +10,8 @@ Layouts (see the README, "ROS 2 interface"):
   ``dim[1] = ("t,x,y,vx,vy,fx,fy", 7, 7)``, data row-major ``N × 7``. Chosen over a custom or
   per-sample type because it is a standard message that carries a whole integration block in
   one contiguous buffer (one DDS sample, one memcpy each side), so nothing is lost or aliased
-  at full rate; the label names the columns so that recordings are self-describing.
+  at full rate; the label names the columns so that recordings are self-describing. Its
+  serialized form (encode/decode without a message object) is :mod:`vibrogyro_ros.batch_codec`.
 * stamps — simulation time in seconds ↔ ``builtin_interfaces/Time`` rounded to the nanosecond.
 
 Message modules are imported (they are plain rosidl Python classes), rclpy is not.
@@ -20,7 +21,6 @@ from __future__ import annotations
 
 import array
 import math
-import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,11 +32,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from vibrogyro_ros import batch_codec
 from vibrogyro_ros.contract import BATCH_FIELDS, BATCH_LABEL, BATCH_ROWS_LABEL
 
 FloatArray = NDArray[np.float64]
 
-#: Column labels of a full-rate batch (also the ``dim[1]`` label, comma-joined).
 #: Joint names of ``mass_state``.
 JOINT_NAMES = ("x", "y")
 #: Variance reported for the axes a single-axis gyroscope does not measure (x, y rotation
@@ -91,14 +91,15 @@ def rate_from_msg(msg: Vector3Stamped) -> tuple[float, float, float, float]:
 
 
 # --------------------------------------------------------------------------- batches
+# The serialized batch (encode/decode) is vibrogyro_ros.batch_codec, re-exported here.
+batch_cdr = batch_codec.encode
+batch_rows_cdr = batch_codec.decode
+
+
 def batch_msg(t: ArrayLike, state: ArrayLike, force: ArrayLike | None = None) -> Float64MultiArray:
     """Full-rate batch of ``N`` samples: times ``(N,)``, states ``(N, 4)``, forces ``(N, 2)``."""
-    tt = np.asarray(t, dtype=np.float64).reshape(-1)
-    n = tt.size
-    rows = np.empty((n, len(BATCH_FIELDS)), dtype=np.float64)
-    rows[:, 0] = tt
-    rows[:, 1:5] = np.asarray(state, dtype=np.float64).reshape(n, 4)
-    rows[:, 5:7] = 0.0 if force is None else np.asarray(force, dtype=np.float64).reshape(n, 2)
+    rows = batch_codec.rows_of(t, state, force)
+    n = rows.shape[0]
     msg = Float64MultiArray()
     f = len(BATCH_FIELDS)
     msg.layout.dim = [
@@ -108,45 +109,6 @@ def batch_msg(t: ArrayLike, state: ArrayLike, force: ArrayLike | None = None) ->
     # array.array from raw bytes is a memcpy; assigning the ndarray would copy element-wise
     msg.data = array.array("d", rows.tobytes())
     return msg
-
-
-def batch_cdr(t: ArrayLike, state: ArrayLike, force: ArrayLike | None = None) -> bytes:
-    """The serialized (CDR, little endian) ``mass_state_batch`` of :func:`batch_msg`.
-
-    Byte-identical to ``rclpy.serialization.serialize_message(batch_msg(...))`` (a test
-    checks it) and about ten times faster for large batches: the generated message class
-    validates every element of a float64 sequence in Python on assignment, and rclpy then
-    copies it again. ``Publisher.publish`` accepts these bytes as they are.
-    """
-    tt = np.asarray(t, dtype=np.float64).reshape(-1)
-    n = tt.size
-    f = len(BATCH_FIELDS)
-    rows = np.empty((n, f), dtype="<f8")
-    rows[:, 0] = tt
-    rows[:, 1:5] = np.asarray(state, dtype=np.float64).reshape(n, 4)
-    rows[:, 5:7] = 0.0 if force is None else np.asarray(force, dtype=np.float64).reshape(n, 2)
-    head = bytearray(b"\x00\x01\x00\x00")  # CDR little-endian encapsulation
-
-    def u32(v: int) -> None:
-        while (len(head) - 4) % 4:
-            head.append(0)
-        head.extend(struct.pack("<I", v))
-
-    def label(text: str) -> None:
-        raw = text.encode() + b"\x00"
-        u32(len(raw))
-        head.extend(raw)
-
-    u32(2)  # layout.dim: two MultiArrayDimension
-    for name, size, stride in ((BATCH_ROWS_LABEL, n, n * f), (BATCH_LABEL, f, f)):
-        label(name)
-        u32(size)
-        u32(stride)
-    u32(0)  # layout.data_offset
-    u32(n * f)  # data: sequence<float64> length, then 8-byte aligned doubles
-    while (len(head) - 4) % 8:
-        head.append(0)
-    return bytes(head) + rows.tobytes()
 
 
 def batch_rows(msg: Float64MultiArray) -> FloatArray:
@@ -166,51 +128,6 @@ def batch_rows(msg: Float64MultiArray) -> FloatArray:
     if data.size != n * f or int(msg.layout.data_offset) != 0:
         raise ValueError(f"layout: {n} samples × {f} fields but {data.size} values")
     return data.reshape(n, f)
-
-
-def batch_rows_cdr(raw: bytes | memoryview) -> FloatArray:
-    """Decode a serialized ``mass_state_batch`` (CDR, little endian) straight to its rows.
-
-    The inverse of :func:`batch_cdr` for any serializer's output (padding is skipped, not
-    read): a read-only ``N × 7`` view on ``raw``, no Python message built in between.
-
-    Raises
-    ------
-    ValueError
-        Truncated data, big-endian encapsulation or not the ``mass_state_batch`` layout.
-    """
-    buf = memoryview(raw).cast("B")
-    if len(buf) < 8 or bytes(buf[:2]) != b"\x00\x01":
-        raise ValueError("layout: not a little-endian CDR Float64MultiArray")
-    pos = 4
-
-    def u32() -> int:
-        nonlocal pos
-        pos += (-(pos - 4)) % 4
-        if pos + 4 > len(buf):
-            raise ValueError("layout: truncated batch")
-        (v,) = struct.unpack_from("<I", buf, pos)
-        pos += 4
-        return int(v)
-
-    dims = []
-    for _ in range(u32()):
-        n_label = u32()
-        if n_label < 1 or pos + n_label > len(buf):
-            raise ValueError("layout: truncated batch")
-        label = bytes(buf[pos : pos + n_label - 1]).decode(errors="replace")
-        pos += n_label
-        dims.append((label, u32(), u32()))
-    offset = u32()
-    count = u32()
-    pos += (-(pos - 4)) % 8
-    f = len(BATCH_FIELDS)
-    if len(dims) != 2 or dims[1][0] != BATCH_LABEL or dims[1][1] != f or offset != 0:
-        raise ValueError(f"layout: expected dims (samples, {BATCH_LABEL!r}) in a batch")
-    n = dims[0][1]
-    if count != n * f or pos + 8 * count > len(buf):
-        raise ValueError(f"layout: {n} samples × {f} fields but {count} values")
-    return np.frombuffer(buf, dtype="<f8", count=count, offset=pos).reshape(n, f)
 
 
 def joint_state_msg(

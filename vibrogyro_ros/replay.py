@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
+from vibrogyro_ros import batch_codec
 from vibrogyro_ros.contract import ESTIMATOR_NODE, ESTIMATOR_OUTPUTS
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message
@@ -105,7 +106,6 @@ def replay(
     """
     from rclpy.serialization import serialize_message
 
-    from vibrogyro_ros.conversions import batch_rows_cdr
     from vibrogyro_ros.core.pipeline import EstimatorCore
     from vibrogyro_ros.nodes.estimator_node import build_config
 
@@ -145,8 +145,8 @@ def replay(
                     counts["batches"] += 1
                     try:
                         # the live node's own decoding of the raw batch bytes
-                        step = core.feed(batch_rows_cdr(m.data))
-                    except (ValueError, cdr.CdrError) as exc:
+                        step = core.feed(batch_codec.decode(m.data))
+                    except ValueError as exc:  # (CdrError is one)
                         counts["rejected"] += 1  # the live node drops it with a warning too
                         if first_rejection is None:
                             first_rejection = str(exc)

@@ -34,6 +34,7 @@ import numpy as np
 import pytest
 import yaml
 
+from vibrogyro_ros import batch_codec
 from vibrogyro_ros.analysis import AnalysisOptions, analyze_file
 from vibrogyro_ros.core.pipeline import NOISE_FIELDS, SimConfig, SimCore, sim_config_from_parameters
 from vibrogyro_ros.mcap_io import cdr
@@ -165,7 +166,7 @@ def test_preset_runs_through_the_pipeline(name: str, tmp_path: Path) -> None:
             if topic == "imu":
                 rates.append(cdr.imu_numbers(m.data)[1])
             elif topic == "mass_state_batch":
-                batches.append(cdr.decode_mass_state_batch(m.data))
+                batches.append(batch_codec.decode(m.data))
     rate = np.asarray(rates)
     assert rate.size >= 15 and np.all(np.isfinite(rate))
     # noisy estimates of the preset's constant Ωz (the first outputs hold the start window)

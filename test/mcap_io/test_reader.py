@@ -14,6 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
+from vibrogyro_ros import batch_codec
 from vibrogyro_ros.analysis import analyze_file
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import (
@@ -179,13 +180,20 @@ def test_cdr_decoders_reject_short_and_lying_messages(
         with pytest.raises(cdr.CdrError):
             cdr.decode_imu(imu[:cut])
     batch = bytearray(msgs["/mass_state_batch"])
-    assert cdr.decode_mass_state_batch(bytes(batch)).shape == (4, 7)
+    assert batch_codec.decode(bytes(batch)).shape == (4, 7)
     # a sequence length of 2^32 - 1 must not allocate: it exceeds the message
     lying = bytes(batch[:4]) + struct.pack("<I", 0xFFFFFFFF) + bytes(batch[8:])
     with pytest.raises(cdr.CdrError, match="exceeds"):
-        cdr.decode_mass_state_batch(lying)
+        batch_codec.decode(lying)
     with pytest.raises(cdr.CdrError, match="encapsulation"):
         cdr.decode_imu(b"\x00\x00\x00\x00" + imu[4:])
+    # the analysis' hand-written Imu read agrees with rosbags' and fails like it
+    full = cdr.decode_imu(imu)
+    t, rate, yaw, _, _ = cdr.imu_numbers(imu)
+    assert (t, rate, yaw) == (full.stamp_ns, full.angular_velocity[2], full.yaw)
+    for cut in (0, 3, 10, len(imu) - 1):
+        with pytest.raises(cdr.CdrError):
+            cdr.imu_numbers(imu[:cut])
 
 
 _FUZZ_SOURCE: dict[str, bytes] = {}

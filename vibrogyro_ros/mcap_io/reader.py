@@ -67,6 +67,8 @@ _REC = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")
 _FOOTER_RECORD = 9 + 20
 _R = TypeVar("_R")
+# plain ints: an IntEnum member lookup per record would cost the message loop a tenth
+_MESSAGE, _SCHEMA, _CHANNEL = int(Opcode.MESSAGE), int(Opcode.SCHEMA), int(Opcode.CHANNEL)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -431,13 +433,13 @@ class McapStream:
             if length > len(view) - pos - 9:
                 raise McapError(f"{self.path}: corrupt chunk at byte {off}: record overruns it")
             rec = view[pos + 9 : pos + 9 + length]
-            if op == Opcode.MESSAGE:
+            if op == _MESSAGE:
                 m = self._message(rec, off, wanted)
                 if m is not None:
                     out.append(m)
-            elif op == Opcode.SCHEMA:
+            elif op == _SCHEMA:
                 self._schema(rec, off)
-            elif op == Opcode.CHANNEL:
+            elif op == _CHANNEL:
                 self._channel(rec, off)
             pos += 9 + length
         self.chunk_count += 1

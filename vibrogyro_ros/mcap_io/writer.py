@@ -32,6 +32,7 @@ from typing import IO, Any
 
 from mcap.writer import CompressionType, Writer
 
+from vibrogyro_ros import batch_codec
 from vibrogyro_ros.contract import QosSpec
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.errors import McapError
@@ -142,7 +143,7 @@ def log_time_ns(type_name: str, raw: bytes | memoryview) -> int | None:
     t = normalize_type(type_name)
     try:
         if t == "std_msgs/msg/Float64MultiArray":
-            rows = cdr.decode_mass_state_batch(raw)
+            rows = batch_codec.decode(raw)
             if rows.shape[0] == 0:
                 return None
             last = float(rows[-1, 0])
