@@ -254,3 +254,20 @@ def test_data_section_crc_is_checked(tmp_path: Path) -> None:
     good = body + _record(0x0F, struct.pack("<I", zlib.crc32(body)))
     p.write_bytes(good + _record(0x02, b"\0" * 20) + MAGIC)
     assert _all(p) == []
+
+
+def test_summary_section_crc_is_checked(
+    make_recording: Callable[..., Path], tmp_path: Path
+) -> None:
+    path = make_recording()
+    data = bytearray(path.read_bytes())
+    # the summary's last byte (a value inside its last record, just before the footer record)
+    data[len(data) - 8 - 29 - 1] ^= 0xFF
+    p = tmp_path / "scrc.mcap"
+    p.write_bytes(bytes(data))
+    with pytest.raises(McapError, match=r"corrupt summary section \(CRC mismatch\)$"):
+        _all(p)
+    with McapStream(p, strict=False) as s:
+        kept = [m.data for m in s.messages()]
+        assert not s.complete and s.end_reason is not None and "summary" in s.end_reason
+    assert kept == _all(path)

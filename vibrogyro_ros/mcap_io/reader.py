@@ -171,6 +171,28 @@ def _open(path: str | os.PathLike[str]) -> tuple[BinaryIO, int]:
     return f, os.fstat(f.fileno()).st_size
 
 
+def _check_end(f: BinaryIO, size: int, path: Path) -> bytes:
+    """The footer record and end magic that end the file; TruncatedError without the magic."""
+    if size < 8 + 9 + _FOOTER_RECORD + 8:
+        raise TruncatedError(f"{path}: truncated ({size} bytes), no MCAP footer")
+    f.seek(size - 8 - _FOOTER_RECORD)
+    tail = f.read(_FOOTER_RECORD + 8)
+    if tail[-8:] != MAGIC:
+        raise TruncatedError(
+            f"{path}: truncated or interrupted recording (no MCAP footer); "
+            "`vibrogyro mcap recover IN OUT` rewrites the intact part as a complete file"
+        )
+    return tail
+
+
+def _read_footer(f: BinaryIO, size: int, path: Path) -> Footer:
+    """The footer record that ends the file (before the end magic), or a one-line error."""
+    tail = _check_end(f, size, path)
+    if _REC.unpack_from(tail, 0) != (Opcode.FOOTER, 20):
+        raise McapError(f"{path}: no footer record before the end magic")
+    return _parse(Footer.read, tail[9:_FOOTER_RECORD], f"{path}: corrupt footer")
+
+
 class McapStream:
     """Front-to-back reader of one MCAP file.
 
@@ -229,7 +251,8 @@ class McapStream:
                 raise McapError(f"{self.path}: not an MCAP file (bad magic)")
             self._crc = zlib.crc32(magic)
             if strict:
-                self._check_tail()
+                _check_end(self._f, self.size, self.path)
+                self._f.seek(8)
             op, body, off = self._next_record()
             if op != Opcode.HEADER or body is None:
                 raise McapError(f"{self.path}: MCAP file does not start with a header record")
@@ -256,79 +279,50 @@ class McapStream:
 
         A recording states them once, in its first chunk; when that chunk is damaged, every
         later message was on an "unknown channel" and recovery kept nothing. The summary
-        section repeats them. It is used only when its CRC (over the section and the
-        footer's fields before it) checks and its footer is well formed; otherwise the
-        data section's own records define them alone.
+        section repeats them. It is used only when its CRC checks; otherwise the data
+        section's own records define them alone.
         """
         here = self._f.tell()
         try:
-            footer = self._footer()
-            if footer is None or not footer.summary_crc:
-                return  # no summary, or no CRC to trust it by
-            records = self._summary_records(footer.summary_start)
-            if records is None or zlib.crc32(self._footer_fields, records[1]) != (
-                footer.summary_crc
-            ):
-                return
-            try:
-                for op, body, at in records[0]:
+            footer = _read_footer(self._f, self.size, self.path)
+            start = footer.summary_start
+            if footer.summary_crc and 8 <= start < self.size - 8 - _FOOTER_RECORD:
+                for op, body, at in self._summary_records(start, footer):
                     if op == Opcode.SCHEMA:
                         self._schema(body, at)
                     elif op == Opcode.CHANNEL:
                         self._channel(body, at)
-            except McapError:
-                # (nothing was defined before: the data section's records decide alone)
-                self.schemas.clear()
-                self.channels.clear()
+        except McapError:
+            # (nothing was defined before: the data section's records decide alone)
+            self.schemas.clear()
+            self.channels.clear()
         finally:
             self._f.seek(here)
 
-    def _footer(self) -> Footer | None:
-        """The footer at the end of the file, if well formed, with a plausible summary start."""
-        if self.size < 8 + 9 + _FOOTER_RECORD + 8:
-            return None
-        self._f.seek(self.size - 8 - _FOOTER_RECORD)
-        tail = self._f.read(_FOOTER_RECORD + 8)
-        op, length = _REC.unpack_from(tail, 0)
-        if tail[-8:] != MAGIC or op != Opcode.FOOTER or length != 20:
-            return None
-        self._footer_fields = tail[:25]  # what the summary CRC covers of the footer
-        footer = _parse(Footer.read, tail[9:29], f"{self.path}: corrupt footer")
-        if not 8 <= footer.summary_start < self.size - 8 - _FOOTER_RECORD:
-            return None
-        return footer
+    def _summary_records(self, start: int, footer: Footer) -> list[tuple[int, bytes, int]]:
+        """``[(opcode, body, offset)]`` of the records from ``start`` up to the footer.
 
-    def _summary_records(self, start: int) -> tuple[list[tuple[int, bytes, int]], int] | None:
-        """``([(opcode, body, offset)], crc)`` of the summary section, or None if damaged."""
+        Each is framed by :meth:`_next_record` (so checked against the limits) and must end
+        at the footer; the summary CRC is verified when ``start`` is the footer's summary.
+        """
         end = self.size - 8 - _FOOTER_RECORD
         self._f.seek(start)
-        crc, pos = 0, start
+        crc = 0
         records: list[tuple[int, bytes, int]] = []
-        while pos < end:
-            head = self._f.read(9)
-            if len(head) < 9:
-                return None
-            op, length = _REC.unpack(head)
-            if length > end - pos - 9 or length > self.limits.max_record_bytes:
-                return None
-            body = self._f.read(length)
-            crc = zlib.crc32(body, zlib.crc32(head, crc))
-            records.append((op, body, pos))
-            pos += 9 + length
-        return records, crc
-
-    # -- plumbing ----------------------------------------------------------------------
-    def _check_tail(self) -> None:
-        if self.size < 8 + 9 + 8:
-            raise TruncatedError(f"{self.path}: truncated ({self.size} bytes), no MCAP footer")
-        self._f.seek(self.size - 8)
-        tail = self._f.read(8)
-        self._f.seek(8)
-        if tail != MAGIC:
-            raise TruncatedError(
-                f"{self.path}: truncated or interrupted recording (no MCAP footer); "
-                "`vibrogyro mcap recover IN OUT` rewrites the intact part as a complete file"
-            )
+        while self._f.tell() < end:
+            op, body, at = self._next_record()
+            if body is None or self._f.tell() > end:
+                raise McapError(f"{self.path}: corrupt summary: record at byte {at} overruns it")
+            crc = self._record_crc(crc)
+            records.append((op, body, at))
+        # the CRC covers the section and the footer record up to its own CRC field
+        covered = _REC.pack(Opcode.FOOTER, 20) + struct.pack(
+            "<QQ", footer.summary_start, footer.summary_offset_start
+        )
+        crc = zlib.crc32(covered, crc)
+        if start == footer.summary_start and footer.summary_crc and crc != footer.summary_crc:
+            raise McapError(f"{self.path}: corrupt summary section (CRC mismatch)")
+        return records
 
     @property
     def position(self) -> int:
@@ -447,26 +441,13 @@ class McapStream:
 
     def _summary(self) -> None:
         """Read the summary section up to the footer; verify the summary CRC and EOF."""
-        summary_start = self._f.tell()
-        crc = 0
-        while True:
-            op, body, off = self._next_record()
-            if body is None:
-                raise TruncatedError(f"{self.path}: ends at byte {off} without a footer record")
-            if op == Opcode.FOOTER:
-                if len(body) != 20:
-                    raise McapError(f"{self.path}: corrupt footer at byte {off}")
-                footer = _parse(Footer.read, body, f"{self.path}: corrupt footer at byte {off}")
-                crc = zlib.crc32(body[:16], zlib.crc32(self._last_raw[0], crc))
-                start = footer.summary_start
-                if start not in (0, summary_start) and start != off:
-                    raise McapError(f"{self.path}: footer points to a summary at byte {start}")
-                if footer.summary_crc and start == summary_start and crc != footer.summary_crc:
-                    raise McapError(f"{self.path}: corrupt summary section (CRC mismatch)")
-                break
-            crc = self._record_crc(crc)
-        if self._f.read(8) != MAGIC or self._f.read(1):
-            raise McapError(f"{self.path}: bad MCAP end magic after the footer")
+        here = self._f.tell()
+        footer = _read_footer(self._f, self.size, self.path)
+        if footer.summary_start not in (0, here, self.size - 8 - _FOOTER_RECORD):
+            raise McapError(
+                f"{self.path}: footer points to a summary at byte {footer.summary_start}"
+            )
+        self._summary_records(here, footer)
         self.complete = True
 
     def _data_end(self, body: bytes, off: int) -> None:
@@ -626,20 +607,14 @@ def _summary_section(path: str | os.PathLike[str], limit: int) -> io.BytesIO | N
     """The summary section, footer and end magic of a file, or None if there is none."""
     try:
         f, size = _open(path)
+        with f:
+            start = _read_footer(f, size, Path(path)).summary_start
+            if not 8 <= start < size - 8 - _FOOTER_RECORD or size - start > limit:
+                return None
+            f.seek(start)
+            return io.BytesIO(f.read(size - start))
     except McapError:
         return None
-    with f:
-        if size < 8 + 9 + _FOOTER_RECORD + 8:
-            return None
-        f.seek(size - 8 - _FOOTER_RECORD)
-        tail = f.read(_FOOTER_RECORD + 8)
-        if tail[-8:] != MAGIC or tail[0] != Opcode.FOOTER:
-            return None
-        start = int(struct.unpack_from("<Q", tail, 9)[0])
-        if not 8 <= start < size - 8 - _FOOTER_RECORD or size - start > limit:
-            return None
-        f.seek(start)
-        return io.BytesIO(f.read(size - start))
 
 
 def read_statistics(path: str | os.PathLike[str]) -> tuple[int, int, int] | None:
