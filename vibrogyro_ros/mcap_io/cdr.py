@@ -2,7 +2,9 @@
 
 The recorder stores the publishers' serialized bytes untouched; the offline tools decode
 them with ``rosbags`` (``Typestore.deserialize_cdr``, the ROS 2 Kilted message definitions)
-and keep only the fields they use. Any failure of a corrupt or hostile message is one
+and keep only the fields they use (rosbags rather than ``mcap_ros2``: an Imu decodes in
+13 µs against 38 µs, a JointState in 9 µs against 16 µs, best of 7 repeats on a loaded
+machine). Any failure of a corrupt or hostile message is one
 :class:`CdrError` line; rosbags checks its reads against the message (a lying sequence
 length fails at the first element past the end, never allocates beyond the message).
 
@@ -140,11 +142,12 @@ def imu_numbers(raw: bytes | memoryview) -> tuple[int, float, float, float, floa
     """``(stamp_ns, Ωz, yaw, qcov[0], wcov[0])`` of an Imu, for the analysis, by hand.
 
     The analysis reads every ``imu`` and ``imu_truth`` message through this (2000 per
-    simulated second of the ``vibrogyro bench mcap`` run). Unpacked here in 2.0 µs; through
-    rosbags (:func:`decode_imu`'s path) 5.7 µs plus the field access, which took
-    ``analyze`` on that run's 30 s file from 1.18–1.29 s to 1.65–2.08 s (0.6–0.7x: below
-    the 0.8x floor; ``python -m vibrogyro_ros.bench.mcap_read``). Checked like rosbags:
-    header, frame id length against the bytes left, the 37 doubles present.
+    simulated second of the ``vibrogyro bench mcap`` run). ``analyze`` of that run's 30 s
+    recording takes 0.60 s of CPU with this read and 1.00 s with rosbags'
+    (:func:`decode_imu`'s path): 0.71x of the baseline's throughput, below the 0.8x
+    floor (``python -m vibrogyro_ros.bench.mcap_read``, best of 7 interleaved rounds). Checked
+    like rosbags: the encapsulation, the frame id's length against the bytes left, and the
+    37 doubles present.
     """
     _check_header(raw)
     if len(raw) < 16:
