@@ -33,6 +33,7 @@ setup(
         "numpy>=1.24",
         "scipy>=1.10",
         "mcap>=1.1",
+        "rosbags>=0.11",
         "PyYAML>=6",
         "allantools>=2024.6",
     ],

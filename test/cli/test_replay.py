@@ -79,7 +79,7 @@ def test_replay_of_rejected_batches_warns_and_exits_1(tmp_path: Path) -> None:
     # one warning line, exit code 1 (not 0: something of the input was not used).
     import numpy as np
 
-    from vibrogyro_ros.conversions import batch_cdr, batch_rows_cdr
+    from vibrogyro_ros import batch_codec
     from vibrogyro_ros.mcap_io.writer import RecordingWriter
 
     src = tmp_path / "nan.mcap"
@@ -95,9 +95,9 @@ def test_replay_of_rejected_batches_warns_and_exits_1(tmp_path: Path) -> None:
             if topic.endswith("mass_state_batch"):
                 k += 1
                 if k == 10:
-                    rows = np.array(batch_rows_cdr(data))
+                    rows = np.array(batch_codec.decode(data))
                     rows[3, 1] = np.nan
-                    data = batch_cdr(rows[:, 0], rows[:, 1:5], rows[:, 5:7])
+                    data = batch_codec.encode(rows[:, 0], rows[:, 1:5], rows[:, 5:7])
             w.write(topic, bytes(data), log_time=m.log_time, publish_time=m.publish_time)
     out = tmp_path / "out.mcap"
     proc = vibrogyro("replay", str(src), "--out", str(out))

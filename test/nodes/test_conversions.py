@@ -9,6 +9,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray
 
+from vibrogyro_ros import batch_codec
 from vibrogyro_ros import conversions as cv
 
 
@@ -29,15 +30,15 @@ def test_batch_cdr_is_the_serialized_batch_message(n: int) -> None:
     t = np.arange(n) * 1e-3
     s = rng.normal(size=(n, 4))
     f = rng.normal(size=(n, 2))
-    raw = cv.batch_cdr(t, s, f)
+    raw = batch_codec.encode(t, s, f)
     # rclpy leaves alignment padding uninitialized, so compare the decoded messages
     mine = deserialize_message(raw, Float64MultiArray)
     ref = deserialize_message(serialize_message(cv.batch_msg(t, s, f)), Float64MultiArray)
     assert mine == ref
     rows = cv.batch_rows(mine)
     # the raw decoder reads the same rows from either serializer's bytes
-    assert np.array_equal(cv.batch_rows_cdr(raw), rows)
-    assert np.array_equal(cv.batch_rows_cdr(serialize_message(cv.batch_msg(t, s, f))), rows)
+    assert np.array_equal(batch_codec.decode(raw), rows)
+    assert np.array_equal(batch_codec.decode(serialize_message(cv.batch_msg(t, s, f))), rows)
     assert rows.shape == (n, 7)
     assert np.array_equal(rows[:, 0], t)
     assert np.array_equal(rows[:, 1:5], s)
@@ -52,16 +53,16 @@ def test_batch_rows_rejects_other_layouts() -> None:
     with pytest.raises(ValueError, match="^layout"):
         cv.batch_rows(m)
     with pytest.raises(ValueError, match="^layout"):
-        cv.batch_rows_cdr(serialize_message(m))
+        batch_codec.decode(serialize_message(m))
     good = cv.batch_msg(np.zeros(2), np.zeros((2, 4)))
-    raw = cv.batch_cdr(np.zeros(2), np.zeros((2, 4)))
+    raw = batch_codec.encode(np.zeros(2), np.zeros((2, 4)))
     with pytest.raises(ValueError, match="^layout"):
-        cv.batch_rows_cdr(raw[:-8])  # truncated
+        batch_codec.decode(raw[:-8])  # truncated
     good.layout.dim[0].size = 3
     with pytest.raises(ValueError, match="^layout"):
         cv.batch_rows(good)
     with pytest.raises(ValueError, match="^layout"):
-        cv.batch_rows_cdr(serialize_message(good))
+        batch_codec.decode(serialize_message(good))
 
 
 def test_imu_fields_rep145() -> None:

@@ -25,6 +25,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
 
+from vibrogyro_ros import batch_codec
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.config import EstimatorNodeConfig, SimConfig
@@ -291,7 +292,7 @@ def test_estimator_holds_batches_until_imu_has_its_readers(ctx: Context) -> None
     _spin_until(ex, lambda: est._core.batches == 3)
     want = EstimatorCore(config=EstimatorNodeConfig(omega_z0=0.5))
     n = sum(
-        int(np.count_nonzero(np.isfinite(want.feed(cv.batch_rows_cdr(b)).estimates.rate)))
+        int(np.count_nonzero(np.isfinite(want.feed(batch_codec.decode(b)).estimates.rate)))
         for b in _batches(3)
     )
     _spin_until(ex, lambda: len(imu) >= n)
@@ -378,7 +379,7 @@ def _batches(n_batches: int) -> list[bytes]:
     for _ in range(n_batches):
         b = core.next_block()
         assert b is not None
-        out.append(cv.batch_cdr(b.t, b.state, b.force))
+        out.append(batch_codec.encode(b.t, b.state, b.force))
     return out
 
 
@@ -413,14 +414,14 @@ def test_estimator_detects_gap_and_rejects_malformed_batches(
     bad.data = [1.0, 2.0]
     pub.publish(bad)
     rows = cv.batch_rows(cv.batch_msg(np.array([2.0]), np.full((1, 4), math.nan)))
-    pub.publish(cv.batch_cdr(rows[:, 0], rows[:, 1:5], rows[:, 5:7]))
+    pub.publish(batch_codec.encode(rows[:, 0], rows[:, 1:5], rows[:, 5:7]))
     # ... negative times (they used to stop the node: exit 2), times beyond ROS's int32
     # seconds, and times out of order
-    good = cv.batch_rows_cdr(_batches(5)[4])
+    good = batch_codec.decode(_batches(5)[4])
     for shift in (-100.0, 3e9):
-        pub.publish(cv.batch_cdr(good[:, 0] + shift, good[:, 1:5], good[:, 5:7]))
+        pub.publish(batch_codec.encode(good[:, 0] + shift, good[:, 1:5], good[:, 5:7]))
     swapped = good[[1, 0, *range(2, len(good))]]
-    pub.publish(cv.batch_cdr(swapped[:, 0], swapped[:, 1:5], swapped[:, 5:7]))
+    pub.publish(batch_codec.encode(swapped[:, 0], swapped[:, 1:5], swapped[:, 5:7]))
     # one more good batch after the bad ones: the node is alive and processed it
     pub.publish(_batches(5)[4])
     _spin_until(ex, lambda: len(status) >= 4)

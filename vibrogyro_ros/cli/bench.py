@@ -2,7 +2,7 @@
 
 ``pipeline``: :func:`vibrogyro_ros.bench.pipeline.run_pipeline` (sim_node -> estimator_node
 over DDS: real-time factor, samples delivered, batches dropped, Imu latency). ``core`` and
-``mcap`` call ``vibrogyro_ros.bench_core.run(args)`` and ``vibrogyro_ros.mcap_io.bench.run(args)``
+``mcap`` call ``vibrogyro_ros.bench.core.run(args)`` and ``vibrogyro_ros.bench.mcap.run(args)``
 (imported only when chosen; a module may add its options with ``add_arguments(parser)``).
 """
 
@@ -16,7 +16,7 @@ from typing import Any
 from vibrogyro_ros.cli.common import CliError, print_json
 
 #: Other benchmarks: sub-command -> module providing ``run(args) -> dict``.
-EXTERNAL = {"core": "vibrogyro_ros.bench.core", "mcap": "vibrogyro_ros.mcap_io.bench"}
+EXTERNAL = {"core": "vibrogyro_ros.bench.core", "mcap": "vibrogyro_ros.bench.mcap"}
 
 
 def register(subparsers: Any) -> None:

@@ -26,6 +26,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
 
+from vibrogyro_ros import batch_codec
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.config import EstimatorNodeConfig
@@ -210,7 +211,7 @@ class EstimatorNode(Node):
 
     def _process(self, raw: bytes) -> None:
         try:
-            step = self._core.feed(cv.batch_rows_cdr(raw))
+            step = self._core.feed(batch_codec.decode(raw))
         except ValueError as exc:
             self.get_logger().warning(
                 f"mass_state_batch rejected: {exc}", throttle_duration_sec=WARN_THROTTLE_S

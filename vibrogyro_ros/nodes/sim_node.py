@@ -40,6 +40,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
+from vibrogyro_ros import batch_codec
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.config import SimConfig, sim_config_from_parameters
@@ -242,7 +243,7 @@ class SimNode(Node):
             return
         if self._wall0 is None:
             self._wall0 = self._steady.now()
-        self._batch_pub.publish(cv.batch_cdr(blk.t, blk.state, blk.force))
+        self._batch_pub.publish(batch_codec.encode(blk.t, blk.state, blk.force))
         if self._clock_pub is not None:
             # right after the batch: the tick marks when these states were published
             self._clock_pub.publish(cv.clock_msg(float(blk.t[-1])))
