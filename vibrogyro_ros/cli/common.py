@@ -1,7 +1,12 @@
-"""Shared pieces of the command line: the error type and JSON output."""
+"""Shared pieces of the command line: the error type, argument types, figures and JSON.
+
+The argument types return the value or raise ``argparse.ArgumentTypeError`` with a one-line
+reason, which the parser prints after the option's name.
+"""
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -10,6 +15,44 @@ from typing import Any
 
 class CliError(Exception):
     """A user-facing error: printed as one line on stderr, exit code 2."""
+
+
+def finite_float(text: str) -> float:
+    """A finite number."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
+def whole_number(text: str) -> int:
+    """An integer."""
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1."""
+    value = whole_number(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def positive_seconds(text: str) -> float:
+    """A finite duration > 0 (s)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0.0 or value == math.inf:
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
+    return value
 
 
 def _clean(obj: Any) -> Any:

@@ -9,11 +9,10 @@ prints paper-style tables or one JSON object.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from typing import Any
 
-from vibrogyro_ros.cli.common import number, print_json
+from vibrogyro_ros.cli.common import finite_float, number, print_json, whole_number
 from vibrogyro_ros.core import identification as ident
 from vibrogyro_ros.core.identification.campaign import (
     INITIAL_STATE,
@@ -55,23 +54,6 @@ examples:
 """
 
 
-def _finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return value
-
-
-def _whole(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-
-
 def register(subparsers: Any) -> None:
     """Add the ``identify`` sub-command to the ``vibrogyro`` parser."""
     p = subparsers.add_parser(
@@ -84,21 +66,21 @@ def register(subparsers: Any) -> None:
     g = p.add_argument_group("simulated suspension (per unit mass)")
     g.add_argument(
         "--k-xx",
-        type=_finite_float,
+        type=finite_float,
         default=10.95,
         metavar="K",
         help="stiffness k_xx/m in rad^2/s^2 (default 10.95, the paper's case 1)",
     )
     g.add_argument(
         "--k-yy",
-        type=_finite_float,
+        type=finite_float,
         default=9.95,
         metavar="K",
         help="stiffness k_yy/m in rad^2/s^2 (default 9.95)",
     )
     g.add_argument(
         "--k-xy",
-        type=_finite_float,
+        type=finite_float,
         default=0.5,
         metavar="K",
         help="cross stiffness k_xy/m in rad^2/s^2 (default 0.5); the stiffness "
@@ -107,20 +89,20 @@ def register(subparsers: Any) -> None:
     d = p.add_argument_group("test forcing, eq. (28)")
     d.add_argument(
         "--eps",
-        type=_finite_float,
+        type=finite_float,
         default=2.0,
         help="damping of the forcing in 1/s, > 0 (default 2); the free motion "
         "decays as exp(-eps t / 2)",
     )
     d.add_argument(
         "--f",
-        type=_finite_float,
+        type=finite_float,
         default=1.0,
         help="drive amplitude per unit mass, > 0 (default 1), on both axes",
     )
     d.add_argument(
         "--omega",
-        type=_finite_float,
+        type=finite_float,
         nargs="+",
         default=[3.0, 4.0],
         metavar="W",
@@ -129,13 +111,13 @@ def register(subparsers: Any) -> None:
     )
     d.add_argument(
         "--periods",
-        type=_whole,
+        type=whole_number,
         default=30,
         help="whole drive periods per run before the state is measured (default 30)",
     )
     d.add_argument(
         "--samples-per-period",
-        type=_whole,
+        type=whole_number,
         default=None,
         metavar="N",
         help="sample grid, samples per drive period (default 64, or more when a drive is "
@@ -145,7 +127,7 @@ def register(subparsers: Any) -> None:
     m = p.add_argument_group("identification")
     m.add_argument(
         "--demod-periods",
-        type=_whole,
+        type=whole_number,
         default=None,
         metavar="N",
         help="periods at the end of each run demodulated for least squares "
@@ -153,7 +135,7 @@ def register(subparsers: Any) -> None:
     )
     m.add_argument(
         "--tol",
-        type=_finite_float,
+        type=finite_float,
         default=ident.DEFAULT_MATCH_TOL,
         help="relative tolerance for a triple to repeat across frequencies "
         f"(default {ident.DEFAULT_MATCH_TOL:g})",

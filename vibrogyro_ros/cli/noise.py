@@ -10,7 +10,6 @@ ratios; with ``--free`` a free-oscillation record too) by :mod:`vibrogyro_ros.co
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import subprocess
 import sys
@@ -22,7 +21,7 @@ import numpy as np
 from vibrogyro_ros.allocator import tune_allocator
 from vibrogyro_ros.bench.noise import bench
 from vibrogyro_ros.bench.pipeline import stream_bench
-from vibrogyro_ros.cli.common import CliError, number, print_json
+from vibrogyro_ros.cli.common import CliError, finite_float, number, positive_int, print_json
 from vibrogyro_ros.core.noise import noise_worker
 from vibrogyro_ros.core.noise.presets import SOURCES, OverrideError, build, load_preset
 from vibrogyro_ros.core.noise.reports import forced_report, free_report
@@ -59,26 +58,6 @@ examples:
   vibrogyro noise --bench
 presets: paper_model, consumer_mems, tactical_high_q (or a path to a parameter file)
 """
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
-    return v
-
-
-def _finite_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return v
 
 
 def _sources(text: str) -> tuple[str, ...]:
@@ -124,25 +103,25 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--periods",
-        type=_positive_int,
+        type=positive_int,
         default=20000,
         help="record length in resonance periods (default: 20000)",
     )
     p.add_argument(
         "--samples-per-period",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         help="samples per period (>= 8; default: the preset's)",
     )
     p.add_argument(
-        "--rate", type=_finite_float, default=None, help="base rate omega_z (rad/s; preset's)"
+        "--rate", type=finite_float, default=None, help="base rate omega_z (rad/s; preset's)"
     )
     p.add_argument(
-        "--temperature", type=_finite_float, default=None, help="device temperature (K; preset's)"
+        "--temperature", type=finite_float, default=None, help="device temperature (K; preset's)"
     )
     p.add_argument(
         "--temperature-ramp",
-        type=_finite_float,
+        type=finite_float,
         default=0.0,
         help="temperature input dT/dt (K/s) from --temperature on; with the 'temperature' "
         "source it moves omega_n and eps during the run (default: 0)",
@@ -157,7 +136,7 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--bench-samples",
-        type=_positive_int,
+        type=positive_int,
         default=1_000_000,
         help="samples per benchmark run (default: 1000000)",
     )

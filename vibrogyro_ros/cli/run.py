@@ -11,7 +11,7 @@ import importlib.util
 import sys
 from typing import Any
 
-from vibrogyro_ros.cli.common import CliError, print_json
+from vibrogyro_ros.cli.common import CliError, positive_seconds, print_json
 from vibrogyro_ros.contract import MODES
 
 DESCRIPTION = """\
@@ -30,16 +30,6 @@ ROS 2 YAML, e.g. '/**: {ros__parameters: {eps: 5.0}}'), then --duration.
 """
 
 
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not v > 0.0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
-    return v
-
-
 def register(subparsers: Any) -> None:
     """Add the ``run`` sub-command."""
     p = subparsers.add_parser(
@@ -50,13 +40,16 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--mode", choices=MODES, default="rate", help="operating mode (default rate)")
     p.add_argument(
-        "--duration", type=_positive, default=None, help="simulated seconds (default: the mode's)"
+        "--duration",
+        type=positive_seconds,
+        default=None,
+        help="simulated seconds (default: the mode's)",
     )
     p.add_argument("--params-file", default=None, help="ROS 2 parameter YAML applied last")
     p.add_argument("--out", default=None, help="also record the topics to this MCAP file")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument(
-        "--timeout", type=_positive, default=600.0, help="wall-clock limit in seconds (600)"
+        "--timeout", type=positive_seconds, default=600.0, help="wall-clock limit in seconds (600)"
     )
     p.set_defaults(func=handle)
 
