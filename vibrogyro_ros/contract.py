@@ -55,8 +55,8 @@ class QosSpec:
 
 
 #: Full-rate streams: every sample must arrive, so the publisher blocks rather than drops
-#: when a reader lags.
-STREAM = QosSpec(history="keep_all", depth=0)
+#: when a reader lags (depth: rclpy's default, which KEEP_ALL does not bound).
+STREAM = QosSpec(history="keep_all", depth=10)
 #: Decimated outputs: a reader that keeps up loses nothing, a slow one (a viewer) never
 #: stalls the pipeline.
 OUTPUT = QosSpec(depth=10000)

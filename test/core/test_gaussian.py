@@ -82,7 +82,7 @@ def test_deterministic_from_the_seed_and_shaped():
     assert standard_normal(np.random.default_rng(7), 1).shape == (1,)
     with pytest.raises(ValueError, match="^shape:"):
         standard_normal(np.random.default_rng(7), (-1, 4))
-    # an out array of another dtype (it used to be filled with truncated draws)
+    # an out array of another dtype is refused, not filled with truncated draws
     with pytest.raises(ValueError, match="^out:"):
         standard_normal(np.random.default_rng(7), (4,), out=np.empty(4, dtype=np.int64))
 

@@ -2,7 +2,7 @@
 
 * The Gauss–Markov Allan curve against the Allan-variance PSD integral (scipy quad).
 * The free-mode closed-form angle bound against the numerically inverted Fisher matrix.
-* The Allan round trips of issue 5: the propagator's thermal force noise (lead's code) through
+* The Allan round trips: the propagator's thermal force noise through
   the forced estimator and core/allan.py gives the derived thermomechanical ARW; pick-off
   noise gives the Cramér–Rao bound. Each with several fixed seeds; the stated confidence is
   a 99 % Student-t interval of the mean ratio over the seeds, which must lie inside

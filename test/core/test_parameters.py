@@ -60,30 +60,6 @@ ESTIMATOR_DEFAULTS = {
 }
 
 
-def test_committed_docs_are_what_the_generator_makes() -> None:
-    committed = (ROOT / pt.DOCS_PATH).read_text(encoding="utf-8")
-    assert committed == pt.markdown(), (
-        "docs/parameters.md is stale: python -m vibrogyro_ros.core.parameters "
-        "--markdown docs/parameters.md"
-    )
-
-
-def test_the_generator_writes_the_file(tmp_path: Path) -> None:
-    out = tmp_path / "parameters.md"
-    assert pt.main(["--markdown", str(out)]) == 0
-    text = out.read_text(encoding="utf-8")
-    assert text == pt.markdown()
-    for node in pt.NODES:
-        assert f"## {node}\n" in text
-    assert "| `omega_n` | double | `628.3185307179587` | [0.001, 1e+07] | rad/s | read-only |" in (
-        text
-    )
-    assert (
-        "| `initial_state` | double[] | `[1e-06, 0.0, 0.0, 0.0]` | each in [-1e+30, 1e+30] |"
-        in (text)
-    )
-
-
 @pytest.mark.parametrize(
     ("cls", "want"), [(SimConfig, SIM_DEFAULTS), (EstimatorNodeConfig, ESTIMATOR_DEFAULTS)]
 )

@@ -1,4 +1,4 @@
-"""The device presets load into the nodes and run through the pipeline (issue 5).
+"""The device presets load into the nodes and run through the pipeline.
 
 Three layers, each a preset at a time:
 

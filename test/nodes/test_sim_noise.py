@@ -1,4 +1,4 @@
-"""sim_node's error sources (issue 5): off by default, each a parameter, reproducible from a seed.
+"""sim_node's error sources: off by default, each a parameter, reproducible from a seed.
 
 Core level (SimConfig / SimCore, no DDS): validation names the parameter, the noise-free
 default is the old simulation bit for bit, the published state is the measured one while the

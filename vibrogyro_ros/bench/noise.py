@@ -40,7 +40,7 @@ def bench(
     """Throughput of :func:`simulate_record`, all sources on vs none (medians of repeats).
 
     Throughput is samples per second of wall-clock time, as a user meets it. ``ratio`` is
-    the all-noise throughput over the noise-free one (issue 5 target ≥ 0.5), the normals
+    the all-noise throughput over the noise-free one (target ≥ 0.5), the normals
     drawn on the second core where there is one (:func:`noise_worker`, ``worker`` as
     there; ``worker_threads`` says which); ``ratio_cpu`` is the same from the process's
     CPU time (both threads counted: the work, not its spread). ``ratio_one_thread`` is the

@@ -17,7 +17,16 @@ from vibrogyro_ros.allocator import tune_allocator
 from vibrogyro_ros.cli.common import CliError
 
 #: Sub-command modules under ``vibrogyro_ros.cli``, in help order.
-SUBCOMMANDS = ("run", "identify", "replay", "analyze", "mcap_tools", "noise", "bench")
+SUBCOMMANDS = (
+    "run",
+    "identify",
+    "replay",
+    "analyze",
+    "mcap_tools",
+    "noise",
+    "bench",
+    "parameters",
+)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -8,8 +8,8 @@ nodes that declare it. From this table:
 * :class:`~vibrogyro_ros.core.config.SimConfig` and
   :class:`~vibrogyro_ros.core.config.EstimatorNodeConfig` take their field defaults and
   check their ranges (:func:`ranges`, :func:`vibrogyro_ros.core.params.check_ranges`),
-* ``docs/parameters.md`` is generated: ``python -m vibrogyro_ros.core.parameters
-  --markdown docs/parameters.md`` (a test compares the committed file with :func:`markdown`).
+* ``docs/parameters.md`` is generated (``vibrogyro parameters --out docs/parameters.md``,
+  :mod:`vibrogyro_ros.cli.parameters`; a test compares the committed file with it).
 
 A name may have one row per meaning: ``frame_id``, ``decimation`` and
 ``wait_for_subscribers`` mean a different stream on each node. A name has at most one row
@@ -19,17 +19,13 @@ enough that the model's squares and products stay finite in float64.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from vibrogyro_ros.contract import RECORD_TOPICS
-from vibrogyro_ros.core.params import MAX_ABS_VALUE, format_number
+from vibrogyro_ros.core.params import MAX_ABS_VALUE
 from vibrogyro_ros.core.profile import PROFILE_KINDS
 
 #: The node executables that declare parameters, in the order of the documentation.
@@ -603,84 +599,3 @@ def ranges(params: Iterable[Parameter]) -> dict[str, tuple[float, float]]:
 def value_range(node: str, name: str) -> tuple[float, float]:
     """``(lo, hi)`` of a bounded parameter of ``node`` (KeyError if unbounded or unknown)."""
     return ranges((parameter(node, name),))[name]
-
-
-# --------------------------------------------------------------------------- docs
-#: Path of the generated reference, relative to the repository root.
-DOCS_PATH = Path("docs") / "parameters.md"
-
-_HEADER = """\
-# Node parameters
-
-Every parameter of the vibrogyro nodes: its ROS type, default, range, whether it may change
-while the node runs, unit and description. This file is generated from the one parameter
-table, `vibrogyro_ros/core/parameters.py`, from which the nodes also build their ROS
-descriptors and the configurations check their ranges; do not edit it by hand. Regenerate it
-with `python -m vibrogyro_ros.core.parameters --markdown docs/parameters.md`
-(`test/core/test_parameters.py` fails when it is stale).
-"""
-
-
-def _default_cell(p: Parameter) -> str:
-    d = list(p.default) if isinstance(p.default, tuple) else p.default
-    return f"`{json.dumps(d)}`"
-
-
-def _range_cell(p: Parameter) -> str:
-    if p.lo is None or p.hi is None:
-        return ""
-    span = f"[{format_number(p.lo)}, {format_number(p.hi)}]"
-    return f"each in {span}" if isinstance(p.default, tuple) else span
-
-
-def _table(params: Sequence[Parameter]) -> list[str]:
-    lines = [
-        "| parameter | type | default | range | unit | runtime | description |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for p in params:
-        cells = (
-            f"`{p.name}`",
-            p.type_name,
-            _default_cell(p),
-            _range_cell(p),
-            p.unit,
-            "read-only" if p.read_only else "yes",
-            p.description.replace("|", "\\|"),
-        )
-        lines.append("| " + " | ".join(cells) + " |")
-    return lines
-
-
-def markdown() -> str:
-    """``docs/parameters.md``: the header, then one table per node."""
-    lines = [_HEADER]
-    for node in NODES:
-        lines += [f"## {node}", ""]
-        lines += _table(node_parameters(node))
-        lines.append("")
-    return "\n".join(lines)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m vibrogyro_ros.core.parameters --markdown [PATH]``: write the reference."""
-    ap = argparse.ArgumentParser(prog="python -m vibrogyro_ros.core.parameters")
-    ap.add_argument(
-        "--markdown",
-        nargs="?",
-        const="-",
-        required=True,
-        metavar="PATH",
-        help=f"write the parameter reference to PATH (- or none: stdout; usually {DOCS_PATH})",
-    )
-    args = ap.parse_args(argv)
-    text = markdown()
-    if args.markdown == "-":
-        sys.stdout.write(text)
-    else:
-        Path(args.markdown).write_text(text, encoding="utf-8")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

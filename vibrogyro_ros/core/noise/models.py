@@ -1,4 +1,4 @@
-"""Measurement, drive and temperature error sources of the simulated gyroscope (issue 5).
+"""Measurement, drive and temperature error sources of the simulated gyroscope.
 
 The thermomechanical (Brownian) force noise lives in the propagator itself
 (:class:`vibrogyro_ros.core.params.ThermalNoise`, exact discrete covariance over each step).
