@@ -35,19 +35,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from vibrogyro_ros import batch_codec
 from vibrogyro_ros.core import limits as lim
 from vibrogyro_ros.core.allan import AllanResult, NoiseTerms, noise_terms, overlapping_adev
+from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.config import sim_config_from_parameters
 from vibrogyro_ros.core.error_stats import ErrorTotals, Pairs, Reading, TruthPairer, reading
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message, read_statistics
 from vibrogyro_ros.mcap_io.runconfig import node_parameters, read_config, true_stiffness
 from vibrogyro_ros.mcap_io.writer import CONFIG_METADATA_NAME
-
-FloatArray = NDArray[np.float64]
 
 #: Identification keys of the topic contract.
 ID_KEYS = ("a", "b", "phi", "h", "omega_n_sq", "k_xy", "k_xx", "k_yy")

@@ -27,15 +27,14 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from vibrogyro_ros import batch_codec
 from vibrogyro_ros.contract import BATCH_FIELDS, BATCH_LABEL, BATCH_ROWS_LABEL
-
-FloatArray = NDArray[np.float64]
+from vibrogyro_ros.core.arrays import FloatArray
 
 #: Joint names of ``mass_state``.
 JOINT_NAMES = ("x", "y")

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-FloatArray = NDArray[np.float64]
+from vibrogyro_ros.core.arrays import FloatArray
 
 #: √(2 ln 2 / π): σ_min of flicker rate noise in units of its bias-instability coefficient.
 BIAS_INSTABILITY_FACTOR = math.sqrt(2.0 * math.log(2.0) / math.pi)

@@ -21,10 +21,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
+from vibrogyro_ros.core.arrays import BoolArray, FloatArray
+
 #: ``(t s, Ωz rad/s, yaw rad)`` of one Imu, estimate or truth.
 Reading = tuple[float, float, float]
 

@@ -12,8 +12,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
+from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.config import EstimatorNodeConfig
 from vibrogyro_ros.core.estimators import (
     Estimates,
@@ -28,8 +28,6 @@ from vibrogyro_ros.core.identification import (
     common_triple,
 )
 from vibrogyro_ros.core.params import check_bounded, check_time_steps
-
-FloatArray = NDArray[np.float64]
 
 #: Latest sample time a stream may carry (s): ROS time stamps hold int32 seconds.
 MAX_TIME = float(2**31 - 1)

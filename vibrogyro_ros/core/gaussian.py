@@ -47,7 +47,7 @@ from typing import ParamSpec, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from vibrogyro_ros.core.arrays import FloatArray
 
 #: Draws a :class:`NormalStream` makes at a time (128 kB): about a dozen of sim_node's
 #: 320-sample blocks of four channels share one call's fixed cost.

@@ -118,12 +118,11 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from vibrogyro_ros.core.allan import AllanResult, Term
+from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.params import BOLTZMANN, check_int
-
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "BOLTZMANN",

@@ -27,12 +27,11 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.params import check_finite as _finite
 from vibrogyro_ros.core.params import check_positive as _positive
-
-FloatArray = NDArray[np.float64]
 
 #: Profile kinds understood by :func:`make_profile` (the ``profile`` parameter of profile_node).
 PROFILE_KINDS = ("constant", "steps", "ramp", "sine", "chirp", "table")

@@ -26,13 +26,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
 from vibrogyro_ros.core.config import IdentifyTest, SimConfig
 from vibrogyro_ros.core.noise import NoiseStreams, drive_gains, drive_perturbations, measure
 from vibrogyro_ros.core.params import Drive, check_state
 from vibrogyro_ros.core.profile import FollowerConfig, ProfileFollower
-from vibrogyro_ros.core.propagator import ComplexArray, Propagator
-
-FloatArray = NDArray[np.float64]
+from vibrogyro_ros.core.propagator import Propagator
 
 
 @dataclass(frozen=True)

@@ -9,11 +9,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.params import ResonatorParams, check_bounded, check_time_steps
-
-FloatArray = NDArray[np.float64]
 
 #: Samples per estimator output at most: an interval's buffers are allocated whole, and a
 #: billion-sample interval would only exhaust memory (2^24 samples is ~27 min at 10 kHz).

@@ -48,10 +48,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.estimators.common import (
     CHUNK,
     MAX_DECIMATION,
-    FloatArray,
     Grid,
     as_block,
     check_params,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vibrogyro_ros.core.estimators.common import FloatArray
+from vibrogyro_ros.core.arrays import FloatArray
 
 
 def solve_spd(a: FloatArray, b: FloatArray) -> FloatArray:

@@ -12,7 +12,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from vibrogyro_ros.core.estimators.common import FloatArray
+from vibrogyro_ros.core.arrays import FloatArray
 
 
 def _lagrange_weights(nodes: list[int], moments: list[Fraction]) -> list[Fraction]:

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from vibrogyro_ros.core.estimators.common import FloatArray
+from vibrogyro_ros.core.arrays import FloatArray
 
 __all__ = ["Estimates", "Flag"]
 

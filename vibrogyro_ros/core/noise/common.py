@@ -5,11 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.params import check_finite
-
-FloatArray = NDArray[np.float64]
 
 
 def positive_or_inf(name: str, value: float) -> float:

@@ -47,6 +47,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.gaussian import (
     NormalSource,
     NormalStream,
@@ -59,9 +60,6 @@ from vibrogyro_ros.core.params import ResonatorParams, ThermalNoise
 from vibrogyro_ros.core.params import check_finite as _finite
 from vibrogyro_ros.core.params import check_nonneg as _nonneg
 from vibrogyro_ros.core.propagator import unit_turn
-
-FloatArray = NDArray[np.float64]
-
 
 # --- pick-off noise ---------------------------------------------------------------------------
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.gaussian import STREAM_CHUNK, NoiseWorker, NormalSource, NormalStream
 from vibrogyro_ros.core.noise.common import as_states, check_dt, check_generator
 from vibrogyro_ros.core.noise.models import (
@@ -30,8 +31,6 @@ from vibrogyro_ros.core.noise.models import (
 )
 from vibrogyro_ros.core.params import Drive, ResonatorParams, ThermalNoise, check_state
 from vibrogyro_ros.core.propagator import Block, Propagator
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -11,12 +11,10 @@ import math
 
 import numpy as np
 import scipy.linalg
-from numpy.typing import NDArray
 
+from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.noise.common import check_generator
 from vibrogyro_ros.core.params import Drive, ResonatorParams, ThermalNoise
-
-FloatArray = NDArray[np.float64]
 
 
 def _case_matrices(params: ResonatorParams, omega_z: float) -> tuple[FloatArray, FloatArray]:

@@ -38,7 +38,7 @@ sample in Python. The modules:
 
 from __future__ import annotations
 
-from vibrogyro_ros.core.propagator.arrays import ComplexArray, FloatArray
+from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
 from vibrogyro_ros.core.propagator.base import BlockInputs, PathName, PathSolver
 from vibrogyro_ros.core.propagator.complex_form import ComplexPath
 from vibrogyro_ros.core.propagator.covariance import noise_covariance

@@ -8,9 +8,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar, Literal
 
+from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
 from vibrogyro_ros.core.gaussian import NormalSource
 from vibrogyro_ros.core.params import Drive, ResonatorParams, ThermalNoise
-from vibrogyro_ros.core.propagator.arrays import ComplexArray, FloatArray
 
 #: Names of the solution paths, as :attr:`Propagator.path` and the benchmarks report them.
 PathName = Literal["inertial", "complex", "general"]

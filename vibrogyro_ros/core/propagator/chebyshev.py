@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from vibrogyro_ros.core.propagator.arrays import FloatArray
+from vibrogyro_ros.core.arrays import FloatArray
 
 
 def chebyshev_nodes(degree: int, lo: float, hi: float) -> FloatArray:

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
+from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
 from vibrogyro_ros.core.gaussian import draw_normal
-from vibrogyro_ros.core.propagator.arrays import ComplexArray, FloatArray
 from vibrogyro_ros.core.propagator.base import BlockInputs, PathSolver
 from vibrogyro_ros.core.propagator.covariance import noise_covariance, sqrt_psd
 from vibrogyro_ros.core.propagator.magnus import (

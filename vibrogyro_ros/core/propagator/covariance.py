@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vibrogyro_ros.core.propagator.arrays import FloatArray
+from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.propagator.magnus import expm_batched
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg.blas import dgemm as _dgemm
 
-from vibrogyro_ros.core.propagator.arrays import FloatArray
+from vibrogyro_ros.core.arrays import FloatArray
 
 #: Samples per row of the blocked filter: one row's response to its own inputs is one
 #: (c·L)×(d·L) product, 8 keeps it 32×32 for the four noise draws.

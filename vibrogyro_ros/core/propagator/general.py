@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
 from vibrogyro_ros.core.gaussian import draw_normal
-from vibrogyro_ros.core.propagator.arrays import ComplexArray, FloatArray
 from vibrogyro_ros.core.propagator.base import BlockInputs, PathSolver
 from vibrogyro_ros.core.propagator.chebyshev import (
     chebyshev_basis,

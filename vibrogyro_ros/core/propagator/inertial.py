@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from vibrogyro_ros.core.propagator.arrays import FloatArray
+from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.propagator.base import BlockInputs, PathSolver
 from vibrogyro_ros.core.propagator.turns import harmonic_table
 

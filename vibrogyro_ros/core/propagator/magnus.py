@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vibrogyro_ros.core.propagator.arrays import ComplexArray
+from vibrogyro_ros.core.arrays import ComplexArray
 
 SQRT3 = math.sqrt(3.0)
 #: Gauss–Legendre nodes on [0, 1] for the fourth-order Magnus exponent.

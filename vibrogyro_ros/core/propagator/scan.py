@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vibrogyro_ros.core.propagator.arrays import ComplexArray
+from vibrogyro_ros.core.arrays import ComplexArray
 
 
 def _chunk_len(n: int) -> int:

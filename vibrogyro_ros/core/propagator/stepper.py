@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
 from vibrogyro_ros.core.gaussian import NormalSource, check_source
 from vibrogyro_ros.core.params import (
     Drive,
@@ -25,7 +26,6 @@ from vibrogyro_ros.core.params import (
     check_time_grid,
     rotated_drive_state,
 )
-from vibrogyro_ros.core.propagator.arrays import ComplexArray, FloatArray
 from vibrogyro_ros.core.propagator.base import BlockInputs, PathName, PathSolver
 from vibrogyro_ros.core.propagator.complex_form import ComplexPath
 from vibrogyro_ros.core.propagator.general import GeneralPath

@@ -13,7 +13,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from vibrogyro_ros.core.propagator.arrays import ComplexArray, FloatArray
+from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
 
 
 def unit_turn(dphi: FloatArray) -> ComplexArray:

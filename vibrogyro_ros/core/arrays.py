@@ -1,4 +1,4 @@
-"""Array aliases of the propagator package."""
+"""The array types of the package's signatures (numpy's ``NDArray`` of one dtype each)."""
 
 from __future__ import annotations
 
@@ -7,3 +7,4 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
+BoolArray = NDArray[np.bool_]
