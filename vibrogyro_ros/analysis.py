@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from vibrogyro_ros import batch_codec
+from vibrogyro_ros import contract as ct
 from vibrogyro_ros.core import limits as lim
 from vibrogyro_ros.core.allan import AllanResult, NoiseTerms, noise_terms, overlapping_adev
 from vibrogyro_ros.core.arrays import FloatArray
@@ -155,6 +156,10 @@ class Analysis:
     series: Series
 
 
+#: The contract topics the analysis reads, with the type each must have.
+_READ = (ct.IMU, ct.IMU_TRUTH, ct.IDENTIFICATION, ct.MASS_STATE, ct.MASS_STATE_BATCH)
+
+
 def _match(topic: str, name: str) -> bool:
     return topic == name or topic.endswith("/" + name)
 
@@ -214,7 +219,6 @@ def analyze_file(
     totals = ErrorTotals()
     counts = {"imu": 0, "imu_truth": 0, "identification": 0, "mass_state": 0}
     last_id: dict[str, float] | None = None
-    t_first: float | None = None
     settle: float | None = opts.settle
     span: tuple[float, float] | None = None
     with McapStream(path) as stream:
@@ -235,20 +239,14 @@ def analyze_file(
                 [rows[:, :3], rows[:, 4] + angle_err, rows[:, 4:], rate_err, angle_err]
             )
             series.paired.extend(full)
-            assert t_first is not None and settle is not None
-            after = totals.add(pairs, from_t=t_first + settle)
+            assert pairer.first_t is not None and settle is not None
+            after = totals.add(pairs, from_t=pairer.first_t + settle)
             ok = after & np.isfinite(rate_err)
             series.allan_input.extend(np.column_stack([rows[ok, 0], rate_err[ok]]))
 
         topics_seen: set[str] = set()
         kinds: dict[int, str] = {}
-        expected = {
-            "imu": "sensor_msgs/msg/Imu",
-            "imu_truth": "sensor_msgs/msg/Imu",
-            "identification": "diagnostic_msgs/msg/DiagnosticArray",
-            "mass_state": "sensor_msgs/msg/JointState",
-            "mass_state_batch": "std_msgs/msg/Float64MultiArray",
-        }
+        expected = {t.name: t.type_name for t in _READ}
         has_state = False
 
         def wanted(topic: str) -> bool:
@@ -271,9 +269,7 @@ def analyze_file(
                 if len(pairer.pending) >= pairer.BLOCK:
                     consume(pairer.drain(final=False))
             elif kind == "imu_truth":
-                row = _decode(m, _imu_reading)
-                if pairer.add_truth(row) and t_first is None:
-                    t_first = row[0]
+                pairer.add_truth(_decode(m, _imu_reading))
                 counts["imu_truth"] += 1
             elif kind == "identification":
                 _, statuses = _decode(m, cdr.decode_diagnostic_array)
@@ -307,15 +303,15 @@ def analyze_file(
             if "x" in joints and "y" in joints:
                 series.trajectory.append((joints["x"][0], joints["y"][0]))
         series.raw_states.clear()
-        if t_first is None and pairer.pending:
+        if pairer.first_t is None and pairer.pending:
             raise McapError(f"{path}: has imu but no imu_truth messages: nothing to compare")
-        if t_first is not None:
+        if pairer.first_t is not None:
             consume(pairer.drain(final=True))
         cfg = read_config(stream.metadata, path)
         version = stream.metadata.get(CONFIG_METADATA_NAME, {}).get("package_version")
     if (
         opts.settle is not None
-        and t_first is not None  # (estimates that never meet the truth are not --settle's)
+        and pairer.first_t is not None  # (estimates that never meet the truth are not --settle's)
         and totals.rate.n + totals.no_rate_estimate == 0
         and counts["imu"]
     ):

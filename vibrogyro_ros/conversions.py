@@ -35,6 +35,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from vibrogyro_ros import batch_codec
 from vibrogyro_ros.contract import BATCH_FIELDS, BATCH_LABEL, BATCH_ROWS_LABEL
 from vibrogyro_ros.core.arrays import FloatArray
+from vibrogyro_ros.core.error_stats import Reading, quaternion_yaw, reading
 
 #: Joint names of ``mass_state``.
 JOINT_NAMES = ("x", "y")
@@ -152,15 +153,6 @@ def yaw_quaternion(angle: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, math.sin(0.5 * angle), math.cos(0.5 * angle))
 
 
-def quaternion_yaw(x: float, y: float, z: float, w: float) -> float:
-    """Rotation angle about z of a quaternion that rotates about z only (rad, in (−π, π]).
-
-    The formula of the recording's reader (:attr:`vibrogyro_ros.mcap_io.cdr.ImuSample.yaw`),
-    bit for bit, so that ``vibrogyro run`` and ``vibrogyro analyze`` compare the same angles.
-    """
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
 @dataclass(frozen=True, kw_only=True)
 class ImuFields:
     """The numbers of one ``sensor_msgs/Imu`` (REP 145), independent of rclpy.
@@ -257,6 +249,23 @@ def imu_rate_angle(msg: Imu) -> tuple[int, float, float]:
         stamp_ns(msg.header.stamp),
         float(msg.angular_velocity.z),
         quaternion_yaw(q.x, q.y, q.z, q.w),
+    )
+
+
+def imu_reading(m: Imu, rate_angle: tuple[int, float, float] | None = None) -> Reading:
+    """``(t, Ωz, yaw)`` of an Imu as the analysis reads it from a recording.
+
+    See :func:`~vibrogyro_ros.core.error_stats.reading`: NaN where REP 145 says "no
+    estimate". ``rate_angle``: the message's :func:`imu_rate_angle` if already at
+    hand.
+    """
+    ns, w, a = imu_rate_angle(m) if rate_angle is None else rate_angle
+    return reading(
+        ns,
+        w,
+        a,
+        rate_cov0=float(m.angular_velocity_covariance[0]),
+        yaw_cov0=float(m.orientation_covariance[0]),
     )
 
 

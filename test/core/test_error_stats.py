@@ -13,6 +13,7 @@ from vibrogyro_ros.core.error_stats import (
     ErrorTotals,
     TruthPairer,
     compare,
+    quaternion_yaw,
     reading,
     wrap_angle,
 )
@@ -109,3 +110,11 @@ def test_totals_leave_out_and_count_the_estimates_without_a_finite_value() -> No
     empty = ErrorTotals()
     assert empty.rate.as_dict() == {"n": 0, "rms": None, "max_abs": None, "mean": None}
     assert compare(est, [], settle=0.0).unmatched == len(est)
+
+
+@pytest.mark.parametrize("angle", [0.0, 0.3, -1.2, 3.0, -3.1, math.pi])
+def test_quaternion_yaw_is_the_angle_of_a_rotation_about_z(angle: float) -> None:
+    x, y, z, w = 0.0, 0.0, math.sin(0.5 * angle), math.cos(0.5 * angle)
+    assert quaternion_yaw(x, y, z, w) == pytest.approx(angle, abs=1e-15)
+    # the same rotation with the opposite sign of the quaternion
+    assert quaternion_yaw(-x, -y, -z, -w) == pytest.approx(angle, abs=1e-15)

@@ -8,6 +8,8 @@ through this module, so one run gives the same figures in both reports:
 * :class:`TruthPairer` — each estimate paired with the truth linearly interpolated at its
   stamp (the truth's angle unwrapped), streaming in bounded memory; estimates outside the
   truth's time span and truth samples with a non-finite value are left out and counted;
+* :func:`quaternion_yaw` — the angle about z of an Imu's orientation, read alike from a
+  message and from a recording;
 * :func:`wrap_angle` — angle differences into [−π, π);
 * :class:`ErrorStats` — streaming count / mean / RMS / max |·| of an error signal;
 * :class:`ErrorTotals` — the rate and angle errors from a start time on: their statistics,
@@ -41,6 +43,11 @@ def reading(
         rate if rate_cov0 != NOT_PROVIDED else math.nan,
         yaw if yaw_cov0 != NOT_PROVIDED else math.nan,
     )
+
+
+def quaternion_yaw(x: float, y: float, z: float, w: float) -> float:
+    """Rotation angle about z of a quaternion ``(x, y, z, w)`` (rad, in (−π, π])."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def wrap_angle(a: FloatArray) -> FloatArray:
@@ -131,6 +138,7 @@ class TruthPairer:
         self.unmatched = 0  # estimates outside the truth's time span
         self.nonfinite_truth = 0  # truth samples left out
         self.rate_max_abs = 0.0  # largest |true rate| taken
+        self.first_t: float | None = None  # stamp of the first truth sample taken
 
     def add_truth(self, row: Reading) -> bool:
         """Take one truth sample; False (and not taken) if any of its values is not finite.
@@ -145,6 +153,8 @@ class TruthPairer:
         if self._last_yaw is not None:
             self._turns -= _TWO_PI * round((yaw - self._last_yaw) / _TWO_PI)
         self._last_yaw = yaw
+        if self.first_t is None:
+            self.first_t = t
         self._truth_buf.append((t, rate, yaw + self._turns))
         self.rate_max_abs = max(self.rate_max_abs, abs(rate))
         return True
@@ -245,13 +255,11 @@ def compare(estimates: Iterable[Reading], truth: Iterable[Reading], *, settle: f
     truth sample, the window ``vibrogyro analyze`` uses for a recording of the same run.
     """
     pairer = TruthPairer()
-    t_first: float | None = None
     for row in truth:
-        if pairer.add_truth(row) and t_first is None:
-            t_first = row[0]
+        pairer.add_truth(row)
     pairer.pending = list(estimates)
     totals = ErrorTotals()
-    from_t = (t_first if t_first is not None else 0.0) + settle
+    from_t = (pairer.first_t if pairer.first_t is not None else 0.0) + settle
     pairs = pairer.drain(final=True)
     if pairs is not None:
         totals.add(pairs, from_t=from_t)

@@ -19,11 +19,11 @@ analysis' per-estimate read).
 from __future__ import annotations
 
 import functools
-import math
 import struct
 from dataclasses import dataclass
 from typing import Any
 
+from vibrogyro_ros.core.error_stats import quaternion_yaw
 from vibrogyro_ros.mcap_io.errors import CdrError
 
 __all__ = [
@@ -117,8 +117,7 @@ class ImuSample:
     @property
     def yaw(self) -> float:
         """Rotation about z of the orientation quaternion (rad, in (−π, π])."""
-        x, y, z, w = self.orientation
-        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        return quaternion_yaw(*self.orientation)
 
 
 def decode_imu(raw: bytes | memoryview) -> ImuSample:
@@ -161,7 +160,7 @@ def imu_numbers(raw: bytes | memoryview) -> tuple[int, float, float, float, floa
         raise CdrError(f"sensor_msgs/msg/Imu truncated: needs {pos + _IMU_BODY.size} bytes")
     v = _IMU_BODY.unpack_from(raw, pos)
     x, y, z, w = v[0], v[1], v[2], v[3]
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    yaw = quaternion_yaw(x, y, z, w)
     return _stamp(sec, nsec), v[15], yaw, v[4], v[16]
 
 

@@ -11,7 +11,7 @@ with SIGINT and summarized. One concern per module:
 * :mod:`~vibrogyro_ros.runner.summary` — the summary and its text form.
 """
 
-from vibrogyro_ros.runner.monitor import Monitor, imu_reading
+from vibrogyro_ros.runner.monitor import Monitor
 from vibrogyro_ros.runner.options import (
     CONFIG_DIR,
     RCLPY_PARAMETERS,
@@ -42,7 +42,6 @@ __all__ = [
     "declared_parameters",
     "format_summary",
     "imu_latency",
-    "imu_reading",
     "loopback_env",
     "merged_parameters",
     "run",

@@ -18,25 +18,8 @@ from sensor_msgs.msg import Imu
 
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
-from vibrogyro_ros.core.error_stats import Reading, reading
+from vibrogyro_ros.core.error_stats import Reading
 from vibrogyro_ros.nodes.common import qos_profile
-
-
-def imu_reading(m: Imu, rate_angle: tuple[int, float, float] | None = None) -> Reading:
-    """``(t, Ωz, yaw)`` of an Imu as the analysis reads it from a recording.
-
-    See :func:`~vibrogyro_ros.core.error_stats.reading`: NaN where REP 145 says "no
-    estimate". ``rate_angle``: the message's :func:`~vibrogyro_ros.conversions.imu_rate_angle`
-    if already at hand.
-    """
-    ns, w, a = cv.imu_rate_angle(m) if rate_angle is None else rate_angle
-    return reading(
-        ns,
-        w,
-        a,
-        rate_cov0=float(m.angular_velocity_covariance[0]),
-        yaw_cov0=float(m.orientation_covariance[0]),
-    )
 
 
 @dataclass
@@ -46,7 +29,7 @@ class Monitor:
     ``imu`` rows are ``(stamp ns, Ωz, angle, wall time received)``, ``truth`` rows
     ``(stamp ns, Ωz, angle)`` (:func:`~vibrogyro_ros.conversions.imu_rate_angle`); the
     ``*_readings`` are the same messages as the error comparison takes them
-    (:func:`imu_reading`).
+    (:func:`~vibrogyro_ros.conversions.imu_reading`).
     """
 
     imu: list[tuple[int, float, float, float]] = field(default_factory=list)
@@ -66,7 +49,7 @@ class Monitor:
         ns, w, a = row = cv.imu_rate_angle(m)
         self.last_msg_wall = time.monotonic()
         self.imu.append((ns, w, a, self.last_msg_wall))
-        self.imu_readings.append(imu_reading(m, row))
+        self.imu_readings.append(cv.imu_reading(m, row))
         if self.keep_messages:
             self.imu_msgs.append(m)
 
@@ -74,7 +57,7 @@ class Monitor:
         """A truth sample."""
         row = cv.imu_rate_angle(m)
         self.truth.append(row)
-        self.truth_readings.append(imu_reading(m, row))
+        self.truth_readings.append(cv.imu_reading(m, row))
 
     def on_clock(self, m: Clock) -> None:
         """A ``/clock`` tick, stamped with its arrival."""
