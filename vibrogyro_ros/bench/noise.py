@@ -2,8 +2,8 @@
 
 :func:`bench` runs :func:`~vibrogyro_ros.core.noise.simulate_record` with the sources of
 :func:`~vibrogyro_ros.core.noise.bench_sources` and noise-free, interleaved, in the same
-process (``vibrogyro noise --bench`` adds sim_node's stream core,
-:func:`~vibrogyro_ros.bench.pipeline.stream_bench`).
+process; :func:`stream_bench` runs the same sources through sim_node's stream core
+(:class:`~vibrogyro_ros.core.sim_stream.SimCore`). ``vibrogyro noise --bench`` reports both.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from vibrogyro_ros.core.config import SimConfig, sim_noise_parameters
 from vibrogyro_ros.core.gaussian import standard_normal
 from vibrogyro_ros.core.noise import (
     NoiseConfig,
@@ -23,8 +24,9 @@ from vibrogyro_ros.core.noise import (
     simulate_record,
 )
 from vibrogyro_ros.core.params import Drive, ResonatorParams
+from vibrogyro_ros.core.sim_stream import SimCore
 
-__all__ = ["bench"]
+__all__ = ["bench", "stream_bench"]
 
 
 def bench(
@@ -149,4 +151,68 @@ def bench(
     out["n_samples"] = float(n_samples)
     out["omega_n"] = omega_n
     out["samples_per_period"] = float(samples_per_period)
+    return out
+
+
+def stream_bench(
+    *,
+    n_samples: int = 200_000,
+    repeats: int = 7,
+    batch_samples: int = 320,
+    omega_n: float = 2.0 * math.pi * 10e3,
+    quality: float = 5000.0,
+) -> dict[str, float]:
+    """Throughput of :class:`SimCore` (sim_node's simulator) with all sources on vs none.
+
+    The device and sources of :func:`bench` (forced mode, constant
+    Ωz = 1 rad/s), run as sim_node runs them: ``next_block`` of ``batch_samples`` samples
+    (the node's default 320), each block's fixed cost included, in one thread (a worker
+    for the draws, as :func:`~vibrogyro_ros.core.noise.simulate_record` has, measured no
+    faster here: a block's own Python overhead, not its draws, is most of its noise cost,
+    and the two threads then contend for the GIL). Medians of ``repeats`` interleaved
+    runs: ``ratio_stream`` from CPU time, ``ratio_stream_wall`` from wall-clock time.
+    """
+    if n_samples < 1 or repeats < 1:
+        raise ValueError("n_samples: and repeats must be >= 1")
+    # (batch_samples is SimConfig's, checked there by name)
+    eps = omega_n / quality
+    amp = 1e-6
+    base = SimConfig(
+        mode="forced",
+        omega_n=omega_n,
+        eps=eps,
+        samples_per_period=32,
+        batch_samples=batch_samples,
+        rate_source="parameter",
+        omega_z=1.0,
+        drive_amplitude=amp * eps * omega_n,
+        initial_state=(0.0, -amp, 0.0, 0.0),
+    )
+    noisy = replace(base, **sim_noise_parameters(bench_sources(omega_n=omega_n)))
+    blocks = max(1, n_samples // batch_samples)
+    wall: dict[str, list[float]] = {"noise_free": [], "all_noise": []}
+    cpu: dict[str, list[float]] = {"noise_free": [], "all_noise": []}
+    for r in range(-1, repeats):  # an untimed round first (the process's cold start)
+        for name, cfg in (("noise_free", base), ("all_noise", noisy)):
+            core = SimCore(config=cfg)
+            t0, c0 = time.perf_counter(), time.process_time()
+            done = 0
+            for _ in range(blocks):
+                blk = core.next_block()
+                done += 0 if blk is None else blk.t.shape[0]
+            c1, t1 = time.process_time(), time.perf_counter()
+            if r >= 0:
+                wall[name].append(done / max(t1 - t0, 1e-9))
+                cpu[name].append(done / max(c1 - c0, 1e-9))
+    out: dict[str, float] = {}
+    for name, values in cpu.items():
+        out[f"stream_{name}_samples_per_cpu_s"] = float(np.median(values))
+        out[f"stream_{name}_samples_per_s"] = float(np.median(wall[name]))
+    out["ratio_stream"] = (
+        out["stream_all_noise_samples_per_cpu_s"] / out["stream_noise_free_samples_per_cpu_s"]
+    )
+    out["ratio_stream_wall"] = (
+        out["stream_all_noise_samples_per_s"] / out["stream_noise_free_samples_per_s"]
+    )
+    out["stream_batch_samples"] = float(batch_samples)
     return out

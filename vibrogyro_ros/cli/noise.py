@@ -19,8 +19,7 @@ from typing import Any
 import numpy as np
 
 from vibrogyro_ros.allocator import tune_allocator
-from vibrogyro_ros.bench.noise import bench
-from vibrogyro_ros.bench.pipeline import stream_bench
+from vibrogyro_ros.bench.noise import bench, stream_bench
 from vibrogyro_ros.cli.common import CliError, finite_float, number, positive_int, print_json
 from vibrogyro_ros.core.noise import noise_worker
 from vibrogyro_ros.core.noise.presets import SOURCES, OverrideError, build, load_preset
