@@ -17,7 +17,10 @@ PROFILE = ROOT / "vibrogyro_ros" / "config" / "fastdds_localhost.xml"
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(PROFILE)
 # A fresh domain each session: parallel sessions on one machine must not cross-talk.
-os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 100))
+# VIBROGYRO_TEST_DOMAIN pins it, for parallel work trees that each take their own id.
+os.environ["ROS_DOMAIN_ID"] = os.environ.get(
+    "VIBROGYRO_TEST_DOMAIN", str(random.SystemRandom().randint(1, 100))
+)
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 # Property tests draw a fixed, reproducible sequence of examples: a CI run must not pass or
