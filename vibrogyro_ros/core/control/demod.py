@@ -1,0 +1,29 @@
+"""Synchronous demodulation of the pick-offs over one control interval.
+
+Against the carrier ``θ_j`` at the interval's samples, the complex amplitude of a channel
+is the mean of ``(q_j − i q̇_j/ω) e^{−iθ_j}``: for a sinusoid ``q = Re[Q e^{iθ}]`` at the
+carrier frequency ω this is ``Q`` exactly at every sample, whatever the interval's length
+(no 2ω ripple, no need for a whole number of periods); the mean only averages the noise and
+the slow change of the envelope (the result refers to the interval's middle).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vibrogyro_ros.core.arrays import FloatArray
+
+
+def carrier(theta0: float, omega: float, dt: float, n: int) -> FloatArray:
+    """Carrier phase at the ``n`` samples of an interval: ``θ0 + ω j dt``, ``j = 1..n``."""
+    return theta0 + omega * dt * np.arange(1, n + 1, dtype=np.float64)
+
+
+def demodulate(states: FloatArray, theta: FloatArray, omega: float) -> tuple[complex, complex]:
+    """Complex amplitudes ``(X, Y)`` of x and y over an interval's states ``(N, 4)``."""
+    rot = np.exp(-1j * theta)
+    inv = 1.0 / omega
+    zx = (states[:, 0] - 1j * inv * states[:, 2]) @ rot
+    zy = (states[:, 1] - 1j * inv * states[:, 3]) @ rot
+    n = states.shape[0]
+    return complex(zx) / n, complex(zy) / n
