@@ -17,6 +17,7 @@ own (``measure`` carries any noise, from a Generator of the caller's).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
@@ -83,7 +84,11 @@ class ControlConfig:
     bandwidth
         Loop bandwidth ω_L (rad/s); 0 for 2 % of the update rate.
     max_force
-        Largest force amplitude per axis per unit mass (m/s²); 0 for 20 ε ω A.
+        Largest force amplitude per axis per unit mass (m/s²); 0 for the larger of 20 ε ω A
+        (the drive from rest) and 2.5 ω A ``rate_range`` (the rebalance of that rate).
+    rate_range
+        Largest rate the FTR loop must rebalance (rad/s); 0 for 10 √(ε ω): ten times the
+        open-loop forced mode's linear range.
     theta0
         Whole angle: the pattern angle the loop starts from (rad).
     """
@@ -95,6 +100,7 @@ class ControlConfig:
     samples_per_update: int = 32
     bandwidth: float = 0.0
     max_force: float = 0.0
+    rate_range: float = 0.0
     theta0: float = 0.0
 
     def __post_init__(self) -> None:
@@ -103,7 +109,7 @@ class ControlConfig:
         check_field_types(self)
         check_positive("amplitude", self.amplitude)
         check_positive("omega_center", self.omega_center)
-        for name in ("eps", "bandwidth", "max_force"):
+        for name in ("eps", "bandwidth", "max_force", "rate_range"):
             check_nonneg(name, getattr(self, name))
         check_finite("theta0", self.theta0)
         check_int("samples_per_update", self.samples_per_update, 1)
@@ -116,12 +122,17 @@ class ControlConfig:
         """ω_L (rad/s): the given one, or the default for the interval."""
         return self.bandwidth or default_bandwidth(self.interval(dt))
 
+    def max_rate(self) -> float:
+        """The rate range (rad/s): the given one, or 10 √(ε ω)."""
+        return self.rate_range or 10.0 * math.sqrt(self.eps * self.omega_center)
+
     def force_limit(self) -> float:
-        """The force limit (m/s²): the given one, or 20 ε ω A (20× the steady drive)."""
+        """The force limit per axis (m/s²): the given one, or what the default covers."""
         if self.max_force:
             return self.max_force
         eps = self.eps or self.omega_center / 1e4
-        return 20.0 * eps * self.omega_center * self.amplitude
+        drive = 20.0 * eps * self.omega_center * self.amplitude
+        return max(drive, 2.5 * self.max_rate() * self.omega_center * self.amplitude)
 
 
 class Controller:
@@ -163,14 +174,19 @@ class Controller:
             ux, uy = self.whole.force()
             return HeldForces(omega=self.whole.pll.omega, theta0=self.whole.pll.theta, ux=ux, uy=uy)
         d = self._drive()
-        ux = 0j if self.rebalance is None else self.rebalance.force(d.applied_phase)
-        return HeldForces(omega=d.pll.omega, theta0=d.pll.theta, ux=ux, uy=d.force())
+        rb = self.rebalance
+        if rb is None:
+            return HeldForces(omega=d.pll.omega, theta0=d.pll.theta, ux=0j, uy=d.force())
+        ux = rb.force(d.applied_phase)
+        uy = d.force() + rb.decoupling(d.pll.omega)
+        return HeldForces(omega=d.pll.omega, theta0=d.pll.theta, ux=ux, uy=uy)
 
     def update(self, measured: FloatArray) -> list[float]:
         """Demodulate the interval's pick-offs, update the loops; the loop states."""
         held = self.held
         theta = carrier(held.theta0, held.omega, self.dt, measured.shape[0])
-        zx, zy = demodulate(measured, theta, held.omega)
+        rate = self.whole.rate if self.whole is not None else 0.0
+        zx, zy = demodulate(measured, theta, held.omega, omega_z=rate)
         if self.whole is not None:
             w = self.whole
             w.update(zx, zy, self.interval, lead=self.interval - 0.5 * self.dt)

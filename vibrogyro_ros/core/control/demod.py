@@ -19,11 +19,23 @@ def carrier(theta0: float, omega: float, dt: float, n: int) -> FloatArray:
     return theta0 + omega * dt * np.arange(1, n + 1, dtype=np.float64)
 
 
-def demodulate(states: FloatArray, theta: FloatArray, omega: float) -> tuple[complex, complex]:
-    """Complex amplitudes ``(X, Y)`` of x and y over an interval's states ``(N, 4)``."""
+def demodulate(
+    states: FloatArray, theta: FloatArray, omega: float, *, omega_z: float = 0.0
+) -> tuple[complex, complex]:
+    """Complex amplitudes ``(X, Y)`` of x and y over an interval's states ``(N, 4)``.
+
+    With ``omega_z`` (a rate estimate) the velocities are taken in inertial axes,
+    ``ẋ − Ωz y, ẏ + Ωz x``: a pattern fixed in inertial space precesses in the case frame,
+    and with case-frame velocities its amplitudes carry a false quadrature ``a Ωz/(2ω)``
+    and an amplitude error of the same order (digest, notes on eq. (8)).
+    """
     rot = np.exp(-1j * theta)
     inv = 1.0 / omega
-    zx = (states[:, 0] - 1j * inv * states[:, 2]) @ rot
-    zy = (states[:, 1] - 1j * inv * states[:, 3]) @ rot
+    vx, vy = states[:, 2], states[:, 3]
+    if omega_z:
+        vx = vx - omega_z * states[:, 1]
+        vy = vy + omega_z * states[:, 0]
+    zx = (states[:, 0] - 1j * inv * vx) @ rot
+    zy = (states[:, 1] - 1j * inv * vy) @ rot
     n = states.shape[0]
     return complex(zx) / n, complex(zy) / n

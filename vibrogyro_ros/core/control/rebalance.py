@@ -33,6 +33,7 @@ class RebalanceLoop:
         self.rate = 0.0
         self.k_xy = 0.0
         self.residual = 0.0
+        self.zx = 0j
 
     def force(self, drive_phase: float) -> complex:
         """Complex force on x for the next interval, against the carrier."""
@@ -59,10 +60,21 @@ class RebalanceLoop:
             p = applied * zy.conjugate()
             self.rate = -p.imag / (2.0 * omega * a2)
             self.k_xy = p.real / a2
+        self.zx = zx
         xr = zx * cmath.exp(-1j * drive_phase)
         self.residual = abs(zx) / math.sqrt(a2) if a2 > 0.0 else 0.0
         self.in_phase.update(-xr.real, interval)
         self.quadrature.update(-xr.imag, interval)
+
+    def decoupling(self, omega: float) -> complex:
+        """Force on y cancelling the Coriolis force of the residual x: ``2 Ω̂ ẋ``.
+
+        Without it the residual X feeds Y at −Ωz X and Y feeds X back at Ωz Y: above
+        |Ωz| ≈ ω_L the pair precesses faster than the loops can null it, which limited the
+        linear range to the loop bandwidth (at 10 kHz, Q = 10³: a 1e-3 scale-factor error
+        at 3 √(εωn), none at all at 10 √(εωn)).
+        """
+        return 2j * omega * self.rate * self.zx
 
     @property
     def saturated(self) -> bool:

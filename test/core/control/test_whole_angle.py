@@ -1,0 +1,70 @@
+"""Whole-angle mode: the pattern held, the angle, the drift of damping anisotropy.
+
+Amplitude and quadrature held and the angle of an ideal resonator measured; the drift of
+damping anisotropy against the averaged theory (digest §7).
+
+The truth is the pattern of the true states by eqs. (31)/(32) and (8) with inertial
+velocities (``pattern_truth``), the propagation checked against the DOP853 re-integration.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from _closed_loop_reference import pattern_truth, reference_closed_loop
+from _devices import AMPLITUDE, DT, OMEGA_N, PERIOD, SPP, config, isotropic
+
+from vibrogyro_ros.core.control import run_closed_loop
+
+START = (AMPLITUDE, 0.0, 0.0, 0.0)
+
+
+def _per_interval(values: np.ndarray) -> np.ndarray:
+    return values.reshape(-1, SPP).mean(axis=1)
+
+
+def test_whole_angle_holds_the_pattern_and_measures_the_angle_of_an_ideal_resonator() -> None:
+    q, wz = 1e3, 100.0
+    p = isotropic(q)
+    cfg = config("whole_angle", q)
+    n_up = 900  # 1.4 turns of the case
+    run = run_closed_loop(p, cfg, dt=DT, n_updates=n_up, omega_z=wz, state0=START)
+    ref, _ = reference_closed_loop(p, cfg, dt=DT, n_updates=150, omega_z=wz, state0=START)
+    n = ref.shape[0]
+    assert np.max(np.abs(run.state[:n, :2] - ref[:, :2])) <= 1e-8 * AMPLITUDE
+    a, b, _ = pattern_truth(run.state, OMEGA_N, wz)
+    settled = slice(100 * SPP, None)
+    assert np.max(np.abs(np.hypot(a, b)[settled] / AMPLITUDE - 1.0)) <= 1e-4
+    assert np.max(b[settled] / a[settled]) <= 1e-4
+    # angle: the case turned by −(θ − θ0); θ refers to the mean of its interval's samples
+    t_m = run.t_update - 0.5 * (SPP - 1) * DT
+    err = -run.loop["angle"] - wz * t_m
+    turns = wz * (t_m[-1] - t_m[100]) / (2.0 * math.pi)
+    assert turns > 1.0
+    assert abs(err[-1] - err[100]) / turns <= 1e-6
+    assert np.max(np.abs(run.loop["rate"][100:] / wz - 1.0)) <= 1e-6
+
+
+def test_damping_anisotropy_drift_matches_the_averaged_theory_over_theta() -> None:
+    """θ̇ = −Ωz + ¼(ε_1 − ε_2) sin 2(θ − θ_ε): Q = 300, a 10 % damping split at θ_ε = 0.4."""
+    q, wz, theta_e = 300.0, 40.0, 0.4
+    eps = OMEGA_N / q
+    de = 0.1 * eps
+    c2, s2 = math.cos(2 * theta_e), math.sin(2 * theta_e)
+    p = isotropic(q, c_xx=eps + 0.5 * de * c2, c_yy=eps - 0.5 * de * c2, c_xy=0.5 * de * s2)
+    n_up = int(math.pi / wz / PERIOD) + 200  # θ sweeps more than π
+    run = run_closed_loop(p, config("whole_angle", q), dt=DT, n_updates=n_up, omega_z=wz,
+                          state0=START)  # fmt: skip
+    _, _, theta = pattern_truth(run.state, OMEGA_N, wz)
+    th = _per_interval(theta)
+    t = _per_interval(run.t)
+    drift = np.gradient(th, t) + wz
+    theory = 0.25 * de * np.sin(2.0 * (th - theta_e))
+    settled = slice(100, -2)
+    assert th[100] - th[-3] > math.pi  # the whole range of θ was swept
+    assert np.max(np.abs(drift[settled] - theory[settled])) <= 0.05 * 0.25 * de
+    # the drift is really there: 10 % of the rate, which the loop's own rate shows too
+    assert np.max(np.abs(theory)) > 0.1 * wz
+    rate_theory = wz - 0.25 * de * np.sin(2.0 * (run.loop["angle"] - theta_e))
+    assert np.max(np.abs(run.loop["rate"][settled] - rate_theory[settled])) <= 0.05 * 0.25 * de
