@@ -13,7 +13,9 @@ period and a time-varying Ωz (sine of 1 % of ωn at 50 Hz):
   the least an exact oscillator solution can cost;
 - ``estimator_free`` / ``estimator_forced``: samples/s of the streaming estimators, on
   ``--block`` samples and again on ``--estimator-block`` samples (their per-block overhead
-  is amortized over longer blocks, while the propagator's arrays fall out of cache).
+  is amortized over longer blocks, while the propagator's arrays fall out of cache);
+- ``closed_loop`` beside ``open_loop_forced``: FTR closed loop against the open-loop drive,
+  with the scaling over the update interval (:mod:`vibrogyro_ros.bench.closed_loop`).
 
 Ratios are given against the floor and against DOP853, so the numbers travel between
 machines better than absolute rates.
@@ -31,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from vibrogyro_ros.allocator import tune_allocator
+from vibrogyro_ros.bench.closed_loop import closed_loop_figures
 from vibrogyro_ros.core.estimators import (
     ForcedEstimatorConfig,
     ForcedOscillationEstimator,
@@ -182,6 +185,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     est = _estimator_rates(block, repeats)
     big = int(getattr(args, "estimator_block", 320000))
     est_big = {f"{k}_block_{big}": v for k, v in _estimator_rates(big, repeats).items()}
+    closed = closed_loop_figures(
+        omega_n=OMEGA_N, spp=SPP, amplitude=AMPLITUDE, periods=1000, repeats=min(repeats, 3)
+    )
     return {
         "omega_n_rad_s": OMEGA_N,
         "samples_per_period": SPP,
@@ -197,7 +203,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "floor_sin_cos": floor,
             **est,
             **est_big,
+            **closed.pop("samples_per_s"),
         },
+        **closed,
         "paths": {"undamped": path_u, "damped": path_d},
         "dop853_max_rel_error": dop_err,
         "ratios": {

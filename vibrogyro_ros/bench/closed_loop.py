@@ -1,0 +1,97 @@
+"""Closed-loop throughput for ``vibrogyro bench core``: samples/s and where the time goes.
+
+At the core benchmark's device (ωn = 2π·10 kHz, 32 samples a period, Q = 10³) in FTR mode
+at a constant rate:
+
+- ``closed_loop``: samples/s of :func:`~vibrogyro_ros.core.control.run_closed_loop` with
+  one update per period;
+- ``open_loop_forced``: the same device driven open loop (one :meth:`Propagator.step`
+  over the whole run), the figure the closed loop is compared with;
+- ``closed_loop_by_update_samples``: samples/s against samples per update (the loop's
+  per-interval cost is fixed, so the throughput grows with the interval);
+- ``closed_loop_us_per_update``: that per-interval cost split into the propagator (a
+  :class:`Propagator` built for the interval's drive and stepped) and the controller
+  (demodulation and the loops).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from typing import Any
+
+import numpy as np
+
+from vibrogyro_ros.core.control import ControlConfig, Controller, run_closed_loop
+from vibrogyro_ros.core.params import Drive, ResonatorParams
+from vibrogyro_ros.core.propagator import Propagator
+
+Q = 1e3
+RATE = 10.0
+
+
+def _median_time(fn: Any, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def closed_loop_figures(
+    *, omega_n: float, spp: int, amplitude: float, periods: int, repeats: int
+) -> dict[str, Any]:
+    """The closed-loop figures over runs of ``periods`` periods (medians of ``repeats``)."""
+    dt = 2.0 * math.pi / omega_n / spp
+    eps = omega_n / Q
+    p = ResonatorParams.isotropic(omega_n=omega_n, eps=eps)
+
+    def config(spu: int) -> ControlConfig:
+        return ControlConfig(
+            mode="ftr", amplitude=amplitude, omega_center=omega_n, eps=eps, samples_per_update=spu
+        )
+
+    n = periods * spp
+    by_update: dict[str, float] = {}
+    for spu in (8, 16, 32, 64, 128, 320):
+        cfg = config(spu)
+        secs = _median_time(
+            lambda cfg=cfg, spu=spu: run_closed_loop(
+                p, cfg, dt=dt, n_updates=n // spu, omega_z=RATE
+            ),
+            repeats,
+        )
+        by_update[str(spu)] = (n // spu) * spu / secs
+    drive = Drive.forced_y(omega=omega_n, f=amplitude * eps * omega_n)
+    open_secs = _median_time(
+        lambda: Propagator(p, dt=dt, drive=drive, omega_z0=RATE).step(np.full(n, RATE)), repeats
+    )
+    # The per-interval split, over one period's interval.
+    ctrl = Controller(config(spp), dt=dt)
+    states = np.zeros((spp, 4))
+    states[:, 1] = amplitude
+    held = ctrl.held
+    reps = 200
+
+    def propagate() -> None:
+        for _ in range(reps):
+            Propagator(p, dt=dt, state0=states[-1], omega_z0=RATE, drive=held.drive()).step(
+                np.full(spp, RATE)
+            )
+
+    def control() -> None:
+        for _ in range(reps):
+            ctrl.update(states)
+
+    prop_us = _median_time(propagate, repeats) / reps * 1e6
+    ctrl_us = _median_time(control, repeats) / reps * 1e6
+    closed = by_update[str(spp)]
+    return {
+        "samples_per_s": {"closed_loop": closed, "open_loop_forced": n / open_secs},
+        "closed_loop_by_update_samples": by_update,
+        "closed_loop_us_per_update": {"propagator": prop_us, "controller": ctrl_us},
+        "closed_loop_real_time_factor": closed * dt,
+        "closed_loop_periods": periods,
+    }
