@@ -63,6 +63,16 @@ def register(subparsers: Any) -> None:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    add_campaign_arguments(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
+    p.set_defaults(func=run)
+
+
+def add_campaign_arguments(p: argparse.ArgumentParser) -> None:
+    """The options describing the simulated suspension, the forcing (28) and the method.
+
+    Shared with ``vibrogyro trim``.
+    """
     g = p.add_argument_group("simulated suspension (per unit mass)")
     g.add_argument(
         "--k-xx",
@@ -140,8 +150,6 @@ def register(subparsers: Any) -> None:
         help="relative tolerance for a triple to repeat across frequencies "
         f"(default {ident.DEFAULT_MATCH_TOL:g})",
     )
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
-    p.set_defaults(func=run)
 
 
 #: The option that sets each input of :func:`plan_campaign`.

@@ -20,6 +20,7 @@ from vibrogyro_ros.cli.common import CliError
 SUBCOMMANDS = (
     "run",
     "identify",
+    "trim",
     "replay",
     "analyze",
     "mcap_tools",
