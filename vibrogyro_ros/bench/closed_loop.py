@@ -4,14 +4,15 @@ At the core benchmark's device (ωn = 2π·10 kHz, 32 samples a period, Q = 10³
 at a constant rate:
 
 - ``closed_loop``: samples/s of :func:`~vibrogyro_ros.core.control.run_closed_loop` with
-  one update per period;
+  one update per period (intervals by their particular and homogeneous parts), and
+  ``closed_loop_general`` with every interval on the general path of the propagator;
 - ``open_loop_forced``: the same device driven open loop (one :meth:`Propagator.step`
   over the whole run), the figure the closed loop is compared with;
 - ``closed_loop_by_update_samples``: samples/s against samples per update (the loop's
   per-interval cost is fixed, so the throughput grows with the interval);
-- ``closed_loop_us_per_update``: that per-interval cost split into the propagator (a
-  :class:`Propagator` built for the interval's drive and stepped) and the controller
-  (demodulation and the loops).
+- ``closed_loop_us_per_update``: that per-interval cost split into the propagation (the
+  harmonic stepper; and a :class:`Propagator` built for the interval's drive and stepped,
+  the general path) and the controller (demodulation and the loops).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from vibrogyro_ros.core.control import ControlConfig, Controller, run_closed_loop
+from vibrogyro_ros.core.control.harmonic import HarmonicStepper
 from vibrogyro_ros.core.params import Drive, ResonatorParams
 from vibrogyro_ros.core.propagator import Propagator
 
@@ -64,6 +66,16 @@ def closed_loop_figures(
             repeats,
         )
         by_update[str(spu)] = (n // spu) * spu / secs
+    general = (
+        (n // spp)
+        * spp
+        / _median_time(
+            lambda: run_closed_loop(
+                p, config(spp), dt=dt, n_updates=n // spp, omega_z=RATE, method="general"
+            ),
+            repeats,
+        )
+    )
     drive = Drive.forced_y(omega=omega_n, f=amplitude * eps * omega_n)
     open_secs = _median_time(
         lambda: Propagator(p, dt=dt, drive=drive, omega_z0=RATE).step(np.full(n, RATE)), repeats
@@ -81,17 +93,32 @@ def closed_loop_figures(
                 np.full(spp, RATE)
             )
 
+    stepper = HarmonicStepper(dt)
+
+    def harmonic() -> None:
+        for _ in range(reps):
+            stepper.step(p, omega_z=RATE, state0=states[-1], held=held, n=spp)
+
     def control() -> None:
         for _ in range(reps):
             ctrl.update(states)
 
     prop_us = _median_time(propagate, repeats) / reps * 1e6
+    harm_us = _median_time(harmonic, repeats) / reps * 1e6
     ctrl_us = _median_time(control, repeats) / reps * 1e6
     closed = by_update[str(spp)]
     return {
-        "samples_per_s": {"closed_loop": closed, "open_loop_forced": n / open_secs},
+        "samples_per_s": {
+            "closed_loop": closed,
+            "closed_loop_general": general,
+            "open_loop_forced": n / open_secs,
+        },
         "closed_loop_by_update_samples": by_update,
-        "closed_loop_us_per_update": {"propagator": prop_us, "controller": ctrl_us},
+        "closed_loop_us_per_update": {
+            "harmonic_stepper": harm_us,
+            "general_path": prop_us,
+            "controller": ctrl_us,
+        },
         "closed_loop_real_time_factor": closed * dt,
         "closed_loop_periods": periods,
     }

@@ -76,3 +76,28 @@ def test_the_update_interval_is_configurable() -> None:
         assert run.loop["amplitude"][-1] == pytest.approx(1e-6, rel=1e-5)
         assert run.state.shape == (spu * n_up, 4)
     assert math.isfinite(run.loop["omega"][-1])
+
+
+@pytest.mark.parametrize("mode", ["drive", "ftr", "whole_angle"])
+def test_the_harmonic_intervals_agree_with_the_general_path(mode: str) -> None:
+    """Both propagations are exact, so they agree to rounding.
+
+    An anisotropic, cross-damped device over 600 periods, the rate constant within the
+    intervals and then varying within them (the harmonic run falls back to the general path
+    there).
+    """
+    q = 1e3
+    eps = OMEGA_N / q
+    p = isotropic(q, k_xx=OMEGA_N**2 * 1.001, k_yy=OMEGA_N**2 * 0.999,
+                  k_xy=1e-4 * OMEGA_N**2, c_yy=1.1 * eps, c_xy=0.01 * eps)  # fmt: skip
+    t_switch = 400 * 32 * DT
+
+    def rate(t: np.ndarray) -> np.ndarray:
+        return np.where(t <= t_switch, 10.0, 10.0 + 5.0 * np.sin(200.0 * (t - t_switch)))
+
+    kw = {"dt": DT, "n_updates": 600, "omega_z": rate, "state0": (1e-6, 0.0, 0.0, 0.0)}
+    a = run_closed_loop(p, config(mode, q), **kw)  # type: ignore[arg-type]
+    b = run_closed_loop(p, config(mode, q), method="general", **kw)  # type: ignore[arg-type]
+    assert np.max(np.abs(a.state[:, :2] - b.state[:, :2])) <= 1e-10 * 1e-6
+    assert np.max(np.abs(a.force - b.force)) <= 1e-9 * np.max(np.abs(b.force))
+    assert np.allclose(a.phi, b.phi, rtol=0.0, atol=1e-12)

@@ -6,7 +6,9 @@ Each control interval of ``samples_per_update`` samples:
    (:class:`~vibrogyro_ros.core.control.forces.HeldForces`);
 2. the interval propagated exactly by the general path of
    :class:`~vibrogyro_ros.core.propagator.Propagator` (the forces as its sinusoidal drive,
-   the resonator's parameters and Ωz at the samples as given for that interval);
+   the resonator's parameters and Ωz at the samples as given for that interval), or, at a
+   constant rate, by the same solution split into its particular and homogeneous parts
+   (:mod:`~vibrogyro_ros.core.control.harmonic`, several times faster);
 3. the pick-offs (the true states, or what ``measure`` makes of them: noise, ADC, delay)
    demodulated against the carrier (:mod:`~vibrogyro_ros.core.control.demod`);
 4. the loops updated from the amplitudes.
@@ -25,11 +27,12 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from vibrogyro_ros.core.arrays import FloatArray
+from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
 from vibrogyro_ros.core.control.demod import carrier, demodulate
 from vibrogyro_ros.core.control.drive_loop import DriveLoop
 from vibrogyro_ros.core.control.forces import HeldForces
 from vibrogyro_ros.core.control.gains import default_bandwidth
+from vibrogyro_ros.core.control.harmonic import HarmonicStepper
 from vibrogyro_ros.core.control.rebalance import RebalanceLoop
 from vibrogyro_ros.core.control.whole_angle import WholeAngleLoop
 from vibrogyro_ros.core.params import (
@@ -181,12 +184,19 @@ class Controller:
         uy = d.force() + rb.decoupling(d.pll.omega)
         return HeldForces(omega=d.pll.omega, theta0=d.pll.theta, ux=ux, uy=uy)
 
-    def update(self, measured: FloatArray) -> list[float]:
-        """Demodulate the interval's pick-offs, update the loops; the loop states."""
+    def update(self, measured: FloatArray, carrier_exp: ComplexArray | None = None) -> list[float]:
+        """Demodulate the interval's pick-offs, update the loops; the loop states.
+
+        ``carrier_exp`` is ``e^{iθ}`` of the held forces at the samples, if known.
+        """
         held = self.held
-        theta = carrier(held.theta0, held.omega, self.dt, measured.shape[0])
+        theta = (
+            carrier(held.theta0, held.omega, self.dt, measured.shape[0])
+            if carrier_exp is None
+            else np.empty(0)
+        )
         rate = self.whole.rate if self.whole is not None else 0.0
-        zx, zy = demodulate(measured, theta, held.omega, omega_z=rate)
+        zx, zy = demodulate(measured, theta, held.omega, omega_z=rate, carrier_exp=carrier_exp)
         if self.whole is not None:
             w = self.whole
             w.update(zx, zy, self.interval, lead=self.interval - 0.5 * self.dt)
@@ -250,6 +260,7 @@ def run_closed_loop(
     state0: ArrayLike = (0.0, 0.0, 0.0, 0.0),
     measure: Callable[[FloatArray], FloatArray] | None = None,
     keep_samples: bool = True,
+    method: Literal["harmonic", "general"] = "harmonic",
 ) -> ClosedLoopRun:
     """Run ``n_updates`` control intervals from ``state0`` at rest time 0.
 
@@ -258,8 +269,16 @@ def run_closed_loop(
     function of the sample times (linear between samples, as the propagator takes it).
     ``measure`` maps an interval's true states ``(N, 4)`` to the pick-offs. With
     ``keep_samples`` False only the loop states (and the last state) are kept.
+
+    ``method`` ``harmonic`` propagates the intervals at a constant rate by their particular
+    and homogeneous parts (:mod:`~vibrogyro_ros.core.control.harmonic`) and the others by the
+    general path; ``general`` uses the general path of :class:`Propagator` for all. Both are
+    exact; they agree to rounding.
     """
     n_upd = check_int("n_updates", n_updates, 1)
+    if method not in ("harmonic", "general"):
+        raise ValueError(f"method: must be harmonic or general, got {method!r}")
+    harmonic = HarmonicStepper(dt) if method == "harmonic" else None
     ctrl = Controller(config, dt=dt)
     n = config.samples_per_update
     rows: list[list[float]] = []
@@ -274,23 +293,33 @@ def run_closed_loop(
     rates = np.empty(total)
     phis = np.empty(total)
     tau = dt * np.arange(1, n + 1, dtype=np.float64)
+    constant = not callable(rate_of)
     for k in range(n_upd):
         t0 = k * n * dt
         p = params(t0) if callable(params) else params
         h = ctrl.held
         held.append(h)
         w = rate_of(t0 + tau) if callable(rate_of) else np.full(n, float(rate_of))
-        prop = Propagator(p, dt=dt, state0=state, omega_z0=w_prev, phi0=phi, drive=h.drive())
-        blk = prop.step(w)
-        state = blk.state[-1]
+        fast = None
+        if harmonic is not None and (constant or bool((w == w_prev).all())):
+            fast = harmonic.step(p, omega_z=w_prev, state0=state, held=h, n=n)
+        rot: ComplexArray | None = None
+        if fast is not None:
+            block_state, block_force, rot = fast
+            block_phi = phi + w_prev * tau
+        else:
+            prop = Propagator(p, dt=dt, state0=state, omega_z0=w_prev, phi0=phi, drive=h.drive())
+            blk = prop.step(w)
+            block_state, block_force, block_phi = blk.state, blk.force, blk.phi
+        state = block_state[-1]
         w_prev = float(w[-1])
-        phi = float(blk.phi[-1])
-        rows.append(ctrl.update(blk.state if measure is None else measure(blk.state)))
+        phi = float(block_phi[-1])
+        rows.append(ctrl.update(block_state if measure is None else measure(block_state), rot))
         j = k * n if keep_samples else 0
-        states[j : j + n] = blk.state
-        forces[j : j + n] = blk.force
+        states[j : j + n] = block_state
+        forces[j : j + n] = block_force
         rates[j : j + n] = w
-        phis[j : j + n] = blk.phi
+        phis[j : j + n] = block_phi
     t = dt * np.arange(1, total + 1, dtype=np.float64)
     if not keep_samples:
         t = t + (n_upd - 1) * n * dt

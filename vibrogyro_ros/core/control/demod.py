@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vibrogyro_ros.core.arrays import FloatArray
+from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
 
 
 def carrier(theta0: float, omega: float, dt: float, n: int) -> FloatArray:
@@ -20,16 +20,22 @@ def carrier(theta0: float, omega: float, dt: float, n: int) -> FloatArray:
 
 
 def demodulate(
-    states: FloatArray, theta: FloatArray, omega: float, *, omega_z: float = 0.0
+    states: FloatArray,
+    theta: FloatArray,
+    omega: float,
+    *,
+    omega_z: float = 0.0,
+    carrier_exp: ComplexArray | None = None,
 ) -> tuple[complex, complex]:
     """Complex amplitudes ``(X, Y)`` of x and y over an interval's states ``(N, 4)``.
 
     With ``omega_z`` (a rate estimate) the velocities are taken in inertial axes,
     ``ẋ − Ωz y, ẏ + Ωz x``: a pattern fixed in inertial space precesses in the case frame,
     and with case-frame velocities its amplitudes carry a false quadrature ``a Ωz/(2ω)``
-    and an amplitude error of the same order (digest, notes on eq. (8)).
+    and an amplitude error of the same order (digest, notes on eq. (8)). ``carrier_exp``,
+    when the caller has it, is ``e^{iθ}`` at the samples (saves the exponentials).
     """
-    rot = np.exp(-1j * theta)
+    rot = np.exp(-1j * theta) if carrier_exp is None else carrier_exp.conj()
     inv = 1.0 / omega
     vx, vy = states[:, 2], states[:, 3]
     if omega_z:
