@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from _closed_loop_reference import pattern_truth, reference_closed_loop
 from _devices import AMPLITUDE, DT, OMEGA_N, PERIOD, SPP, config, isotropic
 
@@ -68,3 +69,27 @@ def test_damping_anisotropy_drift_matches_the_averaged_theory_over_theta() -> No
     assert np.max(np.abs(theory)) > 0.1 * wz
     rate_theory = wz - 0.25 * de * np.sin(2.0 * (run.loop["angle"] - theta_e))
     assert np.max(np.abs(run.loop["rate"][settled] - rate_theory[settled])) <= 0.05 * 0.25 * de
+
+
+def test_quadrature_control_keeps_a_split_locked_pattern_precessing() -> None:
+    """A split the free pattern locks to is no lock under whole-angle control.
+
+    A 20 rad/s frequency split locks the free pattern at Ωz = 5 rad/s < Δω/2 (digest §7);
+    under whole-angle control it precesses at Ωz.
+    """
+    from vibrogyro_ros.core.propagator import Propagator
+
+    q, wz, split, th0 = 1e3, 5.0, 20.0, 0.3
+    d = split / OMEGA_N
+    p = isotropic(q, k_xx=OMEGA_N**2 * (1 + d), k_yy=OMEGA_N**2 * (1 - d))
+    start = (AMPLITUDE * math.cos(th0), AMPLITUDE * math.sin(th0), 0.0, 0.0)
+    n_up = 3000
+    free = Propagator(isotropic(q, k_xx=p.k_xx, k_yy=p.k_yy, c_xx=0.0, c_yy=0.0), dt=DT,
+                      state0=start, omega_z0=wz).step(np.full(n_up * SPP, wz))  # fmt: skip
+    _, _, theta_free = pattern_truth(free.state, OMEGA_N, wz)
+    assert np.ptp(theta_free) < 1.0  # locked: it swings, it does not turn
+    cfg = config("whole_angle", q, theta0=th0)
+    run = run_closed_loop(p, cfg, dt=DT, n_updates=n_up, omega_z=wz, state0=start)
+    _, _, theta = pattern_truth(run.state, OMEGA_N, wz)
+    turned = theta[500 * SPP] - theta[-1]
+    assert turned == pytest.approx(wz * (run.t[-1] - run.t[500 * SPP]), rel=1e-3)
