@@ -35,8 +35,10 @@ from vibrogyro_ros.core.control.gains import default_bandwidth
 from vibrogyro_ros.core.control.harmonic import HarmonicStepper
 from vibrogyro_ros.core.control.rebalance import RebalanceLoop
 from vibrogyro_ros.core.control.whole_angle import WholeAngleLoop
+from vibrogyro_ros.core.gaussian import NormalSource, check_source
 from vibrogyro_ros.core.params import (
     ResonatorParams,
+    ThermalNoise,
     check_field_types,
     check_finite,
     check_int,
@@ -261,6 +263,8 @@ def run_closed_loop(
     measure: Callable[[FloatArray], FloatArray] | None = None,
     keep_samples: bool = True,
     method: Literal["harmonic", "general"] = "harmonic",
+    thermal: ThermalNoise | None = None,
+    rng: NormalSource | None = None,
 ) -> ClosedLoopRun:
     """Run ``n_updates`` control intervals from ``state0`` at rest time 0.
 
@@ -273,12 +277,16 @@ def run_closed_loop(
     ``method`` ``harmonic`` propagates the intervals at a constant rate by their particular
     and homogeneous parts (:mod:`~vibrogyro_ros.core.control.harmonic`) and the others by the
     general path; ``general`` uses the general path of :class:`Propagator` for all. Both are
-    exact; they agree to rounding.
+    exact; they agree to rounding. ``thermal`` adds the thermomechanical force noise, drawn
+    from ``rng`` (four normals a sample, in sample order, by either method).
     """
     n_upd = check_int("n_updates", n_updates, 1)
     if method not in ("harmonic", "general"):
         raise ValueError(f"method: must be harmonic or general, got {method!r}")
-    harmonic = HarmonicStepper(dt) if method == "harmonic" else None
+    if thermal is not None and rng is None:
+        raise ValueError("rng: a numpy.random.Generator is required with thermal noise")
+    source = None if rng is None else check_source(rng)
+    harmonic = HarmonicStepper(dt, thermal=thermal, rng=source) if method == "harmonic" else None
     ctrl = Controller(config, dt=dt)
     n = config.samples_per_update
     rows: list[list[float]] = []
@@ -308,7 +316,10 @@ def run_closed_loop(
             block_state, block_force, rot = fast
             block_phi = phi + w_prev * tau
         else:
-            prop = Propagator(p, dt=dt, state0=state, omega_z0=w_prev, phi0=phi, drive=h.drive())
+            prop = Propagator(
+                p, dt=dt, state0=state, omega_z0=w_prev, phi0=phi, drive=h.drive(),
+                thermal=thermal, rng=source,
+            )  # fmt: skip
             blk = prop.step(w)
             block_state, block_force, block_phi = blk.state, blk.force, blk.phi
         state = block_state[-1]

@@ -7,7 +7,9 @@ Over an interval with constant parameters and constant Ωz (no Ωx, Ωy, W), eq.
     q(τ) = q_p(τ) + e^{Aτ} (q(0) − q_p(0)),   q_p = Re[(R, iωR) e^{i(θ0 + ωτ)}],
     (S − ω² I + iω D) R = U
 
-(A the 4×4 system matrix): the same solution the general path computes from the
+(A the 4×4 system matrix), plus with thermal noise the response to each step's exact
+increment (drawn as the general path draws it, four normals a sample in sample order):
+the same solution the general path computes from the
 exponential of the drive-augmented system, at a fraction of the cost per interval. The
 powers ``e^{A j dt}``, ``j = 1..N``, are cached per (parameters, Ωz, N); the 2×2 complex
 solve is done by Cramer's rule. :meth:`HarmonicStepper.step` returns ``None`` where it does
@@ -21,8 +23,10 @@ import numpy as np
 
 from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
 from vibrogyro_ros.core.control.forces import HeldForces
-from vibrogyro_ros.core.params import ResonatorParams
-from vibrogyro_ros.core.propagator import expm_batched
+from vibrogyro_ros.core.gaussian import NormalSource, draw_normal
+from vibrogyro_ros.core.params import ResonatorParams, ThermalNoise
+from vibrogyro_ros.core.propagator import expm_batched, noise_covariance
+from vibrogyro_ros.core.propagator.covariance import sqrt_psd
 
 #: Largest condition (|M|²/|det M|) of the 2×2 solve accepted before falling back.
 _MAX_CONDITION = 1e10
@@ -31,11 +35,49 @@ _MAX_CONDITION = 1e10
 class HarmonicStepper:
     """Interval propagator for held sinusoidal forces at constant Ωz (see module)."""
 
-    def __init__(self, dt: float) -> None:
+    def __init__(
+        self, dt: float, *, thermal: ThermalNoise | None = None, rng: NormalSource | None = None
+    ) -> None:
+        if thermal is not None and rng is None:
+            raise ValueError("rng: a numpy.random.Generator is required with thermal noise")
         self.dt = dt
+        self.thermal = thermal
+        self.rng = rng
         self._key: tuple[ResonatorParams, float, int] | None = None
         self._powers: FloatArray = np.empty((0, 4))
+        self._noise_key: tuple[ResonatorParams, float, int] | None = None
+        self._noise_op: FloatArray = np.empty((0, 0))
         self._steps: FloatArray = np.empty(0)
+
+    def _noise_operator(self, p: ResonatorParams, wz: float, n: int) -> FloatArray:
+        """``(4n, 4n)`` map from the interval's white draws to its thermal response (cached).
+
+        Step ``i``'s increment is ``L w_i`` (``L`` the root of the exact covariance of the
+        thermal force over a step, as the general path draws it); sample ``j`` holds
+        ``Σ_{i≤j} e^{A(j−i)dt} L w_i``: a lower block-Toeplitz operator.
+        """
+        key = (p, wz, n)
+        if key != self._noise_key:
+            assert self.thermal is not None
+            s, d = _stiffness_damping(p, wz)
+            a = np.zeros((4, 4))
+            a[0, 2] = a[1, 3] = 1.0
+            a[2:, :2] = -s
+            a[2:, 2:] = -d
+            b = np.zeros((4, 2))
+            b[2, 0] = b[3, 1] = 1.0
+            damping = np.array([[p.c_xx, p.c_xy], [p.c_xy, p.c_yy]])
+            density = self.thermal.two_sided_density(1.0) * damping
+            scale = np.array([p.omega_max, p.omega_max, 1.0, 1.0])
+            root = sqrt_psd(noise_covariance(a, b, density, self.dt, scale=scale)).real
+            powers = self._powers_for(p, wz, n).reshape(n, 4, 4)
+            blocks = np.concatenate((np.eye(4)[None], powers[:-1]), axis=0) @ root
+            op = np.zeros((n, 4, n, 4))
+            for j in range(n):
+                op[j, :, : j + 1, :] = np.moveaxis(blocks[j::-1], 0, 1)
+            self._noise_op = op.reshape(4 * n, 4 * n)
+            self._noise_key = key
+        return self._noise_op
 
     def _powers_for(self, p: ResonatorParams, wz: float, n: int) -> FloatArray:
         """``e^{A j dt}`` for ``j = 1..n`` stacked as ``(4n, 4)`` (cached)."""
@@ -94,7 +136,11 @@ class HarmonicStepper:
         c0 = complex(np.cos(held.theta0), np.sin(held.theta0))
         start = np.array([(c0 * v).real for v in (rx, ry, iw * rx, iw * ry)])
         hom = (self._powers_for(p, wz, n) @ (state0 - start)).reshape(n, 4)
-        return both[:, :4] + hom, both[:, 4:], carrier
+        states = both[:, :4] + hom
+        if self.thermal is not None and self.rng is not None and (p.c_xx or p.c_yy):
+            draws = draw_normal(self.rng, (n, 4)).reshape(-1)
+            states += (self._noise_operator(p, wz, n) @ draws).reshape(n, 4)
+        return states, both[:, 4:], carrier
 
 
 def _stiffness_damping(p: ResonatorParams, wz: float) -> tuple[FloatArray, FloatArray]:
