@@ -122,3 +122,39 @@ def closed_loop_figures(
         "closed_loop_real_time_factor": closed * dt,
         "closed_loop_periods": periods,
     }
+
+
+def whole_angle_run(
+    *, omega_n: float, spp: int, amplitude: float, seconds: float
+) -> dict[str, Any]:
+    """The long whole-angle case: ideal resonator, Q = 10³, Ωz = 100 rad/s, ``seconds`` long.
+
+    From the loop's own states (only they are kept over a long run): the largest amplitude
+    error and b/a after 100 periods of settling, and the angle error's change per turn of
+    the case (the angle refers to the mean of its interval's samples).
+    """
+    dt = 2.0 * math.pi / omega_n / spp
+    eps = omega_n / Q
+    wz = 100.0
+    n_up = max(200, int(round(seconds * omega_n / (2.0 * math.pi))))
+    cfg = ControlConfig(mode="whole_angle", amplitude=amplitude, omega_center=omega_n, eps=eps)
+    start = time.perf_counter()
+    run = run_closed_loop(
+        ResonatorParams.isotropic(omega_n=omega_n, eps=eps), cfg, dt=dt, n_updates=n_up,
+        omega_z=wz, state0=(amplitude, 0.0, 0.0, 0.0), keep_samples=False,
+    )  # fmt: skip
+    elapsed = time.perf_counter() - start
+    loop = run.loop
+    t_m = run.t_update - 0.5 * (spp - 1) * dt
+    err = -loop["angle"] - wz * t_m
+    k = 100
+    turns = wz * float(t_m[-1] - t_m[k]) / (2.0 * math.pi)
+    major, minor = loop["amplitude"][k:], loop["minor"][k:]
+    return {
+        "simulated_s": float(run.t_update[-1]),
+        "turns": turns,
+        "angle_error_per_turn_rad": abs(float(err[-1] - err[k])) / turns,
+        "max_amplitude_error": float(np.max(np.abs(np.hypot(major, minor) / amplitude - 1.0))),
+        "max_minor_over_major": float(np.max(np.abs(minor / major))),
+        "samples_per_s": n_up * spp / elapsed,
+    }

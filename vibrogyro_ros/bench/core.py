@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from vibrogyro_ros.allocator import tune_allocator
-from vibrogyro_ros.bench.closed_loop import closed_loop_figures
+from vibrogyro_ros.bench.closed_loop import closed_loop_figures, whole_angle_run
 from vibrogyro_ros.core.estimators import (
     ForcedEstimatorConfig,
     ForcedOscillationEstimator,
@@ -58,6 +58,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=320000,
         help="samples per estimator block for the second estimator figure (320000)",
+    )
+    parser.add_argument(
+        "--whole-angle-seconds",
+        type=float,
+        default=0.0,
+        help="also run the long whole-angle case for this many simulated seconds (0: skip; "
+        "the issue's hour is 3600, about 40 min here)",
     )
 
 
@@ -185,9 +192,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     est = _estimator_rates(block, repeats)
     big = int(getattr(args, "estimator_block", 320000))
     est_big = {f"{k}_block_{big}": v for k, v in _estimator_rates(big, repeats).items()}
+    seconds = float(getattr(args, "whole_angle_seconds", 0.0))
+    if not (math.isfinite(seconds) and seconds >= 0.0):
+        raise ValueError(f"--whole-angle-seconds: must be finite and >= 0, got {seconds!r}")
     closed = closed_loop_figures(
         omega_n=OMEGA_N, spp=SPP, amplitude=AMPLITUDE, periods=1000, repeats=min(repeats, 3)
     )
+    long_run: dict[str, Any] = {}
+    if seconds > 0.0:
+        long_run["whole_angle_long"] = whole_angle_run(
+            omega_n=OMEGA_N, spp=SPP, amplitude=AMPLITUDE, seconds=seconds
+        )
     return {
         "omega_n_rad_s": OMEGA_N,
         "samples_per_period": SPP,
@@ -206,6 +221,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             **closed.pop("samples_per_s"),
         },
         **closed,
+        **long_run,
         "paths": {"undamped": path_u, "damped": path_d},
         "dop853_max_rel_error": dop_err,
         "ratios": {
