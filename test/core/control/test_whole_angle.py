@@ -93,3 +93,41 @@ def test_quadrature_control_keeps_a_split_locked_pattern_precessing() -> None:
     _, _, theta = pattern_truth(run.state, OMEGA_N, wz)
     turned = theta[500 * SPP] - theta[-1]
     assert turned == pytest.approx(wz * (run.t[-1] - run.t[500 * SPP]), rel=1e-3)
+
+
+def test_after_trim_the_split_device_drifts_at_least_100_times_less() -> None:
+    """A 20 rad/s split (and k_xy) under whole-angle control, then trimmed by ``trim``.
+
+    The device is made stiff by the tuning's margin, so that after its negative springs its
+    ωn is the nominal one (an interval of a whole number of periods, see docs/control.md).
+    The drift is the slope of the angle output's error against the case's true angle.
+    """
+    from vibrogyro_ros.core.identification.campaign import plan_campaign
+    from vibrogyro_ros.core.identification.trim import trim
+
+    q, wz, th0 = 1e3, 5.0, 0.3
+    h, kxy = 10.0 * OMEGA_N, 3.0 * OMEGA_N  # ≈ a 20.9 rad/s split
+    mean = OMEGA_N**2 + h + kxy
+    p = isotropic(q, k_xx=mean + h, k_yy=mean - h, k_xy=kxy)
+    e_id = OMEGA_N / 50.0
+    forcing = {"eps": e_id, "f": e_id * OMEGA_N * 1e-6, "periods": 600,
+               "omegas": [OMEGA_N * 0.96, OMEGA_N * 1.04]}  # fmt: skip
+
+    def plan(r):
+        return plan_campaign(k_xx=r.k_xx, k_yy=r.k_yy, k_xy=r.k_xy, **forcing)
+
+    tuned = trim(plan(p), replan=plan).tuning.apply(p)
+    assert abs(tuned.omega_n / OMEGA_N - 1.0) < 1e-9
+
+    def drift(device) -> float:
+        run = run_closed_loop(device, config("whole_angle", q, theta0=th0), dt=DT,
+                              n_updates=10000, omega_z=wz,
+                              state0=(AMPLITUDE * math.cos(th0), AMPLITUDE * math.sin(th0), 0, 0),
+                              keep_samples=False)  # fmt: skip
+        t_m = run.t_update - 0.5 * (SPP - 1) * DT
+        err = -(run.loop["angle"] - th0) - wz * t_m
+        return abs(float(np.polyfit(t_m[1000:], err[1000:], 1)[0]))
+
+    before, after = drift(p), drift(tuned)
+    assert before > 1e-5  # rad/s: the split's drift under control
+    assert after * 100.0 <= before
