@@ -23,11 +23,15 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
+import numpy as np
+
+from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.identification.campaign import (
     CampaignPlan,
     CampaignResult,
     run_campaign,
 )
+from vibrogyro_ros.core.identification.paper import identify_paper
 from vibrogyro_ros.core.params import ResonatorParams, check_nonneg
 
 #: Largest tuning spring when none is given, as a fraction of ωn².
@@ -192,4 +196,62 @@ def trim(
         max_spring=limit,
         true_before=truth(plan.params),
         true_after=truth(tuned),
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class NoisyIdentification:
+    """The paper's procedure on pick-off states with white noise, and its predicted spread.
+
+    ``sigma_h``, ``sigma_k_xy`` are the identification's own uncertainty: the measured
+    states' noise (σ per component) propagated linearly through the procedure (its
+    derivatives by central differences at the true states).
+    """
+
+    identified: Identified
+    sigma_h: float
+    sigma_k_xy: float
+
+
+def _paper_hk(plan: CampaignPlan, states: list[FloatArray], tol: float) -> tuple[float, float]:
+    res = identify_paper(omegas=plan.omegas, states=states, eps=plan.eps, f=plan.f, tol=tol)
+    if not (res.ok and res.solution is not None):
+        raise ValueError(f"identification: failed ({res.message})")
+    return res.solution.h, res.solution.k_xy
+
+
+def identify_noisy(
+    plan: CampaignPlan, *, sigma: FloatArray, rng: np.random.Generator, tol: float = 1e-2
+) -> NoisyIdentification:
+    """Identify ``plan``'s suspension from its end states plus N(0, σ²) pick-off noise.
+
+    ``sigma`` holds σ of ``x, y, ẋ, ẏ``; ``tol`` is the common triple's tolerance, wider
+    than the noise-free default since the tests' triples now differ by the noise.
+    """
+    sig = np.asarray(sigma, dtype=np.float64).reshape(4)
+    true = [np.asarray(s, dtype=np.float64) for s in run_campaign(plan).states]
+    jac = np.empty((2, 4 * len(true)))
+    for i in range(len(true)):
+        for c in range(4):
+            step = 1e-3 * sig[c] if sig[c] > 0.0 else 0.0
+            if step == 0.0:
+                jac[:, 4 * i + c] = 0.0
+                continue
+            up = [t.copy() for t in true]
+            dn = [t.copy() for t in true]
+            up[i][c] += step
+            dn[i][c] -= step
+            hu, ku = _paper_hk(plan, up, tol)
+            hd, kd = _paper_hk(plan, dn, tol)
+            jac[:, 4 * i + c] = ((hu - hd) / (2 * step), (ku - kd) / (2 * step))
+    var = (jac**2) @ np.tile(sig**2, len(true))
+    measured = [t + sig * rng.standard_normal(4) for t in true]
+    res = identify_paper(omegas=plan.omegas, states=measured, eps=plan.eps, f=plan.f, tol=tol)
+    if not (res.ok and res.solution is not None):
+        raise ValueError(f"identification: failed with noise ({res.message})")
+    sol = res.solution
+    return NoisyIdentification(
+        identified=Identified(h=sol.h, k_xy=sol.k_xy, omega_n_sq=sol.omega_n_sq, method="paper"),
+        sigma_h=float(np.sqrt(var[0])),
+        sigma_k_xy=float(np.sqrt(var[1])),
     )
