@@ -7,29 +7,34 @@
 - ``rebalance``: force-to-rebalance of the sense mode (x): rate and quadrature;
 - ``whole_angle``: energy and quadrature control of a free pattern;
 - ``forces``: forces held as sinusoids over an interval, as a propagator drive;
-- ``closed_loop``: the interval-by-interval driver, :func:`run_closed_loop`.
+- ``harmonic``: exact propagation of a constant-rate interval (particular + free response);
+- ``controller``: :class:`ControlConfig` and the :class:`Controller` of each mode;
+- ``stream``: :class:`ClosedLoopStream`, the closed loop block by block (any block size);
+- ``closed_loop``: :func:`run_closed_loop`, the stream one interval at a time.
 """
 
 from __future__ import annotations
 
-from vibrogyro_ros.core.control.closed_loop import (
+from vibrogyro_ros.core.control.closed_loop import ClosedLoopRun, run_closed_loop
+from vibrogyro_ros.core.control.controller import (
     CONTROL_MODES,
     LOOP_STATES,
-    ClosedLoopRun,
     ControlConfig,
     Controller,
     ControlMode,
-    run_closed_loop,
 )
 from vibrogyro_ros.core.control.forces import HeldForces
+from vibrogyro_ros.core.control.stream import ClosedLoopStream, StreamBlock
 
 __all__ = [
     "CONTROL_MODES",
     "LOOP_STATES",
     "ClosedLoopRun",
+    "ClosedLoopStream",
     "ControlConfig",
     "ControlMode",
     "Controller",
     "HeldForces",
+    "StreamBlock",
     "run_closed_loop",
 ]

@@ -1,0 +1,151 @@
+"""The closed loop as a stream: rate samples in, samples and loop states out, any block size.
+
+What a simulator node needs: :meth:`ClosedLoopStream.step` advances by the samples of one
+block, whatever their number. Control intervals run across block boundaries: the part of
+an interval in a block is propagated with the interval's held forces continued (their
+carrier advanced by the samples already done), and the loops update when the interval's
+last sample is in. So a run is the same, to rounding, however it is cut into blocks
+(tested), and :func:`~vibrogyro_ros.core.control.closed_loop.run_closed_loop` is this stream
+stepped one interval at a time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
+from vibrogyro_ros.core.control.controller import LOOP_STATES, ControlConfig, Controller
+from vibrogyro_ros.core.control.forces import HeldForces
+from vibrogyro_ros.core.control.harmonic import HarmonicStepper
+from vibrogyro_ros.core.gaussian import NormalSource, check_source
+from vibrogyro_ros.core.params import ResonatorParams, ThermalNoise, check_state
+from vibrogyro_ros.core.propagator import Propagator
+
+Method = Literal["harmonic", "general"]
+
+
+@dataclass(frozen=True)
+class StreamBlock:
+    """What one :meth:`ClosedLoopStream.step` produced.
+
+    ``state`` ``(N, 4)``, ``force`` ``(N, 2)`` and ``phi`` ``(N,)`` at the block's samples;
+    ``rows`` the loop states (:data:`LOOP_STATES` columns) of the intervals completed in the
+    block, ``t_update`` their end times; ``held`` the forces of the intervals begun in it.
+    """
+
+    state: FloatArray
+    force: FloatArray
+    phi: FloatArray
+    rows: FloatArray
+    t_update: FloatArray
+    held: list[HeldForces]
+
+
+class ClosedLoopStream:
+    """The controller and the resonator, advanced block by block (see the module).
+
+    Parameters as :func:`~vibrogyro_ros.core.control.run_closed_loop`'s; ``omega_z0`` is Ωz
+    at the start (the first sample of the piecewise-linear profile).
+    """
+
+    def __init__(
+        self,
+        config: ControlConfig,
+        *,
+        dt: float,
+        state0: ArrayLike = (0.0, 0.0, 0.0, 0.0),
+        omega_z0: float = 0.0,
+        method: Method = "harmonic",
+        thermal: ThermalNoise | None = None,
+        rng: NormalSource | None = None,
+        measure: Callable[[FloatArray], FloatArray] | None = None,
+    ) -> None:
+        if method not in ("harmonic", "general"):
+            raise ValueError(f"method: must be harmonic or general, got {method!r}")
+        if thermal is not None and rng is None:
+            raise ValueError("rng: a numpy.random.Generator is required with thermal noise")
+        self.dt = dt
+        self.thermal = thermal
+        self.source = None if rng is None else check_source(rng)
+        self.harmonic = (
+            HarmonicStepper(dt, thermal=thermal, rng=self.source) if method == "harmonic" else None
+        )
+        self.measure = measure
+        self.controller = Controller(config, dt=dt)
+        self.per_update = config.samples_per_update
+        self.state = check_state(state0)
+        self.omega_z = float(omega_z0)
+        self.phi = 0.0
+        self.n_samples = 0
+        self._done = 0  # samples of the current interval already propagated
+        self._states: list[FloatArray] = []
+        self._rots: list[ComplexArray | None] = []
+
+    def _piece(
+        self, p: ResonatorParams, w: FloatArray, held: HeldForces
+    ) -> tuple[FloatArray, FloatArray, FloatArray, ComplexArray | None]:
+        """Propagate ``len(w)`` samples under ``held``: states, forces, φ, carrier or None."""
+        n = int(w.shape[0])
+        w0 = self.omega_z
+        if self.harmonic is not None and bool((w == w0).all()):
+            fast = self.harmonic.step(p, omega_z=w0, state0=self.state, held=held, n=n)
+            if fast is not None:
+                st, fo, rot = fast
+                phi: FloatArray = self.phi + w0 * self.dt * np.arange(1, n + 1, dtype=np.float64)
+                return st, fo, phi, rot
+        prop = Propagator(
+            p, dt=self.dt, state0=self.state, omega_z0=w0, phi0=self.phi, drive=held.drive(),
+            thermal=self.thermal, rng=self.source,
+        )  # fmt: skip
+        blk = prop.step(w)
+        return blk.state, blk.force, blk.phi, None
+
+    def step(self, params: ResonatorParams, omega_z: ArrayLike) -> StreamBlock:
+        """Advance by ``len(omega_z)`` samples (Ωz at each) with the resonator ``params``."""
+        w_all = np.asarray(omega_z, dtype=np.float64).reshape(-1)
+        total = int(w_all.shape[0])
+        n_int = self.per_update
+        states, forces, phis = np.empty((total, 4)), np.empty((total, 2)), np.empty(total)
+        rows: list[list[float]] = []
+        t_update: list[float] = []
+        begun: list[HeldForces] = []
+        i = 0
+        while i < total:
+            m = min(n_int - self._done, total - i)
+            held = self.controller.held
+            if self._done == 0:
+                begun.append(held)
+            # the interval's forces continued past the samples already done
+            piece = HeldForces(
+                omega=held.omega, theta0=held.theta0 + held.omega * self._done * self.dt,
+                ux=held.ux, uy=held.uy,
+            )  # fmt: skip
+            w = w_all[i : i + m]
+            st, fo, ph, rot = self._piece(params, w, piece)
+            states[i : i + m], forces[i : i + m], phis[i : i + m] = st, fo, ph
+            self.state, self.omega_z, self.phi = st[-1], float(w[-1]), float(ph[-1])
+            self._states.append(st)
+            self._rots.append(rot)
+            self._done += m
+            i += m
+            if self._done == n_int:
+                meas = self._states[0] if len(self._states) == 1 else np.vstack(self._states)
+                rots = self._rots
+                carrier: ComplexArray | None = None
+                if all(r is not None for r in rots):
+                    carrier = rots[0] if len(rots) == 1 else np.concatenate(rots)  # type: ignore[arg-type]
+                read = meas if self.measure is None else self.measure(meas)
+                rows.append(self.controller.update(read, carrier))
+                t_update.append((self.n_samples + i) * self.dt)
+                self._done, self._states, self._rots = 0, [], []
+        self.n_samples += total
+        return StreamBlock(
+            state=states, force=forces, phi=phis,
+            rows=np.asarray(rows, dtype=np.float64).reshape(len(rows), len(LOOP_STATES)),
+            t_update=np.asarray(t_update), held=begun,
+        )  # fmt: skip
