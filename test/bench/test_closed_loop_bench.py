@@ -1,0 +1,20 @@
+"""The closed-loop figures of ``vibrogyro bench core`` are produced (values not judged)."""
+
+from __future__ import annotations
+
+import math
+
+from vibrogyro_ros.bench.closed_loop import closed_loop_figures
+
+
+def test_the_closed_loop_figures_are_there() -> None:
+    out = closed_loop_figures(
+        omega_n=2 * math.pi * 1e4, spp=32, amplitude=1e-6, periods=40, repeats=1
+    )
+    rates = out["samples_per_s"]
+    assert min(rates.values()) > 0
+    by = out["closed_loop_by_update_samples"]
+    assert set(by) == {"8", "16", "32", "64", "128", "320"}
+    assert min(by.values()) > 0  # (no timing order asserted: the machine is shared)
+    split = out["closed_loop_us_per_update"]
+    assert min(split.values()) > 0

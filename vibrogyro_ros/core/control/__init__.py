@@ -1,0 +1,40 @@
+"""Closed-loop operation: the device's electronics around the resonator.
+
+- ``demod``: complex amplitudes of the pick-offs over one control interval;
+- ``gains``: loop gains from the averaged dynamics (Park et al. 2009, Lynch);
+- ``loops``: the PI and type-3 PLL primitives;
+- ``drive_loop``: PLL + AGC on the drive mode (y);
+- ``rebalance``: force-to-rebalance of the sense mode (x): rate and quadrature;
+- ``whole_angle``: energy and quadrature control of a free pattern;
+- ``forces``: forces held as sinusoids over an interval, as a propagator drive;
+- ``harmonic``: exact propagation of a constant-rate interval (particular + free response);
+- ``controller``: :class:`ControlConfig` and the :class:`Controller` of each mode;
+- ``stream``: :class:`ClosedLoopStream`, the closed loop block by block (any block size);
+- ``closed_loop``: :func:`run_closed_loop`, the stream one interval at a time.
+"""
+
+from __future__ import annotations
+
+from vibrogyro_ros.core.control.closed_loop import ClosedLoopRun, run_closed_loop
+from vibrogyro_ros.core.control.controller import (
+    CONTROL_MODES,
+    LOOP_STATES,
+    ControlConfig,
+    Controller,
+    ControlMode,
+)
+from vibrogyro_ros.core.control.forces import HeldForces
+from vibrogyro_ros.core.control.stream import ClosedLoopStream, StreamBlock
+
+__all__ = [
+    "CONTROL_MODES",
+    "LOOP_STATES",
+    "ClosedLoopRun",
+    "ClosedLoopStream",
+    "ControlConfig",
+    "ControlMode",
+    "Controller",
+    "HeldForces",
+    "StreamBlock",
+    "run_closed_loop",
+]

@@ -1,0 +1,125 @@
+"""The closed-loop propagation driver: the controller and the resonator, interval by interval.
+
+Each control interval of ``samples_per_update`` samples:
+
+1. the controller's forces for the interval, held as sinusoids
+   (:class:`~vibrogyro_ros.core.control.forces.HeldForces`);
+2. the interval propagated exactly by the general path of
+   :class:`~vibrogyro_ros.core.propagator.Propagator` (the forces as its sinusoidal drive,
+   the resonator's parameters and Ωz at the samples as given for that interval), or, at a
+   constant rate, by the same solution split into its particular and homogeneous parts
+   (:mod:`~vibrogyro_ros.core.control.harmonic`, several times faster);
+3. the pick-offs (the true states, or what ``measure`` makes of them: noise, ADC, delay)
+   demodulated against the carrier (:mod:`~vibrogyro_ros.core.control.demod`);
+4. the loops updated from the amplitudes.
+
+A run is a pure function of its inputs: the controller has no clock or randomness of its
+own (``measure`` carries any noise, from a Generator of the caller's).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from vibrogyro_ros.core.arrays import FloatArray
+from vibrogyro_ros.core.control.controller import LOOP_STATES, ControlConfig
+from vibrogyro_ros.core.control.forces import HeldForces
+from vibrogyro_ros.core.control.stream import ClosedLoopStream
+from vibrogyro_ros.core.gaussian import NormalSource
+from vibrogyro_ros.core.params import ResonatorParams, ThermalNoise, check_int
+
+
+@dataclass(frozen=True)
+class ClosedLoopRun:
+    """Samples and loop states of a closed-loop run.
+
+    ``t, state, force, omega_z, phi`` per sample (as a propagator :class:`Block`);
+    ``t_update`` the end of each interval; ``loop`` the states of :data:`LOOP_STATES` at
+    each update (the measurement refers to the interval before ``t_update``); ``held`` the
+    forces of every interval (for an independent re-integration).
+    """
+
+    t: FloatArray
+    state: FloatArray
+    force: FloatArray
+    omega_z: FloatArray
+    phi: FloatArray
+    t_update: FloatArray
+    loop: dict[str, FloatArray]
+    held: list[HeldForces] = field(repr=False)
+
+
+ParamsOf = ResonatorParams | Callable[[float], ResonatorParams]
+RateOf = float | Callable[[FloatArray], FloatArray]
+
+
+def run_closed_loop(
+    params: ParamsOf,
+    config: ControlConfig,
+    *,
+    dt: float,
+    n_updates: int,
+    omega_z: RateOf = 0.0,
+    state0: ArrayLike = (0.0, 0.0, 0.0, 0.0),
+    measure: Callable[[FloatArray], FloatArray] | None = None,
+    keep_samples: bool = True,
+    method: Literal["harmonic", "general"] = "harmonic",
+    thermal: ThermalNoise | None = None,
+    rng: NormalSource | None = None,
+) -> ClosedLoopRun:
+    """Run ``n_updates`` control intervals from ``state0`` at rest time 0.
+
+    ``params`` is the resonator, or a function of the interval's start time giving it
+    (held over the interval: a temperature ramp as steps). ``omega_z`` is a constant or a
+    function of the sample times (linear between samples, as the propagator takes it).
+    ``measure`` maps an interval's true states ``(N, 4)`` to the pick-offs. With
+    ``keep_samples`` False only the loop states (and the last state) are kept.
+
+    ``method`` ``harmonic`` propagates the intervals at a constant rate by their particular
+    and homogeneous parts (:mod:`~vibrogyro_ros.core.control.harmonic`) and the others by the
+    general path; ``general`` uses the general path of :class:`Propagator` for all. Both are
+    exact; they agree to rounding. ``thermal`` adds the thermomechanical force noise, drawn
+    from ``rng`` (four normals a sample, in sample order, by either method).
+    """
+    n_upd = check_int("n_updates", n_updates, 1)
+    n = config.samples_per_update
+    rate_of = omega_z
+    w0 = float(rate_of(np.zeros(1))[0]) if callable(rate_of) else float(rate_of)
+    stream = ClosedLoopStream(
+        config, dt=dt, state0=state0, omega_z0=w0, method=method, thermal=thermal, rng=rng,
+        measure=measure,
+    )  # fmt: skip
+    rows: list[FloatArray] = []
+    held: list[HeldForces] = []
+    total = n * n_upd if keep_samples else n
+    states = np.empty((total, 4))
+    forces = np.empty((total, 2))
+    rates = np.empty(total)
+    phis = np.empty(total)
+    tau = dt * np.arange(1, n + 1, dtype=np.float64)
+    for k in range(n_upd):
+        t0 = k * n * dt
+        p = params(t0) if callable(params) else params
+        w = rate_of(t0 + tau) if callable(rate_of) else np.full(n, w0)
+        blk = stream.step(p, w)
+        rows.append(blk.rows)
+        held.extend(blk.held)
+        j = k * n if keep_samples else 0
+        states[j : j + n] = blk.state
+        forces[j : j + n] = blk.force
+        rates[j : j + n] = w
+        phis[j : j + n] = blk.phi
+    t = dt * np.arange(1, total + 1, dtype=np.float64)
+    if not keep_samples:
+        t = t + (n_upd - 1) * n * dt
+    table = np.vstack(rows)
+    loop = {name: table[:, i] for i, name in enumerate(LOOP_STATES)}
+    return ClosedLoopRun(
+        t=t, state=states, force=forces, omega_z=rates, phi=phis,
+        t_update=n * dt * np.arange(1, n_upd + 1, dtype=np.float64), loop=loop, held=held,
+    )  # fmt: skip
