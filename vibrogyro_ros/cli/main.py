@@ -26,6 +26,7 @@ SUBCOMMANDS = (
     "noise",
     "bench",
     "parameters",
+    "sweep",
 )
 
 
