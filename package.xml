@@ -29,6 +29,11 @@
   <exec_depend>python3-allantools-pip</exec_depend>
   <!-- the offline tools decode messages with rosbags (vibrogyro_ros/mcap_io/cdr.py) -->
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- vibrogyro sweep (docs/campaigns.md): the Dask engine and Parquet rows, keys defined
+       in rosdep/vibrogyro.yaml -->
+  <exec_depend>python3-dask-pip</exec_depend>
+  <exec_depend>python3-distributed-pip</exec_depend>
+  <exec_depend>python3-pyarrow-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

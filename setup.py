@@ -51,6 +51,8 @@ setup(
         ],
         "mcap": ["mcap-ros2-support"],
         "plots": ["matplotlib"],
+        # vibrogyro sweep: the Dask engine and the Parquet rows (docs/campaigns.md)
+        "campaign": ["dask>=2024.1", "distributed>=2024.1", "pyarrow>=14"],
     },
     # config files are read through __file__ (runner, presets)
     zip_safe=False,

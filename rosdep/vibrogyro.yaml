@@ -45,3 +45,35 @@ python3-rosbags-pip:
   ubuntu:
     pip:
       packages: [rosbags]
+# vibrogyro sweep's engine and rows, as pip packages (the versions setup.py's campaign extra
+# and requirements-dev.txt install)
+python3-dask-pip:
+  debian:
+    pip:
+      packages: [dask]
+  fedora:
+    pip:
+      packages: [dask]
+  ubuntu:
+    pip:
+      packages: [dask]
+python3-distributed-pip:
+  debian:
+    pip:
+      packages: [distributed]
+  fedora:
+    pip:
+      packages: [distributed]
+  ubuntu:
+    pip:
+      packages: [distributed]
+python3-pyarrow-pip:
+  debian:
+    pip:
+      packages: [pyarrow]
+  fedora:
+    pip:
+      packages: [pyarrow]
+  ubuntu:
+    pip:
+      packages: [pyarrow]

@@ -26,6 +26,7 @@ LAYERS = {
     "runner": 4,
     "analysis": 4,
     "replay": 4,
+    "campaign": 4,
     "bench": 5,
     "cli": 5,
 }
