@@ -10,13 +10,15 @@ writes rows, once per run as each run's ``finish`` result arrives (:mod:`.result
 row is written twice or lost, and a rerun computes only the runs without a row.
 
 The cluster is a ``LocalCluster`` by default (worker processes, one thread each, one per
-core, on 127.0.0.1, no dashboard) or the scheduler at ``--scheduler tcp://HOST:PORT``. At
+core, everything on 127.0.0.1: the dashboard too, when bokeh is installed) or the
+scheduler at ``--scheduler tcp://HOST:PORT``. At
 most ``IN_FLIGHT_PER_WORKER`` runs per worker are in the scheduler at once, so that a
 campaign of a million runs is not a million task graphs in memory.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import sys
@@ -110,10 +112,28 @@ def open_client(*, scheduler: str | None, workers: int | None) -> tuple[Any, Any
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",
-        dashboard_address=None,
+        # the scheduler's HTTP server (the dashboard, with bokeh) on loopback only
+        dashboard_address="127.0.0.1:0",
         silence_logs=40,
     )
     return Client(cluster), cluster
+
+
+def dashboard_link(client: Any) -> str | None:
+    """The dashboard's address, when the scheduler serves one (bokeh installed)."""
+    import importlib.util
+
+    if importlib.util.find_spec("bokeh") is None:
+        return None
+    link = getattr(client, "dashboard_link", None)
+    return str(link) if link else None
+
+
+def _warm() -> bool:
+    """Import the job's modules on a worker (run once on each before the clock starts)."""
+    import vibrogyro_ros.campaign.job  # noqa: F401
+
+    return True
 
 
 def _chain(client: Any, setup: RunSetup, tag: str) -> Any:
@@ -184,6 +204,14 @@ def run_campaign(
 
     t0 = time.monotonic()
     try:
+        # every worker imports numpy, scipy and the cores once, before the clock starts
+        # (a worker that dies meanwhile is the scheduler's to replace)
+        with contextlib.suppress(Exception):
+            client.run(_warm)
+        link = dashboard_link(client)
+        if link and progress is not None:
+            progress.write(f"dashboard: {link}\n")
+        t0 = time.monotonic()
         res.workers = len(client.scheduler_info(n_workers=-1)["workers"])
         tag = f"vg-{spec.digest()}"
         window = max(1, IN_FLIGHT_PER_WORKER * max(res.workers, 1))

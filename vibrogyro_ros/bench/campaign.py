@@ -1,0 +1,98 @@
+"""The campaign benchmark: throughput of ``vibrogyro sweep`` on 1 and on 2 Dask workers.
+
+One campaign of ``--runs`` consumer-MEMS devices (forced mode, thermal and pick-off noise,
+``--duration`` simulated seconds each, a mass tolerance drawn per device), run on a
+LocalCluster of one worker and then of two (each into its own temporary directory). For
+each: the wall time from the first submission to the last row, the runs per second, the
+summed compute time of the runs as the jobs measured it, and the scheduling overhead
+``1 - compute / (workers x wall)`` (the share of the workers' time not spent in a run:
+scheduling, transfers of the chunk states, writing rows). The speedup is the two-worker
+throughput over the one-worker one; ``rows_identical`` checks that both gave the same rows.
+Targets (issue 21): speedup >= 1.7 and overhead <= 5 % on a 2-core machine, with >= 20
+runs of >= 1 s each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from vibrogyro_ros.campaign import results
+from vibrogyro_ros.campaign.engine import run_campaign
+from vibrogyro_ros.campaign.spec import parse_spec
+
+#: Columns that differ between two computations of the same row.
+TIMING_COLUMNS = ("compute_time",)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The benchmark's options."""
+    p.add_argument("--runs", type=int, default=20, help="runs in the campaign (20)")
+    p.add_argument(
+        "--duration", type=float, default=8.0, help="simulated seconds per run (8: >= 1 s each)"
+    )
+    p.add_argument("--chunk", type=float, default=4.0, help="simulated seconds per task (4)")
+
+
+def bench_spec(*, runs: int, duration: float, chunk: float) -> dict[str, Any]:
+    """The benchmark's campaign spec."""
+    return {
+        "mode": "forced",
+        "base": "consumer_mems",
+        "duration": duration,
+        "devices": runs,
+        "seed": 21,
+        "chunk": chunk,
+        "settle": 0.0,
+        "vary": {"mass": {"dist": "normal", "rel_std": 0.05}},
+    }
+
+
+def _strip(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Run the benchmark; its JSON."""
+    if args.runs < 1 or not args.duration > 0 or not args.chunk > 0:
+        raise ValueError("runs: need --runs >= 1, --duration > 0 and --chunk > 0")
+    spec = parse_spec(bench_spec(runs=args.runs, duration=args.duration, chunk=args.chunk))
+    out: dict[str, Any] = {
+        "runs": spec.runs,
+        "sim_seconds_per_run": args.duration,
+        "cpus": len(os.sched_getaffinity(0)),
+        # other work on the machine slows the two-worker run most: say how loaded it was
+        "load_average_before": os.getloadavg()[0],
+    }
+    rows = {}
+    with tempfile.TemporaryDirectory(prefix="vibrogyro-bench-campaign-") as tmp:
+        for n, key in ((1, "one_worker"), (2, "two_workers")):
+            d = Path(tmp) / key
+            r = run_campaign(spec, d, workers=n, progress=None)
+            rows[key] = results.read_rows(d)
+            times = [float(x["compute_time"]) for x in rows[key]]
+            out[key] = {
+                "workers": r.workers,
+                "wall_s": r.wall_time,
+                "runs_per_s": r.computed / r.wall_time,
+                "compute_s": r.compute_time,
+                "run_compute_median_s": statistics.median(times),
+                "run_compute_min_s": min(times),
+                "tasks": r.tasks,
+                "overhead": 1.0 - r.compute_time / (r.workers * r.wall_time),
+            }
+    out["load_average_after"] = os.getloadavg()[0]
+    out["speedup"] = out["two_workers"]["runs_per_s"] / out["one_worker"]["runs_per_s"]
+    out["rows_identical"] = _strip(rows["one_worker"]) == _strip(rows["two_workers"])
+    over = max(out["one_worker"]["overhead"], out["two_workers"]["overhead"])
+    out["targets"] = {
+        "speedup_min": 1.7,
+        "overhead_max": 0.05,
+        "runs_of_at_least_1s": out["one_worker"]["run_compute_min_s"] >= 1.0,
+        "met": out["speedup"] >= 1.7 and over <= 0.05 and spec.runs >= 20,
+    }
+    return out
