@@ -63,7 +63,10 @@ def write_rows(out: str | os.PathLike[str], rows: Iterable[dict[str, Any]]) -> P
     d.mkdir(parents=True, exist_ok=True)
     name = f"part-{int(rows[0]['run']):07d}-{len(rows):05d}-{uuid.uuid4().hex[:8]}.parquet"
     tmp = d / f".{name}.partial"
-    pq.write_table(pa.Table.from_pylist(rows), tmp)
+    # every column of every row: from_pylist would take the first row's keys only (an
+    # invalid run's row has few), dropping the others' figures
+    columns = list(dict.fromkeys(k for r in rows for k in r))
+    pq.write_table(pa.Table.from_pylist([{k: r.get(k) for k in columns} for r in rows]), tmp)
     os.replace(tmp, d / name)
     return d / name
 
