@@ -13,6 +13,6 @@ vary:
   mass: {dist: normal, rel_std: 0.05}                          # proof mass, +-5 % (1 sigma)
   eps: {dist: lognormal, sigma: 0.2, target: sim}              # Q spread of the vacuum package
   pickoff_position_density: {dist: lognormal, sigma: 0.3}      # readout noise, device to device
-  temperature: {dist: uniform, low: 285.0, high: 315.0, target: sim}  # where each one runs
+  temperature: {dist: uniform, low: 297.0, high: 303.0, target: sim}  # +-3 K around 300 K
 keep:
   allan_curve: true

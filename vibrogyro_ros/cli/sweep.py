@@ -8,6 +8,7 @@ Parsing and printing only: the spec is :mod:`vibrogyro_ros.campaign.spec`, the e
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 from typing import Any
 
@@ -53,8 +54,18 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=handle)
 
 
+def _needs(*modules: str) -> None:
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise CliError(
+            f"sweep: needs {', '.join(missing)} (pip install 'vibrogyro[campaign]', or "
+            "rosdep install: package.xml)"
+        )
+
+
 def handle(args: argparse.Namespace) -> int:
     """Run the campaign (exit 1 if a run failed) or report on one."""
+    _needs("pyarrow")
     if args.report is not None:
         if args.spec or args.out or args.scheduler or args.workers:
             raise CliError("--report: takes the campaign directory only")
@@ -71,6 +82,7 @@ def handle(args: argparse.Namespace) -> int:
         return 0
     if not args.spec or not args.out:
         raise CliError("need SPEC.yaml and --out DIR (or --report DIR)")
+    _needs("dask", "distributed")
     from vibrogyro_ros.campaign.engine import run_campaign
     from vibrogyro_ros.campaign.plan import Planner
     from vibrogyro_ros.campaign.record import keep_records
