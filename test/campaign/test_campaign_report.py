@@ -37,7 +37,9 @@ def test_an_identification_campaign_reports_its_errors(tmp_path: Path) -> None:
     assert math.isclose(err["p50"], float(np.median(errs)), rel_tol=1e-12)
     assert all(abs(e) < 1e-9 for e in errs)  # noise-free: the paper's exact solution
     assert len(s["per_grid_point"]) == 6
+    assert s["identification_status"] == {"ok": 3}
     plots = report.write_plots(tmp_path, tmp_path / "plots")
     assert [q.name for q in plots] == ["identification.png"]
     text = report.format_summary(s)
     assert "identification error of h" in text and "3 invalid" in text
+    assert "identification: ok 3" in text

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -76,6 +77,15 @@ def summarize(out: str | os.PathLike[str]) -> dict[str, Any]:
         "invalid": status.count("invalid"),
         "mode": stamp.get("spec", {}).get("mode"),
         "figures": figures,
+        # identify mode: how often identification found its solution, by status
+        "identification_status": {
+            k: v
+            for k, v in sorted(
+                Counter(r.get("id_status") for r in rows if r.get("status") == "ok").items(),
+                key=lambda kv: str(kv[0]),
+            )
+            if k is not None
+        },
         "errors": sorted({str(r.get("error")) for r in rows if r.get("error")})[:10],
     }
     points = sorted({int(r["grid_point"]) for r in rows})
@@ -113,6 +123,9 @@ def format_summary(s: dict[str, Any]) -> str:
             f"{k} {v:.6g}" for k, v in e.items() if v is not None and k != "grid_point"
         )
         lines.append(f"  grid point {e['grid_point']}: medians {vals}")
+    if s["identification_status"]:
+        counts = ", ".join(f"{k} {v}" for k, v in s["identification_status"].items())
+        lines.append(f"  identification: {counts}")
     for e in s["errors"]:
         lines.append(f"  error: {e}")
     return "\n".join(lines)
