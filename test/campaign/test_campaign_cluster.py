@@ -23,6 +23,7 @@ import pytest
 
 from vibrogyro_ros.campaign import results
 from vibrogyro_ros.campaign.engine import run_campaign
+from vibrogyro_ros.campaign.job import TIMING_COLUMNS
 from vibrogyro_ros.campaign.spec import parse_spec
 
 SPEC = {
@@ -59,7 +60,7 @@ def _wait(pred: Any, what: str, timeout: float = 60.0) -> None:
 
 
 def _rows(d: Path) -> list[dict[str, Any]]:
-    return [{k: v for k, v in r.items() if k != "compute_time"} for r in results.read_rows(d)]
+    return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in results.read_rows(d)]
 
 
 def test_a_killed_worker_loses_and_duplicates_no_row(tmp_path: Path) -> None:

@@ -79,8 +79,8 @@ def test_a_campaign_run_gives_the_recorded_run_of_vibrogyro_run(mode: str, tmp_p
     again = record_run(
         Planner(parse_spec({"mode": mode, "duration": DURATION[mode], "chunk": 0.4})), 0, rec
     )
-    assert {k: v for k, v in again.items() if k != "compute_time"} == {
-        k: v for k, v in row.items() if k != "compute_time"
+    assert {k: v for k, v in again.items() if k not in job.TIMING_COLUMNS} == {
+        k: v for k, v in row.items() if k not in job.TIMING_COLUMNS
     }
     live_rows, live_imu = _recorded(DATA / f"{mode}.mcap")
     our_rows, our_imu = _recorded(rec)
@@ -126,7 +126,7 @@ def test_chunks_carry_the_state_the_noise_streams_included() -> None:
         state = pickle.loads(pickle.dumps(job.run_chunk(state, k)))
     b = job.finish(state)
     assert a["arw"] is not None and a["limit_total_arw"] is not None
-    skip = {"compute_time", "chunks"}
+    skip = {*job.TIMING_COLUMNS, "chunks"}
     assert {k: v for k, v in a.items() if k not in skip} == {
         k: v for k, v in b.items() if k not in skip
     }

@@ -23,10 +23,8 @@ from typing import Any
 
 from vibrogyro_ros.campaign import results
 from vibrogyro_ros.campaign.engine import run_campaign
+from vibrogyro_ros.campaign.job import TIMING_COLUMNS
 from vibrogyro_ros.campaign.spec import parse_spec
-
-#: Columns that differ between two computations of the same row.
-TIMING_COLUMNS = ("compute_time",)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -80,6 +78,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 "wall_s": r.wall_time,
                 "runs_per_s": r.computed / r.wall_time,
                 "compute_s": r.compute_time,
+                # the runs' CPU over their wall time: below 1 when other work took the cores
+                "cpu_share": r.cpu_time / r.compute_time if r.compute_time > 0 else None,
                 "run_compute_median_s": statistics.median(times),
                 "run_compute_min_s": min(times),
                 "tasks": r.tasks,

@@ -51,6 +51,7 @@ class CampaignResult:
     workers: int = 0
     wall_time: float = 0.0
     compute_time: float = 0.0
+    cpu_time: float = 0.0
     tasks: int = 0
     mcap: list[str] = field(default_factory=list)
 
@@ -196,6 +197,7 @@ def run_campaign(
         res.failed += row.get("status") == "failed"
         res.invalid += row.get("status") == "invalid"
         res.compute_time += float(row.get("compute_time") or 0.0)
+        res.cpu_time += float(row.get("cpu_time") or 0.0)
         bar.update()
         if on_row is not None:
             on_row(row)

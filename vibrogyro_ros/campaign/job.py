@@ -38,6 +38,9 @@ from vibrogyro_ros.core.sim_stream import SimBlock, SimCore, output_indices
 
 #: Rate-error samples kept for the Allan deviation (``vibrogyro analyze``'s default cap).
 ALLAN_POINTS = 1 << 18
+#: The row's columns that differ between two computations of the same run: its wall and
+#: CPU seconds (a CPU time well below the wall time: the run shared its core).
+TIMING_COLUMNS = ("compute_time", "cpu_time")
 
 
 class JobError(RuntimeError):
@@ -76,6 +79,7 @@ class RunState:
     truth: int = 0
     identification: PaperResult | None = None
     compute_time: float = 0.0
+    cpu_time: float = 0.0
     chunks_done: int = 0
     error: str | None = None
 
@@ -152,7 +156,7 @@ Observer = Callable[[SimBlock, EstimatorStep, RunState], None]
 
 def advance(st: RunState, until: int, observe: Observer | None = None) -> RunState:
     """Integrate and estimate until ``until`` samples are simulated (or the run's end)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         while st.error is None and not st.sim.done and st.sim.samples < until:
             _push_knots(st)
@@ -167,6 +171,7 @@ def advance(st: RunState, until: int, observe: Observer | None = None) -> RunSta
     except (ValueError, JobError) as exc:
         st.error = str(exc)
     st.compute_time += time.perf_counter() - t0
+    st.cpu_time += time.process_time() - c0
     st.chunks_done += 1
     return st
 
@@ -249,7 +254,7 @@ def _identification(st: RunState, row: dict[str, Any]) -> None:
 
 def finish(st: RunState) -> dict[str, Any]:
     """The run's row (see ``docs/campaigns.md`` for the columns)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     row = _base_row(st.setup)
     if st.error is None and not st.sim.done:
         st.error = f"run ended at t={st.sim.t!r} before its end"
@@ -282,6 +287,7 @@ def finish(st: RunState) -> dict[str, Any]:
         _identification(st, row)
     row["chunks"] = st.chunks_done
     row["compute_time"] = st.compute_time + (time.perf_counter() - t0)
+    row["cpu_time"] = st.cpu_time + (time.process_time() - c0)
     return row
 
 
