@@ -20,11 +20,13 @@ from typing import Any
 
 import psutil
 import pytest
+import yaml
 
 from vibrogyro_ros.campaign import results
 from vibrogyro_ros.campaign.engine import run_campaign
 from vibrogyro_ros.campaign.job import TIMING_COLUMNS
 from vibrogyro_ros.campaign.spec import parse_spec
+from vibrogyro_ros.cli.main import main
 
 SPEC = {
     "mode": "forced",
@@ -63,7 +65,21 @@ def _rows(d: Path) -> list[dict[str, Any]]:
     return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in results.read_rows(d)]
 
 
-def test_a_killed_worker_loses_and_duplicates_no_row(tmp_path: Path) -> None:
+def _diff(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> list[tuple[Any, ...]]:
+    """Where two row lists differ: ``(run, column, one, other)``."""
+    if [r["run"] for r in a] != [r["run"] for r in b]:
+        return [("runs", [r["run"] for r in a], [r["run"] for r in b])]
+    return [
+        (x["run"], k, x.get(k), y.get(k))
+        for x, y in zip(a, b, strict=True)
+        for k in sorted(set(x) | set(y))
+        if x.get(k) != y.get(k)
+    ]
+
+
+def test_a_killed_worker_loses_and_duplicates_no_row(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     from dask.distributed import Client
 
     spec = parse_spec(SPEC)
@@ -141,17 +157,25 @@ def test_a_killed_worker_loses_and_duplicates_no_row(tmp_path: Path) -> None:
             # the same spec on one LocalCluster worker: the same rows
             b = tmp_path / "one"
             run_campaign(spec, b, workers=1, progress=None)
-            assert _rows(b) == rows
+            assert _diff(_rows(b), rows) == []
 
             # resumable: drop the odd runs' rows, the rerun computes those only
             kept = [r for r in results.read_rows(b) if r["run"] % 2 == 0]
             for p in (b / "rows").glob("part-*.parquet"):
                 p.unlink()
             results.write_rows(b, kept)
-            again = run_campaign(spec, b, client=client, progress=None)
-            assert again.already_done == len(kept)
-            assert again.computed == spec.runs - len(kept)
-            assert _rows(b) == rows
+            # (through the command line's --scheduler, on the surviving worker)
+            spec_file = tmp_path / "spec.yaml"
+            spec_file.write_text(yaml.safe_dump(SPEC))
+            code = main(
+                ["sweep", str(spec_file), "--out", str(b), "--scheduler", address, "--json"]
+            )
+            assert code == 0
+            again = json.loads(capsys.readouterr().out)
+            assert again["workers"] == 1
+            assert again["already_done"] == len(kept)
+            assert again["computed"] == spec.runs - len(kept)
+            assert _diff(_rows(b), rows) == []
         finally:
             client.close()
     finally:

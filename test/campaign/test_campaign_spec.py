@@ -100,6 +100,21 @@ def test_draws_follow_their_distribution_and_the_device_not_the_order() -> None:
     assert vals[:, 1].min() >= 1.0 and vals[:, 1].max() <= 3.0
     # a run's values do not depend on which runs were drawn before it
     assert Planner(spec).values(1234) == p.values(1234)
+    # nor on the order of vary, nor on another quantity varied beside
+    flipped = parse_spec(
+        {
+            "mode": "forced",
+            "devices": 2000,
+            "seed": 5,
+            "vary": {
+                "mass": {"dist": "normal", "rel_std": 0.1},
+                "drive_amplitude": {"dist": "uniform", "low": 1.0, "high": 3.0},
+                "eps": {"dist": "normal", "rel_std": 0.1},
+            },
+        }
+    )
+    a, b = dict(p.values(77)), dict(Planner(flipped).values(77))
+    assert (a["eps"], a["drive_amplitude"]) == (b["eps"], b["drive_amplitude"])
 
 
 def test_a_device_keeps_its_draws_at_every_grid_point_and_runs_their_own_noise() -> None:

@@ -7,13 +7,16 @@ read into the cores' configurations by the nodes' own ``build_config`` functions
 job (:mod:`vibrogyro_ros.campaign.job`) runs the configuration the nodes would run.
 
 Randomness (``docs/campaigns.md``): the root ``SeedSequence(seed)`` is spawned twice over,
-``spawn_key=(0, d)`` for device ``d``'s tolerance draws (the same device at every grid
-point) and ``spawn_key=(1, i)`` for run ``i``'s ``noise_seed``; so the rows depend on
+``spawn_key=(0, d, q)`` for device ``d``'s draw of quantity ``q`` (:func:`quantity_key`
+of its name: the same device at every grid point, and a draw that depends neither on the
+order of ``vary`` nor on the other quantities) and ``spawn_key=(1, i)`` for run ``i``'s
+``noise_seed``; so the rows depend on
 the spec only, never on the number of workers or the order of completion.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -72,9 +75,15 @@ class InvalidRun:
     error: str
 
 
-def device_rng(spec: CampaignSpec, device: int) -> np.random.Generator:
-    """The generator of device ``device``'s tolerance draws."""
-    return np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(0, device)))
+def quantity_key(name: str) -> int:
+    """A parameter name as a spawn key: the first 4 bytes of its SHA-256 (stable)."""
+    return int.from_bytes(hashlib.sha256(name.encode("utf-8")).digest()[:4], "big")
+
+
+def device_rng(spec: CampaignSpec, device: int, name: str) -> np.random.Generator:
+    """The generator of device ``device``'s draw of the varied quantity ``name``."""
+    key = (0, device, quantity_key(name))
+    return np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=key))
 
 
 def run_noise_seed(spec: CampaignSpec, index: int) -> int:
@@ -131,15 +140,13 @@ class Planner:
         spec = self.spec
         point, device = divmod(index, spec.devices)
         grid = spec.grid_values(point)
-        rng = device_rng(spec, device)
         out = []
-        for v in spec.vary:  # one draw per random quantity, in spec order
-            out.append(
-                (
-                    v.name,
-                    grid[v.name] if v.is_grid else _draw(v, rng, self.nominal(v.name, v.target)),
-                )
-            )
+        for v in spec.vary:
+            if v.is_grid:
+                out.append((v.name, grid[v.name]))
+            else:
+                rng = device_rng(spec, device, v.name)
+                out.append((v.name, _draw(v, rng, self.nominal(v.name, v.target))))
         return tuple(out)
 
     def options(self, index: int) -> Any:
