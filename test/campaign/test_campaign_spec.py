@@ -139,6 +139,11 @@ def test_a_device_keeps_its_draws_at_every_grid_point_and_runs_their_own_noise()
     assert len(seeds) == spec.runs
 
 
+def test_an_unknown_base_is_refused_naming_it() -> None:
+    with pytest.raises(ValueError, match="^base:"):
+        Planner(parse_spec({"mode": "forced", "base": "no_such_device"}))
+
+
 def test_drawn_parameters_the_nodes_refuse_make_an_invalid_run() -> None:
     spec = parse_spec({"mode": "forced", "vary": {"eps": {"grid": [-5.0, 20.0]}}})
     p = Planner(spec)

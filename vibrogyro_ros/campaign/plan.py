@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -118,6 +119,8 @@ class Planner:
 
         self.spec = spec
         base = str(preset_path(spec.base)) if spec.base else None
+        if base is not None and not Path(base).is_file():
+            raise ValueError(f"base: no preset or parameter file {spec.base!r}")
         self._base = RunOptions(mode=spec.node_mode, duration=spec.duration, params_file=base)
         self._nominal = {
             node: self._base.node_parameters(node) for node in ("sim_node", "estimator_node")
@@ -146,7 +149,9 @@ class Planner:
                 out.append((v.name, grid[v.name]))
             else:
                 rng = device_rng(spec, device, v.name)
-                out.append((v.name, _draw(v, rng, self.nominal(v.name, v.target))))
+                x = _draw(v, rng, self.nominal(v.name, v.target))
+                # an integer parameter gets an integer (the nodes' validators are exact)
+                out.append((v.name, round(x) if isinstance(self._nominal_type(v.name), int) else x))
         return tuple(out)
 
     def options(self, index: int) -> Any:
@@ -162,12 +167,10 @@ class Planner:
         sim_over["noise_seed"] = run_noise_seed(spec, index)
         targets = {v.name: v.target for v in spec.vary}
         for name, value in self.values(index):
-            # an integer parameter gets an integer (the nodes' validators are exact)
-            val: float | int = round(value) if isinstance(self._nominal_type(name), int) else value
             if targets[name] in ("both", "sim"):
-                sim_over[name] = val
+                sim_over[name] = value
             if targets[name] in ("both", "estimator"):
-                est_over[name] = val
+                est_over[name] = value
         return RunOptions(
             mode=spec.node_mode,
             duration=spec.duration,
