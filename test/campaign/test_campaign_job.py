@@ -123,8 +123,12 @@ def test_chunks_carry_the_state_the_noise_streams_included() -> None:
     a = job.run_whole(whole)
     state: Any = split
     for k in range(split.chunks):
-        state = pickle.loads(pickle.dumps(job.run_chunk(state, k)))
-    b = job.finish(state)
+        before = pickle.dumps(state)
+        out = job.run_chunk(state, k)
+        if k:  # a task leaves its input state as it was (a setup fills its cached views)
+            assert pickle.dumps(state) == before
+        state = pickle.loads(pickle.dumps(out))
+    b = job.finish_task(state)
     assert a["arw"] is not None and a["limit_total_arw"] is not None
     skip = {*job.TIMING_COLUMNS, "chunks"}
     assert {k: v for k, v in a.items() if k not in skip} == {

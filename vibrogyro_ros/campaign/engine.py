@@ -1,7 +1,7 @@
 """The campaign engine on Dask (``dask.distributed``): runs as chains of chunk tasks.
 
 Each missing run becomes a chain of tasks ``chunk 0 → chunk 1 → … → finish``
-(:func:`~vibrogyro_ros.campaign.job.run_chunk`, :func:`~vibrogyro_ros.campaign.job.finish`):
+(:func:`~vibrogyro_ros.campaign.job.run_chunk`, :func:`~vibrogyro_ros.campaign.job.finish_task`):
 a task simulates ``spec.chunk`` seconds and hands the run's state on, so a long record is
 many tasks of a few seconds and the scheduler balances them. A worker that dies mid-task
 loses its tasks and the results it held; the scheduler runs them again from their inputs
@@ -144,7 +144,7 @@ def _chain(client: Any, setup: RunSetup, tag: str) -> Any:
     fut = client.submit(job.run_chunk, setup, 0, key=f"{key}-chunk0", priority=prio)
     for k in range(1, setup.chunks):
         fut = client.submit(job.run_chunk, fut, k, key=f"{key}-chunk{k}", priority=prio)
-    return client.submit(job.finish, fut, key=f"{key}-finish", priority=prio)
+    return client.submit(job.finish_task, fut, key=f"{key}-finish", priority=prio)
 
 
 def _setups(planner: Planner, todo: list[int]) -> Iterator[RunSetup | InvalidRun]:

@@ -18,6 +18,7 @@ into chunks gives the row of the same run in one piece (tested).
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -177,9 +178,18 @@ def advance(st: RunState, until: int, observe: Observer | None = None) -> RunSta
 
 
 def run_chunk(st: RunState | RunSetup, k: int) -> RunState:
-    """Chunk ``k`` of a run (a Dask task): chunk 0 takes the setup, the others the state."""
-    state = start(st) if isinstance(st, RunSetup) else st
+    """Chunk ``k`` of a run (a Dask task): chunk 0 takes the setup, the others the state.
+
+    The input state is copied, never changed: a worker may still hold it as the previous
+    chunk's result, which a retried task must find as it was.
+    """
+    state = start(st) if isinstance(st, RunSetup) else copy.deepcopy(st)
     return advance(state, (k + 1) * state.setup.chunk_samples)
+
+
+def finish_task(st: RunState) -> dict[str, Any]:
+    """:func:`finish` as a Dask task: on a copy of the state (see :func:`run_chunk`)."""
+    return finish(copy.deepcopy(st))
 
 
 def _base_row(setup: RunSetup | InvalidRun) -> dict[str, Any]:

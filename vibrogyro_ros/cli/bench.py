@@ -1,8 +1,8 @@
-"""``vibrogyro bench {core,pipeline,mcap}``: benchmarks printed as one JSON object.
+"""``vibrogyro bench {core,pipeline,mcap,campaign}``: benchmarks printed as one JSON object.
 
 ``pipeline``: :func:`vibrogyro_ros.bench.pipeline.run_pipeline` (sim_node -> estimator_node
-over DDS: real-time factor, samples delivered, batches dropped, Imu latency). ``core`` and
-``mcap`` call ``vibrogyro_ros.bench.core.run(args)`` and ``vibrogyro_ros.bench.mcap.run(args)``
+over DDS: real-time factor, samples delivered, batches dropped, Imu latency). ``core``,
+``mcap`` and ``campaign`` call ``run(args)`` of ``vibrogyro_ros.bench.<name>``
 (imported only when chosen; a module may add its options with ``add_arguments(parser)``).
 """
 
