@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from vibrogyro_ros import batch_codec
-from vibrogyro_ros.analysis import analyze_file
+from vibrogyro_ros.analysis import AnalysisOptions, analyze_file
 from vibrogyro_ros.campaign import job
 from vibrogyro_ros.campaign.plan import Planner, RunSetup
 from vibrogyro_ros.campaign.record import record_run
@@ -134,3 +134,24 @@ def test_chunks_carry_the_state_the_noise_streams_included() -> None:
     assert {k: v for k, v in a.items() if k not in skip} == {
         k: v for k, v in b.items() if k not in skip
     }
+
+
+def test_a_noisy_runs_allan_terms_and_limits_are_analyzes(tmp_path: Path) -> None:
+    """A consumer-MEMS run's row against ``vibrogyro analyze`` of its own record."""
+    spec = parse_spec(
+        {"mode": "forced", "base": "consumer_mems", "duration": 0.12, "settle": 0.0, "seed": 4}
+    )
+    rec = tmp_path / "noisy.mcap"
+    row = record_run(Planner(spec), 0, rec)
+    a = analyze_file(rec, options=AnalysisOptions(settle=0.0)).summary
+    assert row["matched"] == a["counts"]["paired"] > 1000
+    assert row["rate_error_rms"] == pytest.approx(a["rate_error"]["rms"], rel=1e-12)
+    arw = a["allan"]["arw"]
+    assert arw is not None and row["arw"] is not None
+    for key in ("value", "lo", "hi", "tau_min"):
+        col = "arw" if key == "value" else f"arw_{key}"
+        assert row[col] == pytest.approx(arw[key], rel=1e-9)
+    np.testing.assert_allclose(row["allan_adev"], a["allan"]["adev"], rtol=1e-9)
+    lim = a["limits"]
+    assert row["limit_total_arw"] == pytest.approx(lim["total_arw"], rel=1e-9)
+    assert row["arw_ratio"] == pytest.approx(lim["arw_ratio"], rel=1e-9)
