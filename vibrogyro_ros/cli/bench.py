@@ -1,8 +1,8 @@
-"""``vibrogyro bench {core,pipeline,mcap}``: benchmarks printed as one JSON object.
+"""``vibrogyro bench {core,pipeline,mcap,campaign}``: benchmarks printed as one JSON object.
 
 ``pipeline``: :func:`vibrogyro_ros.bench.pipeline.run_pipeline` (sim_node -> estimator_node
-over DDS: real-time factor, samples delivered, batches dropped, Imu latency). ``core`` and
-``mcap`` call ``vibrogyro_ros.bench.core.run(args)`` and ``vibrogyro_ros.bench.mcap.run(args)``
+over DDS: real-time factor, samples delivered, batches dropped, Imu latency). ``core``,
+``mcap`` and ``campaign`` call ``run(args)`` of ``vibrogyro_ros.bench.<name>``
 (imported only when chosen; a module may add its options with ``add_arguments(parser)``).
 """
 
@@ -16,7 +16,11 @@ from typing import Any
 from vibrogyro_ros.cli.common import CliError, print_json
 
 #: Other benchmarks: sub-command -> module providing ``run(args) -> dict``.
-EXTERNAL = {"core": "vibrogyro_ros.bench.core", "mcap": "vibrogyro_ros.bench.mcap"}
+EXTERNAL = {
+    "core": "vibrogyro_ros.bench.core",
+    "mcap": "vibrogyro_ros.bench.mcap",
+    "campaign": "vibrogyro_ros.bench.campaign",
+}
 
 
 def register(subparsers: Any) -> None:
