@@ -14,7 +14,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PROFILE = ROOT / "vibrogyro_ros" / "config" / "fastdds_localhost.xml"
 
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"  # the profile alone
 os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(PROFILE)
 # A fresh domain each session: parallel sessions on one machine must not cross-talk.
 # VIBROGYRO_TEST_DOMAIN pins it, for parallel work trees that each take their own id.

@@ -13,7 +13,7 @@ def test_loopback_is_forced_over_the_callers_settings() -> None:
             "ROS_DOMAIN_ID": "42",
         }
     )
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
     assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(FASTDDS_PROFILE)
     assert env["ROS_DOMAIN_ID"] == "42"  # a chosen domain is kept
     # the profile: UDPv4 whitelisted to 127.0.0.1 (no other address), no built-in transports

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from vibrogyro_ros.analysis import AnalysisOptions, analyze_file, write_plots
-from vibrogyro_ros.cli.common import CliError, number, print_json
+from vibrogyro_ros.cli.common import CliError, number, print_json, recording_file
 from vibrogyro_ros.mcap_io.reader import McapError
 
 
@@ -130,7 +130,7 @@ def register(subparsers: Any) -> None:
         help="compare imu with imu_truth in a recording (errors, Allan deviation, plots)",
         description=__doc__,
     )
-    p.add_argument("input", metavar="IN.mcap", help="recording to analyze")
+    p.add_argument("input", metavar="IN.mcap", type=recording_file, help="recording to analyze")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR")
     p.add_argument(

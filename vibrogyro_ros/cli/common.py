@@ -12,6 +12,13 @@ import math
 import sys
 from typing import Any
 
+from vibrogyro_ros.core.files import (
+    MAX_PARAMS_BYTES,
+    MAX_RECORDING_BYTES,
+    FileInputError,
+    check_input,
+)
+
 
 class CliError(Exception):
     """A user-facing error: printed as one line on stderr, exit code 2."""
@@ -53,6 +60,25 @@ def positive_seconds(text: str) -> float:
     if not value > 0.0 or value == math.inf:
         raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
     return value
+
+
+def _input_file(text: str, cap: int) -> str:
+    try:
+        check_input(text, what="file", cap=cap)
+    except FileInputError as exc:
+        # the parser prints "argument IN: <reason>": the reason without the "file: " prefix
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("file: ")) from None
+    return text
+
+
+def recording_file(text: str) -> str:
+    """An MCAP recording to read: a regular file (not a FIFO or device) under the cap."""
+    return _input_file(text, MAX_RECORDING_BYTES)
+
+
+def params_file(text: str) -> str:
+    """A ROS 2 parameter file to read: a regular file (not a FIFO or device) under the cap."""
+    return _input_file(text, MAX_PARAMS_BYTES)
 
 
 def _clean(obj: Any) -> Any:

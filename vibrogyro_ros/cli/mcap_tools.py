@@ -12,7 +12,7 @@ import argparse
 import sys
 from typing import Any
 
-from vibrogyro_ros.cli.common import CliError, print_json
+from vibrogyro_ros.cli.common import CliError, print_json, recording_file
 from vibrogyro_ros.mcap_io.reader import McapError, scan
 from vibrogyro_ros.mcap_io.recover import recover
 
@@ -70,13 +70,13 @@ def register(subparsers: Any) -> None:
     sub = p.add_subparsers(dest="mcap_command", metavar="ACTION")
     sub.required = True
     info = sub.add_parser("info", help="topics, counts, time range, metadata (JSON)")
-    info.add_argument("input", metavar="IN")
+    info.add_argument("input", metavar="IN", type=recording_file)
     info.add_argument(
         "--partial", action="store_true", help="read an interrupted file up to the damage"
     )
     info.set_defaults(func=_info)
     rec = sub.add_parser("recover", help="rewrite an interrupted file as a complete one")
-    rec.add_argument("input", metavar="IN")
+    rec.add_argument("input", metavar="IN", type=recording_file)
     rec.add_argument("output", metavar="OUT")
     rec.add_argument("--compression", choices=("none", "zstd", "lz4"), default="zstd")
     rec.set_defaults(func=_recover)

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from vibrogyro_ros.cli.analyze import ProgressBar
-from vibrogyro_ros.cli.common import CliError, print_json
+from vibrogyro_ros.cli.common import CliError, params_file, print_json, recording_file
 from vibrogyro_ros.mcap_io.reader import McapError
 from vibrogyro_ros.mcap_io.runconfig import load_params_file
 from vibrogyro_ros.mcap_io.writer import WriterOptions
@@ -57,8 +57,13 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "replay", help="re-run the estimator offline over a recording", description=__doc__
     )
-    p.add_argument("input", metavar="IN.mcap")
+    p.add_argument("input", metavar="IN.mcap", type=recording_file)
     p.add_argument("--out", required=True, metavar="OUT.mcap", help="new recording")
-    p.add_argument("--params-file", metavar="F.yaml", help="estimator parameters to use instead")
+    p.add_argument(
+        "--params-file",
+        metavar="F.yaml",
+        type=params_file,
+        help="estimator parameters to use instead",
+    )
     p.add_argument("--compression", choices=("none", "zstd", "lz4"), default="zstd")
     p.set_defaults(func=handle)

@@ -11,7 +11,7 @@ import importlib.util
 import sys
 from typing import Any
 
-from vibrogyro_ros.cli.common import CliError, positive_seconds, print_json
+from vibrogyro_ros.cli.common import CliError, params_file, positive_seconds, print_json
 from vibrogyro_ros.contract import MODES
 
 DESCRIPTION = """\
@@ -45,7 +45,9 @@ def register(subparsers: Any) -> None:
         default=None,
         help="simulated seconds (default: the mode's)",
     )
-    p.add_argument("--params-file", default=None, help="ROS 2 parameter YAML applied last")
+    p.add_argument(
+        "--params-file", default=None, type=params_file, help="ROS 2 parameter YAML applied last"
+    )
     p.add_argument("--out", default=None, help="also record the topics to this MCAP file")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument(

@@ -19,6 +19,7 @@ step profile is reproduced exactly rather than as a ramp over one knot period.
 from __future__ import annotations
 
 import csv
+import io
 import itertools
 import math
 from collections.abc import Sequence
@@ -30,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from vibrogyro_ros.core.arrays import FloatArray
+from vibrogyro_ros.core.files import MAX_TABLE_BYTES, read_text
 from vibrogyro_ros.core.params import check_finite as _finite
 from vibrogyro_ros.core.params import check_positive as _positive
 
@@ -212,7 +214,9 @@ class TableProfile:
         """Read a two-column CSV ``t, omega_z`` (a non-numeric first row is a header)."""
         times: list[float] = []
         values: list[float] = []
-        with Path(path).open(newline="") as fh:
+        # a regular file under the cap: a FIFO or /dev/zero is refused, never read
+        text = read_text(path, what="table_file", cap=MAX_TABLE_BYTES)
+        with io.StringIO(text, newline="") as fh:
             for lineno, row in enumerate(csv.reader(fh), start=1):
                 cells = [c.strip() for c in row if c.strip()]
                 if not cells or cells[0].startswith("#"):

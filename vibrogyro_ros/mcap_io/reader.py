@@ -46,6 +46,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Metadata, Schema, Statistics
 from mcap.stream_reader import StreamReader
 
+from vibrogyro_ros.core.files import MAX_RECORDING_BYTES, FileInputError, open_input
 from vibrogyro_ros.mcap_io.errors import LimitError, McapError, TruncatedError
 
 __all__ = [
@@ -161,16 +162,11 @@ def _decompress(compression: str, data: bytes, size: int, path: Path, offset: in
 
 
 def _open(path: str | os.PathLike[str]) -> tuple[BinaryIO, int]:
-    p = Path(path)
-    if not p.exists():
-        raise McapError(f"{p}: no such file")
-    if p.is_dir():
-        raise McapError(f"{p}: is a directory, not an .mcap file")
+    # a regular file under the cap, opened without blocking on a FIFO (core.files)
     try:
-        f = open(p, "rb")  # noqa: SIM115 (owned by McapStream)
-    except OSError as exc:
-        raise McapError(f"{p}: cannot open: {exc.strerror}") from None
-    return f, os.fstat(f.fileno()).st_size
+        return open_input(path, what="recording", cap=MAX_RECORDING_BYTES)
+    except FileInputError as exc:
+        raise McapError(str(exc)) from None
 
 
 def _check_end(f: BinaryIO, size: int, path: Path) -> bytes:

@@ -20,6 +20,7 @@ from typing import Any
 
 import yaml
 
+from vibrogyro_ros.core.files import MAX_PARAMS_BYTES, read_text
 from vibrogyro_ros.core.paramfile import load_yaml
 
 
@@ -105,10 +106,10 @@ def unapplied_parameters(
 def load_params_file(path: str | Path) -> dict[str, Any]:
     """Parse a ROS 2 parameter YAML file (raises ValueError/OSError with a clear message)."""
     p = Path(path)
+    # a regular file under the cap (core.files): a FIFO or /dev/zero is refused, never read
+    text = read_text(p, what="params-file", cap=MAX_PARAMS_BYTES)
     try:
-        data = load_yaml(p.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise ValueError(f"params-file: {p} is not UTF-8 text") from None
+        data = load_yaml(text)
     except yaml.YAMLError as exc:
         # one line: the problem and where, not PyYAML's multi-line rendering
         where = getattr(exc, "problem_mark", None)

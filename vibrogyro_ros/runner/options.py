@@ -19,6 +19,7 @@ import numpy as np
 
 from vibrogyro_ros.contract import MODE_NODES, RECORDER_NODE, NodeSpec, params_file_name
 from vibrogyro_ros.core.config import sim_config_from_parameters
+from vibrogyro_ros.core.files import MAX_PARAMS_BYTES, check_input, check_output
 from vibrogyro_ros.mcap_io.runconfig import (
     applying_sections,
     load_params_file,
@@ -92,8 +93,11 @@ class RunOptions:
         params_file_name(self.mode)
         if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"duration: must be > 0 s, got {self.duration!r}")
-        if self.params_file is not None and not Path(self.params_file).is_file():
-            raise ValueError(f"params_file: {self.params_file} not found")
+        if self.params_file is not None:
+            check_input(self.params_file, what="params_file", cap=MAX_PARAMS_BYTES)
+        if self.out is not None:
+            # refused here, before any node starts (the recorder opens it much later)
+            check_output(self.out, what="out")
 
     def files(self) -> list[Path]:
         """Parameter files in the order they apply."""

@@ -19,17 +19,22 @@ from vibrogyro_ros.contract import NodeSpec
 from vibrogyro_ros.runner.options import CONFIG_DIR
 
 FASTDDS_PROFILE = CONFIG_DIR / "fastdds_localhost.xml"
+#: Discovery range of every run: the middleware's (the profile's) settings, nothing added.
+DISCOVERY_RANGE = "SYSTEM_DEFAULT"
 
 
 def loopback_env(base: dict[str, str] | None = None) -> dict[str, str]:
     """Environment with DDS confined to loopback, whatever the caller's shell had.
 
-    Discovery LOCALHOST and the package's Fast DDS profile (UDPv4 on 127.0.0.1 and SHM
-    only) always: the runner starts a private node set, and a shell's SUBNET or other
-    profile must not take its traffic off the machine. A domain id already set is kept.
+    The package's Fast DDS profile (UDPv4 on 127.0.0.1 and SHM only, unicast discovery on
+    127.0.0.1) with discovery range SYSTEM_DEFAULT, so that the profile alone sets the
+    transports (LOCALHOST would add rmw's own UDPv4 transport, bound to every interface:
+    see the profile's comment), always: the runner starts a private node set, and a shell's
+    SUBNET or other profile must not take its traffic off the machine. A domain id already
+    set is kept.
     """
     env = dict(os.environ if base is None else base)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = DISCOVERY_RANGE
     env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
     env.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 100)))
     env.setdefault("AMENT_PREFIX_PATH", sys.prefix)

@@ -2,7 +2,7 @@
 
 ``vibrogyro run`` and ``vibrogyro bench pipeline`` use it. It
 
-1. confines DDS to loopback for itself and the children: always discovery LOCALHOST and the
+1. confines DDS to loopback for itself and the children: always discovery SYSTEM_DEFAULT and the
    package's Fast DDS profile, whatever the shell had; a ``ROS_DOMAIN_ID`` already set is
    kept, else a random one;
 2. starts ``recorder_node`` (with ``--out``) and the mode's nodes (:data:`MODE_NODES`) as

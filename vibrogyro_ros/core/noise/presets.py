@@ -21,6 +21,7 @@ from typing import Any
 import yaml
 
 from vibrogyro_ros.core.config import sim_config_from_parameters
+from vibrogyro_ros.core.files import MAX_PARAMS_BYTES, read_text
 from vibrogyro_ros.core.noise.experiments import ForcedExperiment
 from vibrogyro_ros.core.noise.models import (
     DriveNoise,
@@ -61,13 +62,13 @@ def preset_path(name: str) -> Path:
 def load_preset(name: str) -> dict[str, Any]:
     """The ``ros__parameters`` of a preset file (``/**`` or the first node's section)."""
     path = preset_path(name)
-    try:
-        doc = load_yaml(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
+    if not path.exists():
         names = sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
-        raise ValueError(f"no preset {name!r} (known: {', '.join(names) or 'none'})") from None
-    except UnicodeDecodeError:
-        raise ValueError(f"{path}: not UTF-8 text") from None
+        raise ValueError(f"no preset {name!r} (known: {', '.join(names) or 'none'})")
+    # a regular file under the cap (core.files): a FIFO or /dev/zero is refused, never read
+    text = read_text(path, what="preset", cap=MAX_PARAMS_BYTES)
+    try:
+        doc = load_yaml(text)
     except yaml.YAMLError as exc:
         raise ValueError(f"{path}: not valid YAML ({exc.__class__.__name__})") from None
     if not isinstance(doc, dict) or not doc:
