@@ -39,7 +39,7 @@ PAPER_CASE_2 = {
 }
 
 
-def _run(opts: RunOptions, *, keep: bool = False) -> tuple[Runner, dict[str, Any]]:
+def _run(opts: RunOptions, *, keep: bool = True) -> tuple[Runner, dict[str, Any]]:
     runner = Runner(opts, keep_messages=keep)
     summary = runner.run()
     assert all(code == 0 for code in summary["exit_codes"].values()), summary
@@ -92,7 +92,7 @@ def offline_imu(opts: RunOptions) -> list[tuple[int, float, float]]:
 
 
 def _live(runner: Runner) -> list[tuple[int, float, float]]:
-    return sorted((ns, w, a) for ns, w, a, _ in runner.mon.imu)
+    return sorted(runner.mon.imu_rows)
 
 
 def _errors(runner: Runner, *, settle: float) -> tuple[int, float, float]:
@@ -101,7 +101,7 @@ def _errors(runner: Runner, *, settle: float) -> tuple[int, float, float]:
     Computed here from what the runner's subscriber received, not by the runner's own
     comparison: the truth interpolated linearly at each estimate's stamp, angles modulo 2π.
     """
-    truth = np.array(sorted(runner.mon.truth))
+    truth = np.array(sorted(runner.mon.truth_rows))
     tt, wt, at = truth[:, 0] * 1e-9, truth[:, 1], np.unwrap(truth[:, 2])
     est = np.array([(ns * 1e-9, w, a) for ns, w, a in _live(runner)])
     use = (est[:, 0] >= max(tt[0], settle)) & (est[:, 0] <= tt[-1])
@@ -130,7 +130,7 @@ def test_rate_mode_accurate_and_deterministic_over_dds() -> None:
     # eq. (22) with h integrated is exact up to rounding for this smooth profile
     n, rate_err, angle_err = _errors(r1, settle=0.0)
     assert n >= 140 and rate_err < 1e-6 and angle_err < 1e-9
-    assert max(abs(w) for _, w, _ in r1.mon.truth) > 1.5
+    assert max(abs(w) for _, w, _ in r1.mon.truth_rows) > 1.5
     assert s1["matched"] == n and s1["rate_error_max"] == pytest.approx(rate_err, abs=1e-15)
 
 
@@ -156,11 +156,11 @@ def test_forced_mode_over_dds() -> None:
     u = brentq(lambda u: (1.0 + u) * math.exp(-u) - 1e-5, 1.0, 50.0, xtol=1e-14)
     settle = 2.0 * u / 20.0
     # the error window opens that long after the first truth sample
-    t_first = min(ns for ns, *_ in runner.mon.truth) * 1e-9
+    t_first = min(ns for ns, *_ in runner.mon.truth_rows) * 1e-9
     assert s["error_from_t"] == pytest.approx(t_first + settle, rel=1e-12)
     n, rate_err, _ = _errors(runner, settle=settle)
     assert n > 50 and rate_err < 1e-3
-    assert all(abs(w - 1.5) < 1e-12 for _, w, _ in runner.mon.truth)
+    assert all(abs(w - 1.5) < 1e-12 for _, w, _ in runner.mon.truth_rows)
 
 
 def _paper_rows(ident: dict[str, dict[str, str]], omega: float) -> list[tuple[float, ...]]:
@@ -195,7 +195,7 @@ def test_identify_mode_reproduces_paper_tables(
 
 
 def test_imu_follows_rep145() -> None:
-    runner, s = _run(RunOptions(mode="rate", duration=0.5, timeout=240), keep=True)
+    runner, s = _run(RunOptions(mode="rate", duration=0.5, timeout=240))
     msgs = runner.mon.imu_msgs
     assert len(msgs) == s["imu_messages"] > 40
     dt_ns = s["dt"] * 1e9

@@ -16,12 +16,14 @@ def test_loopback_is_forced_over_the_callers_settings() -> None:
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
     assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(FASTDDS_PROFILE)
     assert env["ROS_DOMAIN_ID"] == "42"  # a chosen domain is kept
-    # the profile: UDPv4 whitelisted to 127.0.0.1 (no other address), no built-in transports
+    # the profile: UDPv4 whitelisted to 127.0.0.1, every locator (discovery, initial peers,
+    # data) on 127.0.0.1, no multicast, no built-in transports
     import xml.etree.ElementTree as ET
 
     root = ET.parse(FASTDDS_PROFILE).getroot()
     addresses = [e.text for e in root.iter() if e.tag.endswith("address")]
-    assert addresses == ["127.0.0.1"]
+    assert addresses and set(addresses) == {"127.0.0.1"}
+    assert not [e for e in root.iter() if "Multicast" in e.tag]
     builtin = [e.text for e in root.iter() if e.tag.endswith("useBuiltinTransports")]
     assert builtin and all(b == "false" for b in builtin)
     fresh = loopback_env({})

@@ -21,14 +21,14 @@ from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.analysis import AnalysisOptions, analyze_file
 from vibrogyro_ros.mcap_io.reader import McapStream
 from vibrogyro_ros.mcap_io.writer import RecordingWriter
-from vibrogyro_ros.runner import Monitor, compare_with_truth, format_summary
+from vibrogyro_ros.runner import Monitor, compare_with_truth, comparison_summary, format_summary
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
 
-def _monitor_of(path: Path) -> Monitor:
+def _monitor_of(path: Path, settle: float = 0.0) -> Monitor:
     """What the runner's subscriber would have seen of the recording's imu and imu_truth."""
-    mon = Monitor()
+    mon = Monitor(settle=settle, keep_messages=True)
     with McapStream(path) as stream:
         for m in stream.messages(topics=lambda t: t.rsplit("/", 1)[-1] in ("imu", "imu_truth")):
             msg = deserialize_message(m.data, Imu)
@@ -37,6 +37,11 @@ def _monitor_of(path: Path) -> Monitor:
             else:
                 mon.on_imu(msg)
     return mon
+
+
+def _streamed(path: Path, settle: float) -> dict[str, Any]:
+    """The run's error figures as its monitor streams them (the summary's computation)."""
+    return comparison_summary(_monitor_of(path, settle).comparison())
 
 
 def _agree(run: dict[str, Any], analysis: dict[str, Any]) -> None:
@@ -55,20 +60,20 @@ def test_run_and_analyze_report_the_same_errors_of_a_recorded_run(mode: str) -> 
     path = DATA / f"{mode}.mcap"
     recorded = json.loads((DATA / f"{mode}.run.json").read_text())  # the run's own summary
     mon = _monitor_of(path)
-    assert len(mon.imu) == recorded["imu_messages"]
-    assert len(mon.truth) == recorded["imu_truth_messages"]
+    assert mon.imu_count == recorded["imu_messages"]
+    assert mon.truth_count == recorded["imu_truth_messages"]
     # both windows open settle s after the first truth sample; the recorded run opened its
     # own at error_from_t (sim time), where no estimate before the first truth is paired
-    t_first = mon.truth_readings[0][0]
+    t_first = mon.truth_rows[0][0] * 1e-9
     settle = max(0.0, float(recorded["error_from_t"]) - t_first)
     for s in (0.0, settle, 0.25):
         a = analyze_file(path, options=AnalysisOptions(settle=s)).summary
-        r = compare_with_truth(mon.imu_readings, mon.truth_readings, settle=s)
+        r = _streamed(path, s)
         _agree(r, a)
         assert r["matched"] >= 20
     # and what the run printed then: the same counts and rate figures; the angle figures
     # to rounding (the run unwrapped and wrapped angles by other formulas then)
-    r = compare_with_truth(mon.imu_readings, mon.truth_readings, settle=settle)
+    r = _streamed(path, settle)
     assert r["error_from_t"] == pytest.approx(
         max(t_first, recorded["error_from_t"]), rel=1e-15, abs=1e-15
     )
@@ -78,7 +83,7 @@ def test_run_and_analyze_report_the_same_errors_of_a_recorded_run(mode: str) -> 
         assert r[key] == pytest.approx(recorded[key], rel=1e-12, abs=1e-15), key
     # on their defaults, run and analyze leave out the same start-up time
     a = analyze_file(path).summary
-    r = compare_with_truth(mon.imu_readings, mon.truth_readings, settle=a["settle_s"])
+    r = _streamed(path, a["settle_s"])
     _agree(r, a)
 
 
@@ -109,11 +114,10 @@ def test_run_and_analyze_leave_out_and_count_the_same_nan_samples(tmp_path: Path
                 no_rate=k % 31 == 7,
             )
             w.write("/imu", bytes(serialize_message(est)))
-    mon = _monitor_of(path)
-    t_first = mon.truth_readings[0][0]
+    t_first = _monitor_of(path).truth_rows[0][0] * 1e-9
     for s in (0.0, 0.5):
         a = analyze_file(path, options=AnalysisOptions(settle=s)).summary
-        r = compare_with_truth(mon.imu_readings, mon.truth_readings, settle=t_first + s)
+        r = _streamed(path, t_first + s)
         _agree(r, a)
         assert r["no_rate_estimate"] > 5 and r["no_angle_estimate"] > 5
         assert r["nonfinite_truth"] == 1

@@ -21,6 +21,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import NotInitializedException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -56,6 +57,54 @@ def qos_profile(spec: QosSpec) -> QoSProfile:
         reliability=_RELIABILITY[spec.reliability],
         durability=_DURABILITY[spec.durability],
     )
+
+
+class GuardedPublisher:
+    """A publisher whose ``publish`` never raises out of a callback: a failure is counted.
+
+    A reliable KEEP_ALL writer whose reader stopped (a stopped recorder, a SIGSTOPped
+    process) fills its history, and rmw's ``publish`` then fails after its blocking time
+    (``RCLError: Failed to publish``); raised from a timer or subscription callback, that
+    ended the node. Here the message is dropped, the failure counted per topic
+    (:func:`publish_failures`) and warned about (rate-limited), and the node goes on.
+    Everything else is the rclpy publisher's (attribute access falls through to it).
+    """
+
+    def __init__(self, node: Node, pub: Any) -> None:
+        self._node = node
+        self._pub = pub
+        self._topic = str(pub.topic_name)
+        counts: dict[str, int] = node.__dict__.setdefault("_vibrogyro_publish_failures", {})
+        counts.setdefault(self._topic, 0)
+        self._counts = counts
+
+    def publish(self, msg: Any) -> bool:
+        """Publish ``msg``; False (counted, warned) if the middleware refused it."""
+        try:
+            self._pub.publish(msg)
+        except RCLError as exc:
+            self._counts[self._topic] += 1
+            n = self._counts[self._topic]
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            self._node.get_logger().warning(
+                f"{self._topic}: publish failed ({n} so far), message dropped: {reason}",
+                throttle_duration_sec=WARN_THROTTLE_S,
+            )
+            return False
+        return True
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._pub, name)
+
+
+def publisher(node: Node, msg_type: Any, topic: str, qos: QoSProfile) -> GuardedPublisher:
+    """``node.create_publisher`` wrapped in a :class:`GuardedPublisher` (every node's one way)."""
+    return GuardedPublisher(node, node.create_publisher(msg_type, topic, qos))
+
+
+def publish_failures(node: Node) -> dict[str, int]:
+    """Failed publishes of ``node`` so far, per topic (``{}`` before its first publisher)."""
+    return dict(node.__dict__.get("_vibrogyro_publish_failures", {}))
 
 
 def descriptor(spec: Parameter) -> ParameterDescriptor:

@@ -39,6 +39,8 @@ from vibrogyro_ros.nodes.common import (
     frame_id_value,
     install_validator,
     main_for,
+    publish_failures,
+    publisher,
     qos_profile,
     read_values,
 )
@@ -155,12 +157,12 @@ class EstimatorNode(Node):
         self._cfg = build_config(read_values(self, ESTIMATOR_PARAMS))
         self._core = EstimatorCore(config=self._cfg.core)
         install_validator(self, ESTIMATOR_PARAMS, build_config, self._apply)
-        self._imu_pub = self.create_publisher(Imu, ct.IMU.name, qos_profile(ct.IMU.qos))
-        self._id_pub = self.create_publisher(
-            DiagnosticArray, ct.IDENTIFICATION.name, qos_profile(ct.IDENTIFICATION.qos)
+        self._imu_pub = publisher(self, Imu, ct.IMU.name, qos_profile(ct.IMU.qos))
+        self._id_pub = publisher(
+            self, DiagnosticArray, ct.IDENTIFICATION.name, qos_profile(ct.IDENTIFICATION.qos)
         )
-        self._status_pub = self.create_publisher(
-            DiagnosticArray, ct.ESTIMATOR_STATUS.name, qos_profile(ct.ESTIMATOR_STATUS.qos)
+        self._status_pub = publisher(
+            self, DiagnosticArray, ct.ESTIMATOR_STATUS.name, qos_profile(ct.ESTIMATOR_STATUS.qos)
         )
         # raw: the CDR bytes are decoded straight into a numpy view (no Python message)
         self.create_subscription(
@@ -231,7 +233,14 @@ class EstimatorNode(Node):
         self._status_pub.publish(
             cv.diagnostic_array(
                 t=c.last_t,
-                statuses=[("estimator_status", c.config.mode, c.counters())],
+                statuses=[
+                    (
+                        "estimator_status",
+                        c.config.mode,
+                        # failed publishes (GuardedPublisher): dropped, counted, reported here
+                        {**c.counters(), "publish_failures": sum(publish_failures(self).values())},
+                    )
+                ],
                 hardware_id=self.get_name(),
             )
         )

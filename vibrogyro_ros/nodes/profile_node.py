@@ -29,6 +29,7 @@ from vibrogyro_ros.nodes.common import (
     frame_id_value,
     install_validator,
     main_for,
+    publisher,
     qos_profile,
     read_values,
 )
@@ -109,8 +110,11 @@ class ProfileNode(Node):
         self._cfg = build_config(read_values(self, PROFILE_PARAMS))
         self._stream = KnotStream(profile=self._cfg.profile, spacing=self._cfg.knot_spacing)
         install_validator(self, PROFILE_PARAMS, build_config, self._apply)
-        self._pub = self.create_publisher(
-            Vector3Stamped, ct.ANGULAR_RATE_PROFILE.name, qos_profile(ct.ANGULAR_RATE_PROFILE.qos)
+        self._pub = publisher(
+            self,
+            Vector3Stamped,
+            ct.ANGULAR_RATE_PROFILE.name,
+            qos_profile(ct.ANGULAR_RATE_PROFILE.qos),
         )
         self._clock_t: float | None = None
         self._started = False

@@ -25,6 +25,7 @@ import signal
 import sys
 import time
 from dataclasses import dataclass
+from errno import errorcode
 from typing import Any
 
 import rclpy
@@ -45,8 +46,11 @@ from vibrogyro_ros.contract import CLOCK_TOPIC, RECORDER_STATUS, QosSpec
 from vibrogyro_ros.core.parameters import node_parameters
 from vibrogyro_ros.mcap_io.topics import TopicSpec, message_class, parse_topics
 from vibrogyro_ros.mcap_io.writer import RecordingWriter, WriterOptions
-from vibrogyro_ros.nodes.common import declare_all, qos_profile, read_values
+from vibrogyro_ros.nodes.common import declare_all, publisher, qos_profile, read_values
 
+#: Exit code of a recording whose file could not be written (disk full, I/O error): what was
+#: written up to the fault is on disk, for ``vibrogyro mcap recover``.
+EXIT_WRITE_FAILED = 3
 #: Subscription queue depth: deep enough that a burst of batches is not dropped.
 QUEUE_DEPTH = 1000
 #: Wall-clock period of ``recorder_status`` (published only when something was written).
@@ -143,16 +147,20 @@ class RecorderNode(Node):
 
     def __init__(self, *, context: Context | None = None, **kwargs: Any) -> None:
         super().__init__("recorder", context=context, **kwargs)
+        self._failed = False
         declare_all(self, RECORDER_PARAMS)
         setup = recorder_setup(read_values(self, RECORDER_PARAMS))
         self._open(setup)
 
     def _open(self, setup: RecorderSetup) -> None:
-        self._writer = RecordingWriter(setup.output, options=setup.options, config=setup.config)
+        try:
+            self._writer = RecordingWriter(setup.output, options=setup.options, config=setup.config)
+        except OSError as exc:
+            raise WriteFailedError(setup.output, exc) from None
         # What has been written, for a runner that must not stop the producers before the
         # recorder has caught up (reliable repairs die with the publisher's process).
-        self._status_pub = self.create_publisher(
-            DiagnosticArray, RECORDER_STATUS.name, qos_profile(RECORDER_STATUS.qos)
+        self._status_pub = publisher(
+            self, DiagnosticArray, RECORDER_STATUS.name, qos_profile(RECORDER_STATUS.qos)
         )
         self._status_sent: tuple[int, dict[str, int]] | None = None
         self._subs: dict[str, Any] = {}
@@ -174,7 +182,11 @@ class RecorderNode(Node):
         write = self._writer.write
 
         def on_message(data: bytes) -> None:
-            write(topic, data)
+            try:
+                write(topic, data)
+            except OSError as exc:
+                self._failed = True
+                raise WriteFailedError(self._writer.path, exc) from None
 
         return on_message
 
@@ -194,8 +206,28 @@ class RecorderNode(Node):
         return self._writer.message_count
 
     def close(self) -> None:
-        """Finish the recording (idempotent)."""
-        self._writer.close()
+        """Finish the recording (idempotent); after a write failure only close the file."""
+        if self._failed:
+            # the buffered tail cannot be written either; the file closes all the same
+            with contextlib.suppress(OSError):
+                self._writer.abort()
+            return
+        try:
+            self._writer.close()
+        except OSError as exc:
+            self._failed = True
+            raise WriteFailedError(self._writer.path, exc) from None
+
+
+class WriteFailedError(Exception):
+    """The recording's file could not be written (ENOSPC, EIO, ...): one line naming both."""
+
+    def __init__(self, path: object, exc: OSError) -> None:
+        errno_name = f" [{errorcode.get(exc.errno, exc.errno)}]" if exc.errno else ""
+        super().__init__(
+            f"writing {path}: {exc.strerror or exc}{errno_name}; the recording up to the fault "
+            f"is kept (`vibrogyro mcap recover {path} OUT.mcap` rewrites it as a complete file)"
+        )
 
 
 class _StopRequestedError(Exception):
@@ -234,6 +266,7 @@ def main(args: list[str] | None = None) -> int:
         stop["requested"] = True
 
     node: RecorderNode | None = None
+    code = 0
     executor = SingleThreadedExecutor()
     try:
         node = RecorderNode()
@@ -258,13 +291,21 @@ def main(args: list[str] | None = None) -> int:
     except ValueError as exc:
         sys.stderr.write(f"recorder_node: error: {exc}\n")
         return 2
+    except WriteFailedError as exc:
+        # disk full or I/O error: one line, the file as written so far stays (recoverable)
+        sys.stderr.write(f"recorder_node: error: {exc}\n")
+        code = EXIT_WRITE_FAILED
     finally:
         if node is not None:
-            node.close()
+            try:
+                node.close()
+            except WriteFailedError as exc:
+                sys.stderr.write(f"recorder_node: error: {exc}\n")
+                code = EXIT_WRITE_FAILED
             executor.shutdown(timeout_sec=1.0)
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == "__main__":

@@ -52,6 +52,7 @@ from vibrogyro_ros.nodes.common import (
     frame_id_value,
     install_validator,
     main_for,
+    publisher,
     qos_profile,
     read_values,
 )
@@ -110,17 +111,15 @@ class SimNode(Node):
         self._cfg = build_config(read_values(self, ALL_PARAMS))
         self._core = SimCore(config=self._cfg.sim)
         install_validator(self, ALL_PARAMS, self._checked, self._apply)
-        self._batch_pub = self.create_publisher(
-            Float64MultiArray, ct.MASS_STATE_BATCH.name, qos_profile(ct.MASS_STATE_BATCH.qos)
+        self._batch_pub = publisher(
+            self, Float64MultiArray, ct.MASS_STATE_BATCH.name, qos_profile(ct.MASS_STATE_BATCH.qos)
         )
-        self._state_pub = self.create_publisher(
-            JointState, ct.MASS_STATE.name, qos_profile(ct.MASS_STATE.qos)
+        self._state_pub = publisher(
+            self, JointState, ct.MASS_STATE.name, qos_profile(ct.MASS_STATE.qos)
         )
-        self._truth_pub = self.create_publisher(
-            Imu, ct.IMU_TRUTH.name, qos_profile(ct.IMU_TRUTH.qos)
-        )
+        self._truth_pub = publisher(self, Imu, ct.IMU_TRUTH.name, qos_profile(ct.IMU_TRUTH.qos))
         self._clock_pub = (
-            self.create_publisher(ClockMsg, ct.CLOCK_TOPIC.name, qos_profile(ct.CLOCK_TOPIC.qos))
+            publisher(self, ClockMsg, ct.CLOCK_TOPIC.name, qos_profile(ct.CLOCK_TOPIC.qos))
             if self._cfg.publish_clock
             else None
         )

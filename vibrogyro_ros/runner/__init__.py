@@ -23,8 +23,8 @@ from vibrogyro_ros.runner.processes import FASTDDS_PROFILE, NodeProcess, loopbac
 from vibrogyro_ros.runner.session import LEAD_BATCHES, RunError, Runner, run
 from vibrogyro_ros.runner.summary import (
     compare_with_truth,
+    comparison_summary,
     format_summary,
-    imu_latency,
     summarize,
 )
 
@@ -39,9 +39,9 @@ __all__ = [
     "RunOptions",
     "Runner",
     "compare_with_truth",
+    "comparison_summary",
     "declared_parameters",
     "format_summary",
-    "imu_latency",
     "loopback_env",
     "merged_parameters",
     "run",

@@ -1,67 +1,175 @@
-"""The runner's own subscriber: what it receives of a run (:class:`Monitor`).
+"""The runner's own subscriber: what it receives of a run (:class:`Monitor`), in flat memory.
 
 The runner follows the run through these subscriptions: ``/clock`` (progress, real-time
 factor, latency), ``imu`` and ``imu_truth`` (the errors), ``estimator_status`` (when the run
 is done), ``identification`` and ``recorder_status`` (when the recording is complete).
 Wall times are ``time.monotonic``.
+
+Everything is kept as streaming statistics, never as a list of messages, so the runner's
+memory does not grow with the run: counters, the first and last ``/clock`` tick, the errors
+against the truth (:class:`~vibrogyro_ros.core.error_stats.TruthPairer` and
+:class:`~vibrogyro_ros.core.error_stats.ErrorTotals`, drained in blocks exactly as
+``vibrogyro analyze`` drains them) and the Imu latency (:class:`LatencyHistogram`).
+Only tests ask for the messages themselves (``keep_messages``).
 """
 
 from __future__ import annotations
 
+import math
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
-from vibrogyro_ros.core.error_stats import Reading
+from vibrogyro_ros.core.error_stats import Comparison, ErrorTotals, TruthPairer
 from vibrogyro_ros.nodes.common import qos_profile
+
+#: Latest Imu stamps waiting for their block's ``/clock`` tick (latency), at most.
+MAX_WAITING_IMU = 4096
+#: ``/clock`` ticks kept for the Imus still to come (they lag a few blocks), at most.
+MAX_TICKS = 4096
+
+
+class LatencyHistogram:
+    """Median and percentiles of latencies (s) in fixed memory: log-spaced bins.
+
+    ``BINS_PER_DECADE`` bins per factor 10 from ``LO`` to ``HI`` s (a bin is 0.23 % wide,
+    below the three digits the summary prints); a latency at or under ``LO`` (also a
+    negative one: an Imu taken before its tick) counts in the first bin, one over ``HI``
+    in the last.
+    """
+
+    LO = 1e-6
+    HI = 1e3
+    BINS_PER_DECADE = 1000
+
+    def __init__(self) -> None:
+        decades = math.log10(self.HI / self.LO)
+        self.counts = np.zeros(round(decades * self.BINS_PER_DECADE) + 1, dtype=np.int64)
+        self.n = 0
+
+    def add(self, latency: float) -> None:
+        """Count one latency (s)."""
+        if not math.isfinite(latency):
+            return
+        x = max(latency, self.LO)
+        i = min(int(math.log10(x / self.LO) * self.BINS_PER_DECADE), self.counts.size - 1)
+        self.counts[i] += 1
+        self.n += 1
+
+    def quantile(self, q: float) -> float:
+        """The ``q``-quantile (0..1), as the geometric middle of its bin (NaN when empty)."""
+        if self.n == 0:
+            return math.nan
+        k = int(np.searchsorted(np.cumsum(self.counts), max(1, math.ceil(q * self.n))))
+        return float(self.LO * 10.0 ** ((k + 0.5) / self.BINS_PER_DECADE))
 
 
 @dataclass
 class Monitor:
-    """What the runner's subscriber saw.
+    """What the runner's subscriber saw, as counters and streaming statistics.
 
-    ``imu`` rows are ``(stamp ns, Ωz, angle, wall time received)``, ``truth`` rows
-    ``(stamp ns, Ωz, angle)`` (:func:`~vibrogyro_ros.conversions.imu_rate_angle`); the
-    ``*_readings`` are the same messages as the error comparison takes them
-    (:func:`~vibrogyro_ros.conversions.imu_reading`).
+    ``settle``: the errors count estimates stamped ``settle`` s or more after the first
+    finite truth sample (:func:`~vibrogyro_ros.core.error_stats.compare`'s window).
+    ``keep_messages`` (tests only, memory grows with the run): also keep every Imu message
+    (:attr:`imu_msgs`) and the ``(stamp ns, Ωz, angle)`` rows of ``imu`` and ``imu_truth``
+    (:attr:`imu_rows`, :attr:`truth_rows`; :func:`~vibrogyro_ros.conversions.imu_rate_angle`).
     """
 
-    imu: list[tuple[int, float, float, float]] = field(default_factory=list)
-    truth: list[tuple[int, float, float]] = field(default_factory=list)
-    imu_readings: list[Reading] = field(default_factory=list)
-    truth_readings: list[Reading] = field(default_factory=list)
-    clock: list[tuple[float, float]] = field(default_factory=list)
+    settle: float = 0.0
+    keep_messages: bool = False
+    imu_count: int = 0
+    truth_count: int = 0
+    clock_count: int = 0
+    first_clock: tuple[float, float] | None = None  # (sim t, wall) of the first tick
+    last_clock_t: float | None = None  # sim t of the latest tick
     status: dict[str, str] = field(default_factory=dict)
     identification: dict[str, dict[str, str]] = field(default_factory=dict)
     recorder: dict[str, str] = field(default_factory=dict)  # latest recorder_status values
     last_msg_wall: float = 0.0
-    keep_messages: bool = False
+    latency: LatencyHistogram = field(default_factory=LatencyHistogram)
     imu_msgs: list[Any] = field(default_factory=list)  # raw Imu, when keep_messages
+    imu_rows: list[tuple[int, float, float]] = field(default_factory=list)
+    truth_rows: list[tuple[int, float, float]] = field(default_factory=list)
+    _pairer: TruthPairer = field(default_factory=TruthPairer)
+    _totals: ErrorTotals = field(default_factory=ErrorTotals)
+    _ticks: deque[tuple[float, float]] = field(
+        default_factory=lambda: deque(maxlen=MAX_TICKS)
+    )  # (sim t, wall), ticks no Imu received has passed yet
+    _waiting: deque[tuple[float, float]] = field(default_factory=deque)  # (stamp s, recv)
+    _final: Comparison | None = None
 
     def on_imu(self, m: Imu) -> None:
         """An estimate."""
-        ns, w, a = row = cv.imu_rate_angle(m)
-        self.last_msg_wall = time.monotonic()
-        self.imu.append((ns, w, a, self.last_msg_wall))
-        self.imu_readings.append(cv.imu_reading(m, row))
+        row = cv.imu_rate_angle(m)
+        self.last_msg_wall = now = time.monotonic()
+        self.imu_count += 1
+        self._pairer.pending.append(cv.imu_reading(m, row))
+        if len(self._pairer.pending) >= self._pairer.BLOCK:
+            self._consume(final=False)
+        self._latency_of(row[0] * 1e-9, now)
         if self.keep_messages:
             self.imu_msgs.append(m)
+            self.imu_rows.append(row)
 
     def on_truth(self, m: Imu) -> None:
         """A truth sample."""
         row = cv.imu_rate_angle(m)
-        self.truth.append(row)
-        self.truth_readings.append(cv.imu_reading(m, row))
+        self.truth_count += 1
+        self._pairer.add_truth(cv.imu_reading(m, row))
+        if self.keep_messages:
+            self.truth_rows.append(row)
 
     def on_clock(self, m: Clock) -> None:
         """A ``/clock`` tick, stamped with its arrival."""
-        self.clock.append((cv.stamp_seconds(m.clock), time.monotonic()))
+        t, wall = cv.stamp_seconds(m.clock), time.monotonic()
+        self.clock_count += 1
+        if self.first_clock is None:
+            self.first_clock = (t, wall)
+        self.last_clock_t = t
+        self._ticks.append((t, wall))
+        # Imus that came before their block's tick: their latency is measured from it
+        while self._waiting and self._waiting[0][0] <= t + 1e-12:
+            _, recv = self._waiting.popleft()
+            self.latency.add(recv - wall)
+
+    def _latency_of(self, stamp: float, recv: float) -> None:
+        """Latency of an Imu: from the first tick at or after its stamp (its block's)."""
+        ticks = self._ticks
+        while ticks and ticks[0][0] < stamp - 1e-12:
+            ticks.popleft()  # stamps increase: no later Imu needs an earlier tick
+        if ticks:
+            self.latency.add(recv - ticks[0][1])
+        elif len(self._waiting) < MAX_WAITING_IMU:
+            self._waiting.append((stamp, recv))
+
+    def _consume(self, *, final: bool) -> None:
+        pairs = self._pairer.drain(final=final)
+        if pairs is not None:
+            assert self._pairer.first_t is not None  # (pairs need a truth sample)
+            self._totals.add(pairs, from_t=self._pairer.first_t + self.settle)
+
+    def comparison(self) -> Comparison:
+        """The errors of every estimate received against the truth (the run's end: final)."""
+        if self._final is None:
+            if self._pairer.first_t is not None:
+                self._consume(final=True)
+            first = self._pairer.first_t if self._pairer.first_t is not None else 0.0
+            self._final = Comparison(
+                totals=self._totals,
+                from_t=first + self.settle,
+                unmatched=self._pairer.unmatched,
+                nonfinite_truth=self._pairer.nonfinite_truth,
+                truth_rate_max_abs=self._pairer.rate_max_abs,
+            )
+        return self._final
 
     def on_status(self, m: DiagnosticArray) -> None:
         """The estimator's latest status."""

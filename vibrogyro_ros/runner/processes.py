@@ -81,6 +81,15 @@ class NodeProcess:
         lines = self.log.read_text(errors="replace").splitlines()
         return "\n".join(lines[-n:])
 
+    def failure(self) -> str:
+        """What to print of a node that died: its one-line error, else its log's tail.
+
+        The error line follows a space; a tail follows a newline.
+        """
+        heads = (f"{self.spec.executable}: error: ", f"{self.spec.name}: error: ")
+        errors = [ln for ln in self.tail().splitlines() if ln.startswith(heads)]
+        return f" {errors[-1]}" if errors else "\n" + self.tail()
+
     def stop(self, timeout: float = 15.0) -> int:
         """SIGINT, wait; SIGKILL if it does not stop. Returns the exit code."""
         if self.alive():

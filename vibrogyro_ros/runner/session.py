@@ -64,8 +64,9 @@ class Runner:
         os.environ["ROS_DOMAIN_ID"] = self.env["ROS_DOMAIN_ID"]
         self.log_dir = Path(tempfile.mkdtemp(prefix=f"vibrogyro-{options.mode}-"))
         self.procs: list[NodeProcess] = []
-        self.mon = Monitor(keep_messages=keep_messages)
         self.sim_params = options.node_parameters("sim_node")
+        settle = sim_config_from_parameters(self.sim_params).settling_time
+        self.mon = Monitor(settle=settle, keep_messages=keep_messages)
         self._imu_sub: Any = None  # the monitor's imu subscription, once open
 
     # -- rclpy side --------------------------------------------------------------------
@@ -83,13 +84,13 @@ class Runner:
         self._ctx.try_shutdown()
 
     def _progress(self) -> tuple[int, int, int]:
-        return (len(self.mon.clock), len(self.mon.imu), len(self.mon.truth))
+        return (self.mon.clock_count, self.mon.imu_count, self.mon.truth_count)
 
     def _state(self) -> str:
         st = self.mon.status
-        last_tick = self.mon.clock[-1][0] if self.mon.clock else None
+        last_tick = self.mon.last_clock_t
         return (
-            f"clock ticks {len(self.mon.clock)} (last t={last_tick}), "
+            f"clock ticks {self.mon.clock_count} (last t={last_tick}), "
             f"estimator at t={st.get('last_t')} after {st.get('batches')} batches; "
             f"subscribers: mass_state_batch {self._count('sub', 'mass_state_batch')}, "
             f"imu_truth {self._count('sub', 'imu_truth')}, /clock {self._count('sub', '/clock')}, "
@@ -104,7 +105,7 @@ class Runner:
             return ""
         keys = ("messages", "last_t:/mass_state_batch", "count:/mass_state_batch", "count:/imu")
         seen = ", ".join(f"{k} {rec[k]}" for k in keys if k in rec)
-        return f"; recorder: {seen or 'no recorder_status yet'}, imu seen {len(self.mon.imu)}"
+        return f"; recorder: {seen or 'no recorder_status yet'}, imu seen {self.mon.imu_count}"
 
     def _spin_until(self, pred: Callable[[], bool], what: str, timeout: float) -> None:
         deadline = time.monotonic() + timeout
@@ -115,8 +116,8 @@ class Runner:
             for p in self.procs:
                 if not p.alive():
                     raise RunError(
-                        f"{p.spec.name} exited ({p.proc.returncode}) while waiting for {what}:\n"
-                        + p.tail()
+                        f"{p.spec.name} exited ({p.proc.returncode}) while waiting for {what}:"
+                        + p.failure()
                     )
             now = time.monotonic()
             if now > deadline:
@@ -317,7 +318,7 @@ class Runner:
             imu_count = int(rec.get("count:/imu", "0"))
         except ValueError:
             return False
-        return last_batch >= end_t - 0.5 * dt and imu_count >= len(self.mon.imu)
+        return last_batch >= end_t - 0.5 * dt and imu_count >= self.mon.imu_count
 
     def _summary(self, sim_cfg: Any, *, t_start: float, t_done: float) -> dict[str, Any]:
         rec = str(Path(self.opt.out).resolve()) if self.opt.out else None

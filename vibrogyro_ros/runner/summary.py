@@ -11,16 +11,18 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-
-from vibrogyro_ros.core.error_stats import Reading, compare
+from vibrogyro_ros.core.error_stats import Comparison, Reading, compare
 from vibrogyro_ros.runner.monitor import Monitor
 
 
 def summarize(
     mon: Monitor, sim_cfg: Any, *, t_start: float, t_done: float, recording: str | None
 ) -> dict[str, Any]:
-    """The summary of a completed run (wall times from ``time.monotonic``)."""
+    """The summary of a completed run (wall times from ``time.monotonic``).
+
+    The errors are the monitor's streaming ones (its ``settle`` window), the latency the
+    median and 99th percentile of its histogram.
+    """
     st = mon.status
     dt = float(sim_cfg.dt)
     end_t = float(sim_cfg.end_time)
@@ -33,21 +35,23 @@ def summarize(
         "batches": int(st.get("batches", "0")),
         "dropped_batches": int(st.get("gaps", "0")),
         "missing_samples": int(st.get("missing_samples", "0")),
-        "imu_messages": len(mon.imu),
-        "imu_truth_messages": len(mon.truth),
+        "imu_messages": mon.imu_count,
+        "imu_truth_messages": mon.truth_count,
     }
-    if mon.clock:
-        t0_sim, t0_wall = mon.clock[0]
+    if mon.first_clock is not None:
+        t0_sim, t0_wall = mon.first_clock
         wall = max(t_done - t0_wall, 1e-9)
         out["wall_time"] = wall
         out["real_time_factor"] = (end_t - t0_sim) / wall
     else:
         out["wall_time"] = t_done - t_start
         out["real_time_factor"] = end_t / max(t_done - t_start, 1e-9)
-    out.update(
-        compare_with_truth(mon.imu_readings, mon.truth_readings, settle=sim_cfg.settling_time)
-    )
-    out.update(imu_latency(mon.imu, mon.clock))
+    out.update(comparison_summary(mon.comparison()))
+    lat = mon.latency
+    if lat.n:
+        out["imu_latency_median_s"] = lat.quantile(0.5)
+        out["imu_latency_p99_s"] = lat.quantile(0.99)
+        out["imu_latency_samples"] = lat.n
     if mon.identification:
         out["identification"] = mon.identification
     if recording is not None:
@@ -64,7 +68,11 @@ def compare_with_truth(
     estimates' stamps, angles modulo 2π; estimates without a finite rate (angle) are left
     out of its statistics and counted, truth samples with a non-finite value likewise.
     """
-    cmp = compare(imu, truth, settle=settle)
+    return comparison_summary(compare(imu, truth, settle=settle))
+
+
+def comparison_summary(cmp: Comparison) -> dict[str, Any]:
+    """The summary's error figures of a :class:`~vibrogyro_ros.core.error_stats.Comparison`."""
     tot = cmp.totals
     if tot.rate.n + tot.no_rate_estimate == 0:
         return {"matched": 0}
@@ -80,29 +88,6 @@ def compare_with_truth(
         "no_rate_estimate": tot.no_rate_estimate,
         "no_angle_estimate": tot.no_angle_estimate,
         "nonfinite_truth": cmp.nonfinite_truth,
-    }
-
-
-def imu_latency(
-    imu: list[tuple[int, float, float, float]], clock: list[tuple[float, float]]
-) -> dict[str, Any]:
-    """Latency from the publication of a state (its block's /clock tick) to its Imu's arrival."""
-    if not imu or not clock:
-        return {}
-    ck = np.array(clock)
-    order = np.argsort(ck[:, 0], kind="stable")
-    ck = ck[order]
-    st = np.array([ns * 1e-9 for ns, *_ in imu])
-    recv = np.array([r for *_, r in imu])
-    idx = np.searchsorted(ck[:, 0], st - 1e-12, side="left")
-    ok = idx < ck.shape[0]
-    lat = recv[ok] - ck[idx[ok], 1]
-    if lat.size == 0:
-        return {}
-    return {
-        "imu_latency_median_s": float(np.median(lat)),
-        "imu_latency_p99_s": float(np.percentile(lat, 99)),
-        "imu_latency_samples": int(lat.size),
     }
 
 
