@@ -12,6 +12,7 @@ publisher of the same topic (a larger stack's body rate) drives the simulator th
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -118,6 +119,8 @@ class ProfileNode(Node):
         )
         self._clock_t: float | None = None
         self._started = False
+        # knots not yet published (after a failed publish), oldest first, bounded
+        self._unsent: deque[tuple[float, float]] = deque(maxlen=MAX_KNOTS_AHEAD)
         self.create_subscription(
             ClockMsg,
             ct.CLOCK_TOPIC.name,
@@ -148,10 +151,16 @@ class ProfileNode(Node):
 
     def _publish_until(self, horizon: float) -> None:
         times, values = self._stream.advance(horizon)
+        self._unsent.extend(zip(times.tolist(), values.tolist(), strict=True))
         w = [self._cfg.omega_x, self._cfg.omega_y, 0.0]
-        for t, v in zip(times, values, strict=True):
+        while self._unsent:
+            t, v = self._unsent[0]
             w[2] = float(v)
-            self._pub.publish(cv.rate_msg(float(t), w, self._cfg.frame_id))
+            if not self._pub.publish(cv.rate_msg(float(t), w, self._cfg.frame_id)):
+                # refused (a stopped reader filled the writer's history): the knot and the
+                # ones after it wait for the next call, so none is lost or reordered
+                return
+            self._unsent.popleft()
 
 
 def main(args: list[str] | None = None) -> int:
