@@ -1,8 +1,8 @@
-"""``vibrogyro bench {core,pipeline,mcap}``: benchmarks printed as one JSON object.
+"""``vibrogyro bench {core,pipeline,mcap,soak}``: benchmarks printed as one JSON object.
 
 ``pipeline``: :func:`vibrogyro_ros.bench.pipeline.run_pipeline` (sim_node -> estimator_node
 over DDS: real-time factor, samples delivered, batches dropped, Imu latency). ``core`` and
-``mcap`` call ``vibrogyro_ros.bench.core.run(args)`` and ``vibrogyro_ros.bench.mcap.run(args)``
+``mcap`` and ``soak`` call ``run(args)`` of ``vibrogyro_ros.bench.core``, ``.mcap`` and ``.soak``
 (imported only when chosen; a module may add its options with ``add_arguments(parser)``).
 """
 
@@ -16,7 +16,11 @@ from typing import Any
 from vibrogyro_ros.cli.common import CliError, print_json
 
 #: Other benchmarks: sub-command -> module providing ``run(args) -> dict``.
-EXTERNAL = {"core": "vibrogyro_ros.bench.core", "mcap": "vibrogyro_ros.bench.mcap"}
+EXTERNAL = {
+    "core": "vibrogyro_ros.bench.core",
+    "mcap": "vibrogyro_ros.bench.mcap",
+    "soak": "vibrogyro_ros.bench.soak",
+}
 
 
 def register(subparsers: Any) -> None:
@@ -63,7 +67,13 @@ def _external(module: str) -> Any:
             mod = importlib.import_module(module)
         except ModuleNotFoundError as exc:
             raise CliError(f"bench {args.bench}: {module} is not part of this build") from exc
-        print_json(mod.run(args))
+        from vibrogyro_ros.runner import RunError
+
+        try:
+            out = mod.run(args)
+        except RunError as exc:
+            raise CliError(f"bench {args.bench}: {exc}") from None
+        print_json(out)
         return 0
 
     return handler
