@@ -71,6 +71,13 @@ def _topics_of(executable: str) -> set[str]:
             and node.func.attr in ("create_publisher", "create_subscription")
             and len(node.args) >= 2
             and (name := _topic_name(node.args[1])) is not None
+        ) or (
+            # nodes.common.publisher(node, Type, topic, qos): every node's publishers
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Name)
+            and node.func.id == "publisher"
+            and len(node.args) >= 3
+            and (name := _topic_name(node.args[2])) is not None
         ):
             topics.add(name)
     return topics
