@@ -47,7 +47,10 @@ def test_run_json_identify() -> None:
     ("args", "word"),
     [
         (["run", "--duration", "-1"], "duration"),
-        (["run", "--params-file", "/nonexistent.yaml"], "params_file"),
+        (
+            ["run", "--params-file", "/nonexistent.yaml"],
+            "--params-file: /nonexistent.yaml: no such",
+        ),
         (["run", "--mode", "spin"], "mode"),
     ],
 )
