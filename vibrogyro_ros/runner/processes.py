@@ -33,6 +33,9 @@ def loopback_env(base: dict[str, str] | None = None) -> dict[str, str]:
     SUBNET or other profile must not take its traffic off the machine. A domain id already
     set is kept.
     """
+    if not FASTDDS_PROFILE.is_file():
+        # without it Fast DDS falls back to multicast on every interface: never run so
+        raise FileNotFoundError(f"Fast DDS profile {FASTDDS_PROFILE} is missing")
     env = dict(os.environ if base is None else base)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = DISCOVERY_RANGE
     env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
