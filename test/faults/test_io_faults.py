@@ -337,13 +337,13 @@ def test_a_failed_publish_is_counted_and_profile_node_goes_on(tmp_path: Path) ->
 
 @pytest.fixture
 def mount_tmpfs(tmp_path: Path) -> Iterator[Path]:
-    """A 2 MB tmpfs at a fresh directory, unmounted afterwards (root only)."""
+    """A 1 MB tmpfs at a fresh directory, unmounted afterwards (root only)."""
     if os.geteuid() != 0:
         pytest.skip("mounting a small file system needs root")
     mnt = tmp_path / "small"
     mnt.mkdir()
     done = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mnt)],
+        ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)],
         capture_output=True,
         text=True,
         check=False,
