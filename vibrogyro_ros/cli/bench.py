@@ -1,8 +1,8 @@
-"""``vibrogyro bench {core,pipeline,mcap,campaign}``: benchmarks printed as one JSON object.
+"""``vibrogyro bench {core,pipeline,mcap,soak,campaign}``: benchmarks printed as one JSON object.
 
 ``pipeline``: :func:`vibrogyro_ros.bench.pipeline.run_pipeline` (sim_node -> estimator_node
 over DDS: real-time factor, samples delivered, batches dropped, Imu latency). ``core``,
-``mcap`` and ``campaign`` call ``run(args)`` of ``vibrogyro_ros.bench.<name>``
+``mcap``, ``soak`` and ``campaign`` call ``run(args)`` of ``vibrogyro_ros.bench.<name>``
 (imported only when chosen; a module may add its options with ``add_arguments(parser)``).
 """
 
@@ -20,6 +20,7 @@ EXTERNAL = {
     "core": "vibrogyro_ros.bench.core",
     "mcap": "vibrogyro_ros.bench.mcap",
     "campaign": "vibrogyro_ros.bench.campaign",
+    "soak": "vibrogyro_ros.bench.soak",
 }
 
 
@@ -67,7 +68,13 @@ def _external(module: str) -> Any:
             mod = importlib.import_module(module)
         except ModuleNotFoundError as exc:
             raise CliError(f"bench {args.bench}: {module} is not part of this build") from exc
-        print_json(mod.run(args))
+        from vibrogyro_ros.runner import RunError
+
+        try:
+            out = mod.run(args)
+        except RunError as exc:
+            raise CliError(f"bench {args.bench}: {exc}") from None
+        print_json(out)
         return 0
 
     return handler
