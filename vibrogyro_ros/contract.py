@@ -98,6 +98,8 @@ ESTIMATOR_STATUS = Topic(
 RECORDER_STATUS = Topic(
     name="recorder_status", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=STATUS
 )
+#: sim_node's counts: simulation time, samples, knots accepted and refused per reason.
+SIM_STATUS = Topic(name="sim_status", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=STATUS)
 
 #: The topics a recording holds by default, in this order.
 RECORDED: tuple[Topic, ...] = (
@@ -110,7 +112,9 @@ RECORDED: tuple[Topic, ...] = (
     CLOCK_TOPIC,
 )
 #: Every topic of the contract by name.
-TOPICS: dict[str, Topic] = {t.name: t for t in (*RECORDED, ESTIMATOR_STATUS, RECORDER_STATUS)}
+TOPICS: dict[str, Topic] = {
+    t.name: t for t in (*RECORDED, ESTIMATOR_STATUS, RECORDER_STATUS, SIM_STATUS)
+}
 #: Names of :data:`RECORDED` (the recorder's default ``topics``).
 RECORD_TOPICS: tuple[str, ...] = tuple(t.name for t in RECORDED)
 #: What estimator_node publishes: replay recomputes these from the recorded batches.

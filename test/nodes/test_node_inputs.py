@@ -548,6 +548,10 @@ def test_stalled_sim_repeats_its_clock_so_a_late_profile_node_catches_up(ctx: Co
     _spin_until(ex, lambda: len(ticks) >= 2 and ticks[-1] == ticks[-2], timeout=10.0)
     stalled = ticks[-1]
     assert 0.0 < stalled <= 0.25 + 1e-12
+    # The probe's publisher leaves: only then may another publisher's knots be followed.
+    for p in [p for p in probe.publishers if p.topic_name == "/angular_rate_profile"]:
+        probe.destroy_publisher(p)
+    _spin_until(ex, lambda: sim._gate.publisher is None, timeout=10.0)
     # A profile node that starts only now, having missed every tick, still drives the run
     # to its end.
     profile = ProfileNode(

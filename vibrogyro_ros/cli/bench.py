@@ -1,4 +1,4 @@
-"""``vibrogyro bench {core,pipeline,mcap}``: benchmarks printed as one JSON object.
+"""``vibrogyro bench {core,pipeline,mcap,flood}``: benchmarks printed as one JSON object.
 
 ``pipeline``: :func:`vibrogyro_ros.bench.pipeline.run_pipeline` (sim_node -> estimator_node
 over DDS: real-time factor, samples delivered, batches dropped, Imu latency). ``core`` and
@@ -16,7 +16,11 @@ from typing import Any
 from vibrogyro_ros.cli.common import CliError, print_json
 
 #: Other benchmarks: sub-command -> module providing ``run(args) -> dict``.
-EXTERNAL = {"core": "vibrogyro_ros.bench.core", "mcap": "vibrogyro_ros.bench.mcap"}
+EXTERNAL = {
+    "core": "vibrogyro_ros.bench.core",
+    "mcap": "vibrogyro_ros.bench.mcap",
+    "flood": "vibrogyro_ros.bench.flood",
+}
 
 
 def register(subparsers: Any) -> None:

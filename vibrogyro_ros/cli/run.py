@@ -55,7 +55,7 @@ def register(subparsers: Any) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    """Run and print the summary; exit 1 if the run failed or lost batches."""
+    """Run and print the summary; exit 1 if the run failed, lost batches or refused input."""
     if args.out and importlib.util.find_spec("vibrogyro_ros.nodes.recorder_node") is None:
         raise CliError("--out: recorder_node is not part of this build")
     from vibrogyro_ros.runner import RunError, RunOptions, format_summary, run
@@ -80,4 +80,7 @@ def handle(args: argparse.Namespace) -> int:
     else:
         sys.stdout.write(format_summary(summary) + "\n")
     bad_exit = any(code not in (0, -2) for code in summary["exit_codes"].values())
-    return 1 if summary["dropped_batches"] or bad_exit else 0
+    for fault in summary.get("input_faults", ()):
+        # refused or foreign input fails the run (its reasons and counts, on stderr too)
+        sys.stderr.write(f"vibrogyro run: failed: {fault}\n")
+    return 1 if summary["dropped_batches"] or bad_exit or summary.get("input_faults") else 0

@@ -417,6 +417,23 @@ TABLE: tuple[Parameter, ...] = (
         bounds=(0.0, 1e9),
     ),
     _row(
+        "knot_window",
+        2.0,
+        _SIM,
+        "Profile contract: refuse (and count) a knot stamped more than this far ahead of the "
+        "simulation time; above the block length, and above profile_node's lookahead + "
+        "knot_spacing (4 lookaheads by default)",
+        unit="s",
+        bounds=(1e-9, 1e6),
+    ),
+    _row(
+        "max_held_knots",
+        200_000,
+        _SIM,
+        "Profile contract: most knots held ahead of the simulation; more are refused (and counted)",
+        bounds=(2, 10_000_000),
+    ),
+    _row(
         "wait_for_monitors",
         0,
         _SIM,

@@ -7,7 +7,8 @@ Two halves, both pure (no rclpy):
   :class:`TableProfile`) evaluating Ωz at arbitrary times. ``profile_node`` samples one of them
   on a knot grid (:func:`knot_times`) and publishes the knots.
 * **Follower** — :class:`ProfileFollower` receives knots ``(t_k, Ωz_k)`` one by one,
-  rejects bad ones with a reason (non-finite, ``|Ωz| >= ωmin``, stamps going backwards) and
+  rejects bad ones with a reason (non-finite, ``|Ωz| >= ωmin``, stamps going backwards, a
+  re-sent knot or another value at an accepted stamp) and
   resamples the accepted ones to the simulator's sample times by linear interpolation. It
   never extrapolates past the latest knot: the simulator may only integrate a block once the
   knots covering it have arrived, which is what makes a run independent of DDS timing.
@@ -18,6 +19,7 @@ step profile is reproduced exactly rather than as a ramp over one knot period.
 
 from __future__ import annotations
 
+import bisect
 import csv
 import itertools
 import math
@@ -37,6 +39,18 @@ from vibrogyro_ros.core.params import check_positive as _positive
 PROFILE_KINDS = ("constant", "steps", "ramp", "sine", "chirp", "table")
 #: Largest step between received knots (s): about 11 days of simulation.
 MAX_KNOT_GAP = 1.0e6
+#: Codes of :meth:`ProfileFollower.refusal`: non-finite stamp or value, ``|Ωz| >= ωmin``, a
+#: first stamp after the start, a step beyond ``max_gap``, a stamp before the latest with no
+#: knot there, a knot already accepted (a re-send), another value at an accepted stamp.
+FOLLOWER_REFUSALS = (
+    "nonfinite",
+    "rate_limit",
+    "late_start",
+    "gap",
+    "backwards",
+    "duplicate",
+    "conflict",
+)
 
 
 def _finite_tuple(name: str, values: Sequence[float]) -> tuple[float, ...]:
@@ -380,45 +394,79 @@ class ProfileFollower:
 
     def check(self, t: float, omega_z: float) -> str | None:
         """Reason why the knot ``(t, Ωz)`` would be rejected, or None when it is acceptable."""
-        return self._value_reason(t, omega_z) or self._stamp_reason(t)
+        refused = self.refusal(t, omega_z)
+        return None if refused is None else refused[1]
 
-    def _value_reason(self, t: float, omega_z: float) -> str | None:
+    def refusal(self, t: float, omega_z: float) -> tuple[str, str] | None:
+        """``(code, reason)`` why the knot would be rejected, or None when it is acceptable.
+
+        The code is one of :data:`FOLLOWER_REFUSALS` (a counter's key), the reason a sentence.
+        """
+        return self._value_reason(t, omega_z) or self._stamp_reason(t, omega_z)
+
+    def _value_reason(self, t: float, omega_z: float) -> tuple[str, str] | None:
         if not math.isfinite(t):
-            return f"stamp {t!r} is not finite"
+            return "nonfinite", f"stamp {t!r} is not finite"
         if not math.isfinite(omega_z):
-            return f"Ωz {omega_z!r} at t={t!r} is not finite"
+            return "nonfinite", f"Ωz {omega_z!r} at t={t!r} is not finite"
         if abs(omega_z) >= self.config.omega_limit:
-            return (
+            return "rate_limit", (
                 f"|Ωz| = {abs(omega_z):.6g} rad/s at t={t!r} is not below the lowest natural "
                 f"frequency {self.config.omega_limit:.6g} rad/s"
             )
         return None
 
-    def _stamp_reason(self, t: float) -> str | None:
-        if not self._t and not self._any and t > self.config.t_start:
-            return (
-                f"first stamp t={t!r} is after the simulation's start t={self.config.t_start!r}: "
-                "the samples before it could never be covered (stamps are simulation time)"
-            )
-        if self._t and t - self._t[-1] > self.config.max_gap:
-            return (
-                f"stamp t={t!r} is {t - self._t[-1]:.6g} s after the latest knot, more than "
+    def _stamp_reason(self, t: float, omega_z: float) -> tuple[str, str] | None:
+        kt = self._t
+        if not kt:
+            if not self._any and t > self.config.t_start:
+                return "late_start", (
+                    f"first stamp t={t!r} is after the simulation's start "
+                    f"t={self.config.t_start!r}: the samples before it could never be covered "
+                    "(stamps are simulation time)"
+                )
+            return None
+        latest = kt[-1]
+        if t - latest > self.config.max_gap:
+            return "gap", (
+                f"stamp t={t!r} is {t - latest:.6g} s after the latest knot, more than "
                 f"{self.config.max_gap:.6g} s"
             )
-        if self._t and t < self._t[-1]:
-            return f"stamp t={t!r} goes backwards (latest knot at t={self._t[-1]!r})"
-        if len(self._t) >= 2 and t == self._t[-1] == self._t[-2]:
-            return f"stamp t={t!r} repeated a third time"
-        return None
+        if t > latest or (t == latest and (len(kt) < 2 or kt[-2] != t)):
+            return None  # forward, or the second knot of a jump
+        return self._repeat_reason(t, omega_z)
+
+    def _repeat_reason(self, t: float, omega_z: float) -> tuple[str, str]:
+        """A stamp at or before the latest knot that is no jump: a re-send, a conflict or late."""
+        kt = self._t
+        i = bisect.bisect_left(kt, t)
+        same = [self._v[j] for j in range(i, min(i + 2, len(kt))) if kt[j] == t]
+        if not same:
+            return "backwards", f"stamp t={t!r} goes backwards (latest knot at t={kt[-1]!r})"
+        if float(omega_z) in same:
+            return "duplicate", f"knot (t={t!r}, Ωz={omega_z!r}) was already accepted"
+        return "conflict", (
+            f"knot at t={t!r} with Ωz={omega_z!r} conflicts with the accepted "
+            f"Ωz={' then '.join(repr(v) for v in same)} there"
+        )
 
     def push(self, t: float, omega_z: float) -> str | None:
         """Accept the knot ``(t, Ωz)``; return None, or the rejection reason (state unchanged)."""
-        reason = self.check(t, omega_z)
-        if reason is None:
-            self._t.append(float(t))
-            self._v.append(float(omega_z))
-            self._any = True
-        return reason
+        refused = self.refusal(t, omega_z)
+        if refused is None:
+            self.accept(t, omega_z)
+            return None
+        return refused[1]
+
+    def accept(self, t: float, omega_z: float) -> None:
+        """Append a knot :meth:`refusal` found acceptable (no checks)."""
+        self._t.append(float(t))
+        self._v.append(float(omega_z))
+        self._any = True
+
+    def __len__(self) -> int:
+        """Knots held."""
+        return len(self._t)
 
     def max_abs(self) -> float:
         """Largest ``|Ωz|`` of the knots held (0 with none)."""

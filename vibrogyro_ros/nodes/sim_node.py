@@ -5,13 +5,19 @@ Thin ROS shell around :class:`vibrogyro_ros.core.sim_stream.SimCore`; its flow c
 
 Subscribes
     ``angular_rate_profile`` (geometry_msgs/Vector3Stamped, reliable KEEP_ALL) when
-    ``rate_source = "profile"``; ``/clock`` when following an external clock
+    ``rate_source = "profile"``, each knot with its publisher's GID through the profile
+    contract (:class:`vibrogyro_ros.core.knots.KnotGate`: one publisher, within
+    ``knot_window`` of the simulation time, no conflicts, at most ``max_held_knots``);
+    ``/clock`` when following an external clock
     (``use_sim_time = true`` and ``publish_clock = false``).
 Publishes
     ``mass_state_batch`` (std_msgs/Float64MultiArray, every sample, reliable KEEP_ALL),
     ``mass_state`` (sensor_msgs/JointState) and ``imu_truth`` (sensor_msgs/Imu) decimated,
     the first two as the instrument measures the state (pick-off noise and ADC, when
     configured), ``imu_truth`` always the truth,
+    ``sim_status`` (diagnostic_msgs/DiagnosticArray, latched): simulation time, samples,
+    knots accepted and refused per reason, the followed publisher, at most every
+    ``STATUS_PERIOD_S`` of wall time while they change;
     ``/clock`` (rosgraph_msgs/Clock, the time of the last sample of each block) when
     ``publish_clock = true``; while the simulation waits for profile knots the last
     tick is re-sent every ``nodes.flow.CLOCK_HEARTBEAT_S`` of wall time, so a
@@ -35,6 +41,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.subscription import MessageInfo
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
@@ -44,6 +51,7 @@ from vibrogyro_ros import batch_codec
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.config import SimConfig, sim_config_from_parameters
+from vibrogyro_ros.core.knots import KnotGate, KnotPolicy, Throttle
 from vibrogyro_ros.core.parameters import node_parameters
 from vibrogyro_ros.core.sim_stream import SimCore, output_indices
 from vibrogyro_ros.nodes.common import (
@@ -63,6 +71,10 @@ ALL_PARAMS = node_parameters("sim_node")
 SIM_PARAMS = tuple(p for p in ALL_PARAMS if p.name in {f.name for f in fields(SimConfig)})
 #: Those of the ROS shell only.
 SHELL_PARAMS = tuple(p for p in ALL_PARAMS if p not in SIM_PARAMS)
+#: Wall-clock seconds between ``sim_status`` messages at most (only when something changed).
+STATUS_PERIOD_S = 0.25
+#: Most profile knots taken in one executor round (then the next block's turn).
+KNOT_DRAIN = 256
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -74,10 +86,12 @@ class SimNodeConfig:
     publish_clock: bool
     frame_id: str
     flow: FlowControl
+    knots: KnotPolicy
 
     def __post_init__(self) -> None:
         if self.decimation < 1:
             raise ValueError(f"decimation: must be >= 1, got {self.decimation!r}")
+        self.knots.check_block(self.sim.batch_samples * self.sim.dt)
 
 
 def build_config(values: dict[str, Any]) -> SimNodeConfig:
@@ -98,6 +112,9 @@ def build_config(values: dict[str, Any]) -> SimNodeConfig:
             max_real_time_factor=float(values["max_real_time_factor"]),
             max_lead=float(values["max_lead"]),
         ),
+        knots=KnotPolicy(
+            window=float(values["knot_window"]), max_held=int(values["max_held_knots"])
+        ),
     )
 
 
@@ -109,6 +126,8 @@ class SimNode(Node):
         declare_all(self, ALL_PARAMS)
         self._cfg = build_config(read_values(self, ALL_PARAMS))
         self._core = SimCore(config=self._cfg.sim)
+        self._gate = KnotGate(policy=self._cfg.knots)
+        self._throttle = Throttle(interval=WARN_THROTTLE_S)
         install_validator(self, ALL_PARAMS, self._checked, self._apply)
         self._batch_pub = self.create_publisher(
             Float64MultiArray, ct.MASS_STATE_BATCH.name, qos_profile(ct.MASS_STATE_BATCH.qos)
@@ -119,13 +138,18 @@ class SimNode(Node):
         self._truth_pub = self.create_publisher(
             Imu, ct.IMU_TRUTH.name, qos_profile(ct.IMU_TRUTH.qos)
         )
+        self._status_pub = self.create_publisher(
+            DiagnosticArray, ct.SIM_STATUS.name, qos_profile(ct.SIM_STATUS.qos)
+        )
         self._clock_pub = (
             self.create_publisher(ClockMsg, ct.CLOCK_TOPIC.name, qos_profile(ct.CLOCK_TOPIC.qos))
             if self._cfg.publish_clock
             else None
         )
+        self._knot_sub = None
+        self._publisher_refusals = 0  # refused "publisher" knots at the last graph check
         if self._cfg.sim.follows_profile:
-            self.create_subscription(
+            self._knot_sub = self.create_subscription(
                 Vector3Stamped,
                 ct.ANGULAR_RATE_PROFILE.name,
                 self._on_knot,
@@ -155,22 +179,91 @@ class SimNode(Node):
         self._finished_logged = False
         # last /clock tick: simulation time and the steady time it was sent
         self._last_tick: tuple[float, Time] | None = None
+        self._status_sent: tuple[Any, ...] | None = None
+        self.create_timer(STATUS_PERIOD_S, self._publish_status, clock=self._steady)
 
     # -- callbacks: hand the data to the core, then let _work run ----------------------
-    def _on_knot(self, msg: Vector3Stamped) -> None:
+    def _on_knot(self, msg: Vector3Stamped, info: MessageInfo) -> None:
+        # The knots waiting are taken here, up to KNOT_DRAIN, rather than one per executor
+        # round: a flood then costs its refusals (microseconds each), not a wait-set round
+        # each, and the next block still comes after at most KNOT_DRAIN knots.
+        accepted = self._knot(msg, info)
+        sub = self._knot_sub
+        assert sub is not None
+        for _ in range(KNOT_DRAIN - 1):
+            with sub.handle:
+                got = sub.handle.take_message(sub.msg_type, sub.raw)
+            if got is None:
+                break
+            accepted |= self._knot(*got)
+        if accepted:
+            self._guard.trigger()
+
+    def _knot(self, msg: Vector3Stamped, info: MessageInfo) -> bool:
+        """Offer one knot to the gate; True if accepted."""
         t, wx, wy, wz = cv.rate_from_msg(msg)
-        reason = self._core.push_knot(t, wz)
-        if reason is None and (wx != 0.0 or wy != 0.0):
-            reason = "Ωx, Ωy of the profile are ignored (single-axis model, eq. 2)"
-            self.get_logger().warning(reason, throttle_duration_sec=WARN_THROTTLE_S)
-            reason = None
-        if reason is not None:
-            self.get_logger().warning(
-                f"angular_rate_profile sample rejected: {reason}",
-                throttle_duration_sec=WARN_THROTTLE_S,
-            )
+        gid = info.get("publisher_gid")
+        code = self._gate.offer(self._core, t, wz, gid["data"] if gid else None)
+        if code is not None:
+            # the refusal path: counted by the gate, one line per reason per interval
+            self._warn(code, f"angular_rate_profile sample rejected ({code}): ")
+            return False
+        if wx != 0.0 or wy != 0.0:
+            self._warn("omega_xy", "Ωx, Ωy of the profile are ignored (single-axis model, eq. 2)")
+        return True
+
+    def _warn(self, code: str, text: str) -> None:
+        """Log ``text`` (and the gate's reason for a refusal) when ``code`` is due (Throttle)."""
+        n = self._throttle.due(code, self._steady.now().nanoseconds * 1e-9)
+        if n is None:
             return
-        self._guard.trigger()
+        reason = self._gate.reason() if code in self._gate.refused else ""
+        more = f" ({n} since the last such line)" if n > 1 else ""
+        self.get_logger().warning(text + reason + more)
+
+    def _check_publisher(self) -> None:
+        """Release the followed publisher once it has left the graph (then another may follow).
+
+        A graph query, made only when another publisher's knots were refused or the topic
+        has no publisher: never on the path of a knot.
+        """
+        gate, sub = self._gate, self._knot_sub
+        if sub is None or gate.publisher is None:
+            return
+        refusals = gate.refused["publisher"]
+        if refusals == self._publisher_refusals and sub.get_publisher_count() > 0:
+            return
+        self._publisher_refusals = refusals
+        infos = self.get_publishers_info_by_topic(sub.topic_name)
+        if gate.publisher not in {bytes(i.endpoint_gid) for i in infos}:
+            gate.release_publisher()
+            self.get_logger().warning(
+                "angular_rate_profile: the publisher followed so far left the graph; the next "
+                "one may take over (a hand-over, counted in sim_status)"
+            )
+
+    def _publish_status(self) -> None:
+        """``sim_status`` when anything it reports changed (see the module docstring)."""
+        self._check_publisher()
+        core, gate = self._core, self._gate
+        key = (core.samples, gate.accepted, gate.refused_total, gate.handovers, core.done)
+        if key == self._status_sent:
+            return
+        self._status_sent = key
+        values: dict[str, float | int | str] = {
+            "sim_t": core.t,
+            "samples": core.samples,
+            "done": int(core.done),
+            "held_knots": len(core.follower),
+        }
+        values.update(gate.counters())
+        self._status_pub.publish(
+            cv.diagnostic_array(
+                t=core.t,
+                statuses=[("sim_status", core.config.mode, values)],
+                hardware_id=self.get_name(),
+            )
+        )
 
     def _on_consumer(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -201,6 +294,7 @@ class SimNode(Node):
     def _apply(self, cfg: object) -> None:
         assert isinstance(cfg, SimNodeConfig)
         self._core.reconfigure(cfg.sim)
+        self._gate.policy = cfg.knots
         self._cfg = cfg
 
     # -- the work: one block per trigger ------------------------------------------------

@@ -2,8 +2,14 @@
 
 The runner follows the run through these subscriptions: ``/clock`` (progress, real-time
 factor, latency), ``imu`` and ``imu_truth`` (the errors), ``estimator_status`` (when the run
-is done), ``identification`` and ``recorder_status`` (when the recording is complete).
+is done), ``identification`` and ``recorder_status`` (when the recording is complete),
+``sim_status`` (the knots sim_node accepted and refused, and from which publisher).
 Wall times are ``time.monotonic``.
+
+Progress is simulation time (:meth:`Monitor.progress`): the newest ``/clock`` time, the
+estimator's and the recorder's last sample. A re-sent ``/clock`` tick (sim_node's heartbeat
+while it waits for knots) is a message but no progress, so a run that holds is reported
+stalled after :func:`stall_limit` whatever still arrives.
 """
 
 from __future__ import annotations
@@ -20,6 +26,14 @@ from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.error_stats import Reading
 from vibrogyro_ros.nodes.common import qos_profile
+
+#: A run is reported stalled after this many wall seconds without progress at least.
+STALL_MIN_S = 60.0
+
+
+def stall_limit(timeout: float) -> float:
+    """Wall seconds without progress after which a run is reported stalled."""
+    return max(STALL_MIN_S, 0.1 * timeout)
 
 
 @dataclass
@@ -40,6 +54,8 @@ class Monitor:
     status: dict[str, str] = field(default_factory=dict)
     identification: dict[str, dict[str, str]] = field(default_factory=dict)
     recorder: dict[str, str] = field(default_factory=dict)  # latest recorder_status values
+    sim: dict[str, str] = field(default_factory=dict)  # latest sim_status values
+    clock_max: float = -1.0  # newest /clock time (re-sent ticks do not move it)
     last_msg_wall: float = 0.0
     keep_messages: bool = False
     imu_msgs: list[Any] = field(default_factory=list)  # raw Imu, when keep_messages
@@ -61,7 +77,28 @@ class Monitor:
 
     def on_clock(self, m: Clock) -> None:
         """A ``/clock`` tick, stamped with its arrival."""
-        self.clock.append((cv.stamp_seconds(m.clock), time.monotonic()))
+        t = cv.stamp_seconds(m.clock)
+        self.clock.append((t, time.monotonic()))
+        self.clock_max = max(self.clock_max, t)
+
+    def on_sim(self, m: DiagnosticArray) -> None:
+        """sim_node's latest status."""
+        for st in m.status:
+            self.sim = cv.diagnostic_values(st)
+
+    def progress(self) -> tuple[float, str, str, str]:
+        """The run's progress in simulation time: it changes only when the run moves on.
+
+        The newest ``/clock`` time, the estimator's last sample, the recorder's count of
+        messages written (its progress once the simulation is done) and the knots sim_node
+        received (a run waiting for a profile at its start is waiting, not stalled).
+        """
+        return (
+            self.clock_max,
+            self.status.get("last_t", ""),
+            self.recorder.get("messages", ""),
+            self.sim.get("knots_accepted", ""),
+        )
 
     def on_status(self, m: DiagnosticArray) -> None:
         """The estimator's latest status."""
@@ -96,5 +133,8 @@ class Monitor:
         )
         node.create_subscription(
             DiagnosticArray, ct.RECORDER_STATUS.name, self.on_recorder, latched
+        )
+        node.create_subscription(
+            DiagnosticArray, ct.SIM_STATUS.name, self.on_sim, qos_profile(ct.SIM_STATUS.qos)
         )
         return imu_sub

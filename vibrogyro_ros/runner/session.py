@@ -37,10 +37,11 @@ from rclpy.executors import SingleThreadedExecutor
 from vibrogyro_ros import __version__
 from vibrogyro_ros.contract import MODE_NODES, RECORD_TOPICS, RECORDER_NODE, NodeSpec
 from vibrogyro_ros.core.config import sim_config_from_parameters
-from vibrogyro_ros.runner.monitor import Monitor
+from vibrogyro_ros.core.parameters import defaults
+from vibrogyro_ros.runner.monitor import Monitor, stall_limit
 from vibrogyro_ros.runner.options import RunOptions
 from vibrogyro_ros.runner.processes import NodeProcess, loopback_env
-from vibrogyro_ros.runner.summary import summarize
+from vibrogyro_ros.runner.summary import knot_report, summarize
 
 #: Flow control of runs: sim_node stays this many batches ahead of the estimator at most
 #: (bounded memory in DDS, and the Imu latency then measures the pipeline, not a backlog).
@@ -67,6 +68,7 @@ class Runner:
         self.mon = Monitor(keep_messages=keep_messages)
         self.sim_params = options.node_parameters("sim_node")
         self._imu_sub: Any = None  # the monitor's imu subscription, once open
+        self._profile_ids: frozenset[str] | None = None  # its profile_node's publisher GIDs
 
     # -- rclpy side --------------------------------------------------------------------
     def _open(self) -> None:
@@ -82,8 +84,22 @@ class Runner:
         self.node.destroy_node()
         self._ctx.try_shutdown()
 
-    def _progress(self) -> tuple[int, int, int]:
-        return (len(self.mon.clock), len(self.mon.imu), len(self.mon.truth))
+    def _progress(self) -> tuple[float, str, str, str]:
+        return self.mon.progress()  # simulation time, not message arrival
+
+    def _publishers(self, node_name: str) -> frozenset[str]:
+        """GIDs (hex) of the ``angular_rate_profile`` writers of the nodes named so."""
+        infos = self.node.get_publishers_info_by_topic("/angular_rate_profile")
+        return frozenset(bytes(i.endpoint_gid).hex() for i in infos if i.node_name == node_name)
+
+    def _check_inputs(self) -> None:
+        """Fail at once when sim_node follows knots of a publisher the run did not start."""
+        if not self.mon.sim:
+            return
+        rep = knot_report(self.mon.sim, self._profile_ids)
+        if rep["knot_publisher_unexpected"] or rep["publisher_handovers"]:
+            # the run follows someone else's profile: nothing it computes is the run asked for
+            raise RunError(f"{self._state()} (logs in {self.log_dir})")
 
     def _state(self) -> str:
         st = self.mon.status
@@ -96,7 +112,15 @@ class Runner:
             f"angular_rate_profile {self._count('sub', 'angular_rate_profile')}; "
             f"publishers: angular_rate_profile {self._count('pub', 'angular_rate_profile')}"
             + self._recorder_state()
+            + self._knot_state()
         )
+
+    def _knot_state(self) -> str:
+        if not self.mon.sim:
+            return ""
+        faults = knot_report(self.mon.sim, self._profile_ids)["input_faults"]
+        sim_t = self.mon.sim.get("sim_t")
+        return f"; sim_node at t={sim_t}" + "".join(f"; {f}" for f in faults)
 
     def _recorder_state(self) -> str:
         rec = self.mon.recorder
@@ -109,9 +133,10 @@ class Runner:
     def _spin_until(self, pred: Callable[[], bool], what: str, timeout: float) -> None:
         deadline = time.monotonic() + timeout
         # a run that stops moving is reported long before the overall timeout
-        stall_limit = max(60.0, 0.1 * timeout)
+        stall = stall_limit(timeout)
         seen, moved = self._progress(), time.monotonic()
         while not pred():
+            self._check_inputs()
             for p in self.procs:
                 if not p.alive():
                     raise RunError(
@@ -125,9 +150,9 @@ class Runner:
                 )
             if self._progress() != seen:
                 seen, moved = self._progress(), now
-            elif now - moved > stall_limit:
+            elif now - moved > stall:
                 raise RunError(
-                    f"no progress for {stall_limit:g} s while waiting for {what}: "
+                    f"no progress in simulation time for {stall:g} s while waiting for {what}: "
                     f"{self._state()} (logs in {self.log_dir})"
                 )
             self.exec.spin_once(timeout_sec=0.05)
@@ -184,6 +209,7 @@ class Runner:
             )
         if math.isinf(sim_cfg.end_time):
             raise ValueError("duration: a run needs a finite duration (--duration)")
+        self._check_window()
         self._open()
         t_wall0 = time.monotonic()
         try:
@@ -257,10 +283,11 @@ class Runner:
                 # On the graph before the run can end: a run that finishes within the
                 # profile node's start-up would otherwise stop it half-initialised.
                 self._spin_until(
-                    lambda: self._count("pub", "angular_rate_profile") >= 1,
+                    lambda name=spec.name: bool(self._publishers(name)),  # its own writer
                     f"{spec.name} on the graph",
                     timeout,
                 )
+                self._profile_ids = self._publishers(spec.name)
         t_start = time.monotonic()
         end_t = float(sim_cfg.end_time)
         dt = float(sim_cfg.dt)
@@ -292,6 +319,19 @@ class Runner:
             )
         return self._summary(sim_cfg, t_start=t_start, t_done=t_done)
 
+    def _check_window(self) -> None:
+        """Refuse (ValueError naming it) a ``knot_window`` that profile_node's knots outrun."""
+        if "profile_node" not in {s.name for s in self.opt.nodes()}:
+            return
+        prof = defaults("profile_node") | self.opt.node_parameters("profile_node")
+        window = (defaults("sim_node") | self.sim_params)["knot_window"]
+        lead = float(prof["lookahead"]) + float(prof["knot_spacing"])
+        if not float(window) > lead:
+            raise ValueError(
+                f"knot_window: {window!r} s is not above profile_node's lookahead + "
+                f"knot_spacing = {lead:.6g} s: sim_node would refuse its knots"
+            )
+
     def _imu_matched(self) -> bool:
         """The imu readers' side of discovery: this monitor's, and the recorder's.
 
@@ -321,7 +361,14 @@ class Runner:
 
     def _summary(self, sim_cfg: Any, *, t_start: float, t_done: float) -> dict[str, Any]:
         rec = str(Path(self.opt.out).resolve()) if self.opt.out else None
-        return summarize(self.mon, sim_cfg, t_start=t_start, t_done=t_done, recording=rec)
+        return summarize(
+            self.mon,
+            sim_cfg,
+            t_start=t_start,
+            t_done=t_done,
+            recording=rec,
+            expected_publishers=self._profile_ids,
+        )
 
 
 def run(options: RunOptions) -> dict[str, Any]:

@@ -17,8 +17,56 @@ from vibrogyro_ros.core.error_stats import Reading, compare
 from vibrogyro_ros.runner.monitor import Monitor
 
 
+def knot_report(sim: dict[str, str], expected: frozenset[str] | None) -> dict[str, Any]:
+    """What sim_node's last ``sim_status`` says of the run's knots, and the faults in it.
+
+    ``expected`` holds the ids (GID hex) of the publishers the run started (its
+    profile_node), None when it started none. ``input_faults`` lists one line per fault:
+    knots refused (with the count of each reason), knots followed from a publisher the run
+    did not start, or a hand-over between publishers. A run with any fails.
+    """
+    refused = {
+        k.removeprefix("refused:"): int(v)
+        for k, v in sim.items()
+        if k.startswith("refused:") and v.isdigit() and int(v) > 0
+    }
+    followed = sim.get("knot_publisher", "")
+    out: dict[str, Any] = {
+        "knots_accepted": int(sim.get("knots_accepted", "0") or 0),
+        "knots_refused": refused,
+        "knot_publisher": followed,
+    }
+    unexpected = expected is not None and bool(followed) and followed not in expected
+    handovers = int(sim.get("publisher_handovers", "0") or 0)
+    out["knot_publisher_unexpected"] = unexpected
+    out["publisher_handovers"] = handovers
+    faults = []
+    if refused:
+        counts = ", ".join(f"{k} {n}" for k, n in sorted(refused.items()))
+        faults.append(f"angular_rate_profile: knots refused by sim_node: {counts}")
+    if unexpected:
+        assert expected is not None
+        faults.append(
+            f"angular_rate_profile: sim_node followed publisher {followed}, which this run "
+            f"did not start (its profile_node: {', '.join(sorted(expected)) or 'none'})"
+        )
+    if handovers:
+        faults.append(
+            f"angular_rate_profile: {handovers} hand-over(s) between publishers: knots came "
+            "from more than one"
+        )
+    out["input_faults"] = faults
+    return out
+
+
 def summarize(
-    mon: Monitor, sim_cfg: Any, *, t_start: float, t_done: float, recording: str | None
+    mon: Monitor,
+    sim_cfg: Any,
+    *,
+    t_start: float,
+    t_done: float,
+    recording: str | None,
+    expected_publishers: frozenset[str] | None = None,
 ) -> dict[str, Any]:
     """The summary of a completed run (wall times from ``time.monotonic``)."""
     st = mon.status
@@ -48,6 +96,8 @@ def summarize(
         compare_with_truth(mon.imu_readings, mon.truth_readings, settle=sim_cfg.settling_time)
     )
     out.update(imu_latency(mon.imu, mon.clock))
+    if mon.sim:
+        out.update(knot_report(mon.sim, expected_publishers))
     if mon.identification:
         out["identification"] = mon.identification
     if recording is not None:
@@ -152,6 +202,8 @@ def format_summary(s: dict[str, Any]) -> str:
             f"omega_n^2 = {sol.get('omega_n_sq')}, k_xy = {sol.get('k_xy')} "
             f"(k_xx = {sol.get('k_xx')}, k_yy = {sol.get('k_yy')})"
         )
+    for fault in s.get("input_faults", ()):
+        lines.append(f"  FAILED: {fault}")
     if "recording" in s:
         lines.append(f"  recording: {s['recording']}")
     lines.append(f"  node logs: {s['logs']}; exit codes {s['exit_codes']}")
