@@ -365,3 +365,36 @@ def test_a_held_run_is_reported_stalled_though_clock_heartbeats_arrive(
     assert "no progress in simulation time for 4 s" in msg, msg
     assert "rate_limit" in msg  # the refusals behind the hold are in the report
     assert time.monotonic() - t0 < 30.0
+
+
+# -- profile_node under a rogue /clock ---------------------------------------------------------
+def test_a_rogue_clock_far_ahead_releases_a_bounded_chunk_of_knots(ctx: Context) -> None:
+    # A /clock 10⁴ s ahead made profile_node build and publish every knot up to it at once
+    # (500 000 here; a clock at 10⁹ s would exhaust the memory). Now a tick releases at most
+    # MAX_KNOTS_AHEAD knots (sim_node would refuse them anyway: beyond its knot_window).
+    from vibrogyro_ros.nodes.profile_node import MAX_KNOTS_AHEAD, ProfileNode
+
+    node = ProfileNode(
+        context=ctx, parameter_overrides=[Parameter("wait_for_subscribers", value=0)]
+    )
+    spacing = node._cfg.knot_spacing
+    node._publish_until(0.5)
+    node._publish_until(1.0e4)
+    released = node._stream.released_until
+    node.destroy_node()
+    assert 0.5 < released <= 0.5 + (MAX_KNOTS_AHEAD + 1) * spacing + 1e-9
+
+
+def test_a_window_the_knots_could_never_fill_is_refused_by_name() -> None:
+    from vibrogyro_ros.core.parameters import defaults
+    from vibrogyro_ros.nodes.sim_node import build_config
+
+    values = defaults("sim_node") | {"batch_samples": 3200, "knot_window": 0.5}  # block 1 s
+    with pytest.raises(ValueError, match=r"^knot_window: 0.5 s is not above the block length"):
+        build_config(values)
+    # a profile node publishing further ahead than the window: refused before any node starts
+    opts = RunOptions(
+        mode="rate", duration=1.0, overrides={"profile_node": {"lookahead": 2.5}}, timeout=30.0
+    )
+    with pytest.raises(ValueError, match=r"^knot_window: 2.0 s is not above profile_node's"):
+        Runner(opts).run()

@@ -7,6 +7,11 @@ reliable KEEP_ALL) *ahead* of simulation time: ``lookahead`` seconds once the si
 subscribed, then up to ``clock + lookahead`` on every ``/clock`` message. The simulator
 integrates only what the knots cover, so the run does not depend on DDS timing; any other
 publisher of the same topic (a larger stack's body rate) drives the simulator the same way.
+
+sim_node follows one publisher only (the profile contract, :mod:`vibrogyro_ros.core.knots`):
+profile_node warns when another one appears on its topic. A ``/clock`` time far beyond the
+knots released (a rogue clock) releases at most :data:`MAX_KNOTS_AHEAD` knots a tick, so
+no clock makes the node allocate more than that at once.
 """
 
 from __future__ import annotations
@@ -114,6 +119,7 @@ class ProfileNode(Node):
         )
         self._clock_t: float | None = None
         self._started = False
+        self._writers_seen = 1  # writers on the topic last seen (ours included)
         self.create_subscription(
             ClockMsg,
             ct.CLOCK_TOPIC.name,
@@ -135,6 +141,14 @@ class ProfileNode(Node):
             self._publish_until(self._clock_t + self._cfg.lookahead)
 
     def _poll(self) -> None:
+        n = self.count_publishers(self._pub.topic_name)
+        if n != self._writers_seen:
+            self._writers_seen = n
+            if n > 1:
+                self.get_logger().warning(
+                    f"{ct.ANGULAR_RATE_PROFILE.name} has {n} publishers: sim_node follows the "
+                    "first whose knot it accepted and refuses (and counts) the others' knots"
+                )
         if not self._started:
             if self._pub.get_subscription_count() < self._cfg.wait_for_subscribers:
                 return
@@ -143,6 +157,10 @@ class ProfileNode(Node):
         self._publish_until(base + self._cfg.lookahead)
 
     def _publish_until(self, horizon: float) -> None:
+        released = self._stream.released_until
+        if math.isfinite(released):
+            # a clock far ahead (a rogue's): the knots come a bounded chunk per tick
+            horizon = min(horizon, released + MAX_KNOTS_AHEAD * self._cfg.knot_spacing)
         times, values = self._stream.advance(horizon)
         w = [self._cfg.omega_x, self._cfg.omega_y, 0.0]
         for t, v in zip(times, values, strict=True):

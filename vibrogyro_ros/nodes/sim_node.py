@@ -91,7 +91,8 @@ class SimNodeConfig:
     def __post_init__(self) -> None:
         if self.decimation < 1:
             raise ValueError(f"decimation: must be >= 1, got {self.decimation!r}")
-        self.knots.check_block(self.sim.batch_samples * self.sim.dt)
+        if self.sim.follows_profile:
+            self.knots.check_block(self.sim.batch_samples * self.sim.dt)
 
 
 def build_config(values: dict[str, Any]) -> SimNodeConfig:
