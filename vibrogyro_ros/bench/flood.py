@@ -38,11 +38,31 @@ def add_arguments(parser: Any) -> None:
     parser.add_argument("--timeout", type=float, default=600.0, help="wall-clock limit, s (600)")
 
 
+def _cpu_seconds(pid: int) -> float | None:
+    """CPU time (user + system, s) of a running process so far (None off Linux)."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    # fields 14 and 15 of proc(5), counted after the command name
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _one(duration: float, rate: float, timeout: float) -> dict[str, Any]:
     """One rate run; with ``rate`` > 0 under a flood from a separate process."""
     from vibrogyro_ros.runner import Runner, RunOptions
 
-    runner = Runner(RunOptions(mode="rate", duration=duration, timeout=timeout))
+    class CpuRunner(Runner):
+        """A runner that reads its nodes' CPU time once the run is complete, before stopping."""
+
+        cpu: dict[str, float | None]
+
+        def _summary(self, *args: Any, **kwargs: Any) -> dict[str, Any]:
+            self.cpu = {p.spec.name: _cpu_seconds(p.proc.pid) for p in self.procs}
+            return super()._summary(*args, **kwargs)
+
+    runner = CpuRunner(RunOptions(mode="rate", duration=duration, timeout=timeout))
     flood = None
     if rate > 0.0:
         flood = subprocess.Popen(
@@ -69,6 +89,7 @@ def _one(duration: float, rate: float, timeout: float) -> dict[str, Any]:
         "dropped_batches": s["dropped_batches"],
         "knots_refused": refused,
         "knots_refused_per_s": sum(refused.values()) / max(s["wall_time_total"], 1e-9),
+        "cpu_s": runner.cpu,
     }
 
 
@@ -92,6 +113,13 @@ def run(args: Any) -> dict[str, Any]:
     rtf_clean = statistics.median(r["real_time_factor"] for r in clean)
     rtf_flood = statistics.median(r["real_time_factor"] for r in flooded)
     ratio = rtf_flood / rtf_clean
+    # sim_node's own cost of the flood, whatever the machine's load: its extra CPU time per
+    # knot refused (DDS reception included), against the clean runs
+    extra = [
+        (f["cpu_s"]["sim_node"] - c["cpu_s"]["sim_node"]) / max(sum(f["knots_refused"].values()), 1)
+        for c, f in zip(clean, flooded, strict=True)
+        if f["cpu_s"].get("sim_node") is not None and c["cpu_s"].get("sim_node") is not None
+    ]
     return {
         "benchmark": "flood",
         "mode": "rate",
@@ -102,6 +130,7 @@ def run(args: Any) -> dict[str, Any]:
         "ratio": ratio,
         "target_ratio": TARGET_RATIO,
         "target_met": bool(ratio >= TARGET_RATIO),
+        "sim_node_cpu_per_refused_knot_us": 1e6 * statistics.median(extra) if extra else None,
         "clean_runs": clean,
         "flood_runs": flooded,
         "cpu_count": os.cpu_count(),
