@@ -346,14 +346,15 @@ def test_a_held_run_is_reported_stalled_though_clock_heartbeats_arrive(
     # knots and holds, re-sending its last /clock tick every 0.25 s. The old runner took the
     # re-sent ticks for progress and waited for the overall timeout; it must report the
     # stall after max(STALL_MIN_S, timeout/10) without simulation time advancing (the
-    # minimum is lowered here from 60 s to keep the test short).
+    # minimum is lowered here from 60 s to keep the test short: about 15 s).
     from vibrogyro_ros.runner import monitor
 
-    monkeypatch.setattr(monitor, "STALL_MIN_S", 3.0, raising=False)
+    # 8 s: longer than a node's start-up on a loaded machine (no simulation time passes then)
+    monkeypatch.setattr(monitor, "STALL_MIN_S", 8.0, raising=False)
     opts = RunOptions(
         mode="rate",
         duration=4.0,
-        timeout=40.0,  # a stall is due after 4 s
+        timeout=60.0,  # a stall is due after max(8 s, 6 s)
         overrides={
             "profile_node": {"profile": "steps", "step_times": [1.0], "step_values": [1000.0]}
         },
@@ -362,9 +363,9 @@ def test_a_held_run_is_reported_stalled_though_clock_heartbeats_arrive(
     with pytest.raises(RunError) as err:
         Runner(opts).run()
     msg = str(err.value)
-    assert "no progress in simulation time for 4 s" in msg, msg
+    assert "no progress in simulation time for 8 s while waiting for the estimator" in msg, msg
     assert "rate_limit" in msg  # the refusals behind the hold are in the report
-    assert time.monotonic() - t0 < 30.0
+    assert time.monotonic() - t0 < 45.0
 
 
 # -- profile_node under a rogue /clock ---------------------------------------------------------

@@ -149,6 +149,7 @@ class SimNode(Node):
         )
         self._knot_sub = None
         self._publisher_refusals = 0  # refused "publisher" knots at the last graph check
+        self._absent = 0  # consecutive graph checks without the followed publisher
         if self._cfg.sim.follows_profile:
             self._knot_sub = self.create_subscription(
                 Vector3Stamped,
@@ -226,17 +227,24 @@ class SimNode(Node):
         """Release the followed publisher once it has left the graph (then another may follow).
 
         A graph query, made only when another publisher's knots were refused or the topic
-        has no publisher: never on the path of a knot.
+        has no publisher: never on the path of a knot. Absent from two checks in a row (a
+        status period apart), so that a graph cache a moment behind the data releases nothing.
         """
         gate, sub = self._gate, self._knot_sub
         if sub is None or gate.publisher is None:
             return
         refusals = gate.refused["publisher"]
         if refusals == self._publisher_refusals and sub.get_publisher_count() > 0:
+            self._absent = 0
             return
         self._publisher_refusals = refusals
         infos = self.get_publishers_info_by_topic(sub.topic_name)
-        if gate.publisher not in {bytes(i.endpoint_gid) for i in infos}:
+        if gate.publisher in {bytes(i.endpoint_gid) for i in infos}:
+            self._absent = 0
+            return
+        self._absent += 1
+        if self._absent >= 2:
+            self._absent = 0
             gate.release_publisher()
             self.get_logger().warning(
                 "angular_rate_profile: the publisher followed so far left the graph; the next "
