@@ -24,7 +24,7 @@ EXTERNAL = {
 
 
 def register(subparsers: Any) -> None:
-    """Add the ``bench`` sub-command and its three benchmarks."""
+    """Add the ``bench`` sub-command and its benchmarks."""
     p = subparsers.add_parser("bench", help="benchmarks (JSON on stdout)")
     subs = p.add_subparsers(dest="bench", metavar="BENCH")
     subs.required = True

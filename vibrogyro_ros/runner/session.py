@@ -35,7 +35,13 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 from vibrogyro_ros import __version__
-from vibrogyro_ros.contract import MODE_NODES, RECORD_TOPICS, RECORDER_NODE, NodeSpec
+from vibrogyro_ros.contract import (
+    ANGULAR_RATE_PROFILE,
+    MODE_NODES,
+    RECORD_TOPICS,
+    RECORDER_NODE,
+    NodeSpec,
+)
 from vibrogyro_ros.core.config import sim_config_from_parameters
 from vibrogyro_ros.core.parameters import defaults
 from vibrogyro_ros.runner.monitor import Monitor, stall_limit
@@ -89,7 +95,7 @@ class Runner:
 
     def _publishers(self, node_name: str) -> frozenset[str]:
         """GIDs (hex) of the ``angular_rate_profile`` writers of the nodes named so."""
-        infos = self.node.get_publishers_info_by_topic("/angular_rate_profile")
+        infos = self.node.get_publishers_info_by_topic(f"/{ANGULAR_RATE_PROFILE.name}")
         return frozenset(bytes(i.endpoint_gid).hex() for i in infos if i.node_name == node_name)
 
     def _check_inputs(self) -> None:
