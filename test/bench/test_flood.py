@@ -24,6 +24,8 @@ def test_the_flood_benchmark_reports_both_runs_and_the_refusals() -> None:
     assert sum(flood["knots_refused"].values()) > 0
     assert set(flood["knots_refused"]) <= {"publisher", "ahead", "nonfinite"}
     assert flood["dropped_batches"] == 0
+    assert flood["flood_sent"] >= sum(flood["knots_refused"].values())
+    assert flood["flood_rate_sent"] > 0.0
     assert flood["rate_error_rms"] == clean["rate_error_rms"]
     assert out["ratio"] == pytest.approx(
         out["real_time_factor_flood"] / out["real_time_factor_clean"]

@@ -15,6 +15,7 @@ Run as ``python -m vibrogyro_ros.bench.flood --publish RATE`` it is the flood it
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import signal
@@ -69,14 +70,17 @@ def _one(duration: float, rate: float, timeout: float) -> dict[str, Any]:
             [sys.executable, "-m", "vibrogyro_ros.bench.flood", "--publish", repr(rate)],
             env=runner.env,  # the run's domain and loopback set-up
             stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
         )
+    sent: dict[str, float] = {}
     try:
         s = runner.run()
     finally:
         if flood is not None:
             flood.send_signal(signal.SIGINT)
             try:
-                flood.wait(timeout=15.0)
+                out, _ = flood.communicate(timeout=15.0)
+                sent = json.loads(out or b"{}")
             except subprocess.TimeoutExpired:
                 flood.kill()
                 flood.wait()
@@ -90,6 +94,8 @@ def _one(duration: float, rate: float, timeout: float) -> dict[str, Any]:
         "knots_refused": refused,
         "knots_refused_per_s": sum(refused.values()) / max(s["wall_time_total"], 1e-9),
         "cpu_s": runner.cpu,
+        "flood_sent": sent.get("sent", 0),
+        "flood_rate_sent": sent.get("rate", 0.0),
     }
 
 
@@ -185,8 +191,10 @@ def flood_main(argv: list[str] | None = None) -> int:
         wait = t0 + sent / rate - time.monotonic()
         if wait > 0.0:
             time.sleep(wait)
+    wall = time.monotonic() - t0
     node.destroy_node()
     ctx.try_shutdown()
+    sys.stdout.write(json.dumps({"sent": sent, "rate": sent / max(wall, 1e-9)}) + "\n")
     return 0
 
 
