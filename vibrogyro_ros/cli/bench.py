@@ -1,8 +1,8 @@
-"""``vibrogyro bench {core,pipeline,mcap,soak,campaign}``: benchmarks printed as one JSON object.
+"""``vibrogyro bench {core,pipeline,mcap,soak,flood,campaign}``: benchmarks, one JSON object.
 
 ``pipeline``: :func:`vibrogyro_ros.bench.pipeline.run_pipeline` (sim_node -> estimator_node
 over DDS: real-time factor, samples delivered, batches dropped, Imu latency). ``core``,
-``mcap``, ``soak`` and ``campaign`` call ``run(args)`` of ``vibrogyro_ros.bench.<name>``
+``mcap``, ``soak``, ``flood`` and ``campaign`` call ``run(args)`` of ``vibrogyro_ros.bench.<name>``
 (imported only when chosen; a module may add its options with ``add_arguments(parser)``).
 """
 
@@ -21,11 +21,12 @@ EXTERNAL = {
     "mcap": "vibrogyro_ros.bench.mcap",
     "campaign": "vibrogyro_ros.bench.campaign",
     "soak": "vibrogyro_ros.bench.soak",
+    "flood": "vibrogyro_ros.bench.flood",
 }
 
 
 def register(subparsers: Any) -> None:
-    """Add the ``bench`` sub-command and its three benchmarks."""
+    """Add the ``bench`` sub-command and its benchmarks."""
     p = subparsers.add_parser("bench", help="benchmarks (JSON on stdout)")
     subs = p.add_subparsers(dest="bench", metavar="BENCH")
     subs.required = True

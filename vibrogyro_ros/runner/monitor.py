@@ -2,7 +2,8 @@
 
 The runner follows the run through these subscriptions: ``/clock`` (progress, real-time
 factor, latency), ``imu`` and ``imu_truth`` (the errors), ``estimator_status`` (when the run
-is done), ``identification`` and ``recorder_status`` (when the recording is complete).
+is done), ``identification`` and ``recorder_status`` (when the recording is complete),
+``sim_status`` (the knots sim_node accepted and refused, and from which publisher).
 Wall times are ``time.monotonic``.
 
 Everything is kept as streaming statistics, never as a list of messages, so the runner's
@@ -11,6 +12,11 @@ against the truth (:class:`~vibrogyro_ros.core.error_stats.TruthPairer` and
 :class:`~vibrogyro_ros.core.error_stats.ErrorTotals`, drained in blocks exactly as
 ``vibrogyro analyze`` drains them) and the Imu latency (:class:`LatencyHistogram`).
 Only tests ask for the messages themselves (``keep_messages``).
+
+Progress is simulation time (:meth:`Monitor.progress`): the newest ``/clock`` time, the
+estimator's and the recorder's last sample. A re-sent ``/clock`` tick (sim_node's heartbeat
+while it waits for knots) is a message but no progress, so a run that holds is reported
+stalled after :func:`stall_limit` whatever still arrives.
 """
 
 from __future__ import annotations
@@ -72,6 +78,15 @@ class LatencyHistogram:
         return float(self.LO * 10.0 ** ((k + 0.5) / self.BINS_PER_DECADE))
 
 
+#: A run is reported stalled after this many wall seconds without progress at least.
+STALL_MIN_S = 60.0
+
+
+def stall_limit(timeout: float) -> float:
+    """Wall seconds without progress after which a run is reported stalled."""
+    return max(STALL_MIN_S, 0.1 * timeout)
+
+
 @dataclass
 class Monitor:
     """What the runner's subscriber saw, as counters and streaming statistics.
@@ -93,6 +108,8 @@ class Monitor:
     status: dict[str, str] = field(default_factory=dict)
     identification: dict[str, dict[str, str]] = field(default_factory=dict)
     recorder: dict[str, str] = field(default_factory=dict)  # latest recorder_status values
+    sim: dict[str, str] = field(default_factory=dict)  # latest sim_status values
+    clock_max: float = -1.0  # newest /clock time (re-sent ticks do not move it)
     last_msg_wall: float = 0.0
     latency: LatencyHistogram = field(default_factory=LatencyHistogram)
     imu_msgs: list[Any] = field(default_factory=list)  # raw Imu, when keep_messages
@@ -134,11 +151,31 @@ class Monitor:
         if self.first_clock is None:
             self.first_clock = (t, wall)
         self.last_clock_t = t
+        self.clock_max = max(self.clock_max, t)
         self._ticks.append((t, wall))
         # Imus that came before their block's tick: their latency is measured from it
         while self._waiting and self._waiting[0][0] <= t + 1e-12:
             _, recv = self._waiting.popleft()
             self.latency.add(recv - wall)
+
+    def on_sim(self, m: DiagnosticArray) -> None:
+        """sim_node's latest status."""
+        for st in m.status:
+            self.sim = cv.diagnostic_values(st)
+
+    def progress(self) -> tuple[float, str, str, str]:
+        """The run's progress in simulation time: it changes only when the run moves on.
+
+        The newest ``/clock`` time, the estimator's last sample, the recorder's count of
+        messages written (its progress once the simulation is done) and the knots sim_node
+        received (a run waiting for a profile at its start is waiting, not stalled).
+        """
+        return (
+            self.clock_max,
+            self.status.get("last_t", ""),
+            self.recorder.get("messages", ""),
+            self.sim.get("knots_accepted", ""),
+        )
 
     def _latency_of(self, stamp: float, recv: float) -> None:
         """Latency of an Imu: from the first tick at or after its stamp (its block's)."""
@@ -204,5 +241,8 @@ class Monitor:
         )
         node.create_subscription(
             DiagnosticArray, ct.RECORDER_STATUS.name, self.on_recorder, latched
+        )
+        node.create_subscription(
+            DiagnosticArray, ct.SIM_STATUS.name, self.on_sim, qos_profile(ct.SIM_STATUS.qos)
         )
         return imu_sub
