@@ -29,6 +29,8 @@
   <exec_depend>python3-allantools-pip</exec_depend>
   <!-- the offline tools decode messages with rosbags (vibrogyro_ros/mcap_io/cdr.py) -->
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- the live view's Foxglove WebSocket server (vibrogyro run with live view) -->
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
@@ -36,6 +38,8 @@
   <!-- the MCAP tests' independent reader; it, python3-rosbags-pip and python3-mcap-pip are
        defined in rosdep/vibrogyro.yaml (rosdistro has no key for them) -->
   <test_depend>python3-mcap-ros2-support-pip</test_depend>
+  <!-- test/e2e/test_live.py's WebSocket client -->
+  <test_depend>python3-websockets</test_depend>
   <!-- test/test_rosdep.py resolves the keys above with rosdep itself -->
   <test_depend>python3-rosdep</test_depend>
 

@@ -36,6 +36,8 @@ setup(
         "rosbags>=0.11",
         "PyYAML>=6",
         "allantools>=2024.6",
+        # the live view's Foxglove WebSocket server (vibrogyro run --live)
+        "foxglove-sdk>=0.30",
     ],
     extras_require={
         "ros": [

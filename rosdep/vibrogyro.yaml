@@ -1,7 +1,7 @@
 # rosdep keys that vibrogyro's package.xml names and ros/rosdistro does not define (checked
 # against rosdistro's rosdep/python.yaml: no key installs the allantools, mcap,
-# mcap-ros2-support or rosbags pip packages). Register this file once, then `rosdep update`
-# (README, Installing):
+# mcap-ros2-support, rosbags or foxglove-sdk pip packages). Register this file once, then
+# `rosdep update` (README, Installing):
 #   echo "yaml file://$PWD/rosdep/vibrogyro.yaml" \
 #     | sudo tee /etc/ros/rosdep/sources.list.d/50-vibrogyro.list
 # test/test_rosdep.py resolves every key with rosdep itself.
@@ -15,6 +15,16 @@ python3-allantools-pip:
   ubuntu:
     pip:
       packages: [allantools]
+python3-foxglove-sdk-pip:
+  debian:
+    pip:
+      packages: [foxglove-sdk]
+  fedora:
+    pip:
+      packages: [foxglove-sdk]
+  ubuntu:
+    pip:
+      packages: [foxglove-sdk]
 python3-mcap-pip:
   debian:
     pip:

@@ -22,6 +22,7 @@ LAYERS = {
     "conversions": 2,
     "batch_codec": 2,
     "mcap_io": 2,
+    "live": 2,
     "nodes": 3,
     "runner": 4,
     "analysis": 4,

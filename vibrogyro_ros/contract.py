@@ -113,6 +113,13 @@ RECORDED: tuple[Topic, ...] = (
 TOPICS: dict[str, Topic] = {t.name: t for t in (*RECORDED, ESTIMATOR_STATUS, RECORDER_STATUS)}
 #: Names of :data:`RECORDED` (the recorder's default ``topics``).
 RECORD_TOPICS: tuple[str, ...] = tuple(t.name for t in RECORDED)
+#: What a live view (``vibrogyro run --live``) serves: the recorded topics but the full-rate
+#: batches, which no viewer plots (about 18 kB per sample block, one per block), and the
+#: estimator's status.
+LIVE_TOPICS: tuple[str, ...] = (
+    *(t.name for t in RECORDED if t is not MASS_STATE_BATCH),
+    ESTIMATOR_STATUS.name,
+)
 #: What estimator_node publishes: replay recomputes these from the recorded batches.
 ESTIMATOR_OUTPUTS: tuple[Topic, ...] = (IMU, IDENTIFICATION, ESTIMATOR_STATUS)
 
@@ -143,6 +150,7 @@ PROFILE_NODE = NodeSpec(executable="profile_node", name="profile_node")
 SIM_NODE = NodeSpec(executable="sim_node", name="sim_node")
 ESTIMATOR_NODE = NodeSpec(executable="estimator_node", name="estimator_node")
 RECORDER_NODE = NodeSpec(executable="recorder_node", name="recorder_node")
+LIVE_BRIDGE = NodeSpec(executable="live_bridge", name="live_bridge")
 
 #: Nodes per mode, in start order (consumers first, the rate source last). identify has no
 #: profile: the base is at rest during the identification forcing (27)/(28).

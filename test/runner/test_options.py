@@ -54,6 +54,7 @@ def test_declared_parameters_are_what_the_nodes_declare(tmp_path) -> None:  # ty
     from rclpy.parameter import Parameter
 
     from vibrogyro_ros.nodes.estimator_node import EstimatorNode
+    from vibrogyro_ros.nodes.live_bridge import LiveBridge
     from vibrogyro_ros.nodes.profile_node import ProfileNode
     from vibrogyro_ros.nodes.recorder_node import RecorderNode
     from vibrogyro_ros.nodes.sim_node import SimNode
@@ -64,17 +65,19 @@ def test_declared_parameters_are_what_the_nodes_declare(tmp_path) -> None:  # ty
     seen = {}
     try:
         out = Parameter("output", value=str(tmp_path / "r.mcap"))
+        port = Parameter("port", value=_free_port())
         for name, make in (
             ("estimator_node", lambda: EstimatorNode(context=ctx)),
             ("profile_node", lambda: ProfileNode(context=ctx)),
             ("recorder_node", lambda: RecorderNode(context=ctx, parameter_overrides=[out])),
             ("sim_node", lambda: SimNode(context=ctx)),
+            ("live_bridge", lambda: LiveBridge(context=ctx, parameter_overrides=[port])),
         ):
             node = make()
             try:
                 seen[name] = frozenset(node.list_parameters([], 0).names)
             finally:
-                if isinstance(node, RecorderNode):
+                if isinstance(node, RecorderNode | LiveBridge):
                     node.close()
                 node.destroy_node()
     finally:
@@ -154,3 +157,11 @@ def test_the_estimator_starts_from_the_rate_the_simulation_starts_at(tmp_path) -
         est = EstimatorCore(config=EstimatorNodeConfig(omega_z0=w0))
         rates = np.concatenate([est.feed(r).estimates.rate for r in blocks])
         assert (np.max(np.abs(rates - 1.0)) < 1e-6) == ok, w0
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])

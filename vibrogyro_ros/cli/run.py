@@ -13,6 +13,7 @@ from typing import Any
 
 from vibrogyro_ros.cli.common import CliError, positive_seconds, print_json
 from vibrogyro_ros.contract import MODES
+from vibrogyro_ros.core.parameters import parameter, value_range
 
 DESCRIPTION = """\
 Run the simulated gyroscope as ROS 2 nodes in separate processes (profile_node -> sim_node ->
@@ -51,7 +52,31 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--timeout", type=positive_seconds, default=600.0, help="wall-clock limit in seconds (600)"
     )
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="serve the run on a Foxglove WebSocket on 127.0.0.1 (paced to 1x wall time unless "
+        "the parameters set max_real_time_factor); see docs/foxglove.md",
+    )
+    p.add_argument(
+        "--live-port",
+        type=live_port,
+        default=None,
+        help=f"port of the live view (default {parameter('live_bridge', 'port').default})",
+    )
     p.set_defaults(func=handle)
+
+
+def live_port(text: str) -> int:
+    """A TCP port in live_bridge's ``port`` range (argparse type)."""
+    lo, hi = value_range("live_bridge", "port")
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not lo <= port <= hi:
+        raise argparse.ArgumentTypeError(f"must be in {lo:g}..{hi:g}, got {port}")
+    return port
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -66,10 +91,16 @@ def handle(args: argparse.Namespace) -> int:
         params_file=args.params_file,
         out=args.out,
         timeout=args.timeout,
+        live_port=_live(args),
     )
     for line in opts.unapplied_parameters():
         # as ROS 2 would, the run goes on without them; a misspelt name must not pass unseen
         sys.stderr.write(f"vibrogyro run: warning: {args.params_file}: {line} (ignored)\n")
+    if opts.live_port is not None:
+        sys.stderr.write(
+            f"vibrogyro run: live view on ws://127.0.0.1:{opts.live_port} "
+            "(Foxglove: Open connection, Foxglove WebSocket)\n"
+        )
     try:
         summary = run(opts)
     except RunError as exc:
@@ -81,3 +112,10 @@ def handle(args: argparse.Namespace) -> int:
         sys.stdout.write(format_summary(summary) + "\n")
     bad_exit = any(code not in (0, -2) for code in summary["exit_codes"].values())
     return 1 if summary["dropped_batches"] or bad_exit else 0
+
+
+def _live(args: argparse.Namespace) -> int | None:
+    """The live view's port: ``--live-port`` implies ``--live``."""
+    if args.live_port is not None:
+        return int(args.live_port)
+    return int(parameter("live_bridge", "port").default) if args.live else None

@@ -24,12 +24,12 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from vibrogyro_ros.contract import RECORD_TOPICS
+from vibrogyro_ros.contract import LIVE_TOPICS, RECORD_TOPICS
 from vibrogyro_ros.core.params import MAX_ABS_VALUE
 from vibrogyro_ros.core.profile import PROFILE_KINDS
 
 #: The node executables that declare parameters, in the order of the documentation.
-NODES = ("sim_node", "estimator_node", "profile_node", "recorder_node")
+NODES = ("sim_node", "estimator_node", "profile_node", "recorder_node", "live_bridge")
 
 #: Batches estimator_node holds for ``wait_for_imu_subscribers`` at most (about 18 MB at the
 #: default 320 samples a batch); then it publishes without the readers it waited for.
@@ -73,6 +73,7 @@ _EST = ("estimator_node",)
 _BOTH = ("sim_node", "estimator_node")
 _PROFILE = ("profile_node",)
 _RECORDER = ("recorder_node",)
+_LIVE = ("live_bridge",)
 _READERS = (0, 1000)  # subscriber counts to wait for
 
 
@@ -566,6 +567,22 @@ TABLE: tuple[Parameter, ...] = (
         "{}",
         _RECORDER,
         "JSON object stored in the recording's 'vibrogyro' metadata record",
+        read_only=True,
+    ),
+    # --- live_bridge: the Foxglove WebSocket server of a live view, on 127.0.0.1 ---
+    _row(
+        "port",
+        8765,
+        _LIVE,
+        "TCP port of the Foxglove WebSocket server (127.0.0.1 only)",
+        bounds=(1, 65535),
+        read_only=True,
+    ),
+    _row(
+        "topics",
+        LIVE_TOPICS,
+        _LIVE,
+        "Topics to serve: contract names or name:pkg/msg/Type",
         read_only=True,
     ),
 )

@@ -17,8 +17,15 @@ from typing import Any
 
 import numpy as np
 
-from vibrogyro_ros.contract import MODE_NODES, RECORDER_NODE, NodeSpec, params_file_name
+from vibrogyro_ros.contract import (
+    LIVE_BRIDGE,
+    MODE_NODES,
+    RECORDER_NODE,
+    NodeSpec,
+    params_file_name,
+)
 from vibrogyro_ros.core.config import sim_config_from_parameters
+from vibrogyro_ros.core.parameters import node_parameters, value_range
 from vibrogyro_ros.mcap_io.runconfig import (
     applying_sections,
     load_params_file,
@@ -50,6 +57,8 @@ def declared_parameters() -> dict[str, frozenset[str]]:
     from vibrogyro_ros.nodes import estimator_node, profile_node, recorder_node, sim_node
 
     specs = {
+        # (its rows, not its module: that imports the WebSocket server)
+        "live_bridge": node_parameters("live_bridge"),
         "estimator_node": estimator_node.ESTIMATOR_PARAMS,
         "profile_node": profile_node.PROFILE_PARAMS,
         "recorder_node": recorder_node.RECORDER_PARAMS,
@@ -78,6 +87,10 @@ class RunOptions:
         Node names of the mode not to start (e.g. the profile for a constant-rate bench).
     timeout
         Wall-clock limit of the whole run (s).
+    live_port
+        Serve the run on a Foxglove WebSocket at 127.0.0.1:``live_port`` (live_bridge); the
+        simulation is then paced to wall-clock time (``max_real_time_factor`` 1) unless the
+        parameter files pace it otherwise, so that a viewer watches it as it happens.
     """
 
     mode: str = "rate"
@@ -87,6 +100,7 @@ class RunOptions:
     overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
     without: tuple[str, ...] = ()
     timeout: float = 600.0
+    live_port: int | None = None
 
     def __post_init__(self) -> None:
         params_file_name(self.mode)
@@ -94,6 +108,10 @@ class RunOptions:
             raise ValueError(f"duration: must be > 0 s, got {self.duration!r}")
         if self.params_file is not None and not Path(self.params_file).is_file():
             raise ValueError(f"params_file: {self.params_file} not found")
+        if self.live_port is not None:
+            lo, hi = value_range(LIVE_BRIDGE.name, "port")
+            if not lo <= self.live_port <= hi:
+                raise ValueError(f"live_port: must be in {lo:g}..{hi:g}, got {self.live_port!r}")
 
     def files(self) -> list[Path]:
         """Parameter files in the order they apply."""
@@ -108,9 +126,10 @@ class RunOptions:
         return tuple(load_params_file(f) for f in self.files())
 
     def nodes(self) -> list[NodeSpec]:
-        """The nodes this run starts (the recorder first, with ``out``)."""
+        """The nodes this run starts (live_bridge, then the recorder with ``out``, first)."""
         mode = [s for s in MODE_NODES[self.mode] if s.name not in self.without]
-        return ([RECORDER_NODE] if self.out else []) + mode
+        live = [LIVE_BRIDGE] if self.live_port is not None else []
+        return live + ([RECORDER_NODE] if self.out else []) + mode
 
     def unapplied_parameters(self) -> list[str]:
         """What of ``params_file`` none of the run's nodes takes, one line per finding.
@@ -135,6 +154,13 @@ class RunOptions:
             vals["duration"] = float(self.duration)
         if name == "estimator_node" and "omega_z0" not in _merged(self._documents, name):
             vals["omega_z0"] = self.initial_rate()
+        if self.live_port is not None:
+            if name == LIVE_BRIDGE.name:
+                vals["port"] = self.live_port
+            elif name == "sim_node" and "max_real_time_factor" not in _merged(
+                self._documents, name
+            ):
+                vals["max_real_time_factor"] = 1.0
         vals.update(self.overrides.get(name, {}))
         return vals
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import socket
 import tempfile
 import time
 from collections.abc import Callable
@@ -35,7 +36,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 from vibrogyro_ros import __version__
-from vibrogyro_ros.contract import MODE_NODES, RECORD_TOPICS, RECORDER_NODE, NodeSpec
+from vibrogyro_ros.contract import LIVE_BRIDGE, MODE_NODES, RECORD_TOPICS, RECORDER_NODE, NodeSpec
 from vibrogyro_ros.core.config import sim_config_from_parameters
 from vibrogyro_ros.runner.monitor import Monitor
 from vibrogyro_ros.runner.options import RunOptions
@@ -194,12 +195,16 @@ class Runner:
         summary["exit_codes"] = codes
         summary["wall_time_total"] = time.monotonic() - t_wall0
         summary["logs"] = str(self.log_dir)
+        if self.opt.live_port is not None:
+            summary["live"] = f"ws://127.0.0.1:{self.opt.live_port}"
         return summary
 
     def _run(self, sim_cfg: Any) -> dict[str, Any]:
         opt = self.opt
         timeout = opt.timeout
         batch_readers = 1
+        if opt.live_port is not None:
+            self._start_live()
         if opt.out:
             self._start(
                 RECORDER_NODE,
@@ -217,7 +222,7 @@ class Runner:
                 timeout,
             )
             batch_readers = 2
-        for spec in (s for s in opt.nodes() if s != RECORDER_NODE):
+        for spec in (s for s in opt.nodes() if s not in (RECORDER_NODE, LIVE_BRIDGE)):
             if spec.executable == "estimator_node":
                 # imu's readers: this monitor and the recorder; none may miss the first ones
                 self._start(spec, {"wait_for_imu_subscribers": batch_readers})
@@ -292,6 +297,17 @@ class Runner:
             )
         return self._summary(sim_cfg, t_start=t_start, t_done=t_done)
 
+    def _start_live(self) -> None:
+        """Start live_bridge and wait until its server accepts connections.
+
+        Its subscriptions exist by then, so a viewer can watch the run from its first sample.
+        """
+        port = int(self.opt.node_overrides(LIVE_BRIDGE.name)["port"])
+        self._start(LIVE_BRIDGE, {})
+        self._spin_until(
+            lambda: _accepts(port), f"live_bridge on 127.0.0.1:{port}", self.opt.timeout
+        )
+
     def _imu_matched(self) -> bool:
         """The imu readers' side of discovery: this monitor's, and the recorder's.
 
@@ -322,6 +338,13 @@ class Runner:
     def _summary(self, sim_cfg: Any, *, t_start: float, t_done: float) -> dict[str, Any]:
         rec = str(Path(self.opt.out).resolve()) if self.opt.out else None
         return summarize(self.mon, sim_cfg, t_start=t_start, t_done=t_done, recording=rec)
+
+
+def _accepts(port: int) -> bool:
+    """Tell whether a TCP server listens on 127.0.0.1:``port``."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.settimeout(0.2)
+        return s.connect_ex(("127.0.0.1", port)) == 0
 
 
 def run(options: RunOptions) -> dict[str, Any]:
