@@ -52,12 +52,20 @@ def _die_with_parent() -> None:
 class NodeProcess:
     """One node as a child process, its output in a log file."""
 
-    def __init__(self, spec: NodeSpec, argv: list[str], env: dict[str, str], log: Path) -> None:
+    def __init__(
+        self,
+        spec: NodeSpec,
+        argv: list[str],
+        env: dict[str, str],
+        log: Path,
+        prefix: tuple[str, ...] = (),
+    ) -> None:
         self.spec = spec
         self.log = log
         self._fh = log.open("wb")
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", spec.module, *argv],
+            # prefix: a command that runs the node elsewhere (another network namespace)
+            [*prefix, sys.executable, "-m", spec.module, *argv],
             env=env,
             stdout=self._fh,
             stderr=subprocess.STDOUT,

@@ -147,9 +147,16 @@ class Runner:
             plain = {k: list(v) if isinstance(v, tuple) else v for k, v in vals.items()}
             f.write_text(yaml.safe_dump({spec.name: {"ros__parameters": plain}}))
             argv += ["--params-file", str(f)]
-        p = NodeProcess(spec, argv, self.env, self.log_dir / f"{spec.name}.log")
+        p = NodeProcess(
+            spec, argv, self.env, self.log_dir / f"{spec.name}.log", prefix=self.prefix(spec)
+        )
         self.procs.append(p)
         return p
+
+    def prefix(self, spec: NodeSpec) -> tuple[str, ...]:
+        """Command that runs a node's process elsewhere; none: here (a subclass's hook)."""
+        del spec
+        return ()
 
     def run_config(self) -> dict[str, Any]:
         """The run's full configuration, in parameter-file form, for the recording's metadata.
