@@ -66,6 +66,7 @@ setup(
             "estimator_node = vibrogyro_ros.nodes.estimator_node:main",
             "profile_node = vibrogyro_ros.nodes.profile_node:main",
             "recorder_node = vibrogyro_ros.nodes.recorder_node:main",
+            "live_bridge = vibrogyro_ros.nodes.live_bridge:main",
             "vibrogyro = vibrogyro_ros.cli.main:main",
         ],
     },

@@ -27,6 +27,7 @@ LAYERS = {
     "runner": 4,
     "analysis": 4,
     "replay": 4,
+    "layout_preview": 4,
     "bench": 5,
     "cli": 5,
 }
