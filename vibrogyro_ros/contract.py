@@ -120,6 +120,15 @@ LIVE_TOPICS: tuple[str, ...] = (
     *(t.name for t in RECORDED if t is not MASS_STATE_BATCH),
     ESTIMATOR_STATUS.name,
 )
+#: The one address a live view listens on: it is for this machine, as DDS is.
+LIVE_HOST = "127.0.0.1"
+
+
+def live_url(port: int) -> str:
+    """Where a Foxglove app connects to the live view on ``port``."""
+    return f"ws://{LIVE_HOST}:{port}"
+
+
 #: What estimator_node publishes: replay recomputes these from the recorded batches.
 ESTIMATOR_OUTPUTS: tuple[Topic, ...] = (IMU, IDENTIFICATION, ESTIMATOR_STATUS)
 

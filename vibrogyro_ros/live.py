@@ -21,13 +21,11 @@ from typing import Any
 import foxglove
 from foxglove.websocket import Capability
 
-from vibrogyro_ros.contract import CLOCK_TOPIC
+from vibrogyro_ros.contract import CLOCK_TOPIC, LIVE_HOST, live_url
 from vibrogyro_ros.mcap_io.cdr import stamp_ns
 from vibrogyro_ros.mcap_io.schema import normalize_type, ros2msg_definition
 from vibrogyro_ros.mcap_io.writer import log_time_ns
 
-#: The only address the server binds.
-HOST = "127.0.0.1"
 #: Messages buffered per client before its oldest are dropped.
 BACKLOG = 4096
 
@@ -45,14 +43,14 @@ class LiveServer:
         try:
             self._server = foxglove.start_server(
                 name=name,
-                host=HOST,
+                host=LIVE_HOST,
                 port=port,
                 capabilities=[Capability.Time],
                 context=self._ctx,
                 message_backlog_size=BACKLOG,
             )
         except RuntimeError as exc:
-            raise ValueError(f"port: cannot serve on {HOST}:{port}: {exc}") from None
+            raise ValueError(f"port: cannot serve on {LIVE_HOST}:{port}: {exc}") from None
         self._channels: dict[str, tuple[Any, str]] = {}
         self._closed = False
 
@@ -64,7 +62,7 @@ class LiveServer:
     @property
     def url(self) -> str:
         """What to open in the Foxglove app (Open connection → Foxglove WebSocket)."""
-        return f"ws://{HOST}:{self.port}"
+        return live_url(self.port)
 
     def add_channel(self, topic: str, type_name: str) -> None:
         """Advertise ``topic`` with the ``ros2msg`` schema of ``type_name`` (``pkg/msg/Type``)."""

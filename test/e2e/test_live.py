@@ -40,7 +40,9 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-async def _watch(port: int, topic: str, deadline: float) -> dict[str, Any]:
+async def _watch(
+    port: int, topic: str, run: subprocess.Popen[str], deadline: float
+) -> dict[str, Any]:
     """Connect (retrying until the run serves), subscribe to ``topic``, collect until closed."""
     while True:
         try:
@@ -49,7 +51,7 @@ async def _watch(port: int, topic: str, deadline: float) -> dict[str, Any]:
             )
             break
         except OSError:
-            if time.monotonic() > deadline:
+            if time.monotonic() > deadline or run.poll() is not None:
                 raise
             await asyncio.sleep(0.05)
     out: dict[str, Any] = {"channels": {}, "messages": [], "times": [], "server": None}
@@ -95,7 +97,7 @@ def test_a_client_subscribes_to_imu_and_decodes_the_run(tmp_path: Path) -> None:
         text=True,
     )
     try:
-        seen = asyncio.run(_watch(port, "/imu", time.monotonic() + 120))
+        seen = asyncio.run(_watch(port, "/imu", run, time.monotonic() + 120))
         stdout, stderr = run.communicate(timeout=120)
     finally:
         if run.poll() is None:
@@ -121,7 +123,8 @@ def test_a_client_subscribes_to_imu_and_decodes_the_run(tmp_path: Path) -> None:
     got = seen["messages"]
     assert len(recorded) == summary["imu_messages"] > 100
     assert len(got) >= len(recorded) // 2, (len(got), len(recorded))
-    assert got == recorded[len(recorded) - len(got) :]
+    tail = recorded[len(recorded) - len(got) :]
+    assert got == tail, [i for i, (a, b) in enumerate(zip(got, tail, strict=True)) if a != b][:5]
 
     store = get_typestore(Stores.ROS2_KILTED)
     prev = -1
@@ -130,9 +133,13 @@ def test_a_client_subscribes_to_imu_and_decodes_the_run(tmp_path: Path) -> None:
         assert m.header.frame_id == "gyro_link"
         assert m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec == stamp > prev
         prev = stamp
-    # the last estimate is the end of the run; the server's clock is the simulation's
+    # the last estimate is the end of the run; the server's clock is the simulation's (it
+    # follows /clock, which is read best effort as clock followers read it: the last tick or
+    # two may be lost on a loaded machine, a block being 0.1 s)
     assert got[-1][0] == pytest.approx(DURATION * 1e9, abs=0.02e9)
-    assert max(seen["times"]) == round(DURATION * 1e9)
+    times = seen["times"]
+    assert times == sorted(times) and round((DURATION - 0.25) * 1e9) <= times[-1], times
+    assert times[-1] <= round(DURATION * 1e9)
 
 
 def test_a_busy_port_is_one_line_and_exit_2() -> None:
@@ -153,3 +160,10 @@ def test_a_busy_port_is_one_line_and_exit_2() -> None:
     # (the node's name starting the line is issue 19's finding 1, fixed in nodes/common.py)
     assert len(lines) == 1 and ": error: port: cannot serve on 127.0.0.1" in lines[0], p.stderr
     assert "Traceback" not in p.stderr
+
+
+@pytest.mark.parametrize("port", ["0", "65536", "http"])
+def test_a_bad_live_port_is_one_line_and_exit_2(port: str) -> None:
+    cmd = [*VIBROGYRO, "run", "--live-port", port]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)
+    assert p.returncode == 2 and "--live-port" in p.stderr and "Traceback" not in p.stderr

@@ -12,7 +12,7 @@ import sys
 from typing import Any
 
 from vibrogyro_ros.cli.common import CliError, positive_seconds, print_json
-from vibrogyro_ros.contract import MODES
+from vibrogyro_ros.contract import MODES, live_url
 from vibrogyro_ros.core.parameters import parameter, value_range
 
 DESCRIPTION = """\
@@ -98,7 +98,7 @@ def handle(args: argparse.Namespace) -> int:
         sys.stderr.write(f"vibrogyro run: warning: {args.params_file}: {line} (ignored)\n")
     if opts.live_port is not None:
         sys.stderr.write(
-            f"vibrogyro run: live view on ws://127.0.0.1:{opts.live_port} "
+            f"vibrogyro run: live view on {live_url(opts.live_port)} "
             "(Foxglove: Open connection, Foxglove WebSocket)\n"
         )
     try:

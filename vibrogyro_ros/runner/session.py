@@ -36,7 +36,15 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 from vibrogyro_ros import __version__
-from vibrogyro_ros.contract import LIVE_BRIDGE, MODE_NODES, RECORD_TOPICS, RECORDER_NODE, NodeSpec
+from vibrogyro_ros.contract import (
+    LIVE_BRIDGE,
+    LIVE_HOST,
+    MODE_NODES,
+    RECORD_TOPICS,
+    RECORDER_NODE,
+    NodeSpec,
+    live_url,
+)
 from vibrogyro_ros.core.config import sim_config_from_parameters
 from vibrogyro_ros.runner.monitor import Monitor
 from vibrogyro_ros.runner.options import RunOptions
@@ -203,15 +211,19 @@ class Runner:
         summary["wall_time_total"] = time.monotonic() - t_wall0
         summary["logs"] = str(self.log_dir)
         if self.opt.live_port is not None:
-            summary["live"] = f"ws://127.0.0.1:{self.opt.live_port}"
+            summary["live"] = live_url(self.opt.live_port)
         return summary
 
     def _run(self, sim_cfg: Any) -> dict[str, Any]:
         opt = self.opt
         timeout = opt.timeout
         batch_readers = 1
+        # live_bridge reads every output but the batches: each wait for readers counts it, or
+        # a node could start on the bridge's match while the recorder's is still to come
+        live = 0
         if opt.live_port is not None:
             self._start_live()
+            live = 1
         if opt.out:
             self._start(
                 RECORDER_NODE,
@@ -232,7 +244,7 @@ class Runner:
         for spec in (s for s in opt.nodes() if s not in (RECORDER_NODE, LIVE_BRIDGE)):
             if spec.executable == "estimator_node":
                 # imu's readers: this monitor and the recorder; none may miss the first ones
-                self._start(spec, {"wait_for_imu_subscribers": batch_readers})
+                self._start(spec, {"wait_for_imu_subscribers": batch_readers + live})
                 self._spin_until(
                     lambda: (
                         self._count("sub", "mass_state_batch") >= batch_readers
@@ -247,9 +259,9 @@ class Runner:
                     spec,
                     {
                         "wait_for_subscribers": batch_readers,
-                        "wait_for_monitors": batch_readers,
+                        "wait_for_monitors": batch_readers + live,
                         # mass_state's reader: the recorder (this monitor does not read it)
-                        "wait_for_state_subscribers": 1 if opt.out else 0,
+                        "wait_for_state_subscribers": (1 if opt.out else 0) + live,
                         # flow control: at most LEAD_BATCHES batches in flight to the estimator
                         "max_lead": LEAD_BATCHES * sim_cfg.batch_samples * sim_cfg.dt,
                     },
@@ -265,7 +277,7 @@ class Runner:
             else:
                 # the profile's readers: sim_node, and recorder_node with --out (it must not
                 # start on the recorder alone: the sim would miss the first knots)
-                self._start(spec, {"wait_for_subscribers": batch_readers})
+                self._start(spec, {"wait_for_subscribers": batch_readers + live})
                 # On the graph before the run can end: a run that finishes within the
                 # profile node's start-up would otherwise stop it half-initialised.
                 self._spin_until(
@@ -312,7 +324,7 @@ class Runner:
         port = int(self.opt.node_overrides(LIVE_BRIDGE.name)["port"])
         self._start(LIVE_BRIDGE, {})
         self._spin_until(
-            lambda: _accepts(port), f"live_bridge on 127.0.0.1:{port}", self.opt.timeout
+            lambda: _accepts(port), f"live_bridge on {live_url(port)}", self.opt.timeout
         )
 
     def _imu_matched(self) -> bool:
@@ -348,10 +360,10 @@ class Runner:
 
 
 def _accepts(port: int) -> bool:
-    """Tell whether a TCP server listens on 127.0.0.1:``port``."""
+    """Tell whether a TCP server listens on the live view's address, ``port``."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.settimeout(0.2)
-        return s.connect_ex(("127.0.0.1", port)) == 0
+        return s.connect_ex((LIVE_HOST, port)) == 0
 
 
 def run(options: RunOptions) -> dict[str, Any]:
