@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -73,7 +74,7 @@ class TwoHosts:
     loss: float = 0.02
     delay: float = 0.02
     seed: int = 1
-    tag: str = field(default_factory=lambda: str(os.getpid() % 100_000))
+    tag: str = field(default_factory=lambda: str(os.getpid()))
     wire_counts: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -94,6 +95,7 @@ class TwoHosts:
         self.close()
 
     def _build(self) -> None:
+        remove_stale()
         for ns in (self.a, self.b, self.m):
             _ip("netns", "add", ns)
             self._made.append(ns)
@@ -153,6 +155,25 @@ class TwoHosts:
             shutil.rmtree(ETC_NETNS / ns, ignore_errors=True)
         if self._made_etc and ETC_NETNS.is_dir() and not any(ETC_NETNS.iterdir()):
             ETC_NETNS.rmdir()
+
+
+def remove_stale() -> list[str]:
+    """Delete the namespaces a killed run of this module left: theirs is a process now gone.
+
+    Only names this module makes (``vglive-{a,b,m}-<pid>``) whose process no longer exists.
+    """
+    listed = subprocess.run(
+        ["ip", "netns", "list"], capture_output=True, text=True, timeout=30, check=False
+    ).stdout
+    stale = []
+    for line in listed.splitlines():
+        m = re.fullmatch(rf"({PREFIX}-[abm]-(\d+))(?: \(id: \d+\))?", line.strip())
+        if m and not Path(f"/proc/{m.group(2)}").exists():
+            cmd = ["ip", "netns", "del", m.group(1)]
+            subprocess.run(cmd, capture_output=True, timeout=30, check=False)
+            shutil.rmtree(ETC_NETNS / m.group(1), ignore_errors=True)
+            stale.append(m.group(1))
+    return stale
 
 
 class LinkRunner(Runner):
