@@ -13,8 +13,9 @@
     large sample travels as DDS fragments that a lost packet costs one resend each, not as
     IP fragments of which losing any one loses the whole datagram (with 2 % packet loss a
     64 kB datagram, 45 frames, would arrive 40 % of the time).
-  * Writers send a heartbeat every 50 ms (Fast DDS: 3 s), so a reader learns of a lost
-    last fragment and asks for it within a round trip, not seconds later.
+  * Reliable writers send a heartbeat every 10 ms (Fast DDS: 3 s), so a reader learns of a
+    lost fragment and asks for it again within a round trip, not seconds later (docs/multihost.md:
+    with 2 % loss, 3 s heartbeats slowed a run to 0.27x real time).
   * useBuiltinTransports=false: the built-in transports (all interfaces, SHM) are never made.
 -->
 <dds>
@@ -45,7 +46,7 @@
       <times>
         <heartbeat_period>
           <sec>0</sec>
-          <nanosec>50000000</nanosec>
+          <nanosec>10000000</nanosec>
         </heartbeat_period>
       </times>
     </data_writer>
