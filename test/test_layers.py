@@ -22,11 +22,13 @@ LAYERS = {
     "conversions": 2,
     "batch_codec": 2,
     "mcap_io": 2,
+    "live": 2,
     "nodes": 3,
     "runner": 4,
     "analysis": 4,
     "replay": 4,
     "campaign": 4,
+    "layout_preview": 4,
     "bench": 5,
     "cli": 5,
 }

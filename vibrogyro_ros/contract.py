@@ -117,6 +117,22 @@ TOPICS: dict[str, Topic] = {
 }
 #: Names of :data:`RECORDED` (the recorder's default ``topics``).
 RECORD_TOPICS: tuple[str, ...] = tuple(t.name for t in RECORDED)
+#: What a live view (``vibrogyro run --live``) serves: the recorded topics but the full-rate
+#: batches, which no viewer plots (about 18 kB per sample block, one per block), and the
+#: estimator's status.
+LIVE_TOPICS: tuple[str, ...] = (
+    *(t.name for t in RECORDED if t is not MASS_STATE_BATCH),
+    ESTIMATOR_STATUS.name,
+)
+#: The one address a live view listens on: it is for this machine, as DDS is.
+LIVE_HOST = "127.0.0.1"
+
+
+def live_url(port: int) -> str:
+    """Where a Foxglove app connects to the live view on ``port``."""
+    return f"ws://{LIVE_HOST}:{port}"
+
+
 #: What estimator_node publishes: replay recomputes these from the recorded batches.
 ESTIMATOR_OUTPUTS: tuple[Topic, ...] = (IMU, IDENTIFICATION, ESTIMATOR_STATUS)
 
@@ -147,6 +163,7 @@ PROFILE_NODE = NodeSpec(executable="profile_node", name="profile_node")
 SIM_NODE = NodeSpec(executable="sim_node", name="sim_node")
 ESTIMATOR_NODE = NodeSpec(executable="estimator_node", name="estimator_node")
 RECORDER_NODE = NodeSpec(executable="recorder_node", name="recorder_node")
+LIVE_BRIDGE = NodeSpec(executable="live_bridge", name="live_bridge")
 
 #: Nodes per mode, in start order (consumers first, the rate source last). identify has no
 #: profile: the base is at rest during the identification forcing (27)/(28).

@@ -12,7 +12,8 @@ import sys
 from typing import Any
 
 from vibrogyro_ros.cli.common import CliError, params_file, positive_seconds, print_json
-from vibrogyro_ros.contract import MODES
+from vibrogyro_ros.contract import MODES, live_url
+from vibrogyro_ros.core.parameters import parameter, value_range
 
 DESCRIPTION = """\
 Run the simulated gyroscope as ROS 2 nodes in separate processes (profile_node -> sim_node ->
@@ -53,7 +54,31 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--timeout", type=positive_seconds, default=600.0, help="wall-clock limit in seconds (600)"
     )
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="serve the run on a Foxglove WebSocket on 127.0.0.1 (paced to 1x wall time unless "
+        "the parameters set max_real_time_factor); see docs/foxglove.md",
+    )
+    p.add_argument(
+        "--live-port",
+        type=live_port,
+        default=None,
+        help=f"port of the live view (default {parameter('live_bridge', 'port').default})",
+    )
     p.set_defaults(func=handle)
+
+
+def live_port(text: str) -> int:
+    """A TCP port in live_bridge's ``port`` range (argparse type)."""
+    lo, hi = value_range("live_bridge", "port")
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not lo <= port <= hi:
+        raise argparse.ArgumentTypeError(f"must be in {lo:g}..{hi:g}, got {port}")
+    return port
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -68,10 +93,16 @@ def handle(args: argparse.Namespace) -> int:
         params_file=args.params_file,
         out=args.out,
         timeout=args.timeout,
+        live_port=_live(args),
     )
     for line in opts.unapplied_parameters():
         # as ROS 2 would, the run goes on without them; a misspelt name must not pass unseen
         sys.stderr.write(f"vibrogyro run: warning: {args.params_file}: {line} (ignored)\n")
+    if opts.live_port is not None:
+        sys.stderr.write(
+            f"vibrogyro run: live view on {live_url(opts.live_port)} "
+            "(Foxglove: Open connection, Foxglove WebSocket)\n"
+        )
     try:
         summary = run(opts)
     except RunError as exc:
@@ -86,3 +117,10 @@ def handle(args: argparse.Namespace) -> int:
         # refused or foreign input fails the run (its reasons and counts, on stderr too)
         sys.stderr.write(f"vibrogyro run: failed: {fault}\n")
     return 1 if summary["dropped_batches"] or bad_exit or summary.get("input_faults") else 0
+
+
+def _live(args: argparse.Namespace) -> int | None:
+    """The live view's port: ``--live-port`` implies ``--live``."""
+    if args.live_port is not None:
+        return int(args.live_port)
+    return int(parameter("live_bridge", "port").default) if args.live else None

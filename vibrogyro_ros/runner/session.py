@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import socket
 import tempfile
 import time
 from collections.abc import Callable
@@ -37,10 +38,13 @@ from rclpy.executors import SingleThreadedExecutor
 from vibrogyro_ros import __version__
 from vibrogyro_ros.contract import (
     ANGULAR_RATE_PROFILE,
+    LIVE_BRIDGE,
+    LIVE_HOST,
     MODE_NODES,
     RECORD_TOPICS,
     RECORDER_NODE,
     NodeSpec,
+    live_url,
 )
 from vibrogyro_ros.core.config import sim_config_from_parameters
 from vibrogyro_ros.core.parameters import defaults
@@ -178,9 +182,16 @@ class Runner:
             plain = {k: list(v) if isinstance(v, tuple) else v for k, v in vals.items()}
             f.write_text(yaml.safe_dump({spec.name: {"ros__parameters": plain}}))
             argv += ["--params-file", str(f)]
-        p = NodeProcess(spec, argv, self.env, self.log_dir / f"{spec.name}.log")
+        p = NodeProcess(
+            spec, argv, self.env, self.log_dir / f"{spec.name}.log", prefix=self.prefix(spec)
+        )
         self.procs.append(p)
         return p
+
+    def prefix(self, spec: NodeSpec) -> tuple[str, ...]:
+        """Command that runs a node's process elsewhere; none: here (a subclass's hook)."""
+        del spec
+        return ()
 
     def run_config(self) -> dict[str, Any]:
         """The run's full configuration, in parameter-file form, for the recording's metadata.
@@ -227,12 +238,20 @@ class Runner:
         summary["exit_codes"] = codes
         summary["wall_time_total"] = time.monotonic() - t_wall0
         summary["logs"] = str(self.log_dir)
+        if self.opt.live_port is not None:
+            summary["live"] = live_url(self.opt.live_port)
         return summary
 
     def _run(self, sim_cfg: Any) -> dict[str, Any]:
         opt = self.opt
         timeout = opt.timeout
         batch_readers = 1
+        # live_bridge reads every output but the batches: each wait for readers counts it, or
+        # a node could start on the bridge's match while the recorder's is still to come
+        live = 0
+        if opt.live_port is not None:
+            self._start_live()
+            live = 1
         if opt.out:
             self._start(
                 RECORDER_NODE,
@@ -250,10 +269,10 @@ class Runner:
                 timeout,
             )
             batch_readers = 2
-        for spec in (s for s in opt.nodes() if s != RECORDER_NODE):
+        for spec in (s for s in opt.nodes() if s not in (RECORDER_NODE, LIVE_BRIDGE)):
             if spec.executable == "estimator_node":
                 # imu's readers: this monitor and the recorder; none may miss the first ones
-                self._start(spec, {"wait_for_imu_subscribers": batch_readers})
+                self._start(spec, {"wait_for_imu_subscribers": batch_readers + live})
                 self._spin_until(
                     lambda: (
                         self._count("sub", "mass_state_batch") >= batch_readers
@@ -268,9 +287,9 @@ class Runner:
                     spec,
                     {
                         "wait_for_subscribers": batch_readers,
-                        "wait_for_monitors": batch_readers,
+                        "wait_for_monitors": batch_readers + live,
                         # mass_state's reader: the recorder (this monitor does not read it)
-                        "wait_for_state_subscribers": 1 if opt.out else 0,
+                        "wait_for_state_subscribers": (1 if opt.out else 0) + live,
                         # flow control: at most LEAD_BATCHES batches in flight to the estimator
                         "max_lead": LEAD_BATCHES * sim_cfg.batch_samples * sim_cfg.dt,
                     },
@@ -286,7 +305,7 @@ class Runner:
             else:
                 # the profile's readers: sim_node, and recorder_node with --out (it must not
                 # start on the recorder alone: the sim would miss the first knots)
-                self._start(spec, {"wait_for_subscribers": batch_readers})
+                self._start(spec, {"wait_for_subscribers": batch_readers + live})
                 # On the graph before the run can end: a run that finishes within the
                 # profile node's start-up would otherwise stop it half-initialised.
                 self._spin_until(
@@ -339,6 +358,17 @@ class Runner:
                 f"knot_spacing = {lead:.6g} s: sim_node would refuse its knots"
             )
 
+    def _start_live(self) -> None:
+        """Start live_bridge and wait until its server accepts connections.
+
+        Its subscriptions exist by then, so a viewer can watch the run from its first sample.
+        """
+        port = int(self.opt.node_overrides(LIVE_BRIDGE.name)["port"])
+        self._start(LIVE_BRIDGE, {})
+        self._spin_until(
+            lambda: _accepts(port), f"live_bridge on {live_url(port)}", self.opt.timeout
+        )
+
     def _imu_matched(self) -> bool:
         """The imu readers' side of discovery: this monitor's, and the recorder's.
 
@@ -376,6 +406,13 @@ class Runner:
             recording=rec,
             expected_publishers=self._profile_ids,
         )
+
+
+def _accepts(port: int) -> bool:
+    """Tell whether a TCP server listens on the live view's address, ``port``."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.settimeout(0.2)
+        return s.connect_ex((LIVE_HOST, port)) == 0
 
 
 def run(options: RunOptions) -> dict[str, Any]:
