@@ -128,15 +128,15 @@ def test_a_rogue_knot_far_ahead_is_refused_counted_and_fails_the_run(rogue: Any)
         timeout=120.0,
         overrides={"sim_node": {"max_real_time_factor": 2.0}},
     )
-    runner = Runner(opts)
+    runner = Runner(opts, keep_messages=True)
     s = runner.run()
     assert r.done
     # the simulation followed the real profile (its knots every 0.02 s, interpolated)
     profile = build_profile(
         {p.name: p.default for p in PROFILE_PARAMS} | opts.node_parameters("profile_node")
     ).profile
-    t = np.array([ns * 1e-9 for ns, _, _ in runner.mon.truth])
-    w = np.array([w for _, w, _ in runner.mon.truth])
+    t = np.array([ns * 1e-9 for ns, _, _ in runner.mon.truth_rows])
+    w = np.array([w for _, w, _ in runner.mon.truth_rows])
     assert t.max() > 3.9
     assert np.max(np.abs(w - profile.omega_z(t))) < 2e-3
     assert s["rate_error_rms"] < 1e-9
@@ -180,7 +180,14 @@ def test_rogue_first_knots_fail_the_run_with_the_reason(
 
     r = rogue(act)
     args = argparse.Namespace(
-        mode="rate", duration=4.0, params_file=None, out=None, json=True, timeout=120.0
+        mode="rate",
+        duration=4.0,
+        params_file=None,
+        out=None,
+        json=True,
+        timeout=120.0,
+        live=False,
+        live_port=None,
     )
     t0 = time.monotonic()
     code = run_cli.handle(args)
