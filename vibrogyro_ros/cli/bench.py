@@ -16,7 +16,11 @@ from typing import Any
 from vibrogyro_ros.cli.common import CliError, print_json
 
 #: Other benchmarks: sub-command -> module providing ``run(args) -> dict``.
-EXTERNAL = {"core": "vibrogyro_ros.bench.core", "mcap": "vibrogyro_ros.bench.mcap"}
+EXTERNAL = {
+    "core": "vibrogyro_ros.bench.core",
+    "mcap": "vibrogyro_ros.bench.mcap",
+    "consistency": "vibrogyro_ros.bench.consistency",
+}
 
 
 def register(subparsers: Any) -> None:

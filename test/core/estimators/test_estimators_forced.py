@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from vibrogyro_ros.core.estimators import (
+    NOT_PROVIDED,
     Estimates,
     Flag,
     ForcedEstimatorConfig,
@@ -349,9 +350,13 @@ def test_settling_from_rest_dop853(detune: float, rate: float) -> None:
     assert settled.sum() >= 5 and (~settled).sum() > 0
     # The settling time is defined for 1e-5 (measured ≤ 1.9e-6 on DOP853 data).
     assert np.abs(e.rate[settled] / rate - 1.0).max() <= 1e-5
-    # Early on the transient is large, and the estimator's variance says so.
+    # Early on the transient is large, and the estimator says so: no rate or angle provided
+    # (REP 145's −1) until it has settled; from then on the variance covers the error.
     assert abs(e.rate[0] / rate - 1.0) > 0.1
-    assert e.rate_var[0] > 1e6 * e.rate_var[settled].max()
+    assert np.all(e.rate_var[~settled] == NOT_PROVIDED)
+    assert np.all(e.angle_var[~settled] == NOT_PROVIDED)
+    err = e.rate[settled] - rate
+    assert np.all(err * err <= 25.0 * e.rate_var[settled])
 
 
 def test_propagator_drive() -> None:

@@ -611,8 +611,8 @@ def test_noise_variances_and_start_window(ic: str) -> None:
     """Variances match the actual scatter; averaging h0, θ0 removes the start bias.
 
     Ten seeds. With the start averaged over 320 samples, the reported rate variance matches
-    the scatter (measured 0.88-1.11 per seed, mean 1.00) and the angle variance is
-    conservative (0.52-0.70). From a single start sample, h0's error biases every later rate
+    the scatter (measured 0.88-1.11 per seed, mean 1.00), and so does the angle variance
+    (0.88-1.09). From a single start sample, h0's error biases every later rate
     by δh0/r² (and the angle likewise): a bias the reported variances do not hold, measured
     18-19× the averaged start's (√320 ≈ 18).
     """
@@ -636,8 +636,8 @@ def test_noise_variances_and_start_window(ic: str) -> None:
         bias.append(row)
     assert all(0.75 < r < 1.3 for r in rate_ratio), rate_ratio
     assert abs(float(np.mean(rate_ratio)) - 1.0) < 0.07, rate_ratio
-    # (the angle's sub-grid scatter: conservative where the pattern's noise depends on the
-    # oscillation phase, never optimistic)
-    assert all(0.3 < r < 1.0 for r in angle_ratio), angle_ratio
+    # (the angle's noise read about the integral's polynomial, averaged over the intervals)
+    assert all(0.75 < r < 1.3 for r in angle_ratio), angle_ratio
+    assert abs(float(np.mean(angle_ratio)) - 1.0) < 0.1, angle_ratio
     rms = np.sqrt(np.mean(np.square(bias), axis=0))  # rate one, angle one, rate avg, angle avg
     assert rms[2] < rms[0] / 5.0 and rms[3] < rms[1] / 5.0, rms

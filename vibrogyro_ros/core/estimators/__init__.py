@@ -33,9 +33,10 @@ from vibrogyro_ros.core.estimators.forced import (
     forced_settling_time,
 )
 from vibrogyro_ros.core.estimators.free import FreeEstimatorConfig, FreeOscillationEstimator
-from vibrogyro_ros.core.estimators.results import Estimates, Flag
+from vibrogyro_ros.core.estimators.results import NOT_PROVIDED, Estimates, Flag
 
 __all__ = [
+    "NOT_PROVIDED",
     "Estimates",
     "Flag",
     "ForcedEstimatorConfig",

@@ -58,7 +58,7 @@ from vibrogyro_ros.core.estimators.common import (
     damping_min,
     transpose_into,
 )
-from vibrogyro_ros.core.estimators.results import Estimates, Flag
+from vibrogyro_ros.core.estimators.results import NOT_PROVIDED, Estimates, Flag
 from vibrogyro_ros.core.params import ResonatorParams, check_finite, check_int
 
 __all__ = ["ForcedEstimatorConfig", "ForcedOscillationEstimator", "forced_settling_time"]
@@ -84,9 +84,15 @@ class ForcedEstimatorConfig:
     phi0
         Base angle at the first sample (rad), start of the integrated angle.
     settle_time
-        Outputs earlier than this after the first sample are flagged UNSETTLED; default
-        ``2u/ε_min`` with ``(1 + u) e^{−u} = 1e-5`` (u ≈ 14.2: the transient down to 1e-5;
-        ``ε_min`` = ε for isotropic damping, :attr:`eps_min`).
+        Outputs earlier than this after the first sample are flagged UNSETTLED and their rate
+        and angle are :data:`NOT_PROVIDED`; default ``2u/ε_min`` with ``(1 + u) e^{−u} =
+        1e-5 / start_mismatch`` (u ≈ 14.2 from rest: the transient down to 1e-5; ``ε_min`` =
+        ε for isotropic damping, :attr:`eps_min`).
+    start_mismatch
+        Size of the start's departure from the steady state, relative to it (1 from rest,
+        0 on the exact steady state). Sets the default settling time and the transient's
+        share of ``rate_var``. Default: what ``settle_time`` implies (0 for 0, the size that
+        settles to 1e-5 at that time otherwise), else 1 (from rest): :attr:`mismatch`.
     """
 
     params: ResonatorParams
@@ -95,6 +101,7 @@ class ForcedEstimatorConfig:
     drive_omega: float | None = None
     phi0: float = 0.0
     settle_time: float | None = None
+    start_mismatch: float | None = None
 
     def __post_init__(self) -> None:
         p = check_params(self.params)
@@ -117,6 +124,10 @@ class ForcedEstimatorConfig:
                 f"(need >= {math.ceil(2.0 * math.pi / (w * self.dt) - 1e-9)})"
             )
         check_finite("phi0", self.phi0)
+        if self.start_mismatch is not None:
+            mis = check_finite("start_mismatch", self.start_mismatch)
+            if not mis >= 0.0:
+                raise ValueError(f"start_mismatch: must be >= 0, got {mis!r}")
         if self.settle_time is not None and not (
             math.isfinite(self.settle_time) and self.settle_time >= 0.0
         ):
@@ -152,7 +163,19 @@ class ForcedEstimatorConfig:
         """Time after which outputs are considered settled (s)."""
         if self.settle_time is not None:
             return float(self.settle_time)
-        return forced_settling_time(self.params)
+        return forced_settling_time(self.params, mismatch=self.mismatch)
+
+    @property
+    def mismatch(self) -> float:
+        """The start's relative departure from the steady state (:attr:`start_mismatch`)."""
+        if self.start_mismatch is not None:
+            return float(self.start_mismatch)
+        if self.settle_time is None:
+            return 1.0
+        if self.settle_time == 0.0:
+            return 0.0
+        env = float(transient_envelope(np.array([0.5 * self.eps_min * self.settle_time]))[0])
+        return SETTLED / env if env > 0.0 else math.inf
 
     @property
     def bandwidth_hz(self) -> float:
@@ -169,25 +192,53 @@ class ForcedEstimatorConfig:
         return float((d * d + (eps * self.omega) ** 2) ** 0.25)
 
 
+#: Relative numerical error of a settled forced rate (the propagator and the inversion of
+#: (4) on an exact steady state: ≤ 1e-9 of the rate and of ε/2): the floor of ``rate_var``.
+FORCED_FLOOR = 1e-9
 #: Relative misfit of (4) up to which the lower root counts as exact (rounding).
 BRANCH_TIE = 1e-9
 
 
-def forced_settling_time(params: ResonatorParams) -> float:
+#: Relative size to which the forced mode's transient must fall to count as settled.
+SETTLED = 1e-5
+
+
+def transient_envelope(u: FloatArray) -> FloatArray:
+    """``(1 + u) e^{−u}``, ``u = ε_min t/2``: the sense transient relative to its start."""
+    uu = np.maximum(u, 0.0)
+    return np.asarray((1.0 + uu) * np.exp(-uu))
+
+
+#: A rate difference counts as a change (not noise) beyond this many standard deviations.
+SIGNIFICANT = 3.0
+
+
+def _beyond_noise(d2: FloatArray, noise: FloatArray) -> FloatArray:
+    """``d² − noise`` where ``d²`` exceeds SIGNIFICANT² times the noise, else 0."""
+    out = np.where(d2 > SIGNIFICANT * SIGNIFICANT * noise, d2 - noise, 0.0)
+    return np.asarray(out)
+
+
+def forced_settling_time(params: ResonatorParams, *, mismatch: float = 1.0) -> float:
     """Time (s) after a start or a rate step for the forced mode's transient to fall to 1e-5.
 
     At resonance the sense transient of the degenerate pair is ``(1 + u) e^{−u}``,
-    ``u = εt/2``: ``(1 + u) e^{−u} = 1e-5`` gives u ≈ 14.2, 28.5/ε (the default of
+    ``u = εt/2``, times the start's ``mismatch`` with the steady state (1 from rest):
+    ``mismatch (1 + u) e^{−u} = 1e-5`` gives u ≈ 14.2, 28.5/ε from rest (the default of
     :attr:`ForcedEstimatorConfig.settling_time`, and what ``vibrogyro run`` and
-    ``analyze`` leave out). An anisotropic damping decays no slower than its smaller
-    eigenvalue ε_min says, which takes ε's place. ``inf`` for ε_min ≤ 0.
+    ``analyze`` leave out), 0 for a start on the steady state (mismatch ≤ 1e-5). An
+    anisotropic damping decays no slower than its smaller eigenvalue ε_min says, which
+    takes ε's place. ``inf`` for ε_min ≤ 0.
     """
     eps = damping_min(params)
     if not eps > 0.0:
         return math.inf
-    u = math.log(1e5)
-    for _ in range(50):  # fixed-point iteration of u = ln(1e5 (1 + u))
-        u = math.log(1e5 * (1.0 + u))
+    target = mismatch / SETTLED
+    if not target > 1.0:
+        return 0.0
+    u = math.log(target)
+    for _ in range(60):  # fixed-point iteration of u = ln(target (1 + u))
+        u = math.log(target * (1.0 + u))
     return 2.0 * u / eps
 
 
@@ -220,8 +271,108 @@ class ForcedOscillationEstimator:
         self._t_first: float | None = None
         self._buf = np.empty((3, 0))  # rows t, x, y of the incomplete interval
         self._angle = self.config.phi0
-        self._angle_var = 0.0
-        self._last: tuple[float, float] | None = None  # (t, rate) of the last output
+        self._var_rand = 0.0  # the angle's variance from independent (noise) rate errors
+        self._sd_sys = 0.0  # its standard deviation from systematic ones (they add up)
+        self._last: tuple[float, float] | None = None  # (t, rate) of the last integrated output
+        self._back_rate = np.zeros(0)  # the last outputs' rates and noise variances (for _lag)
+        self._n_out = 0  # outputs so far
+        self._rate_start = 0.0  # the rate (and its noise variance) where the angle started
+        self._var_start = 0.0
+        self._back_var = np.zeros(0)
+
+    def _lag(self, tc: FloatArray, rate: FloatArray, noise_var: FloatArray) -> FloatArray:
+        """The bandwidth's share of the rate error: ``τ Ω̇z − τ² Ω̈z``, ``τ = 2/ε_min``.
+
+        The estimate follows Ωz as a first-order lag of time constant τ (module docstring),
+        so a changing rate is read late by about τ Ω̇z (and τ² Ω̈z more). The derivatives are
+        the differences of the outputs over the last 2τ and 4τ (at least one output apart);
+        a difference counts only where it stands out of the outputs' noise (:func:`_beyond_noise`),
+        so that a constant rate adds (almost) nothing.
+        """
+        tau = 2.0 / self.config.eps_min
+        step = self.config.decimation * self.config.dt
+        w = 2 * max(1, math.ceil(tau / step))  # (over 2τ: the noise in them 4-16× smaller)
+        r_all = np.concatenate([self._back_rate, rate])
+        v_all = np.concatenate([self._back_var, noise_var])
+        n_back = self._back_rate.size
+        lag2 = np.zeros(tc.size)
+        idx = np.arange(n_back, r_all.size)
+        g = tau / (w * step)
+        # (the stream's first outputs: the slope over the outputs there are)
+        has = idx + self._n_out - n_back >= 1
+        if np.any(has):
+            i1 = idx[has]
+            i0 = np.maximum(i1 - w, max(n_back - self._n_out, 0))
+            g1 = tau / ((i1 - i0) * step)
+            d1 = g1 * (r_all[i1] - r_all[i0])
+            lag2[has] = _beyond_noise(d1 * d1, g1 * g1 * (v_all[i1] + v_all[i0]))
+        has2 = idx - 2 * w >= 0
+        if np.any(has2):
+            i2 = idx[has2]
+            d2 = g * g * (r_all[i2] - 2.0 * r_all[i2 - w] + r_all[i2 - 2 * w])
+            n2 = g**4 * (v_all[i2] + 4.0 * v_all[i2 - w] + v_all[i2 - 2 * w])
+            lag2[has2] += _beyond_noise(d2 * d2, n2)
+        self._n_out += tc.size
+        keep = min(2 * w, r_all.size)
+        self._back_rate = r_all[r_all.size - keep :].copy()
+        self._back_var = v_all[v_all.size - keep :].copy()
+        return np.asarray(np.sqrt(np.where(np.isfinite(lag2), lag2, 0.0)))
+
+    def _integrate(
+        self,
+        tc: FloatArray,
+        rate: FloatArray,
+        noise_var: FloatArray,
+        sys_sd: FloatArray,
+        settled: NDArray[np.bool_],
+        t_first: float,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Angle and its variance: the trapezoidal integral of the settled rate outputs.
+
+        The angle starts at the first settled output, as ``phi0`` plus that rate times the
+        time since the first sample (the base is taken to turn steadily while the resonator
+        settles: the rates read during the transient are not integrated). Before it the angle
+        is that same extrapolation, with its variance :data:`NOT_PROVIDED`. The variance
+        adds the noise of each rate as a random walk and the systematic part linearly.
+        """
+        cfg = self.config
+        k = tc.size
+        angle = np.empty(k)
+        angle_var = np.full(k, NOT_PROVIDED)
+        j = 0
+        if self._last is None:
+            idx = np.flatnonzero(settled & np.isfinite(rate))
+            j = int(idx[0]) if idx.size else k
+            angle[:j] = cfg.phi0 + rate[:j] * (tc[:j] - t_first)
+            if j < k:
+                lead = float(tc[j] - t_first)
+                self._angle = cfg.phi0 + float(rate[j]) * lead
+                self._var_rand = float(noise_var[j]) * lead * lead
+                self._sd_sys = float(sys_sd[j]) * lead
+                self._last = (float(tc[j]), float(rate[j]))
+                self._rate_start, self._var_start = float(rate[j]), float(noise_var[j])
+                angle[j] = self._angle
+                angle_var[j] = self._var_rand + self._sd_sys**2
+                j += 1
+        if self._last is None or j >= k:
+            return angle, angle_var
+        t_seg, r_seg = tc[j:], rate[j:]
+        t_prev = np.concatenate([[self._last[0]], t_seg[:-1]])
+        r_prev = np.concatenate([[self._last[1]], r_seg[:-1]])
+        step = t_seg - t_prev
+        angle[j:] = self._angle + np.cumsum(0.5 * step * (r_prev + r_seg))
+        var_rand = self._var_rand + np.cumsum(step * step * noise_var[j:])
+        sd_sys = self._sd_sys + np.cumsum(step * sys_sd[j:])
+        # the lag's integral is −τ (Ω̂(t) − Ω̂(start)) (first-order lag): bounded, not summed
+        tau = 2.0 / cfg.eps_min
+        d = tau * (r_seg - self._rate_start)
+        lag2 = np.maximum(d * d - tau * tau * (noise_var[j:] + self._var_start), 0.0)
+        angle_var[j:] = var_rand + sd_sys * sd_sys + np.where(np.isfinite(lag2), lag2, 0.0)
+        self._angle = float(angle[-1])
+        self._var_rand = float(var_rand[-1])
+        self._sd_sys = float(sd_sys[-1])
+        self._last = (float(tc[-1]), float(rate[-1]))
+        return angle, angle_var
 
     def invert(self, ratio: NDArray[np.complex128]) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Exact inversion of eq. (4) for complex ratios ``X/Y``.
@@ -363,29 +514,30 @@ class ForcedOscillationEstimator:
         rho2 = (ratio * ratio.conjugate()).real
         rx2 = (big_x * big_x.conjugate()).real
         rel = var_y / np.where(dead, 1.0, ry) + var_x / np.where(rx2 > 0.0, rx2, np.inf)
-        rate_var = slope * slope * rho2 * rel + (rate - w_phase) ** 2
-        rate = np.where(dead, np.nan, rate)
-        rate_var = np.where(dead, np.nan, rate_var)
-
-        # Angle: trapezoidal integral of the outputs, carried between blocks; its variance
-        # accumulates the per-output rate variances as a random walk.
+        noise_var = slope * slope * rho2 * rel
+        # What noise does not explain: the start's transient, mismatch·(1 + u) e^{−u} of the
+        # steady amplitudes (a rate error of that relative size, on the rate itself and on
+        # the ratio's ε/2 per unit ρ), the disagreement of the amplitude and phase inversions
+        # (large while a transient lasts), and a floor from the numerical error.
         t_first = float(self._t_first) if self._t_first is not None else float(tc[0])
-        last = self._last if self._last is not None else (t_first, float(rate[0]))
-        t_prev = np.concatenate([[last[0]], tc[:-1]])
-        r_prev = np.concatenate([[last[1]], rate[:-1]])
-        steps = 0.5 * (tc - t_prev) * (r_prev + rate)
-        angle = np.cumsum(np.concatenate([[self._angle], steps]))[1:]
-        angle_var = np.cumsum(np.concatenate([[self._angle_var], (tc - t_prev) ** 2 * rate_var]))[
-            1:
-        ]
-        self._angle = float(angle[-1])
-        self._angle_var = float(angle_var[-1])
-        self._last = (float(tc[-1]), float(rate[-1]))
+        size = np.abs(rate) + 0.5 * eps
+        u = 0.5 * cfg.eps_min * (tc - t_first)
+        sys_sd = np.sqrt(
+            (cfg.mismatch * transient_envelope(u) * size) ** 2
+            + (rate - w_phase) ** 2
+            + (FORCED_FLOOR * size) ** 2
+        )
+        lag_sd = self._lag(tc, rate, noise_var)
+        rate_var = noise_var + sys_sd * sys_sd + lag_sd * lag_sd
+        settled = tc - t_first >= cfg.settling_time
+        rate = np.where(dead, np.nan, rate)
+        rate_var = np.where(dead, np.nan, np.where(settled, rate_var, NOT_PROVIDED))
+        angle, angle_var = self._integrate(tc, rate, noise_var, sys_sd, settled, t_first)
 
         flags = np.zeros(k, dtype=np.uint8)
         flags[dead] |= np.uint8(Flag.ILL_CONDITIONED)
         flags[out > 0.0] |= np.uint8(Flag.OUT_OF_RANGE)
-        flags[tc - t_first < cfg.settling_time] |= np.uint8(Flag.UNSETTLED)
+        flags[~settled] |= np.uint8(Flag.UNSETTLED)
         return Estimates(
             t=tc,
             rate=rate,

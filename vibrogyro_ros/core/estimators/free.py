@@ -79,6 +79,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.signal import lfilter
 
 from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.estimators.common import (
@@ -101,7 +102,7 @@ from vibrogyro_ros.core.estimators.quadrature import (
     START_RISING,
     stencil,
 )
-from vibrogyro_ros.core.estimators.results import Estimates, Flag
+from vibrogyro_ros.core.estimators.results import NOT_PROVIDED, Estimates, Flag
 from vibrogyro_ros.core.params import ResonatorParams, check_finite, check_int
 
 __all__ = ["FreeEstimatorConfig", "FreeOscillationEstimator"]
@@ -109,6 +110,14 @@ __all__ = ["FreeEstimatorConfig", "FreeOscillationEstimator"]
 #: Samples needed beyond the last one used: the kink correction needs the first-pass h up to
 #: 3 samples ahead, which needs the centred rule 4 samples further.
 LOOK_AHEAD = 7
+#: Relative rounding of the sums and products behind h, H and the angle (a few ulp): the
+#: floor of every stated variance, so a noise-free output never claims zero error.
+ROUNDING = 4.0 * 2.0**-52
+#: Outputs over which the single-sample angle's noise variance is averaged (its per-interval
+#: estimate has only a few degrees of freedom).
+NOISE_MEMORY = 16.0
+#: An interval's angle scatter this many times the running mean is a misfit, not noise.
+OUTLIER = 30.0
 #: Rows of the estimator's sample buffer.
 BUFFER_ROWS = ("t", "x", "y", "vx", "vy", "fx", "fy")
 
@@ -161,6 +170,11 @@ class FreeEstimatorConfig:
         pick-off noise its scatter is the Cramér–Rao bound's (eq. (22) alone: 3.3×), and the
         start offset δh0/r² shrinks with the weight. Isotropic suspension and damping only:
         otherwise the pattern drifts (digest §7) and its turning is not −Ωz.
+    max_rate_sigma
+        Rate standard deviation (rad/s) beyond which eq. (22) is no longer usable: the
+        amplitude has decayed (the rate error is δh/r², r² ∝ e^{−εt}). Such outputs are
+        flagged :attr:`Flag.DECAYED` and their rate and angle variances are
+        :data:`NOT_PROVIDED`. Default ``1e-3·ω_min`` (:attr:`rate_sigma_limit`).
     """
 
     params: ResonatorParams
@@ -174,6 +188,7 @@ class FreeEstimatorConfig:
     kink_correction: bool = True
     angle_average: bool = False
     rate_fusion: bool = False
+    max_rate_sigma: float | None = None
 
     def __post_init__(self) -> None:
         p = check_params(self.params)
@@ -202,6 +217,10 @@ class FreeEstimatorConfig:
             raise ValueError(f"angle_average: must be a bool, got {self.angle_average!r}")
         if not isinstance(self.rate_fusion, bool):
             raise ValueError(f"rate_fusion: must be a bool, got {self.rate_fusion!r}")
+        if self.max_rate_sigma is not None:
+            lim = check_finite("max_rate_sigma", self.max_rate_sigma)
+            if not lim > 0.0:
+                raise ValueError(f"max_rate_sigma: must be > 0, got {lim!r}")
         if self.rate_fusion and not self.angle_average:
             raise ValueError("rate_fusion: needs angle_average (the angle fit it reads)")
         if self.rate_fusion and not (p.is_isotropic_stiffness and p.is_isotropic_damping):
@@ -209,6 +228,13 @@ class FreeEstimatorConfig:
                 "rate_fusion: needs an isotropic resonator (an anisotropic one makes the "
                 "pattern drift, so its turning is not −Ωz)"
             )
+
+    @property
+    def rate_sigma_limit(self) -> float:
+        """:attr:`max_rate_sigma`, or its default ``1e-3·ω_min`` (rad/s)."""
+        if self.max_rate_sigma is not None:
+            return float(self.max_rate_sigma)
+        return 1e-3 * self.params.omega_min
 
     @property
     def lock_in_rate(self) -> float:
@@ -244,11 +270,18 @@ class FreeOscillationEstimator:
         # at most a quarter period apart (safe unwrapping for |Ωz| < ωn/2), >= 4 per interval;
         # on every sample with angle_average, whose fit uses them all.
         quarter = int(0.25 * 2.0 * math.pi / p.omega_max / config.dt)
-        stride = 1 if config.angle_average else max(1, min(m // 4, quarter))
+        # (and >= poly_degree + 6, so that the noise of (8) can be read from them: below)
+        per = config.poly_degree + 6
+        stride = 1 if config.angle_average else max(1, min(m // 4, m // per, quarter))
         self._pos = slice(self._ref % stride, m, stride)  # a view, not a copy
         self._iref = self._ref // stride
         self._tau_p = self._tau[self._pos]
         self._n_pos = self._tau_p.size
+        # Residual maker of a polynomial of degree poly_degree + 1 in τ on the sub-grid (the
+        # integral of the rate's): what is left of the angles is their noise alone.
+        basis = np.stack([self._tau_p**j for j in range(config.poly_degree + 2)], axis=1)
+        self._noise_dof = max(self._n_pos - basis.shape[1], 0)
+        self._resid = np.eye(self._n_pos) - basis @ np.linalg.pinv(basis)
         self._half_dt = half * config.dt
         eps = 0.5 * (p.c_xx + p.c_yy)
         self._half_eps = 0.5 * eps
@@ -271,7 +304,12 @@ class FreeOscillationEstimator:
         self._h_s = 0.0  # h at global sample s
         self._h0_s = 0.0  # first-pass (uncorrected) h at global sample s
         self._h0_back = np.empty(0)  # first-pass h at the look-back samples before s
-        self._var_h = 0.0  # variance of h accumulated from noise through the damping torque
+        self._var_h = 0.0  # variance of h: the start's h0, then noise through the damping torque
+        self._var_theta0 = 0.0  # variance of the reference angle (of φ) from the start samples
+        self._var_jump = 0.0  # variance of the pattern's non-adiabatic shifts so far
+        self._rates_back = np.zeros(0)  # the last two finite rate outputs
+        self._noise_ema: float | None = None  # running mean of the angle noise (× amplitude²)
+        self._scale0 = 1.0  # amplitude² at the start
         self._theta_ref = 0.0  # 2θ at the first sample (wrapped)
         self._theta_last = 0.0  # wrapped 2θ at the last sub-grid sample before s
         self._turns = 0.0  # 2π turns of 2θ there (an integer, exact in a float)
@@ -342,6 +380,24 @@ class FreeOscillationEstimator:
         ellip = mod / np.where(norm > 0.0, norm, 1.0)
         return np.asarray(theta2), np.asarray(ellip)
 
+    def _smoothed(self, v: FloatArray) -> FloatArray:
+        """Running mean of ``v`` over the last ~``NOISE_MEMORY`` outputs (carried on).
+
+        An interval whose value exceeds ``OUTLIER`` times the mean so far is no noise (a rate
+        step inside it): it keeps its own value and stays out of the mean.
+        """
+        a = 1.0 / NOISE_MEMORY
+        if self._noise_ema is None:
+            self._noise_ema = float(v[0])
+        zi = [(1.0 - a) * self._noise_ema]
+        first = lfilter([a], [1.0, a - 1.0], v, zi=zi)[0]
+        before = np.concatenate([[self._noise_ema], first[:-1]])
+        wild = v > OUTLIER * before
+        kept = np.where(wild, before, v)
+        mean = lfilter([a], [1.0, a - 1.0], kept, zi=zi)[0]
+        self._noise_ema = float(mean[-1])
+        return np.asarray(np.where(wild, v, mean))
+
     def update(self, t: ArrayLike, state: ArrayLike, force: ArrayLike | None = None) -> Estimates:
         """Feed the next block; return the outputs of every interval completed by it.
 
@@ -405,7 +461,7 @@ class FreeOscillationEstimator:
         s0: int,
         lb: int,
         n_use: int,
-    ) -> FloatArray:
+    ) -> tuple[FloatArray, FloatArray]:
         """Correct the damping-torque steps where Ωz(t) has kinks (rate steps, ramps).
 
         With v = u − Ωz J r (u the inertial velocity), the damping torque is smooth part
@@ -417,6 +473,7 @@ class FreeOscillationEstimator:
         rule's ``Σ w_j Ωz B``. Ωz_i from the first-pass h: ``g/r²``, except where r² is
         below 1 % of its value 3 samples away (the mass passing the origin): there the
         least-squares value over the sample and its two neighbours (no division by r² → 0).
+        Returns the correction of each step and the first-pass h at samples s0 .. s0+n_use+3.
         """
         p = self.config.params
         h0c = np.cumsum(np.concatenate([[self._h0_s], plain]))  # s0 .. s0+n_use+3
@@ -462,7 +519,7 @@ class FreeOscillationEstimator:
         nxt = s0 + n_use
         self._h0_s = float(h0c[n_use])
         self._h0_back = h0[nxt - min(LOOK_BACK, nxt) - lb : nxt - lb].copy()
-        return corr
+        return corr, h0c
 
     def _start(self, rows: FloatArray, big_h: FloatArray, inc: FloatArray) -> None:
         """Set h0 and θ0 from the first ``start_window`` samples (Ωz = omega_z0 there)."""
@@ -500,8 +557,10 @@ class FreeOscillationEstimator:
         if s0 == 0:
             self._start(rows, big_h, plain)
         inc = plain[:n_use]
+        h_plain: FloatArray | None = None
         if self._kink:
-            inc = inc + self._kink_correction(rows, big_h, r2_all, plain, s0, lb, n_use)
+            corr, h_plain = self._kink_correction(rows, big_h, r2_all, plain, s0, lb, n_use)
+            inc = inc + corr
         h_all = np.cumsum(np.concatenate([[self._h_s], inc]))
 
         lo = s0 - lb
@@ -516,11 +575,13 @@ class FreeOscillationEstimator:
         w4 = r2 * r2
         wg = r2 * g
         mom = np.empty((k, 2 * d + 1))
-        rhs = np.empty((k, d + 1, 2))
+        rhs = np.empty((k, d + 1, 3))
         for j in range(2 * d + 1):
             mom[:, j] = np.einsum("km,m->k", w4, self._tau_pow[j])
         for j in range(d + 1):
             rhs[:, j, 0] = np.einsum("km,m->k", wg, self._tau_pow[j])
+            # (a constant offset δh in g = r² Ωz moves the fit by the solution for r²)
+            rhs[:, j, 2] = np.einsum("km,m->k", r2, self._tau_pow[j])
         gg = np.einsum("km,km->k", g, g)
         idx = np.arange(d + 1)
         normal = mom[:, idx[:, None] + idx[None, :]]  # Hankel (K, d+1, d+1)
@@ -531,10 +592,13 @@ class FreeOscillationEstimator:
             return np.ascontiguousarray(rows[row, sl].reshape(k, m)[:, pos].T)
 
         xp, yp, vxp, vyp = sub(1), sub(2), sub(3), sub(4)
-        scale = np.mean(xp * xp + yp * yp + (vxp * vxp + vyp * vyp) / self._wd2, axis=0)
+        # (a row reduction of (K, P): the same last bit however the stream is cut)
+        energy = xp * xp + yp * yp + (vxp * vxp + vyp * vyp) / self._wd2
+        scale = np.ascontiguousarray(energy.T).mean(axis=1)
         ill = ~(mom[:, 0] > 1e-8 * m * scale * scale)
         normal[ill] = np.eye(d + 1)
         rhs[ill, :, 0] = 0.0
+        rhs[ill, :, 2] = 0.0
         rhs[:, :, 1] = 0.0
         rhs[:, 0, 1] = 1.0
         sol = solve_spd(normal, rhs)
@@ -545,8 +609,28 @@ class FreeOscillationEstimator:
             sse -= coef[j] * rhs[:, j, 0]
         sse = np.maximum(sse, 0.0)
         rate = coef[0].copy()
-        sigma2 = sse / (m - d - 1)
+        # A noise-free fit's residual can cancel to exactly 0: its floor is the rounding of
+        # g = h − H (each a difference of products of the samples).
+        big_hk = np.abs(rows[1, sl] * rows[4, sl]) + np.abs(rows[2, sl] * rows[3, sl])
+        g_scale = big_hk.reshape(k, m).mean(axis=1) + np.abs(h_all[:-1]).reshape(k, m).mean(axis=1)
+        sigma2 = np.maximum(sse / (m - d - 1), (ROUNDING * g_scale) ** 2)
         rate_var = sigma2 * sol[:, 0, 1]
+        if s0 == 0:
+            # h0 is the mean of H over the start window: its noise offsets every later rate
+            # by δh0/r² (no averaging over outputs), so it enters var_h from the start.
+            self._var_h = float(sigma2[0]) / cfg.start_window
+        lever = sol[:, 0, 2]  # δΩz(ref) per unit δh
+        # The numerical error of the carried h: bounded by what the kink correction changed
+        # (the first-pass chain's error is of that size; the corrected one's is smaller), and
+        # the rounding of its sum. It moves the rate by δh/r², which grows as r² decays.
+        dh_num = (
+            ROUNDING
+            * np.sqrt(float(s0 // m + 1) + np.arange(k))
+            * np.abs(h_all[:-1].reshape(k, m)).max(axis=1)
+        )
+        if h_plain is not None:
+            dh_num = dh_num + np.abs(h_all[:-1] - h_plain[:n_use]).reshape(k, m).max(axis=1)
+        num_var = (dh_num * lever) ** 2
         if self._c_eff > 0.0:
             # Noise in H is integrated into h by the damping torque: a random walk of
             # variance (c dt)² Σ σ_H² (σ_H² ≈ the fit's residual variance), which moves the
@@ -554,8 +638,10 @@ class FreeOscillationEstimator:
             step_var = (self._c_eff * cfg.dt) ** 2 * m * sigma2
             var_h = np.cumsum(np.concatenate([[self._var_h], step_var]))[1:]
             self._var_h = float(var_h[-1])
-            lever = r2.sum(axis=1) / np.where(mom[:, 0] > 0.0, mom[:, 0], np.inf)
-            rate_var = rate_var + var_h * lever * lever
+        else:
+            var_h = np.full(k, self._var_h)
+        carried_var = var_h * lever * lever + num_var  # δh/r²: grows as the amplitude decays
+        rate_var = rate_var + carried_var
         rate[ill] = np.nan
         rate_var[ill] = np.nan
 
@@ -610,9 +696,60 @@ class FreeOscillationEstimator:
                 rate_var = np.where(valid, rate_var * turn_var / safe, 0.0)
                 rate_var[ill] = np.nan
         else:
-            # ares pairs each sample's error with the reference sample's: var ≈ 2σ².
+            # The noise of (8): the sub-grid angles' scatter about a polynomial of the
+            # integral's degree (not about the fitted rate's integral, whose own noise would
+            # count twice). Its few degrees of freedom are averaged over the intervals,
+            # relative to the amplitude's square (which sets the noise of (8) for a given
+            # pick-off noise).
             angle = phi[ir].copy()
-            angle_var = (ares * ares).sum(axis=1) / (2.0 * max(self._n_pos - 1, 1))
+            a0 = ares + i_p.T  # φ_i − φ_ref
+            # (row by row, not a BLAS product: the same last bit however the stream is cut)
+            res = np.einsum("kp,pq->kq", a0, self._resid)
+            dof = self._noise_dof
+            raw = (res * res).sum(axis=1) / dof if dof else (ares * ares).sum(axis=1)
+            level = self._smoothed(raw * scale)
+            angle_var = level / np.where(scale > 0.0, scale, 1.0)
+            if s0 == 0:
+                self._scale0 = float(scale[0]) if scale[0] > 0.0 else 1.0
+            # θ0's noise, at the start's amplitude, with the noise level known so far
+            theta0_var = level / (self._scale0 * cfg.start_window)
+            sigma2 = angle_var
+        if cfg.angle_average:
+            if s0 == 0:
+                # θ0 is the mean over the start window: its noise offsets every later angle.
+                self._var_theta0 = float(sigma2[0]) / cfg.start_window
+            theta0_var = np.full(k, self._var_theta0)
+        # The fitted Ωz enters (8) through the inertial velocities: its error moves the
+        # angle by ½ ∂(2θ)/∂Ωz · δΩz (large once the amplitude has decayed).
+        dw = 1e-6 * self.config.params.omega_n
+        xi, yi, vxi, vyi, wi = xp[ir], yp[ir], vxp[ir], vyp[ir], w_p[ir]
+        up, _ = self._pattern(xi, yi, vxi, vyi, wi + dw)
+        dn, _ = self._pattern(xi, yi, vxi, vyi, wi - dw)
+        gain = 0.5 * np.angle(np.exp(1j * (up - dn))) / (2.0 * dw)
+        # With damping a sudden rate change moves the pattern itself by ¼ εΔΩz/ωd² (known
+        # limit (i)): the jumps of the fitted rate's slope (second differences of the
+        # outputs; a smooth profile makes them small) accumulate as a random walk.
+        var_jump = np.zeros(k)
+        if self._half_eps != 0.0:
+            fin = np.where(ill, np.nan, rate)
+            ext = np.concatenate([self._rates_back, fin])
+            ok = np.isfinite(ext)
+            ext = ext[ok] if not np.all(ok) else ext
+            jump = np.zeros(k)
+            if ext.size >= 3:
+                d2 = np.abs(np.diff(ext, 2))
+                jump[-min(k, d2.size) :] = d2[-min(k, d2.size) :]
+            self._rates_back = ext[-2:].copy()
+            c = 0.5 * self._half_eps / self._wd2  # ¼ ε / ωd²
+            var_jump = np.cumsum(np.concatenate([[self._var_jump], (c * jump) ** 2]))[1:]
+            self._var_jump = float(var_jump[-1])
+        angle_var = (
+            angle_var
+            + var_jump
+            + theta0_var
+            + np.where(ill, 0.0, gain * gain * rate_var)
+            + (ROUNDING * (1.0 + np.abs(angle))) ** 2
+        )
 
         # Flags.
         _, ellip_or_none = self._pattern(
@@ -622,6 +759,12 @@ class FreeOscillationEstimator:
         flags = np.zeros(k, dtype=np.uint8)
         flags[ill] |= np.uint8(Flag.ILL_CONDITIONED)
         flags[~(ellip >= cfg.min_ellipticity)] |= np.uint8(Flag.NEAR_CIRCULAR)
+        # Amplitude decayed beyond what eq. (22) can use: say so, publish no precise number.
+        # (the carried h's share: a step inside an interval raises the fit's share alone)
+        decayed = ~ill & ~(carried_var <= cfg.rate_sigma_limit**2)
+        flags[decayed] |= np.uint8(Flag.DECAYED)
+        rate_var = np.where(decayed, NOT_PROVIDED, rate_var)
+        angle_var = np.where(decayed, NOT_PROVIDED, angle_var)
         if self._imperfect:
             flags |= np.uint8(Flag.IMPERFECT)
             lock = cfg.lock_in_rate

@@ -10,7 +10,12 @@ from numpy.typing import NDArray
 
 from vibrogyro_ros.core.arrays import FloatArray
 
-__all__ = ["Estimates", "Flag"]
+__all__ = ["NOT_PROVIDED", "Estimates", "Flag"]
+
+#: A variance of this value means "not provided" (REP 145: element 0 of the covariance set to
+#: −1): the estimator has no usable estimate of that quantity at that output (forced mode not
+#: settled, an amplitude decayed below what eq. (22) can use). The value itself is still given.
+NOT_PROVIDED = -1.0
 
 
 class Flag(enum.IntFlag):
@@ -28,6 +33,10 @@ class Flag(enum.IntFlag):
     UNSETTLED = 16
     #: Forced mode: amplitude ratio outside the invertible branch of eq. (4).
     OUT_OF_RANGE = 32
+    #: Free mode: the amplitude has decayed so far that eq. (22)'s rate σ exceeds
+    #: ``FreeEstimatorConfig.max_rate_sigma``: the rate (and the angle read with it) is
+    #: not provided; the resonator must be re-excited.
+    DECAYED = 64
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -43,7 +52,10 @@ class Estimates:
     angle
         Estimated case rotation angle φ (rad).
     rate_var, angle_var
-        Variances (rad²/s², rad²) from the estimator's own residuals (for Imu covariances).
+        Variances (rad²/s², rad²) of the errors (for Imu covariances): the noise seen in the
+        estimator's residuals, the start's and the carried momentum's uncertainty, and a floor
+        from the numerical error (never 0 for a provided value). :data:`NOT_PROVIDED` (−1)
+        where the estimator cannot estimate the quantity (see :class:`Flag`).
     flags
         :class:`Flag` bits, ``uint8``.
     """
