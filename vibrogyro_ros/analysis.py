@@ -338,8 +338,11 @@ def analyze_file(
             "unmatched": pairer.unmatched,
             "no_rate_estimate": totals.no_rate_estimate,
             "no_angle_estimate": totals.no_angle_estimate,
+            "before_settle": totals.before_settle,
             "nonfinite_truth": pairer.nonfinite_truth,
         },
+        "settle_source": "--settle" if opts.settle is not None else "recorded configuration",
+        "note": _settle_note(opts.settle, settle, totals, counts["imu"]),
         "rate_error": totals.rate.as_dict(),
         "angle_error": totals.angle.as_dict(),
         "allan": None if allan is None else _allan_summary(*allan),
@@ -350,6 +353,19 @@ def analyze_file(
     return Analysis(summary=summary, series=series)
 
 
+def _settle_note(
+    given: float | None, settle: float | None, totals: ErrorTotals, n_imu: int
+) -> str | None:
+    """Why no estimate was compared, when the run's own settling time left none."""
+    if given is not None or not n_imu or totals.rate.n or totals.no_rate_estimate:
+        return None
+    return (
+        f"the recording ends before its settling time ({settle or 0.0:.6g} s: the forced "
+        "start-up transient from its initial state): every estimate is transient; "
+        "--settle 0 compares them anyway"
+    )
+
+
 def _span_text(span: tuple[float, float] | None) -> str:
     return "no messages" if span is None else f"{span[0]:.6g} .. {span[1]:.6g} s"
 
@@ -358,7 +374,8 @@ def default_settle(config: dict[str, Any]) -> float:
     """The start-up time the error figures leave out, as ``vibrogyro run`` leaves it out.
 
     :attr:`~vibrogyro_ros.core.config.SimConfig.settling_time` of the recorded sim_node
-    configuration (the forced estimator's, ≈ 28.5/ε; 0 in the free modes), or 0 when the
+    configuration: the forced transient's from the run's initial state (≈ 28.5/ε from rest,
+    0 for a run started on its exact steady state; 0 in the free modes), or 0 when the
     recording holds no configuration this version reads.
     """
     try:

@@ -35,7 +35,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from vibrogyro_ros import batch_codec
 from vibrogyro_ros.contract import BATCH_FIELDS, BATCH_LABEL, BATCH_ROWS_LABEL
 from vibrogyro_ros.core.arrays import FloatArray
-from vibrogyro_ros.core.error_stats import Reading, quaternion_yaw, reading
+from vibrogyro_ros.core.error_stats import NOT_PROVIDED, Reading, quaternion_yaw, reading
 
 #: Joint names of ``mass_state``.
 JOINT_NAMES = ("x", "y")
@@ -183,23 +183,37 @@ def _variance(v: float) -> float:
     return float(v) if math.isfinite(v) and v >= 0.0 else UNMEASURED_VARIANCE
 
 
+#: REP 145's "this quantity is not provided": element 0 of its covariance −1, the rest 0.
+_NOT_PROVIDED_COV = (NOT_PROVIDED, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def _covariance(v: float) -> tuple[float, ...]:
+    """The z-axis covariance of an estimate's variance ``v`` (:data:`NOT_PROVIDED`: REP 145)."""
+    if v == NOT_PROVIDED:
+        return _NOT_PROVIDED_COV
+    u = UNMEASURED_VARIANCE
+    return (u, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, _variance(v))
+
+
 def imu_fields(
     *, t: float, rate: float, angle: float, rate_variance: float, angle_variance: float
 ) -> ImuFields | None:
     """REP 145 Imu numbers of one estimate, or None when the estimate is not finite.
 
     ``linear_acceleration_covariance[0] = -1`` (not provided); the unmeasured x and y axes get
-    :data:`UNMEASURED_VARIANCE`.
+    :data:`UNMEASURED_VARIANCE`. A variance of
+    :data:`~vibrogyro_ros.core.estimators.NOT_PROVIDED` (the estimator cannot estimate the
+    quantity there: forced mode not settled, amplitude decayed) makes that covariance REP
+    145's "not provided" (element 0 = −1) too; the value is still filled in.
     """
     if not (math.isfinite(rate) and math.isfinite(angle)):
         return None
-    u = UNMEASURED_VARIANCE
     return ImuFields(
         stamp_ns=seconds_to_ns(t),
         orientation=yaw_quaternion(angle),
-        orientation_covariance=(u, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, _variance(angle_variance)),
+        orientation_covariance=_covariance(angle_variance),
         angular_velocity=(0.0, 0.0, float(rate)),
-        angular_velocity_covariance=(u, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, _variance(rate_variance)),
+        angular_velocity_covariance=_covariance(rate_variance),
         linear_acceleration_covariance=(-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
     )
 
@@ -271,13 +285,21 @@ def imu_reading(m: Imu, rate_angle: tuple[int, float, float] | None = None) -> R
 
 # --------------------------------------------------------------------------- diagnostics
 def diagnostic_array(
-    *, t: float, statuses: list[tuple[str, str, dict[str, float | int | str]]], hardware_id: str
+    *,
+    t: float,
+    statuses: list[tuple[str, str, dict[str, float | int | str]]],
+    hardware_id: str,
+    levels: dict[str, int] | None = None,
 ) -> DiagnosticArray:
-    """DiagnosticArray of ``(name, message, {key: value})``; floats as ``repr`` (full precision)."""
+    """DiagnosticArray of ``(name, message, {key: value})``; floats as ``repr`` (full precision).
+
+    ``levels``: a status name's level (``DiagnosticStatus.WARN`` etc.; default OK).
+    """
     arr = DiagnosticArray()
     arr.header.stamp = time_msg(t)
     for name, message, values in statuses:
-        st = DiagnosticStatus(level=DiagnosticStatus.OK, name=name, message=message)
+        level = (levels or {}).get(name, 0)
+        st = DiagnosticStatus(level=bytes([level]), name=name, message=message)
         st.hardware_id = hardware_id
         st.values = [
             KeyValue(key=k, value=repr(float(v)) if isinstance(v, float) else str(v))

@@ -22,6 +22,8 @@ KEYS = {
     "limits",
     "identification",
     "config",
+    "settle_source",
+    "note",
 }
 
 

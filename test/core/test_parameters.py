@@ -29,7 +29,7 @@ SIM_DEFAULTS = {
     "drive_omega": 0.0,
     "drive_phase": 0.0,
     "identify_omegas": (3.0, 4.0),
-    "identify_periods": 30.0,
+    "identify_periods": 0.0,
     "duration": 0.0,
     "temperature": 300.0,
     "mass": 1e-9,

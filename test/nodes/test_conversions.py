@@ -78,10 +78,17 @@ def test_imu_fields_rep145() -> None:
     ns, w, a = cv.imu_rate_angle(msg)
     assert (ns, w) == (1_250_000_000, 0.3) and a == pytest.approx(2.0, abs=1e-15)
     # no uncertainty figure yet: reported as unmeasured, never as a confident 0
-    g = cv.imu_fields(t=0.0, rate=0.1, angle=0.0, rate_variance=math.nan, angle_variance=-1.0)
+    g = cv.imu_fields(t=0.0, rate=0.1, angle=0.0, rate_variance=math.nan, angle_variance=-2.0)
     assert g is not None
     assert g.angular_velocity_covariance[8] == cv.UNMEASURED_VARIANCE
     assert g.orientation_covariance[8] == cv.UNMEASURED_VARIANCE
+    # the estimator cannot estimate it (NOT_PROVIDED, −1): REP 145's element 0 = −1
+    n = cv.imu_fields(t=0.0, rate=0.1, angle=0.0, rate_variance=-1.0, angle_variance=-1.0)
+    assert n is not None
+    for cov in (n.angular_velocity_covariance, n.orientation_covariance):
+        assert cov == (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    msg = cv.imu_msg(n, frame_id="gyro_link")
+    assert all(math.isnan(v) for v in cv.imu_reading(msg)[1:])  # the analysis skips it
     # no estimate (0/0 of eq. 22): no Imu at all
     assert cv.imu_fields(t=0.0, rate=math.nan, angle=0.0, rate_variance=0, angle_variance=0) is None
 

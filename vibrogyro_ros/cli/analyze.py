@@ -46,8 +46,15 @@ def _fmt(v: Any) -> str:
 
 
 def _human(s: dict[str, Any]) -> str:
-    lines = [f"file: {s['file']}  (settled after {_fmt(s['settle_s'])} s)"]
+    lines = [
+        f"file: {s['file']}  (settled after {_fmt(s['settle_s'])} s, from the "
+        f"{s.get('settle_source', 'recorded configuration')})"
+    ]
     c = s["counts"]
+    if c.get("before_settle"):
+        lines.append(f"left out: {c['before_settle']} imu estimates stamped before settling")
+    if s.get("note"):
+        lines.append(f"note: {s['note']}")
     lines.append(
         f"messages: imu {c['imu']}, imu_truth {c['imu_truth']}, paired after settling "
         f"{c['paired']}, identification {c['identification']}"

@@ -32,7 +32,9 @@ the forcing of eq. (28)
     y'' + k_xy x + k_yy y = -eps y' + f sin(omega t)
 
 from rest (zero initial state) for --periods whole periods of the drive, once for each
---omega. All quantities are per unit mass: stiffness k in rad^2/s^2 (k/m; a natural frequency
+--omega (by default twice as many as the free transient e^(-eps t/2) needs to fall 1e4x
+below --tol; a run cut shorter fails with "transient not settled" and the --periods it
+needs). All quantities are per unit mass: stiffness k in rad^2/s^2 (k/m; a natural frequency
 w has k = w^2), eps in 1/s, f in m/s^2 (x, y in m), omega in rad/s. The linear model is
 integrated exactly (matrix exponential), so --samples-per-period only sets the sample grid.
 
@@ -112,8 +114,10 @@ def register(subparsers: Any) -> None:
     d.add_argument(
         "--periods",
         type=whole_number,
-        default=30,
-        help="whole drive periods per run before the state is measured (default 30)",
+        default=None,
+        help="whole drive periods per run before the state is measured (default: from "
+        "--eps and --tol, twice the time the transient e^(-eps t/2) takes to fall 1e4x "
+        "below --tol)",
     )
     d.add_argument(
         "--samples-per-period",

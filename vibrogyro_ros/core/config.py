@@ -19,12 +19,17 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
+import numpy as np
+
 from vibrogyro_ros.contract import MODES
 from vibrogyro_ros.core.estimators import (
     ForcedEstimatorConfig,
     FreeEstimatorConfig,
     forced_settling_time,
+    transient_envelope,
 )
+from vibrogyro_ros.core.estimators.common import damping_min
+from vibrogyro_ros.core.identification import DEFAULT_MATCH_TOL, default_periods
 from vibrogyro_ros.core.noise import (
     DriveNoise,
     ForcedExperiment,
@@ -32,6 +37,7 @@ from vibrogyro_ros.core.noise import (
     PickoffNoise,
     Quantizer,
     TemperatureModel,
+    forced_steady_state,
 )
 from vibrogyro_ros.core.parameters import defaults, node_parameters, ranges
 from vibrogyro_ros.core.params import (
@@ -338,10 +344,31 @@ class SimConfig:
     def settling_time(self) -> float:
         """Start-up time that error figures leave out (s): the forced estimator's, else 0.
 
-        :func:`~vibrogyro_ros.core.estimators.forced_settling_time`, after which the forced
-        estimator no longer flags its outputs UNSETTLED (``vibrogyro run`` and ``analyze``).
+        :func:`~vibrogyro_ros.core.estimators.forced_settling_time` for the start's
+        :attr:`start_mismatch` (0 for a start on the exact steady state), after which the
+        forced estimator provides its outputs (``vibrogyro run`` and ``analyze``).
         """
-        return forced_settling_time(self.params) if self.mode == "forced" else 0.0
+        if self.mode != "forced":
+            return 0.0
+        return forced_settling_time(self.params, mismatch=self.start_mismatch)
+
+    @cached_property
+    def start_mismatch(self) -> float:
+        """The forced start's departure from its steady state, relative to it (1 from rest).
+
+        Known when Ωz is the constant ``omega_z`` parameter: ``|s0 − s∞| / |s∞|`` with the
+        velocities over ω (the transient's size against the steady amplitudes, s∞ the exact
+        periodic state at t = 0). Otherwise (a profile's Ωz(0) is not sim_node's) 1, the
+        start from rest.
+        """
+        drive = self.drive_at()
+        if self.mode != "forced" or self.rate_source != "parameter" or drive is None:
+            return 1.0
+        steady = forced_steady_state(self.params, drive=drive, omega_z=self.omega_z)
+        scale = np.array([1.0, 1.0, 1.0 / drive.omega, 1.0 / drive.omega])
+        size = float(np.linalg.norm(steady * scale))
+        gap = float(np.linalg.norm((np.asarray(self.initial_state) - steady) * scale))
+        return gap / size if size > 0.0 else 1.0
 
     @cached_property
     def tests(self) -> tuple[IdentifyTest, ...]:
@@ -352,8 +379,20 @@ class SimConfig:
         """Identification tests (identify mode; empty otherwise)."""
         if self.mode != "identify":
             return ()
-        return identify_schedule(
-            omegas=self.identify_omegas, periods=self.identify_periods, dt=self.dt
+        return identify_schedule(omegas=self.identify_omegas, periods=self.test_periods, dt=self.dt)
+
+    @property
+    def test_periods(self) -> float:
+        """Forcing periods per identification test: ``identify_periods``, or the damping's.
+
+        For ``identify_periods = 0`` the length the transient needs
+        (:func:`~vibrogyro_ros.core.identification.default_periods` at the paper's matching
+        tolerance).
+        """
+        if self.identify_periods > 0.0:
+            return float(self.identify_periods)
+        return float(
+            default_periods(eps=self.eps, omegas=self.identify_omegas, tol=DEFAULT_MATCH_TOL)
         )
 
     def forced_experiment(self, *, rate: float | None = None) -> ForcedExperiment | None:
@@ -473,17 +512,26 @@ class EstimatorNodeConfig:
         return self.sim_config.dt
 
     def estimator_config(
-        self, *, omega_z0: float, phi0: float
+        self, *, omega_z0: float, phi0: float, t0: float = 0.0
     ) -> FreeEstimatorConfig | ForcedEstimatorConfig:
-        """Build the core estimator configuration for this mode (free or forced)."""
+        """Build the core estimator configuration for this mode (free or forced).
+
+        ``t0``: the simulation time the estimator starts at (after a gap); the forced mode's
+        start transient has decayed by then as much as it has in the run.
+        """
         sim = self.sim_config
         if self.mode == "forced":
+            left = sim.start_mismatch * float(
+                transient_envelope(np.array([0.5 * damping_min(sim.params) * t0]))[0]
+            )
             return ForcedEstimatorConfig(
                 params=sim.params,
                 dt=sim.dt,
                 decimation=self.decimation,
                 drive_omega=self.drive_omega if self.drive_omega > 0.0 else None,
                 phi0=phi0,
+                settle_time=max(sim.settling_time - t0, 0.0),
+                start_mismatch=left,
             )
         return FreeEstimatorConfig(
             params=sim.params,

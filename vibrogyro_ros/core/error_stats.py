@@ -205,7 +205,8 @@ class ErrorTotals:
 
     An estimate without a finite rate (angle) error, REP 145's "no estimate" or a damaged
     value, is left out of the rate (angle) statistics and counted in
-    :attr:`no_rate_estimate` (:attr:`no_angle_estimate`). :attr:`true_rate` holds the
+    :attr:`no_rate_estimate` (:attr:`no_angle_estimate`); one stamped before the start time
+    in :attr:`before_settle`. :attr:`true_rate` holds the
     true rate at the counted stamps.
     """
 
@@ -215,6 +216,7 @@ class ErrorTotals:
         self.true_rate = ErrorStats()
         self.no_rate_estimate = 0
         self.no_angle_estimate = 0
+        self.before_settle = 0  # estimates stamped before the start time, left out
 
     def add(self, pairs: Pairs, *, from_t: float) -> BoolArray:
         """Count the pairs stamped at or after ``from_t`` (s); returns that mask."""
@@ -223,6 +225,7 @@ class ErrorTotals:
         re = rate_err[after & np.isfinite(rate_err)]
         ae = angle_err[after & np.isfinite(angle_err)]
         settled = int(np.count_nonzero(after))
+        self.before_settle += int(after.size) - settled
         self.no_rate_estimate += settled - re.size
         self.no_angle_estimate += settled - ae.size
         self.rate.add(re)

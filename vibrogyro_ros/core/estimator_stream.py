@@ -16,7 +16,9 @@ import numpy as np
 from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.config import EstimatorNodeConfig
 from vibrogyro_ros.core.estimators import (
+    NOT_PROVIDED,
     Estimates,
+    Flag,
     ForcedEstimatorConfig,
     ForcedOscillationEstimator,
     FreeOscillationEstimator,
@@ -26,6 +28,7 @@ from vibrogyro_ros.core.identification import (
     PaperResult,
     candidates_from_state,
     common_triple,
+    explain_unsettled,
 )
 from vibrogyro_ros.core.params import check_bounded, check_time_steps
 
@@ -93,6 +96,12 @@ class EstimatorCore:
     _tests_done: int = 0
     _pending_restart: bool = False
     _measured: list[CandidateSet] = field(default_factory=list)
+    #: Outputs whose rate (angle) the estimator could not provide (REP 145's −1), and why.
+    rate_not_provided: int = 0
+    angle_not_provided: int = 0
+    unsettled: int = 0
+    decayed: int = 0
+    _last_flags: int = 0
 
     @property
     def last_t(self) -> float:
@@ -107,7 +116,32 @@ class EstimatorCore:
             "gaps": self.gaps,
             "missing_samples": self.missing_samples,
             "last_t": self.last_t,
+            "rate_not_provided": self.rate_not_provided,
+            "angle_not_provided": self.angle_not_provided,
+            "unsettled": self.unsettled,
+            "decayed": self.decayed,
         }
+
+    def health(self) -> tuple[int, str]:
+        """``(level, message)`` of ``estimator_status``: 0 OK, 1 WARN (diagnostic_msgs levels).
+
+        WARN while the last output could not be provided, naming why and what helps: the
+        forced mode not yet settled (until its settling time), or a free-mode amplitude
+        decayed below what eq. (22) can use (the resonator must be re-excited).
+        """
+        mode = self.config.mode
+        if self._last_flags & Flag.DECAYED:
+            return 1, (
+                f"{mode}: amplitude decayed: eq. (22)'s rate sigma exceeds max_rate_sigma; "
+                f"rate and angle not provided ({self.decayed} outputs); re-excite the resonator"
+            )
+        if self._last_flags & Flag.UNSETTLED:
+            t_s = self.config.sim_config.settling_time
+            return 1, (
+                f"{mode}: not settled: rate and angle not provided until t = {t_s:.6g} s "
+                f"({self.unsettled} outputs so far)"
+            )
+        return 0, mode
 
     def reconfigure(self, config: EstimatorNodeConfig) -> None:
         """Use a new configuration from the next batch on (restarting from the last estimates)."""
@@ -139,7 +173,7 @@ class EstimatorCore:
         if not math.isfinite(ph0):
             # (the forced angle integrates every output: one dead interval makes it NaN)
             ph0 = 0.0
-        cfg = self.config.estimator_config(omega_z0=w0, phi0=ph0)
+        cfg = self.config.estimator_config(omega_z0=w0, phi0=ph0, t0=t0)
         if isinstance(cfg, ForcedEstimatorConfig):
             return ForcedOscillationEstimator(cfg)
         return FreeOscillationEstimator(cfg)
@@ -199,6 +233,7 @@ class EstimatorCore:
         assert self._est is not None
         self._last_t = float(t[-1])
         est = self._est.update(t, rows[:, 1:5], rows[:, 5:7])
+        self._count(est)
         if len(est):
             ok = np.isfinite(est.rate)
             if np.any(ok):
@@ -207,6 +242,16 @@ class EstimatorCore:
             if np.any(ok):
                 self._last_angle = float(est.angle[np.flatnonzero(ok)[-1]])
         return EstimatorStep(est, gap, None)
+
+    def _count(self, est: Estimates) -> None:
+        """Count the outputs not provided, and why (for :meth:`health`)."""
+        if not len(est):
+            return
+        self.rate_not_provided += int(np.count_nonzero(est.rate_var == NOT_PROVIDED))
+        self.angle_not_provided += int(np.count_nonzero(est.angle_var == NOT_PROVIDED))
+        self.unsettled += int(np.count_nonzero(est.flags & Flag.UNSETTLED))
+        self.decayed += int(np.count_nonzero(est.flags & Flag.DECAYED))
+        self._last_flags = int(est.flags[-1])
 
     def _check_times(self, t: FloatArray) -> float:
         """The batch's times: within [0, MAX_TIME], stepping by dt in order; their tolerance."""
@@ -242,5 +287,14 @@ class EstimatorCore:
             self._tests_done += 1
         if not released:
             return None
-        result = common_triple(self._measured) if self._tests_done == len(tests) else None
+        result = None
+        if self._tests_done == len(tests):
+            # a failure of tests too short to have settled says so, and what to set
+            result = explain_unsettled(
+                common_triple(self._measured),
+                eps=cfg.eps,
+                omegas=[t.omega for t in tests],
+                periods=sim.test_periods,
+                option="identify_periods",
+            )
         return IdentifyOutput(tests=tuple(released), result=result)

@@ -222,10 +222,12 @@ TABLE: tuple[Parameter, ...] = (
     ),
     _row(
         "identify_periods",
-        30.0,
+        0.0,
         _BOTH,
-        "Forcing periods per identification test (the state is measured at its end)",
-        bounds=(1.0, 1e6),
+        "Forcing periods per identification test (the state is measured at its end); 0: from "
+        "eps, twice the time the transient exp(-eps t/2) takes to fall 1e4x below the "
+        "matching tolerance",
+        bounds=(0.0, 1e6),
         read_only=True,
     ),
     _row(

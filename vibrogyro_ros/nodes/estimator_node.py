@@ -228,11 +228,14 @@ class EstimatorNode(Node):
             step, frame_id=self._cfg.frame_id, hardware_id=self.get_name(), last_t=c.last_t
         ):
             pubs[topic].publish(msg)
+        # WARN (with the cause and the remedy) while outputs cannot be provided
+        level, message = c.health()
         self._status_pub.publish(
             cv.diagnostic_array(
                 t=c.last_t,
-                statuses=[("estimator_status", c.config.mode, c.counters())],
+                statuses=[("estimator_status", message, c.counters())],
                 hardware_id=self.get_name(),
+                levels={"estimator_status": level},
             )
         )
 

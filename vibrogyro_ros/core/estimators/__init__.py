@@ -31,6 +31,7 @@ from vibrogyro_ros.core.estimators.forced import (
     ForcedEstimatorConfig,
     ForcedOscillationEstimator,
     forced_settling_time,
+    transient_envelope,
 )
 from vibrogyro_ros.core.estimators.free import FreeEstimatorConfig, FreeOscillationEstimator
 from vibrogyro_ros.core.estimators.results import NOT_PROVIDED, Estimates, Flag
@@ -44,4 +45,5 @@ __all__ = [
     "FreeEstimatorConfig",
     "FreeOscillationEstimator",
     "forced_settling_time",
+    "transient_envelope",
 ]

@@ -61,7 +61,12 @@ from vibrogyro_ros.core.estimators.common import (
 from vibrogyro_ros.core.estimators.results import NOT_PROVIDED, Estimates, Flag
 from vibrogyro_ros.core.params import ResonatorParams, check_finite, check_int
 
-__all__ = ["ForcedEstimatorConfig", "ForcedOscillationEstimator", "forced_settling_time"]
+__all__ = [
+    "ForcedEstimatorConfig",
+    "ForcedOscillationEstimator",
+    "forced_settling_time",
+    "transient_envelope",
+]
 
 
 @dataclass(frozen=True, kw_only=True)

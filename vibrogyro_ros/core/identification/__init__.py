@@ -17,7 +17,9 @@ dimensionless time the paper recommends. Failures of the data are *results* with
 and a ``message``; exceptions are reserved for invalid arguments.
 
 :func:`simulate_forced` (:mod:`.experiment`) simulates one test run; :mod:`.campaign` runs a
-whole identification (the tests at every frequency and both methods) from validated inputs.
+whole identification (the tests at every frequency and both methods) from validated inputs;
+:mod:`.settling` sizes the tests from the damping (the transient ``e^{−εt/2}`` must have
+decayed) and explains a failure of tests that were too short.
 """
 
 from vibrogyro_ros.core.identification.experiment import (
@@ -50,6 +52,13 @@ from vibrogyro_ros.core.identification.paper import (
     identify_paper,
     mean_ellipse,
 )
+from vibrogyro_ros.core.identification.settling import (
+    SETTLE_MARGIN,
+    TRANSIENT_NOT_SETTLED,
+    default_periods,
+    explain_unsettled,
+    settling_periods,
+)
 
 __all__ = [
     "DEFAULT_MATCH_TOL",
@@ -58,6 +67,8 @@ __all__ = [
     "FAMILY_41",
     "FAMILY_EQUATION",
     "ILL_CONDITIONED",
+    "SETTLE_MARGIN",
+    "TRANSIENT_NOT_SETTLED",
     "CandidateSet",
     "Ellipse",
     "ForcedRun",
@@ -68,12 +79,15 @@ __all__ = [
     "candidates",
     "candidates_from_state",
     "common_triple",
+    "default_periods",
     "demodulate",
     "ellipse_from_state",
+    "explain_unsettled",
     "identify_least_squares",
     "identify_paper",
     "mean_ellipse",
     "min_samples_per_period",
     "response_from_state",
+    "settling_periods",
     "simulate_forced",
 ]

@@ -32,6 +32,7 @@ from vibrogyro_ros.core.identification.paper import (
     PaperResult,
     identify_paper,
 )
+from vibrogyro_ros.core.identification.settling import default_periods, explain_unsettled
 from vibrogyro_ros.core.parameters import value_range
 from vibrogyro_ros.core.params import Drive, ResonatorParams
 
@@ -77,6 +78,8 @@ class CampaignPlan:
         Periods at the end of each test demodulated for least squares.
     tol
         Relative tolerance of the paper's common triple.
+    periods_option
+        The caller's name of ``periods`` (for the message of a test that did not settle).
     """
 
     params: ResonatorParams
@@ -87,6 +90,7 @@ class CampaignPlan:
     samples_per_period: tuple[int, ...]
     demod_periods: int
     tol: float
+    periods_option: str = "periods"
 
     @property
     def h(self) -> float:
@@ -137,7 +141,7 @@ def plan_campaign(
     eps: float,
     f: float,
     omegas: Sequence[float],
-    periods: int,
+    periods: int | None = None,
     samples_per_period: int | None = None,
     demod_periods: int | None = None,
     tol: float = DEFAULT_MATCH_TOL,
@@ -154,7 +158,9 @@ def plan_campaign(
     omegas
         Distinct drive frequencies (rad/s), > 0.
     periods
-        Whole drive periods per test, >= 1.
+        Whole drive periods per test, >= 1; default from the damping and ``tol``: twice the
+        time the transient ``e^{−εt/2}`` takes to fall 10⁴× below ``tol``
+        (:func:`.settling.default_periods`).
     samples_per_period
         Sample grid per drive period, >= 8; default :data:`DEFAULT_SAMPLES_PER_PERIOD`, or
         more where the fastest resonance needs it (:func:`min_samples_per_period`).
@@ -186,6 +192,10 @@ def plan_campaign(
         raise ValueError(f"{label('omegas')}: frequencies must be > 0, got {ws}")
     if len(set(ws)) != len(ws):
         raise ValueError(f"{label('omegas')}: frequencies must be distinct, got {ws}")
+    if tol <= 0.0:
+        raise ValueError(f"{label('tol')}: must be > 0, got {tol:g}")
+    if periods is None:
+        periods = default_periods(eps=eps, omegas=ws, tol=tol)
     if periods < 1:
         raise ValueError(f"{label('periods')}: must be >= 1, got {periods}")
     if samples_per_period is not None and samples_per_period < 8:
@@ -195,8 +205,6 @@ def plan_campaign(
             f"{label('demod_periods')}: must be between 1 and {label('periods')} ({periods}), "
             f"got {demod_periods}"
         )
-    if tol <= 0.0:
-        raise ValueError(f"{label('tol')}: must be > 0, got {tol:g}")
     try:
         params = ResonatorParams(k_xx=k_xx, k_yy=k_yy, k_xy=k_xy, c_xx=eps, c_yy=eps)
     except ValueError as exc:
@@ -230,6 +238,7 @@ def plan_campaign(
         samples_per_period=tuple(grids),
         demod_periods=demod_periods or max(1, periods // 2),
         tol=tol,
+        periods_option=label("periods"),
     )
 
 
@@ -248,7 +257,13 @@ def run_campaign(plan: CampaignPlan) -> CampaignResult:
         states.append(run.state[-1])
         t, s = run.last_periods(plan.demod_periods)
         responses.append(demodulate(t=t, x=s[:, 0], y=s[:, 1], omega=w))
-    paper = identify_paper(omegas=plan.omegas, states=states, eps=plan.eps, f=plan.f, tol=plan.tol)
+    paper = explain_unsettled(
+        identify_paper(omegas=plan.omegas, states=states, eps=plan.eps, f=plan.f, tol=plan.tol),
+        eps=plan.eps,
+        omegas=plan.omegas,
+        periods=plan.periods,
+        option=plan.periods_option,
+    )
     return CampaignResult(
         plan=plan,
         states=tuple(states),
