@@ -57,6 +57,7 @@ ESTIMATOR_DEFAULTS = {
     "angle_average": False,
     "rate_fusion": False,
     **{k: SIM_DEFAULTS[k] for k in ("drive_amplitude", "identify_omegas", "identify_periods")},
+    **{k: SIM_DEFAULTS[k] for k in ("initial_state", "rate_source", "omega_z", "drive_phase")},
 }
 
 

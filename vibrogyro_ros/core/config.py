@@ -481,6 +481,11 @@ class EstimatorNodeConfig:
     drive_amplitude: float = ESTIMATOR_DEFAULTS["drive_amplitude"]
     identify_omegas: tuple[float, ...] = ESTIMATOR_DEFAULTS["identify_omegas"]
     identify_periods: float = ESTIMATOR_DEFAULTS["identify_periods"]
+    # the forced start (its mismatch with the steady state sets the settling time)
+    initial_state: tuple[float, float, float, float] = ESTIMATOR_DEFAULTS["initial_state"]
+    rate_source: str = ESTIMATOR_DEFAULTS["rate_source"]
+    omega_z: float = ESTIMATOR_DEFAULTS["omega_z"]
+    drive_phase: float = ESTIMATOR_DEFAULTS["drive_phase"]
 
     def __post_init__(self) -> None:
         check_field_types(self)
@@ -504,6 +509,10 @@ class EstimatorNodeConfig:
             drive_amplitude=self.drive_amplitude,
             identify_omegas=self.identify_omegas,
             identify_periods=self.identify_periods,
+            initial_state=self.initial_state,
+            rate_source=self.rate_source,
+            omega_z=self.omega_z,
+            drive_phase=self.drive_phase,
         )
 
     @property

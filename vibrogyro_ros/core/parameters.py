@@ -165,7 +165,7 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "initial_state",
         (1e-6, 0.0, 0.0, 0.0),
-        _SIM,
+        _BOTH,
         "Initial x, y, vx, vy, case frame, at t = 0 and at each identification test start",
         unit="m, m, m/s, m/s",
         bounds=(-MAX_ABS_VALUE, MAX_ABS_VALUE),
@@ -174,14 +174,14 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "rate_source",
         "profile",
-        _SIM,
+        _BOTH,
         "profile: follow angular_rate_profile; parameter: constant omega_z",
         read_only=True,
     ),
     _row(
         "omega_z",
         0.0,
-        _SIM,
+        _BOTH,
         "Constant base rate when rate_source = parameter",
         unit="rad/s",
         bounds=(-1e7, 1e7),
@@ -206,7 +206,7 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "drive_phase",
         0.0,
-        _SIM,
+        _BOTH,
         "Forced-mode drive phase phi1",
         unit="rad",
         bounds=(-100.0, 100.0),

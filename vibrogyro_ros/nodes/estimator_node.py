@@ -66,9 +66,10 @@ _SHELL = tuple(
 def build_config(values: dict[str, Any]) -> EstimatorShellConfig:
     """Build the configuration from parameter values (raises ValueError naming one)."""
     kw = {k: v for k, v in values.items() if k not in _SHELL}
-    if isinstance(kw.get("identify_omegas"), list | tuple):
-        # (anything else is left for EstimatorNodeConfig to name)
-        kw["identify_omegas"] = tuple(kw["identify_omegas"])
+    for k in ("identify_omegas", "initial_state"):
+        if isinstance(kw.get(k), list | tuple):
+            # (anything else is left for EstimatorNodeConfig to name)
+            kw[k] = tuple(kw[k])
     return EstimatorShellConfig(
         core=EstimatorNodeConfig(**kw),
         frame_id=frame_id_value(values),

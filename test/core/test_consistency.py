@@ -1,0 +1,164 @@
+"""Stated variances against actual errors: the seeded Monte Carlo of every mode (issue 17).
+
+The Monte Carlo is :mod:`vibrogyro_ros.bench.consistency` (``vibrogyro bench consistency``
+prints the same figures): data from the propagator, truth from the profile (Ωz at the stamp
+and its exact integral), never from an estimator. Criterion: fewer than 1 % of the provided
+outputs beyond 5σ and no variance of 0 everywhere; with noise, a mean e²/σ² within [0.5, 2].
+Noise-free, the variance is a floor from the numerical error (coverage, not a scatter).
+
+The issue's own runs are checked apart: the free rate at Q = 50 once the amplitude has
+decayed, and the default forced run's orientation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vibrogyro_ros.bench.consistency import SCENARIOS, run_scenario
+from vibrogyro_ros.core.config import EstimatorNodeConfig, SimConfig
+from vibrogyro_ros.core.estimator_stream import EstimatorCore
+from vibrogyro_ros.core.estimators import (
+    NOT_PROVIDED,
+    Estimates,
+    Flag,
+    FreeEstimatorConfig,
+    FreeOscillationEstimator,
+)
+from vibrogyro_ros.core.params import ResonatorParams
+from vibrogyro_ros.core.propagator import Propagator
+from vibrogyro_ros.core.sim_stream import SimCore
+
+RUNS = 24  # per scenario (each run has its own start bias: fewer make the mean noisy)
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS, ids=lambda s: s.name)
+def test_stated_variance_covers_the_error(scenario) -> None:
+    out = run_scenario(scenario, runs=RUNS, seed=0)
+    for key in ("rate", "angle"):
+        r = out[key]
+        assert r["n"] > 0, (key, out)
+        assert r["zero_variance"] == 0, (key, r)  # never a claim of no error at all
+        assert r["beyond_5sigma"] < 0.01, (key, r)
+        if scenario.noise:
+            assert 0.5 <= r["mean_z2"] <= 2.0, (key, r)
+    if scenario.name.startswith("free_rate_q50"):
+        # the decayed tail of the Q = 50 run is not provided (REP 145's −1), not stated precise
+        assert out["rate"]["not_provided"] > 0 and out["angle"]["not_provided"] > 0
+    if scenario.start == "rest":
+        # the forced start-up is not provided either, until it has settled
+        assert out["rate"]["not_provided"] > 0 and out["angle"]["not_provided"] > 0
+
+
+def test_q50_free_decay_is_covered_then_not_provided() -> None:
+    """Issue 17, finding 2: ωn = 2π·100, Q = 50, elliptic start, sine + step, 2 s.
+
+    The error of eq. (22) grows as e^{εt} (δh/r²) and was stated 14× too small. Now every
+    provided output is within 5σ of the truth, and once the σ passes the limit the rate and
+    angle are not provided and flagged DECAYED (they stay so: the amplitude only decays).
+    """
+    wn, eps, dt = 2.0 * math.pi * 100.0, 12.57, 1.0 / 3200.0
+    p = ResonatorParams.isotropic(omega_n=wn, eps=eps)
+    t = dt * np.arange(1, 6401)
+    w = 5.0 * np.sin(2.0 * math.pi * t) + 3.0 * (t >= 0.7)
+    s0 = np.array([1e-6, 0.0, 0.0, 0.3e-6 * wn])
+    blk = Propagator(p, dt=dt, state0=s0).step(w)
+    tt = np.concatenate([[0.0], blk.t])
+    state = np.vstack([s0, blk.state])
+    est = FreeOscillationEstimator(FreeEstimatorConfig(params=p, dt=dt, decimation=16)).update(
+        tt, state
+    )
+    truth_w = np.interp(est.t, tt, np.concatenate([[0.0], blk.omega_z]))
+    truth_phi = np.interp(est.t, tt, np.concatenate([[0.0], blk.phi]))
+    given = est.rate_var != NOT_PROVIDED
+    decayed = (est.flags & Flag.DECAYED) != 0
+    assert np.array_equal(~given, decayed)
+    assert np.array_equal(est.angle_var == NOT_PROVIDED, decayed)
+    first = int(np.flatnonzero(decayed)[0])
+    assert np.all(decayed[first:]) and 0.8 < est.t[first] < 1.6
+    er = est.rate[given] - truth_w[given]
+    ea = est.angle[given] - truth_phi[given]
+    assert np.all(er * er <= 25.0 * est.rate_var[given])
+    assert np.all(ea * ea <= 25.0 * est.angle_var[given])
+    assert np.all(est.rate_var[given] > 0.0) and np.all(est.angle_var[given] > 0.0)
+
+
+def _forced_run(**overrides: object) -> tuple[Estimates, np.ndarray, np.ndarray, np.ndarray]:
+    """forced.yaml's run (ωn = 2π·100, ε = 20, Ωz = 1.5, from rest) through EstimatorCore."""
+    kw: dict[str, object] = {
+        "mode": "forced",
+        "omega_n": 2.0 * math.pi * 100.0,
+        "eps": 20.0,
+        "decimation": 32,
+        "drive_amplitude": 1.0,
+        "rate_source": "parameter",
+        "omega_z": 1.5,
+        "initial_state": (0.0, 0.0, 0.0, 0.0),
+    }
+    kw.update(overrides)
+    sim_kw = {k: v for k, v in kw.items() if k != "decimation"}
+    sim = SimConfig(**sim_kw, duration=3.0, batch_samples=320)  # type: ignore[arg-type]
+    core = EstimatorCore(config=EstimatorNodeConfig(**kw))  # type: ignore[arg-type]
+    parts, t, w, phi = [], [], [], []
+    sc = SimCore(config=sim)
+    while (b := sc.next_block()) is not None:
+        parts.append(core.feed(np.column_stack((b.t, b.state, b.force))).estimates)
+        t.append(b.t)
+        w.append(b.omega[:, 2])
+        phi.append(b.phi)
+    return Estimates.concat(parts), np.concatenate(t), np.concatenate(w), np.concatenate(phi)
+
+
+def test_forced_orientation_starts_settled_and_is_covered() -> None:
+    """Issue 17, finding 3: the default forced run's yaw was 0.244 rad off, σ = 2.5e-4.
+
+    The rates of the start-up transient are not integrated: until the settling time
+    (28.5/ε) neither rate nor angle is provided, then the angle starts from the settled rate
+    and stays within its σ of the truth.
+    """
+    est, t, w, phi = _forced_run()
+    ea = est.angle - np.interp(est.t, t, phi)
+    er = est.rate - np.interp(est.t, t, w)
+    settled = (est.flags & Flag.UNSETTLED) == 0
+    assert np.all(est.rate_var[~settled] == NOT_PROVIDED)
+    assert np.all(est.angle_var[~settled] == NOT_PROVIDED)
+    assert settled.sum() > 40 and est.t[settled][0] == pytest.approx(1.4237, abs=0.02)
+    assert np.abs(ea[settled]).max() < 1e-4
+    assert np.all(ea[settled] ** 2 <= 25.0 * est.angle_var[settled])
+    assert np.all(er[settled] ** 2 <= 25.0 * est.rate_var[settled])
+    assert np.all(est.angle_var[settled] > 0.0) and np.all(est.rate_var[settled] > 0.0)
+
+
+def test_forced_run_on_its_steady_state_needs_no_settling() -> None:
+    """Started on its exact steady state the forced run is settled from its first output."""
+    from vibrogyro_ros.core.noise import forced_steady_state
+    from vibrogyro_ros.core.params import Drive
+
+    p = ResonatorParams.isotropic(omega_n=2.0 * math.pi * 100.0, eps=20.0)
+    s0 = forced_steady_state(p, drive=Drive.forced_y(omega=p.omega_n, f=1.0), omega_z=1.5)
+    est, t, _, phi = _forced_run(initial_state=tuple(float(v) for v in s0))
+    assert np.all((est.flags & Flag.UNSETTLED) == 0)
+    assert np.all(est.rate_var > 0.0) and np.all(est.angle_var > 0.0)
+    ea = est.angle - np.interp(est.t, t, phi)
+    assert np.all(ea * ea <= 25.0 * est.angle_var) and np.abs(ea).max() < 1e-6
+
+
+def test_noise_free_variances_are_never_zero() -> None:
+    """Issue 17, finding 4: noise-free runs published a rate variance of exactly 0."""
+    p = ResonatorParams.isotropic(omega_n=2.0 * math.pi)
+    dt = 1.0 / 32.0
+    t = dt * np.arange(0, 32 * 20 + 8)
+    # a constant rate from the start: an exact ellipse turning at −Ωz (closed form)
+    wz = 0.05
+    z = np.exp(-1j * wz * t) * (np.cos(p.omega_n * t) + 0.3j * np.sin(p.omega_n * t))
+    zd = np.gradient(z, dt)  # (any velocities will do: the check is the floor, not accuracy)
+    state = np.stack([z.real, z.imag, zd.real, zd.imag], axis=1)
+    cfg = FreeEstimatorConfig(params=p, dt=dt, decimation=16, omega_z0=wz)
+    est = FreeOscillationEstimator(cfg).update(t, state)
+    assert len(est) > 10
+    assert np.all(est.rate_var > 0.0) and np.all(est.angle_var > 0.0)
+    forced, *_ = _forced_run()
+    settled = (forced.flags & Flag.UNSETTLED) == 0
+    assert np.all(forced.rate_var[settled] > 0.0)
