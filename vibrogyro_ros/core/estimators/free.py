@@ -393,6 +393,9 @@ class FreeOscillationEstimator:
         first = lfilter([a], [1.0, a - 1.0], v, zi=zi)[0]
         before = np.concatenate([[self._noise_ema], first[:-1]])
         wild = v > OUTLIER * before
+        if not np.any(wild):
+            self._noise_ema = float(first[-1])
+            return np.asarray(first)
         kept = np.where(wild, before, v)
         mean = lfilter([a], [1.0, a - 1.0], kept, zi=zi)[0]
         self._noise_ema = float(mean[-1])
@@ -610,9 +613,8 @@ class FreeOscillationEstimator:
         sse = np.maximum(sse, 0.0)
         rate = coef[0].copy()
         # A noise-free fit's residual can cancel to exactly 0: its floor is the rounding of
-        # g = h − H (each a difference of products of the samples).
-        big_hk = np.abs(rows[1, sl] * rows[4, sl]) + np.abs(rows[2, sl] * rows[3, sl])
-        g_scale = big_hk.reshape(k, m).mean(axis=1) + np.abs(h_all[:-1]).reshape(k, m).mean(axis=1)
+        # g = h − H, differences of products of the samples (|x ẏ|, |y ẋ| ≤ ωd (r² + v²/ωd²)).
+        g_scale = math.sqrt(self._wd2) * scale + abs(self._h_s)
         sigma2 = np.maximum(sse / (m - d - 1), (ROUNDING * g_scale) ** 2)
         rate_var = sigma2 * sol[:, 0, 1]
         if s0 == 0:
