@@ -17,7 +17,7 @@ import math
 import numpy as np
 import pytest
 
-from vibrogyro_ros.bench.consistency import SCENARIOS, run_scenario
+from vibrogyro_ros.bench.consistency import SCENARIOS, _estimate, _simulate, run_scenario
 from vibrogyro_ros.core.config import EstimatorNodeConfig, SimConfig
 from vibrogyro_ros.core.estimator_stream import EstimatorCore
 from vibrogyro_ros.core.estimators import (
@@ -146,19 +146,18 @@ def test_forced_run_on_its_steady_state_needs_no_settling() -> None:
 
 
 def test_noise_free_variances_are_never_zero() -> None:
-    """Issue 17, finding 4: noise-free runs published a rate variance of exactly 0."""
-    p = ResonatorParams.isotropic(omega_n=2.0 * math.pi)
-    dt = 1.0 / 32.0
-    t = dt * np.arange(0, 32 * 20 + 8)
-    # a constant rate from the start: an exact ellipse turning at −Ωz (closed form)
-    wz = 0.05
-    z = np.exp(-1j * wz * t) * (np.cos(p.omega_n * t) + 0.3j * np.sin(p.omega_n * t))
-    zd = np.gradient(z, dt)  # (any velocities will do: the check is the floor, not accuracy)
-    state = np.stack([z.real, z.imag, zd.real, zd.imag], axis=1)
-    cfg = FreeEstimatorConfig(params=p, dt=dt, decimation=16, omega_z0=wz)
-    est = FreeOscillationEstimator(cfg).update(t, state)
-    assert len(est) > 10
-    assert np.all(est.rate_var > 0.0) and np.all(est.angle_var > 0.0)
-    forced, *_ = _forced_run()
-    settled = (forced.flags & Flag.UNSETTLED) == 0
-    assert np.all(forced.rate_var[settled] > 0.0)
+    """Issue 17, finding 4: noise-free runs published a variance of exactly 0.
+
+    An undamped free run and a forced run on its exact steady state, both noise-free: every
+    provided variance is positive (a floor from the numerical error), and covers the error.
+    """
+    for name in ("free_rate_undamped", "forced_steady"):
+        sc = next(s for s in SCENARIOS if s.name == name)
+        p, drive, t, state, w, phi = _simulate(sc, np.random.default_rng(4))
+        est = _estimate(sc, p, drive, t, state)
+        assert len(est) >= 100
+        for value, var, truth in ((est.rate, est.rate_var, w), (est.angle, est.angle_var, phi)):
+            given = var != NOT_PROVIDED
+            assert given.all() and np.all(var > 0.0), name
+            e = value - np.interp(est.t, t, truth)
+            assert np.all(e * e <= 25.0 * var), name
