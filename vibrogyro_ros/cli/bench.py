@@ -1,8 +1,9 @@
-"""``vibrogyro bench {core,pipeline,mcap}``: benchmarks printed as one JSON object.
+"""``vibrogyro bench {core,pipeline,mcap,consistency}``: benchmarks printed as one JSON object.
 
 ``pipeline``: :func:`vibrogyro_ros.bench.pipeline.run_pipeline` (sim_node -> estimator_node
 over DDS: real-time factor, samples delivered, batches dropped, Imu latency). ``core`` and
-``mcap`` call ``vibrogyro_ros.bench.core.run(args)`` and ``vibrogyro_ros.bench.mcap.run(args)``
+``mcap`` call ``vibrogyro_ros.bench.core.run(args)`` and ``vibrogyro_ros.bench.mcap.run(args)``,
+``consistency`` ``vibrogyro_ros.bench.consistency.run(args)`` (stated variances against errors)
 (imported only when chosen; a module may add its options with ``add_arguments(parser)``).
 """
 
@@ -24,7 +25,7 @@ EXTERNAL = {
 
 
 def register(subparsers: Any) -> None:
-    """Add the ``bench`` sub-command and its three benchmarks."""
+    """Add the ``bench`` sub-command and its benchmarks."""
     p = subparsers.add_parser("bench", help="benchmarks (JSON on stdout)")
     subs = p.add_subparsers(dest="bench", metavar="BENCH")
     subs.required = True
