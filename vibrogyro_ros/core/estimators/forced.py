@@ -24,9 +24,17 @@ decay at least as fast as the damping matrix's smaller eigenvalue ``ε_min`` say
 replaces ε in the settling time. (The mean ωn and ε of (4) would read a frequency split
 of ε/4 as a 3 % rate error, and c_xx = 1.1 ε as 9 %.)
 
-``rate_var`` = propagated fit residuals + (amplitude − phase inversion)², so it is
-large while the transient has not settled. ``angle`` is the trapezoidal integral of the
-rate outputs (low accuracy; the free mode measures the angle directly).
+``rate_var`` = the fit residuals propagated through the inversion (the noise) + the start
+transient ``mismatch·(1 + u) e^{−u}`` of the rate's size (and of ε/2) + (amplitude − phase
+inversion)² + the bandwidth lag ``τ|Ω̇z|`` and ``τ²|Ω̈z|`` (τ = 2/ε_min, from the outputs'
+differences over 2τ and 4τ where they stand out of their noise) + a floor 1e-9 of the
+rate's size. Outputs before the settling time are :data:`NOT_PROVIDED` (rate and angle).
+``angle`` is the trapezoidal integral of the settled rate outputs, started at the first
+settled output from ``phi0`` plus that rate times the start-up (the base is taken to turn
+steadily while the resonator settles: the transient's rates are not integrated); its
+variance adds the rates' noise as a random walk, their systematic part linearly and the
+lag's integral ``τ(Ω̂ − Ω̂_start)``. (``vibrogyro bench consistency``: mean e²/σ² 0.6-1.5
+under pick-off noise, < 1 % beyond 5σ.) The free mode measures the angle directly.
 
 *Settling and bandwidth*: the free transient decays as ``e^{−εt/2}``; at resonance the
 degenerate sense/drive pair makes the envelope ``(1 + εt/2) e^{−εt/2}``, so after a start

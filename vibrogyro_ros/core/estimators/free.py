@@ -16,7 +16,7 @@ never divided out sample by sample: over each output interval of ``decimation`` 
 a polynomial Ωz(t) of degree ``poly_degree`` is fitted by least squares to ``r_i²
 Ωz(t_i) = h_i − H_i`` (the equation itself, weight ``r⁴`` on Ωz), and evaluated at the
 interval's reference sample ``decimation // 2`` (the output time). Its residuals give
-``rate_var``.
+the noise part of ``rate_var`` (*Variances* below).
 
 *Angle*, eq. (8) with atan2 at the reference sample, unwrapped on a sub-grid (at most a
 quarter period apart; an integer turn count is carried between blocks, so any number of
@@ -24,11 +24,9 @@ turns is followed); base angle ``φ = phi0 − (θ − θ0)``, θ the pattern an
 velocities in (8) are the inertial ones, ``ẋ − Ωz y, ẏ + Ωz x``, with the fitted Ωz
 (digest §3: removes the O(Ωz/ωn) error). With damping, (8) is generalised exactly for
 the complex inertial form (digest §7) with a WKB factor: see
-:meth:`FreeOscillationEstimator._pattern`. ``angle_var`` is the scatter of the sub-grid
-angles about the integral of the fitted rate within the interval. With
-``angle_average`` the output is instead the mean of (8) at every sample of the interval,
-each carried to the reference time by that integral, and ``angle_var`` its variance:
-the Cramér–Rao bound's scatter under white pick-off noise (docs/noise.md). With
+:meth:`FreeOscillationEstimator._pattern`. With ``angle_average`` the output is instead
+the mean of (8) at every sample of the interval, each carried to the reference time by
+that integral: the Cramér–Rao bound's scatter under white pick-off noise (docs/noise.md). With
 ``rate_fusion`` as well, the rate combines eq. (22)'s with the pattern's turning over
 the interval (the slope of that fit), again at the bound.
 
@@ -46,11 +44,23 @@ integrates the Ωz-dependent part of the damping torque exactly for piecewise-li
 Ωz, from a first-pass h carried as a chain of its own (see
 :meth:`FreeOscillationEstimator._kink_correction`).
 
-*Noise*: ``rate_var`` is the fit's residual variance propagated to the value, plus,
-with damping, the random walk that noise in H makes in h through the damping torque;
-it matches the actual scatter (to ~2× late in a long damped run, where the amplitude
-has decayed). ``start_window`` averages h0 and θ0 over a still start: a single noisy
-first sample otherwise biases every later rate by δh0/r².
+*Variances* (they cover the actual error: ``vibrogyro bench consistency``, mean e²/σ²
+0.6-1.1 under white pick-off noise, no output beyond 5σ, never 0). ``rate_var`` = the
+fit's residual variance propagated to the value (floored at the rounding of g = h − H)
++ the variance of the carried h times the fit's exact lever on a constant δh: h0's noise
+(the start window's mean of H: it offsets every later rate by δh0/r²), the random walk
+that noise in H makes in h through the damping torque, and the numerical error of h
+(what the kink correction changed, plus the rounding of its sum). That last part grows
+as r² decays (e^{εt}): once its σ exceeds :attr:`FreeEstimatorConfig.rate_sigma_limit`
+(1e-3·ω_min) the output is flagged :attr:`Flag.DECAYED` and its rate and angle variances
+are :data:`NOT_PROVIDED`: eq. (22) cannot use so small an amplitude, the resonator must be
+re-excited. ``angle_var`` = the noise of (8), read from the sub-grid angles' scatter about a
+polynomial of the integral's degree and averaged over the intervals (relative to the
+amplitude²; an interval 30× above is a misfit and counts alone), + θ0's noise, + the
+fitted rate's error carried into (8) by the inertial velocities (½ ∂2θ/∂Ωz), + with
+damping the pattern's non-adiabatic shifts ¼ εΔΩz/ωd² accumulated from the jumps of the
+rate's slope, + a rounding floor. With ``angle_average`` the first term is the fit's own
+variance. ``start_window`` averages h0 and θ0 over a still start, dividing their shares.
 
 *Accuracy* (noise-free, 32 samples/period, decimation = half a period, degree 2,
 profiles up to 5 % of ωn, sine plus steps; ``test/core/estimators/test_estimators_free.py``):

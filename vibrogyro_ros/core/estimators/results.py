@@ -29,7 +29,8 @@ class Flag(enum.IntFlag):
     LOCK_IN = 4
     #: Anisotropic stiffness or damping: whole-angle imperfections affect the angle.
     IMPERFECT = 8
-    #: Forced mode: less than ``ForcedEstimatorConfig.settling_time`` since the start.
+    #: Forced mode: less than ``ForcedEstimatorConfig.settling_time`` since the start (rate
+    #: and angle :data:`NOT_PROVIDED`).
     UNSETTLED = 16
     #: Forced mode: amplitude ratio outside the invertible branch of eq. (4).
     OUT_OF_RANGE = 32
