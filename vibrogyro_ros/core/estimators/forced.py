@@ -36,8 +36,9 @@ variance adds the rates' noise as a random walk, their systematic part (transien
 disagreement, lag) linearly, and the lag's integral ``τ(Ω̂ − Ω̂_start)``. Linearly because
 such errors are correlated over τ: thermal force noise, filtered by the resonator, makes
 the rate errors of successive outputs alike (tactical_high_q, 5 s: the angle's mean e²/σ²
-was 7 with 6.9 % beyond 5σ when they were summed as independent, 0.02 and 0.01 % now). (``vibrogyro bench consistency``: mean e²/σ² 0.6-1.5
-under pick-off noise, < 1 % beyond 5σ.) The free mode measures the angle directly.
+was 7 with 6.9 % beyond 5σ when they were summed as independent, 0.02 and 0.01 % now).
+(``vibrogyro bench consistency``: mean e²/σ² 0.5-1.5 under pick-off noise, < 1 % beyond
+5σ.) The free mode measures the angle directly.
 
 *Settling and bandwidth*: the free transient decays as ``e^{−εt/2}``; at resonance the
 degenerate sense/drive pair makes the envelope ``(1 + εt/2) e^{−εt/2}``, so after a start
