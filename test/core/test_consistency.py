@@ -161,3 +161,44 @@ def test_noise_free_variances_are_never_zero() -> None:
             assert given.all() and np.all(var > 0.0), name
             e = value - np.interp(est.t, t, truth)
             assert np.all(e * e <= 25.0 * var), name
+
+
+def test_estimator_status_says_what_is_not_provided_and_why() -> None:
+    """estimator_status's level and message (EstimatorCore.health): WARN with cause and fix."""
+    kw: dict[str, object] = {
+        "mode": "forced",
+        "omega_n": 2.0 * math.pi * 100.0,
+        "eps": 20.0,
+        "decimation": 32,
+        "drive_amplitude": 1.0,
+        "rate_source": "parameter",
+        "omega_z": 1.5,
+        "initial_state": (0.0, 0.0, 0.0, 0.0),
+    }
+    sim_kw = {k: v for k, v in kw.items() if k != "decimation"}
+    sim = SimConfig(**sim_kw, duration=2.0, batch_samples=320)  # type: ignore[arg-type]
+    core = EstimatorCore(config=EstimatorNodeConfig(**kw))  # type: ignore[arg-type]
+    sc = SimCore(config=sim)
+    seen = []
+    while (b := sc.next_block()) is not None:
+        core.feed(np.column_stack((b.t, b.state, b.force)))
+        seen.append(core.health())
+    level, message = seen[0]
+    assert level == 1 and message.startswith("forced: not settled: rate and angle not provided")
+    assert "until t = 1.42" in message
+    assert seen[-1] == (0, "forced")
+    c = core.counters()
+    assert c["rate_not_provided"] == c["angle_not_provided"] == c["unsettled"] > 100
+    # a free run at Q = 50 decays below what eq. (22) can use (3 s: r² down e^{-38}): WARN
+    fkw: dict[str, object] = {"mode": "rate", "omega_n": 2.0 * math.pi * 100.0, "eps": 12.57}
+    fsim = SimConfig(
+        **fkw, duration=3.0, rate_source="parameter", omega_z=0.0,  # type: ignore[arg-type]
+        initial_state=(1e-6, 0.0, 0.0, 0.3e-6 * 2.0 * math.pi * 100.0),
+    )  # fmt: skip
+    free = EstimatorCore(config=EstimatorNodeConfig(**fkw))  # type: ignore[arg-type]
+    fs = SimCore(config=fsim)
+    while (b := fs.next_block()) is not None:
+        free.feed(np.column_stack((b.t, b.state, b.force)))
+    level, message = free.health()
+    assert level == 1 and "amplitude decayed" in message and "re-excite" in message
+    assert free.counters()["decayed"] > 0
