@@ -31,6 +31,17 @@ from vibrogyro_ros.core.params import ResonatorParams
 from vibrogyro_ros.core.propagator import Propagator
 from vibrogyro_ros.core.sim_stream import SimCore
 
+#: forced.yaml's run with Ωz as sim_node's constant (ωn = 2π·100, ε = 20, Ωz = 1.5, from rest).
+FORCED_YAML: dict[str, object] = {
+    "mode": "forced",
+    "omega_n": 2.0 * math.pi * 100.0,
+    "eps": 20.0,
+    "decimation": 32,
+    "drive_amplitude": 1.0,
+    "rate_source": "parameter",
+    "omega_z": 1.5,
+    "initial_state": (0.0, 0.0, 0.0, 0.0),
+}
 RUNS = 24  # per scenario (each run has its own start bias: fewer make the mean noisy)
 
 
@@ -87,16 +98,7 @@ def test_q50_free_decay_is_covered_then_not_provided() -> None:
 
 def _forced_run(**overrides: object) -> tuple[Estimates, np.ndarray, np.ndarray, np.ndarray]:
     """forced.yaml's run (ωn = 2π·100, ε = 20, Ωz = 1.5, from rest) through EstimatorCore."""
-    kw: dict[str, object] = {
-        "mode": "forced",
-        "omega_n": 2.0 * math.pi * 100.0,
-        "eps": 20.0,
-        "decimation": 32,
-        "drive_amplitude": 1.0,
-        "rate_source": "parameter",
-        "omega_z": 1.5,
-        "initial_state": (0.0, 0.0, 0.0, 0.0),
-    }
+    kw: dict[str, object] = dict(FORCED_YAML)
     kw.update(overrides)
     sim_kw = {k: v for k, v in kw.items() if k != "decimation"}
     sim = SimConfig(**sim_kw, duration=3.0, batch_samples=320)  # type: ignore[arg-type]
@@ -165,16 +167,7 @@ def test_noise_free_variances_are_never_zero() -> None:
 
 def test_estimator_status_says_what_is_not_provided_and_why() -> None:
     """estimator_status's level and message (EstimatorCore.health): WARN with cause and fix."""
-    kw: dict[str, object] = {
-        "mode": "forced",
-        "omega_n": 2.0 * math.pi * 100.0,
-        "eps": 20.0,
-        "decimation": 32,
-        "drive_amplitude": 1.0,
-        "rate_source": "parameter",
-        "omega_z": 1.5,
-        "initial_state": (0.0, 0.0, 0.0, 0.0),
-    }
+    kw: dict[str, object] = dict(FORCED_YAML)
     sim_kw = {k: v for k, v in kw.items() if k != "decimation"}
     sim = SimConfig(**sim_kw, duration=2.0, batch_samples=320)  # type: ignore[arg-type]
     core = EstimatorCore(config=EstimatorNodeConfig(**kw))  # type: ignore[arg-type]
