@@ -1,8 +1,9 @@
-"""``vibrogyro bench {core,pipeline,mcap,soak,flood,campaign}``: benchmarks, one JSON object.
+"""``vibrogyro bench {core,pipeline,mcap,soak,flood,consistency,campaign}``: one JSON object.
 
 ``pipeline``: :func:`vibrogyro_ros.bench.pipeline.run_pipeline` (sim_node -> estimator_node
 over DDS: real-time factor, samples delivered, batches dropped, Imu latency). ``core``,
-``mcap``, ``soak``, ``flood`` and ``campaign`` call ``run(args)`` of ``vibrogyro_ros.bench.<name>``
+``mcap``, ``soak``, ``flood``, ``consistency`` (stated variances against errors) and
+``campaign`` call ``run(args)`` of ``vibrogyro_ros.bench.<name>``
 (imported only when chosen; a module may add its options with ``add_arguments(parser)``).
 """
 
@@ -22,6 +23,7 @@ EXTERNAL = {
     "campaign": "vibrogyro_ros.bench.campaign",
     "soak": "vibrogyro_ros.bench.soak",
     "flood": "vibrogyro_ros.bench.flood",
+    "consistency": "vibrogyro_ros.bench.consistency",
 }
 
 

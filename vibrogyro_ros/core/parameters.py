@@ -166,7 +166,7 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "initial_state",
         (1e-6, 0.0, 0.0, 0.0),
-        _SIM,
+        _BOTH,
         "Initial x, y, vx, vy, case frame, at t = 0 and at each identification test start",
         unit="m, m, m/s, m/s",
         bounds=(-MAX_ABS_VALUE, MAX_ABS_VALUE),
@@ -175,14 +175,14 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "rate_source",
         "profile",
-        _SIM,
+        _BOTH,
         "profile: follow angular_rate_profile; parameter: constant omega_z",
         read_only=True,
     ),
     _row(
         "omega_z",
         0.0,
-        _SIM,
+        _BOTH,
         "Constant base rate when rate_source = parameter",
         unit="rad/s",
         bounds=(-1e7, 1e7),
@@ -207,7 +207,7 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "drive_phase",
         0.0,
-        _SIM,
+        _BOTH,
         "Forced-mode drive phase phi1",
         unit="rad",
         bounds=(-100.0, 100.0),
@@ -223,10 +223,12 @@ TABLE: tuple[Parameter, ...] = (
     ),
     _row(
         "identify_periods",
-        30.0,
+        0.0,
         _BOTH,
-        "Forcing periods per identification test (the state is measured at its end)",
-        bounds=(1.0, 1e6),
+        "Forcing periods per identification test (the state is measured at its end); 0: from "
+        "eps, twice the time the transient exp(-eps t/2) takes to fall 1e4x below the "
+        "matching tolerance",
+        bounds=(0.0, 1e6),
         read_only=True,
     ),
     _row(

@@ -68,9 +68,10 @@ _SHELL = tuple(
 def build_config(values: dict[str, Any]) -> EstimatorShellConfig:
     """Build the configuration from parameter values (raises ValueError naming one)."""
     kw = {k: v for k, v in values.items() if k not in _SHELL}
-    if isinstance(kw.get("identify_omegas"), list | tuple):
-        # (anything else is left for EstimatorNodeConfig to name)
-        kw["identify_omegas"] = tuple(kw["identify_omegas"])
+    for k in ("identify_omegas", "initial_state"):
+        if isinstance(kw.get(k), list | tuple):
+            # (anything else is left for EstimatorNodeConfig to name)
+            kw[k] = tuple(kw[k])
     return EstimatorShellConfig(
         core=EstimatorNodeConfig(**kw),
         frame_id=frame_id_value(values),
@@ -230,18 +231,21 @@ class EstimatorNode(Node):
             step, frame_id=self._cfg.frame_id, hardware_id=self.get_name(), last_t=c.last_t
         ):
             pubs[topic].publish(msg)
+        # WARN (with the cause and the remedy) while outputs cannot be provided
+        level, message = c.health()
         self._status_pub.publish(
             cv.diagnostic_array(
                 t=c.last_t,
                 statuses=[
                     (
                         "estimator_status",
-                        c.config.mode,
+                        message,
                         # failed publishes (GuardedPublisher): dropped, counted, reported here
                         {**c.counters(), "publish_failures": sum(publish_failures(self).values())},
                     )
                 ],
                 hardware_id=self.get_name(),
+                levels={"estimator_status": level},
             )
         )
 
