@@ -33,6 +33,9 @@ from vibrogyro_ros.core.control.stream import ClosedLoopStream
 from vibrogyro_ros.core.gaussian import NormalSource
 from vibrogyro_ros.core.params import ResonatorParams, ThermalNoise, check_int
 
+#: Intervals per stream step at constant parameters and rate (bounds the block's memory).
+_INTERVALS_PER_STEP = 2048
+
 
 @dataclass(frozen=True)
 class ClosedLoopRun:
@@ -101,19 +104,26 @@ def run_closed_loop(
     forces = np.empty((total, 2))
     rates = np.empty(total)
     phis = np.empty(total)
-    tau = dt * np.arange(1, n + 1, dtype=np.float64)
-    for k in range(n_upd):
+    # Constant parameters and rate: the stream takes many intervals a step (its batched path).
+    per_step = 1 if callable(params) or callable(rate_of) else _INTERVALS_PER_STEP
+    tau = dt * np.arange(1, n * per_step + 1, dtype=np.float64)
+    k = 0
+    while k < n_upd:
+        c = min(per_step, n_upd - k)
         t0 = k * n * dt
         p = params(t0) if callable(params) else params
-        w = rate_of(t0 + tau) if callable(rate_of) else np.full(n, w0)
+        w = rate_of(t0 + tau[: c * n]) if callable(rate_of) else np.full(c * n, w0)
         blk = stream.step(p, w)
         rows.append(blk.rows)
         held.extend(blk.held)
-        j = k * n if keep_samples else 0
-        states[j : j + n] = blk.state
-        forces[j : j + n] = blk.force
-        rates[j : j + n] = w
-        phis[j : j + n] = blk.phi
+        if keep_samples:
+            j, m = k * n, c * n
+            states[j : j + m], forces[j : j + m] = blk.state, blk.force
+            rates[j : j + m], phis[j : j + m] = w, blk.phi
+        else:
+            states[:], forces[:] = blk.state[-n:], blk.force[-n:]
+            rates[:], phis[:] = w[-n:], blk.phi[-n:]
+        k += c
     t = dt * np.arange(1, total + 1, dtype=np.float64)
     if not keep_samples:
         t = t + (n_upd - 1) * n * dt

@@ -182,6 +182,16 @@ class Controller:
         )
         rate = self.whole.rate if self.whole is not None else 0.0
         zx, zy = demodulate(measured, theta, held.omega, omega_z=rate, carrier_exp=carrier_exp)
+        return self.update_amplitudes(zx, zy)
+
+    def update_amplitudes(self, zx: complex, zy: complex) -> list[float]:
+        """Update the loops from the interval's demodulated amplitudes; the loop states.
+
+        ``zx, zy`` as :func:`~vibrogyro_ros.core.control.demod.demodulate` gives them for
+        the held forces' carrier (in whole-angle mode with the velocities taken at the
+        rate estimate before this update).
+        """
+        held = self.held
         if self.whole is not None:
             w = self.whole
             w.update(zx, zy, self.interval, lead=self.interval - 0.5 * self.dt)

@@ -29,7 +29,7 @@ from vibrogyro_ros.core.propagator import expm_batched, noise_covariance
 from vibrogyro_ros.core.propagator.covariance import sqrt_psd
 
 #: Largest condition (|M|²/|det M|) of the 2×2 solve accepted before falling back.
-_MAX_CONDITION = 1e10
+MAX_CONDITION = 1e10
 
 
 class HarmonicStepper:
@@ -79,6 +79,14 @@ class HarmonicStepper:
             self._noise_key = key
         return self._noise_op
 
+    def powers(self, p: ResonatorParams, wz: float, n: int) -> FloatArray:
+        """``e^{A j dt}`` for ``j = 1..n`` stacked as ``(4n, 4)`` (cached; do not modify)."""
+        return self._powers_for(p, wz, n)
+
+    def noise_operator(self, p: ResonatorParams, wz: float, n: int) -> FloatArray:
+        """The ``(4n, 4n)`` thermal-response operator of an interval (cached; needs ``thermal``)."""
+        return self._noise_operator(p, wz, n)
+
     def _powers_for(self, p: ResonatorParams, wz: float, n: int) -> FloatArray:
         """``e^{A j dt}`` for ``j = 1..n`` stacked as ``(4n, 4)`` (cached)."""
         key = (p, wz, n)
@@ -122,7 +130,7 @@ class HarmonicStepper:
         m11 = p.k_yy - wz * wz - w2 + iw * p.c_yy
         det = m00 * m11 - m01 * m10
         size = max(abs(m00), abs(m01), abs(m10), abs(m11))
-        if not abs(det) * _MAX_CONDITION > size * size:
+        if not abs(det) * MAX_CONDITION > size * size:
             return None
         ux, uy = held.ux, held.uy
         rx = (m11 * ux - m01 * uy) / det

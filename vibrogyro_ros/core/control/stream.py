@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
+from vibrogyro_ros.core.control.batch import IntervalBatch
 from vibrogyro_ros.core.control.controller import LOOP_STATES, ControlConfig, Controller
 from vibrogyro_ros.core.control.forces import HeldForces
 from vibrogyro_ros.core.control.harmonic import HarmonicStepper
@@ -85,6 +86,7 @@ class ClosedLoopStream:
         self._done = 0  # samples of the current interval already propagated
         self._states: list[FloatArray] = []
         self._rots: list[ComplexArray | None] = []
+        self._batch: IntervalBatch | None = None
 
     def _piece(
         self, p: ResonatorParams, w: FloatArray, held: HeldForces
@@ -105,6 +107,47 @@ class ClosedLoopStream:
         blk = prop.step(w)
         return blk.state, blk.force, blk.phi, None
 
+    def _batchable(self, p: ResonatorParams, w: FloatArray) -> bool:
+        """Whether whole intervals over rates ``w`` can take the batched path."""
+        return (
+            self.harmonic is not None
+            and self.measure is None
+            and not p.has_base_extras
+            and bool((w == self.omega_z).all())
+        )
+
+    def _batched(
+        self,
+        p: ResonatorParams,
+        count: int,
+        i: int,
+        states: FloatArray,
+        forces: FloatArray,
+        phis: FloatArray,
+        rows: list[list[float]],
+        t_update: list[float],
+        begun: list[HeldForces],
+    ) -> int:
+        """Up to ``count`` whole intervals from sample ``i`` of the block; how many were done."""
+        assert self.harmonic is not None
+        n, wz = self.per_update, self.omega_z
+        batch = self._batch
+        if batch is None or batch.n != n or batch.wz != wz or batch.p != p:
+            batch = self._batch = IntervalBatch(self.harmonic, p, wz, n)
+        st, fo, new_rows, held = batch.run(self.controller, self.state, count)
+        k = len(new_rows)
+        if k == 0:
+            return 0
+        m = k * n
+        states[i : i + m], forces[i : i + m] = st, fo
+        phis[i : i + m] = self.phi + wz * self.dt * np.arange(1, m + 1, dtype=np.float64)
+        self.state, self.phi = st[-1].copy(), float(phis[i + m - 1])
+        rows.extend(new_rows)
+        base = self.n_samples + i
+        t_update.extend((base + (j + 1) * n) * self.dt for j in range(k))
+        begun.extend(held)
+        return k
+
     def step(self, params: ResonatorParams, omega_z: ArrayLike) -> StreamBlock:
         """Advance by ``len(omega_z)`` samples (Ωz at each) with the resonator ``params``."""
         w_all = np.asarray(omega_z, dtype=np.float64).reshape(-1)
@@ -116,6 +159,12 @@ class ClosedLoopStream:
         begun: list[HeldForces] = []
         i = 0
         while i < total:
+            whole = (total - i) // n_int if self._done == 0 else 0
+            if whole and self._batchable(params, w_all[i : i + whole * n_int]):
+                k = self._batched(params, whole, i, states, forces, phis, rows, t_update, begun)
+                i += k * n_int
+                if k == whole:
+                    continue
             m = min(n_int - self._done, total - i)
             held = self.controller.held
             if self._done == 0:

@@ -1,0 +1,159 @@
+"""Whole control intervals at a constant rate, with the per-update work in Python scalars.
+
+The closed loop's intervals are short (32 samples at one update a period), so the cost of
+an update is the count of Python-level operations, not arithmetic. This is the fast path of
+:class:`~vibrogyro_ros.core.control.stream.ClosedLoopStream` for runs of whole intervals
+at a constant Ωz with no ``measure`` (true states as pick-offs): the same solution as
+:class:`~vibrogyro_ros.core.control.harmonic.HarmonicStepper` (``q_j = Re[c_j a] + P_j h``
+with ``c_j = e^{i(θ0 + ω j dt)}``, ``a = (R, iωR)``, ``P_j = e^{A j dt}``, ``h = q(0) −
+Re[c_0 a]``, plus the thermal response ``ν_j``), but with the loop closed on the
+demodulated amplitudes computed from that form instead of from the samples:
+
+    Σ_j c̄_j q_j = ½ (N a + ā c̄_0² Σ_j Ē_j²) + c̄_0 (Σ_j Ē_j P_j) h + c̄_0 Σ_j Ē_j ν_j,
+
+``E_j = e^{iωj dt}``; the demodulation is linear in the states
+(:func:`~vibrogyro_ros.core.control.demod.demodulate`), so the amplitudes are those of the
+samples to rounding. Per update that is one exponential of ``N`` phases and one
+``(N,) @ (N, 16)`` product (plus, with thermal noise, one draw and one ``(4N, 4N)``
+product); the samples of all the intervals of a block are produced afterwards in a few
+batched operations. :meth:`IntervalBatch.run` stops at an interval where the stepper would
+not apply (a near-singular ``S − ω² I + iωD``) and the caller takes it on the general path.
+"""
+
+from __future__ import annotations
+
+import cmath
+
+import numpy as np
+
+from vibrogyro_ros.core.arrays import FloatArray
+from vibrogyro_ros.core.control.controller import Controller
+from vibrogyro_ros.core.control.forces import HeldForces
+from vibrogyro_ros.core.control.harmonic import MAX_CONDITION, HarmonicStepper
+from vibrogyro_ros.core.gaussian import draw_normal
+from vibrogyro_ros.core.params import ResonatorParams
+
+
+class IntervalBatch:
+    """The precomputed operators of one (parameters, Ωz, N) and the interval loop over them."""
+
+    def __init__(self, stepper: HarmonicStepper, p: ResonatorParams, wz: float, n: int) -> None:
+        self.p, self.wz, self.n = p, wz, n
+        self.dt = dt = stepper.dt
+        powers = stepper.powers(p, wz, n)  # (4n, 4): e^{A j dt}, j = 1..n
+        self.powers_t = np.ascontiguousarray(powers.T)  # (4, 4n)
+        self.powers_c = powers.reshape(n, 16).astype(np.complex128)
+        self.last = tuple(powers[-4:].reshape(-1).tolist())  # e^{A n dt}, row major
+        self.steps = dt * np.arange(1, n + 1, dtype=np.float64)
+        self.noise_op: FloatArray | None = None
+        if stepper.thermal is not None and stepper.rng is not None and (p.c_xx or p.c_yy):
+            self.noise_op = np.ascontiguousarray(stepper.noise_operator(p, wz, n))
+        self.rng = stepper.rng
+        # M = S − ω² I + iω D without the ω terms: the 2×2 of the particular solution
+        self.s00 = p.k_xx - wz * wz
+        self.s11 = p.k_yy - wz * wz
+        self.k_xy = p.k_xy
+        self.c_xx, self.c_yy = p.c_xx, p.c_yy
+        self.d01 = p.c_xy - 2.0 * wz
+        self.d10 = p.c_xy + 2.0 * wz
+
+    def run(
+        self, controller: Controller, state0: FloatArray, count: int
+    ) -> tuple[FloatArray, FloatArray, list[list[float]], list[HeldForces]]:
+        """Up to ``count`` intervals from ``state0``, the controller updated after each.
+
+        Returns the states ``(k N, 4)``, forces ``(k N, 2)``, the loop-state rows and the
+        held forces of the ``k ≤ count`` intervals done (fewer where the stepper stops).
+        """
+        n, dt = self.n, self.dt
+        steps, powers_c, last = self.steps, self.powers_c, self.last
+        s00, s11, kxy, cxx, cyy, d01, d10 = (
+            self.s00, self.s11, self.k_xy, self.c_xx, self.c_yy, self.d01, self.d10,
+        )  # fmt: skip
+        noise_op, rng = self.noise_op, self.rng
+        t_end = float(steps[-1])
+        x0, x1, x2, x3 = (float(v) for v in state0)
+        held_all: list[HeldForces] = []
+        rows: list[list[float]] = []
+        hs: list[tuple[float, float, float, float]] = []
+        amps: list[tuple[complex, ...]] = []
+        noises: list[FloatArray] = []
+        update = controller.update_amplitudes
+        whole = controller.whole
+        inv_n = 1.0 / n
+        exp, conj, empty = np.exp, np.conjugate, np.empty
+        for _ in range(count):
+            held = controller.held
+            w, th0, ux, uy = held.omega, held.theta0, held.ux, held.uy
+            iw = 1j * w
+            w2 = w * w
+            m00 = s00 - w2 + iw * cxx
+            m01 = kxy + iw * d01
+            m10 = kxy + iw * d10
+            m11 = s11 - w2 + iw * cyy
+            det = m00 * m11 - m01 * m10
+            size = max(abs(m00), abs(m01), abs(m10), abs(m11))
+            if not abs(det) * MAX_CONDITION > size * size:
+                break
+            rx = (m11 * ux - m01 * uy) / det
+            ry = (m00 * uy - m10 * ux) / det
+            a0, a1, a2, a3 = rx, ry, iw * rx, iw * ry
+            c0 = cmath.exp(1j * th0)
+            h0 = x0 - (c0 * a0).real
+            h1 = x1 - (c0 * a1).real
+            h2 = x2 - (c0 * a2).real
+            h3 = x3 - (c0 * a3).real
+            ebar = conj(exp(iw * steps))
+            b = (ebar @ powers_c).tolist()
+            # Σ_j Ē_j² (geometric), by the sum where the ratio is near 1
+            z = cmath.exp(-2j * w * dt)
+            g2 = z * (1.0 - z**n) / (1.0 - z) if abs(1.0 - z) > 1e-3 else complex(ebar @ ebar)
+            cb = c0.conjugate()
+            half = 0.5 * cb * cb * g2
+            s0 = 0.5 * n * a0 + half * a0.conjugate()
+            s1 = 0.5 * n * a1 + half * a1.conjugate()
+            s2 = 0.5 * n * a2 + half * a2.conjugate()
+            s3 = 0.5 * n * a3 + half * a3.conjugate()
+            s0 += cb * (b[0] * h0 + b[1] * h1 + b[2] * h2 + b[3] * h3)
+            s1 += cb * (b[4] * h0 + b[5] * h1 + b[6] * h2 + b[7] * h3)
+            s2 += cb * (b[8] * h0 + b[9] * h1 + b[10] * h2 + b[11] * h3)
+            s3 += cb * (b[12] * h0 + b[13] * h1 + b[14] * h2 + b[15] * h3)
+            cn = cmath.exp(1j * (th0 + w * t_end))
+            e0 = (cn * a0).real + last[0] * h0 + last[1] * h1 + last[2] * h2 + last[3] * h3
+            e1 = (cn * a1).real + last[4] * h0 + last[5] * h1 + last[6] * h2 + last[7] * h3
+            e2 = (cn * a2).real + last[8] * h0 + last[9] * h1 + last[10] * h2 + last[11] * h3
+            e3 = (cn * a3).real + last[12] * h0 + last[13] * h1 + last[14] * h2 + last[15] * h3
+            if noise_op is not None and rng is not None:
+                nu = (noise_op @ draw_normal(rng, (n, 4)).reshape(-1)).reshape(n, 4)
+                v0, v1, v2, v3 = (ebar @ nu).tolist()
+                s0 += cb * v0
+                s1 += cb * v1
+                s2 += cb * v2
+                s3 += cb * v3
+                f0, f1, f2, f3 = nu[-1].tolist()
+                e0 += f0
+                e1 += f1
+                e2 += f2
+                e3 += f3
+                noises.append(nu)
+            # the demodulation of demod.demodulate: inertial velocities at the rate estimate
+            inv = 1.0 / w
+            rate = whole.rate if whole is not None else 0.0
+            zx = (s0 - 1j * inv * (s2 - rate * s1)) * inv_n
+            zy = (s1 - 1j * inv * (s3 + rate * s0)) * inv_n
+            held_all.append(held)
+            hs.append((h0, h1, h2, h3))
+            amps.append((a0, a1, a2, a3, ux, uy))
+            rows.append(update(zx, zy))
+            x0, x1, x2, x3 = e0, e1, e2, e3
+        k = len(rows)
+        if k == 0:
+            return empty((0, 4)), empty((0, 2)), rows, held_all
+        omega = np.array([h.omega for h in held_all])
+        theta0 = np.array([h.theta0 for h in held_all])
+        carrier = exp(1j * (theta0[:, None] + omega[:, None] * steps[None, :]))  # (k, n)
+        both = (carrier[:, :, None] * np.array(amps)[:, None, :]).real  # (k, n, 6)
+        states = both[:, :, :4] + (np.array(hs) @ self.powers_t).reshape(k, n, 4)
+        if noises:
+            states += np.stack(noises)
+        return states.reshape(k * n, 4), both[:, :, 4:].reshape(k * n, 2), rows, held_all
