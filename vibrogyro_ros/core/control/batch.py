@@ -23,6 +23,8 @@ not apply (a near-singular ``S − ω² I + iωD``) and the caller takes it on t
 from __future__ import annotations
 
 import cmath
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -45,6 +47,7 @@ class IntervalBatch:
         self.powers_c = powers.reshape(n, 16).astype(np.complex128)
         self.last = tuple(powers[-4:].reshape(-1).tolist())  # e^{A n dt}, row major
         self.steps = dt * np.arange(1, n + 1, dtype=np.float64)
+        self.minus_i_steps = -1j * self.steps
         self.noise_op: FloatArray | None = None
         if stepper.thermal is not None and stepper.rng is not None and (p.c_xx or p.c_yy):
             self.noise_op = np.ascontiguousarray(stepper.noise_operator(p, wz, n))
@@ -66,11 +69,21 @@ class IntervalBatch:
         held forces of the ``k ≤ count`` intervals done (fewer where the stepper stops).
         """
         n, dt = self.n, self.dt
-        steps, powers_c, last = self.steps, self.powers_c, self.last
+        steps, msteps, powers_c, last = self.steps, self.minus_i_steps, self.powers_c, self.last
         s00, s11, kxy, cxx, cyy, d01, d10 = (
             self.s00, self.s11, self.k_xy, self.c_xx, self.c_yy, self.d01, self.d10,
         )  # fmt: skip
         noise_op, rng = self.noise_op, self.rng
+        # With a Generator the block's thermal draws are made at once (the same numbers as
+        # interval by interval: a deterministic function of the stream, in sample order);
+        # if the loop stops early, the stream is rewound and only the used draws re-made.
+        pre: FloatArray | None = None
+        rewind: Mapping[str, Any] = {}
+        if noise_op is not None and isinstance(rng, np.random.Generator):
+            rewind = rng.bit_generator.state
+            draws = draw_normal(rng, (count * n, 4)).reshape(count, 4 * n)
+            pre = (draws @ noise_op.T).reshape(count, n, 4)
+            pre_end = pre[:, -1, :].tolist()
         t_end = float(steps[-1])
         x0, x1, x2, x3 = (float(v) for v in state0)
         held_all: list[HeldForces] = []
@@ -81,7 +94,7 @@ class IntervalBatch:
         update = controller.update_amplitudes
         whole = controller.whole
         inv_n = 1.0 / n
-        exp, conj, empty = np.exp, np.conjugate, np.empty
+        exp, empty = np.exp, np.empty
         for _ in range(count):
             held = controller.held
             w, th0, ux, uy = held.omega, held.theta0, held.ux, held.uy
@@ -103,7 +116,7 @@ class IntervalBatch:
             h1 = x1 - (c0 * a1).real
             h2 = x2 - (c0 * a2).real
             h3 = x3 - (c0 * a3).real
-            ebar = conj(exp(iw * steps))
+            ebar = exp(w * msteps)  # Ē_j = e^{−iωj dt}
             b = (ebar @ powers_c).tolist()
             # Σ_j Ē_j² (geometric), by the sum where the ratio is near 1
             z = cmath.exp(-2j * w * dt)
@@ -124,18 +137,23 @@ class IntervalBatch:
             e2 = (cn * a2).real + last[8] * h0 + last[9] * h1 + last[10] * h2 + last[11] * h3
             e3 = (cn * a3).real + last[12] * h0 + last[13] * h1 + last[14] * h2 + last[15] * h3
             if noise_op is not None and rng is not None:
-                nu = (noise_op @ draw_normal(rng, (n, 4)).reshape(-1)).reshape(n, 4)
+                if pre is not None:
+                    nu = pre[len(rows)]
+                    f0, f1, f2, f3 = pre_end[len(rows)]
+                else:
+                    nu = (noise_op @ draw_normal(rng, (n, 4)).reshape(-1)).reshape(n, 4)
+                    f0, f1, f2, f3 = nu[-1].tolist()
                 v0, v1, v2, v3 = (ebar @ nu).tolist()
                 s0 += cb * v0
                 s1 += cb * v1
                 s2 += cb * v2
                 s3 += cb * v3
-                f0, f1, f2, f3 = nu[-1].tolist()
                 e0 += f0
                 e1 += f1
                 e2 += f2
                 e3 += f3
-                noises.append(nu)
+                if pre is None:
+                    noises.append(nu)
             # the demodulation of demod.demodulate: inertial velocities at the rate estimate
             inv = 1.0 / w
             rate = whole.rate if whole is not None else 0.0
@@ -147,13 +165,22 @@ class IntervalBatch:
             rows.append(update(zx, zy))
             x0, x1, x2, x3 = e0, e1, e2, e3
         k = len(rows)
+        if pre is not None and k < count and isinstance(rng, np.random.Generator):
+            rng.bit_generator.state = rewind
+            if k:
+                draw_normal(rng, (k * n, 4))
         if k == 0:
             return empty((0, 4)), empty((0, 2)), rows, held_all
         omega = np.array([h.omega for h in held_all])
         theta0 = np.array([h.theta0 for h in held_all])
         carrier = exp(1j * (theta0[:, None] + omega[:, None] * steps[None, :]))  # (k, n)
         both = (carrier[:, :, None] * np.array(amps)[:, None, :]).real  # (k, n, 6)
-        states = both[:, :, :4] + (np.array(hs) @ self.powers_t).reshape(k, n, 4)
-        if noises:
+        # numpy's own loop, not BLAS: a BLAS gemm of this shape may wake its thread pool,
+        # which costs milliseconds on a loaded machine (seen at 320 samples an interval)
+        hom = np.einsum("km,mj->kj", np.array(hs), self.powers_t)
+        states = both[:, :, :4] + hom.reshape(k, n, 4)
+        if pre is not None:
+            states += pre[:k]
+        elif noises:
             states += np.stack(noises)
         return states.reshape(k * n, 4), both[:, :, 4:].reshape(k * n, 2), rows, held_all
