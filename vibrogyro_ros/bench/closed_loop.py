@@ -12,7 +12,12 @@ at a constant rate:
   per-interval cost is fixed, so the throughput grows with the interval);
 - ``closed_loop_us_per_update``: that per-interval cost split into the propagation (the
   harmonic stepper; and a :class:`Propagator` built for the interval's drive and stepped,
-  the general path) and the controller (demodulation and the loops).
+  the general path) and the controller (demodulation and the loops), and the batched
+  interval the closed loop runs on (:mod:`~vibrogyro_ros.core.control.batch`);
+- ``closed_loop_where_the_time_goes``: the batched update taken apart (the loops' update and
+  new forces, the carrier's exponential, the ``(N,) @ (N, 16)`` product, the Python
+  arithmetic left) beside the floor of any numpy closed loop (one Python call and one
+  bare 4×4 matrix-vector product an update) and the budget of the 3 M samples/s target.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from vibrogyro_ros.core.control import ControlConfig, Controller, run_closed_loop
+from vibrogyro_ros.core.control.batch import IntervalBatch
 from vibrogyro_ros.core.control.harmonic import HarmonicStepper
 from vibrogyro_ros.core.params import Drive, ResonatorParams
 from vibrogyro_ros.core.propagator import Propagator
@@ -107,6 +113,7 @@ def closed_loop_figures(
     harm_us = _median_time(harmonic, repeats) / reps * 1e6
     ctrl_us = _median_time(control, repeats) / reps * 1e6
     closed = by_update[str(spp)]
+    where = _where_the_time_goes(p, config(spp), dt, repeats)
     return {
         "samples_per_s": {
             "closed_loop": closed,
@@ -118,9 +125,60 @@ def closed_loop_figures(
             "harmonic_stepper": harm_us,
             "general_path": prop_us,
             "controller": ctrl_us,
+            "batched_interval": where["batched_update"],
         },
+        "closed_loop_where_the_time_goes": where,
         "closed_loop_real_time_factor": closed * dt,
         "closed_loop_periods": periods,
+    }
+
+
+def _best_us(fn: Any, reps: int, repeats: int) -> float:
+    """The fastest of ``repeats`` runs of ``reps`` calls, per call (µs): the load's noise out."""
+    best = math.inf
+    for _ in range(max(repeats, 3)):
+        start = time.perf_counter()
+        for _ in range(reps):
+            fn()
+        best = min(best, time.perf_counter() - start)
+    return best / reps * 1e6
+
+
+def _where_the_time_goes(
+    p: ResonatorParams, cfg: ControlConfig, dt: float, repeats: int
+) -> dict[str, float]:
+    """The batched update's cost (µs) taken apart, and the floor of a numpy closed loop."""
+    n = cfg.samples_per_update
+    reps = 1000
+    stepper = HarmonicStepper(dt)
+    batch = IntervalBatch(stepper, p, RATE, n)
+    state = np.zeros(4)
+    ctrl = Controller(cfg, dt=dt)
+    update = _best_us(lambda: batch.run(ctrl, state, reps), 1, repeats) / reps
+    ctrl = Controller(cfg, dt=dt)
+    zy = complex(cfg.amplitude, 0.0)
+    loops = _best_us(lambda: ctrl.update_amplitudes(1e-3 * zy, zy), reps, repeats)
+    steps = -1j * dt * np.arange(1, n + 1, dtype=np.float64)
+    w = cfg.omega_center
+    exp = _best_us(lambda: np.exp(w * steps), reps, repeats)
+    ebar = np.exp(w * steps)
+    powers = stepper.powers(p, RATE, n).reshape(n, 16).astype(np.complex128)
+
+    def product() -> list[complex]:
+        return (ebar @ powers).tolist()  # type: ignore[no-any-return]
+
+    dot = _best_us(product, reps, repeats)
+    step4 = np.ascontiguousarray(powers[-1].real.reshape(4, 4))
+    vec = np.ones(4)
+    floor = _best_us(lambda: step4 @ vec, reps, repeats)
+    return {
+        "batched_update": update,
+        "loops_and_forces": loops,
+        "carrier_exp": exp,
+        "demod_product": dot,
+        "python_arithmetic": max(update - loops - exp - dot, 0.0),
+        "floor_matvec_4x4_and_call": floor,
+        "budget_at_3M_samples_per_s": n / 3e6 * 1e6,
     }
 
 

@@ -21,16 +21,22 @@ from vibrogyro_ros.core.params import ThermalNoise
 THERMAL = ThermalNoise(temperature=300.0, mass=2e-9)
 
 
-def _both(q: float, mode: str, thermal: bool, **kw: object):  # type: ignore[no-untyped-def]
+def _both(q: float, mode: str, thermal: bool, spu: int = 32, n_updates: int = 300):  # type: ignore[no-untyped-def]
     p = isotropic(q, k_xx=OMEGA_N**2 * 1.001, k_xy=1e-4 * OMEGA_N**2, c_xy=0.01 * OMEGA_N / q)
     start = (AMPLITUDE, 0.0, 0.0, 0.0) if mode == "whole_angle" else (0.0,) * 4
     args = {
-        "dt": DT, "n_updates": 300, "omega_z": 30.0, "state0": start,
-        "thermal": THERMAL if thermal else None, **kw,
+        "dt": DT, "n_updates": n_updates, "omega_z": 30.0, "state0": start,
+        "thermal": THERMAL if thermal else None,
     }  # fmt: skip
-    fast = run_closed_loop(p, config(mode, q), rng=np.random.default_rng(4), **args)  # type: ignore[arg-type]
+    fast = run_closed_loop(
+        p, config(mode, q, samples_per_update=spu), rng=np.random.default_rng(4), **args
+    )  # type: ignore[arg-type]
     ref = run_closed_loop(
-        p, config(mode, q), rng=np.random.default_rng(4), measure=lambda s: s, **args
+        p,
+        config(mode, q, samples_per_update=spu),
+        rng=np.random.default_rng(4),
+        measure=lambda s: s,
+        **args,
     )  # type: ignore[arg-type]
     return fast, ref
 
@@ -52,6 +58,13 @@ def test_batched_intervals_match_the_per_sample_path(mode: str, thermal: bool) -
     if thermal:  # the noise is there, far above the agreement
         quiet, _ = _both(1e3, mode, False)
         assert np.max(np.abs(fast.state[:, :2] - quiet.state[:, :2])) > 1e-9 * AMPLITUDE
+
+
+@pytest.mark.parametrize("thermal", [False, True])
+def test_long_intervals_take_the_real_pair_products(thermal: bool) -> None:
+    """320 samples an interval: the products with Ē as real (16, N) @ (N, 2) products."""
+    fast, ref = _both(1e3, "whole_angle", thermal, spu=320, n_updates=40)
+    _assert_same(fast, ref)
 
 
 class _EverySeventhFails:

@@ -35,6 +35,9 @@ from vibrogyro_ros.core.control.harmonic import MAX_CONDITION, HarmonicStepper
 from vibrogyro_ros.core.gaussian import draw_normal
 from vibrogyro_ros.core.params import ResonatorParams
 
+#: Samples per interval up to which the products with Ē are complex gemv calls.
+_SMALL_INTERVAL = 128
+
 
 class IntervalBatch:
     """The precomputed operators of one (parameters, Ωz, N) and the interval loop over them."""
@@ -44,7 +47,12 @@ class IntervalBatch:
         self.dt = dt = stepper.dt
         powers = stepper.powers(p, wz, n)  # (4n, 4): e^{A j dt}, j = 1..n
         self.powers_t = np.ascontiguousarray(powers.T)  # (4, 4n)
+        # Σ_j Ē_j P_j: a complex gemv while it is small; above, as a real (16, n) @ (n, 2)
+        # product of Ē's real pairs: a complex gemv of 320 × 16 already runs on OpenBLAS's
+        # thread pool, which costs milliseconds a call on a loaded machine
+        self.small = n <= _SMALL_INTERVAL
         self.powers_c = powers.reshape(n, 16).astype(np.complex128)
+        self.powers_rows = np.ascontiguousarray(powers.reshape(n, 16).T)
         self.last = tuple(powers[-4:].reshape(-1).tolist())  # e^{A n dt}, row major
         self.steps = dt * np.arange(1, n + 1, dtype=np.float64)
         self.minus_i_steps = -1j * self.steps
@@ -69,7 +77,8 @@ class IntervalBatch:
         held forces of the ``k ≤ count`` intervals done (fewer where the stepper stops).
         """
         n, dt = self.n, self.dt
-        steps, msteps, powers_c, last = self.steps, self.minus_i_steps, self.powers_c, self.last
+        steps, msteps, last = self.steps, self.minus_i_steps, self.last
+        small, powers_c, rows16 = self.small, self.powers_c, self.powers_rows
         s00, s11, kxy, cxx, cyy, d01, d10 = (
             self.s00, self.s11, self.k_xy, self.c_xx, self.c_yy, self.d01, self.d10,
         )  # fmt: skip
@@ -117,7 +126,11 @@ class IntervalBatch:
             h2 = x2 - (c0 * a2).real
             h3 = x3 - (c0 * a3).real
             ebar = exp(w * msteps)  # Ē_j = e^{−iωj dt}
-            b = (ebar @ powers_c).tolist()
+            pairs = ebar.view(np.float64).reshape(n, 2)
+            if small:
+                b = (ebar @ powers_c).tolist()
+            else:
+                b = (rows16 @ pairs).view(np.complex128).ravel().tolist()
             # Σ_j Ē_j² (geometric), by the sum where the ratio is near 1
             z = cmath.exp(-2j * w * dt)
             g2 = z * (1.0 - z**n) / (1.0 - z) if abs(1.0 - z) > 1e-3 else complex(ebar @ ebar)
@@ -143,7 +156,8 @@ class IntervalBatch:
                 else:
                     nu = (noise_op @ draw_normal(rng, (n, 4)).reshape(-1)).reshape(n, 4)
                     f0, f1, f2, f3 = nu[-1].tolist()
-                v0, v1, v2, v3 = (ebar @ nu).tolist()
+                v = ebar @ nu if small else (nu.T @ pairs).view(np.complex128).ravel()
+                v0, v1, v2, v3 = v.tolist()
                 s0 += cb * v0
                 s1 += cb * v1
                 s2 += cb * v2
