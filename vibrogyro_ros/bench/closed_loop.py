@@ -154,7 +154,8 @@ def _where_the_time_goes(
     batch = IntervalBatch(stepper, p, RATE, n)
     state = np.zeros(4)
     ctrl = Controller(cfg, dt=dt)
-    update = _best_us(lambda: batch.run(ctrl, state, reps), 1, repeats) / reps
+    out_state, out_force = np.empty((reps * n, 4)), np.empty((reps * n, 2))
+    update = _best_us(lambda: batch.run(ctrl, state, reps, out_state, out_force), 1, repeats) / reps
     ctrl = Controller(cfg, dt=dt)
     zy = complex(cfg.amplitude, 0.0)
     loops = _best_us(lambda: ctrl.update_amplitudes(1e-3 * zy, zy), reps, repeats)

@@ -69,12 +69,19 @@ class IntervalBatch:
         self.d10 = p.c_xy + 2.0 * wz
 
     def run(
-        self, controller: Controller, state0: FloatArray, count: int
-    ) -> tuple[FloatArray, FloatArray, list[list[float]], list[HeldForces]]:
+        self,
+        controller: Controller,
+        state0: FloatArray,
+        count: int,
+        out_state: FloatArray,
+        out_force: FloatArray,
+    ) -> tuple[list[list[float]], list[HeldForces]]:
         """Up to ``count`` intervals from ``state0``, the controller updated after each.
 
-        Returns the states ``(k N, 4)``, forces ``(k N, 2)``, the loop-state rows and the
-        held forces of the ``k ≤ count`` intervals done (fewer where the stepper stops).
+        The states and forces of the ``k ≤ count`` intervals done (fewer where the stepper
+        stops) go to the first ``k N`` rows of ``out_state`` ``(≥ count N, 4)`` and
+        ``out_force`` ``(≥ count N, 2)`` (C-contiguous); returns their loop-state rows and
+        held forces.
         """
         n, dt = self.n, self.dt
         steps, msteps, last = self.steps, self.minus_i_steps, self.last
@@ -100,6 +107,8 @@ class IntervalBatch:
         hs: list[tuple[float, float, float, float]] = []
         amps: list[tuple[complex, ...]] = []
         noises: list[FloatArray] = []
+        starts: list[complex] = []
+        ebars = np.empty((count, n), dtype=np.complex128)
         update = controller.update_amplitudes
         whole = controller.whole
         inv_n = 1.0 / n
@@ -125,7 +134,7 @@ class IntervalBatch:
             h1 = x1 - (c0 * a1).real
             h2 = x2 - (c0 * a2).real
             h3 = x3 - (c0 * a3).real
-            ebar = exp(w * msteps)  # Ē_j = e^{−iωj dt}
+            ebar = exp(w * msteps, out=ebars[len(rows)])  # Ē_j = e^{−iωj dt}
             pairs = ebar.view(np.float64).reshape(n, 2)
             if small:
                 b = (ebar @ powers_c).tolist()
@@ -174,6 +183,7 @@ class IntervalBatch:
             zx = (s0 - 1j * inv * (s2 - rate * s1)) * inv_n
             zy = (s1 - 1j * inv * (s3 + rate * s0)) * inv_n
             held_all.append(held)
+            starts.append(c0)
             hs.append((h0, h1, h2, h3))
             amps.append((a0, a1, a2, a3, ux, uy))
             rows.append(update(zx, zy))
@@ -184,17 +194,30 @@ class IntervalBatch:
             if k:
                 draw_normal(rng, (k * n, 4))
         if k == 0:
-            return empty((0, 4)), empty((0, 2)), rows, held_all
-        omega = np.array([h.omega for h in held_all])
-        theta0 = np.array([h.theta0 for h in held_all])
-        carrier = exp(1j * (theta0[:, None] + omega[:, None] * steps[None, :]))  # (k, n)
-        both = (carrier[:, :, None] * np.array(amps)[:, None, :]).real  # (k, n, 6)
+            return rows, held_all
+        # the carrier c_j = c_0 E_j from the update's own Ē (no second exponential); the
+        # samples Re[c_j a] + P_j h written in place: on a block of 3e4 samples the
+        # temporaries of the (k, N, 6) complex product cost more than the arithmetic
+        carrier = np.conjugate(ebars[:k]) * np.array(starts)[:, None]  # (k, n)
+        cr, ci = carrier.real, carrier.imag
+        a = np.array(amps)
+        ar, ai = a.real, a.imag
+        st = out_state[: k * n].reshape(k, n, 4)
+        fo = out_force[: k * n].reshape(k, n, 2)
         # numpy's own loop, not BLAS: a BLAS gemm of this shape may wake its thread pool,
         # which costs milliseconds on a loaded machine (seen at 320 samples an interval)
-        hom = np.einsum("km,mj->kj", np.array(hs), self.powers_t)
-        states = both[:, :, :4] + hom.reshape(k, n, 4)
+        np.einsum("km,mj->kj", np.array(hs), self.powers_t, out=st.reshape(k, 4 * n))
         if pre is not None:
-            states += pre[:k]
+            st += pre[:k]
         elif noises:
-            states += np.stack(noises)
-        return states.reshape(k * n, 4), both[:, :, 4:].reshape(k * n, 2), rows, held_all
+            st += np.stack(noises)
+        re, im = empty((k, n)), empty((k, n))
+        for col in range(6):
+            np.multiply(cr, ar[:, col, None], out=re)
+            np.multiply(ci, ai[:, col, None], out=im)
+            if col < 4:
+                st[:, :, col] += re
+                st[:, :, col] -= im
+            else:
+                np.subtract(re, im, out=fo[:, :, col - 4])
+        return rows, held_all

@@ -134,14 +134,13 @@ class ClosedLoopStream:
         batch = self._batch
         if batch is None or batch.n != n or batch.wz != wz or batch.p != p:
             batch = self._batch = IntervalBatch(self.harmonic, p, wz, n)
-        st, fo, new_rows, held = batch.run(self.controller, self.state, count)
+        new_rows, held = batch.run(self.controller, self.state, count, states[i:], forces[i:])
         k = len(new_rows)
         if k == 0:
             return 0
         m = k * n
-        states[i : i + m], forces[i : i + m] = st, fo
         phis[i : i + m] = self.phi + wz * self.dt * np.arange(1, m + 1, dtype=np.float64)
-        self.state, self.phi = st[-1].copy(), float(phis[i + m - 1])
+        self.state, self.phi = states[i + m - 1].copy(), float(phis[i + m - 1])
         rows.extend(new_rows)
         base = self.n_samples + i
         t_update.extend((base + (j + 1) * n) * self.dt for j in range(k))
