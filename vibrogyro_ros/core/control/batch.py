@@ -113,7 +113,7 @@ class IntervalBatch:
         whole = controller.whole
         inv_n = 1.0 / n
         exp, empty = np.exp, np.empty
-        for _ in range(count):
+        for idx in range(count):
             held = controller.held
             w, th0, ux, uy = held.omega, held.theta0, held.ux, held.uy
             iw = 1j * w
@@ -134,11 +134,11 @@ class IntervalBatch:
             h1 = x1 - (c0 * a1).real
             h2 = x2 - (c0 * a2).real
             h3 = x3 - (c0 * a3).real
-            ebar = exp(w * msteps, out=ebars[len(rows)])  # Ē_j = e^{−iωj dt}
-            pairs = ebar.view(np.float64).reshape(n, 2)
+            ebar = exp(w * msteps, out=ebars[idx])  # Ē_j = e^{−iωj dt}
             if small:
                 b = (ebar @ powers_c).tolist()
             else:
+                pairs = ebar.view(np.float64).reshape(n, 2)
                 b = (rows16 @ pairs).view(np.complex128).ravel().tolist()
             # Σ_j Ē_j² (geometric), by the sum where the ratio is near 1
             z = cmath.exp(-2j * w * dt)
@@ -160,8 +160,8 @@ class IntervalBatch:
             e3 = (cn * a3).real + last[12] * h0 + last[13] * h1 + last[14] * h2 + last[15] * h3
             if noise_op is not None and rng is not None:
                 if pre is not None:
-                    nu = pre[len(rows)]
-                    f0, f1, f2, f3 = pre_end[len(rows)]
+                    nu = pre[idx]
+                    f0, f1, f2, f3 = pre_end[idx]
                 else:
                     nu = (noise_op @ draw_normal(rng, (n, 4)).reshape(-1)).reshape(n, 4)
                     f0, f1, f2, f3 = nu[-1].tolist()
