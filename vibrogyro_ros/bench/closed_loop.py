@@ -136,7 +136,7 @@ def closed_loop_figures(
 def _best_us(fn: Any, reps: int, repeats: int) -> float:
     """The fastest of ``repeats`` runs of ``reps`` calls, per call (µs): the load's noise out."""
     best = math.inf
-    for _ in range(max(repeats, 3)):
+    for _ in range(max(repeats, 5)):
         start = time.perf_counter()
         for _ in range(reps):
             fn()

@@ -8,9 +8,11 @@
 - ``whole_angle``: energy and quadrature control of a free pattern;
 - ``forces``: forces held as sinusoids over an interval, as a propagator drive;
 - ``harmonic``: exact propagation of a constant-rate interval (particular + free response);
+- ``batch``: whole intervals at a constant rate with the loop closed on the amplitudes of
+  that solution (the stream's fast path);
 - ``controller``: :class:`ControlConfig` and the :class:`Controller` of each mode;
 - ``stream``: :class:`ClosedLoopStream`, the closed loop block by block (any block size);
-- ``closed_loop``: :func:`run_closed_loop`, the stream one interval at a time.
+- ``closed_loop``: :func:`run_closed_loop`, the stream over a run.
 """
 
 from __future__ import annotations

@@ -13,6 +13,10 @@ Each control interval of ``samples_per_update`` samples:
    demodulated against the carrier (:mod:`~vibrogyro_ros.core.control.demod`);
 4. the loops updated from the amplitudes.
 
+At a constant rate with no ``measure``, steps 2 and 3 are done together from the interval's
+solution (:mod:`~vibrogyro_ros.core.control.batch`: the amplitudes without the samples,
+the samples of many intervals afterwards), the same to rounding.
+
 A run is a pure function of its inputs: the controller has no clock or randomness of its
 own (``measure`` carries any noise, from a Generator of the caller's).
 """

@@ -6,7 +6,9 @@ an interval in a block is propagated with the interval's held forces continued (
 carrier advanced by the samples already done), and the loops update when the interval's
 last sample is in. So a run is the same, to rounding, however it is cut into blocks
 (tested), and :func:`~vibrogyro_ros.core.control.closed_loop.run_closed_loop` is this stream
-stepped one interval at a time.
+stepped one interval at a time (or many, at constant parameters and rate). Whole intervals
+of a block at a constant rate with no ``measure`` take the batched path of
+:mod:`~vibrogyro_ros.core.control.batch` (the same run to rounding, several times faster).
 """
 
 from __future__ import annotations
