@@ -16,6 +16,7 @@ import pytest
 from _devices import AMPLITUDE, DT, OMEGA_N, config, isotropic
 
 from vibrogyro_ros.core.control import LOOP_STATES, batch, run_closed_loop
+from vibrogyro_ros.core.gaussian import NormalStream
 from vibrogyro_ros.core.params import ThermalNoise
 
 THERMAL = ThermalNoise(temperature=300.0, mass=2e-9)
@@ -84,4 +85,18 @@ def test_a_batch_that_stops_early_rewinds_the_noise_stream(monkeypatch: pytest.M
     monkeypatch.setattr(batch, "MAX_CONDITION", limit)
     fast, ref = _both(1e3, "ftr", True)
     assert limit.calls == 300  # every interval tried by a batch, 42 refused
+    _assert_same(fast, ref)
+
+
+def test_a_normal_stream_source_draws_interval_by_interval() -> None:
+    """A NormalStream (not rewindable) feeds the batch an interval at a time: same run."""
+    p = isotropic(1e3, k_xy=1e-4 * OMEGA_N**2)
+    kw = {"dt": DT, "n_updates": 100, "omega_z": 10.0, "thermal": THERMAL}
+    fast = run_closed_loop(
+        p, config("ftr", 1e3), rng=NormalStream(np.random.default_rng(8), chunk=256), **kw
+    )  # type: ignore[arg-type]
+    ref = run_closed_loop(
+        p, config("ftr", 1e3), rng=NormalStream(np.random.default_rng(8), chunk=256),
+        measure=lambda s: s, **kw,
+    )  # type: ignore[arg-type]  # fmt: skip
     _assert_same(fast, ref)
