@@ -18,6 +18,7 @@ def test_the_closed_loop_figures_are_there() -> None:
     assert min(by.values()) > 0  # (no timing order asserted: the machine is shared)
     split = out["closed_loop_us_per_update"]
     assert min(split.values()) > 0
+    assert out["closed_loop_over_open_loop"] > 0
     where = out["closed_loop_where_the_time_goes"]
     assert where["budget_at_3M_samples_per_s"] == 32 / 3e6 * 1e6
     assert min(v for k, v in where.items() if k != "python_arithmetic") > 0

@@ -14,6 +14,7 @@ at a constant rate:
   harmonic stepper; and a :class:`Propagator` built for the interval's drive and stepped,
   the general path) and the controller (demodulation and the loops), and the batched
   interval the closed loop runs on (:mod:`~vibrogyro_ros.core.control.batch`);
+- ``closed_loop_over_open_loop``: the two rates' ratio, which a loaded machine changes less;
 - ``closed_loop_where_the_time_goes``: the batched update taken apart (the loops' update and
   new forces, the carrier's exponential, the ``(N,) @ (N, 16)`` product, the Python
   arithmetic left) beside the floor of any numpy closed loop (one Python call and one
@@ -129,6 +130,8 @@ def closed_loop_figures(
         },
         "closed_loop_where_the_time_goes": where,
         "closed_loop_real_time_factor": closed * dt,
+        # the machine's speed divides out of this one (a loaded machine scales both)
+        "closed_loop_over_open_loop": closed * open_secs / n,
         "closed_loop_periods": periods,
     }
 
