@@ -41,6 +41,8 @@ RATE = 10.0
 
 
 def _median_time(fn: Any, repeats: int) -> float:
+    # one untimed call first: a process's first runs pay for growing the heap (page faults)
+    fn()
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
