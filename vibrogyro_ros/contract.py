@@ -91,6 +91,10 @@ IMU = Topic(name="imu", type_name="sensor_msgs/msg/Imu", qos=OUTPUT)
 IDENTIFICATION = Topic(
     name="identification", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=LATCHED
 )
+#: The identification's solution alone, the latest kept (a late reader gets it first).
+IDENTIFICATION_SOLUTION = Topic(
+    name="identification_solution", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=STATUS
+)
 CLOCK_TOPIC = Topic(name="/clock", type_name="rosgraph_msgs/msg/Clock", qos=CLOCK)
 ESTIMATOR_STATUS = Topic(
     name="estimator_status", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=LATCHED
@@ -110,7 +114,9 @@ RECORDED: tuple[Topic, ...] = (
     CLOCK_TOPIC,
 )
 #: Every topic of the contract by name.
-TOPICS: dict[str, Topic] = {t.name: t for t in (*RECORDED, ESTIMATOR_STATUS, RECORDER_STATUS)}
+TOPICS: dict[str, Topic] = {
+    t.name: t for t in (*RECORDED, ESTIMATOR_STATUS, RECORDER_STATUS, IDENTIFICATION_SOLUTION)
+}
 #: Names of :data:`RECORDED` (the recorder's default ``topics``).
 RECORD_TOPICS: tuple[str, ...] = tuple(t.name for t in RECORDED)
 #: What estimator_node publishes: replay recomputes these from the recorded batches.

@@ -122,7 +122,8 @@ def test_recorder_parameters_are_fixed_for_the_recording(ctx: Context, tmp_path:
     finally:
         rec.close()
         rec.destroy_node()
-    with pytest.raises(rclpy.exceptions.ParameterException):
+    # refused by name before rclpy's declaration (its error would not name the field first)
+    with pytest.raises(ValueError, match=r"^chunk_duration: must be in \[0\.001, 3600\]"):
         RecorderNode(
             context=ctx,
             parameter_overrides=[

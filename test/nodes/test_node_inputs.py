@@ -232,7 +232,8 @@ def test_parameters_as_a_user_writes_them_on_the_command_line() -> None:
         r = sim.set_parameters([Parameter("eps", value="fast")])[0]
         assert not r.successful and r.reason == "eps: must be a number, got 'fast'"
         r = sim.set_parameters([Parameter("eps", value=-3)])[0]  # the range holds for ints
-        assert not r.successful and r.reason.startswith("eps:")
+        # (made a double first, so rclpy's range check names it)
+        assert not r.successful and "eps out of range" in r.reason
         r = prof.set_parameters_atomically(
             [Parameter("step_times", value=[0.5]), Parameter("step_values", value=[0.1])]
         )

@@ -402,9 +402,11 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "max_real_time_factor",
         0.0,
-        _SIM,
+        _BOTH,
         "Pace the simulation to at most this many times wall-clock speed; 0 = as fast as "
-        "possible (free-running runs must be bounded by duration or paced)",
+        "possible (free-running runs must be bounded by duration or paced). estimator_node: "
+        "publish each output at its own wall time at this pace; 0 = all of a batch's "
+        "outputs at once, as it is processed",
         bounds=(0.0, 1e9),
     ),
     _row(
@@ -430,6 +432,14 @@ TABLE: tuple[Parameter, ...] = (
         "Start only when mass_state has this many subscribers (vibrogyro run: its recorder, "
         "so that it misses none)",
         bounds=_READERS,
+    ),
+    _row(
+        "exit_when_done",
+        True,
+        _SIM,
+        "Exit (code 0) once the run is done (duration reached, or identify mode's tests) and "
+        "estimator_node and a recorder hold all of it; false: idle until stopped (vibrogyro "
+        "run stops its nodes itself)",
     ),
     # --- estimator_node's own ---
     _row(

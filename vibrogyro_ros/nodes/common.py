@@ -10,6 +10,8 @@ build the node's frozen configuration (the dataclass's own ValueError becomes th
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -29,8 +31,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from vibrogyro_ros.allocator import tune_allocator
 from vibrogyro_ros.contract import QosSpec
+from vibrogyro_ros.core.param_values import typed_value
 from vibrogyro_ros.core.parameters import Parameter, ranges
-from vibrogyro_ros.core.params import check_ranges, is_real
+from vibrogyro_ros.core.params import check_ranges
 
 #: Rate limit of the warnings about rejected input (s, wall time).
 WARN_THROTTLE_S = 2.0
@@ -92,53 +95,80 @@ def frame_id_value(values: dict[str, Any]) -> str:
     return v
 
 
-def _is_float_array(spec: Parameter) -> bool:
-    d = spec.default
-    return isinstance(d, tuple) and all(isinstance(v, float) for v in d)  # () included
+#: The rclpy type of each table type (:attr:`Parameter.type_name`).
+_ROS_TYPES = {
+    "bool": RclpyParameter.Type.BOOL,
+    "integer": RclpyParameter.Type.INTEGER,
+    "double": RclpyParameter.Type.DOUBLE,
+    "string": RclpyParameter.Type.STRING,
+    "double[]": RclpyParameter.Type.DOUBLE_ARRAY,
+    "string[]": RclpyParameter.Type.STRING_ARRAY,
+}
+
+#: The node whose start-up runs in this process: a constructor that raises leaves no node
+#: behind, and :func:`main_for`'s error line names it all the same.
+_starting: list[Node] = []
+
+
+def ros_parameter(spec: Parameter, value: Any) -> RclpyParameter:
+    """An rclpy parameter of ``spec``'s declared type holding ``value`` (ValueError naming it)."""
+    v = typed_value(spec, value)
+    return RclpyParameter(
+        spec.name, _ROS_TYPES[spec.type_name], list(v) if isinstance(v, tuple) else v
+    )
 
 
 def declare_all(node: Node, specs: Sequence[Parameter]) -> None:
-    """Declare every parameter with its default and descriptor.
+    """Declare every parameter with its default, descriptor and table type.
 
-    A floating-point parameter, or array of them, also takes integers (``-p duration:=10``,
-    ``initial_state: [0, 0, 0, 0]`` in a file), which rclpy's strict typing refuses: its
-    descriptor allows any type, and :func:`spec_value` admits integers as numbers and names
-    anything else. An empty array default is declared without a value (rclpy would type the
-    empty list as a byte array); reading it gives the default.
+    What a file, the command line or ``ros2 param set`` gives is read as the declared type
+    first (:func:`vibrogyro_ros.core.param_values.typed_value`: ``1`` and ``'5e6'`` for a
+    double, ``[0, 0]`` for a double array): at start-up here, range-checked by name, and
+    at runtime by a pre-set callback. So ``describe``, ``get`` and ``dump`` show the
+    table's type, whatever the user typed, and a node restarts from its own dump. The
+    descriptors allow dynamic typing only so that a value of another type reaches the
+    validator (:func:`install_validator`), which refuses it by name. An empty array is
+    declared unset, then set typed (rclpy would type an empty list as a byte array); a
+    read-only parameter cannot be set after its declaration, so no read-only row has an
+    empty default (test/nodes/test_ros_tools.py).
     """
+    _starting[:] = [node]
+    by_name = {s.name: s for s in specs}
+    # rclpy holds the files' and command line's values there; declared as they come,
+    # ``amplitude: 1`` would make an integer parameter
+    overrides = getattr(node, "_parameter_overrides", {})
     for s in specs:
         desc = descriptor(s)
-        if isinstance(s.default, float) or _is_float_array(s):
-            desc.dynamic_typing = True
-        if s.default == ():
-            node.declare_parameter(s.name, None, desc)
-            continue
-        default = list(s.default) if isinstance(s.default, tuple) else s.default
-        node.declare_parameter(s.name, default, desc)
+        desc.dynamic_typing = True
+        p = ros_parameter(s, overrides[s.name].value if s.name in overrides else None)
+        check_ranges({s.name: p.value}, ranges([s]))
+        if p.value == []:
+            node.declare_parameter(s.name, None, desc, ignore_override=True)
+            node.set_parameters([p])
+        else:
+            node.declare_parameter(s.name, p.value, desc, ignore_override=True)
+
+    def pre_set(params: list[RclpyParameter]) -> list[RclpyParameter]:
+        out = []
+        for p in params:
+            spec = by_name.get(p.name)
+            if spec is not None and p.type_ != RclpyParameter.Type.NOT_SET:
+                # what does not convert goes on as it came: the validator refuses it by name
+                with contextlib.suppress(ValueError):
+                    p = ros_parameter(spec, p.value)
+            out.append(p)
+        return out
+
+    node.add_pre_set_parameters_callback(pre_set)
 
 
 def spec_value(spec: Parameter, value: Any) -> Any:
-    """A parameter's value as plain Python: arrays as tuples, numbers for float specs.
+    """A parameter's value as plain Python of its table type: arrays as tuples.
 
-    Raises ValueError naming the parameter when a floating-point parameter or array
-    (declared with dynamic typing, see :func:`declare_all`) holds something other than
-    numbers.
+    Raises ValueError naming the parameter for a value of another type
+    (:func:`vibrogyro_ros.core.param_values.typed_value`); no value is the default.
     """
-    if value is None:
-        value = spec.default  # declared without a value (an empty array default), unset
-    if isinstance(spec.default, float):
-        if not is_real(value):
-            raise ValueError(f"{spec.name}: must be a number, got {value!r}")
-        return float(value)
-    if _is_float_array(spec):
-        if hasattr(value, "tolist"):
-            value = value.tolist()  # the parameter service hands arrays as array.array
-        if not isinstance(value, (list, tuple)) or not all(is_real(v) for v in value):
-            raise ValueError(f"{spec.name}: must be a list of numbers, got {value!r}")
-        return tuple(float(v) for v in value)
-    if isinstance(spec.default, tuple):
-        return tuple(value)  # a string array (rclpy's static typing holds it to strings)
-    return value
+    return typed_value(spec, value)
 
 
 def _current_values(node: Node, specs: Sequence[Parameter]) -> dict[str, Any]:
@@ -148,8 +178,7 @@ def _current_values(node: Node, specs: Sequence[Parameter]) -> dict[str, Any]:
 def read_values(node: Node, specs: Sequence[Parameter]) -> dict[str, Any]:
     """The current parameter values as plain Python (:func:`spec_value`), range-checked.
 
-    The check matters at start-up: rclpy applies a descriptor's floating-point range to
-    doubles only, so an integer literal (admitted by dynamic typing) would pass it.
+    The check matters for arrays: rclpy applies a descriptor's range to scalars only.
     """
     values = _current_values(node, specs)
     check_ranges(values, ranges(specs))
@@ -201,18 +230,27 @@ def install_validator(
 
 
 def main_for(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """Run one node until SIGINT / shutdown; return the exit code.
+    """Run one node until SIGINT / shutdown, or until its work is done; return the exit code.
 
-    A configuration error at start-up (bad parameter file) is one line on stderr and exit 2.
+    A node with a ``finished`` future (sim_node with a duration) ends when it completes:
+    exit 0. A configuration error at start-up (bad parameter file) is one line on stderr,
+    starting with the node's name, and exit 2. Once a stop is under way, further SIGINTs
+    are ignored: a second Ctrl-C neither cuts the clean-up short (a recorder finishing its
+    file) nor prints a traceback.
     """
     tune_allocator()
     rclpy.init(args=list(args) if args is not None else sys.argv)
     node: Node | None = None
+    _starting.clear()
     try:
         node = factory()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        finished = getattr(node, "finished", None)
+        if finished is None:
+            executor.spin()
+        else:
+            executor.spin_until_future_complete(finished)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (RuntimeError, NotInitializedException):
@@ -222,9 +260,12 @@ def main_for(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         if rclpy.ok():
             raise
     except (ValueError, ParameterException) as exc:
-        sys.stderr.write(f"{getattr(node, 'get_name', lambda: 'vibrogyro')()}: error: {exc}\n")
+        named = node if node is not None else (_starting[0] if _starting else None)
+        name = named.get_name() if named is not None else "vibrogyro"
+        sys.stderr.write(f"{name}: error: {exc}\n")
         return 2
     finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             close = getattr(node, "close", None)
             if close is not None:
@@ -232,4 +273,6 @@ def main_for(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        # rclpy.shutdown puts the handler it found back: still stopping, still ignored
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     return 0

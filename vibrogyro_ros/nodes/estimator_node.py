@@ -8,7 +8,13 @@ Publishes
     ``imu`` (sensor_msgs/Imu, REP 145; numbers from :func:`vibrogyro_ros.conversions.imu_fields`),
     ``identification`` (diagnostic_msgs/DiagnosticArray, reliable transient-local) in
     identify mode, ``estimator_status`` (diagnostic_msgs/DiagnosticArray, transient-local:
-    samples, batches, gaps, missing samples, last time) after every batch.
+    samples, batches, gaps, missing samples, last time, and ``pending_outputs`` /
+``last_output_t``: outputs queued for pacing, stamp of the last one published) after every
+batch and when the paced queue empties.
+
+With ``max_real_time_factor`` > 0 (a run paced to wall time) each output goes out at its own
+wall time (:mod:`vibrogyro_ros.nodes.pacing`), so a sensor-data reader gets one ``imu`` at a
+time; unpaced runs publish a batch's outputs at once, as the batch is processed (bursts).
 
 A gap in the batch stream (time discontinuity) is logged as a warning and re-initializes the
 estimator; a malformed batch is rejected with a rate-limited warning. The node never stops
@@ -17,6 +23,7 @@ on input.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -42,6 +49,7 @@ from vibrogyro_ros.nodes.common import (
     qos_profile,
     read_values,
 )
+from vibrogyro_ros.nodes.pacing import OutputPacer
 
 #: estimator_node's parameters: its rows of the parameter table (the resonator ones are
 #: the sim's: same names, one file).
@@ -55,6 +63,7 @@ class EstimatorShellConfig:
     core: EstimatorNodeConfig
     frame_id: str
     wait_for_imu_subscribers: int = 0
+    max_real_time_factor: float = 0.0
 
 
 #: Parameters of the ROS shell only (not the core's configuration).
@@ -73,6 +82,7 @@ def build_config(values: dict[str, Any]) -> EstimatorShellConfig:
         core=EstimatorNodeConfig(**kw),
         frame_id=frame_id_value(values),
         wait_for_imu_subscribers=int(values["wait_for_imu_subscribers"]),
+        max_real_time_factor=float(values["max_real_time_factor"]),
     )
 
 
@@ -162,6 +172,19 @@ class EstimatorNode(Node):
         self._status_pub = self.create_publisher(
             DiagnosticArray, ct.ESTIMATOR_STATUS.name, qos_profile(ct.ESTIMATOR_STATUS.qos)
         )
+        self._solution_pub = self.create_publisher(
+            DiagnosticArray,
+            ct.IDENTIFICATION_SOLUTION.name,
+            qos_profile(ct.IDENTIFICATION_SOLUTION.qos),
+        )
+        # paced outputs: (due wall s, topic, message, stamp s), in stamp order
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._queue: deque[tuple[float, str, Any, float]] = deque()
+        self._last_output_t = -1.0
+        self._pacer: OutputPacer | None = None
+        self._pace_timer = self.create_timer(
+            1.0, self._release_due, clock=self._steady, autostart=False
+        )
         # raw: the CDR bytes are decoded straight into a numpy view (no Python message)
         self.create_subscription(
             Float64MultiArray,
@@ -181,6 +204,8 @@ class EstimatorNode(Node):
 
     def _apply(self, cfg: object) -> None:
         assert isinstance(cfg, EstimatorShellConfig)
+        if cfg.max_real_time_factor != self._cfg.max_real_time_factor:
+            self._pacer = None  # a new pace, a new schedule
         self._cfg = cfg
         self._core.reconfigure(cfg.core)
 
@@ -223,15 +248,62 @@ class EstimatorNode(Node):
         if step.gap is not None:
             self.get_logger().warning(step.gap.describe())
         c = self._core
-        pubs = {"imu": self._imu_pub, "identification": self._id_pub}
-        for topic, msg, _ in estimator_outputs(
+        rtf = self._cfg.max_real_time_factor
+        now = self._now()
+        for topic, msg, stamp_ns in estimator_outputs(
             step, frame_id=self._cfg.frame_id, hardware_id=self.get_name(), last_t=c.last_t
         ):
-            pubs[topic].publish(msg)
+            if rtf <= 0.0:
+                self._send(topic, msg, stamp_ns * 1e-9)
+                continue
+            if self._pacer is None:
+                self._pacer = OutputPacer(rtf=rtf)
+            self._queue.append(
+                (self._pacer.deadline(stamp_ns * 1e-9, now), topic, msg, stamp_ns * 1e-9)
+            )
+        self._release_due(status=False)
+        self._publish_status()
+
+    def _now(self) -> float:
+        return self._steady.now().nanoseconds * 1e-9
+
+    def _send(self, topic: str, msg: Any, stamp: float) -> None:
+        if topic == "imu":
+            self._imu_pub.publish(msg)
+        else:
+            self._id_pub.publish(msg)
+            if any(st.name == "identification/solution" for st in msg.status):
+                # latched on its own (depth 1): a late reader sees the solution first
+                self._solution_pub.publish(msg)
+        self._last_output_t = max(self._last_output_t, stamp)
+
+    def _release_due(self, *, status: bool = True) -> None:
+        """Publish the paced outputs that are due; set the timer to the next one."""
+        released = False
+        now = self._now()
+        while self._queue and self._queue[0][0] <= now:
+            _, topic, msg, stamp = self._queue.popleft()
+            self._send(topic, msg, stamp)
+            released = True
+        if self._queue:
+            self._pace_timer.timer_period_ns = max(int((self._queue[0][0] - now) * 1e9), 100_000)
+            self._pace_timer.reset()
+        else:
+            self._pace_timer.cancel()
+            if released and status:
+                self._publish_status()  # the queue is empty: the run's end may see it
+
+    def _publish_status(self) -> None:
+        c = self._core
+        values = {
+            **c.counters(),
+            "pending_outputs": len(self._queue),
+            "last_output_t": self._last_output_t,
+        }
         self._status_pub.publish(
             cv.diagnostic_array(
                 t=c.last_t,
-                statuses=[("estimator_status", c.config.mode, c.counters())],
+                statuses=[("estimator_status", c.config.mode, values)],
                 hardware_id=self.get_name(),
             )
         )

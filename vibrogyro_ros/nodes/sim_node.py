@@ -22,7 +22,12 @@ Publishes
 Work is event driven: a guard condition runs one block per trigger and re-triggers while
 blocks can be computed, so the executor serves the profile subscription between blocks. A
 block runs only once the profile knots covering it have arrived (never extrapolated) and,
-under an external clock, once that clock has reached the block's end.
+under an external clock, once that clock has reached the block's end. Before the first block
+it logs once what it waits for (readers, profile knots, the clock).
+
+A bounded run ends by itself: with ``exit_when_done`` (the default) the node completes its
+``finished`` future once the run is done and its readers hold all of it
+(:mod:`vibrogyro_ros.nodes.ending`), and its ``main`` returns 0.
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.task import Future
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
@@ -55,6 +61,7 @@ from vibrogyro_ros.nodes.common import (
     qos_profile,
     read_values,
 )
+from vibrogyro_ros.nodes.ending import waiting_for
 from vibrogyro_ros.nodes.flow import FlowControl, heartbeat_due
 
 #: sim_node's parameters: its rows of the parameter table, in declaration order.
@@ -74,6 +81,7 @@ class SimNodeConfig:
     publish_clock: bool
     frame_id: str
     flow: FlowControl
+    exit_when_done: bool = True
 
     def __post_init__(self) -> None:
         if self.decimation < 1:
@@ -98,6 +106,7 @@ def build_config(values: dict[str, Any]) -> SimNodeConfig:
             max_real_time_factor=float(values["max_real_time_factor"]),
             max_lead=float(values["max_lead"]),
         ),
+        exit_when_done=bool(values["exit_when_done"]),
     )
 
 
@@ -153,6 +162,17 @@ class SimNode(Node):
         self._wall0: Time | None = None
         self.create_timer(0.02, self._kick, clock=self._steady)
         self._finished_logged = False
+        #: done when a bounded run has ended and its readers hold all of it (exit_when_done)
+        self.finished = Future()
+        self._said: set[str] = set()
+        self._recorder: dict[str, str] | None = None
+        self._estimator: dict[str, str] | None = None
+        self.create_subscription(
+            DiagnosticArray,
+            ct.RECORDER_STATUS.name,
+            self._on_recorder,
+            qos_profile(ct.RECORDER_STATUS.qos),
+        )
         # last /clock tick: simulation time and the steady time it was sent
         self._last_tick: tuple[float, Time] | None = None
 
@@ -183,7 +203,18 @@ class SimNode(Node):
                 continue
             if t is not None:
                 self._consumer_t = t
+                self._estimator = cv.diagnostic_values(st)
         self._guard.trigger()
+
+    def _on_recorder(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            self._recorder = cv.diagnostic_values(st)
+        self._guard.trigger()
+
+    def _say_once(self, text: str) -> None:
+        if text not in self._said:
+            self._said.add(text)
+            self.get_logger().info(text)
 
     def _on_clock(self, msg: ClockMsg) -> None:
         self._core.clock_limit = cv.stamp_seconds(msg.clock)
@@ -222,6 +253,13 @@ class SimNode(Node):
 
     def _work(self) -> None:
         if not self._ready():
+            if self._wall0 is None:
+                f = self._cfg.flow
+                self._say_once(
+                    f"waiting for readers: {f.wait_for_subscribers} of mass_state_batch, "
+                    f"{f.wait_for_monitors} of imu_truth (and /clock), "
+                    f"{f.wait_for_state_subscribers} of mass_state"
+                )
             return
         try:
             blk = self._core.next_block()
@@ -239,6 +277,10 @@ class SimNode(Node):
                 self.get_logger().info(
                     f"simulation finished at t={self._core.t!r} s ({self._core.samples} samples)"
                 )
+            if self._core.done:
+                self._end()
+            elif self._wall0 is None:
+                self._say_once(self._first_input())
             self._heartbeat()
             return
         if self._wall0 is None:
@@ -261,6 +303,43 @@ class SimNode(Node):
                 )
             )
         self._guard.trigger()
+
+    def _first_input(self) -> str:
+        """What the first block waits for, in words (logged once)."""
+        needs = []
+        if self._cfg.sim.follows_profile:
+            needs.append(f"knots on {ct.ANGULAR_RATE_PROFILE.name} (profile_node, or a publisher)")
+        limit = self._core.clock_limit
+        if limit is not None and limit < self._core.t + self._cfg.sim.dt:
+            needs.append(f"{ct.CLOCK_TOPIC.name} (use_sim_time, publish_clock false)")
+        return "waiting for " + " and ".join(needs or ["input"])
+
+    def _end(self) -> None:
+        """Complete ``finished`` once the readers hold the whole run (exit_when_done)."""
+        if not self._cfg.exit_when_done or self.finished.done():
+            return
+        # a reader waited for is one on the graph now (one that left holds nothing more)
+        estimator = (
+            (self._estimator or {}) if self.count_publishers(ct.ESTIMATOR_STATUS.name) else None
+        )
+        recorder = (
+            (self._recorder or {}) if self.count_publishers(ct.RECORDER_STATUS.name) else None
+        )
+        waits = waiting_for(
+            end_t=self._core.t,
+            dt=self._cfg.sim.dt,
+            estimator=estimator,
+            recorder=recorder,
+            batch_topic=self._batch_pub.topic_name,
+            output_topics=tuple(
+                self.resolve_topic_name(t.name) for t in (ct.IMU, ct.IDENTIFICATION)
+            ),
+        )
+        if waits is not None:
+            self._say_once(f"run done; waiting for {waits} before exiting")
+            return
+        self.get_logger().info("run done and its readers hold all of it: exiting")
+        self.finished.set_result(True)
 
     def _heartbeat(self) -> None:
         """Re-send the last /clock tick while waiting (see the module docstring)."""

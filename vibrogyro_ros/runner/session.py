@@ -240,6 +240,8 @@ class Runner:
                         "wait_for_state_subscribers": 1 if opt.out else 0,
                         # flow control: at most LEAD_BATCHES batches in flight to the estimator
                         "max_lead": LEAD_BATCHES * sim_cfg.batch_samples * sim_cfg.dt,
+                        # the runner ends the run itself, once the recorder holds it all
+                        "exit_when_done": False,
                     },
                 )
                 self._spin_until(
