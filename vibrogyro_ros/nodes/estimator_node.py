@@ -7,10 +7,13 @@ Subscribes
 Publishes
     ``imu`` (sensor_msgs/Imu, REP 145; numbers from :func:`vibrogyro_ros.conversions.imu_fields`),
     ``identification`` (diagnostic_msgs/DiagnosticArray, reliable transient-local) in
-    identify mode, ``estimator_status`` (diagnostic_msgs/DiagnosticArray, transient-local:
-    samples, batches, gaps, missing samples, last time, and ``pending_outputs`` /
-``last_output_t``: outputs queued for pacing, stamp of the last one published) after every
-batch and when the paced queue empties.
+    identify mode, and its ``identification/solution`` status alone on
+    ``identification_solution`` (reliable transient-local, the latest only: a late
+    ``ros2 topic echo --once`` gets the solution), ``estimator_status``
+    (diagnostic_msgs/DiagnosticArray, transient-local: samples, batches, gaps, missing
+    samples, last time, and ``pending_outputs`` / ``last_output_t``: outputs queued for
+    pacing, stamp of the last one published) after every batch and when the paced queue
+    empties.
 
 With ``max_real_time_factor`` > 0 (a run paced to wall time) each output goes out at its own
 wall time (:mod:`vibrogyro_ros.nodes.pacing`), so a sensor-data reader gets one ``imu`` at a
@@ -272,9 +275,10 @@ class EstimatorNode(Node):
             self._imu_pub.publish(msg)
         else:
             self._id_pub.publish(msg)
-            if any(st.name == "identification/solution" for st in msg.status):
+            solution = [st for st in msg.status if st.name == "identification/solution"]
+            if solution:
                 # latched on its own (depth 1): a late reader sees the solution first
-                self._solution_pub.publish(msg)
+                self._solution_pub.publish(DiagnosticArray(header=msg.header, status=solution))
         self._last_output_t = max(self._last_output_t, stamp)
 
     def _release_due(self, *, status: bool = True) -> None:
