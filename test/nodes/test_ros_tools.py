@@ -38,6 +38,7 @@ from rclpy.parameter import (
 )
 from rclpy.parameter import Parameter as RclpyParameter
 from rclpy.parameter_client import AsyncParameterClient
+from test_node_inputs import _spin_until
 
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros.core.parameters import TABLE, node_parameters
@@ -76,15 +77,6 @@ def contexts() -> Iterator[Callable[..., Context]]:
     yield make
     for c in made:
         c.try_shutdown()
-
-
-def _spin_until(
-    ex: SingleThreadedExecutor, pred: Callable[[], bool], timeout: float = 30.0
-) -> None:
-    deadline = time.monotonic() + timeout
-    while not pred():
-        assert time.monotonic() < deadline, "condition not reached"
-        ex.spin_once(timeout_sec=0.05)
 
 
 class Ros2Param:
