@@ -96,6 +96,8 @@ def test_colcon_installs_the_executables_launch_and_config(workspace: Path) -> N
         prefix / "share" / "ament_index" / "resource_index" / "packages" / "vibrogyro"
     ).is_file()
     assert (prefix / "share" / "vibrogyro" / "package.xml").is_file()
+    # `source install/setup.bash` (the docs' next step): colcon-bash, of colcon-common-extensions
+    assert (workspace / "install" / "setup.bash").is_file()
     launch = sorted(p.name for p in (prefix / "share" / "vibrogyro" / "launch").iterdir())
     assert launch == sorted(
         [
