@@ -2,7 +2,8 @@
 
 Each node declares its rows of the parameter table
 (:func:`vibrogyro_ros.core.parameters.node_parameters`); :func:`declare_all` declares them
-with descriptors and ranges (:func:`descriptor`), :func:`read_values` reads them back, and
+with descriptors and ranges (:func:`descriptor`) and keeps each one's table type (a pre-set
+callback reads what users type as that type), :func:`read_values` reads them back, and
 :func:`install_validator` refuses any runtime update whose merged parameter set does not
 build the node's frozen configuration (the dataclass's own ValueError becomes the
 ``SetParametersResult.reason``). Nothing here computes anything about the gyroscope.

@@ -253,6 +253,11 @@ class EstimatorNode(Node):
         c = self._core
         rtf = self._cfg.max_real_time_factor
         now = self._now()
+        if rtf <= 0.0:
+            # pacing switched off: what it still holds goes first, in order
+            while self._queue:
+                _, topic, msg, stamp = self._queue.popleft()
+                self._send(topic, msg, stamp)
         for topic, msg, stamp_ns in estimator_outputs(
             step, frame_id=self._cfg.frame_id, hardware_id=self.get_name(), last_t=c.last_t
         ):

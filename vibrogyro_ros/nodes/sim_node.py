@@ -255,10 +255,14 @@ class SimNode(Node):
         if not self._ready():
             if self._wall0 is None:
                 f = self._cfg.flow
+                wanted = (
+                    (f.wait_for_subscribers, ct.MASS_STATE_BATCH.name),
+                    (f.wait_for_monitors, f"{ct.IMU_TRUTH.name} (and /clock)"),
+                    (f.wait_for_state_subscribers, ct.MASS_STATE.name),
+                )
                 self._say_once(
-                    f"waiting for readers: {f.wait_for_subscribers} of mass_state_batch, "
-                    f"{f.wait_for_monitors} of imu_truth (and /clock), "
-                    f"{f.wait_for_state_subscribers} of mass_state"
+                    "waiting for readers: "
+                    + ", ".join(f"{n} of {topic}" for n, topic in wanted if n > 0)
                 )
             return
         try:
