@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 
 from vibrogyro_ros.nodes.ending import waiting_for
-from vibrogyro_ros.nodes.pacing import MARGIN_S, MAX_LATE_S, OutputPacer
+from vibrogyro_ros.nodes.pacing import CATCH_UP, MARGIN_S, MAX_LATE_S, OutputPacer
 
 
 def test_paced_outputs_are_due_at_their_own_time() -> None:
@@ -29,6 +31,26 @@ def test_outputs_far_behind_restart_the_schedule() -> None:
     late = 10.0 + 0.01 + MARGIN_S + MAX_LATE_S + 0.5
     assert p.deadline(0.01, late) == pytest.approx(late + MARGIN_S)
     assert p.deadline(0.02, late) == pytest.approx(late + 0.01 + MARGIN_S)
+
+
+def test_late_outputs_catch_up_at_a_bounded_rate() -> None:
+    # woken 0.1 s late, ten outputs 0.01 s apart are all due: they leave 0.005 s apart
+    p = OutputPacer(rtf=1.0)
+    due = [p.deadline(0.01 * k, 0.0) for k in range(10)]
+    now, times = 0.1 + MARGIN_S, []
+    for k, d in enumerate(due):
+        at = p.send_time(d, 0.01 * k)
+        now = max(now, at)
+        p.sent(0.01 * k, now)
+        times.append(now)
+    gaps = [b - a for a, b in itertools.pairwise(times)]
+    assert min(gaps) == pytest.approx(0.01 / CATCH_UP)
+    # on time, the schedule itself: no extra wait
+    q = OutputPacer(rtf=1.0)
+    d0 = q.deadline(0.0, 0.0)
+    q.sent(0.0, d0)
+    d1 = q.deadline(0.01, 0.0)
+    assert q.send_time(d1, 0.01) == d1
 
 
 @pytest.mark.parametrize("rtf", [0.0, -1.0, float("inf"), float("nan")])

@@ -290,12 +290,19 @@ class EstimatorNode(Node):
         """Publish the paced outputs that are due; set the timer to the next one."""
         released = False
         now = self._now()
-        while self._queue and self._queue[0][0] <= now:
-            _, topic, msg, stamp = self._queue.popleft()
+        at = now
+        while self._queue:
+            due, topic, msg, stamp = self._queue[0]
+            at = due if self._pacer is None else self._pacer.send_time(due, stamp)
+            if at > now:
+                break
+            self._queue.popleft()
             self._send(topic, msg, stamp)
+            if self._pacer is not None:
+                self._pacer.sent(stamp, now)
             released = True
         if self._queue:
-            self._pace_timer.timer_period_ns = max(int((self._queue[0][0] - now) * 1e9), 100_000)
+            self._pace_timer.timer_period_ns = max(int((at - now) * 1e9), 100_000)
             self._pace_timer.reset()
         else:
             self._pace_timer.cancel()

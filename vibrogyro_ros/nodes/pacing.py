@@ -6,9 +6,11 @@ Pure Python (no rclpy), like :mod:`vibrogyro_ros.nodes.flow`. One batch yields a
 the run is paced (``max_real_time_factor`` > 0, as sim_node's), each output is due at its
 own time instead: the first one at once, every later one ``(stamp - first stamp) / rtf``
 of wall time after it plus :data:`MARGIN_S`, so batches that arrive a little late still
-leave evenly. When the outputs fall more than :data:`MAX_LATE_S` behind (a stalled
-machine), the schedule restarts from the late one rather than flushing the backlog at
-once. Only the wall time of publication changes: stamps and values are the estimator's.
+leave evenly. Outputs that are late (the process was not scheduled in time) catch up at
+most :data:`CATCH_UP` times faster than their pace rather than all at once
+(:meth:`OutputPacer.send_time`); when they fall more than :data:`MAX_LATE_S` behind (a
+stalled machine), the schedule restarts from the late one. Only the wall time of
+publication changes: stamps and values are the estimator's.
 """
 
 from __future__ import annotations
@@ -18,8 +20,11 @@ from dataclasses import dataclass
 
 #: Wall seconds every paced output waits beyond its schedule (absorbs batch arrival jitter).
 MARGIN_S = 0.02
-#: A paced output this late (wall seconds) restarts the schedule.
-MAX_LATE_S = 0.25
+#: A paced output this late (wall seconds) restarts the schedule: a machine that stalled
+#: for longer than this is not caught up with (the catch-up would last as long).
+MAX_LATE_S = 1.0
+#: Late outputs leave at most this many times faster than their pace.
+CATCH_UP = 2.0
 
 
 @dataclass
@@ -28,6 +33,7 @@ class OutputPacer:
 
     rtf: float
     _anchor: tuple[float, float] | None = None  # (stamp, wall) of the schedule's origin
+    _sent: tuple[float, float] | None = None  # (stamp, wall) of the last output sent
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rtf) and self.rtf > 0.0):
@@ -43,3 +49,18 @@ class OutputPacer:
             self._anchor = (stamp, now)
             due = now + MARGIN_S
         return due
+
+    def send_time(self, due: float, stamp: float) -> float:
+        """When the output due at ``due`` may leave, catching up at a bounded rate.
+
+        Not sooner after the last one sent than its stamp spacing at :data:`CATCH_UP` ×
+        the pace.
+        """
+        if self._sent is None:
+            return due
+        s_last, w_last = self._sent
+        return max(due, w_last + (stamp - s_last) / (self.rtf * CATCH_UP))
+
+    def sent(self, stamp: float, now: float) -> None:
+        """Record that the output stamped ``stamp`` left at wall time ``now``."""
+        self._sent = (stamp, now)
