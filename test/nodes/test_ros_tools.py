@@ -298,7 +298,7 @@ SLOW_CLOSE = textwrap.dedent(
             time.sleep(1.5)
             print("closed", flush=True)
 
-    sys.exit(main_for(Slow, sys.argv))
+    sys.exit(main_for(Slow))
     """
 )
 

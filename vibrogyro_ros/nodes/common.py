@@ -230,6 +230,13 @@ def install_validator(
     node.add_post_set_parameters_callback(post_set)
 
 
+def _stop_once(signum: int, frame: object) -> None:
+    """The first SIGINT stops (KeyboardInterrupt); any later one is ignored."""
+    del signum, frame
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
 def main_for(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Run one node until SIGINT / shutdown, or until its work is done; return the exit code.
 
@@ -237,9 +244,13 @@ def main_for(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     exit 0. A configuration error at start-up (bad parameter file) is one line on stderr,
     starting with the node's name, and exit 2. Once a stop is under way, further SIGINTs
     are ignored: a second Ctrl-C neither cuts the clean-up short (a recorder finishing its
-    file) nor prints a traceback.
+    file) nor prints a traceback. Called with ``args`` (in a test), it leaves the caller's
+    SIGINT handler as it found it.
     """
     tune_allocator()
+    # rclpy's handler shuts the context down, then calls this one: the first SIGINT stops
+    # the node, the next ones are ignored from that moment, before the clean-up begins
+    caller_handler = signal.signal(signal.SIGINT, _stop_once)
     rclpy.init(args=list(args) if args is not None else sys.argv)
     node: Node | None = None
     _starting.clear()
@@ -274,6 +285,7 @@ def main_for(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
-        # rclpy.shutdown puts the handler it found back: still stopping, still ignored
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        # rclpy.shutdown puts the handler it found back: the process is still stopping, so
+        # still ignored; a caller that passed its own args (tests) gets its handler back
+        signal.signal(signal.SIGINT, signal.SIG_IGN if args is None else caller_handler)
     return 0
