@@ -48,9 +48,9 @@ DURATION = 6.0
 #: How long the launch may take from its start to sim_node's exit (start-up, the run, the
 #: drain), wall seconds; without an end by itself it never comes.
 BOUND_S = 60.0
-#: ``ros2 topic hz --window`` of the reading, taken at the end of the run: the last 2 s, as a
-#: user reads it once the start-up (discovery, the estimator's first batches) is over.
-HZ_WINDOW = 200
+#: Messages the sensor-data reader takes before it is judged (1 s): as a user starts
+#: ``ros2 topic hz`` once the data flows.
+SETTLE = 100
 
 
 @dataclass
@@ -70,8 +70,8 @@ class Outcome:
     recorder_code: int
 
 
-def _hz(arrivals: list[int], window: int = HZ_WINDOW) -> float:
-    """``ros2 topic hz -w WINDOW``: 1 / mean of the last ``window`` inter-arrival times."""
+def _hz(arrivals: list[int], window: int = 10000) -> float:
+    """``ros2 topic hz``: 1 / mean of the last ``window`` inter-arrival times (its default)."""
     deltas = np.diff(np.asarray(arrivals[-(window + 1) :], dtype=np.int64)) * 1e-9
     return float(1.0 / deltas.mean())
 
@@ -172,12 +172,12 @@ def test_the_recording_holds_the_run_to_its_end(launched: Outcome) -> None:
 def test_a_sensor_data_reader_gets_every_imu_at_its_rate(launched: Outcome) -> None:
     rec = np.array(sorted(set(_recorded(launched.recording)["imu"])))
     interval = float(np.diff(rec).mean())  # simulation seconds between outputs
-    got = np.array(launched.readers.stamps)
-    # what it could get: every output from the first it saw (discovery) to the last one
-    expected = int(np.sum(rec >= got.min()))
+    # from its SETTLE-th message on: the reader itself is starting up before (discovery,
+    # its executor's first callbacks), which is not what the publisher does
+    got = np.array(launched.readers.stamps[SETTLE:])
+    expected = int(np.sum(rec >= got.min()))  # every output from there to the last one
     assert expected >= 200  # (discovery on a loaded machine may take seconds)
     missing = sorted(set(np.round(rec[rec >= got.min()], 6)) - set(np.round(got, 6)))
-    arr = np.diff(np.asarray(launched.readers.arrivals)) * 1e-9
-    assert got.size >= 0.999 * expected, (got.size, expected, missing[:20], sorted(arr)[-8:])
+    assert got.size >= 0.999 * expected, (got.size, expected, missing[:20])
     true_rate = 1.0 / interval  # at the launch file's default pace, 1x wall time
-    assert _hz(launched.readers.arrivals) == pytest.approx(true_rate, rel=0.01)
+    assert _hz(launched.readers.arrivals[SETTLE:]) == pytest.approx(true_rate, rel=0.01)

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import itertools
-
+import numpy as np
 import pytest
 
 from vibrogyro_ros.nodes.ending import waiting_for
@@ -34,23 +33,30 @@ def test_outputs_far_behind_restart_the_schedule() -> None:
 
 
 def test_late_outputs_catch_up_at_a_bounded_rate() -> None:
-    # woken 0.1 s late, ten outputs 0.01 s apart are all due: they leave 0.005 s apart
+    # The first of 30 outputs 0.01 s apart left 0.1 s late (a stalled process): the next
+    # ones follow 0.01 / CATCH_UP apart until they are back on their schedule, at k = 20.
     p = OutputPacer(rtf=1.0)
-    due = [p.deadline(0.01 * k, 0.0) for k in range(10)]
-    now, times = 0.1 + MARGIN_S, []
-    for k, d in enumerate(due):
-        at = p.send_time(d, 0.01 * k)
-        now = max(now, at)
-        p.sent(0.01 * k, now)
-        times.append(now)
-    gaps = [b - a for a, b in itertools.pairwise(times)]
-    assert min(gaps) == pytest.approx(0.01 / CATCH_UP)
-    # on time, the schedule itself: no extra wait
-    q = OutputPacer(rtf=1.0)
-    d0 = q.deadline(0.0, 0.0)
-    q.sent(0.0, d0)
-    d1 = q.deadline(0.01, 0.0)
-    assert q.send_time(d1, 0.01) == d1
+    due = [p.deadline(0.01 * k, 0.0) for k in range(30)]
+    times = [due[0] + 0.1]
+    p.sent(0.0, times[0])
+    for k in range(1, 30):
+        at = p.send_time(due[k], 0.01 * k)
+        p.sent(0.01 * k, at)
+        times.append(at)
+    gaps = np.diff(times)
+    assert gaps[:20] == pytest.approx(np.full(20, 0.01 / CATCH_UP))
+    assert gaps[20:] == pytest.approx(np.full(9, 0.01))
+    assert times[20:] == pytest.approx(due[20:])
+
+
+def test_outputs_on_time_leave_on_their_schedule() -> None:
+    p = OutputPacer(rtf=1.0)
+    times = []
+    for k in range(10):
+        at = p.send_time(p.deadline(0.01 * k, 0.0), 0.01 * k)
+        p.sent(0.01 * k, at)
+        times.append(at)
+    assert times == pytest.approx([MARGIN_S + 0.01 * k for k in range(10)])
 
 
 @pytest.mark.parametrize("rtf", [0.0, -1.0, float("inf"), float("nan")])

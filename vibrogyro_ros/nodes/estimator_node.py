@@ -299,7 +299,7 @@ class EstimatorNode(Node):
             self._queue.popleft()
             self._send(topic, msg, stamp)
             if self._pacer is not None:
-                self._pacer.sent(stamp, now)
+                self._pacer.sent(stamp, at)
             released = True
         if self._queue:
             self._pace_timer.timer_period_ns = max(int((at - now) * 1e9), 100_000)

@@ -53,14 +53,19 @@ class OutputPacer:
     def send_time(self, due: float, stamp: float) -> float:
         """When the output due at ``due`` may leave, catching up at a bounded rate.
 
-        Not sooner after the last one sent than its stamp spacing at :data:`CATCH_UP` ×
-        the pace.
+        Not sooner after the last one's scheduled time than its stamp spacing at
+        :data:`CATCH_UP` × the pace (a rate limit in scheduled time, see :meth:`sent`).
         """
         if self._sent is None:
             return due
         s_last, w_last = self._sent
         return max(due, w_last + (stamp - s_last) / (self.rtf * CATCH_UP))
 
-    def sent(self, stamp: float, now: float) -> None:
-        """Record that the output stamped ``stamp`` left at wall time ``now``."""
-        self._sent = (stamp, now)
+    def sent(self, stamp: float, at: float) -> None:
+        """Record that the output stamped ``stamp`` left, as scheduled for ``at``.
+
+        The scheduled time, not the moment the timer woke: a process woken late sends what
+        came due meanwhile at once (a few outputs), rather than one per wake-up, which
+        under load fell further behind at every output.
+        """
+        self._sent = (stamp, at)
