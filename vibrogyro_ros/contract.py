@@ -64,6 +64,11 @@ OUTPUT = QosSpec(depth=10000)
 LATCHED = QosSpec(depth=10, durability="transient_local")
 #: A status of which only the latest matters, latched for a late reader.
 STATUS = QosSpec(depth=1, durability="transient_local")
+#: Back-pressure from a recorder: the most messages of one topic sim_node lets be
+#: published and not yet written by a recorder that reports its progress (its
+#: ``count:<topic>`` keys on ``recorder_status``). Half of :data:`OUTPUT`'s depth, so that
+#: neither the publisher's history nor the recorder's queue can evict an unwritten message.
+RECORDER_BACKLOG = OUTPUT.depth // 2
 #: ``/clock`` as sim_node publishes it.
 CLOCK = QosSpec(depth=10)
 #: How the nodes that follow ``/clock`` subscribe to it (as rclpy's own time source does).

@@ -1,14 +1,26 @@
 """sim_node's flow control and /clock heartbeat: when to publish, on times and counts only.
 
 Pure Python (no rclpy), so the policy is tested without DDS; the node feeds it the reader
-counts, the wall time since its first block and the consumer's reported progress. The wall
-clock only limits the pace: it never enters the data.
+counts, the wall time since its first block, the estimator's reported progress and the
+recorders' (:class:`RecorderProgress`, from ``recorder_status``). The wall clock only
+limits the pace: it never enters the data.
+
+Back-pressure from a recorder: a recorder reports, per topic it records, how many messages
+it has written (``count:<topic>``) and the time of the last (``last_t:<topic>``). The
+simulator keeps the batches within ``max_lead`` of the slowest of the estimator and the
+recorders, and, on every topic it publishes, at most ``max_backlog`` messages published
+and not yet written (:func:`recorder_backlog`). A recorder that cannot keep up (disk, CPU)
+therefore slows the run instead of losing messages: a reliable publisher's KEEP_LAST
+history and a reader's queue only evict what is more than their depth behind.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+
+from vibrogyro_ros.contract import RECORDER_BACKLOG
 
 #: Wall-clock seconds between re-sent /clock ticks while the simulator waits.
 CLOCK_HEARTBEAT_S = 0.25
@@ -24,7 +36,10 @@ class FlowControl:
     matched a reader never reaches it). After it, the
     simulation time may run at most ``max_real_time_factor`` × the wall time since the first
     block (0 = unpaced) and at most ``max_lead`` seconds ahead of the consumer's reported
-    time (0 = no limit). The wall clock only limits the pace; it never enters the data.
+    time (0 = no limit). The consumer is the slowest of the estimator and the recorders
+    that record the batches; and no topic may have more than ``max_backlog`` messages
+    published and not yet written by a recorder (see the module docstring). The wall clock
+    only limits the pace; it never enters the data.
     """
 
     wait_for_subscribers: int = 0
@@ -32,6 +47,7 @@ class FlowControl:
     wait_for_state_subscribers: int = 0
     max_real_time_factor: float = 0.0
     max_lead: float = 0.0
+    max_backlog: int = RECORDER_BACKLOG
 
     def __post_init__(self) -> None:
         if self.wait_for_subscribers < 0:
@@ -44,6 +60,8 @@ class FlowControl:
             raise ValueError("max_real_time_factor: must be finite and >= 0")
         if not (math.isfinite(self.max_lead) and self.max_lead >= 0.0):
             raise ValueError("max_lead: must be finite and >= 0")
+        if self.max_backlog < 1:
+            raise ValueError("max_backlog: must be >= 1")
 
     def may_publish(
         self,
@@ -54,13 +72,17 @@ class FlowControl:
         batch_readers: int,
         monitor_readers: int,
         state_readers: int = 0,
+        recorder_t: float | None = None,
+        backlog: int = 0,
     ) -> bool:
         """Whether the next block may go out.
 
         ``wall_elapsed`` is the wall time since the first block (None before it),
-        ``consumer_t`` the consumer's last reported time (None: none yet, taken as 0),
+        ``consumer_t`` the estimator's last reported time (None: none yet, taken as 0),
         ``monitor_readers`` the fewest readers of the monitored topics, ``state_readers``
-        those of ``mass_state``.
+        those of ``mass_state``; ``recorder_t`` the slowest recorder's last written batch
+        sample (:func:`recorder_time`; None: no recorder records the batches) and
+        ``backlog`` what :func:`recorder_backlog` gives with the next block counted.
         """
         if wall_elapsed is None:
             return (
@@ -71,8 +93,83 @@ class FlowControl:
         rtf = self.max_real_time_factor
         if rtf > 0.0 and sim_t > wall_elapsed * rtf:
             return False
+        if backlog > self.max_backlog:
+            return False
         lead = self.max_lead
-        return lead <= 0.0 or sim_t - (0.0 if consumer_t is None else consumer_t) <= lead
+        consumer = 0.0 if consumer_t is None else consumer_t
+        if recorder_t is not None:
+            consumer = min(consumer, recorder_t)
+        return lead <= 0.0 or sim_t - consumer <= lead
+
+
+@dataclass(frozen=True)
+class RecorderProgress:
+    """What one recorder reported: messages written and last log time (s), per topic.
+
+    A topic it records but has not written yet counts 0 messages (and has no time).
+    """
+
+    counts: dict[str, int] = field(default_factory=dict)
+    last_t: dict[str, float] = field(default_factory=dict)
+
+
+def recorder_progress(values: Mapping[str, str]) -> RecorderProgress:
+    """Parse a ``recorder_status``'s values (``count:<topic>``, ``last_t:<topic>``).
+
+    Raises ValueError naming the key of a count that is not an integer >= 0 or a time
+    that is not a finite number.
+    """
+    counts: dict[str, int] = {}
+    last_t: dict[str, float] = {}
+    for key, raw in values.items():
+        kind, sep, topic = key.partition(":")
+        if not sep or kind not in ("count", "last_t"):
+            continue
+        try:
+            if kind == "count":
+                n = int(raw)
+                if n < 0:
+                    raise ValueError
+                counts[topic] = n
+            else:
+                t = float(raw)
+                if not math.isfinite(t):
+                    raise ValueError
+                last_t[topic] = t
+        except ValueError:
+            raise ValueError(f"{key}: not a valid {kind}: {raw!r}") from None
+    return RecorderProgress(counts=counts, last_t=last_t)
+
+
+def recorder_backlog(
+    published: Mapping[str, int],
+    recorders: Iterable[RecorderProgress],
+    next_block: Mapping[str, int] | None = None,
+) -> int:
+    """Messages of the worst topic published and not yet written, plus the next block's.
+
+    Over the ``published`` topics (messages sent so far) that each recorder records; 0 when
+    every recorder has written everything, so that a block with more outputs than the
+    limit still goes out (alone).
+    """
+    worst = 0
+    nxt = next_block or {}
+    for rec in recorders:
+        for topic, sent in published.items():
+            written = rec.counts.get(topic)
+            if written is None or written >= sent:
+                continue
+            worst = max(worst, sent - written + nxt.get(topic, 0))
+    return worst
+
+
+def recorder_time(topic: str, recorders: Iterable[RecorderProgress]) -> float | None:
+    """The slowest recorder's last written time (s) on ``topic`` (0 before its first).
+
+    None when no recorder records ``topic``.
+    """
+    times = [rec.last_t.get(topic, 0.0) for rec in recorders if topic in rec.counts]
+    return min(times) if times else None
 
 
 def heartbeat_due(*, last_sent: float, now: float) -> bool:

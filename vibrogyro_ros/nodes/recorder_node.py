@@ -12,9 +12,14 @@ Its parameters (``output``, ``topics``, ``compression``, ``chunk_duration``,
 ``config_json``) are the parameter table's (:mod:`vibrogyro_ros.core.parameters`).
 
 Publishes ``recorder_status`` (diagnostic_msgs/DiagnosticArray, reliable transient-local,
-at most every 0.2 s wall time when something new was written): ``messages`` and, per
-topic, ``count:<topic>``, ``last_t:<topic>`` (latest log time, simulation seconds) and
-``publishers:<topic>`` (writers the subscription has matched).
+at most every ``STATUS_PERIOD_S`` of wall time, when something changed): ``messages`` and,
+per recorded topic, ``count:<topic>`` (messages written, 0 included), ``last_t:<topic>``
+(latest log time written, simulation seconds; the last sample for ``mass_state_batch``)
+and ``publishers:<topic>`` (writers the subscription has matched). It is the recorder's
+progress report: sim_node waits for it as it waits for the estimator's
+(:mod:`vibrogyro_ros.nodes.flow`), so a recorder that cannot keep up slows the run and
+loses nothing. Its subscriptions are reliable and deeper than what the simulator lets be
+in flight (:data:`~vibrogyro_ros.contract.RECORDER_BACKLOG`), so nothing is evicted.
 """
 
 from __future__ import annotations
@@ -41,23 +46,27 @@ from rclpy.qos import (
 )
 from rclpy.signals import SignalHandlerOptions
 
-from vibrogyro_ros.contract import CLOCK_TOPIC, RECORDER_STATUS, QosSpec
+from vibrogyro_ros.contract import CLOCK_TOPIC, RECORDER_BACKLOG, RECORDER_STATUS, QosSpec
 from vibrogyro_ros.core.parameters import node_parameters
 from vibrogyro_ros.mcap_io.topics import TopicSpec, message_class, parse_topics
 from vibrogyro_ros.mcap_io.writer import RecordingWriter, WriterOptions
 from vibrogyro_ros.nodes.common import declare_all, qos_profile, read_values
 
-#: Subscription queue depth: deep enough that a burst of batches is not dropped.
-QUEUE_DEPTH = 1000
-#: Wall-clock period of ``recorder_status`` (published only when something was written).
-STATUS_PERIOD_S = 0.2
+#: Subscription queue depth: twice what sim_node lets be in flight per topic, so that no
+#: message is evicted before it is written.
+QUEUE_DEPTH = 2 * RECORDER_BACKLOG
+#: Wall-clock period of ``recorder_status`` (published only when something changed): the
+#: simulator's back-pressure waits on it, so it is short against a batch's wall time.
+STATUS_PERIOD_S = 0.01
 
 
 def subscription_qos(spec: QosSpec, type_name: str = "") -> QoSProfile:
     """QoS that matches a publisher offering ``spec`` and loses nothing it can avoid.
 
-    A clock is read best effort, as its followers read it: other clock sources (a bag
-    player, a simulator) publish it best effort, and a reliable reader would not match them.
+    Reliable and at least :data:`QUEUE_DEPTH` deep. A clock is read best effort, as its
+    followers read it: other clock sources (a bag player, a simulator) publish it best
+    effort, and a reliable reader would not match them; sim_node's ticks are within the
+    back-pressure's bound too, so the queue never overflows.
     """
     best_effort = spec.reliability == "best_effort" or type_name == CLOCK_TOPIC.type_name
     return QoSProfile(
@@ -71,15 +80,23 @@ def subscription_qos(spec: QosSpec, type_name: str = "") -> QoSProfile:
 
 
 def status_message(
-    stats: dict[str, tuple[int, int]], name: str, publishers: dict[str, int] | None = None
+    stats: dict[str, tuple[int, int]],
+    name: str,
+    publishers: dict[str, int] | None = None,
+    topics: tuple[str, ...] = (),
 ) -> DiagnosticArray:
     """``recorder_status``: per topic ``count:<topic>`` and ``last_t:<topic>`` (sim s).
+
+    ``topics`` not yet written count 0 (a recorder that records a topic says so before
+    its first message: the back-pressure counts on it).
 
     ``publishers:<topic>`` is the number of writers each subscription has matched: the
     reader's side of discovery, which a runner waits for before the first sample is sent
     (a volatile reader that matches a writer late starts from its next sample).
     """
     values = [KeyValue(key="messages", value=str(sum(n for n, _ in stats.values())))]
+    for topic in sorted(set(topics) - set(stats)):
+        values.append(KeyValue(key=f"count:{topic}", value="0"))
     for topic, (n, last) in sorted(stats.items()):
         values.append(KeyValue(key=f"count:{topic}", value=str(n)))
         values.append(KeyValue(key=f"last_t:{topic}", value=repr(last * 1e-9)))
@@ -185,7 +202,9 @@ class RecorderNode(Node):
             return
         self._status_sent = now
         self._status_pub.publish(
-            status_message(self._writer.topic_stats(), self.get_name(), publishers)
+            status_message(
+                self._writer.topic_stats(), self.get_name(), publishers, tuple(self._subs)
+            )
         )
 
     @property

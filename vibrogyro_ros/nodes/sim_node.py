@@ -19,6 +19,10 @@ Publishes
     source and for profile_node) still learns the time: otherwise a profile publisher that
     missed the first ticks would wait for a clock that waits for its knots.
 
+Back-pressure: sim_node also follows ``recorder_status`` (the messages each recorder has
+written per topic) and waits for the slowest recorder as it waits for the estimator
+(:mod:`vibrogyro_ros.nodes.flow`), so a recording loses nothing however fast the run.
+
 Work is event driven: a guard condition runs one block per trigger and re-triggers while
 blocks can be computed, so the executor serves the profile subscription between blocks. A
 block runs only once the profile knots covering it have arrived (never extrapolated) and,
@@ -55,7 +59,14 @@ from vibrogyro_ros.nodes.common import (
     qos_profile,
     read_values,
 )
-from vibrogyro_ros.nodes.flow import FlowControl, heartbeat_due
+from vibrogyro_ros.nodes.flow import (
+    FlowControl,
+    RecorderProgress,
+    heartbeat_due,
+    recorder_backlog,
+    recorder_progress,
+    recorder_time,
+)
 
 #: sim_node's parameters: its rows of the parameter table, in declaration order.
 ALL_PARAMS = node_parameters("sim_node")
@@ -147,6 +158,16 @@ class SimNode(Node):
             self._on_consumer,
             qos_profile(ct.ESTIMATOR_STATUS.qos),
         )
+        # back-pressure: what each recorder has written (by its hardware id), against the
+        # messages published per resolved topic
+        self._recorders: dict[str, RecorderProgress] = {}
+        self._published: dict[str, int] = {}
+        self._recorder_sub = self.create_subscription(
+            DiagnosticArray,
+            ct.RECORDER_STATUS.name,
+            self._on_recorder,
+            qos_profile(ct.RECORDER_STATUS.qos),
+        )
         self._guard = self.create_guard_condition(self._work)
         # wall clock: a poll that notices new subscribers and the pacing (never in the data)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -185,6 +206,40 @@ class SimNode(Node):
                 self._consumer_t = t
         self._guard.trigger()
 
+    def _on_recorder(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            try:
+                self._recorders[st.hardware_id] = recorder_progress(cv.diagnostic_values(st))
+            except ValueError as exc:
+                self.get_logger().warning(
+                    f"recorder_status ignored: {exc}", throttle_duration_sec=WARN_THROTTLE_S
+                )
+        self._guard.trigger()
+
+    def _sent(self, pub: Any, n: int = 1) -> None:
+        self._published[pub.topic_name] = self._published.get(pub.topic_name, 0) + n
+
+    def _recorder_limits(self) -> tuple[float | None, int]:
+        """The slowest recorder's last batch time and the backlog with the next block."""
+        if self._recorders and self._recorder_sub.get_publisher_count() == 0:
+            self._recorders.clear()  # the recorders are gone: their last reports hold nothing
+        if not self._recorders:
+            return None, 0
+        recs = self._recorders.values()
+        n = len(
+            output_indices(
+                k0=self._core.samples,
+                n=self._cfg.sim.batch_samples,
+                decimation=self._cfg.decimation,
+            )
+        )
+        nxt = {self._state_pub.topic_name: n, self._truth_pub.topic_name: n}
+        nxt[self._batch_pub.topic_name] = 1
+        if self._clock_pub is not None:
+            nxt[self._clock_pub.topic_name] = 1
+        backlog = recorder_backlog(self._published, recs, nxt)
+        return recorder_time(self._batch_pub.topic_name, recs), backlog
+
     def _on_clock(self, msg: ClockMsg) -> None:
         self._core.clock_limit = cv.stamp_seconds(msg.clock)
         self._guard.trigger()
@@ -211,6 +266,7 @@ class SimNode(Node):
         monitors = [self._truth_pub.get_subscription_count()]
         if self._clock_pub is not None:
             monitors.append(self._clock_pub.get_subscription_count())
+        recorder_t, backlog = self._recorder_limits()
         return self._cfg.flow.may_publish(
             sim_t=self._core.t,
             wall_elapsed=wall,
@@ -218,6 +274,8 @@ class SimNode(Node):
             batch_readers=self._batch_pub.get_subscription_count(),
             monitor_readers=min(monitors),
             state_readers=self._state_pub.get_subscription_count(),
+            recorder_t=recorder_t,
+            backlog=backlog,
         )
 
     def _work(self) -> None:
@@ -244,13 +302,16 @@ class SimNode(Node):
         if self._wall0 is None:
             self._wall0 = self._steady.now()
         self._batch_pub.publish(batch_codec.encode(blk.t, blk.state, blk.force))
+        self._sent(self._batch_pub)
         if self._clock_pub is not None:
             # right after the batch: the tick marks when these states were published
             self._clock_pub.publish(cv.clock_msg(float(blk.t[-1])))
+            self._sent(self._clock_pub)
             self._last_tick = (float(blk.t[-1]), self._steady.now())
         k0 = self._core.samples - blk.t.size
         cfg = self._cfg
-        for i in output_indices(k0=k0, n=blk.t.size, decimation=cfg.decimation):
+        outputs = output_indices(k0=k0, n=blk.t.size, decimation=cfg.decimation)
+        for i in outputs:
             t = float(blk.t[i])
             self._state_pub.publish(
                 cv.joint_state_msg(t, blk.state[i], blk.force[i], frame_id=cfg.frame_id)
@@ -260,6 +321,8 @@ class SimNode(Node):
                     t=t, omega=blk.omega[i], phi=float(blk.phi[i]), frame_id=cfg.frame_id
                 )
             )
+        self._sent(self._state_pub, outputs.size)
+        self._sent(self._truth_pub, outputs.size)
         self._guard.trigger()
 
     def _heartbeat(self) -> None:
@@ -270,6 +333,7 @@ class SimNode(Node):
         now = self._steady.now()
         if heartbeat_due(last_sent=sent.nanoseconds * 1e-9, now=now.nanoseconds * 1e-9):
             self._clock_pub.publish(cv.clock_msg(t))
+            self._sent(self._clock_pub)
             self._last_tick = (t, now)
 
 
