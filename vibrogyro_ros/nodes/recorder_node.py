@@ -46,7 +46,7 @@ from rclpy.qos import (
 )
 from rclpy.signals import SignalHandlerOptions
 
-from vibrogyro_ros.contract import CLOCK_TOPIC, RECORDER_BACKLOG, RECORDER_STATUS, QosSpec
+from vibrogyro_ros.contract import RECORDER_BACKLOG, RECORDER_STATUS, QosSpec
 from vibrogyro_ros.core.parameters import node_parameters
 from vibrogyro_ros.mcap_io.topics import TopicSpec, message_class, parse_topics
 from vibrogyro_ros.mcap_io.writer import RecordingWriter, WriterOptions
@@ -60,15 +60,15 @@ QUEUE_DEPTH = 2 * RECORDER_BACKLOG
 STATUS_PERIOD_S = 0.01
 
 
-def subscription_qos(spec: QosSpec, type_name: str = "") -> QoSProfile:
+def subscription_qos(spec: QosSpec) -> QoSProfile:
     """QoS that matches a publisher offering ``spec`` and loses nothing it can avoid.
 
-    Reliable and at least :data:`QUEUE_DEPTH` deep. A clock is read best effort, as its
-    followers read it: other clock sources (a bag player, a simulator) publish it best
-    effort, and a reliable reader would not match them; sim_node's ticks are within the
-    back-pressure's bound too, so the queue never overflows.
+    Reliable (unless ``spec`` is best effort) and at least :data:`QUEUE_DEPTH` deep. Also
+    ``/clock``: read best effort, the ticks still in flight were lost whenever the recorder
+    stalled (a best-effort reader gets no repairs); a best-effort clock source (a bag
+    player) is therefore not recorded.
     """
-    best_effort = spec.reliability == "best_effort" or type_name == CLOCK_TOPIC.type_name
+    best_effort = spec.reliability == "best_effort"
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=max(QUEUE_DEPTH, spec.depth),
@@ -183,7 +183,7 @@ class RecorderNode(Node):
                 message_class(spec.type_name),
                 spec.name,
                 self._writer_callback(resolved),
-                subscription_qos(spec.qos, spec.type_name),
+                subscription_qos(spec.qos),
                 raw=True,
             )
 
