@@ -12,6 +12,12 @@ Measured, each in a fresh subprocess so that its peak RSS is its own:
   recorder node does per message: stamp parsing, chunking, compression, file I/O) for the
   whole ``duration`` (uncompressed) and for ``record_seconds`` (zstd, lz4); messages/s,
   MB/s, simulated seconds per wall second, and that rate over the pipeline's message rate;
+* ``record_full_rate``: the pipeline benchmark's own stream (ωn = 2π·10 kHz, 32 samples
+  per period: 320 000 samples/s, batches of 32 000 samples, 1.79 MB each, 17.9 MB per
+  simulated second) written for ``full_rate_seconds`` through :meth:`RecordingWriter.write`,
+  with 10 Hz ``imu``/``imu_truth``/``mass_state`` and ``/clock``: the writer's sustained
+  bytes/s and the real-time factor it alone could hold (target >= 10, what the recorder
+  needs beside the pipeline; ``bench pipeline --out`` measures it over DDS);
 * ``analyze_long`` / ``analyze_short``: :func:`vibrogyro_ros.analysis.analyze_file` on the
   full recording and on a ``record_seconds`` one — samples/s, the fraction of the run's
   duration it takes, and peak RSS (equal peaks show the memory does not grow with length).
@@ -151,6 +157,75 @@ def _record(path: str, seconds: float, compression: str, spp: int) -> dict[str, 
     }
 
 
+#: The full-rate stream of ``record_full_rate`` (the pipeline benchmark's).
+FULL_RATE_SPP = 32
+FULL_RATE_BATCH = 32000
+#: Real-time factor the recorder is to hold on the full-rate stream.
+FULL_RATE_TARGET = 10.0
+
+
+def _record_full_rate(path: str, seconds: float) -> dict[str, Any]:
+    from rclpy.serialization import serialize_message
+
+    from vibrogyro_ros import batch_codec
+    from vibrogyro_ros import conversions as cv
+    from vibrogyro_ros.mcap_io.writer import RecordingWriter, WriterOptions
+
+    dt = 2.0 * math.pi / OMEGA_N / FULL_RATE_SPP
+    n_batches = max(1, round(seconds / (FULL_RATE_BATCH * dt)))
+    rng = np.random.default_rng(2)
+    state = 1e-6 * rng.standard_normal((FULL_RATE_BATCH, 4))
+    force = np.zeros((FULL_RATE_BATCH, 2))
+    k = np.arange(FULL_RATE_BATCH)
+    enc = _ImuEncoder("gyro_link")
+    w = RecordingWriter(path, options=WriterOptions(), config={"bench": "full_rate"})
+    for topic, type_name in _TOPICS.items():
+        w.add_channel(topic, type_name)
+    clock = time.perf_counter
+    spent, n, nbytes = 0.0, 0, 0
+    for j in range(n_batches):
+        t = (j * FULL_RATE_BATCH + k) * dt
+        # the bytes sim_node publishes: built outside the timed part, as a subscription
+        # delivers them
+        msgs = [
+            ("/mass_state_batch", bytes(batch_codec.encode(t, state, force))),
+            ("/clock", bytes(serialize_message(cv.clock_msg(float(t[-1]))))),
+        ]
+        ns = cv.seconds_to_ns(float(t[0]))
+        msgs += [("/imu_truth", enc.encode(ns, 0.0, RATE)), ("/imu", enc.encode(ns, 0.0, RATE))]
+        msgs.append(
+            (
+                "/mass_state",
+                bytes(serialize_message(cv.joint_state_msg(t[0], state[0], (0.0, 0.0)))),
+            )
+        )
+        t0 = clock()
+        for topic, data in msgs:
+            w.write(topic, data)
+        spent += clock() - t0
+        n += len(msgs)
+        nbytes += sum(len(d) for _, d in msgs)
+    t0 = clock()
+    w.close()
+    spent += clock() - t0
+    sim = n_batches * FULL_RATE_BATCH * dt
+    return {
+        "sim_seconds": sim,
+        "samples_per_period": FULL_RATE_SPP,
+        "batch_samples": FULL_RATE_BATCH,
+        "messages": n,
+        "payload_MB": nbytes / 1e6,
+        "file_MB": os.path.getsize(path) / 1e6,
+        "write_seconds": spent,
+        "bytes_per_s": nbytes / spent,
+        "stream_bytes_per_sim_s": nbytes / sim,
+        "real_time_factor": sim / spent,
+        "target_real_time_factor": FULL_RATE_TARGET,
+        "target_met": sim / spent >= FULL_RATE_TARGET,
+        "peak_rss_MB": _peak_mb(),
+    }
+
+
 def _analyze(path: str, duration: float) -> dict[str, Any]:
     from vibrogyro_ros.analysis import analyze_file
 
@@ -175,7 +250,8 @@ def _analyze(path: str, duration: float) -> dict[str, Any]:
 
 def _child(q: Any, fn: str, kwargs: dict[str, Any]) -> None:
     try:
-        q.put(("ok", {"record": _record, "analyze": _analyze}[fn](**kwargs)))
+        fns = {"record": _record, "record_full_rate": _record_full_rate, "analyze": _analyze}
+        q.put(("ok", fns[fn](**kwargs)))
     except Exception as exc:  # reported to the parent as the phase's result
         q.put(("error", f"{type(exc).__name__}: {exc}"))
 
@@ -208,6 +284,13 @@ def add_arguments(parser: Any) -> None:
         type=int,
         default=SAMPLES_PER_PERIOD,
         help=f"integration samples per resonance period ({SAMPLES_PER_PERIOD})",
+    )
+    parser.add_argument(
+        "--full-rate-seconds",
+        dest="full_rate_seconds",
+        type=float,
+        default=10.0,
+        help="simulated seconds of the full-rate 10 kHz recording (10: 179 MB)",
     )
     parser.add_argument("--out-dir", dest="out_dir", default=None, help="where to write files")
     parser.add_argument("--keep", action="store_true", help="keep the generated recordings")
@@ -251,6 +334,12 @@ def run(args: Any) -> dict[str, Any]:
                 compression=comp,
                 spp=spp,
             )
+        full = float(getattr(args, "full_rate_seconds", None) or 10.0)
+        if not (math.isfinite(full) and full > 0.0):
+            raise ValueError(f"full_rate_seconds: must be > 0, got {full!r}")
+        result["record_full_rate"] = _in_subprocess(
+            "record_full_rate", path=str(tmp / "bench_full_rate.mcap"), seconds=full
+        )
         result["analyze_long"] = _in_subprocess("analyze", path=long_path, duration=duration)
         result["analyze_short"] = _in_subprocess(
             "analyze", path=str(tmp / "bench_zstd.mcap"), duration=short

@@ -4,6 +4,14 @@
 separate processes over DDS at ωn = 2π·10 kHz, 32 samples per period, every sample on
 ``mass_state_batch``, and reports the real-time factor, samples delivered, batches dropped
 and the Imu latency.
+
+With ``--out FILE`` (``run_pipeline(out=...)``) the same pipeline runs twice in one
+invocation: first without recording (the baseline), then with recorder_node writing every
+topic, the full-rate ``mass_state_batch`` included, to FILE. The ``recording`` object
+reports that run's real-time factor beside the baseline's, the recorder's sustained bytes/s
+(file size over the run's wall time), the per-topic counts of the file's summary and what it
+misses (nothing, or the target is not met): the recorder's back-pressure slows the run
+rather than lose a message, so the real-time factor is the figure to hold to the target.
 """
 
 from __future__ import annotations
@@ -23,7 +31,13 @@ TARGET_REAL_TIME_FACTOR = 10.0
 
 
 def pipeline_options(
-    *, duration: float, batch_samples: int, decimation: int, omega_z: float, timeout: float
+    *,
+    duration: float,
+    batch_samples: int,
+    decimation: int,
+    omega_z: float,
+    timeout: float,
+    out: str | None = None,
 ) -> RunOptions:
     """RunOptions of the pipeline benchmark (no profile node: a constant rate parameter)."""
     from vibrogyro_ros.runner import RunOptions
@@ -51,6 +65,7 @@ def pipeline_options(
         overrides={"sim_node": sim, "estimator_node": est},
         without=("profile_node",),
         timeout=timeout,
+        out=out,
     )
 
 
@@ -92,6 +107,30 @@ def pipeline_report(
     }
 
 
+def recording_report(
+    summary: dict[str, Any], baseline: dict[str, Any], *, file_bytes: int
+) -> dict[str, Any]:
+    """``bench pipeline --out``'s ``recording`` object: the recorded run beside the baseline."""
+    rtf = summary.get("real_time_factor")
+    wall = summary.get("wall_time") or 0.0
+    missing = summary.get("recording_missing", {"recording": "not checked"})
+    kept = not missing and summary["samples"] == summary["samples_expected"]
+    return {
+        "file": summary.get("recording"),
+        "file_bytes": file_bytes,
+        "real_time_factor": rtf,
+        "real_time_factor_without_recording": baseline.get("real_time_factor"),
+        "recorder_bytes_per_s": file_bytes / wall if wall > 0.0 else None,
+        "batch_bytes_per_sim_s": 7 * 8 / summary["dt"],
+        "recorded": summary.get("recorded", {}),
+        "missing": missing,
+        "every_message_kept": kept,
+        "target_real_time_factor": TARGET_REAL_TIME_FACTOR,
+        "target_met": bool(kept and (rtf or 0.0) >= TARGET_REAL_TIME_FACTOR),
+        "exit_codes": summary["exit_codes"],
+    }
+
+
 def run_pipeline(
     *,
     duration: float = 20.0,
@@ -99,15 +138,25 @@ def run_pipeline(
     decimation: int = 32000,
     omega_z: float = 1.0,
     timeout: float = 600.0,
+    out: str | None = None,
 ) -> dict[str, Any]:
-    """Run the pipeline benchmark; its JSON object (RunError if the run fails)."""
+    """Run the pipeline benchmark; its JSON object (RunError if the run fails).
+
+    With ``out``, a second run records to it (module docstring): key ``recording``.
+    """
     from vibrogyro_ros.runner import run
 
-    opts = pipeline_options(
-        duration=duration,
-        batch_samples=batch_samples,
-        decimation=decimation,
-        omega_z=omega_z,
-        timeout=timeout,
-    )
-    return pipeline_report(run(opts), batch_samples=batch_samples, decimation=decimation)
+    kw = {
+        "duration": duration,
+        "batch_samples": batch_samples,
+        "decimation": decimation,
+        "omega_z": omega_z,
+        "timeout": timeout,
+    }
+    base = run(pipeline_options(**kw))
+    report = pipeline_report(base, batch_samples=batch_samples, decimation=decimation)
+    if out is not None:
+        rec = run(pipeline_options(**kw, out=out))
+        size = os.path.getsize(out) if os.path.exists(out) else 0
+        report["recording"] = recording_report(rec, base, file_bytes=size)
+    return report

@@ -41,6 +41,11 @@ def register(subparsers: Any) -> None:
     )
     pp.add_argument("--omega-z", type=float, default=1.0, help="constant base rate, rad/s (1)")
     pp.add_argument("--timeout", type=float, default=600.0, help="wall-clock limit, s (600)")
+    pp.add_argument(
+        "--out",
+        default=None,
+        help="also run it recording every topic to this MCAP file (the 'recording' object)",
+    )
     pp.set_defaults(func=handle_pipeline)
     for name, module in EXTERNAL.items():
         sp = subs.add_parser(name, help=f"benchmark from {module}")
@@ -85,8 +90,10 @@ def handle_pipeline(args: argparse.Namespace) -> int:
             decimation=args.decimation,
             omega_z=args.omega_z,
             timeout=args.timeout,
+            out=args.out,
         )
     except RunError as exc:
         raise CliError(f"bench pipeline: {exc}") from None
     print_json(out)
-    return 0 if out["batches_dropped"] == 0 and out["every_sample_delivered"] else 1
+    kept = out.get("recording", {}).get("every_message_kept", True)
+    return 0 if out["batches_dropped"] == 0 and out["every_sample_delivered"] and kept else 1

@@ -55,7 +55,7 @@ def register(subparsers: Any) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    """Run and print the summary; exit 1 if the run failed or lost batches."""
+    """Run and print the summary; exit 1 if the run failed, lost batches or recorded messages."""
     if args.out and importlib.util.find_spec("vibrogyro_ros.nodes.recorder_node") is None:
         raise CliError("--out: recorder_node is not part of this build")
     from vibrogyro_ros.runner import RunError, RunOptions, format_summary, run
@@ -80,4 +80,7 @@ def handle(args: argparse.Namespace) -> int:
     else:
         sys.stdout.write(format_summary(summary) + "\n")
     bad_exit = any(code not in (0, -2) for code in summary["exit_codes"].values())
-    return 1 if summary["dropped_batches"] or bad_exit else 0
+    lost = summary.get("recording_missing")
+    if lost:
+        sys.stderr.write(f"vibrogyro run: the recording misses messages: {lost}\n")
+    return 1 if summary["dropped_batches"] or bad_exit or lost else 0

@@ -37,9 +37,11 @@ from rclpy.executors import SingleThreadedExecutor
 from vibrogyro_ros import __version__
 from vibrogyro_ros.contract import MODE_NODES, RECORD_TOPICS, RECORDER_NODE, NodeSpec
 from vibrogyro_ros.core.config import sim_config_from_parameters
+from vibrogyro_ros.core.parameters import defaults
 from vibrogyro_ros.runner.monitor import Monitor
 from vibrogyro_ros.runner.options import RunOptions
 from vibrogyro_ros.runner.processes import NodeProcess, loopback_env
+from vibrogyro_ros.runner.recording import recording_check
 from vibrogyro_ros.runner.summary import summarize
 
 #: Flow control of runs: sim_node stays this many batches ahead of the estimator at most
@@ -192,6 +194,16 @@ class Runner:
             codes = {p.spec.name: p.stop() for p in reversed(self.procs)}
             self._close()
         summary["exit_codes"] = codes
+        if self.opt.out:
+            # the file is finished now that the recorder has stopped: every message there?
+            summary.update(
+                recording_check(
+                    self.opt.out,
+                    self.mon,
+                    summary,
+                    int({**defaults("sim_node"), **self.sim_params}["decimation"]),
+                )
+            )
         summary["wall_time_total"] = time.monotonic() - t_wall0
         summary["logs"] = str(self.log_dir)
         return summary

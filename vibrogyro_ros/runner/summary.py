@@ -154,5 +154,12 @@ def format_summary(s: dict[str, Any]) -> str:
         )
     if "recording" in s:
         lines.append(f"  recording: {s['recording']}")
+    if "recorded" in s:
+        counts = ", ".join(f"{t} {n}" for t, n in sorted(s["recorded"].items()))
+        lost = s.get("recording_missing") or {}
+        lines.append(
+            f"  recorded messages: {counts or 'none (no summary)'}; missing: "
+            + (", ".join(f"{t} {n}" for t, n in sorted(lost.items())) or "none")
+        )
     lines.append(f"  node logs: {s['logs']}; exit codes {s['exit_codes']}")
     return "\n".join(lines)
