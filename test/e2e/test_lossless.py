@@ -149,6 +149,9 @@ def _check_every_message(summary: dict[str, Any], out: Path, params: dict[str, A
         assert distinct[topic] == counts[topic], topic
     assert summary["samples"] == summary["samples_expected"]
     assert summary["dropped_batches"] == 0
+    # the run's own check agrees: the file's summary counts every topic, nothing missing
+    assert summary["recording_missing"] == {}
+    assert {t: summary["recorded"][t] for t in expected} == expected
 
 
 def test_fast_unpaced_run_records_every_message(tmp_path: Path) -> None:
