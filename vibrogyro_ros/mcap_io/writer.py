@@ -4,15 +4,25 @@ A :class:`RecordingWriter` writes one ``.mcap`` file that ``ros2 bag``, Foxglove
 ``rosbags`` open: profile ``ros2``, one ``ros2msg`` schema per type (full text with all
 dependencies, see :mod:`vibrogyro_ros.mcap_io.schema`), ``cdr`` channels carrying the
 publishers' serialized bytes and their ``offered_qos_profiles``, chunks with message
-indexes, a summary with statistics, optional zstd/lz4 compression per chunk.
+indexes, a summary with statistics (every channel counted, 0 included), optional zstd/lz4
+compression per chunk.
+
+The write path is this module's own (the ``mcap`` package's record classes serialize the
+small records): a large message goes from the bytes object it came in (a raw
+subscription's) to the file by ``os.writev``, without a copy in Python, and each byte is
+read once for the CRCs (the chunk's; the data section's is combined from it,
+:mod:`vibrogyro_ros.mcap_io.crc`). Before, through ``mcap.writer.Writer``, each message was
+copied four times (chunk buffer, its value, the chunk record, its value) and read twice
+for CRCs: 100 full-rate batches (1.79 MB each) went through in-process at 470 MB/s, now at
+2160 MB/s (loaded 2-core machine).
 
 Log time is **simulation time** (the message's own ``header.stamp``; for
 ``mass_state_batch``, the time of its last sample; for ``/clock``, the clock value), so
 two recordings of one deterministic run are identical whatever the host's speed.
 
 Crash safety: the header and the metadata record are flushed to the file at once; schema
-and channel records travel in the first chunk written after they are registered (the
-``mcap`` writer puts them there), before any message that refers to them. A chunk is closed
+and channel records travel in the first chunk written after they are registered, before
+any message that refers to them. A chunk is closed
 and flushed to the operating system as soon as it spans ``chunk_duration`` seconds of
 simulation or ``chunk_bytes`` bytes; a SIGKILL therefore loses at most the open chunk,
 and :mod:`vibrogyro_ros.mcap_io.recover` rewrites what is left as a complete indexed file.
