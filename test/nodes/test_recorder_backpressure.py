@@ -6,7 +6,8 @@ it publishes ``recorder_status`` with the per-topic counts it chooses (and an es
 far ahead, so that only the recorder holds the run). While the "recorder"
 reports nothing written, the simulation must stop within ``max_lead`` of its start; each
 time the recorder reports progress it may go on, again at most ``max_lead`` further; once
-the recorder is gone (its publisher destroyed), its last report no longer holds the run.
+the recorder is gone (its publisher destroyed), its last report no longer holds the run,
+although a second recorder, always caught up, is still there.
 The pure rules (backlog per topic, the slowest recorder) are in test_recorder_flow.py.
 """
 
@@ -55,12 +56,14 @@ def _spin_until(ex: SingleThreadedExecutor, pred: Callable[[], bool], timeout: f
     return True
 
 
-def _status(counts: dict[str, int], last_t: float | None) -> DiagnosticArray:
+def _status(
+    counts: dict[str, int], last_t: float | None, name: str = "fake_recorder"
+) -> DiagnosticArray:
     values = [KeyValue(key=f"count:{t}", value=str(n)) for t, n in counts.items()]
     if last_t is not None:
         values.append(KeyValue(key="last_t:/mass_state_batch", value=repr(last_t)))
     msg = DiagnosticArray()
-    msg.status = [DiagnosticStatus(name="recorder", hardware_id="fake_recorder", values=values)]
+    msg.status = [DiagnosticStatus(name="recorder", hardware_id=name, values=values)]
     return msg
 
 
@@ -95,9 +98,15 @@ def test_sim_waits_for_the_recorder_and_goes_on_when_it_catches_up(ctx: Context)
     far.status = [
         DiagnosticStatus(name="estimator_status", values=[KeyValue(key="last_t", value="1e9")])
     ]
+    # a second recorder that has always written everything: it never holds the run
+    other = Node("other_recorder", context=ctx)
+    other_status = other.create_publisher(
+        DiagnosticArray, ct.RECORDER_STATUS.name, qos_profile(ct.RECORDER_STATUS.qos)
+    )
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(sim)
     ex.add_node(probe)
+    ex.add_node(other)
     # the recorder records the batches and has written none: reported before the first block
     # (not asserted: a sim without back-pressure does not read it, and must fail below)
     _spin_until(ex, lambda: status.get_subscription_count() >= 1, 10.0)
@@ -105,6 +114,8 @@ def test_sim_waits_for_the_recorder_and_goes_on_when_it_catches_up(ctx: Context)
     estimator.publish(far)
     assert _spin_until(ex, lambda: sim._consumer_t is not None, 30.0)
     status.publish(_status({"/mass_state_batch": 0, "/mass_state": 0}, None))
+    _spin_until(ex, lambda: other_status.get_subscription_count() >= 1, 10.0)
+    other_status.publish(_status({"/mass_state_batch": 10**9}, 1e9, "other_recorder"))
     # received (a sim without back-pressure has no such record and just runs on)
     assert _spin_until(ex, lambda: bool(getattr(sim, "_recorders", True)), 30.0)
     assert _spin_until(ex, lambda: len(got) >= 1, 30.0)
@@ -127,3 +138,4 @@ def test_sim_waits_for_the_recorder_and_goes_on_when_it_catches_up(ctx: Context)
     assert _spin_until(ex, lambda: got[-1] > held_at + 10 * LEAD, 30.0)
     sim.destroy_node()
     probe.destroy_node()
+    other.destroy_node()

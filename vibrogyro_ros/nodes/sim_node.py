@@ -162,11 +162,13 @@ class SimNode(Node):
         # messages published per resolved topic
         self._recorders: dict[str, RecorderProgress] = {}
         self._published: dict[str, int] = {}
+        self._recorders_seen: set[str] = set()
         self._recorder_sub = self.create_subscription(
             DiagnosticArray,
             ct.RECORDER_STATUS.name,
             self._on_recorder,
-            qos_profile(ct.RECORDER_STATUS.qos),
+            # deeper than the status's own 1: one sample per recorder may be waiting
+            qos_profile(ct.LATCHED),
         )
         self._guard = self.create_guard_condition(self._work)
         # wall clock: a poll that notices new subscribers and the pacing (never in the data)
@@ -221,8 +223,6 @@ class SimNode(Node):
 
     def _recorder_limits(self) -> tuple[float | None, int]:
         """The slowest recorder's last batch time and the backlog with the next block."""
-        if self._recorders and self._recorder_sub.get_publisher_count() == 0:
-            self._recorders.clear()  # the recorders are gone: their last reports hold nothing
         if not self._recorders:
             return None, 0
         recs = self._recorders.values()
@@ -245,6 +245,17 @@ class SimNode(Node):
         self._guard.trigger()
 
     def _kick(self) -> None:
+        if self._recorders:
+            # A recorder that is gone (its node seen publishing its status, now no longer)
+            # holds nothing. Seen first: the graph may learn a node's name after its status.
+            live = {
+                info.node_name
+                for info in self.get_publishers_info_by_topic(self._recorder_sub.topic_name)
+            }
+            self._recorders_seen |= live & self._recorders.keys()
+            for name in [n for n in self._recorders if n in self._recorders_seen - live]:
+                del self._recorders[name]
+                self._recorders_seen.discard(name)
         self._guard.trigger()
 
     def _checked(self, values: dict[str, Any]) -> SimNodeConfig:
