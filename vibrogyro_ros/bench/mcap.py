@@ -205,8 +205,9 @@ def _record_full_rate(path: str, seconds: float) -> dict[str, Any]:
         spent += clock() - t0
         n += len(msgs)
         nbytes += sum(len(d) for _, d in msgs)
+    before_close = spent
     t0 = clock()
-    w.close()
+    w.close()  # the last chunk, the summary and the file's fsync: the disk's part
     spent += clock() - t0
     sim = n_batches * FULL_RATE_BATCH * dt
     return {
@@ -218,6 +219,8 @@ def _record_full_rate(path: str, seconds: float) -> dict[str, Any]:
         "file_MB": os.path.getsize(path) / 1e6,
         "write_seconds": spent,
         "bytes_per_s": nbytes / spent,
+        "bytes_per_s_before_close": nbytes / before_close,
+        "close_seconds": spent - before_close,
         "stream_bytes_per_sim_s": nbytes / sim,
         "real_time_factor": sim / spent,
         "target_real_time_factor": FULL_RATE_TARGET,
