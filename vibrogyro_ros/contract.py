@@ -69,8 +69,9 @@ STATUS = QosSpec(depth=1, durability="transient_local")
 #: ``count:<topic>`` keys on ``recorder_status``). Half of :data:`OUTPUT`'s depth, so that
 #: neither the publisher's history nor the recorder's queue can evict an unwritten message.
 RECORDER_BACKLOG = OUTPUT.depth // 2
-#: ``/clock`` as sim_node publishes it.
-CLOCK = QosSpec(depth=10)
+#: ``/clock`` as sim_node publishes it: deep enough for the ticks of the batches a stalled
+#: recorder may owe (a KEEP_LAST writer drops unacknowledged samples beyond its depth).
+CLOCK = QosSpec(depth=100)
 #: How the nodes that follow ``/clock`` subscribe to it (as rclpy's own time source does).
 CLOCK_FOLLOWER = QosSpec(depth=10, reliability="best_effort")
 

@@ -53,8 +53,15 @@ def test_backlog_is_the_worst_topic_of_the_slowest_recorder() -> None:
     other = RecorderProgress(counts={"/unrelated": 0})  # records none of these topics
     nxt = {"/mass_state": 10, "/imu_truth": 10, "/mass_state_batch": 1}
     assert recorder_backlog(sent, [fast, other], nxt) == 0  # all written: the next block goes
-    assert recorder_backlog(sent, [fast, slow], nxt) == 30 + 10
-    assert recorder_backlog(sent, [slow]) == 30
+    # over the limit by: in flight + the next block − the limit
+    assert recorder_backlog(sent, [fast, slow], nxt, {"/imu_truth": 35}) == 30 + 10 - 35
+    assert recorder_backlog(sent, [fast, slow], nxt, {"/imu_truth": 40}) == 0
+    assert recorder_backlog(sent, [slow], None, {"/imu_truth": 29, "/mass_state": 1}) == 19
+    assert recorder_backlog(sent, [slow]) == 0  # RECORDER_BACKLOG by default
+    many = {"/mass_state": RECORDER_BACKLOG + 1}
+    assert recorder_backlog(many, [RecorderProgress(counts={"/mass_state": 0})]) == 1
+    # a block larger than the limit goes out once everything before it is written
+    assert recorder_backlog(sent, [fast], {"/mass_state": 10**6}) == 0
     # the batches' time: the slowest recorder that records them (0 before its first)
     t = {"/mass_state_batch": 1.5}
     a = RecorderProgress(counts={"/mass_state_batch": 3}, last_t=t)
@@ -65,7 +72,7 @@ def test_backlog_is_the_worst_topic_of_the_slowest_recorder() -> None:
 
 
 def test_flow_waits_for_the_slowest_of_estimator_and_recorder_and_for_the_backlog() -> None:
-    f = FlowControl(max_lead=0.5, max_backlog=100)
+    f = FlowControl(max_lead=0.5)
     run = {"wall_elapsed": 1.0, "batch_readers": 0, "monitor_readers": 0}
     # the recorder behind the estimator holds the lead
     assert f.may_publish(sim_t=3.0, consumer_t=2.6, recorder_t=2.5, **run)
@@ -73,10 +80,8 @@ def test_flow_waits_for_the_slowest_of_estimator_and_recorder_and_for_the_backlo
     assert not f.may_publish(sim_t=3.0, consumer_t=2.4, recorder_t=2.9, **run)
     # no recorder: the estimator alone
     assert f.may_publish(sim_t=3.0, consumer_t=2.6, recorder_t=None, **run)
-    # the backlog with the next block counted: at most max_backlog, whatever the lead
-    assert f.may_publish(sim_t=3.0, consumer_t=2.9, recorder_t=2.9, backlog=100, **run)
-    assert not f.may_publish(sim_t=3.0, consumer_t=2.9, recorder_t=2.9, backlog=101, **run)
-    unlimited = FlowControl(max_backlog=100)
-    assert not unlimited.may_publish(sim_t=1e6, consumer_t=None, backlog=101, **run)
-    with pytest.raises(ValueError, match="^max_backlog:"):
-        FlowControl(max_backlog=0)
+    # a topic over its limit holds the next block, whatever the lead
+    assert f.may_publish(sim_t=3.0, consumer_t=2.9, recorder_t=2.9, backlog=0, **run)
+    assert not f.may_publish(sim_t=3.0, consumer_t=2.9, recorder_t=2.9, backlog=1, **run)
+    unlimited = FlowControl()
+    assert not unlimited.may_publish(sim_t=1e6, consumer_t=None, backlog=1, **run)

@@ -8,10 +8,13 @@ limits the pace: it never enters the data.
 Back-pressure from a recorder: a recorder reports, per topic it records, how many messages
 it has written (``count:<topic>``) and the time of the last (``last_t:<topic>``). The
 simulator keeps the batches within ``max_lead`` of the slowest of the estimator and the
-recorders, and, on every topic it publishes, at most ``max_backlog`` messages published
-and not yet written (:func:`recorder_backlog`). A recorder that cannot keep up (disk, CPU)
-therefore slows the run instead of losing messages: a reliable publisher's KEEP_LAST
-history and a reader's queue only evict what is more than their depth behind.
+recorders, and, on every topic it publishes, at most a limit of messages published and not
+yet written (:func:`recorder_backlog`): :data:`~vibrogyro_ros.contract.RECORDER_BACKLOG`,
+or half the publisher's history where it is shorter (``/clock``: 100), since a stalled
+recorder process acknowledges nothing and a KEEP_LAST writer drops what it cannot keep.
+A recorder that cannot keep up (disk, CPU) therefore slows the run instead of losing
+messages: a reliable publisher's KEEP_LAST history and a reader's queue only evict what is
+more than their depth behind.
 """
 
 from __future__ import annotations
@@ -37,8 +40,8 @@ class FlowControl:
     simulation time may run at most ``max_real_time_factor`` × the wall time since the first
     block (0 = unpaced) and at most ``max_lead`` seconds ahead of the consumer's reported
     time (0 = no limit). The consumer is the slowest of the estimator and the recorders
-    that record the batches; and no topic may have more than ``max_backlog`` messages
-    published and not yet written by a recorder (see the module docstring). The wall clock
+    that record the batches; and no topic may have more messages published and not yet
+    written by a recorder than its limit (``backlog`` > 0; see the module docstring). The wall clock
     only limits the pace; it never enters the data.
     """
 
@@ -47,7 +50,6 @@ class FlowControl:
     wait_for_state_subscribers: int = 0
     max_real_time_factor: float = 0.0
     max_lead: float = 0.0
-    max_backlog: int = RECORDER_BACKLOG
 
     def __post_init__(self) -> None:
         if self.wait_for_subscribers < 0:
@@ -60,8 +62,6 @@ class FlowControl:
             raise ValueError("max_real_time_factor: must be finite and >= 0")
         if not (math.isfinite(self.max_lead) and self.max_lead >= 0.0):
             raise ValueError("max_lead: must be finite and >= 0")
-        if self.max_backlog < 1:
-            raise ValueError("max_backlog: must be >= 1")
 
     def may_publish(
         self,
@@ -82,7 +82,8 @@ class FlowControl:
         ``monitor_readers`` the fewest readers of the monitored topics, ``state_readers``
         those of ``mass_state``; ``recorder_t`` the slowest recorder's last written batch
         sample (:func:`recorder_time`; None: no recorder records the batches) and
-        ``backlog`` what :func:`recorder_backlog` gives with the next block counted.
+        ``backlog`` what :func:`recorder_backlog` gives with the next block counted (> 0:
+        over a topic's limit).
         """
         if wall_elapsed is None:
             return (
@@ -93,7 +94,7 @@ class FlowControl:
         rtf = self.max_real_time_factor
         if rtf > 0.0 and sim_t > wall_elapsed * rtf:
             return False
-        if backlog > self.max_backlog:
+        if backlog > 0:
             return False
         lead = self.max_lead
         consumer = 0.0 if consumer_t is None else consumer_t
@@ -145,21 +146,26 @@ def recorder_backlog(
     published: Mapping[str, int],
     recorders: Iterable[RecorderProgress],
     next_block: Mapping[str, int] | None = None,
+    limits: Mapping[str, int] | None = None,
 ) -> int:
-    """Messages of the worst topic published and not yet written, plus the next block's.
+    """How far the worst topic would be over its limit with the next block (> 0: wait).
 
-    Over the ``published`` topics (messages sent so far) that each recorder records; 0 when
-    every recorder has written everything, so that a block with more outputs than the
-    limit still goes out (alone).
+    Per ``published`` topic (messages sent so far) that a recorder records: sent − written +
+    the next block's, less the topic's limit (``limits``, else
+    :data:`~vibrogyro_ros.contract.RECORDER_BACKLOG`). A topic every recorder has written
+    completely never counts, so that a block with more outputs than the limit still goes
+    out (alone). 0 when nothing is over.
     """
     worst = 0
     nxt = next_block or {}
+    lim = limits or {}
     for rec in recorders:
         for topic, sent in published.items():
             written = rec.counts.get(topic)
             if written is None or written >= sent:
                 continue
-            worst = max(worst, sent - written + nxt.get(topic, 0))
+            over = sent - written + nxt.get(topic, 0) - lim.get(topic, RECORDER_BACKLOG)
+            worst = max(worst, over)
     return worst
 
 

@@ -46,7 +46,7 @@ from rclpy.qos import (
 )
 from rclpy.signals import SignalHandlerOptions
 
-from vibrogyro_ros.contract import RECORDER_BACKLOG, RECORDER_STATUS, QosSpec
+from vibrogyro_ros.contract import CLOCK_TOPIC, RECORDER_BACKLOG, RECORDER_STATUS, QosSpec
 from vibrogyro_ros.core.parameters import node_parameters
 from vibrogyro_ros.mcap_io.topics import TopicSpec, message_class, parse_topics
 from vibrogyro_ros.mcap_io.writer import RecordingWriter, WriterOptions
@@ -63,10 +63,8 @@ STATUS_PERIOD_S = 0.01
 def subscription_qos(spec: QosSpec) -> QoSProfile:
     """QoS that matches a publisher offering ``spec`` and loses nothing it can avoid.
 
-    Reliable (unless ``spec`` is best effort) and at least :data:`QUEUE_DEPTH` deep. Also
-    ``/clock``: read best effort, the ticks still in flight were lost whenever the recorder
-    stalled (a best-effort reader gets no repairs); a best-effort clock source (a bag
-    player) is therefore not recorded.
+    Reliable (unless ``spec`` is best effort) and at least :data:`QUEUE_DEPTH` deep. (A
+    clock is also read best effort, by a second subscription: see ``RecorderNode._open``.)
     """
     best_effort = spec.reliability == "best_effort"
     return QoSProfile(
@@ -173,6 +171,7 @@ class RecorderNode(Node):
         )
         self._status_sent: tuple[int, dict[str, int]] | None = None
         self._subs: dict[str, Any] = {}
+        self._best_effort_subs: dict[str, Any] = {}
         self.create_timer(
             STATUS_PERIOD_S, self._publish_status, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
@@ -186,6 +185,32 @@ class RecorderNode(Node):
                 subscription_qos(spec.qos),
                 raw=True,
             )
+            if spec.type_name == CLOCK_TOPIC.type_name:
+                self._add_best_effort_clock(resolved, spec)
+
+    def _add_best_effort_clock(self, topic: str, spec: TopicSpec) -> None:
+        """A clock is read reliably and best effort: the second writes only without the first.
+
+        A reliable reader gets sim_node's ticks with repairs (read best effort alone, the
+        ticks in flight were lost whenever the recorder stalled), but matches no best-effort
+        clock source (a bag player, rclpy's own time source conventions); the best-effort
+        reader matches both, so its messages are written only while the reliable one has
+        no publisher (else each tick would be written twice).
+        """
+        reliable = self._subs[topic]
+        write = self._writer.write
+
+        def on_best_effort(data: bytes) -> None:
+            if reliable.get_publisher_count() == 0:
+                write(topic, data)
+
+        self._best_effort_subs[topic] = self.create_subscription(
+            message_class(spec.type_name),
+            spec.name,
+            on_best_effort,
+            subscription_qos(QosSpec(depth=spec.qos.depth, reliability="best_effort")),
+            raw=True,
+        )
 
     def _writer_callback(self, topic: str) -> Any:
         write = self._writer.write
@@ -197,6 +222,8 @@ class RecorderNode(Node):
 
     def _publish_status(self) -> None:
         publishers = {t: s.get_publisher_count() for t, s in self._subs.items()}
+        for t, s in self._best_effort_subs.items():
+            publishers[t] = max(publishers[t], s.get_publisher_count())
         now = (self._writer.message_count, publishers)
         if self._status_sent == now:
             return

@@ -235,9 +235,12 @@ class SimNode(Node):
         )
         nxt = {self._state_pub.topic_name: n, self._truth_pub.topic_name: n}
         nxt[self._batch_pub.topic_name] = 1
+        limits = {}
         if self._clock_pub is not None:
             nxt[self._clock_pub.topic_name] = 1
-        backlog = recorder_backlog(self._published, recs, nxt)
+            # its KEEP_LAST history is short: a stalled recorder must not fall out of it
+            limits[self._clock_pub.topic_name] = ct.CLOCK_TOPIC.qos.depth // 2
+        backlog = recorder_backlog(self._published, recs, nxt, limits)
         return recorder_time(self._batch_pub.topic_name, recs), backlog
 
     def _on_clock(self, msg: ClockMsg) -> None:
