@@ -5,7 +5,7 @@
 unpaced and cheap per sample, so the decimated outputs (``mass_state``, ``imu_truth`` and the
 estimator's ``imu``) come as fast as the nodes can publish them — above 10 000 messages/s
 on an idle 2-core machine, where the recorder lost 20-50 % of them before it had
-back-pressure (issue 17). 24 000 s of simulation give 12 346 outputs per topic: more than
+back-pressure (issue 17). 24 000 s of simulation give 12 348 outputs per topic: more than
 the 10 000 that a publisher's history and the recorder's queue hold, so a recorder that
 falls behind without slowing the run must lose some.
 
@@ -17,8 +17,10 @@ counted in the file with the ``mcap`` package's reader, never with the recorder'
 
 The stalled run stops the recorder process (SIGSTOP) for ``STALL_S`` seconds once it has
 written its first chunks: the run must wait for it (its wall time exceeds the stall) and
-still lose nothing. Each run takes 10-25 s of wall time, most of it node start-up and the
-stall itself: the two properties need a run longer than the queues.
+still lose nothing. At load about 1 the tests take 11 s and 28 s (the fast run's outputs
+came at 13 000 messages/s; 14 750 without a recorder), most of it node start-up and the
+stall: the two properties need a run longer than the queues. On the old main both fail
+(285 of 309 ``/clock`` with exit code 0; 11 707 of 12 347 ``imu`` after the stall).
 """
 
 from __future__ import annotations
