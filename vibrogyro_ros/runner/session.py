@@ -51,6 +51,7 @@ from vibrogyro_ros.core.parameters import defaults
 from vibrogyro_ros.runner.monitor import Monitor, stall_limit
 from vibrogyro_ros.runner.options import RunOptions
 from vibrogyro_ros.runner.processes import NodeProcess, loopback_env
+from vibrogyro_ros.runner.recording import recording_check
 from vibrogyro_ros.runner.summary import knot_report, summarize
 
 #: Flow control of runs: sim_node stays this many batches ahead of the estimator at most
@@ -236,6 +237,16 @@ class Runner:
             codes = {p.spec.name: p.stop() for p in reversed(self.procs)}
             self._close()
         summary["exit_codes"] = codes
+        if self.opt.out:
+            # the file is finished now that the recorder has stopped: every message there?
+            summary.update(
+                recording_check(
+                    self.opt.out,
+                    self.mon,
+                    summary,
+                    int({**defaults("sim_node"), **self.sim_params}["decimation"]),
+                )
+            )
         summary["wall_time_total"] = time.monotonic() - t_wall0
         summary["logs"] = str(self.log_dir)
         if self.opt.live_port is not None:
