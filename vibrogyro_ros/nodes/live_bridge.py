@@ -45,7 +45,7 @@ class LiveBridge(Node):
                 message_class(spec.type_name),
                 spec.name,
                 self._forward(name),
-                subscription_qos(spec.qos, spec.type_name),
+                subscription_qos(spec.qos),
                 raw=True,
             )
             for spec, name in resolved

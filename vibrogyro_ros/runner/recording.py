@@ -32,11 +32,15 @@ def recorded_counts(path: str | Path) -> dict[str, int]:
     return {ch.topic: int(counts.get(cid, 0)) for cid, ch in summary.channels.items()}
 
 
+def decimated_outputs(samples: int, decimation: int) -> int:
+    """The ``mass_state`` / ``imu_truth`` outputs of ``samples`` samples (module docstring)."""
+    m = max(1, int(decimation))
+    return len(range(m // 2, int(samples), m))
+
+
 def expected_counts(mon: Monitor, summary: dict[str, Any], decimation: int) -> dict[str, int]:
     """The least each topic of a complete recording holds (module docstring)."""
-    samples = int(summary["samples"])
-    m = max(1, int(decimation))
-    outputs = len(range(m // 2, samples, m))
+    outputs = decimated_outputs(int(summary["samples"]), decimation)
     return {
         "mass_state_batch": int(summary["batches"]),
         "mass_state": outputs,
@@ -46,6 +50,28 @@ def expected_counts(mon: Monitor, summary: dict[str, Any], decimation: int) -> d
     }
 
 
+def _matching(counts: dict[str, int], name: str) -> list[int]:
+    # recorded names are resolved (``/imu``, ``/gyro/imu``): matched by their last part
+    return [n for t, n in counts.items() if t == name or t.rsplit("/", 1)[-1] == name]
+
+
+def written_all(status: dict[str, str], want: dict[str, int]) -> bool:
+    """Whether a recorder's ``recorder_status`` counts reach ``want`` on every topic it records.
+
+    The runner stops the recorder only then: each topic has its own subscription, so one
+    topic caught up (the batches) says nothing of the others still queued.
+    """
+    try:
+        counts = {k[len("count:") :]: int(v) for k, v in status.items() if k.startswith("count:")}
+    except ValueError:
+        return False
+    for name, n in want.items():
+        have = _matching(counts, name)
+        if have and sum(have) < n:
+            return False
+    return True
+
+
 def recording_check(
     path: str | Path, mon: Monitor, summary: dict[str, Any], decimation: int
 ) -> dict[str, Any]:
@@ -53,8 +79,7 @@ def recording_check(
     recorded = recorded_counts(path)
     missing: dict[str, int] = {}
     for name, want in expected_counts(mon, summary, decimation).items():
-        # recorded names are resolved (``/imu``, ``/gyro/imu``): matched by their last part
-        have = [n for t, n in recorded.items() if t == name or t.rsplit("/", 1)[-1] == name]
+        have = _matching(recorded, name)
         got = sum(have) if have else 0
         if want > got:
             missing[name] = want - got

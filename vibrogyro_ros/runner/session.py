@@ -51,7 +51,7 @@ from vibrogyro_ros.core.parameters import defaults
 from vibrogyro_ros.runner.monitor import Monitor, stall_limit
 from vibrogyro_ros.runner.options import RunOptions
 from vibrogyro_ros.runner.processes import NodeProcess, loopback_env
-from vibrogyro_ros.runner.recording import recording_check
+from vibrogyro_ros.runner.recording import decimated_outputs, recording_check, written_all
 from vibrogyro_ros.runner.summary import knot_report, summarize
 
 #: Flow control of runs: sim_node stays this many batches ahead of the estimator at most
@@ -244,7 +244,7 @@ class Runner:
                     self.opt.out,
                     self.mon,
                     summary,
-                    int({**defaults("sim_node"), **self.sim_params}["decimation"]),
+                    int(self._sim_value("decimation")),
                 )
             )
         summary["wall_time_total"] = time.monotonic() - t_wall0
@@ -398,6 +398,10 @@ class Runner:
         except ValueError:
             return False
 
+    def _sim_value(self, name: str) -> Any:
+        """sim_node's value of a parameter in this run (its default unless set)."""
+        return {**defaults("sim_node"), **self.sim_params}[name]
+
     def _recorder_caught_up(self, *, end_t: float, dt: float) -> bool:
         rec = self.mon.recorder
         try:
@@ -407,7 +411,16 @@ class Runner:
             imu_count = int(rec.get("count:/imu", "0"))
         except ValueError:
             return False
-        return last_batch >= end_t - 0.5 * dt and imu_count >= self.mon.imu_count
+        if not (last_batch >= end_t - 0.5 * dt and imu_count >= self.mon.imu_count):
+            return False
+        # every decimated output of the samples the estimator got, and every tick seen
+        try:
+            samples = int(self.mon.status.get("samples", "0"))
+        except ValueError:
+            return False
+        outputs = decimated_outputs(samples, int(self._sim_value("decimation")))
+        want = {"mass_state": outputs, "imu_truth": outputs, "/clock": self.mon.clock_count}
+        return written_all(rec, want)
 
     def _summary(self, sim_cfg: Any, *, t_start: float, t_done: float) -> dict[str, Any]:
         rec = str(Path(self.opt.out).resolve()) if self.opt.out else None
