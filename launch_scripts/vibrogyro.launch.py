@@ -4,7 +4,8 @@ Launch arguments:
 
 * ``mode`` (default ``rate``): ``rate`` (free oscillation, rate by eq. (22)), ``angle`` (free
   line oscillation, angle by eq. (8)), ``forced`` (y driven at the resonance, rate by eqs.
-  (3)-(5)) or ``identify`` (forcing (28), stiffness identification of section 6);
+  (3)-(5)), ``identify`` (forcing (28), stiffness identification of section 6), ``ftr``
+  (closed loop, force-to-rebalance) or ``whole_angle`` (closed loop, controlled pattern);
 * ``duration``: simulated seconds, 0 = until stopped;
 * ``max_real_time_factor``: 0 = as fast as possible; the default 1 paces the simulation to
   wall-clock time so an unbounded run does not outrun its readers.
@@ -30,7 +31,9 @@ def generate_launch_description():
     return LaunchDescription(
         [
             DeclareLaunchArgument(
-                "mode", default_value="rate", choices=["rate", "angle", "forced", "identify"]
+                "mode",
+                default_value="rate",
+                choices=["rate", "angle", "forced", "identify", "ftr", "whole_angle"],
             ),
             DeclareLaunchArgument("duration", default_value="0.0"),
             DeclareLaunchArgument("max_real_time_factor", default_value="1.0"),

@@ -21,6 +21,7 @@ LAYERS = {
     "core": 1,
     "conversions": 2,
     "batch_codec": 2,
+    "loop_codec": 2,
     "mcap_io": 2,
     "nodes": 3,
     "runner": 4,

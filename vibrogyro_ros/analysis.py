@@ -14,6 +14,8 @@
   (:func:`vibrogyro_ros.core.limits.compare_with_limits`, as ``vibrogyro noise`` reports them);
 * the last identification result against the true stiffness from the recording's
   ``vibrogyro`` metadata record;
+* in the closed-loop modes, the loop states (``loop_state``): lock, amplitude error,
+  forces and PLL frequency (:mod:`vibrogyro_ros.core.closed_loop_stats`);
 * bounded series for the plots of :func:`write_plots`.
 
 Memory does not grow with the file: the error series kept for the Allan deviation is
@@ -36,12 +38,13 @@ from typing import Any
 
 import numpy as np
 
-from vibrogyro_ros import batch_codec
+from vibrogyro_ros import batch_codec, loop_codec
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros.core import limits as lim
 from vibrogyro_ros.core.allan import AllanResult, NoiseTerms, noise_terms, overlapping_adev
 from vibrogyro_ros.core.arrays import FloatArray
-from vibrogyro_ros.core.config import sim_config_from_parameters
+from vibrogyro_ros.core.closed_loop_stats import LoopStats
+from vibrogyro_ros.core.config import EstimatorNodeConfig, sim_config_from_parameters
 from vibrogyro_ros.core.error_stats import ErrorTotals, Pairs, Reading, TruthPairer, reading
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message, read_statistics
@@ -157,7 +160,9 @@ class Analysis:
 
 
 #: The contract topics the analysis reads, with the type each must have.
-_READ = (ct.IMU, ct.IMU_TRUTH, ct.IDENTIFICATION, ct.MASS_STATE, ct.MASS_STATE_BATCH)
+_READ = (
+    ct.IMU, ct.IMU_TRUTH, ct.IDENTIFICATION, ct.MASS_STATE, ct.MASS_STATE_BATCH, ct.LOOP_STATE
+)  # fmt: skip
 
 
 def _match(topic: str, name: str) -> bool:
@@ -219,6 +224,7 @@ def analyze_file(
     totals = ErrorTotals()
     counts = {"imu": 0, "imu_truth": 0, "identification": 0, "mass_state": 0}
     last_id: dict[str, float] | None = None
+    loop: LoopStats | None = None  # closed-loop modes: the loop states
     settle: float | None = opts.settle
     span: tuple[float, float] | None = None
     with McapStream(path) as stream:
@@ -285,6 +291,11 @@ def analyze_file(
                         if len(series.ellipses) < 1000:
                             series.ellipses.append(vals)
                         last_id = vals
+            elif kind == "loop_state":
+                if loop is None:
+                    loop = loop_stats(read_config(stream.metadata, path))
+                if loop is not None:
+                    loop.add(_decode(m, loop_codec.decode))
             elif kind == "mass_state":
                 # decoded at the end: only the last trajectory_points are plotted
                 series.raw_states.append(m.data)
@@ -345,6 +356,7 @@ def analyze_file(
         "allan": None if allan is None else _allan_summary(*allan),
         "limits": _limits_summary(cfg, allan, totals.true_rate.as_dict()["mean"]),
         "identification": _identification_summary(last_id, cfg),
+        "loop": None if loop is None else loop.summary(),
         "config": cfg,
     }
     return Analysis(summary=summary, series=series)
@@ -367,6 +379,26 @@ def default_settle(config: dict[str, Any]) -> float:
         return 0.0
     t = sim.settling_time
     return t if math.isfinite(t) else 0.0
+
+
+def loop_stats(config: dict[str, Any]) -> LoopStats | None:
+    """The loop-state summary of a recorded closed-loop run, or None without its configuration.
+
+    The set point, interval and lock criterion are the recorded estimator_node's (falling
+    back to sim_node's parameters, which it shares).
+    """
+    fields = set(EstimatorNodeConfig.__dataclass_fields__)
+    values = {
+        **{k: v for k, v in node_parameters(config, "sim_node").items() if k in fields},
+        **{k: v for k, v in node_parameters(config, "estimator_node").items() if k in fields},
+    }
+    if isinstance(values.get("identify_omegas"), list):
+        values["identify_omegas"] = tuple(values["identify_omegas"])
+    try:
+        est = EstimatorNodeConfig(**values)
+        return LoopStats(est.closed_loop_config()) if est.sim_config.closed_loop else None
+    except (TypeError, ValueError):  # a recording made by another version, or edited
+        return None
 
 
 def _allan(s: BoundedSeries) -> tuple[AllanResult, NoiseTerms, int] | None:

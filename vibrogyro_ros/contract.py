@@ -12,7 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 #: Operating modes (sim_node's and estimator_node's ``mode`` parameter).
-MODES = ("rate", "angle", "forced", "identify")
+MODES = ("rate", "angle", "forced", "identify", "ftr", "whole_angle")
+#: The closed-loop modes: the controller runs in sim_node, the Imu comes from its loop states.
+CLOSED_LOOP_MODES = ("ftr", "whole_angle")
 
 #: Columns of a ``mass_state_batch`` row: time (s), position (m), velocity (m/s) and the
 #: drive force per unit mass (m/s^2) in the case frame.
@@ -95,6 +97,9 @@ CLOCK_TOPIC = Topic(name="/clock", type_name="rosgraph_msgs/msg/Clock", qos=CLOC
 ESTIMATOR_STATUS = Topic(
     name="estimator_status", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=LATCHED
 )
+#: The controller's loop states, one row per control update (closed-loop modes); layout:
+#: :data:`vibrogyro_ros.core.closed_loop_sim.LOOP_FIELDS`.
+LOOP_STATE = Topic(name="loop_state", type_name="std_msgs/msg/Float64MultiArray", qos=STREAM)
 RECORDER_STATUS = Topic(
     name="recorder_status", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=STATUS
 )
@@ -108,6 +113,7 @@ RECORDED: tuple[Topic, ...] = (
     IMU,
     IDENTIFICATION,
     CLOCK_TOPIC,
+    LOOP_STATE,
 )
 #: Every topic of the contract by name.
 TOPICS: dict[str, Topic] = {t.name: t for t in (*RECORDED, ESTIMATOR_STATUS, RECORDER_STATUS)}
@@ -151,6 +157,8 @@ MODE_NODES: dict[str, tuple[NodeSpec, ...]] = {
     "angle": (ESTIMATOR_NODE, SIM_NODE, PROFILE_NODE),
     "forced": (ESTIMATOR_NODE, SIM_NODE, PROFILE_NODE),
     "identify": (ESTIMATOR_NODE, SIM_NODE),
+    "ftr": (ESTIMATOR_NODE, SIM_NODE, PROFILE_NODE),
+    "whole_angle": (ESTIMATOR_NODE, SIM_NODE, PROFILE_NODE),
 }
 
 

@@ -1,5 +1,7 @@
 """Offline replay: run the estimator over a recording's ``mass_state_batch`` messages.
 
+(In the closed-loop modes the estimates come from its ``loop_state`` messages, as live.)
+
 :func:`replay` streams a recording, feeds every batch, in file order, to the same
 :class:`~vibrogyro_ros.core.estimator_stream.EstimatorCore` that estimator_node runs, turns each
 step into ``imu`` (and ``identification``) messages with the same pure mappings the node
@@ -21,8 +23,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from vibrogyro_ros import batch_codec
-from vibrogyro_ros.contract import ESTIMATOR_NODE, ESTIMATOR_OUTPUTS
+from vibrogyro_ros import batch_codec, loop_codec
+from vibrogyro_ros.contract import ESTIMATOR_NODE, ESTIMATOR_OUTPUTS, LOOP_STATE
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message
 from vibrogyro_ros.mcap_io.runconfig import node_parameters, read_config
@@ -140,12 +142,17 @@ def replay(
                     continue
                 _copy(writer, m)
                 counts["copied"] += 1
-                if base == "mass_state_batch":
+                if base in ("mass_state_batch", LOOP_STATE.name):
                     prefix = m.channel.topic[: -len(base)]
-                    counts["batches"] += 1
+                    counts["batches"] += base == "mass_state_batch"
                     try:
-                        # the live node's own decoding of the raw batch bytes
-                        step = core.feed(batch_codec.decode(m.data))
+                        # the live node's own decoding of the raw bytes (closed-loop
+                        # modes: the Imu comes from the loop states)
+                        step = (
+                            core.feed(batch_codec.decode(m.data))
+                            if base == "mass_state_batch"
+                            else core.feed_loop(loop_codec.decode(m.data))
+                        )
                     except ValueError as exc:  # (CdrError is one)
                         counts["rejected"] += 1  # the live node drops it with a warning too
                         if first_rejection is None:

@@ -21,6 +21,7 @@ KEYS = {
     "allan",
     "limits",
     "identification",
+    "loop",
     "config",
 }
 

@@ -91,4 +91,5 @@ def test_the_estimator_s_sim_config_is_built_once_and_matches() -> None:
         "poly_degree",
         "angle_average",
         "rate_fusion",
+        "lock_tolerance",
     }

@@ -47,7 +47,14 @@ SIM_DEFAULTS = {
     "reference_temperature": 300.0,
     "temperature_coeff_omega_n": 0.0,
     "temperature_coeff_eps": 0.0,
+    "control_amplitude": 1e-6,
+    "control_samples_per_update": 32,
+    "control_bandwidth": 0.0,
+    "control_max_force": 0.0,
+    "control_rate_range": 0.0,
+    "control_theta0": 0.0,
 }
+_CONTROL = tuple(k for k in SIM_DEFAULTS if k.startswith("control_"))
 _SHARED = ("mode", "omega_n", "h", "k_xy", "eps", "samples_per_period", "drive_omega")
 ESTIMATOR_DEFAULTS = {
     **{k: SIM_DEFAULTS[k] for k in _SHARED},
@@ -57,6 +64,8 @@ ESTIMATOR_DEFAULTS = {
     "angle_average": False,
     "rate_fusion": False,
     **{k: SIM_DEFAULTS[k] for k in ("drive_amplitude", "identify_omegas", "identify_periods")},
+    **{k: SIM_DEFAULTS[k] for k in _CONTROL},
+    "lock_tolerance": 1e-2,
 }
 
 

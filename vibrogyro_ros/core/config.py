@@ -19,8 +19,10 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
-from vibrogyro_ros.contract import MODES
+from vibrogyro_ros.contract import CLOSED_LOOP_MODES, MODES
+from vibrogyro_ros.core.control import ControlConfig, ControlMode
 from vibrogyro_ros.core.estimators import (
+    ClosedLoopEstimatorConfig,
     ForcedEstimatorConfig,
     FreeEstimatorConfig,
     forced_settling_time,
@@ -49,6 +51,9 @@ ESTIMATOR_DEFAULTS = defaults("estimator_node")
 #: The ranges the configurations check, from the parameter table.
 SIM_RANGES = ranges(node_parameters("sim_node"))
 ESTIMATOR_RANGES = ranges(node_parameters("estimator_node"))
+
+#: Closed loop: the start-up time error figures leave out, in loop time constants 1/ω_L.
+CLOSED_LOOP_SETTLING = 25.0
 
 #: Where sim_node takes Ωz from.
 RATE_SOURCES = ("profile", "parameter")
@@ -181,6 +186,12 @@ class SimConfig:
     reference_temperature: float = SIM_DEFAULTS["reference_temperature"]
     temperature_coeff_omega_n: float = SIM_DEFAULTS["temperature_coeff_omega_n"]
     temperature_coeff_eps: float = SIM_DEFAULTS["temperature_coeff_eps"]
+    control_amplitude: float = SIM_DEFAULTS["control_amplitude"]
+    control_samples_per_update: int = SIM_DEFAULTS["control_samples_per_update"]
+    control_bandwidth: float = SIM_DEFAULTS["control_bandwidth"]
+    control_max_force: float = SIM_DEFAULTS["control_max_force"]
+    control_rate_range: float = SIM_DEFAULTS["control_rate_range"]
+    control_theta0: float = SIM_DEFAULTS["control_theta0"]
 
     def __post_init__(self) -> None:
         check_field_types(self)
@@ -213,6 +224,43 @@ class SimConfig:
                 f"omega_z: |Ωz| must be below the lowest natural frequency {params.omega_min:.6g}"
             )
         self._check_noise()
+        if self.closed_loop:
+            _ = self.control_config  # ValueError naming the control parameter
+            if self.measures:
+                # (the controller and mass_state_batch would have to read the same noisy
+                # samples: not modelled yet)
+                raise ValueError(
+                    "pickoff_position_density: pick-off noise and ADC are not supported in the "
+                    "closed-loop modes yet"
+                )
+
+    @property
+    def closed_loop(self) -> bool:
+        """True in the closed-loop modes (the controller runs in the simulator)."""
+        return self.mode in CLOSED_LOOP_MODES
+
+    @cached_property
+    def control_config(self) -> ControlConfig:
+        """The device's electronics (closed-loop modes), for the nominal resonator."""
+        mode: ControlMode = "ftr" if self.mode == "ftr" else "whole_angle"
+        try:
+            return ControlConfig(
+                mode=mode,
+                amplitude=self.control_amplitude,
+                omega_center=self.omega_n,
+                eps=self.eps,
+                samples_per_update=int(self.control_samples_per_update),
+                bandwidth=self.control_bandwidth,
+                max_force=self.control_max_force,
+                rate_range=self.control_rate_range,
+                theta0=self.control_theta0,
+            )
+        except ValueError as exc:
+            msg = str(exc)
+            name, sep, rest = msg.partition(":")
+            if sep and f"control_{name}" in SIM_DEFAULTS:
+                raise ValueError(f"control_{name}:{rest}") from None
+            raise
 
     def _check_noise(self) -> None:
         """Validate the error sources through the core's noise dataclasses."""
@@ -341,6 +389,9 @@ class SimConfig:
         :func:`~vibrogyro_ros.core.estimators.forced_settling_time`, after which the forced
         estimator no longer flags its outputs UNSETTLED (``vibrogyro run`` and ``analyze``).
         """
+        if self.closed_loop:
+            # the loops' poles are at −ω_L: 25/ω_L leaves e^−25 of a start-up transient
+            return CLOSED_LOOP_SETTLING / self.control_config.loop_bandwidth(self.dt)
         return forced_settling_time(self.params) if self.mode == "forced" else 0.0
 
     @cached_property
@@ -442,13 +493,20 @@ class EstimatorNodeConfig:
     drive_amplitude: float = ESTIMATOR_DEFAULTS["drive_amplitude"]
     identify_omegas: tuple[float, ...] = ESTIMATOR_DEFAULTS["identify_omegas"]
     identify_periods: float = ESTIMATOR_DEFAULTS["identify_periods"]
+    control_amplitude: float = ESTIMATOR_DEFAULTS["control_amplitude"]
+    control_samples_per_update: int = ESTIMATOR_DEFAULTS["control_samples_per_update"]
+    control_bandwidth: float = ESTIMATOR_DEFAULTS["control_bandwidth"]
+    control_max_force: float = ESTIMATOR_DEFAULTS["control_max_force"]
+    control_rate_range: float = ESTIMATOR_DEFAULTS["control_rate_range"]
+    control_theta0: float = ESTIMATOR_DEFAULTS["control_theta0"]
+    lock_tolerance: float = ESTIMATOR_DEFAULTS["lock_tolerance"]
 
     def __post_init__(self) -> None:
         check_field_types(self)
         check_ranges(self.__dict__, ESTIMATOR_RANGES)
         # the shared resonator / schedule checks are SimConfig's (same parameter names)
         _ = self.sim_config
-        if self.mode != "identify":
+        if self.mode not in ("identify", *CLOSED_LOOP_MODES):
             self.estimator_config(omega_z0=self.omega_z0, phi0=0.0)
 
     @cached_property
@@ -465,12 +523,34 @@ class EstimatorNodeConfig:
             drive_amplitude=self.drive_amplitude,
             identify_omegas=self.identify_omegas,
             identify_periods=self.identify_periods,
+            control_amplitude=self.control_amplitude,
+            control_samples_per_update=self.control_samples_per_update,
+            control_bandwidth=self.control_bandwidth,
+            control_max_force=self.control_max_force,
+            control_rate_range=self.control_rate_range,
+            control_theta0=self.control_theta0,
         )
 
     @property
     def dt(self) -> float:
         """Sample step (s), as the simulator's."""
         return self.sim_config.dt
+
+    def closed_loop_config(self) -> ClosedLoopEstimatorConfig:
+        """The closed-loop modes' estimator configuration (the sim's electronics)."""
+        sim = self.sim_config
+        ctl = sim.control_config
+        return ClosedLoopEstimatorConfig(
+            mode=self.mode,
+            dt=sim.dt,
+            samples_per_update=ctl.samples_per_update,
+            amplitude=ctl.amplitude,
+            rate_range=ctl.max_rate(),
+            eps=self.eps,
+            theta0=ctl.theta0,
+            lock_tolerance=self.lock_tolerance,
+            settling_time=sim.settling_time,
+        )
 
     def estimator_config(
         self, *, omega_z0: float, phi0: float

@@ -13,9 +13,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vibrogyro_ros.contract import CLOSED_LOOP_MODES
 from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.config import EstimatorNodeConfig
 from vibrogyro_ros.core.estimators import (
+    ClosedLoopEstimator,
     Estimates,
     ForcedEstimatorConfig,
     ForcedOscillationEstimator,
@@ -93,6 +95,7 @@ class EstimatorCore:
     _tests_done: int = 0
     _pending_restart: bool = False
     _measured: list[CandidateSet] = field(default_factory=list)
+    _loop: ClosedLoopEstimator | None = None  # closed-loop modes: from loop_state rows
 
     @property
     def last_t(self) -> float:
@@ -114,6 +117,8 @@ class EstimatorCore:
         if config.mode != self.config.mode or config.dt != self.config.dt:
             raise ValueError("mode: mode and time grid cannot change while running")
         self.config = config
+        if self._loop is not None:  # (only lock_tolerance may change: the rest is read-only)
+            self._loop.config = config.closed_loop_config()
         if self._est is not None:
             self._est = None
             # continue from the last estimates, as after a gap but without one
@@ -180,8 +185,11 @@ class EstimatorCore:
         # before anything changes: a rejected batch leaves no trace
         gap = self._check_gap(float(t[0]), self._check_times(t))
         restart = None
-        if self.config.mode != "identify" and (
-            self._est is None or gap is not None or self._pending_restart
+        closed = self.config.mode in CLOSED_LOOP_MODES
+        if (
+            self.config.mode != "identify"
+            and not closed
+            and (self._est is None or gap is not None or self._pending_restart)
         ):
             restart = self._restarted(float(t[0]))  # built first: it may refuse the batch
         if gap is not None:
@@ -193,6 +201,10 @@ class EstimatorCore:
             out = self._identify(rows, restart=gap is not None)
             self._last_t = float(t[-1])
             return EstimatorStep(Estimates.empty(), gap, out)
+        if closed:
+            # the batches are counted and checked; the estimates come from feed_loop
+            self._last_t = float(t[-1])
+            return EstimatorStep(Estimates.empty(), gap, None)
         if restart is not None:
             self._pending_restart = False
             self._est = restart
@@ -207,6 +219,26 @@ class EstimatorCore:
             if np.any(ok):
                 self._last_angle = float(est.angle[np.flatnonzero(ok)[-1]])
         return EstimatorStep(est, gap, None)
+
+    def feed_loop(self, rows: FloatArray) -> EstimatorStep:
+        """Closed-loop modes: the estimates of ``loop_state`` rows (in update order).
+
+        ValueError for a mode without a controller, or rows that go back in time.
+        """
+        if self.config.mode not in CLOSED_LOOP_MODES:
+            raise ValueError(f"loop_state: mode {self.config.mode} has no controller")
+        if self._loop is None:
+            self._loop = ClosedLoopEstimator(self.config.closed_loop_config())
+        t = rows[:, 0]
+        if rows.shape[0] and not (
+            np.all(np.diff(t) > 0.0) and (self._loop.updates == 0 or t[0] > self._loop.last_t)
+        ):
+            raise ValueError("loop_state: update times must increase")
+        return EstimatorStep(self._loop.update(rows), None, None)
+
+    def loop_status(self) -> tuple[bool, str, dict[str, float | int | str]] | None:
+        """Closed-loop modes: ``(locked, message, values)`` of the loop (None before a row)."""
+        return None if self._loop is None else self._loop.status()
 
     def _check_times(self, t: FloatArray) -> float:
         """The batch's times: within [0, MAX_TIME], stepping by dt in order; their tolerance."""

@@ -107,7 +107,8 @@ TABLE: tuple[Parameter, ...] = (
         "rate",
         _BOTH,
         "rate / angle (free oscillation, eq. 9), forced (drive y at drive_omega, eqs. 3-5), "
-        "identify (forcing (28), base at rest)",
+        "identify (forcing (28), base at rest), ftr (closed loop, force-to-rebalance), "
+        "whole_angle (closed loop, controlled free pattern)",
         read_only=True,
     ),
     _row(
@@ -235,6 +236,62 @@ TABLE: tuple[Parameter, ...] = (
         "Simulated time to stop at; 0 runs until stopped (identify mode stops after its tests)",
         unit="s",
         bounds=(0.0, 1e9),
+        read_only=True,
+    ),
+    # --- the closed-loop controller (modes ftr, whole_angle; docs/control.md) ---
+    _row(
+        "control_amplitude",
+        1.0e-6,
+        _BOTH,
+        "Closed loop: set point of the drive amplitude (ftr) or of the pattern's sqrt(energy) "
+        "(whole_angle)",
+        unit="m",
+        bounds=(1e-15, 1e3),
+        read_only=True,
+    ),
+    _row(
+        "control_samples_per_update",
+        32,
+        _BOTH,
+        "Closed loop: samples per control interval (forces held as sinusoids over it)",
+        bounds=(1, 1_000_000),
+        read_only=True,
+    ),
+    _row(
+        "control_bandwidth",
+        0.0,
+        _BOTH,
+        "Closed loop: loop bandwidth omega_L; 0 = 2 % of the update rate",
+        unit="rad/s",
+        bounds=(0.0, 1e7),
+        read_only=True,
+    ),
+    _row(
+        "control_max_force",
+        0.0,
+        _BOTH,
+        "Closed loop: force limit per axis per unit mass; 0 = what the drive from rest and "
+        "the rate range need",
+        unit="m/s^2",
+        bounds=(0.0, 1e14),
+        read_only=True,
+    ),
+    _row(
+        "control_rate_range",
+        0.0,
+        _BOTH,
+        "Closed loop: largest rate the ftr loop rebalances; 0 = 10 sqrt(eps omega_n)",
+        unit="rad/s",
+        bounds=(0.0, 1e7),
+        read_only=True,
+    ),
+    _row(
+        "control_theta0",
+        0.0,
+        _BOTH,
+        "Closed loop, whole_angle: the pattern angle the loop starts from",
+        unit="rad",
+        bounds=(-1e3, 1e3),
         read_only=True,
     ),
     # --- error sources of sim_node, all off by default; names as the device presets' ---
@@ -470,6 +527,15 @@ TABLE: tuple[Parameter, ...] = (
         _EST,
         "Free modes, with angle_average: rate from eq. (22) combined with the pattern's "
         "turning (isotropic resonator only)",
+    ),
+    _row(
+        "lock_tolerance",
+        1.0e-2,
+        _EST,
+        "Closed loop: the loop counts as locked while its relative amplitude error (and, ftr, "
+        "the residual sense motion |X|/|Y|) stays below this and no force is clamped; "
+        "unlocked estimates carry the unmeasured covariance",
+        bounds=(1e-12, 1.0),
     ),
     _row("frame_id", "gyro_link", _EST, "frame_id of imu"),
     _row(

@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
+from vibrogyro_ros.core.closed_loop_sim import ClosedLoopSim
 from vibrogyro_ros.core.config import IdentifyTest, SimConfig
 from vibrogyro_ros.core.noise import NoiseStreams, drive_gains, drive_perturbations, measure
 from vibrogyro_ros.core.params import Drive, check_state
@@ -51,6 +52,9 @@ class SimBlock:
     omega: FloatArray  # (N, 3) true (Ωx, Ωy, Ωz)
     phi: FloatArray
     true_state: FloatArray | None = None
+    #: closed-loop modes: the loop states of the updates completed in the block
+    #: (:data:`~vibrogyro_ros.core.closed_loop_sim.LOOP_FIELDS` columns)
+    loop: FloatArray | None = None
 
     @property
     def truth(self) -> FloatArray:
@@ -84,6 +88,7 @@ class SimCore:
     # drive errors of hold intervals _gain0, _gain0 + 1, ... (the ones drawn, not yet done)
     _gains: ComplexArray = field(default_factory=lambda: np.zeros(0, dtype=np.complex128))
     _gain0: int = 0
+    _loop: ClosedLoopSim | None = None  # the closed-loop modes' controller and resonator
 
     def __post_init__(self) -> None:
         self.follower = ProfileFollower(
@@ -281,6 +286,8 @@ class SimCore:
         w = self._rate(times)
         if w is None:
             return None
+        if cfg.closed_loop:
+            return self._closed_loop_block(times, w, k1)
         tests = cfg.tests
         if not self._started:
             self._new_propagator(t0=0.0, omega_z0=float(w[0]), test=tests[0] if tests else None)
@@ -312,6 +319,27 @@ class SimCore:
         # what the instrument reads: pick-off noise, then the ADC (the truth stays here)
         read = measure(state, cfg.noise, dt=cfg.dt, rng=self._sources().pickoff)
         return SimBlock(t=times, state=read, force=force, omega=omega, phi=phi, true_state=state)
+
+    def _closed_loop_block(self, times: FloatArray, w: FloatArray, k1: int) -> SimBlock:
+        """The next block of the closed-loop modes: the controller runs in the device."""
+        cfg = self.config
+        if self._loop is None:
+            self._loop = ClosedLoopSim(
+                cfg.control_config, dt=cfg.dt, state0=cfg.initial_state, omega_z0=float(w[0]),
+                thermal=cfg.thermal,
+                rng=self._sources().thermal if cfg.thermal is not None else None,
+            )  # fmt: skip
+            out = self._loop.start(cfg.true_params, w)
+            self._started = True
+        else:
+            out = self._loop.step(cfg.true_params, w)
+        self._n = k1 + 1
+        self.follower.release(float(times[-1]))
+        p = cfg.params
+        omega = np.column_stack((np.full(times.size, p.omega_x), np.full(times.size, p.omega_y), w))
+        return SimBlock(
+            t=times, state=out.state, force=out.force, omega=omega, phi=out.phi, loop=out.loop
+        )
 
 
 def _rate_limit(config: SimConfig) -> float:

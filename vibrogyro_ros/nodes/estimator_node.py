@@ -3,12 +3,15 @@
 Thin ROS shell around :class:`vibrogyro_ros.core.estimator_stream.EstimatorCore`.
 
 Subscribes
-    ``mass_state_batch`` (std_msgs/Float64MultiArray, reliable KEEP_ALL).
+    ``mass_state_batch`` (std_msgs/Float64MultiArray, reliable KEEP_ALL); in the closed-loop
+    modes also ``loop_state`` (the controller's loop states, whence the estimates come).
 Publishes
     ``imu`` (sensor_msgs/Imu, REP 145; numbers from :func:`vibrogyro_ros.conversions.imu_fields`),
     ``identification`` (diagnostic_msgs/DiagnosticArray, reliable transient-local) in
     identify mode, ``estimator_status`` (diagnostic_msgs/DiagnosticArray, transient-local:
-    samples, batches, gaps, missing samples, last time) after every batch.
+    samples, batches, gaps, missing samples, last time) after every batch; in the closed-loop
+    modes first a status ``estimator_status/loop`` (lock, amplitude error, updates), at level
+    WARN with the reason while the loop is not locked.
 
 A gap in the batch stream (time discontinuity) is logged as a warning and re-initializes the
 estimator; a malformed batch is rejected with a rate-limited warning. The node never stops
@@ -20,13 +23,13 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
 
-from vibrogyro_ros import batch_codec
+from vibrogyro_ros import batch_codec, loop_codec
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.config import EstimatorNodeConfig
@@ -170,6 +173,16 @@ class EstimatorNode(Node):
             qos_profile(ct.MASS_STATE_BATCH.qos),
             raw=True,
         )
+        if self._cfg.core.sim_config.closed_loop:
+            # closed-loop modes: the estimates come from the controller's loop states
+            self.create_subscription(
+                Float64MultiArray,
+                ct.LOOP_STATE.name,
+                self._on_loop,
+                qos_profile(ct.LOOP_STATE.qos),
+                raw=True,
+            )
+        self._held_loops: list[bytes] = []
         # Batches that arrive before imu has its readers are held, in order: an Imu sample
         # published before the writer has matched a reader never reaches it (volatile).
         self._held: list[bytes] | None = None
@@ -208,6 +221,26 @@ class EstimatorNode(Node):
         self.destroy_timer(self._release_timer)
         for raw in held:
             self._process(raw)
+        loops, self._held_loops = self._held_loops, []
+        for raw in loops:
+            self._process_loop(raw)
+
+    def _on_loop(self, raw: bytes) -> None:
+        if self._held is not None:
+            self._held_loops.append(raw)
+            self._release()
+            return
+        self._process_loop(raw)
+
+    def _process_loop(self, raw: bytes) -> None:
+        try:
+            step = self._core.feed_loop(loop_codec.decode(raw))
+        except ValueError as exc:
+            self.get_logger().warning(
+                f"loop_state rejected: {exc}", throttle_duration_sec=WARN_THROTTLE_S
+            )
+            return
+        self._publish(step)
 
     def _process(self, raw: bytes) -> None:
         try:
@@ -228,13 +261,15 @@ class EstimatorNode(Node):
             step, frame_id=self._cfg.frame_id, hardware_id=self.get_name(), last_t=c.last_t
         ):
             pubs[topic].publish(msg)
-        self._status_pub.publish(
-            cv.diagnostic_array(
-                t=c.last_t,
-                statuses=[("estimator_status", c.config.mode, c.counters())],
-                hardware_id=self.get_name(),
-            )
-        )
+        # the stream counters last: readers that keep the last status take them
+        statuses = [("estimator_status", c.config.mode, c.counters())]
+        loop = c.loop_status()
+        if loop is not None:
+            statuses.insert(0, ("estimator_status/loop", loop[1], loop[2]))
+        arr = cv.diagnostic_array(t=c.last_t, statuses=statuses, hardware_id=self.get_name())
+        if loop is not None and not loop[0]:
+            arr.status[0].level = DiagnosticStatus.WARN  # the loop is not locked: says why
+        self._status_pub.publish(arr)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -9,6 +9,8 @@ Subscribes
     (``use_sim_time = true`` and ``publish_clock = false``).
 Publishes
     ``mass_state_batch`` (std_msgs/Float64MultiArray, every sample, reliable KEEP_ALL),
+    ``loop_state`` (std_msgs/Float64MultiArray, reliable KEEP_ALL) in the closed-loop modes:
+    the controller's loop states of the updates each block completed, right after its batch,
     ``mass_state`` (sensor_msgs/JointState) and ``imu_truth`` (sensor_msgs/Imu) decimated,
     the first two as the instrument measures the state (pick-off noise and ADC, when
     configured), ``imu_truth`` always the truth,
@@ -40,7 +42,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
-from vibrogyro_ros import batch_codec
+from vibrogyro_ros import batch_codec, loop_codec
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.config import SimConfig, sim_config_from_parameters
@@ -118,6 +120,14 @@ class SimNode(Node):
         )
         self._truth_pub = self.create_publisher(
             Imu, ct.IMU_TRUTH.name, qos_profile(ct.IMU_TRUTH.qos)
+        )
+        # closed-loop modes: the controller's loop states (core.closed_loop_sim.LOOP_FIELDS)
+        self._loop_pub = (
+            self.create_publisher(
+                Float64MultiArray, ct.LOOP_STATE.name, qos_profile(ct.LOOP_STATE.qos)
+            )
+            if self._cfg.sim.closed_loop
+            else None
         )
         self._clock_pub = (
             self.create_publisher(ClockMsg, ct.CLOCK_TOPIC.name, qos_profile(ct.CLOCK_TOPIC.qos))
@@ -215,7 +225,9 @@ class SimNode(Node):
             sim_t=self._core.t,
             wall_elapsed=wall,
             consumer_t=self._consumer_t,
-            batch_readers=self._batch_pub.get_subscription_count(),
+            batch_readers=min(
+                p.get_subscription_count() for p in (self._batch_pub, self._loop_pub) if p
+            ),
             monitor_readers=min(monitors),
             state_readers=self._state_pub.get_subscription_count(),
         )
@@ -244,6 +256,8 @@ class SimNode(Node):
         if self._wall0 is None:
             self._wall0 = self._steady.now()
         self._batch_pub.publish(batch_codec.encode(blk.t, blk.state, blk.force))
+        if self._loop_pub is not None and blk.loop is not None and blk.loop.shape[0]:
+            self._loop_pub.publish(loop_codec.loop_state_msg(blk.loop))
         if self._clock_pub is not None:
             # right after the batch: the tick marks when these states were published
             self._clock_pub.publish(cv.clock_msg(float(blk.t[-1])))

@@ -9,7 +9,8 @@ shape), so the outputs are bit-for-bit the same however a stream is cut into blo
 
 :class:`FreeOscillationEstimator` (:mod:`.free`) — free (or known-forced) oscillation, rate by
 eq. (22) and angle by eq. (8); :class:`ForcedOscillationEstimator` (:mod:`.forced`) — the
-forced mode, eqs. (3)–(5). Both output :class:`Estimates` with :class:`Flag` bits
+forced mode, eqs. (3)–(5); :class:`ClosedLoopEstimator` (:mod:`.closed_loop`) — the closed-loop
+modes, from the controller's loop states. All output :class:`Estimates` with :class:`Flag` bits
 (:mod:`.results`); :mod:`.common` holds their input checks, :mod:`.quadrature` the step
 rules and :mod:`.linalg` the batched SPD solve of the free estimator's fits.
 
@@ -27,6 +28,10 @@ free estimator 13–14 million samples/s undamped, 8–11 million samples/s with
 kink correction; decimation 32 to 320), forced estimator 33–50 million samples/s.
 """
 
+from vibrogyro_ros.core.estimators.closed_loop import (
+    ClosedLoopEstimator,
+    ClosedLoopEstimatorConfig,
+)
 from vibrogyro_ros.core.estimators.forced import (
     ForcedEstimatorConfig,
     ForcedOscillationEstimator,
@@ -36,6 +41,8 @@ from vibrogyro_ros.core.estimators.free import FreeEstimatorConfig, FreeOscillat
 from vibrogyro_ros.core.estimators.results import Estimates, Flag
 
 __all__ = [
+    "ClosedLoopEstimator",
+    "ClosedLoopEstimatorConfig",
     "Estimates",
     "Flag",
     "ForcedEstimatorConfig",

@@ -1,0 +1,245 @@
+"""The closed-loop modes' estimator: rate and angle from the controller's loop states.
+
+The controller runs in the device (:mod:`vibrogyro_ros.core.closed_loop_sim`); what the
+estimator gets is its ``loop_state`` rows, one per control update at ``t_k`` (the end of
+the interval ``[t_k − T, t_k]`` the row measured, ``T`` the control interval):
+
+``ftr``
+    the rate is the one the in-phase rebalance force held over the interval carries,
+    ``Ωz = −Im(U_x Ȳ)/(2ω|Y|²)`` (the ``rate`` column: Coriolis ``2 Ωz A ω`` per unit mass,
+    :mod:`~vibrogyro_ros.core.control.rebalance`), stamped at the interval's middle
+    ``t_k − T/2``; the angle is its integral (rectangle rule over each interval, from 0).
+``whole_angle``
+    the pattern angle θ of (8) of the controlled pattern is measured over each interval's
+    samples (its centre ``c_k = t_k − (N − 1) dt / 2``); the case has turned by
+    ``φ = θ0 − θ`` (the pattern stays put in inertial space: θ̇ = −Ωz for an ideal
+    resonator); the rate is the derivative of that angle, ``(θ_{k−1} − θ_k)/T``, and both
+    go out at the middle ``(c_{k−1} + c_k)/2`` of the two centres, where the difference
+    is centred (the angle there is the mean of the two).
+
+Covariances are the estimator's own, from the scatter of the loop states: σ² of a series
+from its differences over the last :data:`WINDOW` updates (second differences of the FTR
+rate, ``var = 6 σ²`` for white scatter; third differences of the whole-angle θ, ``20 σ²``;
+a varying rate adds its higher derivatives, which errs on the large side). The FTR rate
+adds what the rebalance force left of the Coriolis force, ``(Ẋ' + (ε/2) X')/A``, bounded by
+the residual ``r = |X|/|Y|``: ``(ε r/2)² + (Δr/T)²``. The FTR angle accumulates the scatter's
+variance times ``T²`` per update (a random walk) and the residual's bound times ``T``
+(linearly: it is correlated from update to update). The whole-angle rate has ``2 σ_θ²/T²``
+and the angle ``σ_θ²/2``, plus a systematic part: the demodulated θ refers to its
+interval's samples only to within a sample, ``(Ωz dt)²`` on the angle and ``(Ω̇z dt)²`` on
+the rate, and the damping's ``(ε dt Ωz/2)²`` on the rate's scale. These bounds are
+measured, not derived: at Q ≈ 314, 100 Hz, the whole-angle errors are a scale-factor
+error of −1.1e-4 and a timing offset of 9e-5 s (0.3 dt), which they cover.
+
+A loop that is not locked (a force clamped, the amplitude off its set point by more than
+``lock_tolerance`` relative, the residual sense motion or the minor axis beyond it, or the
+rate beyond the loop's range) yields estimates with NaN variances, which the Imu carries as
+the unmeasured covariance (:func:`vibrogyro_ros.conversions.imu_fields`), and
+:meth:`ClosedLoopEstimator.status` says so; an FTR angle integrated through an unlocked
+interval keeps that interval's rate uncertainty, ``(rate range · T)²`` for one without a
+drive amplitude at its set point.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from vibrogyro_ros.core.closed_loop_sim import COLUMN, LOOP_FIELDS
+from vibrogyro_ros.core.estimators.results import Estimates, Flag
+
+#: Updates over which the scatter of a loop state is taken.
+WINDOW = 64
+
+
+@dataclass(frozen=True, kw_only=True)
+class ClosedLoopEstimatorConfig:
+    """What the estimator needs of the device's electronics (the sim's control parameters)."""
+
+    mode: str  # "ftr" or "whole_angle"
+    dt: float
+    samples_per_update: int
+    amplitude: float  # set point (m)
+    rate_range: float  # the loop's rate range (rad/s)
+    eps: float = 0.0  # the model's damping (1/s)
+    theta0: float = 0.0
+    lock_tolerance: float = 1e-2
+    settling_time: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("ftr", "whole_angle"):
+            raise ValueError(f"mode: must be ftr or whole_angle, got {self.mode!r}")
+
+    @property
+    def interval(self) -> float:
+        """The control interval T (s)."""
+        return self.samples_per_update * self.dt
+
+
+class _Scatter:
+    """σ² of a series from its differences of ``order`` over the last :data:`WINDOW` values.
+
+    For white scatter ``var(Δⁿ r) = C(2n, n) σ²`` (6 for n = 2, 20 for n = 3); a smooth
+    trend of degree below ``n`` drops out.
+    """
+
+    def __init__(self, order: int) -> None:
+        self.values: deque[float] = deque(maxlen=order + 1)
+        self.diffs: deque[float] = deque(maxlen=WINDOW)
+        self.factor = float(math.comb(2 * order, order))
+
+    def add(self, v: float) -> float:
+        """Take a value; σ² so far (NaN until two differences exist)."""
+        self.values.append(v)
+        if len(self.values) == self.values.maxlen:
+            d = np.diff(np.asarray(self.values), n=len(self.values) - 1)
+            self.diffs.append(float(d[0]) ** 2)
+        if len(self.diffs) < 2:
+            return math.nan
+        return math.fsum(self.diffs) / (self.factor * len(self.diffs))
+
+
+class ClosedLoopEstimator:
+    """Rate, angle and lock from successive ``loop_state`` rows (see the module)."""
+
+    def __init__(self, config: ClosedLoopEstimatorConfig) -> None:
+        self.config = config
+        self.updates = 0
+        self.unlocked_updates = 0
+        self.saturated_updates = 0
+        self.locked = False
+        self.reason = "no update yet"
+        self.amplitude_error = math.nan
+        self.last_t = 0.0
+        self._angle = 0.0  # FTR: integrated angle at the last update's end
+        self._angle_var = 0.0  # FTR: the angle's random-walk variance so far
+        self._angle_bias = 0.0  # FTR: the bound of its correlated error so far
+        self._prev: tuple[float, float] | None = None  # whole angle: (centre, θ) before
+        # the FTR rate: second differences (its trend is linear over a few updates); the
+        # whole-angle θ: third (θ follows the integral of a linear rate)
+        self._scatter = _Scatter(2 if config.mode == "ftr" else 3)
+        self._residual: float | None = None  # FTR: |X|/|Y| of the update before
+        self._last_rate: float | None = None  # whole angle: the rate estimated before
+
+    def lock(self, row: np.ndarray) -> tuple[bool, str]:
+        """Whether the row's loops are locked, and why not."""
+        c = self.config
+        tol = c.lock_tolerance
+        if row[COLUMN["saturated"]] != 0.0:
+            return False, "a loop force is clamped (saturated)"
+        err = float(row[COLUMN["amplitude"]]) / c.amplitude - 1.0
+        if not abs(err) <= tol:
+            return False, f"amplitude off its set point by {err:.3g} (relative)"
+        minor = float(row[COLUMN["minor"]])
+        if c.mode == "whole_angle":
+            minor = minor / float(row[COLUMN["amplitude"]])
+        if not abs(minor) <= tol:
+            what = "residual sense motion |X|/|Y|" if c.mode == "ftr" else "minor axis q/a"
+            return False, f"{what} {abs(minor):.3g} above lock_tolerance"
+        rate = float(row[COLUMN["rate"]])
+        if not abs(rate) <= c.rate_range:
+            return False, f"rate {rate:.6g} rad/s beyond the loop's range {c.rate_range:.6g}"
+        return True, "locked"
+
+    def update(self, rows: np.ndarray) -> Estimates:
+        """The estimates of the rows (``(K, len(LOOP_FIELDS))``, in update order)."""
+        if rows.ndim != 2 or rows.shape[1] != len(LOOP_FIELDS):
+            raise ValueError(f"rows: expected shape (K, {len(LOOP_FIELDS)}), got {rows.shape}")
+        c = self.config
+        T = c.interval
+        out_t: list[float] = []
+        out_rate: list[float] = []
+        out_angle: list[float] = []
+        out_rv: list[float] = []
+        out_av: list[float] = []
+        out_flags: list[int] = []
+        for row in rows:
+            t = float(row[COLUMN["t"]])
+            locked, reason = self.lock(row)
+            self.updates += 1
+            self.unlocked_updates += not locked
+            self.saturated_updates += int(row[COLUMN["saturated"]] != 0.0)
+            self.locked, self.reason, self.last_t = locked, reason, t
+            self.amplitude_error = float(row[COLUMN["amplitude"]]) / c.amplitude - 1.0
+            if c.mode == "ftr":
+                rate = float(row[COLUMN["rate"]])
+                var = self._scatter.add(rate)
+                stamp = t - 0.5 * T
+                angle = self._angle + 0.5 * rate * T
+                # what the force did not rebalance: (Ẋ' + (ε/2) X')/A (rebalance.py), bounded
+                # by the residual's magnitude and its change
+                res = float(row[COLUMN["minor"]])
+                # (before the first update: no sense motion known, 0)
+                prev_res = 0.0 if self._residual is None else self._residual
+                self._residual = res
+                scatter = var if math.isfinite(var) else 0.0
+                bias = math.hypot(0.5 * c.eps * res, (res - prev_res) / T)
+                rate_var = scatter + bias * bias if locked else math.nan
+                # The angle integrates every interval's rate error: the scatter adds up as a
+                # random walk, the unrebalanced part (correlated from one interval to the
+                # next) linearly; an interval without its drive amplitude at the set point
+                # may be off by the whole range.
+                if abs(self.amplitude_error) > c.lock_tolerance:
+                    scatter, bias = 0.0, c.rate_range
+                half = math.nan
+                if locked:
+                    half = self._angle_var + 0.25 * scatter * T * T
+                    half += (self._angle_bias + 0.5 * bias * T) ** 2
+                angle_var = half
+                self._angle += rate * T
+                self._angle_var += scatter * T * T
+                self._angle_bias += bias * T
+            else:
+                theta = float(row[COLUMN["angle"]])
+                centre = t - 0.5 * (c.samples_per_update - 1) * c.dt
+                var = self._scatter.add(theta)
+                prev, self._prev = self._prev, (centre, theta)
+                if prev is None:
+                    continue
+                stamp = 0.5 * (prev[0] + centre)
+                rate = (prev[1] - theta) / T
+                angle = c.theta0 - 0.5 * (prev[1] + theta)
+                # the systematic part (see the module): within a sample of its stamp, and the
+                # damping's ε dt/2 on the rate's scale
+                dt = c.dt
+                accel = 0.0 if self._last_rate is None else (rate - self._last_rate) / T
+                self._last_rate = rate
+                scatter = var if math.isfinite(var) else 0.0
+                sys_rate = (accel * dt) ** 2 + (0.5 * c.eps * dt * rate) ** 2
+                rate_var = 2.0 * scatter / (T * T) + sys_rate if locked else math.nan
+                angle_var = 0.5 * scatter + (rate * dt) ** 2 if locked else math.nan
+            flags = 0 if locked else int(Flag.OUT_OF_RANGE)
+            if stamp < c.settling_time:
+                flags |= int(Flag.UNSETTLED)
+            out_t.append(stamp)
+            out_rate.append(rate)
+            out_angle.append(angle)
+            out_rv.append(rate_var)
+            out_av.append(angle_var)
+            out_flags.append(flags)
+        return Estimates(
+            t=np.asarray(out_t, dtype=np.float64),
+            rate=np.asarray(out_rate, dtype=np.float64),
+            angle=np.asarray(out_angle, dtype=np.float64),
+            rate_var=np.asarray(out_rv, dtype=np.float64),
+            angle_var=np.asarray(out_av, dtype=np.float64),
+            flags=np.asarray(out_flags, dtype=np.uint8),
+        )
+
+    def status(self) -> tuple[bool, str, dict[str, float | int | str]]:
+        """``(locked, message, values)`` of the loop, for ``estimator_status``."""
+        return (
+            self.locked,
+            self.reason,
+            {
+                "locked": int(self.locked),
+                "updates": self.updates,
+                "unlocked_updates": self.unlocked_updates,
+                "saturated_updates": self.saturated_updates,
+                "amplitude_error": self.amplitude_error,
+                "last_update_t": self.last_t,
+            },
+        )
