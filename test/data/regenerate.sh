@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Regenerate the committed MCAP fixtures with the project's own pipeline (vibrogyro run:
 # profile_node -> sim_node -> estimator_node + recorder_node over loopback DDS).
-#   test/data/regenerate.sh [MODE ...]     (default: all four modes; the venv in $VIRTUAL_ENV,
+#   test/data/regenerate.sh [MODE ...]     (default: every mode; the venv in $VIRTUAL_ENV,
 #   else $VIBROGYRO_VENV, else .venv)
 # Each fixture is written to a temporary file and moved into place only when the run and
 # its analysis succeeded. Review the diff of test/data/*.summary.json afterwards: it shows
@@ -13,9 +13,9 @@ root="$(cd "$here/../.." && pwd)"
 source "$root/scripts/ros_env.sh"
 py="${VIRTUAL_ENV:-${VIBROGYRO_VENV:-$root/.venv}}/bin/python"
 # simulated seconds per mode (empty = the mode's own duration); keep each file < 1 MB
-declare -A duration=([rate]=1.5 [angle]=1.5 [forced]=2.5 [identify]=)
+declare -A duration=([rate]=1.5 [angle]=1.5 [forced]=2.5 [identify]= [ftr]=2.0 [whole_angle]=2.0)
 modes=("$@")
-[ ${#modes[@]} -eq 0 ] && modes=(rate angle forced identify)
+[ ${#modes[@]} -eq 0 ] && modes=(rate angle forced identify ftr whole_angle)
 cd "$here"
 for mode in "${modes[@]}"; do
   dur="${duration[$mode]}"

@@ -22,14 +22,15 @@ from its differences over the last :data:`WINDOW` updates (second differences of
 rate, ``var = 6 σ²`` for white scatter; third differences of the whole-angle θ, ``20 σ²``;
 a varying rate adds its higher derivatives, which errs on the large side). The FTR rate
 adds what the rebalance force left of the Coriolis force, ``(Ẋ' + (ε/2) X')/A``, bounded by
-the residual ``r = |X|/|Y|``: ``(ε r/2)² + (Δr/T)²``. The FTR angle accumulates the scatter's
+the residual ``r = |X|/|Y|``: ``(ε r/2)² + (Δr/T)²``, the largest over the last
+:data:`BIAS_WINDOW` updates. The FTR angle accumulates the scatter's
 variance times ``T²`` per update (a random walk) and the residual's bound times ``T``
 (linearly: it is correlated from update to update). The whole-angle rate has ``2 σ_θ²/T²``
 and the angle ``σ_θ²/2``, plus a systematic part: the demodulated θ refers to its
 interval's samples only to within a sample, ``(Ωz dt)²`` on the angle and ``(Ω̇z dt)²`` on
-the rate, and the damping's ``(ε dt Ωz/2)²`` on the rate's scale. These bounds are
-measured, not derived: at Q ≈ 314, 100 Hz, the whole-angle errors are a scale-factor
-error of −1.1e-4 and a timing offset of 9e-5 s (0.3 dt), which they cover.
+the rate, and the damping's ``ε dt/2`` on the scale of the rate and of the angle turned.
+These bounds are measured, not derived: at Q ≈ 314, 100 Hz, the whole-angle errors are a
+scale-factor error of −1.1e-4 and a timing offset of 9e-5 s (0.3 dt), which they cover.
 
 A loop that is not locked (a force clamped, the amplitude off its set point by more than
 ``lock_tolerance`` relative, the residual sense motion or the minor axis beyond it, or the
@@ -53,6 +54,8 @@ from vibrogyro_ros.core.estimators.results import Estimates, Flag
 
 #: Updates over which the scatter of a loop state is taken.
 WINDOW = 64
+#: Updates over which the FTR residual's bound is the largest one.
+BIAS_WINDOW = 16
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -123,6 +126,7 @@ class ClosedLoopEstimator:
         self._scatter = _Scatter(2 if config.mode == "ftr" else 3)
         self._residual: float | None = None  # FTR: |X|/|Y| of the update before
         self._last_rate: float | None = None  # whole angle: the rate estimated before
+        self._biases: deque[float] = deque(maxlen=BIAS_WINDOW)  # FTR: the residual's bounds
 
     def lock(self, row: np.ndarray) -> tuple[bool, str]:
         """Whether the row's loops are locked, and why not."""
@@ -176,7 +180,10 @@ class ClosedLoopEstimator:
                 prev_res = 0.0 if self._residual is None else self._residual
                 self._residual = res
                 scatter = var if math.isfinite(var) else 0.0
-                bias = math.hypot(0.5 * c.eps * res, (res - prev_res) / T)
+                # (the largest over the last few updates: where X' passes near 0, |X| has a
+                # kink and its own change understates Ẋ')
+                self._biases.append(math.hypot(0.5 * c.eps * res, (res - prev_res) / T))
+                bias = max(self._biases)
                 rate_var = scatter + bias * bias if locked else math.nan
                 # The angle integrates every interval's rate error: the scatter adds up as a
                 # random walk, the unrebalanced part (correlated from one interval to the
@@ -210,7 +217,8 @@ class ClosedLoopEstimator:
                 scatter = var if math.isfinite(var) else 0.0
                 sys_rate = (accel * dt) ** 2 + (0.5 * c.eps * dt * rate) ** 2
                 rate_var = 2.0 * scatter / (T * T) + sys_rate if locked else math.nan
-                angle_var = 0.5 * scatter + (rate * dt) ** 2 if locked else math.nan
+                sys_angle = (rate * dt) ** 2 + (0.5 * c.eps * dt * angle) ** 2
+                angle_var = 0.5 * scatter + sys_angle if locked else math.nan
             flags = 0 if locked else int(Flag.OUT_OF_RANGE)
             if stamp < c.settling_time:
                 flags |= int(Flag.UNSETTLED)
