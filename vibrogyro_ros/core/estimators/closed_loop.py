@@ -25,10 +25,12 @@ adds what the rebalance force left of the Coriolis force, ``(Ẋ' + (ε/2) X')/A
 the residual ``r = |X|/|Y|``: ``(ε r/2)² + (Δr/T)²``, the largest over the last
 :data:`BIAS_WINDOW` updates. The FTR angle accumulates the scatter's
 variance times ``T²`` per update (a random walk) and the residual's bound times ``T``
-(linearly: it is correlated from update to update). The whole-angle rate has ``2 σ_θ²/T²``
-and the angle ``σ_θ²/2``, plus a systematic part: the demodulated θ refers to its
-interval's samples only to within a sample, ``(Ωz dt)²`` on the angle and ``(Ω̇z dt)²`` on
-the rate, and the damping's ``ε dt/2`` on the scale of the rate and of the angle turned.
+(linearly: it is correlated from update to update). The whole-angle rate has the larger
+of its own scatter (second differences: white under thermal noise, where θ is a random
+walk) and ``2 σ_θ²/T²`` (white θ), the angle ``σ_θ²/2``, plus a systematic part: the
+demodulated θ refers to its interval's samples only to within a sample, ``(Ωz dt)²`` on
+the angle and ``(Ω̇z dt)²`` on the rate, and the damping's ``ε dt/2`` on the scale of the
+rate and of the angle turned.
 These bounds are measured, not derived: at Q ≈ 314, 100 Hz, the whole-angle errors are a
 scale-factor error of −1.1e-4 and a timing offset of 9e-5 s (0.3 dt), which they cover.
 
@@ -124,6 +126,9 @@ class ClosedLoopEstimator:
         # the FTR rate: second differences (its trend is linear over a few updates); the
         # whole-angle θ: third (θ follows the integral of a linear rate)
         self._scatter = _Scatter(2 if config.mode == "ftr" else 3)
+        # whole angle: the rate's own scatter (θ may be a random walk, not white: its
+        # increments, the rates, are what the thermal noise makes white)
+        self._rate_scatter = _Scatter(2)
         self._residual: float | None = None  # FTR: |X|/|Y| of the update before
         self._last_rate: float | None = None  # whole angle: the rate estimated before
         self._biases: deque[float] = deque(maxlen=BIAS_WINDOW)  # FTR: the residual's bounds
@@ -216,7 +221,9 @@ class ClosedLoopEstimator:
                 self._last_rate = rate
                 scatter = var if math.isfinite(var) else 0.0
                 sys_rate = (accel * dt) ** 2 + (0.5 * c.eps * dt * rate) ** 2
-                rate_var = 2.0 * scatter / (T * T) + sys_rate if locked else math.nan
+                rv = self._rate_scatter.add(rate)
+                rate_scatter = max(rv if math.isfinite(rv) else 0.0, 2.0 * scatter / (T * T))
+                rate_var = rate_scatter + sys_rate if locked else math.nan
                 sys_angle = (rate * dt) ** 2 + (0.5 * c.eps * dt * angle) ** 2
                 angle_var = 0.5 * scatter + sys_angle if locked else math.nan
             flags = 0 if locked else int(Flag.OUT_OF_RANGE)

@@ -1,0 +1,30 @@
+# Preset, closed loop (docs/control.md), force-to-rebalance: drive y held at A, x nulled,
+# the rate from the in-phase rebalance force.
+# The tactical high-Q device (tactical_high_q.yaml: 2 kHz, Q = 1e6, A = 2 µm); default loop
+# bandwidth (251 rad/s, settled after 0.1 s); the closed loop does not wait 2/ε = 159 s.
+# Error sources: the thermal noise, temperature model and seed of tactical_high_q.yaml; its
+# pick-off noise and ADC are off: the closed-loop modes do not model them yet.
+/**:
+  ros__parameters:
+    mode: ftr
+    omega_n: 12566.370614359172
+    h: 0.0
+    k_xy: 0.0
+    eps: 0.012566370614359171
+    samples_per_period: 32
+    decimation: 32
+    batch_samples: 3200
+    rate_source: parameter
+    omega_z: 0.0001256637061435917
+    duration: 20.0
+    temperature: 300.0
+    mass: 1.0e-08
+    thermal_noise: true
+    noise_seed: 1
+    reference_temperature: 300.0
+    temperature_coeff_omega_n: -3.0e-05
+    temperature_coeff_eps: 0.001
+    initial_state: [0.0, 2.0e-06, 0.0, 0.0]
+    control_amplitude: 2.0e-06
+    control_samples_per_update: 32
+    control_bandwidth: 0.0
