@@ -36,6 +36,8 @@ setup(
         "rosbags>=0.11",
         "PyYAML>=6",
         "allantools>=2024.6",
+        # the live view's Foxglove WebSocket server (vibrogyro run --live)
+        "foxglove-sdk>=0.30",
     ],
     extras_require={
         "ros": [
@@ -51,6 +53,8 @@ setup(
         ],
         "mcap": ["mcap-ros2-support"],
         "plots": ["matplotlib"],
+        # vibrogyro sweep: the Dask engine and the Parquet rows (docs/campaigns.md)
+        "campaign": ["dask>=2024.1", "distributed>=2024.1", "pyarrow>=14"],
     },
     # config files are read through __file__ (runner, presets)
     zip_safe=False,
@@ -64,6 +68,7 @@ setup(
             "estimator_node = vibrogyro_ros.nodes.estimator_node:main",
             "profile_node = vibrogyro_ros.nodes.profile_node:main",
             "recorder_node = vibrogyro_ros.nodes.recorder_node:main",
+            "live_bridge = vibrogyro_ros.nodes.live_bridge:main",
             "vibrogyro = vibrogyro_ros.cli.main:main",
         ],
     },

@@ -23,10 +23,13 @@ LAYERS = {
     "batch_codec": 2,
     "loop_codec": 2,
     "mcap_io": 2,
+    "live": 2,
     "nodes": 3,
     "runner": 4,
     "analysis": 4,
     "replay": 4,
+    "campaign": 4,
+    "layout_preview": 4,
     "bench": 5,
     "cli": 5,
 }

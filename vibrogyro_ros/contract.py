@@ -93,6 +93,10 @@ IMU = Topic(name="imu", type_name="sensor_msgs/msg/Imu", qos=OUTPUT)
 IDENTIFICATION = Topic(
     name="identification", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=LATCHED
 )
+#: The identification's solution alone, the latest kept (a late reader gets it first).
+IDENTIFICATION_SOLUTION = Topic(
+    name="identification_solution", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=STATUS
+)
 CLOCK_TOPIC = Topic(name="/clock", type_name="rosgraph_msgs/msg/Clock", qos=CLOCK)
 ESTIMATOR_STATUS = Topic(
     name="estimator_status", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=LATCHED
@@ -103,6 +107,8 @@ LOOP_STATE = Topic(name="loop_state", type_name="std_msgs/msg/Float64MultiArray"
 RECORDER_STATUS = Topic(
     name="recorder_status", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=STATUS
 )
+#: sim_node's counts: simulation time, samples, knots accepted and refused per reason.
+SIM_STATUS = Topic(name="sim_status", type_name="diagnostic_msgs/msg/DiagnosticArray", qos=STATUS)
 
 #: The topics a recording holds by default, in this order.
 RECORDED: tuple[Topic, ...] = (
@@ -116,9 +122,28 @@ RECORDED: tuple[Topic, ...] = (
     LOOP_STATE,
 )
 #: Every topic of the contract by name.
-TOPICS: dict[str, Topic] = {t.name: t for t in (*RECORDED, ESTIMATOR_STATUS, RECORDER_STATUS)}
+TOPICS: dict[str, Topic] = {
+    t.name: t
+    for t in (*RECORDED, ESTIMATOR_STATUS, RECORDER_STATUS, SIM_STATUS, IDENTIFICATION_SOLUTION)
+}
 #: Names of :data:`RECORDED` (the recorder's default ``topics``).
 RECORD_TOPICS: tuple[str, ...] = tuple(t.name for t in RECORDED)
+#: What a live view (``vibrogyro run --live``) serves: the recorded topics but the full-rate
+#: batches, which no viewer plots (about 18 kB per sample block, one per block), and the
+#: estimator's status.
+LIVE_TOPICS: tuple[str, ...] = (
+    *(t.name for t in RECORDED if t is not MASS_STATE_BATCH),
+    ESTIMATOR_STATUS.name,
+)
+#: The one address a live view listens on: it is for this machine, as DDS is.
+LIVE_HOST = "127.0.0.1"
+
+
+def live_url(port: int) -> str:
+    """Where a Foxglove app connects to the live view on ``port``."""
+    return f"ws://{LIVE_HOST}:{port}"
+
+
 #: What estimator_node publishes: replay recomputes these from the recorded batches.
 ESTIMATOR_OUTPUTS: tuple[Topic, ...] = (IMU, IDENTIFICATION, ESTIMATOR_STATUS)
 
@@ -149,6 +174,7 @@ PROFILE_NODE = NodeSpec(executable="profile_node", name="profile_node")
 SIM_NODE = NodeSpec(executable="sim_node", name="sim_node")
 ESTIMATOR_NODE = NodeSpec(executable="estimator_node", name="estimator_node")
 RECORDER_NODE = NodeSpec(executable="recorder_node", name="recorder_node")
+LIVE_BRIDGE = NodeSpec(executable="live_bridge", name="live_bridge")
 
 #: Nodes per mode, in start order (consumers first, the rate source last). identify has no
 #: profile: the base is at rest during the identification forcing (27)/(28).

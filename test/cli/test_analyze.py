@@ -23,6 +23,8 @@ KEYS = {
     "identification",
     "loop",
     "config",
+    "settle_source",
+    "note",
 }
 
 

@@ -29,7 +29,7 @@ SIM_DEFAULTS = {
     "drive_omega": 0.0,
     "drive_phase": 0.0,
     "identify_omegas": (3.0, 4.0),
-    "identify_periods": 30.0,
+    "identify_periods": 0.0,
     "duration": 0.0,
     "temperature": 300.0,
     "mass": 1e-9,
@@ -66,6 +66,7 @@ ESTIMATOR_DEFAULTS = {
     **{k: SIM_DEFAULTS[k] for k in ("drive_amplitude", "identify_omegas", "identify_periods")},
     **{k: SIM_DEFAULTS[k] for k in _CONTROL},
     "lock_tolerance": 1e-2,
+    **{k: SIM_DEFAULTS[k] for k in ("initial_state", "rate_source", "omega_z", "drive_phase")},
 }
 
 

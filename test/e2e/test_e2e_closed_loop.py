@@ -101,13 +101,13 @@ def _imu(path: Path) -> list[tuple[int, bytes]]:
 def test_closed_loop_run_recorded_replayed_and_analyzed(mode: str, tmp_path: Path) -> None:
     out = tmp_path / f"{mode}.mcap"
     opts = RunOptions(mode=mode, duration=2.0, out=str(out), timeout=240)
-    runner = Runner(opts)
+    runner = Runner(opts, keep_messages=True)
     s = runner.run()
     assert all(code == 0 for code in s["exit_codes"].values()), s
     assert s["samples"] == s["samples_expected"] and s["dropped_batches"] == 0
 
     # what DDS delivered is exactly what the core computes
-    live = sorted((ns, w, a) for ns, w, a, _ in runner.mon.imu)
+    live = sorted(runner.mon.imu_rows)
     assert live == _offline(opts)
     # one estimate per control update (whole angle: from the second on)
     updates = round(2.0 / (32 * sim_config_from_parameters(_values(opts, "sim_node")).dt))

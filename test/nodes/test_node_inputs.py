@@ -232,7 +232,8 @@ def test_parameters_as_a_user_writes_them_on_the_command_line() -> None:
         r = sim.set_parameters([Parameter("eps", value="fast")])[0]
         assert not r.successful and r.reason == "eps: must be a number, got 'fast'"
         r = sim.set_parameters([Parameter("eps", value=-3)])[0]  # the range holds for ints
-        assert not r.successful and r.reason.startswith("eps:")
+        # (made a double first, so rclpy's range check names it)
+        assert not r.successful and "eps out of range" in r.reason
         r = prof.set_parameters_atomically(
             [Parameter("step_times", value=[0.5]), Parameter("step_values", value=[0.1])]
         )
@@ -548,6 +549,10 @@ def test_stalled_sim_repeats_its_clock_so_a_late_profile_node_catches_up(ctx: Co
     _spin_until(ex, lambda: len(ticks) >= 2 and ticks[-1] == ticks[-2], timeout=10.0)
     stalled = ticks[-1]
     assert 0.0 < stalled <= 0.25 + 1e-12
+    # The probe's publisher leaves: only then may another publisher's knots be followed.
+    for p in [p for p in probe.publishers if p.topic_name == "/angular_rate_profile"]:
+        probe.destroy_publisher(p)
+    _spin_until(ex, lambda: sim._gate.publisher is None, timeout=10.0)
     # A profile node that starts only now, having missed every tick, still drives the run
     # to its end.
     profile = ProfileNode(

@@ -24,12 +24,12 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from vibrogyro_ros.contract import RECORD_TOPICS
+from vibrogyro_ros.contract import LIVE_TOPICS, RECORD_TOPICS
 from vibrogyro_ros.core.params import MAX_ABS_VALUE
 from vibrogyro_ros.core.profile import PROFILE_KINDS
 
 #: The node executables that declare parameters, in the order of the documentation.
-NODES = ("sim_node", "estimator_node", "profile_node", "recorder_node")
+NODES = ("sim_node", "estimator_node", "profile_node", "recorder_node", "live_bridge")
 
 #: Batches estimator_node holds for ``wait_for_imu_subscribers`` at most (about 18 MB at the
 #: default 320 samples a batch); then it publishes without the readers it waited for.
@@ -73,6 +73,7 @@ _EST = ("estimator_node",)
 _BOTH = ("sim_node", "estimator_node")
 _PROFILE = ("profile_node",)
 _RECORDER = ("recorder_node",)
+_LIVE = ("live_bridge",)
 _READERS = (0, 1000)  # subscriber counts to wait for
 
 
@@ -166,7 +167,7 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "initial_state",
         (1e-6, 0.0, 0.0, 0.0),
-        _SIM,
+        _BOTH,
         "Initial x, y, vx, vy, case frame, at t = 0 and at each identification test start",
         unit="m, m, m/s, m/s",
         bounds=(-MAX_ABS_VALUE, MAX_ABS_VALUE),
@@ -175,14 +176,14 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "rate_source",
         "profile",
-        _SIM,
+        _BOTH,
         "profile: follow angular_rate_profile; parameter: constant omega_z",
         read_only=True,
     ),
     _row(
         "omega_z",
         0.0,
-        _SIM,
+        _BOTH,
         "Constant base rate when rate_source = parameter",
         unit="rad/s",
         bounds=(-1e7, 1e7),
@@ -207,7 +208,7 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "drive_phase",
         0.0,
-        _SIM,
+        _BOTH,
         "Forced-mode drive phase phi1",
         unit="rad",
         bounds=(-100.0, 100.0),
@@ -223,10 +224,12 @@ TABLE: tuple[Parameter, ...] = (
     ),
     _row(
         "identify_periods",
-        30.0,
+        0.0,
         _BOTH,
-        "Forcing periods per identification test (the state is measured at its end)",
-        bounds=(1.0, 1e6),
+        "Forcing periods per identification test (the state is measured at its end); 0: from "
+        "eps, twice the time the transient exp(-eps t/2) takes to fall 1e4x below the "
+        "matching tolerance",
+        bounds=(0.0, 1e6),
         read_only=True,
     ),
     _row(
@@ -459,9 +462,11 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "max_real_time_factor",
         0.0,
-        _SIM,
+        _BOTH,
         "Pace the simulation to at most this many times wall-clock speed; 0 = as fast as "
-        "possible (free-running runs must be bounded by duration or paced)",
+        "possible (free-running runs must be bounded by duration or paced). estimator_node: "
+        "publish each output at its own wall time at this pace; 0 = all of a batch's "
+        "outputs at once, as it is processed",
         bounds=(0.0, 1e9),
     ),
     _row(
@@ -472,6 +477,23 @@ TABLE: tuple[Parameter, ...] = (
         "estimator_status reports; 0 = off",
         unit="s",
         bounds=(0.0, 1e9),
+    ),
+    _row(
+        "knot_window",
+        2.0,
+        _SIM,
+        "Profile contract: refuse (and count) a knot stamped more than this far ahead of the "
+        "simulation time; above the block length, and above profile_node's lookahead + "
+        "knot_spacing (4 lookaheads by default)",
+        unit="s",
+        bounds=(1e-9, 1e6),
+    ),
+    _row(
+        "max_held_knots",
+        200_000,
+        _SIM,
+        "Profile contract: most knots held ahead of the simulation; more are refused (and counted)",
+        bounds=(2, 10_000_000),
     ),
     _row(
         "wait_for_monitors",
@@ -487,6 +509,14 @@ TABLE: tuple[Parameter, ...] = (
         "Start only when mass_state has this many subscribers (vibrogyro run: its recorder, "
         "so that it misses none)",
         bounds=_READERS,
+    ),
+    _row(
+        "exit_when_done",
+        True,
+        _SIM,
+        "Exit (code 0) once the run is done (duration reached, or identify mode's tests) and "
+        "estimator_node and a recorder hold all of it; false: idle until stopped (vibrogyro "
+        "run stops its nodes itself)",
     ),
     # --- estimator_node's own ---
     _row(
@@ -632,6 +662,22 @@ TABLE: tuple[Parameter, ...] = (
         "{}",
         _RECORDER,
         "JSON object stored in the recording's 'vibrogyro' metadata record",
+        read_only=True,
+    ),
+    # --- live_bridge: the Foxglove WebSocket server of a live view, on 127.0.0.1 ---
+    _row(
+        "port",
+        8765,
+        _LIVE,
+        "TCP port of the Foxglove WebSocket server (127.0.0.1 only)",
+        bounds=(1, 65535),
+        read_only=True,
+    ),
+    _row(
+        "topics",
+        LIVE_TOPICS,
+        _LIVE,
+        "Topics to serve: contract names or name:pkg/msg/Type",
         read_only=True,
     ),
 )

@@ -8,10 +8,18 @@ Subscribes
 Publishes
     ``imu`` (sensor_msgs/Imu, REP 145; numbers from :func:`vibrogyro_ros.conversions.imu_fields`),
     ``identification`` (diagnostic_msgs/DiagnosticArray, reliable transient-local) in
-    identify mode, ``estimator_status`` (diagnostic_msgs/DiagnosticArray, transient-local:
-    samples, batches, gaps, missing samples, last time) after every batch; in the closed-loop
-    modes first a status ``estimator_status/loop`` (lock, amplitude error, updates), at level
-    WARN with the reason while the loop is not locked.
+    identify mode, and its ``identification/solution`` status alone on
+    ``identification_solution`` (reliable transient-local, the latest only: a late
+    ``ros2 topic echo --once`` gets the solution), ``estimator_status``
+    (diagnostic_msgs/DiagnosticArray, transient-local: samples, batches, gaps, missing
+    samples, last time, and ``pending_outputs`` / ``last_output_t``: outputs queued for
+    pacing, stamp of the last one published) after every batch and when the paced queue
+    empties; in the closed-loop modes first a status ``estimator_status/loop`` (lock,
+    amplitude error, updates), at level WARN with the reason while the loop is not locked.
+
+With ``max_real_time_factor`` > 0 (a run paced to wall time) each output goes out at its own
+wall time (:mod:`vibrogyro_ros.nodes.pacing`), so a sensor-data reader gets one ``imu`` at a
+time; unpaced runs publish a batch's outputs at once, as the batch is processed (bursts).
 
 A gap in the batch stream (time discontinuity) is logged as a warning and re-initializes the
 estimator; a malformed batch is rejected with a rate-limited warning. The node never stops
@@ -20,10 +28,11 @@ on input.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, fields
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
@@ -42,9 +51,12 @@ from vibrogyro_ros.nodes.common import (
     frame_id_value,
     install_validator,
     main_for,
+    publish_failures,
+    publisher,
     qos_profile,
     read_values,
 )
+from vibrogyro_ros.nodes.pacing import OutputPacer
 
 #: estimator_node's parameters: its rows of the parameter table (the resonator ones are
 #: the sim's: same names, one file).
@@ -58,6 +70,7 @@ class EstimatorShellConfig:
     core: EstimatorNodeConfig
     frame_id: str
     wait_for_imu_subscribers: int = 0
+    max_real_time_factor: float = 0.0
 
 
 #: Parameters of the ROS shell only (not the core's configuration).
@@ -69,13 +82,15 @@ _SHELL = tuple(
 def build_config(values: dict[str, Any]) -> EstimatorShellConfig:
     """Build the configuration from parameter values (raises ValueError naming one)."""
     kw = {k: v for k, v in values.items() if k not in _SHELL}
-    if isinstance(kw.get("identify_omegas"), list | tuple):
-        # (anything else is left for EstimatorNodeConfig to name)
-        kw["identify_omegas"] = tuple(kw["identify_omegas"])
+    for k in ("identify_omegas", "initial_state"):
+        if isinstance(kw.get(k), list | tuple):
+            # (anything else is left for EstimatorNodeConfig to name)
+            kw[k] = tuple(kw[k])
     return EstimatorShellConfig(
         core=EstimatorNodeConfig(**kw),
         frame_id=frame_id_value(values),
         wait_for_imu_subscribers=int(values["wait_for_imu_subscribers"]),
+        max_real_time_factor=float(values["max_real_time_factor"]),
     )
 
 
@@ -158,12 +173,26 @@ class EstimatorNode(Node):
         self._cfg = build_config(read_values(self, ESTIMATOR_PARAMS))
         self._core = EstimatorCore(config=self._cfg.core)
         install_validator(self, ESTIMATOR_PARAMS, build_config, self._apply)
-        self._imu_pub = self.create_publisher(Imu, ct.IMU.name, qos_profile(ct.IMU.qos))
-        self._id_pub = self.create_publisher(
-            DiagnosticArray, ct.IDENTIFICATION.name, qos_profile(ct.IDENTIFICATION.qos)
+        self._imu_pub = publisher(self, Imu, ct.IMU.name, qos_profile(ct.IMU.qos))
+        self._id_pub = publisher(
+            self, DiagnosticArray, ct.IDENTIFICATION.name, qos_profile(ct.IDENTIFICATION.qos)
         )
-        self._status_pub = self.create_publisher(
-            DiagnosticArray, ct.ESTIMATOR_STATUS.name, qos_profile(ct.ESTIMATOR_STATUS.qos)
+        self._status_pub = publisher(
+            self, DiagnosticArray, ct.ESTIMATOR_STATUS.name, qos_profile(ct.ESTIMATOR_STATUS.qos)
+        )
+        self._solution_pub = publisher(
+            self,
+            DiagnosticArray,
+            ct.IDENTIFICATION_SOLUTION.name,
+            qos_profile(ct.IDENTIFICATION_SOLUTION.qos),
+        )
+        # paced outputs: (due wall s, topic, message, stamp s), in stamp order
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._queue: deque[tuple[float, str, Any, float]] = deque()
+        self._last_output_t = -1.0
+        self._pacer: OutputPacer | None = None
+        self._pace_timer = self.create_timer(
+            1.0, self._release_due, clock=self._steady, autostart=False
         )
         # raw: the CDR bytes are decoded straight into a numpy view (no Python message)
         self.create_subscription(
@@ -194,6 +223,8 @@ class EstimatorNode(Node):
 
     def _apply(self, cfg: object) -> None:
         assert isinstance(cfg, EstimatorShellConfig)
+        if cfg.max_real_time_factor != self._cfg.max_real_time_factor:
+            self._pacer = None  # a new pace, a new schedule
         self._cfg = cfg
         self._core.reconfigure(cfg.core)
 
@@ -256,20 +287,88 @@ class EstimatorNode(Node):
         if step.gap is not None:
             self.get_logger().warning(step.gap.describe())
         c = self._core
-        pubs = {"imu": self._imu_pub, "identification": self._id_pub}
-        for topic, msg, _ in estimator_outputs(
+        rtf = self._cfg.max_real_time_factor
+        now = self._now()
+        if rtf <= 0.0:
+            # pacing switched off: what it still holds goes first, in order
+            while self._queue:
+                _, topic, msg, stamp = self._queue.popleft()
+                self._send(topic, msg, stamp)
+        for topic, msg, stamp_ns in estimator_outputs(
             step, frame_id=self._cfg.frame_id, hardware_id=self.get_name(), last_t=c.last_t
         ):
-            pubs[topic].publish(msg)
-        # the stream counters last: readers that keep the last status take them
-        statuses = [("estimator_status", c.config.mode, c.counters())]
+            if rtf <= 0.0:
+                self._send(topic, msg, stamp_ns * 1e-9)
+                continue
+            if self._pacer is None:
+                self._pacer = OutputPacer(rtf=rtf)
+            self._queue.append(
+                (self._pacer.deadline(stamp_ns * 1e-9, now), topic, msg, stamp_ns * 1e-9)
+            )
+        self._release_due(status=False)
+        self._publish_status()
+
+    def _now(self) -> float:
+        return self._steady.now().nanoseconds * 1e-9
+
+    def _send(self, topic: str, msg: Any, stamp: float) -> None:
+        if topic == "imu":
+            self._imu_pub.publish(msg)
+        else:
+            self._id_pub.publish(msg)
+            solution = [st for st in msg.status if st.name == "identification/solution"]
+            if solution:
+                # latched on its own (depth 1): a late reader sees the solution first
+                self._solution_pub.publish(DiagnosticArray(header=msg.header, status=solution))
+        self._last_output_t = max(self._last_output_t, stamp)
+
+    def _release_due(self, *, status: bool = True) -> None:
+        """Publish the paced outputs that are due; set the timer to the next one."""
+        released = False
+        now = self._now()
+        at = now
+        while self._queue:
+            due, topic, msg, stamp = self._queue[0]
+            at = due if self._pacer is None else self._pacer.send_time(due, stamp)
+            if at > now:
+                break
+            self._queue.popleft()
+            self._send(topic, msg, stamp)
+            if self._pacer is not None:
+                self._pacer.sent(stamp, at)
+            released = True
+        if self._queue:
+            self._pace_timer.timer_period_ns = max(int((at - now) * 1e9), 100_000)
+            self._pace_timer.reset()
+        else:
+            self._pace_timer.cancel()
+            if released and status:
+                self._publish_status()  # the queue is empty: the run's end may see it
+
+    def _publish_status(self) -> None:
+        c = self._core
+        values = {
+            **c.counters(),
+            "pending_outputs": len(self._queue),
+            "last_output_t": self._last_output_t,
+        }
+        # failed publishes (GuardedPublisher): dropped, counted, reported here
+        values["publish_failures"] = sum(publish_failures(self).values())
+        # WARN (with the cause and the remedy) while outputs cannot be provided
+        level, message = c.health()
+        statuses = [("estimator_status", message, values)]
+        levels = {"estimator_status": level}
         loop = c.loop_status()
         if loop is not None:
+            # first: readers that keep the last status take the stream counters
             statuses.insert(0, ("estimator_status/loop", loop[1], loop[2]))
-        arr = cv.diagnostic_array(t=c.last_t, statuses=statuses, hardware_id=self.get_name())
-        if loop is not None and not loop[0]:
-            arr.status[0].level = DiagnosticStatus.WARN  # the loop is not locked: says why
-        self._status_pub.publish(arr)
+            # WARN (1) while the loop is not locked: the message says why
+            levels["estimator_status/loop"] = 0 if loop[0] else 1
+        self._status_pub.publish(
+            cv.diagnostic_array(
+                t=c.last_t, statuses=statuses, hardware_id=self.get_name(), levels=levels
+            )
+        )
 
 
 def main(args: list[str] | None = None) -> int:

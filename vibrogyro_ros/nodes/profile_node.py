@@ -7,11 +7,17 @@ reliable KEEP_ALL) *ahead* of simulation time: ``lookahead`` seconds once the si
 subscribed, then up to ``clock + lookahead`` on every ``/clock`` message. The simulator
 integrates only what the knots cover, so the run does not depend on DDS timing; any other
 publisher of the same topic (a larger stack's body rate) drives the simulator the same way.
+
+sim_node follows one publisher only (the profile contract, :mod:`vibrogyro_ros.core.knots`):
+profile_node warns when another one appears on its topic. A ``/clock`` time far beyond the
+knots released (a rogue clock) releases at most :data:`MAX_KNOTS_AHEAD` knots a tick, so
+no clock makes the node allocate more than that at once.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,6 +35,7 @@ from vibrogyro_ros.nodes.common import (
     frame_id_value,
     install_validator,
     main_for,
+    publisher,
     qos_profile,
     read_values,
 )
@@ -109,11 +116,17 @@ class ProfileNode(Node):
         self._cfg = build_config(read_values(self, PROFILE_PARAMS))
         self._stream = KnotStream(profile=self._cfg.profile, spacing=self._cfg.knot_spacing)
         install_validator(self, PROFILE_PARAMS, build_config, self._apply)
-        self._pub = self.create_publisher(
-            Vector3Stamped, ct.ANGULAR_RATE_PROFILE.name, qos_profile(ct.ANGULAR_RATE_PROFILE.qos)
+        self._pub = publisher(
+            self,
+            Vector3Stamped,
+            ct.ANGULAR_RATE_PROFILE.name,
+            qos_profile(ct.ANGULAR_RATE_PROFILE.qos),
         )
         self._clock_t: float | None = None
         self._started = False
+        # knots not yet published (after a failed publish), oldest first, bounded
+        self._unsent: deque[tuple[float, float]] = deque(maxlen=MAX_KNOTS_AHEAD)
+        self._writers_seen = 1  # writers on the topic last seen (ours included)
         self.create_subscription(
             ClockMsg,
             ct.CLOCK_TOPIC.name,
@@ -135,6 +148,14 @@ class ProfileNode(Node):
             self._publish_until(self._clock_t + self._cfg.lookahead)
 
     def _poll(self) -> None:
+        n = self.count_publishers(self._pub.topic_name)
+        if n != self._writers_seen:
+            self._writers_seen = n
+            if n > 1:
+                self.get_logger().warning(
+                    f"{ct.ANGULAR_RATE_PROFILE.name} has {n} publishers: sim_node follows the "
+                    "first whose knot it accepted and refuses (and counts) the others' knots"
+                )
         if not self._started:
             if self._pub.get_subscription_count() < self._cfg.wait_for_subscribers:
                 return
@@ -143,11 +164,21 @@ class ProfileNode(Node):
         self._publish_until(base + self._cfg.lookahead)
 
     def _publish_until(self, horizon: float) -> None:
+        released = self._stream.released_until
+        if math.isfinite(released):
+            # a clock far ahead (a rogue's): the knots come a bounded chunk per tick
+            horizon = min(horizon, released + MAX_KNOTS_AHEAD * self._cfg.knot_spacing)
         times, values = self._stream.advance(horizon)
+        self._unsent.extend(zip(times.tolist(), values.tolist(), strict=True))
         w = [self._cfg.omega_x, self._cfg.omega_y, 0.0]
-        for t, v in zip(times, values, strict=True):
+        while self._unsent:
+            t, v = self._unsent[0]
             w[2] = float(v)
-            self._pub.publish(cv.rate_msg(float(t), w, self._cfg.frame_id))
+            if not self._pub.publish(cv.rate_msg(float(t), w, self._cfg.frame_id)):
+                # refused (a stopped reader filled the writer's history): the knot and the
+                # ones after it wait for the next call, so none is lost or reordered
+                return
+            self._unsent.popleft()
 
 
 def main(args: list[str] | None = None) -> int:

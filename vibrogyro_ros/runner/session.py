@@ -2,7 +2,7 @@
 
 ``vibrogyro run`` and ``vibrogyro bench pipeline`` use it. It
 
-1. confines DDS to loopback for itself and the children: always discovery LOCALHOST and the
+1. confines DDS to loopback for itself and the children: always discovery SYSTEM_DEFAULT and the
    package's Fast DDS profile, whatever the shell had; a ``ROS_DOMAIN_ID`` already set is
    kept, else a random one;
 2. starts ``recorder_node`` (with ``--out``) and the mode's nodes (:data:`MODE_NODES`) as
@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import socket
 import tempfile
 import time
 from collections.abc import Callable
@@ -35,12 +36,22 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 from vibrogyro_ros import __version__
-from vibrogyro_ros.contract import MODE_NODES, RECORD_TOPICS, RECORDER_NODE, NodeSpec
+from vibrogyro_ros.contract import (
+    ANGULAR_RATE_PROFILE,
+    LIVE_BRIDGE,
+    LIVE_HOST,
+    MODE_NODES,
+    RECORD_TOPICS,
+    RECORDER_NODE,
+    NodeSpec,
+    live_url,
+)
 from vibrogyro_ros.core.config import sim_config_from_parameters
-from vibrogyro_ros.runner.monitor import Monitor
+from vibrogyro_ros.core.parameters import defaults
+from vibrogyro_ros.runner.monitor import Monitor, stall_limit
 from vibrogyro_ros.runner.options import RunOptions
 from vibrogyro_ros.runner.processes import NodeProcess, loopback_env
-from vibrogyro_ros.runner.summary import summarize
+from vibrogyro_ros.runner.summary import knot_report, summarize
 
 #: Flow control of runs: sim_node stays this many batches ahead of the estimator at most
 #: (bounded memory in DDS, and the Imu latency then measures the pipeline, not a backlog).
@@ -64,9 +75,11 @@ class Runner:
         os.environ["ROS_DOMAIN_ID"] = self.env["ROS_DOMAIN_ID"]
         self.log_dir = Path(tempfile.mkdtemp(prefix=f"vibrogyro-{options.mode}-"))
         self.procs: list[NodeProcess] = []
-        self.mon = Monitor(keep_messages=keep_messages)
         self.sim_params = options.node_parameters("sim_node")
+        settle = sim_config_from_parameters(self.sim_params).settling_time
+        self.mon = Monitor(settle=settle, keep_messages=keep_messages)
         self._imu_sub: Any = None  # the monitor's imu subscription, once open
+        self._profile_ids: frozenset[str] | None = None  # its profile_node's publisher GIDs
 
     # -- rclpy side --------------------------------------------------------------------
     def _open(self) -> None:
@@ -82,21 +95,43 @@ class Runner:
         self.node.destroy_node()
         self._ctx.try_shutdown()
 
-    def _progress(self) -> tuple[int, int, int]:
-        return (len(self.mon.clock), len(self.mon.imu), len(self.mon.truth))
+    def _progress(self) -> tuple[float, str, str, str]:
+        return self.mon.progress()  # simulation time, not message arrival
+
+    def _publishers(self, node_name: str) -> frozenset[str]:
+        """GIDs (hex) of the ``angular_rate_profile`` writers of the nodes named so."""
+        infos = self.node.get_publishers_info_by_topic(f"/{ANGULAR_RATE_PROFILE.name}")
+        return frozenset(bytes(i.endpoint_gid).hex() for i in infos if i.node_name == node_name)
+
+    def _check_inputs(self) -> None:
+        """Fail at once when sim_node follows knots of a publisher the run did not start."""
+        if not self.mon.sim:
+            return
+        rep = knot_report(self.mon.sim, self._profile_ids)
+        if rep["knot_publisher_unexpected"] or rep["publisher_handovers"]:
+            # the run follows someone else's profile: nothing it computes is the run asked for
+            raise RunError(f"{self._state()} (logs in {self.log_dir})")
 
     def _state(self) -> str:
         st = self.mon.status
-        last_tick = self.mon.clock[-1][0] if self.mon.clock else None
+        last_tick = self.mon.last_clock_t
         return (
-            f"clock ticks {len(self.mon.clock)} (last t={last_tick}), "
+            f"clock ticks {self.mon.clock_count} (last t={last_tick}), "
             f"estimator at t={st.get('last_t')} after {st.get('batches')} batches; "
             f"subscribers: mass_state_batch {self._count('sub', 'mass_state_batch')}, "
             f"imu_truth {self._count('sub', 'imu_truth')}, /clock {self._count('sub', '/clock')}, "
             f"angular_rate_profile {self._count('sub', 'angular_rate_profile')}; "
             f"publishers: angular_rate_profile {self._count('pub', 'angular_rate_profile')}"
             + self._recorder_state()
+            + self._knot_state()
         )
+
+    def _knot_state(self) -> str:
+        if not self.mon.sim:
+            return ""
+        faults = knot_report(self.mon.sim, self._profile_ids)["input_faults"]
+        sim_t = self.mon.sim.get("sim_t")
+        return f"; sim_node at t={sim_t}" + "".join(f"; {f}" for f in faults)
 
     def _recorder_state(self) -> str:
         rec = self.mon.recorder
@@ -104,19 +139,20 @@ class Runner:
             return ""
         keys = ("messages", "last_t:/mass_state_batch", "count:/mass_state_batch", "count:/imu")
         seen = ", ".join(f"{k} {rec[k]}" for k in keys if k in rec)
-        return f"; recorder: {seen or 'no recorder_status yet'}, imu seen {len(self.mon.imu)}"
+        return f"; recorder: {seen or 'no recorder_status yet'}, imu seen {self.mon.imu_count}"
 
     def _spin_until(self, pred: Callable[[], bool], what: str, timeout: float) -> None:
         deadline = time.monotonic() + timeout
         # a run that stops moving is reported long before the overall timeout
-        stall_limit = max(60.0, 0.1 * timeout)
+        stall = stall_limit(timeout)
         seen, moved = self._progress(), time.monotonic()
         while not pred():
+            self._check_inputs()
             for p in self.procs:
                 if not p.alive():
                     raise RunError(
-                        f"{p.spec.name} exited ({p.proc.returncode}) while waiting for {what}:\n"
-                        + p.tail()
+                        f"{p.spec.name} exited ({p.proc.returncode}) while waiting for {what}:"
+                        + p.failure()
                     )
             now = time.monotonic()
             if now > deadline:
@@ -125,9 +161,9 @@ class Runner:
                 )
             if self._progress() != seen:
                 seen, moved = self._progress(), now
-            elif now - moved > stall_limit:
+            elif now - moved > stall:
                 raise RunError(
-                    f"no progress for {stall_limit:g} s while waiting for {what}: "
+                    f"no progress in simulation time for {stall:g} s while waiting for {what}: "
                     f"{self._state()} (logs in {self.log_dir})"
                 )
             self.exec.spin_once(timeout_sec=0.05)
@@ -146,9 +182,16 @@ class Runner:
             plain = {k: list(v) if isinstance(v, tuple) else v for k, v in vals.items()}
             f.write_text(yaml.safe_dump({spec.name: {"ros__parameters": plain}}))
             argv += ["--params-file", str(f)]
-        p = NodeProcess(spec, argv, self.env, self.log_dir / f"{spec.name}.log")
+        p = NodeProcess(
+            spec, argv, self.env, self.log_dir / f"{spec.name}.log", prefix=self.prefix(spec)
+        )
         self.procs.append(p)
         return p
+
+    def prefix(self, spec: NodeSpec) -> tuple[str, ...]:
+        """Command that runs a node's process elsewhere; none: here (a subclass's hook)."""
+        del spec
+        return ()
 
     def run_config(self) -> dict[str, Any]:
         """The run's full configuration, in parameter-file form, for the recording's metadata.
@@ -184,6 +227,7 @@ class Runner:
             )
         if math.isinf(sim_cfg.end_time):
             raise ValueError("duration: a run needs a finite duration (--duration)")
+        self._check_window()
         self._open()
         t_wall0 = time.monotonic()
         try:
@@ -194,12 +238,20 @@ class Runner:
         summary["exit_codes"] = codes
         summary["wall_time_total"] = time.monotonic() - t_wall0
         summary["logs"] = str(self.log_dir)
+        if self.opt.live_port is not None:
+            summary["live"] = live_url(self.opt.live_port)
         return summary
 
     def _run(self, sim_cfg: Any) -> dict[str, Any]:
         opt = self.opt
         timeout = opt.timeout
         batch_readers = 1
+        # live_bridge reads every output but the batches: each wait for readers counts it, or
+        # a node could start on the bridge's match while the recorder's is still to come
+        live = 0
+        if opt.live_port is not None:
+            self._start_live()
+            live = 1
         if opt.out:
             self._start(
                 RECORDER_NODE,
@@ -217,10 +269,10 @@ class Runner:
                 timeout,
             )
             batch_readers = 2
-        for spec in (s for s in opt.nodes() if s != RECORDER_NODE):
+        for spec in (s for s in opt.nodes() if s not in (RECORDER_NODE, LIVE_BRIDGE)):
             if spec.executable == "estimator_node":
                 # imu's readers: this monitor and the recorder; none may miss the first ones
-                self._start(spec, {"wait_for_imu_subscribers": batch_readers})
+                self._start(spec, {"wait_for_imu_subscribers": batch_readers + live})
                 self._spin_until(
                     lambda: (
                         self._count("sub", "mass_state_batch") >= batch_readers
@@ -235,11 +287,13 @@ class Runner:
                     spec,
                     {
                         "wait_for_subscribers": batch_readers,
-                        "wait_for_monitors": batch_readers,
+                        "wait_for_monitors": batch_readers + live,
                         # mass_state's reader: the recorder (this monitor does not read it)
-                        "wait_for_state_subscribers": 1 if opt.out else 0,
+                        "wait_for_state_subscribers": (1 if opt.out else 0) + live,
                         # flow control: at most LEAD_BATCHES batches in flight to the estimator
                         "max_lead": LEAD_BATCHES * sim_cfg.batch_samples * sim_cfg.dt,
+                        # the runner ends the run itself, once the recorder holds it all
+                        "exit_when_done": False,
                     },
                 )
                 self._spin_until(
@@ -253,14 +307,15 @@ class Runner:
             else:
                 # the profile's readers: sim_node, and recorder_node with --out (it must not
                 # start on the recorder alone: the sim would miss the first knots)
-                self._start(spec, {"wait_for_subscribers": batch_readers})
+                self._start(spec, {"wait_for_subscribers": batch_readers + live})
                 # On the graph before the run can end: a run that finishes within the
                 # profile node's start-up would otherwise stop it half-initialised.
                 self._spin_until(
-                    lambda: self._count("pub", "angular_rate_profile") >= 1,
+                    lambda name=spec.name: bool(self._publishers(name)),  # its own writer
                     f"{spec.name} on the graph",
                     timeout,
                 )
+                self._profile_ids = self._publishers(spec.name)
         t_start = time.monotonic()
         end_t = float(sim_cfg.end_time)
         dt = float(sim_cfg.dt)
@@ -292,6 +347,30 @@ class Runner:
             )
         return self._summary(sim_cfg, t_start=t_start, t_done=t_done)
 
+    def _check_window(self) -> None:
+        """Refuse (ValueError naming it) a ``knot_window`` that profile_node's knots outrun."""
+        if "profile_node" not in {s.name for s in self.opt.nodes()}:
+            return
+        prof = defaults("profile_node") | self.opt.node_parameters("profile_node")
+        window = (defaults("sim_node") | self.sim_params)["knot_window"]
+        lead = float(prof["lookahead"]) + float(prof["knot_spacing"])
+        if not float(window) > lead:
+            raise ValueError(
+                f"knot_window: {window!r} s is not above profile_node's lookahead + "
+                f"knot_spacing = {lead:.6g} s: sim_node would refuse its knots"
+            )
+
+    def _start_live(self) -> None:
+        """Start live_bridge and wait until its server accepts connections.
+
+        Its subscriptions exist by then, so a viewer can watch the run from its first sample.
+        """
+        port = int(self.opt.node_overrides(LIVE_BRIDGE.name)["port"])
+        self._start(LIVE_BRIDGE, {})
+        self._spin_until(
+            lambda: _accepts(port), f"live_bridge on {live_url(port)}", self.opt.timeout
+        )
+
     def _imu_matched(self) -> bool:
         """The imu readers' side of discovery: this monitor's, and the recorder's.
 
@@ -317,11 +396,25 @@ class Runner:
             imu_count = int(rec.get("count:/imu", "0"))
         except ValueError:
             return False
-        return last_batch >= end_t - 0.5 * dt and imu_count >= len(self.mon.imu)
+        return last_batch >= end_t - 0.5 * dt and imu_count >= self.mon.imu_count
 
     def _summary(self, sim_cfg: Any, *, t_start: float, t_done: float) -> dict[str, Any]:
         rec = str(Path(self.opt.out).resolve()) if self.opt.out else None
-        return summarize(self.mon, sim_cfg, t_start=t_start, t_done=t_done, recording=rec)
+        return summarize(
+            self.mon,
+            sim_cfg,
+            t_start=t_start,
+            t_done=t_done,
+            recording=rec,
+            expected_publishers=self._profile_ids,
+        )
+
+
+def _accepts(port: int) -> bool:
+    """Tell whether a TCP server listens on the live view's address, ``port``."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.settimeout(0.2)
+        return s.connect_ex((LIVE_HOST, port)) == 0
 
 
 def run(options: RunOptions) -> dict[str, Any]:

@@ -36,11 +36,13 @@ from vibrogyro_ros.core.estimators.forced import (
     ForcedEstimatorConfig,
     ForcedOscillationEstimator,
     forced_settling_time,
+    transient_envelope,
 )
 from vibrogyro_ros.core.estimators.free import FreeEstimatorConfig, FreeOscillationEstimator
-from vibrogyro_ros.core.estimators.results import Estimates, Flag
+from vibrogyro_ros.core.estimators.results import NOT_PROVIDED, Estimates, Flag
 
 __all__ = [
+    "NOT_PROVIDED",
     "ClosedLoopEstimator",
     "ClosedLoopEstimatorConfig",
     "Estimates",
@@ -50,4 +52,5 @@ __all__ = [
     "FreeEstimatorConfig",
     "FreeOscillationEstimator",
     "forced_settling_time",
+    "transient_envelope",
 ]
