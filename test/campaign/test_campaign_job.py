@@ -155,3 +155,18 @@ def test_a_noisy_runs_allan_terms_and_limits_are_analyzes(tmp_path: Path) -> Non
     lim = a["limits"]
     assert row["limit_total_arw"] == pytest.approx(lim["total_arw"], rel=1e-9)
     assert row["arw_ratio"] == pytest.approx(lim["arw_ratio"], rel=1e-9)
+
+
+@pytest.mark.parametrize("mode", ["ftr", "whole_angle"])
+def test_a_closed_loop_campaign_run_gives_the_recorded_run(mode: str) -> None:
+    # the fixtures are 2 s of config/<mode>.yaml through the pipeline (test/data/README.md)
+    s = Planner(parse_spec({"mode": mode, "duration": 2.0, "chunk": 0.4})).setup(0)
+    assert isinstance(s, RunSetup) and s.chunks > 1
+    row = job.run_whole(s)
+    live = analyze_file(DATA / f"{mode}.mcap").summary
+    assert row["status"] == "ok"
+    assert row["imu"] == live["counts"]["imu"]
+    assert row["matched"] == live["counts"]["paired"]
+    assert row["settle"] == pytest.approx(live["settle_s"], rel=1e-12)
+    assert _close(row["rate_error_rms"], live["rate_error"]["rms"], rel=1e-9)
+    assert _close(row["angle_error_rms"], live["angle_error"]["rms"], rel=1e-9)

@@ -166,6 +166,8 @@ def advance(st: RunState, until: int, observe: Observer | None = None) -> RunSta
                 raise JobError(f"simulation stalled at t={st.sim.t!r}")
             rows = np.column_stack((blk.t, blk.state, blk.force))
             step = st.est.feed(rows)
+            if blk.loop is not None:  # closed loop: the estimates come from the loop states
+                step = st.est.feed_loop(blk.loop)
             _take(st, blk, step)
             if observe is not None:
                 observe(blk, step, st)

@@ -46,6 +46,8 @@ MODE_TABLE: dict[str, str] = {
     "angle": "angle",
     "forced": "forced",
     "identify": "identify",
+    "ftr": "ftr",
+    "whole_angle": "whole_angle",
 }
 #: Who a varied value is given to.
 TARGETS = ("both", "sim", "estimator")
