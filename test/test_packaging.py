@@ -21,6 +21,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+from vibrogyro_ros.contract import MODES
+
 ROOT = Path(__file__).resolve().parents[1]
 EXECUTABLES = ("sim_node", "estimator_node", "profile_node")
 
@@ -101,12 +103,12 @@ def test_colcon_installs_the_executables_launch_and_config(workspace: Path) -> N
     launch = sorted(p.name for p in (prefix / "share" / "vibrogyro" / "launch").iterdir())
     assert launch == sorted(
         [
-            *(f"{m}.launch.py" for m in ("angle", "forced", "identify", "rate")),
+            *(f"{m}.launch.py" for m in MODES),
             "vibrogyro.launch.py",
         ]
     )
     config = {p.name for p in (prefix / "share" / "vibrogyro" / "config").iterdir()}
-    assert {"rate.yaml", "angle.yaml", "forced.yaml", "identify.yaml"} <= config
+    assert {f"{m}.yaml" for m in MODES} <= config
     assert "fastdds_localhost.xml" in config
 
 
