@@ -150,3 +150,24 @@ def test_closed_loop_run_recorded_replayed_and_analyzed(mode: str, tmp_path: Pat
     assert loop["unlocked_after_settle"] == 0
     assert loop["after_settle"]["amplitude_error"]["max_abs"] < 1e-3
     assert summary["rate_error"]["max_abs"] < RATE_BOUND[mode]
+
+
+def test_a_loop_that_cannot_lock_says_so_in_the_imu_covariance() -> None:
+    # the rebalance loop's range 0.5 rad/s against the profile's 2 rad/s: once |Ωz| leaves
+    # the range the loop is not locked, and the Imu says so (the unmeasured covariance)
+    both = {"control_rate_range": 0.5}
+    opts = RunOptions(
+        mode="ftr", duration=2.0, timeout=240, overrides={"sim_node": both, "estimator_node": both}
+    )
+    runner = Runner(opts, keep_messages=True)
+    s = runner.run()
+    assert all(code == 0 for code in s["exit_codes"].values()), s
+    msgs = runner.mon.imu_msgs
+    t = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in msgs])
+    var = np.array([m.angular_velocity_covariance[8] for m in msgs])
+    beyond = np.abs(_true_rate(t)) > 0.6
+    assert beyond.sum() > 50
+    assert np.all(var[beyond] == cv.UNMEASURED_VARIANCE)
+    assert np.all(np.array([m.orientation_covariance[8] for m in msgs])[beyond] == 1e6)
+    within = (np.abs(_true_rate(t)) < 0.4) & (t > 0.9)
+    assert np.any(var[within] < 1e-2)  # locked again where the rate is within range
