@@ -359,7 +359,9 @@ class SimNode(Node):
             wall_elapsed=wall,
             consumer_t=self._consumer_t,
             batch_readers=min(
-                p.get_subscription_count() for p in (self._batch_pub, self._loop_pub) if p
+                p.get_subscription_count()
+                for p in (self._batch_pub, self._loop_pub)
+                if p is not None
             ),
             monitor_readers=min(monitors),
             state_readers=self._state_pub.get_subscription_count(),
