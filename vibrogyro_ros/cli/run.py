@@ -82,7 +82,7 @@ def live_port(text: str) -> int:
 
 
 def handle(args: argparse.Namespace) -> int:
-    """Run and print the summary; exit 1 if the run failed, lost batches or refused input."""
+    """Run and print the summary; exit 1 if the run failed, lost messages or refused input."""
     if args.out and importlib.util.find_spec("vibrogyro_ros.nodes.recorder_node") is None:
         raise CliError("--out: recorder_node is not part of this build")
     from vibrogyro_ros.runner import RunError, RunOptions, format_summary, run
@@ -116,7 +116,11 @@ def handle(args: argparse.Namespace) -> int:
     for fault in summary.get("input_faults", ()):
         # refused or foreign input fails the run (its reasons and counts, on stderr too)
         sys.stderr.write(f"vibrogyro run: failed: {fault}\n")
-    return 1 if summary["dropped_batches"] or bad_exit or summary.get("input_faults") else 0
+    lost = summary.get("recording_missing")
+    if lost:
+        sys.stderr.write(f"vibrogyro run: the recording misses messages: {lost}\n")
+    failed = summary["dropped_batches"] or bad_exit or lost or summary.get("input_faults")
+    return 1 if failed else 0
 
 
 def _live(args: argparse.Namespace) -> int | None:

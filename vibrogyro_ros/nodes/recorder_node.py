@@ -12,9 +12,14 @@ Its parameters (``output``, ``topics``, ``compression``, ``chunk_duration``,
 ``config_json``) are the parameter table's (:mod:`vibrogyro_ros.core.parameters`).
 
 Publishes ``recorder_status`` (diagnostic_msgs/DiagnosticArray, reliable transient-local,
-at most every 0.2 s wall time when something new was written): ``messages`` and, per
-topic, ``count:<topic>``, ``last_t:<topic>`` (latest log time, simulation seconds) and
-``publishers:<topic>`` (writers the subscription has matched).
+at most every ``STATUS_PERIOD_S`` of wall time, when something changed): ``messages`` and,
+per recorded topic, ``count:<topic>`` (messages written, 0 included), ``last_t:<topic>``
+(latest log time written, simulation seconds; the last sample for ``mass_state_batch``)
+and ``publishers:<topic>`` (writers the subscription has matched). It is the recorder's
+progress report: sim_node waits for it as it waits for the estimator's
+(:mod:`vibrogyro_ros.nodes.flow`), so a recorder that cannot keep up slows the run and
+loses nothing. Its subscriptions are reliable and deeper than what the simulator lets be
+in flight (:data:`~vibrogyro_ros.contract.RECORDER_BACKLOG`), so nothing is evicted.
 """
 
 from __future__ import annotations
@@ -42,7 +47,7 @@ from rclpy.qos import (
 )
 from rclpy.signals import SignalHandlerOptions
 
-from vibrogyro_ros.contract import CLOCK_TOPIC, RECORDER_STATUS, QosSpec
+from vibrogyro_ros.contract import CLOCK_TOPIC, RECORDER_BACKLOG, RECORDER_STATUS, QosSpec
 from vibrogyro_ros.core.parameters import node_parameters
 from vibrogyro_ros.mcap_io.topics import TopicSpec, message_class, parse_topics
 from vibrogyro_ros.mcap_io.writer import RecordingWriter, WriterOptions
@@ -51,19 +56,21 @@ from vibrogyro_ros.nodes.common import declare_all, publisher, qos_profile, read
 #: Exit code of a recording whose file could not be written (disk full, I/O error): what was
 #: written up to the fault is on disk, for ``vibrogyro mcap recover``.
 EXIT_WRITE_FAILED = 3
-#: Subscription queue depth: deep enough that a burst of batches is not dropped.
-QUEUE_DEPTH = 1000
-#: Wall-clock period of ``recorder_status`` (published only when something was written).
-STATUS_PERIOD_S = 0.2
+#: Subscription queue depth: twice what sim_node lets be in flight per topic, so that no
+#: message is evicted before it is written.
+QUEUE_DEPTH = 2 * RECORDER_BACKLOG
+#: Wall-clock period of ``recorder_status`` (published only when something changed): the
+#: simulator's back-pressure waits on it, so it is short against a batch's wall time.
+STATUS_PERIOD_S = 0.01
 
 
-def subscription_qos(spec: QosSpec, type_name: str = "") -> QoSProfile:
+def subscription_qos(spec: QosSpec) -> QoSProfile:
     """QoS that matches a publisher offering ``spec`` and loses nothing it can avoid.
 
-    A clock is read best effort, as its followers read it: other clock sources (a bag
-    player, a simulator) publish it best effort, and a reliable reader would not match them.
+    Reliable (unless ``spec`` is best effort) and at least :data:`QUEUE_DEPTH` deep. (A
+    clock is also read best effort, by a second subscription: see ``RecorderNode._open``.)
     """
-    best_effort = spec.reliability == "best_effort" or type_name == CLOCK_TOPIC.type_name
+    best_effort = spec.reliability == "best_effort"
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=max(QUEUE_DEPTH, spec.depth),
@@ -75,15 +82,23 @@ def subscription_qos(spec: QosSpec, type_name: str = "") -> QoSProfile:
 
 
 def status_message(
-    stats: dict[str, tuple[int, int]], name: str, publishers: dict[str, int] | None = None
+    stats: dict[str, tuple[int, int]],
+    name: str,
+    publishers: dict[str, int] | None = None,
+    topics: tuple[str, ...] = (),
 ) -> DiagnosticArray:
     """``recorder_status``: per topic ``count:<topic>`` and ``last_t:<topic>`` (sim s).
+
+    ``topics`` not yet written count 0 (a recorder that records a topic says so before
+    its first message: the back-pressure counts on it).
 
     ``publishers:<topic>`` is the number of writers each subscription has matched: the
     reader's side of discovery, which a runner waits for before the first sample is sent
     (a volatile reader that matches a writer late starts from its next sample).
     """
     values = [KeyValue(key="messages", value=str(sum(n for n, _ in stats.values())))]
+    for topic in sorted(set(topics) - set(stats)):
+        values.append(KeyValue(key=f"count:{topic}", value="0"))
     for topic, (n, last) in sorted(stats.items()):
         values.append(KeyValue(key=f"count:{topic}", value=str(n)))
         values.append(KeyValue(key=f"last_t:{topic}", value=repr(last * 1e-9)))
@@ -164,6 +179,7 @@ class RecorderNode(Node):
         )
         self._status_sent: tuple[int, dict[str, int]] | None = None
         self._subs: dict[str, Any] = {}
+        self._best_effort_subs: dict[str, Any] = {}
         self.create_timer(
             STATUS_PERIOD_S, self._publish_status, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
@@ -174,9 +190,35 @@ class RecorderNode(Node):
                 message_class(spec.type_name),
                 spec.name,
                 self._writer_callback(resolved),
-                subscription_qos(spec.qos, spec.type_name),
+                subscription_qos(spec.qos),
                 raw=True,
             )
+            if spec.type_name == CLOCK_TOPIC.type_name:
+                self._add_best_effort_clock(resolved, spec)
+
+    def _add_best_effort_clock(self, topic: str, spec: TopicSpec) -> None:
+        """A clock is read reliably and best effort: the second writes only without the first.
+
+        A reliable reader gets sim_node's ticks with repairs (read best effort alone, the
+        ticks in flight were lost whenever the recorder stalled), but matches no best-effort
+        clock source (a bag player, rclpy's own time source conventions); the best-effort
+        reader matches both, so its messages are written only while the reliable one has
+        no publisher (else each tick would be written twice).
+        """
+        reliable = self._subs[topic]
+        write = self._writer.write
+
+        def on_best_effort(data: bytes) -> None:
+            if reliable.get_publisher_count() == 0:
+                write(topic, data)
+
+        self._best_effort_subs[topic] = self.create_subscription(
+            message_class(spec.type_name),
+            spec.name,
+            on_best_effort,
+            subscription_qos(QosSpec(depth=spec.qos.depth, reliability="best_effort")),
+            raw=True,
+        )
 
     def _writer_callback(self, topic: str) -> Any:
         write = self._writer.write
@@ -192,12 +234,16 @@ class RecorderNode(Node):
 
     def _publish_status(self) -> None:
         publishers = {t: s.get_publisher_count() for t, s in self._subs.items()}
+        for t, s in self._best_effort_subs.items():
+            publishers[t] = max(publishers[t], s.get_publisher_count())
         now = (self._writer.message_count, publishers)
         if self._status_sent == now:
             return
         self._status_sent = now
         self._status_pub.publish(
-            status_message(self._writer.topic_stats(), self.get_name(), publishers)
+            status_message(
+                self._writer.topic_stats(), self.get_name(), publishers, tuple(self._subs)
+            )
         )
 
     @property
