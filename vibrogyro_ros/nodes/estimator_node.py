@@ -3,7 +3,8 @@
 Thin ROS shell around :class:`vibrogyro_ros.core.estimator_stream.EstimatorCore`.
 
 Subscribes
-    ``mass_state_batch`` (std_msgs/Float64MultiArray, reliable KEEP_ALL).
+    ``mass_state_batch`` (std_msgs/Float64MultiArray, reliable KEEP_ALL); in the closed-loop
+    modes also ``loop_state`` (the controller's loop states, whence the estimates come).
 Publishes
     ``imu`` (sensor_msgs/Imu, REP 145; numbers from :func:`vibrogyro_ros.conversions.imu_fields`),
     ``identification`` (diagnostic_msgs/DiagnosticArray, reliable transient-local) in
@@ -13,7 +14,8 @@ Publishes
     (diagnostic_msgs/DiagnosticArray, transient-local: samples, batches, gaps, missing
     samples, last time, and ``pending_outputs`` / ``last_output_t``: outputs queued for
     pacing, stamp of the last one published) after every batch and when the paced queue
-    empties.
+    empties; in the closed-loop modes first a status ``estimator_status/loop`` (lock,
+    amplitude error, updates), at level WARN with the reason while the loop is not locked.
 
 With ``max_real_time_factor`` > 0 (a run paced to wall time) each output goes out at its own
 wall time (:mod:`vibrogyro_ros.nodes.pacing`), so a sensor-data reader gets one ``imu`` at a
@@ -36,7 +38,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
 
-from vibrogyro_ros import batch_codec
+from vibrogyro_ros import batch_codec, loop_codec
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.config import EstimatorNodeConfig
@@ -200,6 +202,16 @@ class EstimatorNode(Node):
             qos_profile(ct.MASS_STATE_BATCH.qos),
             raw=True,
         )
+        if self._cfg.core.sim_config.closed_loop:
+            # closed-loop modes: the estimates come from the controller's loop states
+            self.create_subscription(
+                Float64MultiArray,
+                ct.LOOP_STATE.name,
+                self._on_loop,
+                qos_profile(ct.LOOP_STATE.qos),
+                raw=True,
+            )
+        self._held_loops: list[bytes] = []
         # Batches that arrive before imu has its readers are held, in order: an Imu sample
         # published before the writer has matched a reader never reaches it (volatile).
         self._held: list[bytes] | None = None
@@ -240,6 +252,26 @@ class EstimatorNode(Node):
         self.destroy_timer(self._release_timer)
         for raw in held:
             self._process(raw)
+        loops, self._held_loops = self._held_loops, []
+        for raw in loops:
+            self._process_loop(raw)
+
+    def _on_loop(self, raw: bytes) -> None:
+        if self._held is not None:
+            self._held_loops.append(raw)
+            self._release()
+            return
+        self._process_loop(raw)
+
+    def _process_loop(self, raw: bytes) -> None:
+        try:
+            step = self._core.feed_loop(loop_codec.decode(raw))
+        except ValueError as exc:
+            self.get_logger().warning(
+                f"loop_state rejected: {exc}", throttle_duration_sec=WARN_THROTTLE_S
+            )
+            return
+        self._publish(step)
 
     def _process(self, raw: bytes) -> None:
         try:
@@ -324,12 +356,17 @@ class EstimatorNode(Node):
         values["publish_failures"] = sum(publish_failures(self).values())
         # WARN (with the cause and the remedy) while outputs cannot be provided
         level, message = c.health()
+        statuses = [("estimator_status", message, values)]
+        levels = {"estimator_status": level}
+        loop = c.loop_status()
+        if loop is not None:
+            # first: readers that keep the last status take the stream counters
+            statuses.insert(0, ("estimator_status/loop", loop[1], loop[2]))
+            # WARN (1) while the loop is not locked: the message says why
+            levels["estimator_status/loop"] = 0 if loop[0] else 1
         self._status_pub.publish(
             cv.diagnostic_array(
-                t=c.last_t,
-                statuses=[("estimator_status", message, values)],
-                hardware_id=self.get_name(),
-                levels={"estimator_status": level},
+                t=c.last_t, statuses=statuses, hardware_id=self.get_name(), levels=levels
             )
         )
 
