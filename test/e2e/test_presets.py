@@ -57,7 +57,13 @@ def _section(name: str) -> dict[str, Any]:
 
 
 def test_every_preset_is_tested() -> None:
-    assert sorted(p.stem for p in PRESET_DIR.glob("*.yaml")) == sorted(PRESETS)
+    # the closed-loop variants DEVICE_MODE are run by test/core/test_closed_loop_presets.py
+    from vibrogyro_ros.contract import CLOSED_LOOP_MODES
+    from vibrogyro_ros.core.noise.presets import noise_presets
+
+    loops = [f"{d}_{m}" for d in PRESETS for m in CLOSED_LOOP_MODES]
+    assert sorted(p.stem for p in PRESET_DIR.glob("*.yaml")) == sorted([*PRESETS, *loops])
+    assert noise_presets() == sorted(PRESETS)
 
 
 @pytest.mark.parametrize("name", PRESETS)

@@ -20,6 +20,7 @@ from typing import Any
 
 import yaml
 
+from vibrogyro_ros.contract import CLOSED_LOOP_MODES
 from vibrogyro_ros.core.config import sim_config_from_parameters
 from vibrogyro_ros.core.files import MAX_PARAMS_BYTES, read_text
 from vibrogyro_ros.core.noise.experiments import ForcedExperiment
@@ -51,6 +52,12 @@ class OverrideError(ValueError):
         self.reason = reason
 
 
+def noise_presets() -> list[str]:
+    """The device presets (forced mode), without their closed-loop variants ``DEVICE_MODE``."""
+    loops = tuple(f"_{m}" for m in CLOSED_LOOP_MODES)
+    return sorted(p.stem for p in PRESET_DIR.glob("*.yaml") if not p.stem.endswith(loops))
+
+
 def preset_path(name: str) -> Path:
     """The parameter file of a preset name, or ``name`` itself when it is a path."""
     path = Path(name)
@@ -63,7 +70,7 @@ def load_preset(name: str) -> dict[str, Any]:
     """The ``ros__parameters`` of a preset file (``/**`` or the first node's section)."""
     path = preset_path(name)
     if not path.exists():
-        names = sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
+        names = noise_presets()
         raise ValueError(f"no preset {name!r} (known: {', '.join(names) or 'none'})")
     # a regular file under the cap (core.files): a FIFO or /dev/zero is refused, never read
     text = read_text(path, what="preset", cap=MAX_PARAMS_BYTES)
