@@ -55,6 +55,8 @@ def test_stated_variance_covers_the_error(scenario) -> None:
         assert r["beyond_5sigma"] < 0.01, (key, r)
         if scenario.noise:
             assert 0.5 <= r["mean_z2"] <= 2.0, (key, r)
+        else:  # a floor from the numerical error: coverage (forced_sine's was 44 from 1 output)
+            assert r["mean_z2"] <= 2.0, (key, r)
     if scenario.name.startswith("free_rate_q50"):
         # the decayed tail of the Q = 50 run is not provided (REP 145's −1), not stated precise
         assert out["rate"]["not_provided"] > 0 and out["angle"]["not_provided"] > 0
@@ -142,9 +144,27 @@ def test_forced_run_on_its_steady_state_needs_no_settling() -> None:
     s0 = forced_steady_state(p, drive=Drive.forced_y(omega=p.omega_n, f=1.0), omega_z=1.5)
     est, t, _, phi = _forced_run(initial_state=tuple(float(v) for v in s0))
     assert np.all((est.flags & Flag.UNSETTLED) == 0)
-    assert np.all(est.rate_var > 0.0) and np.all(est.angle_var > 0.0)
-    ea = est.angle - np.interp(est.t, t, phi)
-    assert np.all(ea * ea <= 25.0 * est.angle_var) and np.abs(ea).max() < 1e-6
+    # but its very first output has no earlier one to bound the lag with: not provided
+    assert est.rate_var[0] == NOT_PROVIDED and est.angle_var[0] == NOT_PROVIDED
+    assert np.all(est.rate_var[1:] > 0.0) and np.all(est.angle_var[1:] > 0.0)
+    ea = (est.angle - np.interp(est.t, t, phi))[1:]
+    assert np.all(ea * ea <= 25.0 * est.angle_var[1:]) and np.abs(ea).max() < 1e-6
+
+
+def test_forced_first_output_of_a_changing_rate_is_not_stated_precise() -> None:
+    """Issue 17: forced_sine (noise-free) had mean e²/σ² 44, all from each run's first output.
+
+    That output has no earlier one to show the rate changing, so its bandwidth lag (τ|Ω̇z|)
+    was missing from a σ of 1e-9 of the rate: e²/σ² ≈ 1.7e4. It is not provided now, and
+    every later output is within 5σ.
+    """
+    sc = next(s for s in SCENARIOS if s.name == "forced_sine")
+    p, drive, t, state, w, phi = _simulate(sc, np.random.default_rng([0, 0]))
+    est = _estimate(sc, p, drive, t, state)
+    assert est.rate_var[0] == NOT_PROVIDED and est.angle_var[0] == NOT_PROVIDED
+    for value, var, truth in ((est.rate, est.rate_var, w), (est.angle, est.angle_var, phi)):
+        e = (value - np.interp(est.t, t, truth))[1:]
+        assert np.all(var[1:] > 0.0) and np.all(e * e <= 25.0 * var[1:])
 
 
 def test_noise_free_variances_are_never_zero() -> None:
@@ -160,9 +180,11 @@ def test_noise_free_variances_are_never_zero() -> None:
         assert len(est) >= 100
         for value, var, truth in ((est.rate, est.rate_var, w), (est.angle, est.angle_var, phi)):
             given = var != NOT_PROVIDED
-            assert given.all() and np.all(var > 0.0), name
-            e = value - np.interp(est.t, t, truth)
-            assert np.all(e * e <= 25.0 * var), name
+            # (the forced stream's first output is not provided: nothing bounds its lag)
+            first = 1 if sc.mode == "forced" else 0
+            assert given[first:].all() and np.all(var[given] > 0.0), name
+            e = (value - np.interp(est.t, t, truth))[given]
+            assert np.all(e * e <= 25.0 * var[given]), name
 
 
 def test_estimator_status_says_what_is_not_provided_and_why() -> None:

@@ -248,7 +248,9 @@ def test_rate_variance_matches_the_scatter_under_pickoff_noise(params: Resonator
     e = ForcedOscillationEstimator(cfg).update(t, s)
     assert e.rate.size == 1000
     assert abs(np.mean(e.rate) / rate - 1.0) < 1e-3  # unbiased at this noise
-    assert 0.85 < np.mean(e.rate_var) / np.var(e.rate) < 1.15
+    # (the stream's first output is not provided: no earlier one bounds its lag)
+    assert e.rate_var[0] == NOT_PROVIDED
+    assert 0.85 < np.mean(e.rate_var[1:]) / np.var(e.rate[1:]) < 1.15
 
 
 @pytest.mark.parametrize(
@@ -269,7 +271,7 @@ def test_at_rest_under_noise_the_lower_branch_is_kept(params: ResonatorParams) -
     e = ForcedOscillationEstimator(cfg).update(t, s)
     assert not np.any(e.flags & Flag.OUT_OF_RANGE)
     # the scatter the residuals predict, not a jump: |rate| within 5 of its own sigma
-    assert np.max(np.abs(e.rate) / np.sqrt(e.rate_var)) < 5.0
+    assert np.max(np.abs(e.rate[1:]) / np.sqrt(e.rate_var[1:])) < 5.0
 
 
 def test_just_below_the_lowest_natural_frequency_the_upper_root_is_still_taken() -> None:

@@ -28,15 +28,16 @@ of ε/4 as a 3 % rate error, and c_xx = 1.1 ε as 9 %.)
 transient ``mismatch·(1 + u) e^{−u}`` of the rate's size (and of ε/2) + (amplitude − phase
 inversion)² + the bandwidth lag ``τ|Ω̇z|`` and ``τ²|Ω̈z|`` (τ = 2/ε_min, from the outputs'
 differences over 2τ and 4τ where they stand out of their noise) + a floor 1e-9 of the
-rate's size. Outputs before the settling time are :data:`NOT_PROVIDED` (rate and angle).
-``angle`` is the trapezoidal integral of the settled rate outputs, started at the first
-settled output from ``phi0`` plus that rate times the start-up (the base is taken to turn
-steadily while the resonator settles: the transient's rates are not integrated); its
-variance adds the rates' noise as a random walk, their systematic part (transient, phase
-disagreement, lag) linearly, and the lag's integral ``τ(Ω̂ − Ω̂_start)``. Linearly because
-such errors are correlated over τ: thermal force noise, filtered by the resonator, makes
-the rate errors of successive outputs alike (tactical_high_q, 5 s: the angle's mean e²/σ²
-was 7 with 6.9 % beyond 5σ when they were summed as independent, 0.02 and 0.01 % now).
+rate's size. Outputs before the settling time are :data:`NOT_PROVIDED` (rate and angle),
+and so is the stream's first output: no earlier output shows the rate changing, so its lag
+cannot be bounded (forced_sine, noise-free: e²/σ² ≈ 1.7e4 there, the mean 44 from it).
+``angle`` is the trapezoidal integral of the provided rate outputs, started at the first
+one from ``phi0`` plus that rate times the start-up (the base is taken to turn steadily
+while the resonator settles: the transient's rates are not integrated; that extrapolation
+carries the start rate's whole error, lag included); its variance adds the rates' noise as
+a random walk, their systematic part (transient, phase disagreement) linearly, and the
+lag's share as its exact integral ``τ(Ω̂ − Ω̂_start)`` (a first-order lag's error
+integrates to that: summing ``τ|Ω̇z|`` as well counted it twice).
 (``vibrogyro bench consistency``: mean e²/σ² 0.5-1.5 under pick-off noise, < 1 % beyond
 5σ.) The free mode measures the angle directly.
 
@@ -341,6 +342,7 @@ class ForcedOscillationEstimator:
         rate: FloatArray,
         noise_var: FloatArray,
         sys_sd: FloatArray,
+        lag_sd: FloatArray,
         settled: NDArray[np.bool_],
         t_first: float,
     ) -> tuple[FloatArray, FloatArray]:
@@ -365,7 +367,8 @@ class ForcedOscillationEstimator:
                 lead = float(tc[j] - t_first)
                 self._angle = cfg.phi0 + float(rate[j]) * lead
                 self._var_rand = float(noise_var[j]) * lead * lead
-                self._sd_sys = float(sys_sd[j]) * lead
+                # (the start extrapolates that rate: its whole error, lag included)
+                self._sd_sys = math.hypot(float(sys_sd[j]), float(lag_sd[j])) * lead
                 self._last = (float(tc[j]), float(rate[j]))
                 self._rate_start, self._var_start = float(rate[j]), float(noise_var[j])
                 angle[j] = self._angle
@@ -544,13 +547,19 @@ class ForcedOscillationEstimator:
             + (rate - w_phase) ** 2
             + (FORCED_FLOOR * size) ** 2
         )
+        first = self._n_out == 0
         lag_sd = self._lag(tc, rate, noise_var)
         rate_var = noise_var + sys_sd * sys_sd + lag_sd * lag_sd
         settled = tc - t_first >= cfg.settling_time
+        # The stream's first output has no earlier one to show the rate changing: its
+        # bandwidth lag (up to τ|Ω̇z|) cannot be bounded from the data, so it is not
+        # provided (REP 145), and the angle starts at the next settled output.
+        provided = settled.copy()
+        if first:
+            provided[0] = False
         rate = np.where(dead, np.nan, rate)
-        rate_var = np.where(dead, np.nan, np.where(settled, rate_var, NOT_PROVIDED))
-        both = np.sqrt(sys_sd * sys_sd + lag_sd * lag_sd)
-        angle, angle_var = self._integrate(tc, rate, noise_var, both, settled, t_first)
+        rate_var = np.where(dead, np.nan, np.where(provided, rate_var, NOT_PROVIDED))
+        angle, angle_var = self._integrate(tc, rate, noise_var, sys_sd, lag_sd, provided, t_first)
 
         flags = np.zeros(k, dtype=np.uint8)
         flags[dead] |= np.uint8(Flag.ILL_CONDITIONED)
