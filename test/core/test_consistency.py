@@ -17,7 +17,14 @@ import math
 import numpy as np
 import pytest
 
-from vibrogyro_ros.bench.consistency import SCENARIOS, _estimate, _simulate, run_scenario
+from vibrogyro_ros.bench.consistency import (
+    PRESET_SCENARIOS,
+    SCENARIOS,
+    _estimate,
+    _simulate,
+    run_preset_scenario,
+    run_scenario,
+)
 from vibrogyro_ros.core.config import EstimatorNodeConfig, SimConfig
 from vibrogyro_ros.core.estimator_stream import EstimatorCore
 from vibrogyro_ros.core.estimators import (
@@ -43,6 +50,18 @@ FORCED_YAML: dict[str, object] = {
     "initial_state": (0.0, 0.0, 0.0, 0.0),
 }
 RUNS = 24  # per scenario (each run has its own start bias: fewer make the mean noisy)
+PRESET_RUNS = 8  # per preset (each run thousands of outputs; the closed loops' are short)
+#: The presets' outputs whose mean e²/σ² is in [0.5, 2] under their thermal noise; the rest
+#: are covered (< 1 % beyond 5σ) but over-cautious: the closed-loop FTR angle (its bound
+#: through the lock acquisition adds up linearly) and paper_model's (Q ≈ 1.6: the damping's
+#: systematic ε dt terms dominate). tactical_high_q_thermal's angle: see the xfail below.
+IN_BAND = {
+    "consumer_mems_ftr": ("rate",),
+    "tactical_high_q_ftr": ("rate",),
+    "consumer_mems_whole_angle": ("rate", "angle"),
+    "tactical_high_q_whole_angle": ("rate", "angle"),
+    "tactical_high_q_thermal": ("rate",),
+}
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS, ids=lambda s: s.name)
@@ -217,3 +236,48 @@ def test_estimator_status_says_what_is_not_provided_and_why() -> None:
     level, message = free.health()
     assert level == 1 and "amplitude decayed" in message and "re-excite" in message
     assert free.counters()["decayed"] > 0
+
+
+@pytest.mark.parametrize(
+    "scenario", [p for p in PRESET_SCENARIOS if p.name != "tactical_high_q_thermal"],
+    ids=lambda s: s.name,
+)  # fmt: skip
+def test_presets_thermal_noise_is_covered(scenario) -> None:
+    """Issue 17 for the closed-loop presets (ftr, whole_angle) under their thermal noise.
+
+    SimCore with the controller inside and EstimatorCore.feed_loop (the pure core of
+    sim_node and estimator_node), seeded; truth the preset's constant Ωz and Ωz·t. Before:
+    FTR rate mean e²/σ² 0.07 (its scatter from lag-1 differences of a loop-filtered error,
+    then a residual bound that was that same noise), whole-angle rate 1.6 and angle 418
+    (θ's thermal random walk was not in its variance).
+    """
+    out = run_preset_scenario(scenario, runs=PRESET_RUNS, seed=0)
+    for key in ("rate", "angle"):
+        r = out[key]
+        assert r["n"] > 0 and r["zero_variance"] == 0, (key, r)
+        assert r["beyond_5sigma"] < 0.01, (key, r)
+        if key in IN_BAND.get(scenario.name, ()):
+            assert 0.5 <= r["mean_z2"] <= 2.0, (key, r)
+        else:
+            assert r["mean_z2"] <= 2.0, (key, r)
+
+
+def test_forced_thermal_rate_is_consistent() -> None:
+    """tactical_high_q (Q = 1e6, thermal and pick-off noise, on its steady state), 5 s."""
+    sc = next(p for p in PRESET_SCENARIOS if p.name == "tactical_high_q_thermal")
+    r = run_preset_scenario(sc, runs=PRESET_RUNS, seed=0)["rate"]
+    assert 0.5 <= r["mean_z2"] <= 2.0 and r["beyond_5sigma"] < 0.01, r
+
+
+@pytest.mark.xfail(strict=True, reason="issue 17 open: thermal rate error's slow part (see report)")
+def test_forced_thermal_angle_is_consistent() -> None:
+    """The forced angle under thermal noise: mean e²/σ² 20, 21 % beyond 5σ (8 runs).
+
+    Its rate errors are the pick-off's white noise (stated right: mean e²/σ² 1.04) plus a
+    thermal part 0.3 % of that variance, correlated over 2/ε = 159 s, that no term states:
+    integrated it dominates the angle's error. The estimator does not know the thermal level
+    (temperature, mass); nor can the data tell it from a true slow rate change.
+    """
+    sc = next(p for p in PRESET_SCENARIOS if p.name == "tactical_high_q_thermal")
+    r = run_preset_scenario(sc, runs=PRESET_RUNS, seed=0)["angle"]
+    assert 0.5 <= r["mean_z2"] <= 2.0 and r["beyond_5sigma"] < 0.01, r

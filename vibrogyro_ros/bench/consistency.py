@@ -10,6 +10,11 @@ an estimate). For every output with a provided variance the normalized squared e
 ``z² = e²/σ²`` is collected; an output the estimator does not provide (REP 145's −1,
 :data:`~vibrogyro_ros.core.estimators.NOT_PROVIDED`) is counted apart.
 
+The device presets run apart (:data:`PRESET_SCENARIOS`): each its own thermal noise with
+its own ``noise_seed``, open loop (forced) or closed loop (``ftr``, ``whole_angle``: the
+controller inside SimCore, the rows into EstimatorCore.feed_loop), the truth the preset's
+constant Ωz and Ωz·t; outputs flagged UNSETTLED (lock acquisition) are counted apart.
+
 The criterion (issue 17): mean z² within [0.5, 2] and fewer than 1 % of outputs beyond 5σ.
 A noise-free run has no scatter to be consistent with: its variance is a floor from the
 numerical error, so there the criterion is coverage (mean z² ≤ 2, < 1 % beyond 5σ).
@@ -27,19 +32,36 @@ from typing import Any
 import numpy as np
 
 from vibrogyro_ros.core.arrays import FloatArray
+from vibrogyro_ros.core.config import EstimatorNodeConfig, sim_config_from_parameters
+from vibrogyro_ros.core.estimator_stream import EstimatorCore
 from vibrogyro_ros.core.estimators import (
     NOT_PROVIDED,
     Estimates,
+    Flag,
     ForcedEstimatorConfig,
     ForcedOscillationEstimator,
     FreeEstimatorConfig,
     FreeOscillationEstimator,
 )
 from vibrogyro_ros.core.noise import forced_steady_state
+from vibrogyro_ros.core.noise.presets import PRESET_DIR
+from vibrogyro_ros.core.paramfile import load_yaml
 from vibrogyro_ros.core.params import Drive, ResonatorParams
 from vibrogyro_ros.core.propagator import Propagator
+from vibrogyro_ros.core.sim_stream import SimCore
 
-__all__ = ["SCENARIOS", "Scenario", "add_arguments", "consistency", "run", "run_scenario"]
+__all__ = [
+    "PRESET_SCENARIOS",
+    "SCENARIOS",
+    "PresetScenario",
+    "Scenario",
+    "add_arguments",
+    "consistency",
+    "preset_run",
+    "run",
+    "run_preset_scenario",
+    "run_scenario",
+]
 
 #: 100 Hz resonator, 32 samples per period: the estimators see only ωn·dt and Ωz/ωn.
 OMEGA_N = 2.0 * math.pi * 100.0
@@ -149,11 +171,45 @@ def _estimate(
     return FreeOscillationEstimator(cfg).update(t, state)
 
 
+def _tally(
+    acc: dict[str, Any], key: str, value: FloatArray, var: FloatArray, truth: FloatArray
+) -> None:
+    """Add one run's outputs of ``key`` (rate or angle) to the z² statistics ``acc``."""
+    given = (var != NOT_PROVIDED) & np.isfinite(var) & np.isfinite(value)
+    acc["missing"][key] += int(np.count_nonzero(~given))
+    e = value[given] - truth[given]
+    v = var[given]
+    acc["zero"][key] += int(np.count_nonzero(v <= 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # a stated 0 (a claim of no error at all) counts as infinitely far out
+        acc["z2"][key].append(np.where(v > 0.0, e * e / np.where(v > 0.0, v, 1.0), np.inf))
+
+
+def _new_tally() -> dict[str, Any]:
+    return {
+        "z2": {"rate": [], "angle": []},
+        "missing": {"rate": 0, "angle": 0},
+        "zero": {"rate": 0, "angle": 0},
+    }
+
+
+def _summary(acc: dict[str, Any], out: dict[str, Any]) -> dict[str, Any]:
+    for key in ("rate", "angle"):
+        z = np.concatenate(acc["z2"][key]) if acc["z2"][key] else np.empty(0)
+        out[key] = {
+            "n": int(z.size),
+            "mean_z2": float(np.mean(z)) if z.size else math.nan,
+            "median_z2": float(np.median(z)) if z.size else math.nan,
+            "beyond_5sigma": float(np.mean(z > 25.0)) if z.size else math.nan,
+            "not_provided": acc["missing"][key],
+            "zero_variance": acc["zero"][key],
+        }
+    return out
+
+
 def run_scenario(sc: Scenario, *, runs: int, seed: int = 0) -> dict[str, Any]:
     """The Monte Carlo of one scenario: z² statistics of rate and angle."""
-    z2: dict[str, list[FloatArray]] = {"rate": [], "angle": []}
-    missing = {"rate": 0, "angle": 0}
-    zero = {"rate": 0, "angle": 0}
+    acc = _new_tally()
     total = 0
     for r in range(runs):
         rng = np.random.default_rng([seed, r])
@@ -164,37 +220,97 @@ def run_scenario(sc: Scenario, *, runs: int, seed: int = 0) -> dict[str, Any]:
             state = state + rng.standard_normal(state.shape) * sig
         est = _estimate(sc, p, drive, t, state)
         total += len(est)
-        truth = {"rate": np.interp(est.t, t, w), "angle": np.interp(est.t, t, phi)}
-        for key, value, var in (
-            ("rate", est.rate, est.rate_var),
-            ("angle", est.angle, est.angle_var),
-        ):
-            given = (var != NOT_PROVIDED) & np.isfinite(var) & np.isfinite(value)
-            missing[key] += int(np.count_nonzero(~given))
-            e = value[given] - truth[key][given]
-            v = var[given]
-            zero[key] += int(np.count_nonzero(v <= 0.0))
-            with np.errstate(divide="ignore", invalid="ignore"):
-                # a stated 0 (a claim of no error at all) counts as infinitely far out
-                z2[key].append(np.where(v > 0.0, e * e / np.where(v > 0.0, v, 1.0), np.inf))
-    out: dict[str, Any] = {"outputs": total, "runs": runs, "noise": sc.noise}
-    for key in ("rate", "angle"):
-        z = np.concatenate(z2[key]) if z2[key] else np.empty(0)
-        out[key] = {
-            "n": int(z.size),
-            "mean_z2": float(np.mean(z)) if z.size else math.nan,
-            "median_z2": float(np.median(z)) if z.size else math.nan,
-            "beyond_5sigma": float(np.mean(z > 25.0)) if z.size else math.nan,
-            "not_provided": missing[key],
-            "zero_variance": zero[key],
-        }
-    return out
+        _tally(acc, "rate", est.rate, est.rate_var, np.interp(est.t, t, w))
+        _tally(acc, "angle", est.angle, est.angle_var, np.interp(est.t, t, phi))
+    return _summary(acc, {"outputs": total, "runs": runs, "noise": sc.noise})
+
+
+@dataclass(frozen=True)
+class PresetScenario:
+    """A device preset's own run (its thermal noise, its mode, open or closed loop).
+
+    Each run draws its own ``noise_seed``; the rate is the preset's constant ``omega_z``
+    (``rate_source: parameter``), so the truth is the closed form Ωz and φ = Ωz t. Outputs
+    flagged UNSETTLED (a closed loop acquiring its lock) are counted apart, not scored.
+    """
+
+    name: str
+    preset: str
+    duration: float
+
+
+PRESET_SCENARIOS: tuple[PresetScenario, ...] = (
+    PresetScenario("tactical_high_q_thermal", "tactical_high_q", 5.0),
+    PresetScenario("consumer_mems_ftr", "consumer_mems_ftr", 0.06),
+    PresetScenario("tactical_high_q_ftr", "tactical_high_q_ftr", 0.6),
+    PresetScenario("paper_model_ftr", "paper_model_ftr", 200.0),
+    PresetScenario("consumer_mems_whole_angle", "consumer_mems_whole_angle", 0.06),
+    PresetScenario("tactical_high_q_whole_angle", "tactical_high_q_whole_angle", 0.6),
+    PresetScenario("paper_model_whole_angle", "paper_model_whole_angle", 200.0),
+)
+
+
+def _preset_parameters(name: str) -> dict[str, Any]:
+    """The ``ros__parameters`` of a preset file (open or closed loop)."""
+    doc = load_yaml((PRESET_DIR / f"{name}.yaml").read_text(encoding="utf-8"))
+    section = doc.get("/**", next(iter(doc.values())))
+    return dict(section["ros__parameters"])
+
+
+def preset_run(sc: PresetScenario, noise_seed: int) -> tuple[Estimates, float]:
+    """One run of the preset through SimCore and EstimatorCore: its estimates and Ωz.
+
+    The pure core of sim_node and estimator_node (closed loop: the loop_state rows go to
+    the estimator as estimator_node's ``feed_loop`` takes them).
+    """
+    prm = _preset_parameters(sc.preset)
+    if prm.get("rate_source") != "parameter":
+        raise ValueError(f"{sc.preset}: needs rate_source parameter (a closed-form truth)")
+    prm["duration"] = sc.duration
+    prm["noise_seed"] = noise_seed
+    sim = sim_config_from_parameters(prm)
+    names = set(EstimatorNodeConfig.__dataclass_fields__)
+    kw: dict[str, Any] = {
+        k: (tuple(v) if isinstance(v, list) else v) for k, v in prm.items() if k in names
+    }
+    core = EstimatorCore(config=EstimatorNodeConfig(**kw))
+    simc = SimCore(config=sim)
+    parts = []
+    while (b := simc.next_block()) is not None:
+        step = core.feed(np.column_stack((b.t, b.state, b.force)))
+        if b.loop is not None:
+            step = core.feed_loop(b.loop)
+        parts.append(step.estimates)
+    return Estimates.concat(parts), float(prm["omega_z"])
+
+
+def run_preset_scenario(sc: PresetScenario, *, runs: int, seed: int = 0) -> dict[str, Any]:
+    """The Monte Carlo of one preset: z² statistics of its settled rate and angle."""
+    acc = _new_tally()
+    total = unsettled = 0
+    for r in range(runs):
+        est, wz = preset_run(sc, noise_seed=1 + r + 100_000 * seed)
+        total += len(est)
+        ok = (est.flags & Flag.UNSETTLED) == 0
+        unsettled += int(np.count_nonzero(~ok))
+        t = est.t[ok]
+        _tally(acc, "rate", est.rate[ok], est.rate_var[ok], np.full(t.size, wz))
+        _tally(acc, "angle", est.angle[ok], est.angle_var[ok], wz * t)
+    out = {"outputs": total, "runs": runs, "noise": "thermal", "unsettled": unsettled}
+    return _summary(acc, out)
 
 
 def consistency(*, runs: int = 20, seed: int = 0, names: list[str] | None = None) -> dict[str, Any]:
     """Every (chosen) scenario's figures, keyed by its name."""
-    chosen = [s for s in SCENARIOS if names is None or s.name in names]
-    return {s.name: run_scenario(s, runs=runs, seed=seed) for s in chosen}
+    out = {
+        s.name: run_scenario(s, runs=runs, seed=seed)
+        for s in SCENARIOS
+        if names is None or s.name in names
+    }
+    for p in PRESET_SCENARIOS:
+        if names is None or p.name in names:
+            out[p.name] = run_preset_scenario(p, runs=runs, seed=seed)
+    return out
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -204,7 +320,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--scenario",
         action="append",
-        choices=[s.name for s in SCENARIOS],
+        choices=[s.name for s in SCENARIOS] + [p.name for p in PRESET_SCENARIOS],
         help="only this scenario (repeatable; default all)",
     )
 

@@ -18,19 +18,28 @@ the interval ``[t_k − T, t_k]`` the row measured, ``T`` the control interval):
     is centred (the angle there is the mean of the two).
 
 Covariances are the estimator's own, from the scatter of the loop states: σ² of a series
-from its differences over the last :data:`WINDOW` updates (second differences of the FTR
-rate, ``var = 6 σ²`` for white scatter; third differences of the whole-angle θ, ``20 σ²``;
-a varying rate adds its higher derivatives, which errs on the large side). The FTR rate
-adds what the rebalance force left of the Coriolis force, ``(Ẋ' + (ε/2) X')/A``, bounded by
-the residual ``r = |X|/|Y|``: ``(ε r/2)² + (Δr/T)²``, the largest over the last
-:data:`BIAS_WINDOW` updates. The FTR angle accumulates the scatter's
-variance times ``T²`` per update (a random walk) and the residual's bound times ``T``
-(linearly: it is correlated from update to update). The whole-angle rate has the larger
-of its own scatter (second differences: white under thermal noise, where θ is a random
-walk) and ``2 σ_θ²/T²`` (white θ), the angle ``σ_θ²/2``, plus a systematic part: the
+from its differences over the last :data:`WINDOW` updates (third differences of the FTR
+rate :data:`BIAS_WINDOW` updates apart, ``var = 20 σ²``: the loop filters the thermal rate
+error, correlated over several updates (ρ1 ≈ 0.87 at the default bandwidth), so lag-1
+differences saw 1/16 of it; third differences of the whole-angle θ, ``20 σ²``; a varying
+rate adds its higher derivatives, which errs on the large side). The FTR rate adds what the
+rebalance force left of the Coriolis force, ``(Ẋ' + (ε/2) X')/A``, bounded by the residual
+``r = |X|/|Y|``: ``(ε r/2)² + (Δr/T)²``, the largest over the last :data:`BIAS_WINDOW`
+updates, its change counted only beyond 3σ of the residual's own noise (under thermal
+noise the residual is the noise the scatter already holds: counted twice, the variance was
+16× too large). The FTR angle accumulates the rate error's long-run variance (that of its
+sums over BIAS_WINDOW updates, per update) times ``T²`` per update (a random walk of a
+correlated error) and the residual's bound times ``T`` (linearly: it is correlated from
+update to update). The whole-angle rate has the larger of its own scatter (second
+differences, ``4 σ²``: under thermal noise θ is a random walk averaged over each interval,
+whose increments, the rates, have ρ1 = 1/4, so ``6 − 8ρ1``) and ``2 σ_θ²/T²`` (white θ); the
+angle ``σ_θ²/2`` plus that random walk, ``(3/2) σ_r² T²`` per update from the start (an
+increment of the interval averages has variance ``(2/3) D T``), plus a systematic part: the
 demodulated θ refers to its interval's samples only to within a sample, ``(Ωz dt)²`` on
 the angle and ``(Ω̇z dt)²`` on the rate, and the damping's ``ε dt/2`` on the scale of the
-rate and of the angle turned.
+rate and of the angle turned. (``vibrogyro bench consistency``, the consumer_mems and
+tactical_high_q closed-loop presets: mean e²/σ² 0.88 FTR rate, 1.09 and 0.77 whole-angle
+rate and angle; the FTR angle and paper_model's (Q ≈ 1.6) are covered but over-cautious.)
 These bounds are measured, not derived: at Q ≈ 314, 100 Hz, the whole-angle errors are a
 scale-factor error of −1.1e-4 and a timing offset of 9e-5 s (0.3 dt), which they cover.
 
@@ -91,16 +100,18 @@ class _Scatter:
     trend of degree below ``n`` drops out.
     """
 
-    def __init__(self, order: int) -> None:
-        self.values: deque[float] = deque(maxlen=order + 1)
+    def __init__(self, order: int, factor: float | None = None, lag: int = 1) -> None:
+        self.lag = lag
+        self.values: deque[float] = deque(maxlen=order * lag + 1)
         self.diffs: deque[float] = deque(maxlen=WINDOW)
-        self.factor = float(math.comb(2 * order, order))
+        self.factor = float(math.comb(2 * order, order)) if factor is None else factor
 
     def add(self, v: float) -> float:
         """Take a value; σ² so far (NaN until two differences exist)."""
         self.values.append(v)
         if len(self.values) == self.values.maxlen:
-            d = np.diff(np.asarray(self.values), n=len(self.values) - 1)
+            spaced = np.asarray(self.values)[:: self.lag]  # (every lag-th value)
+            d = np.diff(spaced, n=spaced.size - 1)
             self.diffs.append(float(d[0]) ** 2)
         if len(self.diffs) < 2:
             return math.nan
@@ -125,10 +136,23 @@ class ClosedLoopEstimator:
         self._prev: tuple[float, float] | None = None  # whole angle: (centre, θ) before
         # the FTR rate: second differences (its trend is linear over a few updates); the
         # whole-angle θ: third (θ follows the integral of a linear rate)
-        self._scatter = _Scatter(2 if config.mode == "ftr" else 3)
+        # (FTR: the loop filters the thermal rate error, correlated over several updates
+        # (ρ1 ≈ 0.87 at the default bandwidth): third differences BIAS_WINDOW updates apart,
+        # where it is not, and where a smooth rate's cubic term is still small)
+        ftr = config.mode == "ftr"
+        self._scatter = _Scatter(3, lag=BIAS_WINDOW) if ftr else _Scatter(3)
+        # FTR: the long-run variance of the rate error (what its integral, the angle, adds
+        # per update): from the sums over BIAS_WINDOW updates, var(sum) / BIAS_WINDOW
+        self._sums: deque[float] = deque(maxlen=BIAS_WINDOW)
+        self._sum_scatter = _Scatter(3, lag=BIAS_WINDOW)
+        # FTR: the residual's own scatter (white: its change is noise below 3 sigma)
+        self._res_scatter = _Scatter(2)
         # whole angle: the rate's own scatter (θ may be a random walk, not white: its
         # increments, the rates, are what the thermal noise makes white)
-        self._rate_scatter = _Scatter(2)
+        # increments of a random walk averaged over each interval are correlated, ρ1 = 1/4,
+        # so their second differences have E = (6 − 8ρ1) σ² = 4 σ², not 6 σ²
+        self._rate_scatter = _Scatter(2, factor=4.0)
+        self._angle_walk = 0.0  # whole angle: the random walk of θ's error so far
         self._residual: float | None = None  # FTR: |X|/|Y| of the update before
         self._last_rate: float | None = None  # whole angle: the rate estimated before
         self._biases: deque[float] = deque(maxlen=BIAS_WINDOW)  # FTR: the residual's bounds
@@ -187,13 +211,24 @@ class ClosedLoopEstimator:
                 scatter = var if math.isfinite(var) else 0.0
                 # (the largest over the last few updates: where X' passes near 0, |X| has a
                 # kink and its own change understates Ẋ')
-                self._biases.append(math.hypot(0.5 * c.eps * res, (res - prev_res) / T))
+                # (its change counts where it stands out of the residual's noise: under
+                # thermal noise the residual is the noise the rate's scatter already holds)
+                rv = self._res_scatter.add(res)
+                dr2 = ((res - prev_res) / T) ** 2
+                noise = 2.0 * rv / (T * T) if math.isfinite(rv) else 0.0
+                dr2 = dr2 - noise if dr2 > 9.0 * noise else 0.0
+                self._biases.append(math.sqrt((0.5 * c.eps * res) ** 2 + dr2))
                 bias = max(self._biases)
                 rate_var = scatter + bias * bias if locked else math.nan
                 # The angle integrates every interval's rate error: the scatter adds up as a
                 # random walk, the unrebalanced part (correlated from one interval to the
                 # next) linearly; an interval without its drive amplitude at the set point
                 # may be off by the whole range.
+                self._sums.append(rate)
+                lr = math.nan
+                if len(self._sums) == BIAS_WINDOW:
+                    lr = self._sum_scatter.add(math.fsum(self._sums)) / BIAS_WINDOW
+                scatter = lr if math.isfinite(lr) else scatter
                 if abs(self.amplitude_error) > c.lock_tolerance:
                     scatter, bias = 0.0, c.rate_range
                 half = math.nan
@@ -225,7 +260,13 @@ class ClosedLoopEstimator:
                 rate_scatter = max(rv if math.isfinite(rv) else 0.0, 2.0 * scatter / (T * T))
                 rate_var = rate_scatter + sys_rate if locked else math.nan
                 sys_angle = (rate * dt) ** 2 + (0.5 * c.eps * dt * angle) ** 2
-                angle_var = 0.5 * scatter + sys_angle if locked else math.nan
+                # θ's thermal error is a random walk from the start (the pattern wanders with
+                # the rate error's integral): the rates' white error adds up, D = (3/2) σ_r² T
+                # per unit time for a walk averaged over each interval (var of an increment of
+                # the averages: (2/3) D T), once per update, the first one for the update before
+                steps = 2.0 if self._angle_walk == 0.0 else 1.0
+                self._angle_walk += steps * 1.5 * rate_scatter * T * T
+                angle_var = 0.5 * scatter + sys_angle + self._angle_walk if locked else math.nan
             flags = 0 if locked else int(Flag.OUT_OF_RANGE)
             if stamp < c.settling_time:
                 flags |= int(Flag.UNSETTLED)
