@@ -54,7 +54,7 @@ PRESET_RUNS = 8  # per preset (each run thousands of outputs; the closed loops' 
 #: The presets' outputs whose mean e²/σ² is in [0.5, 2] under their thermal noise; the rest
 #: are covered (< 1 % beyond 5σ) but over-cautious: the closed-loop FTR angle (its bound
 #: through the lock acquisition adds up linearly) and paper_model's (Q ≈ 1.6: the damping's
-#: systematic ε dt terms dominate). tactical_high_q_thermal's angle: see the xfail below.
+#: systematic ε dt terms dominate). tactical_high_q_thermal: its own tests below.
 IN_BAND = {
     "consumer_mems_ftr": ("rate",),
     "tactical_high_q_ftr": ("rate",),
@@ -269,15 +269,32 @@ def test_forced_thermal_rate_is_consistent() -> None:
     assert 0.5 <= r["mean_z2"] <= 2.0 and r["beyond_5sigma"] < 0.01, r
 
 
-@pytest.mark.xfail(strict=True, reason="issue 17 open: thermal rate error's slow part (see report)")
 def test_forced_thermal_angle_is_consistent() -> None:
-    """The forced angle under thermal noise: mean e²/σ² 20, 21 % beyond 5σ (8 runs).
+    """The forced angle under thermal noise (tactical_high_q, 5 s): mean e²/σ² in [0.5, 2].
 
-    Its rate errors are the pick-off's white noise (stated right: mean e²/σ² 1.04) plus a
-    thermal part 0.3 % of that variance, correlated over 2/ε = 159 s, that no term states:
-    integrated it dominates the angle's error. The estimator does not know the thermal level
-    (temperature, mass); nor can the data tell it from a true slow rate change.
+    Its rate errors are the pick-off's white noise plus the thermal wander of the sense
+    envelope (an Ornstein-Uhlenbeck process of rate ε/2 from the deterministic start, 0.3 %
+    of the rate's variance over 5 s) that, integrated, dominates the angle's error. Told the
+    thermal level (``thermal_var = k_B T/(m ωn²)``) the estimator states it; not told (what
+    estimator_node does today) the angle's mean e²/σ² is 11 with 11 % beyond 5σ.
     """
     sc = next(p for p in PRESET_SCENARIOS if p.name == "tactical_high_q_thermal")
     r = run_preset_scenario(sc, runs=PRESET_RUNS, seed=0)["angle"]
     assert 0.5 <= r["mean_z2"] <= 2.0 and r["beyond_5sigma"] < 0.01, r
+
+
+def test_thermal_angle_variance_is_the_ou_double_integral() -> None:
+    """thermal_angle_var against the double integral of the OU covariance (scipy dblquad)."""
+    from scipy.integrate import dblquad
+
+    from vibrogyro_ros.core.estimators.forced import thermal_angle_var
+
+    s, lam = 2.0, 0.3
+    for t in (1e-3, 0.02, 1.0, 10.0):
+
+        def cov(t1: float, t2: float) -> float:
+            return s * (math.exp(-lam * abs(t2 - t1)) - math.exp(-lam * (t1 + t2)))
+
+        ref = dblquad(cov, 0.0, t, 0.0, t, epsabs=0.0, epsrel=1e-10)[0]
+        got = float(thermal_angle_var(np.array([s]), lam, np.array([t]))[0])
+        assert got == pytest.approx(ref, rel=1e-6), t

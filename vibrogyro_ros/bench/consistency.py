@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -46,7 +46,7 @@ from vibrogyro_ros.core.estimators import (
 from vibrogyro_ros.core.noise import forced_steady_state
 from vibrogyro_ros.core.noise.presets import PRESET_DIR
 from vibrogyro_ros.core.paramfile import load_yaml
-from vibrogyro_ros.core.params import Drive, ResonatorParams
+from vibrogyro_ros.core.params import BOLTZMANN, Drive, ResonatorParams
 from vibrogyro_ros.core.propagator import Propagator
 from vibrogyro_ros.core.sim_stream import SimCore
 
@@ -257,11 +257,14 @@ def _preset_parameters(name: str) -> dict[str, Any]:
     return dict(section["ros__parameters"])
 
 
-def preset_run(sc: PresetScenario, noise_seed: int) -> tuple[Estimates, float]:
+def preset_run(
+    sc: PresetScenario, noise_seed: int, *, thermal: bool = True
+) -> tuple[Estimates, float]:
     """One run of the preset through SimCore and EstimatorCore: its estimates and Ωz.
 
     The pure core of sim_node and estimator_node (closed loop: the loop_state rows go to
-    the estimator as estimator_node's ``feed_loop`` takes them).
+    the estimator as estimator_node's ``feed_loop`` takes them). The forced mode's estimator
+    is told the thermal level unless ``thermal`` is false (what estimator_node does today).
     """
     prm = _preset_parameters(sc.preset)
     if prm.get("rate_source") != "parameter":
@@ -273,9 +276,22 @@ def preset_run(sc: PresetScenario, noise_seed: int) -> tuple[Estimates, float]:
     kw: dict[str, Any] = {
         k: (tuple(v) if isinstance(v, list) else v) for k, v in prm.items() if k in names
     }
-    core = EstimatorCore(config=EstimatorNodeConfig(**kw))
+    ecfg = EstimatorNodeConfig(**kw)
     simc = SimCore(config=sim)
     parts = []
+    if ecfg.mode == "forced":
+        # estimator_node's forced estimator, told the thermal level (k_B T/(m ωn²)) the
+        # node does not know yet (issue 17: the forced angle under thermal noise)
+        fcfg = ecfg.estimator_config(omega_z0=ecfg.omega_z0, phi0=0.0)
+        assert isinstance(fcfg, ForcedEstimatorConfig)
+        if thermal and prm.get("thermal_noise"):
+            kt = BOLTZMANN * float(prm["temperature"])
+            fcfg = replace(fcfg, thermal_var=kt / (float(prm["mass"]) * fcfg.params.omega_n**2))
+        est = ForcedOscillationEstimator(fcfg)
+        while (b := simc.next_block()) is not None:
+            parts.append(est.update(b.t, b.state))
+        return Estimates.concat(parts), float(prm["omega_z"])
+    core = EstimatorCore(config=ecfg)
     while (b := simc.next_block()) is not None:
         step = core.feed(np.column_stack((b.t, b.state, b.force)))
         if b.loop is not None:

@@ -37,7 +37,13 @@ while the resonator settles: the transient's rates are not integrated; that extr
 carries the start rate's whole error, lag included); its variance adds the rates' noise as
 a random walk, their systematic part (transient, phase disagreement) linearly, and the
 lag's share as its exact integral ``τ(Ω̂ − Ω̂_start)`` (a first-order lag's error
-integrates to that: summing ``τ|Ω̇z|`` as well counted it twice).
+integrates to that: summing ``τ|Ω̇z|`` as well counted it twice). Told the thermal level
+(:attr:`ForcedEstimatorConfig.thermal_var`), both add the sense envelope's thermal wander,
+an Ornstein-Uhlenbeck process of rate ε/2 started at 0: ``s (1 − e^{−εt})`` on the rate
+(``s = slope² thermal_var/|Y|²``) and its exact double integral on the angle
+(:func:`thermal_angle_var`); tactical_high_q over 5 s: the angle's mean e²/σ² 11 with 11 %
+beyond 5σ without it (the wander is 0.3 % of the rate's variance, but correlated over 159 s),
+1.01 and none with it.
 (``vibrogyro bench consistency``: mean e²/σ² 0.5-1.5 under pick-off noise, < 1 % beyond
 5σ.) The free mode measures the angle directly.
 
@@ -78,6 +84,7 @@ __all__ = [
     "ForcedEstimatorConfig",
     "ForcedOscillationEstimator",
     "forced_settling_time",
+    "thermal_angle_var",
     "transient_envelope",
 ]
 
@@ -111,6 +118,12 @@ class ForcedEstimatorConfig:
         0 on the exact steady state). Sets the default settling time and the transient's
         share of ``rate_var``. Default: what ``settle_time`` implies (0 for 0, the size that
         settles to 1e-5 at that time otherwise), else 1 (from rest): :attr:`mismatch`.
+    thermal_var
+        The thermal motion's stationary variance per axis, ``k_B T/(m ωn²)`` (m²; 0: not
+        modelled), taken to start from 0 at the first sample (a start from a deterministic
+        state, as the simulator's). It adds the sense envelope's Ornstein-Uhlenbeck
+        wander (rate ``ε/2``) to the rate and, integrated, to the angle
+        (:func:`thermal_angle_var`).
     """
 
     params: ResonatorParams
@@ -120,6 +133,7 @@ class ForcedEstimatorConfig:
     phi0: float = 0.0
     settle_time: float | None = None
     start_mismatch: float | None = None
+    thermal_var: float = 0.0
 
     def __post_init__(self) -> None:
         p = check_params(self.params)
@@ -142,6 +156,9 @@ class ForcedEstimatorConfig:
                 f"(need >= {math.ceil(2.0 * math.pi / (w * self.dt) - 1e-9)})"
             )
         check_finite("phi0", self.phi0)
+        tv = check_finite("thermal_var", self.thermal_var)
+        if not tv >= 0.0:
+            raise ValueError(f"thermal_var: must be >= 0, got {tv!r}")
         if self.start_mismatch is not None:
             mis = check_finite("start_mismatch", self.start_mismatch)
             if not mis >= 0.0:
@@ -235,6 +252,25 @@ def _beyond_noise(d2: FloatArray, noise: FloatArray) -> FloatArray:
     """``d² − noise`` where ``d²`` exceeds SIGNIFICANT² times the noise, else 0."""
     out = np.where(d2 > SIGNIFICANT * SIGNIFICANT * noise, d2 - noise, 0.0)
     return np.asarray(out)
+
+
+def thermal_angle_var(s: FloatArray, lam: float, t: FloatArray) -> FloatArray:
+    """Variance of ``∫0^t e`` for an Ornstein-Uhlenbeck ``e`` started at 0.
+
+    ``e`` of stationary variance ``s`` and rate ``lam``: ``cov(e(t1), e(t2)) =
+    s (e^{−λ|t2−t1|} − e^{−λ(t1+t2)})``, whose double integral is
+    ``(2s/λ²) [λt − 2(1 − e^{−λt}) + (1 − e^{−2λt})/2]`` (``s ε t³/3`` for λt ≪ 1,
+    λ = ε/2: the rate error a random walk).
+    """
+    lt = lam * np.maximum(t, 0.0)
+    # (the bracket as its series where it cancels: x³/3 − x⁴/4 + 7x⁵/60, x = λt)
+    small = lt < 1e-2
+    br = np.where(
+        small,
+        lt**3 / 3.0 - lt**4 / 4.0 + 7.0 * lt**5 / 60.0,
+        lt - 2.0 * (-np.expm1(-lt)) + 0.5 * (-np.expm1(-2.0 * lt)),
+    )
+    return np.asarray(2.0 * s * br / lam**2)
 
 
 def forced_settling_time(params: ResonatorParams, *, mismatch: float = 1.0) -> float:
@@ -550,6 +586,13 @@ class ForcedOscillationEstimator:
         first = self._n_out == 0
         lag_sd = self._lag(tc, rate, noise_var)
         rate_var = noise_var + sys_sd * sys_sd + lag_sd * lag_sd
+        # thermal: the in-phase share of the sense envelope's wander δX, δΩ = slope δX/|Y|
+        # (the drive's δY moves the ratio by ρ δY/|Y|, ρ ≪ 1: neglected)
+        thermal_s = np.zeros(k)
+        if cfg.thermal_var > 0.0:
+            thermal_s = slope * slope * cfg.thermal_var / np.where(dead, np.inf, ry)
+            since = np.maximum(tc - t_first, 0.0)
+            rate_var = rate_var - thermal_s * np.expm1(-cfg.eps_min * since)
         settled = tc - t_first >= cfg.settling_time
         # The stream's first output has no earlier one to show the rate changing: its
         # bandwidth lag (up to τ|Ω̇z|) cannot be bounded from the data, so it is not
@@ -560,6 +603,9 @@ class ForcedOscillationEstimator:
         rate = np.where(dead, np.nan, rate)
         rate_var = np.where(dead, np.nan, np.where(provided, rate_var, NOT_PROVIDED))
         angle, angle_var = self._integrate(tc, rate, noise_var, sys_sd, lag_sd, provided, t_first)
+        if cfg.thermal_var > 0.0:
+            th = thermal_angle_var(thermal_s, 0.5 * cfg.eps_min, tc - t_first)
+            angle_var = np.where(angle_var == NOT_PROVIDED, angle_var, angle_var + th)
 
         flags = np.zeros(k, dtype=np.uint8)
         flags[dead] |= np.uint8(Flag.ILL_CONDITIONED)
