@@ -275,11 +275,13 @@ def test_forced_thermal_angle_is_consistent() -> None:
     Its rate errors are the pick-off's white noise plus the thermal wander of the sense
     envelope (an Ornstein-Uhlenbeck process of rate ε/2 from the deterministic start, 0.3 %
     of the rate's variance over 5 s) that, integrated, dominates the angle's error. Told the
-    thermal level (``thermal_var = k_B T/(m ωn²)``) the estimator states it; not told (what
-    estimator_node does today) the angle's mean e²/σ² is 11 with 11 % beyond 5σ.
+    thermal level (the parameter file's temperature, mass, thermal_noise: ``thermal_var =
+    k_B T/(m ωn²)``) the estimator states it; not told, the angle's mean e²/σ² was 11 with
+    11 % beyond 5σ (checked with ``preset_run(..., thermal=False)``).
     """
     sc = next(p for p in PRESET_SCENARIOS if p.name == "tactical_high_q_thermal")
-    r = run_preset_scenario(sc, runs=PRESET_RUNS, seed=0)["angle"]
+    # (each run one realized walk: 16 runs for a steady mean, 0.1 s each)
+    r = run_preset_scenario(sc, runs=16, seed=0)["angle"]
     assert 0.5 <= r["mean_z2"] <= 2.0 and r["beyond_5sigma"] < 0.01, r
 
 

@@ -67,6 +67,8 @@ ESTIMATOR_DEFAULTS = {
     **{k: SIM_DEFAULTS[k] for k in _CONTROL},
     "lock_tolerance": 1e-2,
     **{k: SIM_DEFAULTS[k] for k in ("initial_state", "rate_source", "omega_z", "drive_phase")},
+    # the thermal level of the forced mode's covariances (issue 17)
+    **{k: SIM_DEFAULTS[k] for k in ("temperature", "mass", "thermal_noise")},
 }
 
 

@@ -46,7 +46,7 @@ from vibrogyro_ros.core.estimators import (
 from vibrogyro_ros.core.noise import forced_steady_state
 from vibrogyro_ros.core.noise.presets import PRESET_DIR
 from vibrogyro_ros.core.paramfile import load_yaml
-from vibrogyro_ros.core.params import BOLTZMANN, Drive, ResonatorParams
+from vibrogyro_ros.core.params import Drive, ResonatorParams
 from vibrogyro_ros.core.propagator import Propagator
 from vibrogyro_ros.core.sim_stream import SimCore
 
@@ -264,7 +264,8 @@ def preset_run(
 
     The pure core of sim_node and estimator_node (closed loop: the loop_state rows go to
     the estimator as estimator_node's ``feed_loop`` takes them). The forced mode's estimator
-    is told the thermal level unless ``thermal`` is false (what estimator_node does today).
+    is told the thermal level (estimator_node reads ``temperature``, ``mass`` and
+    ``thermal_noise`` from the shared parameter file) unless ``thermal`` is false.
     """
     prm = _preset_parameters(sc.preset)
     if prm.get("rate_source") != "parameter":
@@ -279,15 +280,11 @@ def preset_run(
     ecfg = EstimatorNodeConfig(**kw)
     simc = SimCore(config=sim)
     parts = []
-    if ecfg.mode == "forced":
-        # estimator_node's forced estimator, told the thermal level (k_B T/(m ωn²)) the
-        # node does not know yet (issue 17: the forced angle under thermal noise)
+    if ecfg.mode == "forced" and not thermal:
+        # (estimator_node's forced estimator not told the thermal level: as before issue 17)
         fcfg = ecfg.estimator_config(omega_z0=ecfg.omega_z0, phi0=0.0)
         assert isinstance(fcfg, ForcedEstimatorConfig)
-        if thermal and prm.get("thermal_noise"):
-            kt = BOLTZMANN * float(prm["temperature"])
-            fcfg = replace(fcfg, thermal_var=kt / (float(prm["mass"]) * fcfg.params.omega_n**2))
-        est = ForcedOscillationEstimator(fcfg)
+        est = ForcedOscillationEstimator(replace(fcfg, thermal_var=0.0))
         while (b := simc.next_block()) is not None:
             parts.append(est.update(b.t, b.state))
         return Estimates.concat(parts), float(prm["omega_z"])

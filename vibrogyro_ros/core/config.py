@@ -43,6 +43,7 @@ from vibrogyro_ros.core.noise import (
 )
 from vibrogyro_ros.core.parameters import defaults, node_parameters, ranges
 from vibrogyro_ros.core.params import (
+    BOLTZMANN,
     Drive,
     ResonatorParams,
     ThermalNoise,
@@ -544,6 +545,10 @@ class EstimatorNodeConfig:
     rate_source: str = ESTIMATOR_DEFAULTS["rate_source"]
     omega_z: float = ESTIMATOR_DEFAULTS["omega_z"]
     drive_phase: float = ESTIMATOR_DEFAULTS["drive_phase"]
+    # the thermal level the forced mode's covariances carry (ForcedEstimatorConfig.thermal_var)
+    temperature: float = ESTIMATOR_DEFAULTS["temperature"]
+    mass: float = ESTIMATOR_DEFAULTS["mass"]
+    thermal_noise: bool = ESTIMATOR_DEFAULTS["thermal_noise"]
 
     def __post_init__(self) -> None:
         check_field_types(self)
@@ -621,6 +626,11 @@ class EstimatorNodeConfig:
                 phi0=phi0,
                 settle_time=max(sim.settling_time - t0, 0.0),
                 start_mismatch=left,
+                thermal_var=(
+                    BOLTZMANN * self.temperature / (self.mass * sim.params.omega_n**2)
+                    if self.thermal_noise
+                    else 0.0
+                ),
             )
         return FreeEstimatorConfig(
             params=sim.params,

@@ -301,7 +301,7 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "temperature",
         300.0,
-        _SIM,
+        _BOTH,
         "Device temperature T: thermal noise level and, with the temperature coefficients, "
         "the simulated omega_n and eps (the estimator keeps the nominal ones)",
         unit="K",
@@ -310,7 +310,7 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "mass",
         1e-9,
-        _SIM,
+        _BOTH,
         "Proof mass m (model units in the paper preset), for the thermal noise",
         unit="kg",
         bounds=(1e-30, 1e6),
@@ -319,9 +319,10 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "thermal_noise",
         False,
-        _SIM,
+        _BOTH,
         "Thermomechanical force noise of the fluctuation-dissipation theorem, one-sided PSD "
-        "4 k_B T eps / m per axis, integrated exactly over each step (needs eps > 0)",
+        "4 k_B T eps / m per axis, integrated exactly over each step (needs eps > 0); "
+        "estimator_node: the forced mode's covariances carry its k_B T/(m omega_n^2)",
         read_only=True,
     ),
     _row(
