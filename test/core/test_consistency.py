@@ -17,7 +17,14 @@ import math
 import numpy as np
 import pytest
 
-from vibrogyro_ros.bench.consistency import SCENARIOS, _estimate, _simulate, run_scenario
+from vibrogyro_ros.bench.consistency import (
+    PRESET_SCENARIOS,
+    SCENARIOS,
+    _estimate,
+    _simulate,
+    run_preset_scenario,
+    run_scenario,
+)
 from vibrogyro_ros.core.config import EstimatorNodeConfig, SimConfig
 from vibrogyro_ros.core.estimator_stream import EstimatorCore
 from vibrogyro_ros.core.estimators import (
@@ -43,6 +50,18 @@ FORCED_YAML: dict[str, object] = {
     "initial_state": (0.0, 0.0, 0.0, 0.0),
 }
 RUNS = 24  # per scenario (each run has its own start bias: fewer make the mean noisy)
+PRESET_RUNS = 8  # per preset (each run thousands of outputs; the closed loops' are short)
+#: The presets' outputs whose mean e²/σ² is in [0.5, 2] under their thermal noise; the rest
+#: are covered (< 1 % beyond 5σ) but over-cautious: the closed-loop FTR angle (its bound
+#: through the lock acquisition adds up linearly) and paper_model's (Q ≈ 1.6: the damping's
+#: systematic ε dt terms dominate). tactical_high_q_thermal: its own tests below.
+IN_BAND = {
+    "consumer_mems_ftr": ("rate",),
+    "tactical_high_q_ftr": ("rate",),
+    "consumer_mems_whole_angle": ("rate", "angle"),
+    "tactical_high_q_whole_angle": ("rate", "angle"),
+    "tactical_high_q_thermal": ("rate",),
+}
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS, ids=lambda s: s.name)
@@ -55,6 +74,8 @@ def test_stated_variance_covers_the_error(scenario) -> None:
         assert r["beyond_5sigma"] < 0.01, (key, r)
         if scenario.noise:
             assert 0.5 <= r["mean_z2"] <= 2.0, (key, r)
+        else:  # a floor from the numerical error: coverage (forced_sine's was 44 from 1 output)
+            assert r["mean_z2"] <= 2.0, (key, r)
     if scenario.name.startswith("free_rate_q50"):
         # the decayed tail of the Q = 50 run is not provided (REP 145's −1), not stated precise
         assert out["rate"]["not_provided"] > 0 and out["angle"]["not_provided"] > 0
@@ -142,9 +163,27 @@ def test_forced_run_on_its_steady_state_needs_no_settling() -> None:
     s0 = forced_steady_state(p, drive=Drive.forced_y(omega=p.omega_n, f=1.0), omega_z=1.5)
     est, t, _, phi = _forced_run(initial_state=tuple(float(v) for v in s0))
     assert np.all((est.flags & Flag.UNSETTLED) == 0)
-    assert np.all(est.rate_var > 0.0) and np.all(est.angle_var > 0.0)
-    ea = est.angle - np.interp(est.t, t, phi)
-    assert np.all(ea * ea <= 25.0 * est.angle_var) and np.abs(ea).max() < 1e-6
+    # but its very first output has no earlier one to bound the lag with: not provided
+    assert est.rate_var[0] == NOT_PROVIDED and est.angle_var[0] == NOT_PROVIDED
+    assert np.all(est.rate_var[1:] > 0.0) and np.all(est.angle_var[1:] > 0.0)
+    ea = (est.angle - np.interp(est.t, t, phi))[1:]
+    assert np.all(ea * ea <= 25.0 * est.angle_var[1:]) and np.abs(ea).max() < 1e-6
+
+
+def test_forced_first_output_of_a_changing_rate_is_not_stated_precise() -> None:
+    """Issue 17: forced_sine (noise-free) had mean e²/σ² 44, all from each run's first output.
+
+    That output has no earlier one to show the rate changing, so its bandwidth lag (τ|Ω̇z|)
+    was missing from a σ of 1e-9 of the rate: e²/σ² ≈ 1.7e4. It is not provided now, and
+    every later output is within 5σ.
+    """
+    sc = next(s for s in SCENARIOS if s.name == "forced_sine")
+    p, drive, t, state, w, phi = _simulate(sc, np.random.default_rng([0, 0]))
+    est = _estimate(sc, p, drive, t, state)
+    assert est.rate_var[0] == NOT_PROVIDED and est.angle_var[0] == NOT_PROVIDED
+    for value, var, truth in ((est.rate, est.rate_var, w), (est.angle, est.angle_var, phi)):
+        e = (value - np.interp(est.t, t, truth))[1:]
+        assert np.all(var[1:] > 0.0) and np.all(e * e <= 25.0 * var[1:])
 
 
 def test_noise_free_variances_are_never_zero() -> None:
@@ -160,9 +199,11 @@ def test_noise_free_variances_are_never_zero() -> None:
         assert len(est) >= 100
         for value, var, truth in ((est.rate, est.rate_var, w), (est.angle, est.angle_var, phi)):
             given = var != NOT_PROVIDED
-            assert given.all() and np.all(var > 0.0), name
-            e = value - np.interp(est.t, t, truth)
-            assert np.all(e * e <= 25.0 * var), name
+            # (the forced stream's first output is not provided: nothing bounds its lag)
+            first = 1 if sc.mode == "forced" else 0
+            assert given[first:].all() and np.all(var[given] > 0.0), name
+            e = (value - np.interp(est.t, t, truth))[given]
+            assert np.all(e * e <= 25.0 * var[given]), name
 
 
 def test_estimator_status_says_what_is_not_provided_and_why() -> None:
@@ -195,3 +236,67 @@ def test_estimator_status_says_what_is_not_provided_and_why() -> None:
     level, message = free.health()
     assert level == 1 and "amplitude decayed" in message and "re-excite" in message
     assert free.counters()["decayed"] > 0
+
+
+@pytest.mark.parametrize(
+    "scenario", [p for p in PRESET_SCENARIOS if p.name != "tactical_high_q_thermal"],
+    ids=lambda s: s.name,
+)  # fmt: skip
+def test_presets_thermal_noise_is_covered(scenario) -> None:
+    """Issue 17 for the closed-loop presets (ftr, whole_angle) under their thermal noise.
+
+    SimCore with the controller inside and EstimatorCore.feed_loop (the pure core of
+    sim_node and estimator_node), seeded; truth the preset's constant Ωz and Ωz·t. Before:
+    FTR rate mean e²/σ² 0.07 (its scatter from lag-1 differences of a loop-filtered error,
+    then a residual bound that was that same noise), whole-angle rate 1.6 and angle 418
+    (θ's thermal random walk was not in its variance).
+    """
+    out = run_preset_scenario(scenario, runs=PRESET_RUNS, seed=0)
+    for key in ("rate", "angle"):
+        r = out[key]
+        assert r["n"] > 0 and r["zero_variance"] == 0, (key, r)
+        assert r["beyond_5sigma"] < 0.01, (key, r)
+        if key in IN_BAND.get(scenario.name, ()):
+            assert 0.5 <= r["mean_z2"] <= 2.0, (key, r)
+        else:
+            assert r["mean_z2"] <= 2.0, (key, r)
+
+
+def test_forced_thermal_rate_is_consistent() -> None:
+    """tactical_high_q (Q = 1e6, thermal and pick-off noise, on its steady state), 5 s."""
+    sc = next(p for p in PRESET_SCENARIOS if p.name == "tactical_high_q_thermal")
+    r = run_preset_scenario(sc, runs=PRESET_RUNS, seed=0)["rate"]
+    assert 0.5 <= r["mean_z2"] <= 2.0 and r["beyond_5sigma"] < 0.01, r
+
+
+def test_forced_thermal_angle_is_consistent() -> None:
+    """The forced angle under thermal noise (tactical_high_q, 5 s): mean e²/σ² in [0.5, 2].
+
+    Its rate errors are the pick-off's white noise plus the thermal wander of the sense
+    envelope (an Ornstein-Uhlenbeck process of rate ε/2 from the deterministic start, 0.3 %
+    of the rate's variance over 5 s) that, integrated, dominates the angle's error. Told the
+    thermal level (the parameter file's temperature, mass, thermal_noise: ``thermal_var =
+    k_B T/(m ωn²)``) the estimator states it; not told, the angle's mean e²/σ² was 11 with
+    11 % beyond 5σ (checked with ``preset_run(..., thermal=False)``).
+    """
+    sc = next(p for p in PRESET_SCENARIOS if p.name == "tactical_high_q_thermal")
+    # (each run one realized walk: 16 runs for a steady mean, 0.1 s each)
+    r = run_preset_scenario(sc, runs=16, seed=0)["angle"]
+    assert 0.5 <= r["mean_z2"] <= 2.0 and r["beyond_5sigma"] < 0.01, r
+
+
+def test_thermal_angle_variance_is_the_ou_double_integral() -> None:
+    """thermal_angle_var against the double integral of the OU covariance (scipy dblquad)."""
+    from scipy.integrate import dblquad
+
+    from vibrogyro_ros.core.estimators.forced import thermal_angle_var
+
+    s, lam = 2.0, 0.3
+    for t in (1e-3, 0.02, 1.0, 10.0):
+
+        def cov(t1: float, t2: float) -> float:
+            return s * (math.exp(-lam * abs(t2 - t1)) - math.exp(-lam * (t1 + t2)))
+
+        ref = dblquad(cov, 0.0, t, 0.0, t, epsabs=0.0, epsrel=1e-10)[0]
+        got = float(thermal_angle_var(np.array([s]), lam, np.array([t]))[0])
+        assert got == pytest.approx(ref, rel=1e-6), t
