@@ -24,3 +24,8 @@ def test_the_campaign_benchmark_prints_its_figures(capsys: pytest.CaptureFixture
         out["two_workers"]["runs_per_s"] / out["one_worker"]["runs_per_s"]
     )
     assert out["targets"]["met"] is False  # 2 runs are not the >= 20 the targets ask for
+    # the machine's ceiling, from the same runs in a plain process pool
+    pool = out["pool_wall_s"]
+    assert pool["one_process"] > 0 and pool["two_processes"] > 0
+    assert out["ceiling_speedup"] == pytest.approx(pool["one_process"] / pool["two_processes"])
+    assert out["speedup_of_ceiling"] == pytest.approx(out["speedup"] / out["ceiling_speedup"])

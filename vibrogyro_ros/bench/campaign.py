@@ -10,6 +10,12 @@ scheduling, transfers of the chunk states, writing rows). The speedup is the two
 throughput over the one-worker one; ``rows_identical`` checks that both gave the same rows.
 Targets (issue 21): speedup >= 1.7 and overhead <= 5 % on a 2-core machine, with >= 20
 runs of >= 1 s each.
+
+The machine's own ceiling is measured beside it, in the same run: the same runs as plain
+jobs (``job.run_whole``) in a process pool of one and of two processes, without Dask.
+``ceiling_speedup`` is what two cores give this work at all (below 2 when the two virtual
+cores share one physical core, or other work takes one); ``speedup_of_ceiling`` is Dask's
+share of it.
 """
 
 from __future__ import annotations
@@ -18,12 +24,15 @@ import argparse
 import os
 import statistics
 import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 from vibrogyro_ros.campaign import results
 from vibrogyro_ros.campaign.engine import run_campaign
-from vibrogyro_ros.campaign.job import TIMING_COLUMNS
+from vibrogyro_ros.campaign.job import TIMING_COLUMNS, run_whole
+from vibrogyro_ros.campaign.plan import Planner
 from vibrogyro_ros.campaign.spec import parse_spec
 
 
@@ -52,6 +61,17 @@ def bench_spec(*, runs: int, duration: float, chunk: float) -> dict[str, Any]:
 
 def _strip(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
+
+
+def _pool_wall(spec: Any, processes: int) -> float:
+    """Wall seconds of every run of ``spec`` as plain jobs in a pool of ``processes``."""
+    planner = Planner(spec)
+    setups = [planner.setup(i) for i in range(spec.runs)]
+    with ProcessPoolExecutor(max_workers=processes) as pool:
+        list(pool.map(run_whole, setups[:processes]))  # start-up and imports, not timed
+        t0 = time.perf_counter()
+        list(pool.map(run_whole, setups))
+        return time.perf_counter() - t0
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -85,8 +105,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 "tasks": r.tasks,
                 "overhead": 1.0 - r.compute_time / (r.workers * r.wall_time),
             }
+    pool = {n: _pool_wall(spec, n) for n in (1, 2)}
     out["load_average_after"] = os.getloadavg()[0]
     out["speedup"] = out["two_workers"]["runs_per_s"] / out["one_worker"]["runs_per_s"]
+    out["pool_wall_s"] = {"one_process": pool[1], "two_processes": pool[2]}
+    out["ceiling_speedup"] = pool[1] / pool[2]
+    out["speedup_of_ceiling"] = out["speedup"] / out["ceiling_speedup"]
     out["rows_identical"] = _strip(rows["one_worker"]) == _strip(rows["two_workers"])
     over = max(out["one_worker"]["overhead"], out["two_workers"]["overhead"])
     out["targets"] = {
