@@ -291,7 +291,10 @@ class FreeOscillationEstimator:
         # integral of the rate's): what is left of the angles is their noise alone.
         basis = np.stack([self._tau_p**j for j in range(config.poly_degree + 2)], axis=1)
         self._noise_dof = max(self._n_pos - basis.shape[1], 0)
-        self._resid = np.eye(self._n_pos) - basis @ np.linalg.pinv(basis)
+        # kept as the basis and its pseudo-inverse, (P, d+2) and (d+2, P): the P x P residual
+        # maker itself would cost P^2 per interval and memory (8 GB at P = 32 000)
+        self._basis = np.ascontiguousarray(basis)
+        self._basis_pinv = np.ascontiguousarray(np.linalg.pinv(basis))
         self._half_dt = half * config.dt
         eps = 0.5 * (p.c_xx + p.c_yy)
         self._half_eps = 0.5 * eps
@@ -716,7 +719,8 @@ class FreeOscillationEstimator:
             angle = phi[ir].copy()
             a0 = ares + i_p.T  # φ_i − φ_ref
             # (row by row, not a BLAS product: the same last bit however the stream is cut)
-            res = np.einsum("kp,pq->kq", a0, self._resid)
+            coef_p = np.einsum("kp,jp->kj", a0, self._basis_pinv)
+            res = a0 - np.einsum("kj,pj->kp", coef_p, self._basis)
             dof = self._noise_dof
             raw = (res * res).sum(axis=1) / dof if dof else (ares * ares).sum(axis=1)
             level = self._smoothed(raw * scale)
