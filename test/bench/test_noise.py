@@ -36,8 +36,9 @@ def test_bench_reports_both_throughputs() -> None:
     )
     # ... and the one-thread all-noise time less the normals' time
     all_s = 1.0 / out["all_noise_one_thread_samples_per_cpu_s"]
+    # (on a loaded machine the two timings can cross: the bench clamps the difference)
     assert out["ratio_without_normals"] == pytest.approx(
-        free_s / (all_s - out["normals_cpu_s_per_sample"])
+        free_s / max(all_s - out["normals_cpu_s_per_sample"], 1e-12)
     )
 
 
