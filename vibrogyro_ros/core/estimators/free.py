@@ -294,7 +294,7 @@ class FreeOscillationEstimator:
         # kept as the basis and its pseudo-inverse, (P, d+2) and (d+2, P): the P x P residual
         # maker itself would cost P^2 per interval and memory (8 GB at P = 32 000)
         self._basis = np.ascontiguousarray(basis)
-        self._basis_pinv = np.ascontiguousarray(np.linalg.pinv(basis))
+        self._basis_pinv = np.ascontiguousarray(np.linalg.pinv(basis))  # (d+2, P)
         self._half_dt = half * config.dt
         eps = 0.5 * (p.c_xx + p.c_yy)
         self._half_eps = 0.5 * eps
@@ -719,8 +719,12 @@ class FreeOscillationEstimator:
             angle = phi[ir].copy()
             a0 = ares + i_p.T  # φ_i − φ_ref
             # (row by row, not a BLAS product: the same last bit however the stream is cut)
-            coef_p = np.einsum("kp,jp->kj", a0, self._basis_pinv)
-            res = a0 - np.einsum("kj,pj->kp", coef_p, self._basis)
+            # (products then numpy's pairwise sum along each row: the same bits whatever
+            # the arrays' alignment and however the stream is cut, as the replay needs)
+            res = a0.copy()
+            for j in range(self._basis.shape[1]):
+                c_j = (a0 * self._basis_pinv[j]).sum(axis=1)
+                res -= c_j[:, None] * self._basis[:, j]
             dof = self._noise_dof
             raw = (res * res).sum(axis=1) / dof if dof else (ares * ares).sum(axis=1)
             level = self._smoothed(raw * scale)
