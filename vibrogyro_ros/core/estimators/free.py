@@ -291,10 +291,18 @@ class FreeOscillationEstimator:
         # integral of the rate's): what is left of the angles is their noise alone.
         basis = np.stack([self._tau_p**j for j in range(config.poly_degree + 2)], axis=1)
         self._noise_dof = max(self._n_pos - basis.shape[1], 0)
-        # kept as the basis and its pseudo-inverse, (P, d+2) and (d+2, P): the P x P residual
-        # maker itself would cost P^2 per interval and memory (8 GB at P = 32 000)
-        self._basis = np.ascontiguousarray(basis)
-        self._basis_pinv = np.ascontiguousarray(np.linalg.pinv(basis))  # (d+2, P)
+        # kept as an orthonormal basis of its columns, (d+2, P): the P x P residual maker
+        # itself would cost P^2 per interval and memory (8 GB at P = 32 000). Modified
+        # Gram-Schmidt by products and pairwise sums, no BLAS/LAPACK: the same bits on every
+        # machine's OpenBLAS kernel (the replay fixtures compare bits).
+        ortho: list[FloatArray] = []
+        for j in range(basis.shape[1]):
+            v = basis[:, j].copy()
+            for u in ortho:
+                v -= (v * u).sum() * u
+            v /= math.sqrt(float((v * v).sum()))
+            ortho.append(v)
+        self._ortho = np.stack(ortho)
         self._half_dt = half * config.dt
         eps = 0.5 * (p.c_xx + p.c_yy)
         self._half_eps = 0.5 * eps
@@ -722,9 +730,8 @@ class FreeOscillationEstimator:
             # (products then numpy's pairwise sum along each row: the same bits whatever
             # the arrays' alignment and however the stream is cut, as the replay needs)
             res = a0.copy()
-            for j in range(self._basis.shape[1]):
-                c_j = (a0 * self._basis_pinv[j]).sum(axis=1)
-                res -= c_j[:, None] * self._basis[:, j]
+            for u in self._ortho:
+                res -= (res * u).sum(axis=1)[:, None] * u
             dof = self._noise_dof
             raw = (res * res).sum(axis=1) / dof if dof else (ares * ares).sum(axis=1)
             level = self._smoothed(raw * scale)
