@@ -143,7 +143,7 @@ def test_configuration_errors_name_the_parameter() -> None:
     with pytest.raises(ValueError, match="^control_amplitude"):
         _sim("ftr", control_amplitude=0.0)
     with pytest.raises(ValueError, match="^pickoff_position_density"):
-        _sim("ftr", pickoff_position_density=1e-9)
+        _sim("ftr", pickoff_position_density=-1e-9)
     with pytest.raises(ValueError, match="^loop_state"):
         EstimatorCore(config=EstimatorNodeConfig(mode="rate")).feed_loop(np.zeros((1, 14)))
 

@@ -233,13 +233,6 @@ class SimConfig:
         self._check_noise()
         if self.closed_loop:
             _ = self.control_config  # ValueError naming the control parameter
-            if self.measures:
-                # (the controller and mass_state_batch would have to read the same noisy
-                # samples: not modelled yet)
-                raise ValueError(
-                    "pickoff_position_density: pick-off noise and ADC are not supported in the "
-                    "closed-loop modes yet"
-                )
 
     @property
     def closed_loop(self) -> bool:

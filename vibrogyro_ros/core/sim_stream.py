@@ -31,6 +31,7 @@ from vibrogyro_ros.core.closed_loop_sim import ClosedLoopSim
 from vibrogyro_ros.core.config import IdentifyTest, SimConfig
 from vibrogyro_ros.core.noise import NoiseStreams, drive_gains, drive_perturbations, measure
 from vibrogyro_ros.core.params import Drive, check_state
+from vibrogyro_ros.core.pickoff_readout import NoisyPickoffs
 from vibrogyro_ros.core.profile import FollowerConfig, ProfileFollower
 from vibrogyro_ros.core.propagator import Propagator
 
@@ -89,6 +90,7 @@ class SimCore:
     _gains: ComplexArray = field(default_factory=lambda: np.zeros(0, dtype=np.complex128))
     _gain0: int = 0
     _loop: ClosedLoopSim | None = None  # the closed-loop modes' controller and resonator
+    _pickoffs: NoisyPickoffs | None = None  # what its controller reads, when not the truth
 
     def __post_init__(self) -> None:
         self.follower = ProfileFollower(
@@ -166,6 +168,12 @@ class SimCore:
                 raise ValueError(f"{name}: cannot change while running")
         if config.dt != old.dt or config.schedule() != old.schedule():
             raise ValueError("omega_n: the time grid cannot change while running")
+        if config.closed_loop and config.measures != old.measures:
+            # the closed loop's readout is chosen at the start (no readout: the exact path)
+            raise ValueError(
+                "pickoff_position_density: pick-off noise and ADC cannot be switched on or off "
+                "while running in closed loop"
+            )
         limit = _rate_limit(config)
         held = max(self.follower.max_abs(), abs(self._prop.omega_z) if self._prop else 0.0)
         if not held < limit:
@@ -328,18 +336,28 @@ class SimCore:
                 cfg.control_config, dt=cfg.dt, state0=cfg.initial_state, omega_z0=float(w[0]),
                 thermal=cfg.thermal,
                 rng=self._sources().thermal if cfg.thermal is not None else None,
+                pickoffs=self._readout(),
             )  # fmt: skip
             out = self._loop.start(cfg.true_params, w)
             self._started = True
         else:
+            if self._pickoffs is not None and self._pickoffs.noise is not cfg.noise:
+                self._pickoffs.configure(cfg.noise)  # runtime pick-off / ADC changes
             out = self._loop.step(cfg.true_params, w)
         self._n = k1 + 1
         self.follower.release(float(times[-1]))
         p = cfg.params
         omega = np.column_stack((np.full(times.size, p.omega_x), np.full(times.size, p.omega_y), w))
         return SimBlock(
-            t=times, state=out.state, force=out.force, omega=omega, phi=out.phi, loop=out.loop
-        )
+            t=times, state=out.state, force=out.force, omega=omega, phi=out.phi, loop=out.loop,
+            true_state=out.true_state,
+        )  # fmt: skip
+
+    def _readout(self) -> NoisyPickoffs | None:
+        cfg = self.config
+        if cfg.measures:
+            self._pickoffs = NoisyPickoffs(cfg.noise, dt=cfg.dt, rng=self._sources().pickoff)
+        return self._pickoffs
 
 
 def _rate_limit(config: SimConfig) -> float:

@@ -9,6 +9,8 @@ last sample is in. So a run is the same, to rounding, however it is cut into blo
 stepped one interval at a time (or many, at constant parameters and rate). Whole intervals
 of a block at a constant rate with no ``measure`` take the batched path of
 :mod:`~vibrogyro_ros.core.control.batch` (the same run to rounding, several times faster).
+With ``pickoffs`` the controller reads measured samples, which the block also returns
+(:mod:`~vibrogyro_ros.core.control.measured`).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from vibrogyro_ros.core.control.batch import IntervalBatch
 from vibrogyro_ros.core.control.controller import LOOP_STATES, ControlConfig, Controller
 from vibrogyro_ros.core.control.forces import HeldForces
 from vibrogyro_ros.core.control.harmonic import HarmonicStepper
+from vibrogyro_ros.core.control.measured import MeasuredController, Pickoffs
 from vibrogyro_ros.core.gaussian import NormalSource, check_source
 from vibrogyro_ros.core.params import ResonatorParams, ThermalNoise, check_state
 from vibrogyro_ros.core.propagator import Propagator
@@ -39,6 +42,8 @@ class StreamBlock:
     ``state`` ``(N, 4)``, ``force`` ``(N, 2)`` and ``phi`` ``(N,)`` at the block's samples;
     ``rows`` the loop states (:data:`LOOP_STATES` columns) of the intervals completed in the
     block, ``t_update`` their end times; ``held`` the forces of the intervals begun in it.
+    ``measured`` (with ``pickoffs``) the readings of the block's samples: what the
+    controller read.
     """
 
     state: FloatArray
@@ -47,13 +52,15 @@ class StreamBlock:
     rows: FloatArray
     t_update: FloatArray
     held: list[HeldForces]
+    measured: FloatArray | None = None
 
 
 class ClosedLoopStream:
     """The controller and the resonator, advanced block by block (see the module).
 
     Parameters as :func:`~vibrogyro_ros.core.control.run_closed_loop`'s; ``omega_z0`` is Ωz
-    at the start (the first sample of the piecewise-linear profile).
+    at the start (the first sample of the piecewise-linear profile). ``pickoffs``: the
+    readout the controller reads through (not with ``measure``).
     """
 
     def __init__(
@@ -67,7 +74,10 @@ class ClosedLoopStream:
         thermal: ThermalNoise | None = None,
         rng: NormalSource | None = None,
         measure: Callable[[FloatArray], FloatArray] | None = None,
+        pickoffs: Pickoffs | None = None,
     ) -> None:
+        if measure is not None and pickoffs is not None:
+            raise ValueError("pickoffs: not with measure (one readout of the states)")
         if method not in ("harmonic", "general"):
             raise ValueError(f"method: must be harmonic or general, got {method!r}")
         if thermal is not None and rng is None:
@@ -79,7 +89,10 @@ class ClosedLoopStream:
             HarmonicStepper(dt, thermal=thermal, rng=self.source) if method == "harmonic" else None
         )
         self.measure = measure
-        self.controller = Controller(config, dt=dt)
+        self.pickoffs = pickoffs
+        self.controller = (
+            Controller(config, dt=dt) if pickoffs is None else MeasuredController(config, dt=dt)
+        )
         self.per_update = config.samples_per_update
         self.state = check_state(state0)
         self.omega_z = float(omega_z0)
@@ -114,6 +127,7 @@ class ClosedLoopStream:
         return (
             self.harmonic is not None
             and self.measure is None
+            and (self.pickoffs is None or self.pickoffs.additive)
             and not p.has_base_extras
             and bool((w == self.omega_z).all())
         )
@@ -129,6 +143,7 @@ class ClosedLoopStream:
         rows: list[list[float]],
         t_update: list[float],
         begun: list[HeldForces],
+        errors: FloatArray | None = None,
     ) -> int:
         """Up to ``count`` whole intervals from sample ``i`` of the block; how many were done."""
         assert self.harmonic is not None
@@ -136,7 +151,14 @@ class ClosedLoopStream:
         batch = self._batch
         if batch is None or batch.n != n or batch.wz != wz or batch.p != p:
             batch = self._batch = IntervalBatch(self.harmonic, p, wz, n)
-        new_rows, held = batch.run(self.controller, self.state, count, states[i:], forces[i:])
+        ctl = self.controller
+        if errors is not None and isinstance(ctl, MeasuredController):
+            ctl.correct(errors[i:])  # the loop reads true + errors: demod is linear
+        try:
+            new_rows, held = batch.run(ctl, self.state, count, states[i:], forces[i:])
+        finally:
+            if isinstance(ctl, MeasuredController):
+                ctl.stop()
         k = len(new_rows)
         if k == 0:
             return 0
@@ -158,11 +180,20 @@ class ClosedLoopStream:
         rows: list[list[float]] = []
         t_update: list[float] = []
         begun: list[HeldForces] = []
+        pick = self.pickoffs
+        # the block's pick-off errors first, in sample order (whatever path each sample takes)
+        errors = None if pick is None else pick.errors(total)
+        measured = None if pick is None else np.empty((total, 4))
         i = 0
         while i < total:
             whole = (total - i) // n_int if self._done == 0 else 0
             if whole and self._batchable(params, w_all[i : i + whole * n_int]):
-                k = self._batched(params, whole, i, states, forces, phis, rows, t_update, begun)
+                k = self._batched(
+                    params, whole, i, states, forces, phis, rows, t_update, begun, errors
+                )
+                if measured is not None and errors is not None and pick is not None and k:
+                    m = k * n_int
+                    measured[i : i + m] = pick.read(states[i : i + m], errors[i : i + m])
                 i += k * n_int
                 if k == whole:
                     continue
@@ -179,6 +210,8 @@ class ClosedLoopStream:
             st, fo, ph, rot = self._piece(params, w, piece)
             states[i : i + m], forces[i : i + m], phis[i : i + m] = st, fo, ph
             self.state, self.omega_z, self.phi = st[-1], float(w[-1]), float(ph[-1])
+            if measured is not None and errors is not None and pick is not None:
+                st = measured[i : i + m] = pick.read(st, errors[i : i + m])
             self._states.append(st)
             self._rots.append(rot)
             self._done += m
@@ -197,5 +230,5 @@ class ClosedLoopStream:
         return StreamBlock(
             state=states, force=forces, phi=phis,
             rows=np.asarray(rows, dtype=np.float64).reshape(len(rows), len(LOOP_STATES)),
-            t_update=np.asarray(t_update), held=begun,
+            t_update=np.asarray(t_update), held=begun, measured=measured,
         )  # fmt: skip

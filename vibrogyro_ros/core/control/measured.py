@@ -1,0 +1,87 @@
+"""The loop closed on measured pick-offs: the samples the device's electronics actually read.
+
+A :class:`~vibrogyro_ros.core.control.stream.ClosedLoopStream` given a :class:`Pickoffs`
+makes, for each block, the additive pick-off errors of its samples first
+(:meth:`Pickoffs.errors`, drawn in sample order), then reads every sample through them
+(:meth:`Pickoffs.read`: true state plus error, then whatever the readout does that is not
+additive, the ADC). The controller demodulates those readings, and the stream hands the
+same array out as the block's ``measured`` samples: what the controller read and what the
+simulator publishes are one array, not two computations.
+
+The batched path (:mod:`~vibrogyro_ros.core.control.batch`) closes the loop on the
+amplitudes of the interval's exact solution, without the samples. Demodulation is linear,
+``demod(true + e) = demod(true) + demod(e)``, so with additive errors only
+(:attr:`Pickoffs.additive`) the stream keeps that path and :class:`MeasuredController`
+adds ``demod(e)`` of each interval's errors to the amplitudes before its loops update (one
+carrier and one demodulation of ``N`` samples per update). A non-additive readout (an ADC)
+needs the true samples before the update and takes the per-sample path.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+from vibrogyro_ros.core.arrays import FloatArray
+from vibrogyro_ros.core.control.controller import ControlConfig, Controller
+from vibrogyro_ros.core.control.demod import carrier, demodulate
+
+
+class Pickoffs(Protocol):
+    """What the pick-offs make of the true states (the readout of a :class:`ClosedLoopStream`).
+
+    ``errors(n)`` gives the additive errors ``(n, 4)`` of the next ``n`` samples, drawn in
+    sample order (so the values do not depend on how a run is cut into blocks);
+    ``read(true, errors)`` the readings ``(n, 4)`` of true states with those errors (a new
+    array; ``true`` is left as it is). ``additive`` is True when ``read`` is
+    ``true + errors`` exactly, to rounding (no ADC).
+    """
+
+    @property
+    def additive(self) -> bool:
+        """Whether the readout is the true state plus the errors (no ADC)."""
+        ...
+
+    def errors(self, n: int) -> FloatArray:
+        """The additive errors of the next ``n`` samples."""
+        ...
+
+    def read(self, true: FloatArray, errors: FloatArray) -> FloatArray:
+        """The readings of ``true`` with ``errors``."""
+        ...
+
+
+class MeasuredController(Controller):
+    """A :class:`Controller` whose batched updates add the demodulated pick-off errors.
+
+    Between :meth:`correct` and :meth:`stop`, every :meth:`update_amplitudes` (the batched
+    path's update) takes the next interval's rows of the errors given, demodulates them
+    against the held forces' carrier (in whole-angle mode with the velocities at the rate
+    estimate, as the amplitudes it is given) and adds them. Outside, it is the controller.
+    """
+
+    def __init__(self, config: ControlConfig, *, dt: float) -> None:
+        super().__init__(config, dt=dt)
+        self._errors: FloatArray | None = None
+        self._next = 0
+
+    def correct(self, errors: FloatArray) -> None:
+        """Add ``errors``' intervals, ``N`` rows each from row 0, to the next updates."""
+        self._errors, self._next = errors, 0
+
+    def stop(self) -> None:
+        """Back to the plain controller (the per-sample path demodulates the readings)."""
+        self._errors = None
+
+    def update_amplitudes(self, zx: complex, zy: complex) -> list[float]:
+        """The controller's update, from the amplitudes plus the interval's errors'."""
+        errors = self._errors
+        if errors is not None:
+            n = self.config.samples_per_update
+            e = errors[self._next : self._next + n]
+            self._next += n
+            held = self.held
+            rate = self.whole.rate if self.whole is not None else 0.0
+            theta = carrier(held.theta0, held.omega, self.dt, n)
+            ex, ey = demodulate(e, theta, held.omega, omega_z=rate)
+            zx, zy = zx + ex, zy + ey
+        return super().update_amplitudes(zx, zy)
