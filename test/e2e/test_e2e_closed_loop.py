@@ -26,7 +26,7 @@ import pytest
 
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.analysis import analyze_file
-from vibrogyro_ros.core.config import EstimatorNodeConfig, sim_config_from_parameters
+from vibrogyro_ros.core.config import EstimatorNodeConfig, SimConfig, sim_config_from_parameters
 from vibrogyro_ros.core.estimator_stream import EstimatorCore
 from vibrogyro_ros.core.profile import KnotStream
 from vibrogyro_ros.core.sim_stream import SimCore
@@ -73,6 +73,19 @@ def _offline(opts: RunOptions) -> list[tuple[int, float, float]]:
             **{k: tuple(v) if k in tup else v for k, v in est_v.items() if k in names}  # type: ignore[arg-type]
         )
     )
+    sim = _fed_sim(opts, sim_cfg)
+    out: list[tuple[int, float, float]] = []
+    while (blk := sim.next_block()) is not None:
+        assert blk.loop is not None
+        # the node's own mapping from estimates to Imu messages
+        step = est.feed_loop(blk.loop)
+        for _, msg, _ in estimator_outputs(step, frame_id="x", hardware_id="x", last_t=0.0):
+            out.append(cv.imu_rate_angle(msg))
+    return out
+
+
+def _fed_sim(opts: RunOptions, sim_cfg: SimConfig) -> SimCore:
+    """A SimCore of ``sim_cfg`` holding the run's profile knots, as sim_node receives them."""
     pv = {p.name: p.default for p in PROFILE_PARAMS}
     pv.update(_values(opts, "profile_node"))
     pcfg = build_profile(pv)
@@ -82,14 +95,7 @@ def _offline(opts: RunOptions) -> list[tuple[int, float, float]]:
     sim = SimCore(config=sim_cfg)
     for t, v in zip(times, values, strict=True):
         assert sim.push_knot(cv.stamp_seconds(cv.time_msg(float(t))), float(v)) is None
-    out: list[tuple[int, float, float]] = []
-    while (blk := sim.next_block()) is not None:
-        assert blk.loop is not None
-        # the node's own mapping from estimates to Imu messages
-        step = est.feed_loop(blk.loop)
-        for _, msg, _ in estimator_outputs(step, frame_id="x", hardware_id="x", last_t=0.0):
-            out.append(cv.imu_rate_angle(msg))
-    return out
+    return sim
 
 
 def _imu(path: Path) -> list[tuple[int, bytes]]:

@@ -118,6 +118,22 @@ class _Scatter:
         return math.fsum(self.diffs) / (self.factor * len(self.diffs))
 
 
+def _split_theta(adjacent: float, lagged: float) -> tuple[float, float]:
+    """θ's scatter split into white noise w² and a walk's D T, from Δ³ 1 and L updates apart.
+
+    With ``σ² = var(Δ³θ)/20`` at each lag, white θ noise (the pick-offs) gives ``w²`` at
+    both, a random walk averaged over the intervals (``D T`` an update: thermal noise)
+    ``D T (6L − 10/3)/20``: so ``D T = 20 (σ_L² − σ_1²)/(6(L − 1))`` and
+    ``w² = σ_1² − (2/15) D T``. ``w²`` counts where it is most of σ_1² (under a walk alone
+    its estimate scatters about 0 by a third of σ_1²); ``(0, inf)`` until known.
+    """
+    if not (math.isfinite(adjacent) and math.isfinite(lagged)):
+        return 0.0, math.inf
+    walk = max(0.0, 20.0 * (lagged - adjacent) / (6.0 * (BIAS_WINDOW - 1)))
+    white = adjacent - 2.0 / 15.0 * walk
+    return (white if white > 0.8 * adjacent else 0.0), walk
+
+
 class ClosedLoopEstimator:
     """Rate, angle and lock from successive ``loop_state`` rows (see the module)."""
 
@@ -152,6 +168,10 @@ class ClosedLoopEstimator:
         # increments of a random walk averaged over each interval are correlated, ρ1 = 1/4,
         # so their second differences have E = (6 − 8ρ1) σ² = 4 σ², not 6 σ²
         self._rate_scatter = _Scatter(2, factor=4.0)
+        # whole angle: θ's third differences BIAS_WINDOW updates apart, beside the adjacent
+        # ones, split its scatter into white θ noise (pick-offs) and random walk (thermal)
+        self._lag_scatter = _Scatter(3, lag=BIAS_WINDOW)
+        self._early_steps: float | None = 0.0  # walk steps taken before the split was known
         self._angle_walk = 0.0  # whole angle: the random walk of θ's error so far
         self._residual: float | None = None  # FTR: |X|/|Y| of the update before
         self._last_rate: float | None = None  # whole angle: the rate estimated before
@@ -257,7 +277,10 @@ class ClosedLoopEstimator:
                 scatter = var if math.isfinite(var) else 0.0
                 sys_rate = (accel * dt) ** 2 + (0.5 * c.eps * dt * rate) ** 2
                 rv = self._rate_scatter.add(rate)
-                rate_scatter = max(rv if math.isfinite(rv) else 0.0, 2.0 * scatter / (T * T))
+                rv = rv if math.isfinite(rv) else 0.0
+                # white θ noise w² (the pick-offs) weighs 5 w²/T² in rv, 2 w²/T² in the rate
+                white, walk = _split_theta(scatter, self._lag_scatter.add(theta))
+                rate_scatter = max(rv - 3.0 * white / (T * T), 2.0 * scatter / (T * T))
                 rate_var = rate_scatter + sys_rate if locked else math.nan
                 sys_angle = (rate * dt) ** 2 + (0.5 * c.eps * dt * angle) ** 2
                 # θ's thermal error is a random walk from the start (the pattern wanders with
@@ -265,7 +288,15 @@ class ClosedLoopEstimator:
                 # per unit time for a walk averaged over each interval (var of an increment of
                 # the averages: (2/3) D T), once per update, the first one for the update before
                 steps = 2.0 if self._angle_walk == 0.0 else 1.0
-                self._angle_walk += steps * 1.5 * rate_scatter * T * T
+                # (the walk's part only: white θ noise does not add up; rv's is the sharper
+                # estimate where the walk is all of it)
+                if math.isfinite(walk) and self._early_steps is not None:
+                    # the steps before the split: at most the walk's rate known now
+                    self._angle_walk = min(self._angle_walk, self._early_steps * walk)
+                    self._early_steps = None
+                elif self._early_steps is not None:
+                    self._early_steps += steps
+                self._angle_walk += steps * min(1.5 * rate_scatter * T * T, walk)
                 angle_var = 0.5 * scatter + sys_angle + self._angle_walk if locked else math.nan
             flags = 0 if locked else int(Flag.OUT_OF_RANGE)
             if stamp < c.settling_time:
