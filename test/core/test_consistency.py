@@ -61,6 +61,8 @@ IN_BAND = {
     "consumer_mems_whole_angle": ("rate", "angle"),
     "tactical_high_q_whole_angle": ("rate", "angle"),
     "tactical_high_q_thermal": ("rate",),
+    "consumer_mems_ftr_pickoff": ("rate",),
+    "consumer_mems_whole_angle_pickoff": ("rate",),
 }
 
 

@@ -232,11 +232,14 @@ class PresetScenario:
     Each run draws its own ``noise_seed``; the rate is the preset's constant ``omega_z``
     (``rate_source: parameter``), so the truth is the closed form Ωz and φ = Ωz t. Outputs
     flagged UNSETTLED (a closed loop acquiring its lock) are counted apart, not scored.
+    ``pickoffs_of`` names a preset whose pick-off noise and ADC the run takes on (a closed
+    loop's device in the open-loop preset of the same device).
     """
 
     name: str
     preset: str
     duration: float
+    pickoffs_of: str | None = None
 
 
 PRESET_SCENARIOS: tuple[PresetScenario, ...] = (
@@ -247,7 +250,17 @@ PRESET_SCENARIOS: tuple[PresetScenario, ...] = (
     PresetScenario("consumer_mems_whole_angle", "consumer_mems_whole_angle", 0.06),
     PresetScenario("tactical_high_q_whole_angle", "tactical_high_q_whole_angle", 0.6),
     PresetScenario("paper_model_whole_angle", "paper_model_whole_angle", 200.0),
+    # the closed loops reading their device's pick-offs (noise and ADC) besides the thermal
+    PresetScenario("consumer_mems_ftr_pickoff", "consumer_mems_ftr", 0.06, "consumer_mems"),
+    PresetScenario(
+        "consumer_mems_whole_angle_pickoff", "consumer_mems_whole_angle", 0.06, "consumer_mems"
+    ),
 )
+#: The parameters a scenario's ``pickoffs_of`` preset lends it.
+PICKOFF_KEYS = (
+    "pickoff_position_density", "pickoff_velocity_density", "adc_position_lsb",
+    "adc_velocity_lsb", "adc_position_full_scale", "adc_velocity_full_scale",
+)  # fmt: skip
 
 
 def _preset_parameters(name: str) -> dict[str, Any]:
@@ -272,6 +285,9 @@ def preset_run(
         raise ValueError(f"{sc.preset}: needs rate_source parameter (a closed-form truth)")
     prm["duration"] = sc.duration
     prm["noise_seed"] = noise_seed
+    if sc.pickoffs_of is not None:
+        lend = _preset_parameters(sc.pickoffs_of)
+        prm.update({k: lend[k] for k in PICKOFF_KEYS if k in lend})
     sim = sim_config_from_parameters(prm)
     names = set(EstimatorNodeConfig.__dataclass_fields__)
     kw: dict[str, Any] = {
@@ -309,7 +325,8 @@ def run_preset_scenario(sc: PresetScenario, *, runs: int, seed: int = 0) -> dict
         t = est.t[ok]
         _tally(acc, "rate", est.rate[ok], est.rate_var[ok], np.full(t.size, wz))
         _tally(acc, "angle", est.angle[ok], est.angle_var[ok], wz * t)
-    out = {"outputs": total, "runs": runs, "noise": "thermal", "unsettled": unsettled}
+    noise = "thermal" if sc.pickoffs_of is None else "thermal, pick-off, ADC"
+    out = {"outputs": total, "runs": runs, "noise": noise, "unsettled": unsettled}
     return _summary(acc, out)
 
 

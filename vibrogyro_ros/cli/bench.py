@@ -1,9 +1,10 @@
-"""``vibrogyro bench {core,pipeline,mcap,soak,flood,consistency,campaign}``: one JSON object.
+"""``vibrogyro bench {core,pipeline,mcap,soak,flood,consistency,campaign,loop_pickoff}``: JSON.
 
 ``pipeline``: :func:`vibrogyro_ros.bench.pipeline.run_pipeline` (sim_node -> estimator_node
 over DDS: real-time factor, samples delivered, batches dropped, Imu latency). ``core``,
-``mcap``, ``soak``, ``flood``, ``consistency`` (stated variances against errors) and
-``campaign`` call ``run(args)`` of ``vibrogyro_ros.bench.<name>``
+``mcap``, ``soak``, ``flood``, ``consistency`` (stated variances against errors),
+``loop_pickoff`` (pick-off noise in the closed loop) and ``campaign`` call ``run(args)``
+of ``vibrogyro_ros.bench.<name>``
 (imported only when chosen; a module may add its options with ``add_arguments(parser)``).
 """
 
@@ -24,6 +25,7 @@ EXTERNAL = {
     "soak": "vibrogyro_ros.bench.soak",
     "flood": "vibrogyro_ros.bench.flood",
     "consistency": "vibrogyro_ros.bench.consistency",
+    "loop_pickoff": "vibrogyro_ros.bench.loop_pickoff",
 }
 
 

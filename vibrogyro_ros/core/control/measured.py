@@ -19,11 +19,13 @@ needs the true samples before the update and takes the per-sample path.
 
 from __future__ import annotations
 
+import cmath
 from typing import Protocol
 
-from vibrogyro_ros.core.arrays import FloatArray
+import numpy as np
+
+from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
 from vibrogyro_ros.core.control.controller import ControlConfig, Controller
-from vibrogyro_ros.core.control.demod import carrier, demodulate
 
 
 class Pickoffs(Protocol):
@@ -61,27 +63,38 @@ class MeasuredController(Controller):
 
     def __init__(self, config: ControlConfig, *, dt: float) -> None:
         super().__init__(config, dt=dt)
-        self._errors: FloatArray | None = None
+        n = config.samples_per_update
+        self._errors: ComplexArray | None = None  # (intervals, 4, N): channels by sample
         self._next = 0
+        self._minus_i_steps = -1j * dt * np.arange(1, n + 1, dtype=np.float64)
 
     def correct(self, errors: FloatArray) -> None:
         """Add ``errors``' intervals, ``N`` rows each from row 0, to the next updates."""
-        self._errors, self._next = errors, 0
+        n = self.config.samples_per_update
+        k = errors.shape[0] // n
+        self._errors = errors[: k * n].reshape(k, n, 4).transpose(0, 2, 1).astype(np.complex128)
+        self._next = 0
 
     def stop(self) -> None:
         """Back to the plain controller (the per-sample path demodulates the readings)."""
         self._errors = None
 
     def update_amplitudes(self, zx: complex, zy: complex) -> list[float]:
-        """The controller's update, from the amplitudes plus the interval's errors'."""
+        """The controller's update, from the amplitudes plus the interval's errors'.
+
+        The errors' demodulation of :func:`~vibrogyro_ros.core.control.demod.demodulate`:
+        ``Σ_j e_j Ē_j`` per channel (``Ē_j = e^{−iωj dt}``) by one product, then the
+        carrier's start ``e^{−iθ0}``, the velocities over ω (at the rate estimate).
+        """
         errors = self._errors
         if errors is not None:
-            n = self.config.samples_per_update
-            e = errors[self._next : self._next + n]
-            self._next += n
             held = self.held
+            w = held.omega
+            b0, b1, b2, b3 = (errors[self._next] @ np.exp(w * self._minus_i_steps)).tolist()
+            self._next += 1
             rate = self.whole.rate if self.whole is not None else 0.0
-            theta = carrier(held.theta0, held.omega, self.dt, n)
-            ex, ey = demodulate(e, theta, held.omega, omega_z=rate)
-            zx, zy = zx + ex, zy + ey
+            scale = cmath.exp(-1j * held.theta0) / errors.shape[2]
+            inv = 1.0 / w
+            zx += scale * (b0 - 1j * inv * (b2 - rate * b1))
+            zy += scale * (b1 - 1j * inv * (b3 + rate * b0))
         return super().update_amplitudes(zx, zy)
