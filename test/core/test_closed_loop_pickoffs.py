@@ -223,3 +223,11 @@ def test_the_readout_is_chosen_at_the_start_its_densities_may_change() -> None:
     err = blk.state - blk.true_state
     sigma = 1e-9 / math.sqrt(cfg.dt)
     assert float(np.std(err[:, 0])) == pytest.approx(sigma, rel=0.3)
+
+
+def test_what_stays_unsupported_is_refused_naming_the_field() -> None:
+    with pytest.raises(ValueError, match="^drive_amplitude_noise"):
+        _sim("ftr", drive_amplitude_noise=1e-6)
+    with pytest.raises(ValueError, match="^drive_phase_noise"):
+        _sim("whole_angle", drive_phase_noise=1e-6)
+    assert _sim("ftr", **NOISE, **ADC).measures  # (refused before: not any more)

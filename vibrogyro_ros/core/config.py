@@ -233,6 +233,12 @@ class SimConfig:
         self._check_noise()
         if self.closed_loop:
             _ = self.control_config  # ValueError naming the control parameter
+            if not self.noise.drive.is_zero:
+                # (the forces are the controller's: an error of its actuators is not modelled)
+                name = (
+                    "drive_amplitude_noise" if self.drive_amplitude_noise else "drive_phase_noise"
+                )
+                raise ValueError(f"{name}: drive noise is not modelled in the closed-loop modes")
 
     @property
     def closed_loop(self) -> bool:

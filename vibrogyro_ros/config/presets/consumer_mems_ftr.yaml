@@ -3,7 +3,9 @@
 # The consumer MEMS device (consumer_mems.yaml: 20 kHz, Q = 5000, A = 1 µm); default loop
 # bandwidth (2 % of the update rate: 2513 rad/s, settled after 0.01 s).
 # Error sources: the thermal noise, temperature model and seed of consumer_mems.yaml; its
-# pick-off noise and ADC are off: the closed-loop modes do not model them yet.
+# pick-off noise and ADC are off here (their white angle noise would hide the thermal
+# figures). For the device's readout copy consumer_mems.yaml's pickoff_* and adc_* values in:
+# the controller then reads them (docs/control.md, "In the pipeline").
 /**:
   ros__parameters:
     mode: ftr

@@ -4,7 +4,9 @@
 # bandwidth above the default 2 % of the update rate (0.065 rad/s, 25/ω_L = 387 s): 0.3 rad/s
 # settles in 83 s of the 200 s.
 # Error sources: the thermal noise, temperature model and seed of paper_model.yaml; its
-# pick-off noise and ADC are off: the closed-loop modes do not model them yet.
+# pick-off noise and ADC are off here (their white angle noise would hide the thermal
+# figures). For the device's readout copy paper_model.yaml's pickoff_* and adc_* values in:
+# the controller then reads them (docs/control.md, "In the pipeline").
 /**:
   ros__parameters:
     mode: ftr

@@ -3,7 +3,9 @@
 # The tactical high-Q device (tactical_high_q.yaml: 2 kHz, Q = 1e6, A = 2 µm); default loop
 # bandwidth (251 rad/s, settled after 0.1 s); the closed loop does not wait 2/ε = 159 s.
 # Error sources: the thermal noise, temperature model and seed of tactical_high_q.yaml; its
-# pick-off noise and ADC are off: the closed-loop modes do not model them yet.
+# pick-off noise and ADC are off here (their white angle noise would hide the thermal
+# figures). For the device's readout copy tactical_high_q.yaml's pickoff_* and adc_* values in:
+# the controller then reads them (docs/control.md, "In the pipeline").
 /**:
   ros__parameters:
     mode: ftr

@@ -37,7 +37,10 @@ angle ``σ_θ²/2`` plus that random walk, ``(3/2) σ_r² T²`` per update from 
 increment of the interval averages has variance ``(2/3) D T``), plus a systematic part: the
 demodulated θ refers to its interval's samples only to within a sample, ``(Ωz dt)²`` on
 the angle and ``(Ω̇z dt)²`` on the rate, and the damping's ``ε dt/2`` on the scale of the
-rate and of the angle turned. (``vibrogyro bench consistency``, the consumer_mems and
+rate and of the angle turned. Where θ's scatter is white noise (the pick-offs read θ with
+white noise: no walk), third differences :data:`BIAS_WINDOW` updates apart tell it from
+the walk (:func:`_split_theta`): it weighs ``2 w²/T²`` in the rate, not ``5 w²/T²``, and
+adds nothing up in the angle. (``vibrogyro bench consistency``, the consumer_mems and
 tactical_high_q closed-loop presets: mean e²/σ² 0.88 FTR rate, 1.09 and 0.77 whole-angle
 rate and angle; the FTR angle and paper_model's (Q ≈ 1.6) are covered but over-cautious.)
 These bounds are measured, not derived: at Q ≈ 314, 100 Hz, the whole-angle errors are a
@@ -290,13 +293,15 @@ class ClosedLoopEstimator:
                 steps = 2.0 if self._angle_walk == 0.0 else 1.0
                 # (the walk's part only: white θ noise does not add up; rv's is the sharper
                 # estimate where the walk is all of it)
-                if math.isfinite(walk) and self._early_steps is not None:
-                    # the steps before the split: at most the walk's rate known now
+                # where white θ noise is all but the whole scatter (σ_L² < 2 σ_1²; a walk
+                # alone gives 35 σ_1²), the walk's own estimate, the steps before it included
+                only_white = white > 0.0 and walk < 0.25 * scatter
+                if only_white and self._early_steps is not None:
                     self._angle_walk = min(self._angle_walk, self._early_steps * walk)
-                    self._early_steps = None
-                elif self._early_steps is not None:
-                    self._early_steps += steps
-                self._angle_walk += steps * min(1.5 * rate_scatter * T * T, walk)
+                if self._early_steps is not None:
+                    self._early_steps = None if math.isfinite(walk) else self._early_steps + steps
+                incr = 1.5 * rate_scatter * T * T
+                self._angle_walk += steps * (min(incr, walk) if only_white else incr)
                 angle_var = 0.5 * scatter + sys_angle + self._angle_walk if locked else math.nan
             flags = 0 if locked else int(Flag.OUT_OF_RANGE)
             if stamp < c.settling_time:
