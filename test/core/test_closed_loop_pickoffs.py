@@ -231,3 +231,58 @@ def test_what_stays_unsupported_is_refused_naming_the_field() -> None:
     with pytest.raises(ValueError, match="^drive_phase_noise"):
         _sim("whole_angle", drive_phase_noise=1e-6)
     assert _sim("ftr", **NOISE, **ADC).measures  # (refused before: not any more)
+
+
+def _blocks(cfg: SimConfig) -> tuple[np.ndarray, np.ndarray]:
+    core = SimCore(config=cfg)
+    state, truth = [], []
+    while (b := core.next_block()) is not None:
+        state.append(b.state)
+        truth.append(b.truth)
+    return np.vstack(state), np.vstack(truth)
+
+
+@pytest.mark.parametrize("mode", ["forced", "ftr", "whole_angle"])
+def test_a_pickoff_delay_reads_the_state_that_many_samples_late(mode: str) -> None:
+    """Reading k is of state k − D (before 0: of 0), its noise drawn for reading k."""
+    kw: dict[str, object] = {"pickoff_delay": 3, "duration": 0.3, "batch_samples": 77}
+    if mode == "forced":
+        cfg = SimConfig(
+            mode="forced",
+            eps=2.0,
+            drive_amplitude=1.0,
+            rate_source="parameter",
+            omega_z=1.5,
+            **kw,  # type: ignore[arg-type]
+        )
+    else:
+        cfg = _sim(mode, **kw)
+    assert cfg.measures
+    state, truth = _blocks(cfg)
+    assert state[3:].tobytes() == truth[:-3].tobytes()
+    assert np.all(state[:3] == truth[0])
+    noisy = replace(cfg, **NOISE)
+    state, truth = _blocks(noisy)
+    seen = np.vstack((truth[:1], truth[:1], truth[:1], truth[:-3]))
+    ref = measure(seen, noisy.noise, dt=cfg.dt, rng=NoiseStreams.from_seed(cfg.noise_seed).pickoff)
+    assert state.tobytes() == ref.tobytes()
+
+
+@pytest.mark.parametrize("delay", [1, 2])
+def test_ftr_reads_the_rate_scaled_by_the_cosine_of_the_delay_phase(delay: int) -> None:
+    """A readout D dt late: the rate scaled by cos(ω D dt), the PLL off by (ε/2) tan(ω D dt).
+
+    The PLL locks the *read* phase to −90°, so the drive runs where the resonator's true
+    phase leads by ω D dt, ``ω − ωn = −(ε/2) tan(ω D dt)``; the rate, read from the
+    rebalance force against the read Y, is ``Ωz cos(ω D dt)``.
+    """
+    cfg = _sim("ftr", pickoff_delay=delay, duration=2.0)
+    t, rate, est = _estimates(cfg)
+    status = est.loop_status()
+    assert status is not None and status[0], status
+    phase = cfg.omega_n * delay * cfg.dt  # 11.25° a sample at 32 samples a period
+    late = t > 1.0
+    assert float(np.mean(rate[late])) / cfg.omega_z == pytest.approx(math.cos(phase), abs=2e-4)
+    _, _, rows = _run(cfg)
+    offset = rows[-1, COLUMN["omega"]] - cfg.omega_n
+    assert offset == pytest.approx(-0.5 * cfg.eps * math.tan(phase), rel=0.02)

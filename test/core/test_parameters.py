@@ -41,6 +41,7 @@ SIM_DEFAULTS = {
     "adc_velocity_lsb": 0.0,
     "adc_position_full_scale": 0.0,
     "adc_velocity_full_scale": 0.0,
+    "pickoff_delay": 0,
     "drive_amplitude_noise": 0.0,
     "drive_phase_noise": 0.0,
     "drive_noise_hold": 256,

@@ -187,6 +187,7 @@ class SimConfig:
     adc_velocity_lsb: float = SIM_DEFAULTS["adc_velocity_lsb"]
     adc_position_full_scale: float = SIM_DEFAULTS["adc_position_full_scale"]
     adc_velocity_full_scale: float = SIM_DEFAULTS["adc_velocity_full_scale"]
+    pickoff_delay: int = SIM_DEFAULTS["pickoff_delay"]
     drive_amplitude_noise: float = SIM_DEFAULTS["drive_amplitude_noise"]
     drive_phase_noise: float = SIM_DEFAULTS["drive_phase_noise"]
     drive_noise_hold: int = SIM_DEFAULTS["drive_noise_hold"]
@@ -336,9 +337,9 @@ class SimConfig:
 
     @property
     def measures(self) -> bool:
-        """True when the published state differs from the true one (pick-off noise or ADC)."""
+        """True when the published state differs from the true one (pick-off noise, ADC, delay)."""
         n = self.noise
-        return not (n.pickoff.is_zero and n.adc.is_identity)
+        return not (n.pickoff.is_zero and n.adc.is_identity) or self.pickoff_delay > 0
 
     @property
     def drive_noisy(self) -> bool:

@@ -383,6 +383,16 @@ TABLE: tuple[Parameter, ...] = (
         bounds=(0.0, 1e12),
     ),
     _row(
+        "pickoff_delay",
+        0,
+        _SIM,
+        "Latency of the pick-off readout: the reading at sample k is of the state at sample "
+        "k - pickoff_delay (before sample 0, of sample 0); 0 = none",
+        unit="samples",
+        bounds=(0, 1_000_000),
+        read_only=True,
+    ),
+    _row(
         "drive_amplitude_noise",
         0.0,
         _SIM,

@@ -31,7 +31,7 @@ from vibrogyro_ros.core.closed_loop_sim import ClosedLoopSim
 from vibrogyro_ros.core.config import IdentifyTest, SimConfig
 from vibrogyro_ros.core.noise import NoiseStreams, drive_gains, drive_perturbations, measure
 from vibrogyro_ros.core.params import Drive, check_state
-from vibrogyro_ros.core.pickoff_readout import NoisyPickoffs
+from vibrogyro_ros.core.pickoff_readout import DelayLine, NoisyPickoffs
 from vibrogyro_ros.core.profile import FollowerConfig, ProfileFollower
 from vibrogyro_ros.core.propagator import Propagator
 
@@ -91,6 +91,7 @@ class SimCore:
     _gain0: int = 0
     _loop: ClosedLoopSim | None = None  # the closed-loop modes' controller and resonator
     _pickoffs: NoisyPickoffs | None = None  # what its controller reads, when not the truth
+    _delay: DelayLine | None = None  # open loop: the readout's latency (pickoff_delay)
 
     def __post_init__(self) -> None:
         self.follower = ProfileFollower(
@@ -163,7 +164,10 @@ class SimCore:
         frequency fall to the rate it is turning at, or to a profile knot already held.
         """
         old = self.config
-        for name in ("mode", "samples_per_period", "batch_samples", "rate_source", "noise_seed"):
+        for name in (
+            "mode", "samples_per_period", "batch_samples", "rate_source", "noise_seed",
+            "pickoff_delay",
+        ):  # fmt: skip
             if getattr(config, name) != getattr(old, name):
                 raise ValueError(f"{name}: cannot change while running")
         if config.dt != old.dt or config.schedule() != old.schedule():
@@ -324,8 +328,14 @@ class SimCore:
         omega = np.column_stack((np.full(times.size, p.omega_x), np.full(times.size, p.omega_y), w))
         if not cfg.measures:
             return SimBlock(t=times, state=state, force=force, omega=omega, phi=phi)
-        # what the instrument reads: pick-off noise, then the ADC (the truth stays here)
-        read = measure(state, cfg.noise, dt=cfg.dt, rng=self._sources().pickoff)
+        # what the instrument reads: pick-off noise, then the ADC (the truth stays here),
+        # of the state pickoff_delay samples back
+        seen = state
+        if cfg.pickoff_delay:
+            if self._delay is None:
+                self._delay = DelayLine(cfg.pickoff_delay)
+            seen = self._delay.shift(state)
+        read = measure(seen, cfg.noise, dt=cfg.dt, rng=self._sources().pickoff)
         return SimBlock(t=times, state=read, force=force, omega=omega, phi=phi, true_state=state)
 
     def _closed_loop_block(self, times: FloatArray, w: FloatArray, k1: int) -> SimBlock:
@@ -356,7 +366,9 @@ class SimCore:
     def _readout(self) -> NoisyPickoffs | None:
         cfg = self.config
         if cfg.measures:
-            self._pickoffs = NoisyPickoffs(cfg.noise, dt=cfg.dt, rng=self._sources().pickoff)
+            self._pickoffs = NoisyPickoffs(
+                cfg.noise, dt=cfg.dt, rng=self._sources().pickoff, delay=cfg.pickoff_delay
+            )
         return self._pickoffs
 
 

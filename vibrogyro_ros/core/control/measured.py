@@ -33,9 +33,10 @@ class Pickoffs(Protocol):
 
     ``errors(n)`` gives the additive errors ``(n, 4)`` of the next ``n`` samples, drawn in
     sample order (so the values do not depend on how a run is cut into blocks);
-    ``read(true, errors)`` the readings ``(n, 4)`` of true states with those errors (a new
-    array; ``true`` is left as it is). ``additive`` is True when ``read`` is
-    ``true + errors`` exactly, to rounding (no ADC).
+    ``read(true, errors)`` the readings ``(n, 4)`` of the next true states with those
+    errors (a new array; ``true`` is left as it is; called once per sample, in order, so a
+    readout may hold states back: a latency). ``additive`` is True when ``read`` is
+    ``true + errors`` exactly, to rounding (no ADC, no latency).
     """
 
     @property
