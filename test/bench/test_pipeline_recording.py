@@ -10,7 +10,7 @@ from vibrogyro_ros.bench.pipeline import pipeline_options, recording_report
 def _summary(**kw: object) -> dict[str, object]:
     base: dict[str, object] = {
         "samples": 100, "samples_expected": 100, "dt": 3.125e-6, "real_time_factor": 12.0,
-        "wall_time": 2.0, "recording": "/tmp/x.mcap", "recorded": {"/imu": 5},
+        "wall_time": 2.0, "recording": "x.mcap", "recorded": {"/imu": 5},
         "recording_missing": {}, "exit_codes": {},
     }  # fmt: skip
     base.update(kw)

@@ -38,7 +38,10 @@ PY
     [ "$attempt" = 3 ] && exit 1
   done
   mv "$tmp" "$mode.mcap"
-  mv "$mode.run.json.tmp" "$mode.run.json"
+  # the run's log directory is this machine's temporary path: not part of a fixture
+  "$py" -c 'import json, sys; p = sys.argv[1]; s = json.load(open(p)); s.pop("logs", None); json.dump(s, open(sys.argv[2], "w"), indent=2); open(sys.argv[2], "a").write("\n")' \
+    "$mode.run.json.tmp" "$mode.run.json"
+  rm -f "$mode.run.json.tmp"
   "$py" -m vibrogyro_ros.cli.main analyze "$mode.mcap" --json > "$mode.summary.json"
   echo "$mode: $(stat -c %s "$mode.mcap") bytes"
 done

@@ -186,7 +186,7 @@ class Planner:
         opt = self.options(index)
         out: dict[str, Any] = {
             "mode": opt.mode,
-            "params_files": [str(f) for f in opt.files()],
+            "params_files": opt.file_names(),
             "package_version": __version__,
             "campaign": {"run": index, "values": dict(self.values(index))},
         }

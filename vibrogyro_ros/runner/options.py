@@ -35,8 +35,17 @@ from vibrogyro_ros.mcap_io.runconfig import (
 
 #: The package's parameter files and Fast DDS profile.
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
+#: How a recording names the package's own files: ``package://vibrogyro/config/...``.
+CONFIG_URL = "package://vibrogyro/config"
 #: Parameters rclpy declares on every node itself.
 RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
+
+
+def _file_name(path: Path) -> str:
+    try:
+        return f"{CONFIG_URL}/{path.resolve().relative_to(CONFIG_DIR).as_posix()}"
+    except ValueError:
+        return str(path)
 
 
 def merged_parameters(files: list[Path], node: str) -> dict[str, Any]:
@@ -123,6 +132,14 @@ class RunOptions:
         if self.params_file:
             out.append(Path(self.params_file))
         return out
+
+    def file_names(self) -> list[str]:
+        """:meth:`files` as a recording names them, with no path of the writing machine.
+
+        The package's own files by package URL (``package://vibrogyro/config/rate.yaml``),
+        the user's as given.
+        """
+        return [_file_name(f) for f in self.files()]
 
     @cached_property
     def _documents(self) -> tuple[dict[str, Any], ...]:

@@ -207,7 +207,7 @@ class Runner:
             nodes[spec.name] = {"ros__parameters": opt.node_parameters(spec.name)}
         return {
             "mode": opt.mode,
-            "params_files": [str(f) for f in opt.files()],
+            "params_files": opt.file_names(),
             "package_version": __version__,
             **nodes,
         }
@@ -267,7 +267,9 @@ class Runner:
             self._start(
                 RECORDER_NODE,
                 {
-                    "output": str(Path(opt.out).resolve()),
+                    # as given: the recorder starts in this directory, and a recording
+                    # names no path of the machine that wrote it unless the user's does
+                    "output": str(opt.out),
                     "topics": RECORD_TOPICS,
                     "config_json": json.dumps(self.run_config(), sort_keys=True),
                 },
@@ -423,7 +425,7 @@ class Runner:
         return written_all(rec, want)
 
     def _summary(self, sim_cfg: Any, *, t_start: float, t_done: float) -> dict[str, Any]:
-        rec = str(Path(self.opt.out).resolve()) if self.opt.out else None
+        rec = str(self.opt.out) if self.opt.out else None
         return summarize(
             self.mon,
             sim_cfg,
