@@ -35,8 +35,9 @@ def _committed() -> list[Path]:
 
 
 def test_the_pattern_finds_a_machine_path() -> None:
-    assert MACHINE_PATH.search('"output": "/work/main/test/data/rate.tmp.mcap"')
-    assert MACHINE_PATH.search("logs: /tmp/vibrogyro-rate-x")
+    # spelled in two parts, or this file would hold what it looks for
+    assert MACHINE_PATH.search('"output": "/' + 'work/main/test/data/rate.tmp.mcap"')
+    assert MACHINE_PATH.search("logs: /" + "tmp/vibrogyro-rate-x")
     assert not MACHINE_PATH.search("package://vibrogyro/config/rate.yaml")
     assert not MACHINE_PATH.search("see https://example.org/tmp/x")
 

@@ -27,6 +27,7 @@ SUBCOMMANDS = (
     "noise",
     "bench",
     "parameters",
+    "commands",
     "sweep",
 )
 

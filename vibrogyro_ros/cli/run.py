@@ -26,6 +26,8 @@ Modes: rate  - free oscillation, time-varying rate by eq. (22)
        angle - free line oscillation, rotation angle by eq. (8)
        forced - y driven at the resonance, rate from the x/y amplitude ratio (eqs. 3-5)
        identify - forcing (28), stiffness identification (paper's case 1, omega = 3, 4)
+       ftr - closed loop: drive loop and force-to-rebalance, rate from the rebalance force
+       whole_angle - closed loop: energy and quadrature control, angle by eq. (8)
 Parameters come from the package's config/<mode>.yaml, then --params-file (standard
 ROS 2 YAML, e.g. '/**: {ros__parameters: {eps: 5.0}}'), then --duration.
 """
