@@ -23,6 +23,14 @@ os.environ["ROS_DOMAIN_ID"] = os.environ.get(
 )
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
+
+def pytest_sessionfinish() -> None:
+    """Free the shared memory of the nodes fault tests killed (32 MiB each)."""
+    from vibrogyro_ros.runner.shm import remove_dead_segments
+
+    remove_dead_segments()
+
+
 # Property tests draw a fixed, reproducible sequence of examples: a CI run must not pass or
 # fail by the luck of the draw (run with --hypothesis-profile=explore to search afresh).
 from hypothesis import settings  # noqa: E402

@@ -52,6 +52,7 @@ from vibrogyro_ros.runner.monitor import Monitor, stall_limit
 from vibrogyro_ros.runner.options import RunOptions
 from vibrogyro_ros.runner.processes import NodeProcess, loopback_env
 from vibrogyro_ros.runner.recording import decimated_outputs, recording_check, written_all
+from vibrogyro_ros.runner.shm import remove_dead_segments
 from vibrogyro_ros.runner.summary import knot_report, summarize
 
 #: Flow control of runs: sim_node stays this many batches ahead of the estimator at most
@@ -229,6 +230,8 @@ class Runner:
         if math.isinf(sim_cfg.end_time):
             raise ValueError("duration: a run needs a finite duration (--duration)")
         self._check_window()
+        # segments of earlier nodes that were killed hold 32 MiB each until reboot
+        remove_dead_segments()
         self._open()
         t_wall0 = time.monotonic()
         try:
