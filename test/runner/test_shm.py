@@ -41,12 +41,20 @@ def test_a_segment_whose_lock_is_free_is_removed_and_a_held_one_kept(tmp_path: P
     fd = os.open(live[1], os.O_RDONLY)
     fcntl.flock(fd, fcntl.LOCK_EX)  # as the owning participant holds it
     try:
-        done = remove_dead_segments(tmp_path)
+        done = remove_dead_segments(tmp_path, min_age=0)
     finally:
         os.close(fd)
     assert (done.segments, done.bytes, done.live) == (1, 8192, 1)
     assert not dead[0].exists() and not dead[1].exists()
     assert live[0].exists() and live[1].exists() and other.exists()
+
+
+def test_a_fresh_lock_file_is_left_to_its_participant(tmp_path: Path) -> None:
+    seg, lock = _segment(tmp_path, "00000000000000cc")
+    assert remove_dead_segments(tmp_path).segments == 0  # created just now: maybe not locked yet
+    old = time.time() - 60
+    os.utime(lock, (old, old))
+    assert remove_dead_segments(tmp_path).segments == 1 and not seg.exists()
 
 
 def test_a_missing_directory_is_nothing_to_do(tmp_path: Path) -> None:
@@ -88,7 +96,7 @@ def test_a_killed_participant_leaves_its_segment_until_cleaned() -> None:
         killed.send_signal(signal.SIGKILL)
         killed.wait(timeout=10)
         assert mine <= _segments()  # left behind: what this module is for
-        remove_dead_segments()
+        remove_dead_segments(min_age=0)
         left = _segments()
         assert not (mine & left)
         assert not (SHM_DIR / next(iter(mine))[: -len("_el")]).exists()

@@ -15,6 +15,7 @@ import contextlib
 import fcntl
 import os
 import re
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,11 +34,14 @@ class Cleaned:
     live: int
 
 
-def remove_dead_segments(directory: Path = SHM_DIR) -> Cleaned:
+def remove_dead_segments(directory: Path = SHM_DIR, *, min_age: float = 5.0) -> Cleaned:
     """Remove the segments in ``directory`` whose owner is gone; keep the live ones.
 
-    Never raises for a vanished or unreadable file: another process may clean at once.
+    A lock file younger than ``min_age`` seconds is left alone: its participant may have
+    created it and not yet taken the lock. Never raises for a vanished or unreadable file:
+    another process may clean at once.
     """
+    now = time.time()
     removed = freed = live = 0
     try:
         names = os.listdir(directory)
@@ -49,6 +53,8 @@ def remove_dead_segments(directory: Path = SHM_DIR) -> Cleaned:
         lock = directory / name
         segment = directory / name[: -len("_el")]
         try:
+            if now - lock.stat().st_mtime < min_age:
+                continue
             fd = os.open(lock, os.O_RDONLY | os.O_CLOEXEC)
         except OSError:
             continue
