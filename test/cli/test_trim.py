@@ -72,3 +72,33 @@ def test_a_trim_beyond_the_tuning_range_is_one_line_and_exit_2() -> None:
     proc = _run("--k-xy", "5")
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "--max-tuning" in proc.stderr
+
+
+def test_with_pickoff_noise_the_residual_is_within_3_sigma_of_the_identification() -> None:
+    """Six seeds of the paper's case 1 with σ ≈ 1e-3 of the response: each residual, from the
+    printed springs, within 3σ of the uncertainty trim states for its identification; the
+    same seed gives the same springs; and a failed re-identification is said, not hidden."""
+    device = ("--k-xx", "10.95", "--k-yy", "9.95", "--k-xy", "0.5", "--pickoff-noise", "2e-5")
+    z = []
+    for seed in range(6):
+        proc = _run(*device, "--seed", str(seed), "--json")
+        assert proc.returncode == 0, proc.stderr
+        out = json.loads(proc.stdout)
+        h, k = _residual(10.95, 9.95, 0.5, out["tuning"])
+        sig = out["uncertainty"]["before"]
+        assert sig["sigma_h"] > 0.0 and sig["sigma_k_xy"] > 0.0
+        z.append((h / sig["sigma_h"], k / sig["sigma_k_xy"]))
+        if out["after"] is None:
+            assert "identification" in out["after_error"]
+        if seed == 0:
+            again = json.loads(_run(*device, "--seed", "0", "--json").stdout)
+            assert again["tuning"] == out["tuning"]
+    assert max(abs(v) for pair in z for v in pair) <= 3.0
+    # not a noise-free trim in disguise: the residuals are of the stated size
+    assert max(abs(v) for pair in z for v in pair) > 0.3
+
+
+def test_a_negative_pickoff_noise_is_one_line_and_exit_2() -> None:
+    proc = _run("--pickoff-noise", "-1")
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "--pickoff-noise" in proc.stderr

@@ -8,13 +8,16 @@ does the work.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from typing import Any
+
+import numpy as np
 
 from vibrogyro_ros.cli.common import finite_float, number, print_json
 from vibrogyro_ros.cli.identify import _option, add_campaign_arguments
 from vibrogyro_ros.core.identification.campaign import CampaignPlan, plan_campaign
-from vibrogyro_ros.core.identification.trim import Identified, TrimResult, trim
+from vibrogyro_ros.core.identification.trim import Identified, PickoffNoise, TrimResult, trim
 from vibrogyro_ros.core.params import ResonatorParams
 
 DESCRIPTION = """\
@@ -58,6 +61,18 @@ def register(subparsers: Any) -> None:
         default=None,
         metavar="K",
         help="largest tuning spring per unit mass in rad^2/s^2 (default 0.1 omega_n^2)",
+    )
+    p.add_argument(
+        "--pickoff-noise",
+        type=finite_float,
+        default=0.0,
+        metavar="SIGMA",
+        help="white pick-off noise on the identification's end states: sigma of x and y "
+        "(sigma omega_n of their rates); the output then gives each identification's "
+        "predicted uncertainty (default 0: noise-free)",
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="seed of the pick-off noise (0)"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     # None marks "not given": a preset then supplies its own test forcing.
@@ -111,15 +126,27 @@ def _anisotropy(i: Identified) -> dict[str, Any]:
 def _as_json(r: TrimResult) -> dict[str, Any]:
     dxx, dyy, dxy = r.tuning.delta
     t = r.tuning
-    return {
+    out: dict[str, Any] = {
         "before": _anisotropy(r.before),
-        "after": _anisotropy(r.after),
+        "after": None if r.after is None else _anisotropy(r.after),
         "tuning": {
             "s_x": t.s_x, "s_y": t.s_y, "s_plus": t.s_plus, "s_minus": t.s_minus,
             "dk_xx": dxx, "dk_yy": dyy, "dk_xy": dxy, "max_tuning": r.max_spring,
         },
         "simulated": {"before": _anisotropy(r.true_before), "after": _anisotropy(r.true_after)},
     }  # fmt: skip
+    if r.after_error is not None:
+        out["after_error"] = r.after_error
+    if r.uncertainty_before is not None:
+        sh, sk = r.uncertainty_before
+        spread: dict[str, Any] = {"before": {"sigma_h": sh, "sigma_k_xy": sk}}
+        if r.uncertainty_after is not None:
+            ah, ak = r.uncertainty_after
+            spread["after"] = {"sigma_h": ah, "sigma_k_xy": ak}
+        out["uncertainty"] = spread
+        # what the tuning left, in units of the identification's own uncertainty it came from
+        out["residual_in_sigma"] = {"h": r.true_after.h / sh, "k_xy": r.true_after.k_xy / sk}
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -129,8 +156,16 @@ def run(args: argparse.Namespace) -> int:
     def replan(p: ResonatorParams) -> CampaignPlan:
         return _plan({"k_xx": p.k_xx, "k_yy": p.k_yy, "k_xy": p.k_xy}, forcing, args)
 
+    plan = _plan(device, forcing, args)
+    noise = None
+    if args.pickoff_noise < 0.0:
+        raise ValueError(f"--pickoff-noise: must be >= 0, got {args.pickoff_noise:g}")
+    if args.pickoff_noise > 0.0:
+        s = args.pickoff_noise
+        wn = math.sqrt(plan.omega_n_sq)
+        noise = PickoffNoise(np.array([s, s, s * wn, s * wn]), np.random.default_rng(args.seed))
     try:
-        result = trim(_plan(device, forcing, args), max_spring=args.max_tuning, replan=replan)
+        result = trim(plan, max_spring=args.max_tuning, replan=replan, noise=noise)
     except ValueError as exc:
         field, _, rest = str(exc).partition(":")
         raise ValueError(f"--max-tuning:{rest}" if field == "max_tuning" else str(exc)) from None
@@ -141,6 +176,9 @@ def run(args: argparse.Namespace) -> int:
     w = sys.stdout.write
     for key in ("before", "after"):
         a = out[key]
+        if a is None:
+            w(f"{key:>6}: not identified at this noise ({out['after_error']})\n")
+            continue
         w(f"{key:>6}: h = {number(a['h'], '.6g')}, k_xy = {number(a['k_xy'], '.6g')} rad^2/s^2, "
           f"split {number(a['split_hz'], '.6g')} Hz ({a['method']})\n")  # fmt: skip
     t = out["tuning"]

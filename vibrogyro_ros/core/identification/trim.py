@@ -138,11 +138,34 @@ class TrimResult:
     """Identification before and after trimming, the tuning, and the simulated truths."""
 
     before: Identified
-    after: Identified
+    #: None when the noisy re-identification failed (``after_error`` says why)
+    after: Identified | None
     tuning: Tuning
     max_spring: float
     true_before: Identified
     true_after: Identified
+    #: (σ_h, σ_k_xy) the identification predicts for itself with pick-off noise, else None
+    uncertainty_before: tuple[float, float] | None = None
+    uncertainty_after: tuple[float, float] | None = None
+    after_error: str | None = None
+
+
+@dataclass(frozen=True)
+class PickoffNoise:
+    """White pick-off noise on the identification's end states: σ of ``x, y, ẋ, ẏ``."""
+
+    sigma: FloatArray
+    rng: np.random.Generator
+
+
+Uncertainty = tuple[float, float] | None
+
+
+def _identify(plan: CampaignPlan, noise: PickoffNoise | None) -> tuple[Identified, Uncertainty]:
+    if noise is None:
+        return identified(run_campaign(plan)), None
+    r = identify_noisy(plan, sigma=noise.sigma, rng=noise.rng)
+    return r.identified, (r.sigma_h, r.sigma_k_xy)
 
 
 def _probed(
@@ -151,17 +174,18 @@ def _probed(
     *,
     probe: float,
     on_x: bool,
-) -> Identified:
+    noise: PickoffNoise | None = None,
+) -> tuple[Identified, Uncertainty]:
     """Identify ``params`` with a known probe spring added on x (or y), then take it out."""
     extra = Tuning(s_x=probe) if on_x else Tuning(s_y=probe)
-    got = identified(run_campaign(replan(extra.apply(params))))
+    got, spread = _identify(replan(extra.apply(params)), noise)
     # the probe lowers k_xx (k_yy) by ``probe``: h by ∓probe/2, ωn² by probe/2
     return replace(
         got,
         h=got.h + (0.5 if on_x else -0.5) * probe,
         omega_n_sq=got.omega_n_sq + 0.5 * probe,
         method=f"{got.method}+probe",
-    )
+    ), spread
 
 
 def trim(
@@ -169,6 +193,7 @@ def trim(
     *,
     max_spring: float | None = None,
     replan: Callable[[ResonatorParams], CampaignPlan],
+    noise: PickoffNoise | None = None,
 ) -> TrimResult:
     """Identify ``plan``'s suspension, tune it, identify it again.
 
@@ -176,20 +201,34 @@ def trim(
     same campaign for another suspension (so its validation, with the caller's names,
     applies to the tuned one too). A matched suspension answers the forcing (28) with a
     line, which neither method identifies: it is measured with a known probe spring (a tenth
-    of the range) added on an axis with room for it, and the probe taken back out.
+    of the range) added on an axis with room for it, and the probe taken back out. With
+    ``noise``, both identifications read noisy end states (:func:`identify_noisy`) and the
+    result carries their predicted uncertainty.
     """
     wn2 = plan.omega_n_sq
     limit = DEFAULT_MAX_SPRING_FRACTION * wn2 if max_spring is None else max_spring
     check_nonneg("max_tuning", limit)
     probe = PROBE_FRACTION * limit
     try:
-        before = identified(run_campaign(plan))
+        before, spread_before = _identify(plan, noise)
     except ValueError:
-        before = _probed(plan.params, replan, probe=probe, on_x=True)
+        before, spread_before = _probed(plan.params, replan, probe=probe, on_x=True, noise=noise)
     tuning = tuning_for(h=before.h, k_xy=before.k_xy, max_spring=limit)
     tuned = tuning.apply(plan.params)
-    after = _probed(tuned, replan, probe=probe, on_x=tuning.s_x + probe <= limit)
+    on_x = tuning.s_x + probe <= limit
+    after: Identified | None
+    after_error = None
+    try:
+        after, spread_after = _probed(tuned, replan, probe=probe, on_x=on_x, noise=noise)
+    except ValueError as exc:
+        if noise is None:
+            raise
+        # the tuning stands; only its check is inconclusive at this noise
+        after, spread_after, after_error = None, None, str(exc)
     return TrimResult(
+        uncertainty_before=spread_before,
+        uncertainty_after=spread_after,
+        after_error=after_error,
         before=before,
         after=after,
         tuning=tuning,
