@@ -75,9 +75,12 @@ def test_a_trim_beyond_the_tuning_range_is_one_line_and_exit_2() -> None:
 
 
 def test_with_pickoff_noise_the_residual_is_within_3_sigma_of_the_identification() -> None:
-    """Six seeds of the paper's case 1 with σ ≈ 1e-3 of the response: each residual, from the
-    printed springs, within 3σ of the uncertainty trim states for its identification; the
-    same seed gives the same springs; and a failed re-identification is said, not hidden."""
+    """Six seeds of the paper's case 1, σ ≈ 1e-3 of the response: residuals within 3σ.
+
+    Each residual, from the printed springs, within 3σ of the uncertainty trim states for its
+    identification; the same seed gives the same springs; and a failed re-identification is
+    said, not hidden.
+    """
     device = ("--k-xx", "10.95", "--k-yy", "9.95", "--k-xy", "0.5", "--pickoff-noise", "2e-5")
     z = []
     for seed in range(6):

@@ -1,4 +1,4 @@
-"""``vibrogyro bench {core,pipeline,mcap,soak,flood,consistency,campaign}``: one JSON object.
+"""``vibrogyro bench NAME``: one benchmark, one JSON object (docs/cli.md lists them).
 
 ``pipeline``: :func:`vibrogyro_ros.bench.pipeline.run_pipeline` (sim_node -> estimator_node
 over DDS: real-time factor, samples delivered, batches dropped, Imu latency). ``core``,
@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import re
 from typing import Any
 
 from vibrogyro_ros.cli.common import CliError, print_json
@@ -56,11 +57,20 @@ def register(subparsers: Any) -> None:
     )
     pp.set_defaults(func=handle_pipeline)
     for name, module in EXTERNAL.items():
-        sp = subs.add_parser(name, help=f"benchmark from {module}")
+        sp = subs.add_parser(name, help=_summary(module))
         adder = _optional_adder(module)
         if adder is not None:
             adder(sp)
         sp.set_defaults(func=_external(module))
+
+
+def _summary(module: str) -> str:
+    """The benchmark module's docstring's first line, without its command name."""
+    if importlib.util.find_spec(module) is None:
+        return "not part of this build"
+    doc = (importlib.import_module(module).__doc__ or module).strip().splitlines()[0]
+    doc = re.sub(r"^``vibrogyro bench \w+``: |^The \w+ benchmark: ", "", doc)
+    return doc.replace("``", "").rstrip(".")
 
 
 def _optional_adder(module: str) -> Any:
