@@ -52,6 +52,7 @@ from vibrogyro_ros.runner.monitor import Monitor, stall_limit
 from vibrogyro_ros.runner.options import RunOptions
 from vibrogyro_ros.runner.processes import NodeProcess, loopback_env
 from vibrogyro_ros.runner.recording import decimated_outputs, recording_check, written_all
+from vibrogyro_ros.runner.shm import remove_dead_segments
 from vibrogyro_ros.runner.summary import knot_report, summarize
 
 #: Flow control of runs: sim_node stays this many batches ahead of the estimator at most
@@ -207,7 +208,7 @@ class Runner:
             nodes[spec.name] = {"ros__parameters": opt.node_parameters(spec.name)}
         return {
             "mode": opt.mode,
-            "params_files": [str(f) for f in opt.files()],
+            "params_files": opt.file_names(),
             "package_version": __version__,
             **nodes,
         }
@@ -229,6 +230,8 @@ class Runner:
         if math.isinf(sim_cfg.end_time):
             raise ValueError("duration: a run needs a finite duration (--duration)")
         self._check_window()
+        # segments of earlier nodes that were killed hold 32 MiB each until reboot
+        remove_dead_segments()
         self._open()
         t_wall0 = time.monotonic()
         try:
@@ -267,7 +270,9 @@ class Runner:
             self._start(
                 RECORDER_NODE,
                 {
-                    "output": str(Path(opt.out).resolve()),
+                    # as given: the recorder starts in this directory, and a recording
+                    # names no path of the machine that wrote it unless the user's does
+                    "output": str(opt.out),
                     "topics": RECORD_TOPICS,
                     "config_json": json.dumps(self.run_config(), sort_keys=True),
                 },
@@ -423,7 +428,7 @@ class Runner:
         return written_all(rec, want)
 
     def _summary(self, sim_cfg: Any, *, t_start: float, t_done: float) -> dict[str, Any]:
-        rec = str(Path(self.opt.out).resolve()) if self.opt.out else None
+        rec = str(self.opt.out) if self.opt.out else None
         return summarize(
             self.mon,
             sim_cfg,
