@@ -286,3 +286,21 @@ def test_ftr_reads_the_rate_scaled_by_the_cosine_of_the_delay_phase(delay: int) 
     _, _, rows = _run(cfg)
     offset = rows[-1, COLUMN["omega"]] - cfg.omega_n
     assert offset == pytest.approx(-0.5 * cfg.eps * math.tan(phase), rel=0.02)
+
+
+def test_a_batched_loop_that_skips_the_corrections_is_an_error(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A batched loop that does not update through the controller: refused loudly.
+
+    (Compiled, say: it would close the loop on the true states, not on what is published.)
+    """
+    from vibrogyro_ros.core.control import batch
+
+    run = batch.IntervalBatch.run
+
+    def bypass(self, controller, *args):  # type: ignore[no-untyped-def]
+        controller.stop()  # the corrections never taken
+        return run(self, controller, *args)
+
+    monkeypatch.setattr(batch.IntervalBatch, "run", bypass)
+    with pytest.raises(RuntimeError, match="^pickoffs"):
+        _run(_sim("ftr", **NOISE))

@@ -76,9 +76,13 @@ class MeasuredController(Controller):
         self._errors = errors[: k * n].reshape(k, n, 4).transpose(0, 2, 1).astype(np.complex128)
         self._next = 0
 
-    def stop(self) -> None:
-        """Back to the plain controller (the per-sample path demodulates the readings)."""
+    def stop(self) -> int:
+        """Back to the plain controller; how many updates were corrected since :meth:`correct`.
+
+        (The per-sample path demodulates the readings themselves.)
+        """
         self._errors = None
+        return self._next
 
     def update_amplitudes(self, zx: complex, zy: complex) -> list[float]:
         """The controller's update, from the amplitudes plus the interval's errors'.

@@ -154,12 +154,20 @@ class ClosedLoopStream:
         ctl = self.controller
         if errors is not None and isinstance(ctl, MeasuredController):
             ctl.correct(errors[i:])  # the loop reads true + errors: demod is linear
+        corrected = None
         try:
             new_rows, held = batch.run(ctl, self.state, count, states[i:], forces[i:])
         finally:
             if isinstance(ctl, MeasuredController):
-                ctl.stop()
+                corrected = ctl.stop()
         k = len(new_rows)
+        if errors is not None and corrected != k:
+            # (a batched loop that does not update through the controller would close the
+            # loop on the true states: wrong, not slow)
+            raise RuntimeError(
+                f"pickoffs: the batched path corrected {corrected} of {k} updates for the "
+                "pick-off errors"
+            )
         if k == 0:
             return 0
         m = k * n
