@@ -60,7 +60,12 @@ class MeasuredController(Controller):
     path's update) takes the next interval's rows of the errors given, demodulates them
     against the held forces' carrier (in whole-angle mode with the velocities at the rate
     estimate, as the amplitudes it is given) and adds them. Outside, it is the controller.
+    A batched loop must update it through :meth:`update_amplitudes`
+    (:attr:`corrects_amplitudes`; the stream checks that every update was corrected).
     """
+
+    #: the batched path must call :meth:`update_amplitudes` (not a loop of its own)
+    corrects_amplitudes = True
 
     def __init__(self, config: ControlConfig, *, dt: float) -> None:
         super().__init__(config, dt=dt)
