@@ -24,20 +24,29 @@ at a constant rate:
 from __future__ import annotations
 
 import math
+import os
+import resource
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from typing import Any
 
 import numpy as np
 
-from vibrogyro_ros.core.control import ControlConfig, Controller, run_closed_loop
+from vibrogyro_ros.core.control import ControlConfig, Controller, kernel, run_closed_loop
 from vibrogyro_ros.core.control.batch import IntervalBatch
+from vibrogyro_ros.core.control.controller import LOOP_STATES
 from vibrogyro_ros.core.control.harmonic import HarmonicStepper
+from vibrogyro_ros.core.control.stream import ClosedLoopStream
 from vibrogyro_ros.core.params import Drive, ResonatorParams
 from vibrogyro_ros.core.propagator import Propagator
 
 Q = 1e3
 RATE = 10.0
+#: Intervals per block of the long whole-angle run (its memory is that of one block).
+_LONG_BLOCK_UPDATES = 2048
 
 
 def _median_time(fn: Any, repeats: int) -> float:
@@ -75,6 +84,21 @@ def closed_loop_figures(
             repeats,
         )
         by_update[str(spu)] = (n // spu) * spu / secs
+    compiled = kernel.available()
+    # the numpy path beside it (what runs without numba)
+    kernel.ENABLED, was = False, kernel.ENABLED
+    try:
+        numpy_rate = (
+            (n // spp)
+            * spp
+            / _median_time(
+                lambda: run_closed_loop(p, config(spp), dt=dt, n_updates=n // spp, omega_z=RATE),
+                repeats,
+            )
+        )
+        numpy_where = _where_the_time_goes(p, config(spp), dt, repeats)
+    finally:
+        kernel.ENABLED = was
     general = (
         (n // spp)
         * spp
@@ -116,13 +140,16 @@ def closed_loop_figures(
     harm_us = _median_time(harmonic, repeats) / reps * 1e6
     ctrl_us = _median_time(control, repeats) / reps * 1e6
     closed = by_update[str(spp)]
-    where = _where_the_time_goes(p, config(spp), dt, repeats)
+    where = _compiled_split(p, config(spp), dt, repeats) if compiled else numpy_where
     return {
         "samples_per_s": {
             "closed_loop": closed,
+            "closed_loop_numpy": numpy_rate,
             "closed_loop_general": general,
             "open_loop_forced": n / open_secs,
         },
+        # whether closed_loop ran the compiled interval loop (numba; control/kernel.py)
+        "closed_loop_compiled": compiled,
         "closed_loop_by_update_samples": by_update,
         "closed_loop_us_per_update": {
             "harmonic_stepper": harm_us,
@@ -131,6 +158,7 @@ def closed_loop_figures(
             "batched_interval": where["batched_update"],
         },
         "closed_loop_where_the_time_goes": where,
+        "closed_loop_where_the_time_goes_numpy": numpy_where,
         "closed_loop_real_time_factor": closed * dt,
         # the machine's speed divides out of this one (a loaded machine scales both)
         "closed_loop_over_open_loop": closed * open_secs / n,
@@ -188,37 +216,127 @@ def _where_the_time_goes(
     }
 
 
+def _compiled_split(
+    p: ResonatorParams, cfg: ControlConfig, dt: float, repeats: int
+) -> dict[str, float]:
+    """The compiled batched update's cost (µs): the kernel alone, and what is around it.
+
+    Around it: packing the controller's state, the call, unpacking, the rows' and held
+    forces' tables (per update, over a batch of 1000).
+    """
+    n = cfg.samples_per_update
+    reps = 1000
+    batch = IntervalBatch(HarmonicStepper(dt), p, RATE, n)
+    out_state, out_force = np.empty((reps * n, 4)), np.empty((reps * n, 2))
+    ctrl = Controller(cfg, dt=dt)
+    state = np.zeros(4)
+    update = _best_us(lambda: batch.run(ctrl, state, reps, out_state, out_force), 1, repeats) / reps
+    ctrl = Controller(cfg, dt=dt)
+    g = batch.consts
+    s = kernel.pack(ctrl, g)
+    rows, held = np.empty((reps, len(LOOP_STATES))), np.empty((reps, 6))
+    run = kernel.compiled()
+    assert run is not None
+
+    def call() -> None:
+        run(s, g, state, reps, batch.powers3, batch.steps, batch.no_noise, out_state, out_force,
+            rows, held)  # fmt: skip
+
+    alone = _best_us(call, 1, repeats) / reps
+    return {
+        "batched_update": update,
+        "compiled_kernel": alone,
+        "around_the_kernel": max(update - alone, 0.0),
+        "budget_at_3M_samples_per_s": n / 3e6 * 1e6,
+    }
+
+
+def jit_cost() -> dict[str, float]:
+    """Seconds to the first compiled update in a fresh process: cold (empty cache), cached.
+
+    Each in a subprocess with its own numba cache directory (the first run compiles and
+    fills it, the second loads it), so the installation's own cache is left alone.
+    """
+    code = (
+        "import time; t = time.perf_counter()\n"
+        "from vibrogyro_ros.bench.closed_loop import first_update\n"
+        "first_update(); print(time.perf_counter() - t)"
+    )
+    out: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for key in ("cold_s", "cached_s"):
+            done = subprocess.run(
+                [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+            )
+            out[key] = float(done.stdout.split()[-1])
+    return out
+
+
+def first_update() -> None:
+    """One closed-loop update on the batched path (compiles it on first use)."""
+    wn = 2.0 * math.pi * 1e4
+    cfg = ControlConfig(mode="ftr", amplitude=1e-6, omega_center=wn, eps=wn / Q)
+    p = ResonatorParams.isotropic(omega_n=wn, eps=wn / Q)
+    run_closed_loop(p, cfg, dt=2.0 * math.pi / wn / 32, n_updates=1, omega_z=RATE)
+
+
 def whole_angle_run(
     *, omega_n: float, spp: int, amplitude: float, seconds: float
 ) -> dict[str, Any]:
     """The long whole-angle case: ideal resonator, Q = 10³, Ωz = 100 rad/s, ``seconds`` long.
 
-    From the loop's own states (only they are kept over a long run): the largest amplitude
-    error and b/a after 100 periods of settling, and the angle error's change per turn of
-    the case (the angle refers to the mean of its interval's samples).
+    Streamed: the closed loop is advanced by blocks of :data:`_LONG_BLOCK_UPDATES` intervals
+    (:class:`~vibrogyro_ros.core.control.stream.ClosedLoopStream`, its batched path) and
+    each block's loop states are reduced to running maxima before the next, so the memory
+    is that of one block whatever ``seconds`` is. The measures are independent of the
+    controller: the truth of the ideal resonator's angle is ``θ0 − Ωz t`` at the mean time
+    of each interval's samples (what the loop's θ refers to), the amplitude is the pattern's
+    √(a² + q²) against the set point. After 100 periods of settling: the largest amplitude
+    error and b/a, the angle error's change per turn of the case (end against start) and
+    its largest excursion.
     """
     dt = 2.0 * math.pi / omega_n / spp
     eps = omega_n / Q
     wz = 100.0
     n_up = max(200, int(round(seconds * omega_n / (2.0 * math.pi))))
+    settle = 100
     cfg = ControlConfig(mode="whole_angle", amplitude=amplitude, omega_center=omega_n, eps=eps)
+    p = ResonatorParams.isotropic(omega_n=omega_n, eps=eps)
+    stream = ClosedLoopStream(cfg, dt=dt, state0=(amplitude, 0.0, 0.0, 0.0), omega_z0=wz)
+    i_amp, i_minor, i_angle = (LOOP_STATES.index(k) for k in ("amplitude", "minor", "angle"))
+    rates = np.full(_LONG_BLOCK_UPDATES * spp, wz)
+    max_amp = max_ratio = max_excursion = 0.0
+    err_start = err_end = t_start = t_end = math.nan
+    done = 0
     start = time.perf_counter()
-    run = run_closed_loop(
-        ResonatorParams.isotropic(omega_n=omega_n, eps=eps), cfg, dt=dt, n_updates=n_up,
-        omega_z=wz, state0=(amplitude, 0.0, 0.0, 0.0), keep_samples=False,
-    )  # fmt: skip
+    while done < n_up:
+        c = min(_LONG_BLOCK_UPDATES, n_up - done)
+        blk = stream.step(p, rates[: c * spp])
+        keep = slice(max(settle - done, 0), None)
+        rows, t_u = blk.rows[keep], blk.t_update[keep]
+        done += c
+        if not rows.shape[0]:
+            continue
+        major, minor = rows[:, i_amp], rows[:, i_minor]
+        t_m = t_u - 0.5 * (spp - 1) * dt  # the mean time of the interval's samples
+        err = -rows[:, i_angle] - wz * t_m  # θ0 = 0: the truth is −Ωz t
+        if math.isnan(err_start):
+            err_start, t_start = float(err[0]), float(t_m[0])
+        err_end, t_end = float(err[-1]), float(t_m[-1])
+        max_amp = max(max_amp, float(np.max(np.abs(np.hypot(major, minor) / amplitude - 1.0))))
+        max_ratio = max(max_ratio, float(np.max(np.abs(minor / major))))
+        max_excursion = max(max_excursion, float(np.max(np.abs(err - err_start))))
     elapsed = time.perf_counter() - start
-    loop = run.loop
-    t_m = run.t_update - 0.5 * (spp - 1) * dt
-    err = -loop["angle"] - wz * t_m
-    k = 100
-    turns = wz * float(t_m[-1] - t_m[k]) / (2.0 * math.pi)
-    major, minor = loop["amplitude"][k:], loop["minor"][k:]
+    turns = wz * (t_end - t_start) / (2.0 * math.pi)
     return {
-        "simulated_s": float(run.t_update[-1]),
+        "simulated_s": n_up * spp * dt,
         "turns": turns,
-        "angle_error_per_turn_rad": abs(float(err[-1] - err[k])) / turns,
-        "max_amplitude_error": float(np.max(np.abs(np.hypot(major, minor) / amplitude - 1.0))),
-        "max_minor_over_major": float(np.max(np.abs(minor / major))),
+        "angle_error_per_turn_rad": abs(err_end - err_start) / turns,
+        "max_angle_excursion_rad": max_excursion,
+        "max_amplitude_error": max_amp,
+        "max_minor_over_major": max_ratio,
         "samples_per_s": n_up * spp / elapsed,
+        "wall_s": elapsed,
+        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     }

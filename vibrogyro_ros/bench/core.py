@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from vibrogyro_ros.allocator import tune_allocator
-from vibrogyro_ros.bench.closed_loop import closed_loop_figures, whole_angle_run
+from vibrogyro_ros.bench.closed_loop import closed_loop_figures, jit_cost, whole_angle_run
 from vibrogyro_ros.core.estimators import (
     ForcedEstimatorConfig,
     ForcedOscillationEstimator,
@@ -199,6 +199,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         omega_n=OMEGA_N, spp=SPP, amplitude=AMPLITUDE, periods=1000, repeats=min(repeats, 3)
     )
     long_run: dict[str, Any] = {}
+    if closed["closed_loop_compiled"]:
+        # the compiled loop's JIT: a fresh process with an empty numba cache, then cached
+        long_run["closed_loop_jit_s"] = jit_cost()
     if seconds > 0.0:
         long_run["whole_angle_long"] = whole_angle_run(
             omega_n=OMEGA_N, spp=SPP, amplitude=AMPLITUDE, seconds=seconds

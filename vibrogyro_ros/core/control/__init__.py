@@ -25,7 +25,7 @@ from vibrogyro_ros.core.control.controller import (
     Controller,
     ControlMode,
 )
-from vibrogyro_ros.core.control.forces import HeldForces
+from vibrogyro_ros.core.control.forces import HeldForces, HeldSeries
 from vibrogyro_ros.core.control.stream import ClosedLoopStream, StreamBlock
 
 __all__ = [
@@ -37,6 +37,7 @@ __all__ = [
     "ControlMode",
     "Controller",
     "HeldForces",
+    "HeldSeries",
     "StreamBlock",
     "run_closed_loop",
 ]

@@ -29,8 +29,9 @@ from typing import Any
 import numpy as np
 
 from vibrogyro_ros.core.arrays import FloatArray
-from vibrogyro_ros.core.control.controller import Controller
-from vibrogyro_ros.core.control.forces import HeldForces
+from vibrogyro_ros.core.control import kernel
+from vibrogyro_ros.core.control.controller import LOOP_STATES, Controller
+from vibrogyro_ros.core.control.forces import HeldForces, HeldSeries
 from vibrogyro_ros.core.control.harmonic import MAX_CONDITION, HarmonicStepper
 from vibrogyro_ros.core.gaussian import draw_normal
 from vibrogyro_ros.core.params import ResonatorParams
@@ -67,6 +68,14 @@ class IntervalBatch:
         self.c_xx, self.c_yy = p.c_xx, p.c_yy
         self.d01 = p.c_xy - 2.0 * wz
         self.d10 = p.c_xy + 2.0 * wz
+        # the compiled loop's operands (kernel): e^{A j dt} as (n, 4, 4), its constants
+        self.powers3 = np.ascontiguousarray(powers.reshape(n, 4, 4))
+        self.consts = np.zeros(kernel.N_CONST)
+        self.consts[kernel.G_S00 : kernel.G_DT + 1] = (
+            self.s00, self.s11, self.k_xy, self.c_xx, self.c_yy, self.d01, self.d10,
+            MAX_CONDITION if isinstance(MAX_CONDITION, float) else 0.0, dt,
+        )  # fmt: skip
+        self.no_noise = np.zeros((0, n, 4))
 
     def run(
         self,
@@ -75,13 +84,15 @@ class IntervalBatch:
         count: int,
         out_state: FloatArray,
         out_force: FloatArray,
-    ) -> tuple[list[list[float]], list[HeldForces]]:
+    ) -> tuple[FloatArray, HeldSeries]:
         """Up to ``count`` intervals from ``state0``, the controller updated after each.
 
         The states and forces of the ``k ≤ count`` intervals done (fewer where the stepper
         stops) go to the first ``k N`` rows of ``out_state`` ``(≥ count N, 4)`` and
-        ``out_force`` ``(≥ count N, 2)`` (C-contiguous); returns their loop-state rows and
-        held forces.
+        ``out_force`` ``(≥ count N, 2)`` (C-contiguous); returns their loop-state rows
+        ``(k, len(LOOP_STATES))`` and held forces. With numba the loop is the compiled one
+        (:mod:`~vibrogyro_ros.core.control.kernel`), except with a noise source other than
+        a ``Generator`` (drawn interval by interval).
         """
         n, dt = self.n, self.dt
         steps, msteps, last = self.steps, self.minus_i_steps, self.last
@@ -100,6 +111,10 @@ class IntervalBatch:
             draws = draw_normal(rng, (count * n, 4)).reshape(count, 4 * n)
             pre = (draws @ noise_op.T).reshape(count, n, 4)
             pre_end = pre[:, -1, :].tolist()
+        # (a condition limit that is not a float, a test's stand-in, needs the Python loop)
+        compiled = isinstance(MAX_CONDITION, float) and (noise_op is None or pre is not None)
+        if compiled and kernel.available():
+            return self._run_compiled(controller, state0, count, out_state, out_force, pre, rewind)
         t_end = float(steps[-1])
         x0, x1, x2, x3 = (float(v) for v in state0)
         held_all: list[HeldForces] = []
@@ -189,12 +204,10 @@ class IntervalBatch:
             rows.append(update(zx, zy))
             x0, x1, x2, x3 = e0, e1, e2, e3
         k = len(rows)
-        if pre is not None and k < count and isinstance(rng, np.random.Generator):
-            rng.bit_generator.state = rewind
-            if k:
-                draw_normal(rng, (k * n, 4))
+        self._rewind(pre, k, count, rewind)
+        table = np.array(rows, dtype=np.float64).reshape(k, len(LOOP_STATES))
         if k == 0:
-            return rows, held_all
+            return table, HeldSeries.of(held_all)
         # the carrier c_j = c_0 E_j from the update's own Ē (no second exponential); the
         # samples Re[c_j a] + P_j h written in place: on a block of 3e4 samples the
         # temporaries of the (k, N, 6) complex product cost more than the arithmetic
@@ -220,4 +233,38 @@ class IntervalBatch:
                 st[:, :, col] -= im
             else:
                 np.subtract(re, im, out=fo[:, :, col - 4])
-        return rows, held_all
+        return table, HeldSeries.of(held_all)
+
+    def _rewind(
+        self, pre: FloatArray | None, k: int, count: int, rewind: Mapping[str, Any]
+    ) -> None:
+        """After a batch stopped at ``k < count``: the stream as if only ``k`` were drawn."""
+        rng = self.rng
+        if pre is not None and k < count and isinstance(rng, np.random.Generator):
+            rng.bit_generator.state = rewind
+            if k:
+                draw_normal(rng, (k * self.n, 4))
+
+    def _run_compiled(
+        self,
+        controller: Controller,
+        state0: FloatArray,
+        count: int,
+        out_state: FloatArray,
+        out_force: FloatArray,
+        pre: FloatArray | None,
+        rewind: Mapping[str, Any],
+    ) -> tuple[FloatArray, HeldSeries]:
+        """:meth:`run` by the compiled loop: the controller packed, run, unpacked."""
+        run = kernel.compiled()
+        assert run is not None
+        g = self.consts
+        s = kernel.pack(controller, g)
+        rows = np.empty((count, len(LOOP_STATES)))
+        held = np.empty((count, 6))
+        x0 = np.ascontiguousarray(state0, dtype=np.float64)
+        noise = self.no_noise if pre is None else pre
+        k = run(s, g, x0, count, self.powers3, self.steps, noise, out_state, out_force, rows, held)
+        kernel.unpack(controller, s)
+        self._rewind(pre, k, count, rewind)
+        return rows[:k], HeldSeries(held[:k])

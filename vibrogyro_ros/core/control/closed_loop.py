@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike
 
 from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.control.controller import LOOP_STATES, ControlConfig
-from vibrogyro_ros.core.control.forces import HeldForces
+from vibrogyro_ros.core.control.forces import HeldSeries
 from vibrogyro_ros.core.control.stream import ClosedLoopStream
 from vibrogyro_ros.core.gaussian import NormalSource
 from vibrogyro_ros.core.params import ResonatorParams, ThermalNoise, check_int
@@ -58,7 +58,7 @@ class ClosedLoopRun:
     phi: FloatArray
     t_update: FloatArray
     loop: dict[str, FloatArray]
-    held: list[HeldForces] = field(repr=False)
+    held: HeldSeries = field(repr=False)
 
 
 ParamsOf = ResonatorParams | Callable[[float], ResonatorParams]
@@ -102,7 +102,7 @@ def run_closed_loop(
         measure=measure,
     )  # fmt: skip
     rows: list[FloatArray] = []
-    held: list[HeldForces] = []
+    held: list[HeldSeries] = []
     total = n * n_upd if keep_samples else n
     states = np.empty((total, 4))
     forces = np.empty((total, 2))
@@ -119,7 +119,7 @@ def run_closed_loop(
         w = rate_of(t0 + tau[: c * n]) if callable(rate_of) else np.full(c * n, w0)
         blk = stream.step(p, w)
         rows.append(blk.rows)
-        held.extend(blk.held)
+        held.append(blk.held)
         if keep_samples:
             j, m = k * n, c * n
             states[j : j + m], forces[j : j + m] = blk.state, blk.force
@@ -135,5 +135,6 @@ def run_closed_loop(
     loop = {name: table[:, i] for i, name in enumerate(LOOP_STATES)}
     return ClosedLoopRun(
         t=t, state=states, force=forces, omega_z=rates, phi=phis,
-        t_update=n * dt * np.arange(1, n_upd + 1, dtype=np.float64), loop=loop, held=held,
+        t_update=n * dt * np.arange(1, n_upd + 1, dtype=np.float64), loop=loop,
+        held=HeldSeries.concat(held),
     )  # fmt: skip

@@ -3,14 +3,16 @@
 Over an interval starting at local time 0 the force per unit mass on each axis is
 ``Re[U e^{i(θ0 + ω t)}]``, i.e. ``|U| sin(ω t + θ0 + arg U + π/2)``: a
 :class:`~vibrogyro_ros.core.params.Drive`, which the general propagator path integrates
-exactly.
+exactly. :class:`HeldSeries` is the forces of consecutive intervals as one table.
 """
 
 from __future__ import annotations
 
 import cmath
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 
@@ -41,3 +43,43 @@ class HeldForces:
         """The forces ``(N, 2)`` at local times ``tau`` (s since the interval's start)."""
         c = np.exp(1j * (self.theta0 + self.omega * np.asarray(tau, dtype=np.float64)))
         return np.stack(((self.ux * c).real, (self.uy * c).real), axis=-1)
+
+
+class HeldSeries(Sequence[HeldForces]):
+    """The held forces of consecutive intervals: a ``(k, 6)`` table, items made on access.
+
+    Columns ``ω, θ0, Re ux, Im ux, Re uy, Im uy``. The batched closed loop produces one
+    interval's forces every µs or two; a :class:`HeldForces` object each would cost as much
+    again, and a run's forces are mostly kept, not read.
+    """
+
+    __slots__ = ("table",)
+
+    def __init__(self, table: FloatArray) -> None:
+        self.table = np.asarray(table, dtype=np.float64).reshape(-1, 6)
+
+    @classmethod
+    def of(cls, items: Iterable[HeldForces]) -> HeldSeries:
+        """The series of ``items``."""
+        rows = [(h.omega, h.theta0, h.ux.real, h.ux.imag, h.uy.real, h.uy.imag) for h in items]
+        return cls(np.array(rows, dtype=np.float64).reshape(len(rows), 6))
+
+    @classmethod
+    def concat(cls, parts: Sequence[HeldSeries]) -> HeldSeries:
+        """The series of ``parts`` one after the other."""
+        if not parts:
+            return cls(np.empty((0, 6)))
+        return parts[0] if len(parts) == 1 else cls(np.concatenate([p.table for p in parts]))
+
+    def __len__(self) -> int:
+        return int(self.table.shape[0])
+
+    @overload
+    def __getitem__(self, index: int) -> HeldForces: ...
+    @overload
+    def __getitem__(self, index: slice) -> HeldSeries: ...
+    def __getitem__(self, index: int | slice) -> HeldForces | HeldSeries:
+        if isinstance(index, slice):
+            return HeldSeries(self.table[index])
+        w, t, xr, xi, yr, yi = self.table[index].tolist()
+        return HeldForces(omega=w, theta0=t, ux=complex(xr, xi), uy=complex(yr, yi))

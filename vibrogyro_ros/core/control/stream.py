@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike
 from vibrogyro_ros.core.arrays import ComplexArray, FloatArray
 from vibrogyro_ros.core.control.batch import IntervalBatch
 from vibrogyro_ros.core.control.controller import LOOP_STATES, ControlConfig, Controller
-from vibrogyro_ros.core.control.forces import HeldForces
+from vibrogyro_ros.core.control.forces import HeldForces, HeldSeries
 from vibrogyro_ros.core.control.harmonic import HarmonicStepper
 from vibrogyro_ros.core.gaussian import NormalSource, check_source
 from vibrogyro_ros.core.params import ResonatorParams, ThermalNoise, check_state
@@ -46,7 +46,7 @@ class StreamBlock:
     phi: FloatArray
     rows: FloatArray
     t_update: FloatArray
-    held: list[HeldForces]
+    held: HeldSeries
 
 
 class ClosedLoopStream:
@@ -126,9 +126,9 @@ class ClosedLoopStream:
         states: FloatArray,
         forces: FloatArray,
         phis: FloatArray,
-        rows: list[list[float]],
-        t_update: list[float],
-        begun: list[HeldForces],
+        rows: list[FloatArray],
+        t_update: list[FloatArray],
+        begun: list[HeldSeries],
     ) -> int:
         """Up to ``count`` whole intervals from sample ``i`` of the block; how many were done."""
         assert self.harmonic is not None
@@ -143,10 +143,10 @@ class ClosedLoopStream:
         m = k * n
         phis[i : i + m] = self.phi + wz * self.dt * np.arange(1, m + 1, dtype=np.float64)
         self.state, self.phi = states[i + m - 1].copy(), float(phis[i + m - 1])
-        rows.extend(new_rows)
+        rows.append(new_rows)
         base = self.n_samples + i
-        t_update.extend((base + (j + 1) * n) * self.dt for j in range(k))
-        begun.extend(held)
+        t_update.append((base + n * np.arange(1, k + 1, dtype=np.float64)) * self.dt)
+        begun.append(held)
         return k
 
     def step(self, params: ResonatorParams, omega_z: ArrayLike) -> StreamBlock:
@@ -155,9 +155,9 @@ class ClosedLoopStream:
         total = int(w_all.shape[0])
         n_int = self.per_update
         states, forces, phis = np.empty((total, 4)), np.empty((total, 2)), np.empty(total)
-        rows: list[list[float]] = []
-        t_update: list[float] = []
-        begun: list[HeldForces] = []
+        rows: list[FloatArray] = []  # (k, len(LOOP_STATES)) tables, in time order
+        t_update: list[FloatArray] = []
+        begun: list[HeldSeries] = []
         i = 0
         while i < total:
             whole = (total - i) // n_int if self._done == 0 else 0
@@ -169,7 +169,7 @@ class ClosedLoopStream:
             m = min(n_int - self._done, total - i)
             held = self.controller.held
             if self._done == 0:
-                begun.append(held)
+                begun.append(HeldSeries.of([held]))
             # the interval's forces continued past the samples already done
             piece = HeldForces(
                 omega=held.omega, theta0=held.theta0 + held.omega * self._done * self.dt,
@@ -190,12 +190,13 @@ class ClosedLoopStream:
                 if all(r is not None for r in rots):
                     carrier = rots[0] if len(rots) == 1 else np.concatenate(rots)  # type: ignore[arg-type]
                 read = meas if self.measure is None else self.measure(meas)
-                rows.append(self.controller.update(read, carrier))
-                t_update.append((self.n_samples + i) * self.dt)
+                rows.append(np.array([self.controller.update(read, carrier)]))
+                t_update.append(np.array([(self.n_samples + i) * self.dt]))
                 self._done, self._states, self._rots = 0, [], []
         self.n_samples += total
         return StreamBlock(
             state=states, force=forces, phi=phis,
-            rows=np.asarray(rows, dtype=np.float64).reshape(len(rows), len(LOOP_STATES)),
-            t_update=np.asarray(t_update), held=begun,
+            rows=np.concatenate(rows) if rows else np.empty((0, len(LOOP_STATES))),
+            t_update=np.concatenate(t_update) if t_update else np.empty(0),
+            held=HeldSeries.concat(begun),
         )  # fmt: skip

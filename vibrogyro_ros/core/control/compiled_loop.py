@@ -1,0 +1,301 @@
+"""The compiled half of :mod:`~vibrogyro_ros.core.control.kernel`: its loop under numba.
+
+Imported only through :func:`~vibrogyro_ros.core.control.kernel.compiled` (it needs numba:
+an ``ImportError`` here means the numpy path). Each function names the method it mirrors,
+operation for operation; the packed layouts are :mod:`kernel`'s.
+"""
+
+from __future__ import annotations
+
+import cmath
+import importlib
+import math
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numpy as np
+
+from vibrogyro_ros.core.arrays import FloatArray
+from vibrogyro_ros.core.control.kernel import (
+    A_PI,
+    B_PI,
+    C_PI,
+    D_AMP,
+    D_APPLIED,
+    D_PERR,
+    D_PHASE,
+    G_COND,
+    G_CXX,
+    G_CYY,
+    G_D01,
+    G_D10,
+    G_DT,
+    G_FLOOR,
+    G_KXY,
+    G_LEAD,
+    G_MODE,
+    G_PHI,
+    G_PKI,
+    G_PKII,
+    G_PKP,
+    G_PLO,
+    G_PWC,
+    G_S00,
+    G_S11,
+    G_SET,
+    G_T,
+    GA,
+    GB,
+    GC,
+    H_OMEGA,
+    H_THETA0,
+    H_UXI,
+    H_UXR,
+    H_UYI,
+    H_UYR,
+    MODE_FTR,
+    MODE_WHOLE,
+    P_I1,
+    P_I2,
+    P_OMEGA,
+    P_SAT,
+    P_THETA,
+    R_KXY,
+    R_RATE,
+    R_RES,
+    R_ZXI,
+    R_ZXR,
+    W_A,
+    W_LEAD,
+    W_PHASE,
+    W_Q,
+    W_RATE,
+    W_STARTED,
+    W_THETA,
+)  # fmt: skip
+from vibrogyro_ros.core.control.whole_angle import pattern
+
+_numba = importlib.import_module("numba")
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _jit(fn: _F) -> _F:
+    """``numba.njit`` with the compiled code cached on disk (typed for mypy)."""
+    return cast(_F, _numba.njit(cache=True, nogil=True)(fn))
+
+
+_pattern = _jit(pattern)
+
+
+@_jit
+def _pi_update(s: FloatArray, i: int, g: FloatArray, j: int, error: float, t: float) -> None:
+    """:meth:`PiLoop.update` on the packed loop at ``s[i:i+3]``, gains ``g[j:j+5]``."""
+    step = g[j + 1] * t * error
+    raw = g[j + 4] + g[j] * error + s[i] + step
+    if raw > g[j + 3]:
+        s[i + 2] = 1.0
+        if step < 0.0:
+            s[i] += step
+        s[i + 1] = g[j + 3]
+    elif raw < g[j + 2]:
+        s[i + 2] = 1.0
+        if step > 0.0:
+            s[i] += step
+        s[i + 1] = g[j + 2]
+    else:
+        s[i + 2] = 0.0
+        s[i] += step
+        s[i + 1] = raw
+
+
+@_jit
+def _pll_advance_update(s: FloatArray, g: FloatArray, psi: float, t: float) -> None:
+    """:meth:`PhaseLockedLoop.advance` then :meth:`PhaseLockedLoop.update`."""
+    angle = s[P_THETA] + s[P_OMEGA] * t
+    s[P_THETA] = angle - 2.0 * math.pi * math.floor((angle + math.pi) / (2.0 * math.pi))
+    i2 = s[P_I2] + t * g[G_PKII] * psi
+    i1 = s[P_I1] + t * (g[G_PKI] * psi + s[P_I2])
+    raw = g[G_PWC] + g[G_PKP] * psi + i1
+    if g[G_PLO] <= raw <= g[G_PHI]:
+        s[P_I1], s[P_I2], s[P_SAT] = i1, i2, 0.0
+        s[P_OMEGA] = raw
+    else:
+        s[P_SAT] = 1.0
+        s[P_OMEGA] = min(max(raw, g[G_PLO]), g[G_PHI])
+
+
+@_jit
+def _update(s: FloatArray, g: FloatArray, zx: complex, zy: complex, row: FloatArray) -> None:
+    """:meth:`Controller.update_amplitudes`: the loops, the row, the next held forces."""
+    t = g[G_T]
+    h_omega, h_theta0 = s[H_OMEGA], s[H_THETA0]
+    row[0], row[1] = h_omega, h_theta0
+    if g[G_MODE] == MODE_WHOLE:
+        # WholeAngleLoop.update
+        a, q, theta, _ = _pattern(zx, zy)
+        last = s[W_THETA]
+        theta = last + (theta - last + 0.5 * math.pi) % math.pi - 0.5 * math.pi
+        phi = cmath.phase(zx * math.cos(theta) + zy * math.sin(theta))
+        if s[W_STARTED] != 0.0:
+            s[W_RATE] = -(theta - last) / t
+        s[W_STARTED] = 1.0
+        s[W_LEAD] = g[G_LEAD]
+        s[W_THETA], s[W_A], s[W_Q], s[W_PHASE] = theta, a, q, phi
+        _pll_advance_update(s, g, phi, t)
+        _pi_update(s, A_PI, g, GA, g[G_SET] - math.hypot(a, q), t)
+        _pi_update(s, C_PI, g, GC, -q, t)
+        sat = s[A_PI + 2] != 0.0 or s[C_PI + 2] != 0.0 or s[P_SAT] != 0.0
+        row[2], row[3], row[4], row[5], row[6] = a, phi, s[A_PI + 1], 0.0, s[C_PI + 1]
+        row[7], row[8], row[9], row[10], row[11] = q, a * a + q * q, theta, s[W_RATE], 0.0
+        row[12] = 1.0 if sat else 0.0
+        # WholeAngleLoop.force
+        th = s[W_THETA] - s[W_RATE] * s[W_LEAD]
+        c, sn = math.cos(th), math.sin(th)
+        gg, k = s[A_PI + 1], s[C_PI + 1]
+        rot = cmath.exp(1j * s[W_PHASE])
+        ux = rot * (1j * gg * c - k * sn)
+        uy = rot * (1j * gg * sn + k * c)
+    else:
+        # DriveLoop.update
+        drive_phase = s[D_APPLIED]
+        amp = abs(zy)
+        s[D_AMP] = amp
+        psi = cmath.phase(zy) if amp > g[G_FLOOR] else 0.0
+        s[D_PERR] = psi - s[D_APPLIED]
+        s[D_PHASE] = psi
+        _pll_advance_update(s, g, psi, t)
+        _pi_update(s, A_PI, g, GA, g[G_SET] - amp, t)
+        s[D_APPLIED] = psi
+        ftr = g[G_MODE] == MODE_FTR
+        if ftr:
+            # RebalanceLoop.update
+            a2 = abs(zy) ** 2
+            if a2 > 0.0:
+                p = complex(s[H_UXR], s[H_UXI]) * zy.conjugate()
+                s[R_RATE] = -p.imag / (2.0 * h_omega * a2)
+                s[R_KXY] = p.real / a2
+            s[R_ZXR], s[R_ZXI] = zx.real, zx.imag
+            xr = zx * cmath.exp(-1j * drive_phase)
+            s[R_RES] = abs(zx) / math.sqrt(a2) if a2 > 0.0 else 0.0
+            _pi_update(s, B_PI, g, GB, -xr.real, t)
+            _pi_update(s, C_PI, g, GC, -xr.imag, t)
+        sat = s[A_PI + 2] != 0.0 or s[P_SAT] != 0.0
+        if ftr:
+            sat = sat or s[B_PI + 2] != 0.0 or s[C_PI + 2] != 0.0
+        row[2], row[3], row[4] = s[D_AMP], s[D_PHASE], s[A_PI + 1]
+        row[5] = s[B_PI + 1] if ftr else 0.0
+        row[6] = s[C_PI + 1] if ftr else 0.0
+        row[7] = s[R_RES] if ftr else 0.0
+        row[8], row[9] = s[D_AMP] ** 2, 0.0
+        row[10] = s[R_RATE] if ftr else 0.0
+        row[11] = s[R_KXY] if ftr else 0.0
+        row[12] = 1.0 if sat else 0.0
+        # Controller.forces: DriveLoop.force, RebalanceLoop.force and decoupling
+        uy = 1j * s[A_PI + 1] * cmath.exp(1j * s[D_APPLIED])
+        ux = 0j
+        if ftr:
+            v = complex(s[B_PI + 1], s[C_PI + 1])
+            ux = 1j * v * cmath.exp(1j * s[D_APPLIED])
+            uy = uy + 2j * s[P_OMEGA] * s[R_RATE] * complex(s[R_ZXR], s[R_ZXI])
+    s[H_OMEGA], s[H_THETA0] = s[P_OMEGA], s[P_THETA]
+    s[H_UXR], s[H_UXI], s[H_UYR], s[H_UYI] = ux.real, ux.imag, uy.real, uy.imag
+
+
+@_jit
+def run(
+    s: FloatArray,
+    g: FloatArray,
+    state0: FloatArray,
+    count: int,
+    powers: FloatArray,
+    steps: FloatArray,
+    noise: FloatArray,
+    out_state: FloatArray,
+    out_force: FloatArray,
+    rows: FloatArray,
+    held: FloatArray,
+) -> int:
+    """:meth:`IntervalBatch.run`'s loop: up to ``count`` intervals; how many were done.
+
+    ``powers`` ``(n, 4, 4)`` is ``e^{A j dt}``, ``steps`` ``j dt``; ``noise`` the thermal
+    responses ``(count, n, 4)`` or ``(0, n, 4)``; ``rows`` ``(count, 13)`` and ``held``
+    ``(count, 6)`` (ω, θ0, ux, uy as pairs) are written for the intervals done.
+    """
+    n = steps.shape[0]
+    inv_n = 1.0 / n
+    has_noise = noise.shape[0] > 0
+    x = np.empty(4)
+    x[:] = state0
+    a = np.empty(4, dtype=np.complex128)
+    hh = np.empty(4)
+    sm = np.empty(4, dtype=np.complex128)
+    ebar = np.empty(n, dtype=np.complex128)
+    for idx in range(count):
+        w, th0 = s[H_OMEGA], s[H_THETA0]
+        ux, uy = complex(s[H_UXR], s[H_UXI]), complex(s[H_UYR], s[H_UYI])
+        iw = 1j * w
+        w2 = w * w
+        m00 = g[G_S00] - w2 + iw * g[G_CXX]
+        m01 = g[G_KXY] + iw * g[G_D01]
+        m10 = g[G_KXY] + iw * g[G_D10]
+        m11 = g[G_S11] - w2 + iw * g[G_CYY]
+        det = m00 * m11 - m01 * m10
+        size = max(abs(m00), abs(m01), abs(m10), abs(m11))
+        if not abs(det) * g[G_COND] > size * size:
+            return idx
+        rx = (m11 * ux - m01 * uy) / det
+        ry = (m00 * uy - m10 * ux) / det
+        a[0], a[1], a[2], a[3] = rx, ry, iw * rx, iw * ry
+        c0 = cmath.exp(1j * th0)
+        for r in range(4):
+            hh[r] = x[r] - (c0 * a[r]).real
+        # b = Σ_j Ē_j P_j (and Σ Ē_j² where the geometric form is unsafe)
+        for r in range(4):
+            sm[r] = 0j
+        e2 = 0j
+        for j in range(n):
+            e = cmath.exp(complex(0.0, -w * steps[j]))
+            ebar[j] = e
+            e2 += e * e
+        b = np.zeros((4, 4), dtype=np.complex128)
+        for j in range(n):
+            e = ebar[j]
+            for r in range(4):
+                for col in range(4):
+                    b[r, col] += e * powers[j, r, col]
+        z = cmath.exp(-2j * w * g[G_DT])
+        g2 = z * (1.0 - z**n) / (1.0 - z) if abs(1.0 - z) > 1e-3 else e2
+        cb = c0.conjugate()
+        half = 0.5 * cb * cb * g2
+        for r in range(4):
+            acc = b[r, 0] * hh[0] + b[r, 1] * hh[1] + b[r, 2] * hh[2] + b[r, 3] * hh[3]
+            sm[r] = 0.5 * n * a[r] + half * a[r].conjugate() + cb * acc
+        if has_noise:
+            for r in range(4):
+                v = 0j
+                for j in range(n):
+                    v += ebar[j] * noise[idx, j, r]
+                sm[r] += cb * v
+        # the samples and the end state: Re[c_j a] + P_j h (+ ν_j)
+        base = idx * n
+        for j in range(n):
+            cj = ebar[j].conjugate() * c0
+            for r in range(4):
+                acc = (
+                    powers[j, r, 0] * hh[0] + powers[j, r, 1] * hh[1]
+                    + powers[j, r, 2] * hh[2] + powers[j, r, 3] * hh[3]
+                )  # fmt: skip
+                if has_noise:
+                    acc += noise[idx, j, r]
+                out_state[base + j, r] = acc + (cj.real * a[r].real - cj.imag * a[r].imag)
+            out_force[base + j, 0] = cj.real * ux.real - cj.imag * ux.imag
+            out_force[base + j, 1] = cj.real * uy.real - cj.imag * uy.imag
+        x[:] = out_state[base + n - 1]
+        inv = 1.0 / w
+        rate = s[W_RATE] if g[G_MODE] == MODE_WHOLE else 0.0
+        zx = (sm[0] - 1j * inv * (sm[2] - rate * sm[1])) * inv_n
+        zy = (sm[1] - 1j * inv * (sm[3] + rate * sm[0])) * inv_n
+        held[idx, 0], held[idx, 1] = w, th0
+        held[idx, 2], held[idx, 3], held[idx, 4], held[idx, 5] = ux.real, ux.imag, uy.real, uy.imag
+        _update(s, g, zx, zy, rows[idx])
+    return count
