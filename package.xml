@@ -27,6 +27,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-allantools-pip</exec_depend>
+  <!-- the closed loop's compiled interval loop (optional at run time: the numpy path) -->
+  <exec_depend>python3-numba-pip</exec_depend>
   <!-- the offline tools decode messages with rosbags (vibrogyro_ros/mcap_io/cdr.py) -->
   <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- vibrogyro sweep (docs/campaigns.md): the Dask engine and Parquet rows, keys defined

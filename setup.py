@@ -36,6 +36,9 @@ setup(
         "rosbags>=0.11",
         "PyYAML>=6",
         "allantools>=2024.6",
+        # the closed loop's compiled interval loop (core/control/kernel.py); without it the
+        # numpy path runs, ~4x slower at one update a period
+        "numba>=0.61",
         # the live view's Foxglove WebSocket server (vibrogyro run --live)
         "foxglove-sdk>=0.30",
     ],

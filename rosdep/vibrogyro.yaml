@@ -77,6 +77,16 @@ python3-distributed-pip:
   ubuntu:
     pip:
       packages: [distributed]
+python3-numba-pip:
+  debian:
+    pip:
+      packages: [numba]
+  fedora:
+    pip:
+      packages: [numba]
+  ubuntu:
+    pip:
+      packages: [numba]
 python3-pyarrow-pip:
   debian:
     pip:

@@ -309,6 +309,7 @@ def whole_angle_run(
     max_amp = max_ratio = max_excursion = 0.0
     err_start = err_end = t_start = t_end = math.nan
     done = 0
+    rss_first = rss_max = math.nan
     start = time.perf_counter()
     while done < n_up:
         c = min(_LONG_BLOCK_UPDATES, n_up - done)
@@ -316,6 +317,8 @@ def whole_angle_run(
         keep = slice(max(settle - done, 0), None)
         rows, t_u = blk.rows[keep], blk.t_update[keep]
         done += c
+        if math.isnan(rss_first):  # after the first block (the compiled loop is loaded)
+            rss_first = rss_max = _rss_mib()
         if not rows.shape[0]:
             continue
         major, minor = rows[:, i_amp], rows[:, i_minor]
@@ -327,6 +330,7 @@ def whole_angle_run(
         max_amp = max(max_amp, float(np.max(np.abs(np.hypot(major, minor) / amplitude - 1.0))))
         max_ratio = max(max_ratio, float(np.max(np.abs(minor / major))))
         max_excursion = max(max_excursion, float(np.max(np.abs(err - err_start))))
+        rss_max = max(rss_max, _rss_mib())
     elapsed = time.perf_counter() - start
     turns = wz * (t_end - t_start) / (2.0 * math.pi)
     return {
@@ -338,5 +342,19 @@ def whole_angle_run(
         "max_minor_over_major": max_ratio,
         "samples_per_s": n_up * spp / elapsed,
         "wall_s": elapsed,
-        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        # the process's resident memory after the first block and its largest after any
+        # (constant memory: the two alike), beside the peak of all the process ran before
+        "rss_after_first_block_mib": rss_first,
+        "rss_max_during_run_mib": rss_max,
+        "process_peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     }
+
+
+def _rss_mib() -> float:
+    """The process's resident set now (MiB; Linux ``/proc``, NaN elsewhere)."""
+    try:
+        with open("/proc/self/statm", encoding="ascii") as f:
+            pages = int(f.read().split()[1])
+    except (OSError, ValueError, IndexError):
+        return math.nan
+    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20

@@ -230,6 +230,7 @@ def run(
     hh = np.empty(4)
     sm = np.empty(4, dtype=np.complex128)
     ebar = np.empty(n, dtype=np.complex128)
+    b = np.empty((4, 4), dtype=np.complex128)
     for idx in range(count):
         w, th0 = s[H_OMEGA], s[H_THETA0]
         ux, uy = complex(s[H_UXR], s[H_UXI]), complex(s[H_UYR], s[H_UYI])
@@ -250,14 +251,12 @@ def run(
         for r in range(4):
             hh[r] = x[r] - (c0 * a[r]).real
         # b = Σ_j Ē_j P_j (and Σ Ē_j² where the geometric form is unsafe)
-        for r in range(4):
-            sm[r] = 0j
         e2 = 0j
         for j in range(n):
             e = cmath.exp(complex(0.0, -w * steps[j]))
             ebar[j] = e
             e2 += e * e
-        b = np.zeros((4, 4), dtype=np.complex128)
+        b[:, :] = 0j
         for j in range(n):
             e = ebar[j]
             for r in range(4):
