@@ -281,12 +281,57 @@ def first_update() -> None:
     run_closed_loop(p, cfg, dt=2.0 * math.pi / wn / 32, n_updates=1, omega_z=RATE)
 
 
+#: Temporal phases of the long whole-angle case's start (deg): where the oscillation's phase
+#: falls on the update grid sets the error of a controller that ignores it (sin 2β).
+LONG_PHASES_DEG = (0.0, 45.0, 90.0, 135.0)
+
+
 def whole_angle_run(
-    *, omega_n: float, spp: int, amplitude: float, seconds: float
+    *,
+    omega_n: float,
+    spp: int,
+    amplitude: float,
+    seconds: float,
+    phases_deg: tuple[float, ...] = LONG_PHASES_DEG,
+) -> dict[str, Any]:
+    """The long whole-angle case at each start phase; the worst of each measure on top.
+
+    ``by_phase_deg`` holds each run's figures (:func:`whole_angle_case`); the top level the
+    largest error of each kind over the phases, the sum of the wall times and the largest
+    memory.
+    """
+    runs = {
+        f"{deg:g}": whole_angle_case(
+            omega_n=omega_n, spp=spp, amplitude=amplitude, seconds=seconds, phase_deg=deg
+        )
+        for deg in phases_deg
+    }
+    first = next(iter(runs.values()))
+    worst = {
+        key: max(r[key] for r in runs.values())
+        for key in (
+            "angle_error_per_turn_rad", "max_angle_excursion_rad", "max_amplitude_error",
+            "max_minor_over_major", "rss_max_during_run_mib", "process_peak_rss_mib",
+        )
+    }  # fmt: skip
+    return {
+        "simulated_s": first["simulated_s"],
+        "turns": first["turns"],
+        **worst,
+        "wall_s": sum(r["wall_s"] for r in runs.values()),
+        "samples_per_s": min(r["samples_per_s"] for r in runs.values()),
+        "by_phase_deg": runs,
+    }
+
+
+def whole_angle_case(
+    *, omega_n: float, spp: int, amplitude: float, seconds: float, phase_deg: float = 0.0
 ) -> dict[str, Any]:
     """The long whole-angle case: ideal resonator, Q = 10³, Ωz = 100 rad/s, ``seconds`` long.
 
-    Streamed: the closed loop is advanced by blocks of :data:`_LONG_BLOCK_UPDATES` intervals
+    Started from the line ``x`` at temporal phase ``phase_deg`` (``x = A cos β``,
+    ``ẋ = −A ωn sin β``). Streamed: the closed loop is advanced by blocks of
+    :data:`_LONG_BLOCK_UPDATES` intervals
     (:class:`~vibrogyro_ros.core.control.stream.ClosedLoopStream`, its batched path) and
     each block's loop states are reduced to running maxima before the next, so the memory
     is that of one block whatever ``seconds`` is. The measures are independent of the
@@ -303,7 +348,9 @@ def whole_angle_run(
     settle = 100
     cfg = ControlConfig(mode="whole_angle", amplitude=amplitude, omega_center=omega_n, eps=eps)
     p = ResonatorParams.isotropic(omega_n=omega_n, eps=eps)
-    stream = ClosedLoopStream(cfg, dt=dt, state0=(amplitude, 0.0, 0.0, 0.0), omega_z0=wz)
+    beta = math.radians(phase_deg)
+    state0 = (amplitude * math.cos(beta), 0.0, -amplitude * omega_n * math.sin(beta), 0.0)
+    stream = ClosedLoopStream(cfg, dt=dt, state0=state0, omega_z0=wz)
     i_amp, i_minor, i_angle = (LOOP_STATES.index(k) for k in ("amplitude", "minor", "angle"))
     rates = np.full(_LONG_BLOCK_UPDATES * spp, wz)
     max_amp = max_ratio = max_excursion = 0.0

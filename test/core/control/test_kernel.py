@@ -12,6 +12,7 @@ numba (the numpy path is then the only one).
 from __future__ import annotations
 
 import copy
+import sys
 
 import numpy as np
 import pytest
@@ -146,3 +147,19 @@ def test_the_switch_and_the_compiled_loop() -> None:
     """Numba present: the compiled loop is there; ``ENABLED`` says whether it is used."""
     assert kernel.compiled() is not None
     assert kernel.available() == kernel.ENABLED
+
+
+def test_without_numba_the_numpy_path_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without numba importable: no compiled loop, and the same run by the numpy path."""
+    args = {"dt": DT, "n_updates": 50, "omega_z": RATE}
+    with_numba = run_closed_loop(_device(), config("ftr", 1e3), **args)  # type: ignore[arg-type]
+    monkeypatch.setitem(sys.modules, "numba", None)  # import numba raises ImportError
+    monkeypatch.delitem(sys.modules, "vibrogyro_ros.core.control.compiled_loop")
+    kernel.compiled.cache_clear()
+    try:
+        assert kernel.compiled() is None
+        assert not kernel.available()
+        without = run_closed_loop(_device(), config("ftr", 1e3), **args)  # type: ignore[arg-type]
+    finally:
+        kernel.compiled.cache_clear()
+    _assert_states(with_numba.state, without.state)

@@ -47,6 +47,29 @@ def test_whole_angle_holds_the_pattern_and_measures_the_angle_of_an_ideal_resona
     assert np.max(np.abs(run.loop["rate"][100:] / wz - 1.0)) <= 1e-6
 
 
+@pytest.mark.parametrize("beta_deg", [0.0, 45.0, 90.0, 135.0])
+def test_the_angle_is_right_wherever_the_oscillation_phase_falls_on_the_update_grid(
+    beta_deg: float,
+) -> None:
+    """The ideal case started at a temporal phase β: 1e-6 rad a turn at every β.
+
+    The force's axis is held over an interval while the pattern turns through it; with no
+    correction for the twice-frequency part of that, the scale factor was off by
+    sin(2β)/(4Q): 1.6e-3 rad a turn at β = 45° (whole_angle.WholeAngleLoop.force).
+    """
+    q, wz = 1e3, 100.0
+    beta = math.radians(beta_deg)
+    start = (AMPLITUDE * math.cos(beta), 0.0, -AMPLITUDE * OMEGA_N * math.sin(beta), 0.0)
+    run = run_closed_loop(
+        isotropic(q), config("whole_angle", q), dt=DT, n_updates=900, omega_z=wz, state0=start
+    )
+    t_m = run.t_update - 0.5 * (SPP - 1) * DT
+    err = -run.loop["angle"] - wz * t_m
+    turns = wz * (t_m[-1] - t_m[100]) / (2.0 * math.pi)
+    assert abs(err[-1] - err[100]) / turns <= 1e-6
+    assert np.max(np.abs(run.loop["rate"][200:] / wz - 1.0)) <= 1e-6
+
+
 def test_damping_anisotropy_drift_matches_the_averaged_theory_over_theta() -> None:
     """θ̇ = −Ωz + ¼(ε_1 − ε_2) sin 2(θ − θ_ε): Q = 300, a 10 % damping split at θ_ε = 0.4."""
     q, wz, theta_e = 300.0, 40.0, 0.4

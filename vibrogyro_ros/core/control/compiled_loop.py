@@ -33,6 +33,7 @@ from vibrogyro_ros.core.control.kernel import (
     G_FLOOR,
     G_KXY,
     G_LEAD,
+    G_MID,
     G_MODE,
     G_PHI,
     G_PKI,
@@ -67,6 +68,7 @@ from vibrogyro_ros.core.control.kernel import (
     R_ZXR,
     W_A,
     W_LEAD,
+    W_MID,
     W_PHASE,
     W_Q,
     W_RATE,
@@ -139,7 +141,7 @@ def _update(s: FloatArray, g: FloatArray, zx: complex, zy: complex, row: FloatAr
         if s[W_STARTED] != 0.0:
             s[W_RATE] = -(theta - last) / t
         s[W_STARTED] = 1.0
-        s[W_LEAD] = g[G_LEAD]
+        s[W_LEAD], s[W_MID] = g[G_LEAD], g[G_MID]
         s[W_THETA], s[W_A], s[W_Q], s[W_PHASE] = theta, a, q, phi
         _pll_advance_update(s, g, phi, t)
         _pi_update(s, A_PI, g, GA, g[G_SET] - math.hypot(a, q), t)
@@ -150,6 +152,8 @@ def _update(s: FloatArray, g: FloatArray, zx: complex, zy: complex, row: FloatAr
         row[12] = 1.0 if sat else 0.0
         # WholeAngleLoop.force
         th = s[W_THETA] - s[W_RATE] * s[W_LEAD]
+        osc = s[P_THETA] + s[P_OMEGA] * s[W_MID] + s[W_PHASE]
+        th += s[W_RATE] * math.sin(2.0 * osc) / (2.0 * s[P_OMEGA])
         c, sn = math.cos(th), math.sin(th)
         gg, k = s[A_PI + 1], s[C_PI + 1]
         rot = cmath.exp(1j * s[W_PHASE])

@@ -194,7 +194,10 @@ class Controller:
         held = self.held
         if self.whole is not None:
             w = self.whole
-            w.update(zx, zy, self.interval, lead=self.interval - 0.5 * self.dt)
+            w.update(
+                zx, zy, self.interval, lead=self.interval - 0.5 * self.dt,
+                mid=0.5 * self.interval,
+            )  # fmt: skip
             row = [
                 held.omega, held.theta0, w.a, w.phase, w.energy.output, 0.0, w.quad.output,
                 w.q, w.a * w.a + w.q * w.q, w.theta, w.rate, 0.0, float(w.saturated),

@@ -48,17 +48,19 @@ D_AMP, D_PHASE, D_PERR, D_APPLIED = 14, 15, 16, 17
 R_RATE, R_KXY, R_RES, R_ZXR, R_ZXI = 18, 19, 20, 21, 22
 W_THETA, W_LEAD, W_PHASE, W_A, W_Q, W_RATE, W_STARTED = 23, 24, 25, 26, 27, 28, 29
 H_OMEGA, H_THETA0, H_UXR, H_UXI, H_UYR, H_UYI = 30, 31, 32, 33, 34, 35
-N_STATE = 36
+W_MID = 36
+N_STATE = 37
 # The constants (float64, :data:`N_CONST`): mode, interval, lead; PLL gains, centre and
 # range; loops A, B, C as kp, ki, lo, hi, feed-forward; the amplitude set point, the
 # drive's locked floor; the interval stepper's 2×2 (``s00, s11, k_xy, c_xx, c_yy, d01,
-# d10``), the largest condition accepted, dt.
+# d10``), the largest condition accepted, dt; the whole-angle force's middle (``T/2``).
 G_MODE, G_T, G_LEAD = 0, 1, 2
 G_PKP, G_PKI, G_PKII, G_PWC, G_PLO, G_PHI = 3, 4, 5, 6, 7, 8
 GA, GB, GC = 9, 14, 19
 G_SET, G_FLOOR = 24, 25
 G_S00, G_S11, G_KXY, G_CXX, G_CYY, G_D01, G_D10, G_COND, G_DT = range(26, 35)
-N_CONST = 35
+G_MID = 35
+N_CONST = 36
 
 
 def _pack_pi(loop: PiLoop, s: FloatArray, i: int, g: FloatArray, j: int) -> None:
@@ -83,7 +85,10 @@ def _unpack_pll(pll: PhaseLockedLoop, s: list[float]) -> None:
 
 
 def pack(controller: Controller, consts: FloatArray) -> FloatArray:
-    """The controller's state as the kernel's array; its constants into ``consts[:26]``."""
+    """The controller's state as the kernel's array; its constants into ``consts``.
+
+    (All but the interval stepper's, which :class:`IntervalBatch` fills.)
+    """
     s = np.zeros(N_STATE)
     c = controller
     consts[G_T] = c.interval
@@ -96,6 +101,8 @@ def pack(controller: Controller, consts: FloatArray) -> FloatArray:
         _pack_pi(w.quad, s, C_PI, consts, GC)
         consts[G_SET] = w.amplitude_set
         s[W_THETA : W_STARTED + 1] = (w.theta, w.lead, w.phase, w.a, w.q, w.rate, w.started)
+        s[W_MID] = w.mid
+        consts[G_MID] = 0.5 * c.interval
     else:
         d = c._drive()
         consts[G_MODE] = MODE_DRIVE if c.rebalance is None else MODE_FTR
@@ -124,6 +131,7 @@ def unpack(controller: Controller, state: FloatArray) -> None:
         _unpack_pi(w.quad, s, C_PI)
         w.theta, w.lead, w.phase, w.a, w.q, w.rate = s[W_THETA : W_RATE + 1]
         w.started = bool(s[W_STARTED])
+        w.mid = s[W_MID]
     else:
         d = c._drive()
         _unpack_pll(d.pll, s)

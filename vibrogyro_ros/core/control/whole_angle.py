@@ -66,6 +66,7 @@ class WholeAngleLoop:
         self.quad = PiLoop(gains, lo=-max_force, hi=max_force)
         self.theta = theta0
         self.lead = 0.0
+        self.mid = 0.0
         self.phase = 0.0
         self.a = 0.0
         self.q = 0.0
@@ -79,18 +80,35 @@ class WholeAngleLoop:
         one's, moved on by the rate): a force along an axis that lags the precessing
         pattern by δθ has a velocity-phase part across it, which turns the pattern at
         (ε/2) δθ (0.3 % of the rate at Q = 10³ with a delay of one interval).
+
+        And turned by ``Ω̂ sin(2β)/(2ω)``, β the oscillation's phase ``θ_c + φ`` at the
+        interval's middle. The held axis is fixed while the pattern turns through it, so
+        the force's part across the pattern goes linearly through zero over the interval;
+        the turning it causes is that part times ``1 − cos 2(ωt + φ)``, whose average over
+        whole periods is not zero but ``−Ω̂ sin(2β)/(2ω)`` of misalignment. Uncorrected,
+        that is a scale-factor error of ``sin(2β)/(4Q)``, which depends on where the
+        oscillation's phase falls on the update grid: up to 2.5e-4 (1.6e-3 rad a turn at
+        Q = 10³, Ωz = 100 rad/s, β = 45°); with the correction below 1e-8 rad a turn at
+        every β (``vibrogyro bench core --whole-angle-seconds``).
         """
         theta = self.theta - self.rate * self.lead
+        # the axis against the twice-frequency part of the turning (class docstring)
+        osc = self.pll.theta + self.pll.omega * self.mid + self.phase
+        theta += self.rate * math.sin(2.0 * osc) / (2.0 * self.pll.omega)
         c, s = math.cos(theta), math.sin(theta)
         g, k = self.energy.output, self.quad.output
         rot = cmath.exp(1j * self.phase)
         return rot * (1j * g * c - k * s), rot * (1j * g * s + k * c)
 
-    def update(self, zx: complex, zy: complex, interval: float, *, lead: float) -> None:
+    def update(
+        self, zx: complex, zy: complex, interval: float, *, lead: float, mid: float = 0.0
+    ) -> None:
         """Loop update from the amplitudes measured over the last interval.
 
         ``lead`` is the time from the measurement (the mean of the interval's samples) to
-        the middle of the next interval's forces: ``interval − dt/2``.
+        the middle of the next interval's forces: ``interval − dt/2``; ``mid`` the time
+        from the next interval's start to its middle (``interval/2``; 0 leaves the axis
+        uncorrected for the oscillation's phase, the former behaviour, to first order).
         """
         a, q, theta, _ = pattern(zx, zy)
         # The nearest branch of θ (mod π) to the last one; φ follows the branch.
@@ -99,7 +117,7 @@ class WholeAngleLoop:
         if self.started:
             self.rate = -(theta - self.theta) / interval
         self.started = True
-        self.lead = lead
+        self.lead, self.mid = lead, mid
         self.theta, self.a, self.q, self.phase = theta, a, q, phi
         self.pll.advance(interval)
         self.pll.update(phi, interval)
