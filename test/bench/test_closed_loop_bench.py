@@ -21,4 +21,6 @@ def test_the_closed_loop_figures_are_there() -> None:
     assert out["closed_loop_over_open_loop"] > 0
     where = out["closed_loop_where_the_time_goes"]
     assert where["budget_at_3M_samples_per_s"] == 32 / 3e6 * 1e6
-    assert min(v for k, v in where.items() if k != "python_arithmetic") > 0
+    # (the differences of two timings may be 0 on a loaded machine)
+    differences = {"python_arithmetic", "around_the_kernel"}
+    assert min(v for k, v in where.items() if k not in differences) > 0

@@ -231,16 +231,15 @@ def _compiled_split(
     ctrl = Controller(cfg, dt=dt)
     state = np.zeros(4)
     update = _best_us(lambda: batch.run(ctrl, state, reps, out_state, out_force), 1, repeats) / reps
-    ctrl = Controller(cfg, dt=dt)
+    cl = kernel.compiled()
+    assert cl is not None and batch.consts is not None  # (made by the run above)
     g = batch.consts
-    s = kernel.pack(ctrl, g)
+    s = cl.pack(Controller(cfg, dt=dt), g)
     rows, held = np.empty((reps, len(LOOP_STATES))), np.empty((reps, 6))
-    run = kernel.compiled()
-    assert run is not None
 
     def call() -> None:
-        run(s, g, state, reps, batch.powers3, batch.steps, batch.no_noise, out_state, out_force,
-            rows, held)  # fmt: skip
+        cl.run(s, g, state, reps, batch.powers3, batch.steps, batch.no_noise, out_state,
+               out_force, rows, held)  # fmt: skip
 
     alone = _best_us(call, 1, repeats) / reps
     return {

@@ -21,6 +21,7 @@ from _devices import AMPLITUDE, DT, OMEGA_N, SPP, config, isotropic
 from vibrogyro_ros.core.control import LOOP_STATES, ClosedLoopStream, kernel, run_closed_loop
 from vibrogyro_ros.core.control.batch import IntervalBatch
 from vibrogyro_ros.core.control.harmonic import HarmonicStepper
+from vibrogyro_ros.core.control.whole_angle import pattern
 from vibrogyro_ros.core.params import ThermalNoise
 
 pytest.importorskip("numba")
@@ -163,3 +164,18 @@ def test_without_numba_the_numpy_path_runs(monkeypatch: pytest.MonkeyPatch) -> N
     finally:
         kernel.compiled.cache_clear()
     _assert_states(with_numba.state, without.state)
+
+
+def test_the_compiled_pattern_is_whole_angle_pattern() -> None:
+    """``compiled_loop._pattern`` is a copy (numba's cache follows one file): the same."""
+    cl = kernel.compiled()
+    assert cl is not None
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        zx, zy = (complex(*rng.normal(size=2)) * 10.0 ** rng.uniform(-9, -5) for _ in range(2))
+        got, want = cl._pattern(zx, zy), pattern(zx, zy)
+        scale = abs(zx) + abs(zy)
+        assert abs(got[0] - want[0]) <= 1e-14 * scale
+        assert abs(got[1] - want[1]) <= 1e-14 * scale
+        assert abs(got[2] - want[2]) <= 1e-13 and abs(got[3] - want[3]) <= 1e-13
+    assert cl._pattern(0j, 0j) == pattern(0j, 0j)

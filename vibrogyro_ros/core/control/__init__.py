@@ -6,10 +6,13 @@
 - ``drive_loop``: PLL + AGC on the drive mode (y);
 - ``rebalance``: force-to-rebalance of the sense mode (x): rate and quadrature;
 - ``whole_angle``: energy and quadrature control of a free pattern;
-- ``forces``: forces held as sinusoids over an interval, as a propagator drive;
+- ``forces``: forces held as sinusoids over an interval, as a propagator drive, and a
+  run's as one table (``HeldSeries``);
 - ``harmonic``: exact propagation of a constant-rate interval (particular + free response);
 - ``batch``: whole intervals at a constant rate with the loop closed on the amplitudes of
   that solution (the stream's fast path);
+- ``kernel``, ``compiled_loop``: that loop compiled with numba when it is installed (the
+  controller's state packed into an array; the same math to 1e-12);
 - ``controller``: :class:`ControlConfig` and the :class:`Controller` of each mode;
 - ``stream``: :class:`ClosedLoopStream`, the closed loop block by block (any block size);
 - ``closed_loop``: :func:`run_closed_loop`, the stream over a run.

@@ -70,11 +70,7 @@ class IntervalBatch:
         self.d10 = p.c_xy + 2.0 * wz
         # the compiled loop's operands (kernel): e^{A j dt} as (n, 4, 4), its constants
         self.powers3 = np.ascontiguousarray(powers.reshape(n, 4, 4))
-        self.consts = np.zeros(kernel.N_CONST)
-        self.consts[kernel.G_S00 : kernel.G_DT + 1] = (
-            self.s00, self.s11, self.k_xy, self.c_xx, self.c_yy, self.d01, self.d10,
-            MAX_CONDITION if isinstance(MAX_CONDITION, float) else 0.0, dt,
-        )  # fmt: skip
+        self.consts: FloatArray | None = None  # made on the first compiled run
         self.no_noise = np.zeros((0, n, 4))
 
     def run(
@@ -256,15 +252,23 @@ class IntervalBatch:
         rewind: Mapping[str, Any],
     ) -> tuple[FloatArray, HeldSeries]:
         """:meth:`run` by the compiled loop: the controller packed, run, unpacked."""
-        run = kernel.compiled()
-        assert run is not None
+        cl = kernel.compiled()
+        assert cl is not None
         g = self.consts
-        s = kernel.pack(controller, g)
+        if g is None:
+            g = self.consts = np.zeros(cl.N_CONST)
+            g[cl.G_S00 : cl.G_DT + 1] = (
+                self.s00, self.s11, self.k_xy, self.c_xx, self.c_yy, self.d01, self.d10,
+                MAX_CONDITION, self.dt,
+            )  # fmt: skip
+        s = cl.pack(controller, g)
         rows = np.empty((count, len(LOOP_STATES)))
         held = np.empty((count, 6))
         x0 = np.ascontiguousarray(state0, dtype=np.float64)
         noise = self.no_noise if pre is None else pre
-        k = run(s, g, x0, count, self.powers3, self.steps, noise, out_state, out_force, rows, held)
-        kernel.unpack(controller, s)
+        k = cl.run(
+            s, g, x0, count, self.powers3, self.steps, noise, out_state, out_force, rows, held
+        )
+        cl.unpack(controller, s)
         self._rewind(pre, k, count, rewind)
         return rows[:k], HeldSeries(held[:k])
