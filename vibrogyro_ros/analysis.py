@@ -43,8 +43,8 @@ from vibrogyro_ros import contract as ct
 from vibrogyro_ros.core import limits as lim
 from vibrogyro_ros.core.allan import AllanResult, NoiseTerms, noise_terms, overlapping_adev
 from vibrogyro_ros.core.arrays import FloatArray
-from vibrogyro_ros.core.closed_loop_stats import LoopStats
-from vibrogyro_ros.core.config import EstimatorNodeConfig, sim_config_from_parameters
+from vibrogyro_ros.core.closed_loop_stats import LoopStats, loop_stats_for
+from vibrogyro_ros.core.config import sim_config_from_parameters
 from vibrogyro_ros.core.error_stats import ErrorTotals, Pairs, Reading, TruthPairer, reading
 from vibrogyro_ros.mcap_io import cdr
 from vibrogyro_ros.mcap_io.reader import McapError, McapStream, Message, read_statistics
@@ -404,18 +404,9 @@ def loop_stats(config: dict[str, Any]) -> LoopStats | None:
     The set point, interval and lock criterion are the recorded estimator_node's (falling
     back to sim_node's parameters, which it shares).
     """
-    fields = set(EstimatorNodeConfig.__dataclass_fields__)
-    values = {
-        **{k: v for k, v in node_parameters(config, "sim_node").items() if k in fields},
-        **{k: v for k, v in node_parameters(config, "estimator_node").items() if k in fields},
-    }
-    if isinstance(values.get("identify_omegas"), list):
-        values["identify_omegas"] = tuple(values["identify_omegas"])
-    try:
-        est = EstimatorNodeConfig(**values)
-        return LoopStats(est.closed_loop_config()) if est.sim_config.closed_loop else None
-    except (TypeError, ValueError):  # a recording made by another version, or edited
-        return None
+    return loop_stats_for(
+        node_parameters(config, "sim_node"), node_parameters(config, "estimator_node")
+    )
 
 
 def _allan(s: BoundedSeries) -> tuple[AllanResult, NoiseTerms, int] | None:

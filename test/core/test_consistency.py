@@ -52,12 +52,14 @@ FORCED_YAML: dict[str, object] = {
 RUNS = 24  # per scenario (each run has its own start bias: fewer make the mean noisy)
 PRESET_RUNS = 8  # per preset (each run thousands of outputs; the closed loops' are short)
 #: The presets' outputs whose mean e²/σ² is in [0.5, 2] under their thermal noise; the rest
-#: are covered (< 1 % beyond 5σ) but over-cautious: the closed-loop FTR angle (its bound
-#: through the lock acquisition adds up linearly) and paper_model's (Q ≈ 1.6: the damping's
-#: systematic ε dt terms dominate). tactical_high_q_thermal: its own tests below.
+#: are covered (< 1 % beyond 5σ) but over-cautious: paper_model's whole-angle rate and angle
+#: (Q ≈ 1.6: the damping's systematic ε dt terms dominate). The FTR angle needs more runs
+#: (each run one realized walk): test_ftr_angle_walks_at_the_thermal_arw.
+#: tactical_high_q_thermal: its own tests below.
 IN_BAND = {
     "consumer_mems_ftr": ("rate",),
     "tactical_high_q_ftr": ("rate",),
+    "paper_model_ftr": ("rate",),
     "consumer_mems_whole_angle": ("rate", "angle"),
     "tactical_high_q_whole_angle": ("rate", "angle"),
     "tactical_high_q_thermal": ("rate",),
@@ -260,6 +262,65 @@ def test_presets_thermal_noise_is_covered(scenario) -> None:
             assert 0.5 <= r["mean_z2"] <= 2.0, (key, r)
         else:
             assert r["mean_z2"] <= 2.0, (key, r)
+
+
+@pytest.mark.parametrize(
+    "name", ["consumer_mems_ftr", "tactical_high_q_ftr", "paper_model_ftr"]
+)  # fmt: skip
+def test_ftr_angle_walks_at_the_thermal_arw(name: str) -> None:
+    """The FTR angle under thermal noise: mean e²/σ² in [0.5, 2] (24 seeded runs).
+
+    Its error is the thermal force's integral, a random walk at the thermal ARW N (the
+    loop's DC gain is 1), plus what the residual sense motion holds, which the PI's
+    integrator gives back (the angle lags by ε Ωz/(2ω_L²), added back). Before: the
+    residual's bound added up linearly through the lock acquisition, mean e²/σ² 0.0013
+    (consumer_mems), 0.009 (tactical_high_q) and 0.054 (paper_model, whose angle was
+    0.22 rad off: the lag).
+    """
+    sc = next(p for p in PRESET_SCENARIOS if p.name == name)
+    r = run_preset_scenario(sc, runs=24, seed=0)["angle"]
+    assert 0.5 <= r["mean_z2"] <= 2.0 and r["beyond_5sigma"] < 0.01, r
+    assert r["zero_variance"] == 0, r
+
+
+def test_ftr_angle_lag_is_given_back_noise_free() -> None:
+    """paper_model in FTR, noise-free: the loop's lag is given back to the angle.
+
+    The angle was 0.22 rad off after lock (the lag τ Ωz, τ = ε/(2ω_L²) = 11 s at ω_L = 0.3
+    rad/s, Ωz = 0.02 rad/s); now within 1e-3 rad and within 5σ, its variance never 0.
+    """
+    from vibrogyro_ros.bench import consistency as bc
+
+    sc = next(p for p in PRESET_SCENARIOS if p.name == "paper_model_ftr")
+    prm = bc._preset_parameters(sc.preset)
+    prm["thermal_noise"] = False
+    orig = bc._preset_parameters
+    try:
+        bc._preset_parameters = lambda name: dict(prm)  # type: ignore[assignment]
+        est, wz = bc.preset_run(sc, noise_seed=1)
+    finally:
+        bc._preset_parameters = orig  # type: ignore[assignment]
+    ok = (est.flags & Flag.UNSETTLED) == 0
+    ea = (est.angle - wz * est.t)[ok]
+    assert ok.sum() > 40 and np.abs(ea).max() < 1e-3, np.abs(ea).max()
+    assert np.all(est.angle_var[ok] > 0.0) and np.all(ea * ea <= 25.0 * est.angle_var[ok])
+
+
+def test_ftr_rate_noise_gain_is_the_continuous_loop_at_short_intervals() -> None:
+    """ftr_rate_noise_gain against the continuous loop's closed form as ω_L T → 0.
+
+    The continuous loop Ω̂ = (ω_L² + b s)/(s + ω_L)² Ωz (b = 2ω_L − ε/2) passes white noise
+    of density N² as var = N² (b² ω_L² + ω_L⁴)/(4 ω_L³), so g = var T/N² → that times T.
+    """
+    from vibrogyro_ros.core.estimators.loop_noise import ftr_rate_noise_gain
+
+    for eps_over_wl in (0.0, 0.2, 1.0, 3.0):
+        wl, T = 100.0, 1e-5
+        eps = eps_over_wl * wl
+        b = 2.0 * wl - 0.5 * eps
+        ref = (b * b * wl * wl + wl**4) / (4.0 * wl**3) * T
+        got = ftr_rate_noise_gain(eps=eps, bandwidth=wl, interval=T)
+        assert got == pytest.approx(ref, rel=5e-3), eps_over_wl
 
 
 def test_forced_thermal_rate_is_consistent() -> None:

@@ -147,3 +147,40 @@ def test_no_estimate_to_compare() -> None:
     assert compare_with_truth([], [(0.0, 1.0, 0.0), (1.0, 1.0, 0.0)], settle=0.0) == {"matched": 0}
     text = format_summary({**_base_summary(), "matched": 0})
     assert "error vs imu_truth" not in text
+
+
+@pytest.mark.parametrize("mode", ["ftr", "whole_angle"])
+def test_run_summary_reports_the_loop_as_analyze_does(mode: str) -> None:
+    """``vibrogyro run``'s summary has the loop's figures, by analyze's own LoopStats.
+
+    The recording's ``loop_state`` messages fed to the runner's subscriber callback (as
+    rclpy hands them over, serialized), with the LoopStats the runner builds from the run's
+    parameters (``loop_stats_for``): the summary's ``loop`` equals analyze's of the file,
+    and the printed summary says it.
+    """
+    from vibrogyro_ros.core.closed_loop_stats import loop_stats_for
+    from vibrogyro_ros.core.config import sim_config_from_parameters
+    from vibrogyro_ros.mcap_io.runconfig import node_parameters, read_config
+    from vibrogyro_ros.runner import summarize
+
+    path = DATA / f"{mode}.mcap"
+    mon = Monitor()
+    with McapStream(path) as stream:
+        for m in stream.messages(topics=lambda t: t.rsplit("/", 1)[-1] == "loop_state"):
+            if mon.loop is None:  # (the run's parameters: the recording's, as analyze reads them)
+                config = read_config(stream.metadata, path)
+                sim = node_parameters(config, "sim_node")
+                mon.loop = loop_stats_for(sim, node_parameters(config, "estimator_node"))
+                assert mon.loop is not None
+            mon.on_loop(bytes(m.data))
+    out = summarize(mon, sim_config_from_parameters(sim), t_start=0.0, t_done=1.0, recording=None)
+    loop = analyze_file(path).summary["loop"]
+    assert out["loop"] == loop and loop["updates"] > 100 and loop["locked_at_end"]
+    text = format_summary({**_base_summary(), **out})
+    assert f"loop: locked at the end (lock time {loop['lock_time_s']:.3g} s)" in text
+    assert f"over {loop['updates']} updates" in text
+    # not a closed-loop run: no loop
+    assert loop_stats_for({"mode": "rate"}, {"mode": "rate"}) is None
+    assert "loop" not in summarize(
+        Monitor(), sim_config_from_parameters(sim), t_start=0.0, t_done=1.0, recording=None
+    )

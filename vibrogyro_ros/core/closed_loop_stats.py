@@ -12,10 +12,12 @@ summarized by the time the loop last became locked.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 from vibrogyro_ros.core.arrays import FloatArray
 from vibrogyro_ros.core.closed_loop_sim import COLUMN
+from vibrogyro_ros.core.config import EstimatorNodeConfig
 from vibrogyro_ros.core.estimators.closed_loop import (
     ClosedLoopEstimator,
     ClosedLoopEstimatorConfig,
@@ -128,3 +130,25 @@ class LoopStats:
             "last_unlock_reason": self.last_reason or None,
             "after_settle": {k: v.as_dict() for k, v in self.series.items()},
         }
+
+
+def loop_stats_for(sim: Mapping[str, Any], estimator: Mapping[str, Any]) -> LoopStats | None:
+    """A :class:`LoopStats` for a run's node parameters, or None (not closed loop, or invalid).
+
+    The set point, interval and lock criterion are estimator_node's (falling back to
+    sim_node's parameters, which it shares): what ``vibrogyro analyze`` reads from a
+    recording and ``vibrogyro run`` from its parameter files.
+    """
+    fields = set(EstimatorNodeConfig.__dataclass_fields__)
+    values = {
+        **{k: v for k, v in sim.items() if k in fields},
+        **{k: v for k, v in estimator.items() if k in fields},
+    }
+    for k in ("identify_omegas", "initial_state"):
+        if isinstance(values.get(k), list):
+            values[k] = tuple(values[k])
+    try:
+        est = EstimatorNodeConfig(**values)
+        return LoopStats(est.closed_loop_config()) if est.sim_config.closed_loop else None
+    except (TypeError, ValueError):  # a recording made by another version, or edited
+        return None

@@ -32,6 +32,7 @@ from vibrogyro_ros.core.estimators import (
 )
 from vibrogyro_ros.core.estimators.common import damping_min
 from vibrogyro_ros.core.identification import DEFAULT_MATCH_TOL, default_periods
+from vibrogyro_ros.core.limits import thermal_arw
 from vibrogyro_ros.core.noise import (
     DriveNoise,
     ForcedExperiment,
@@ -593,6 +594,15 @@ class EstimatorNodeConfig:
         """The closed-loop modes' estimator configuration (the sim's electronics)."""
         sim = self.sim_config
         ctl = sim.control_config
+        # the FTR angle's random walk: the thermal ARW² of the drive amplitude
+        density = 0.0
+        if self.thermal_noise and self.eps > 0.0:
+            wn = sim.params.omega_n
+            arw = thermal_arw(
+                temperature=self.temperature, mass=self.mass, amplitude=ctl.amplitude,
+                omega=wn, quality=wn / self.eps,
+            )  # fmt: skip
+            density = arw * arw
         return ClosedLoopEstimatorConfig(
             mode=self.mode,
             dt=sim.dt,
@@ -603,6 +613,8 @@ class EstimatorNodeConfig:
             theta0=ctl.theta0,
             lock_tolerance=self.lock_tolerance,
             settling_time=sim.settling_time,
+            bandwidth=ctl.loop_bandwidth(sim.dt),
+            thermal_rate_density=density,
         )
 
     def estimator_config(

@@ -3,7 +3,9 @@
 The runner follows the run through these subscriptions: ``/clock`` (progress, real-time
 factor, latency), ``imu`` and ``imu_truth`` (the errors), ``estimator_status`` (when the run
 is done), ``identification`` and ``recorder_status`` (when the recording is complete),
-``sim_status`` (the knots sim_node accepted and refused, and from which publisher).
+``sim_status`` (the knots sim_node accepted and refused, and from which publisher), and in
+the closed-loop modes ``loop_state`` (the loops' figures, by ``vibrogyro analyze``'s own
+:class:`~vibrogyro_ros.core.closed_loop_stats.LoopStats`).
 Wall times are ``time.monotonic``.
 
 Everything is kept as streaming statistics, never as a list of messages, so the runner's
@@ -31,9 +33,12 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64MultiArray
 
 from vibrogyro_ros import contract as ct
 from vibrogyro_ros import conversions as cv
+from vibrogyro_ros import loop_codec
+from vibrogyro_ros.core.closed_loop_stats import LoopStats
 from vibrogyro_ros.core.error_stats import Comparison, ErrorTotals, TruthPairer
 from vibrogyro_ros.nodes.common import qos_profile
 
@@ -109,6 +114,7 @@ class Monitor:
     identification: dict[str, dict[str, str]] = field(default_factory=dict)
     recorder: dict[str, str] = field(default_factory=dict)  # latest recorder_status values
     sim: dict[str, str] = field(default_factory=dict)  # latest sim_status values
+    loop: LoopStats | None = None  # closed-loop modes: the loop states' figures
     clock_max: float = -1.0  # newest /clock time (re-sent ticks do not move it)
     last_msg_wall: float = 0.0
     latency: LatencyHistogram = field(default_factory=LatencyHistogram)
@@ -218,6 +224,11 @@ class Monitor:
         for st in m.status:
             self.identification[st.name] = cv.diagnostic_values(st)
 
+    def on_loop(self, raw: bytes) -> None:
+        """A ``loop_state`` message (serialized): its rows into the loop's figures."""
+        if self.loop is not None:
+            self.loop.add(loop_codec.decode(raw))
+
     def on_recorder(self, m: DiagnosticArray) -> None:
         """The recorder's latest status."""
         for st in m.status:
@@ -245,4 +256,9 @@ class Monitor:
         node.create_subscription(
             DiagnosticArray, ct.SIM_STATUS.name, self.on_sim, qos_profile(ct.SIM_STATUS.qos)
         )
+        if self.loop is not None:
+            node.create_subscription(
+                Float64MultiArray, ct.LOOP_STATE.name, self.on_loop,
+                qos_profile(ct.LOOP_STATE.qos), raw=True,
+            )  # fmt: skip
         return imu_sub

@@ -46,6 +46,7 @@ from vibrogyro_ros.contract import (
     NodeSpec,
     live_url,
 )
+from vibrogyro_ros.core.closed_loop_stats import loop_stats_for
 from vibrogyro_ros.core.config import sim_config_from_parameters
 from vibrogyro_ros.core.parameters import defaults
 from vibrogyro_ros.runner.monitor import Monitor, stall_limit
@@ -79,6 +80,7 @@ class Runner:
         self.sim_params = options.node_parameters("sim_node")
         settle = sim_config_from_parameters(self.sim_params).settling_time
         self.mon = Monitor(settle=settle, keep_messages=keep_messages)
+        self.mon.loop = loop_stats_for(self.sim_params, options.node_parameters("estimator_node"))
         self._imu_sub: Any = None  # the monitor's imu subscription, once open
         self._profile_ids: frozenset[str] | None = None  # its profile_node's publisher GIDs
 

@@ -104,6 +104,8 @@ def summarize(
         out.update(knot_report(mon.sim, expected_publishers))
     if mon.identification:
         out["identification"] = mon.identification
+    if mon.loop is not None:
+        out["loop"] = mon.loop.summary()  # as vibrogyro analyze gives it
     if recording is not None:
         out["recording"] = recording
     return out
@@ -152,6 +154,37 @@ def _left_out(s: dict[str, Any]) -> str:
     return f"; left out: {', '.join(parts)}" if parts else ""
 
 
+def format_loop(loop: dict[str, Any]) -> str:
+    """One line of a closed-loop run's loop figures (:meth:`LoopStats.summary`'s)."""
+
+    def g(v: Any) -> str:
+        return "n/a" if v is None else f"{v:.3g}"
+
+    after = loop.get("after_settle", {})
+
+    def stat(key: str, what: str) -> str:
+        return g(after.get(key, {}).get(what))
+
+    lock = "locked at the end" if loop.get("locked_at_end") else "NOT locked at the end"
+    if loop.get("mode") == "ftr":
+        minor = f"residual |X|/|Y| max {stat('minor', 'max_abs')}"
+        force = f"rebalance force rms {stat('rebalance', 'rms')} m/s²"
+    else:
+        minor = f"minor axis max {stat('minor', 'max_abs')} m"
+        force = f"energy force rms {stat('gain', 'rms')} m/s²"
+    omega = after.get("omega", {}).get("mean")
+    return (
+        f"  loop: {lock} (lock time {g(loop.get('lock_time_s'))} s) over "
+        f"{loop.get('updates')} updates; unlocked {loop.get('unlocked_updates')} "
+        f"({loop.get('unlocked_after_settle')} after {g(loop.get('settle_s'))} s), saturated "
+        f"{loop.get('saturated_updates')} ({loop.get('saturated_after_settle')} after); "
+        f"after settling: |amplitude error| max {stat('amplitude_error', 'max_abs')}, "
+        f"{minor}, {force}, PLL frequency mean "
+        + ("n/a" if omega is None else f"{omega:.9g}")
+        + " rad/s"
+    )
+
+
 def format_summary(s: dict[str, Any]) -> str:
     """Human-readable form of a run's summary."""
     lines = [
@@ -187,6 +220,8 @@ def format_summary(s: dict[str, Any]) -> str:
             f"omega_n^2 = {sol.get('omega_n_sq')}, k_xy = {sol.get('k_xy')} "
             f"(k_xx = {sol.get('k_xx')}, k_yy = {sol.get('k_yy')})"
         )
+    if s.get("loop"):
+        lines.append(format_loop(s["loop"]))
     for fault in s.get("input_faults", ()):
         lines.append(f"  FAILED: {fault}")
     if "recording" in s:

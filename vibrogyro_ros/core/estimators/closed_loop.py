@@ -61,11 +61,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from vibrogyro_ros.core.closed_loop_sim import COLUMN, LOOP_FIELDS
+from vibrogyro_ros.core.control.gains import default_bandwidth
+from vibrogyro_ros.core.estimators.loop_noise import ftr_rate_noise_gain
 from vibrogyro_ros.core.estimators.results import Estimates, Flag
 
 #: Updates over which the scatter of a loop state is taken.
 WINDOW = 64
-#: Updates over which the FTR residual's bound is the largest one.
+#: Updates over which the FTR residual's bound is the largest one, at the default bandwidth
+#: (:meth:`ClosedLoopEstimatorConfig.lag`: 2/ω_L, past the loop's correlation of the error).
 BIAS_WINDOW = 16
 
 
@@ -82,6 +85,9 @@ class ClosedLoopEstimatorConfig:
     theta0: float = 0.0
     lock_tolerance: float = 1e-2
     settling_time: float = 0.0
+    bandwidth: float = 0.0  # the loops' ω_L (rad/s); 0: the controller's default, 2 % of 2π/T
+    # the thermal ARW² N² = k_B T/(m A² ω Q) (rad²/s) the FTR angle walks at; 0: from the data
+    thermal_rate_density: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mode not in ("ftr", "whole_angle"):
@@ -92,6 +98,20 @@ class ClosedLoopEstimatorConfig:
         """The control interval T (s)."""
         return self.samples_per_update * self.dt
 
+    @property
+    def lag(self) -> int:
+        """Updates over which the loop-filtered rate error decorrelates: ⌈2/(ω_L T)⌉.
+
+        :data:`BIAS_WINDOW` (16) at the default bandwidth (ω_L T = 0.126); a loop slow
+        against the update rate needs more, a fast one fewer.
+        """
+        return max(1, math.ceil(2.0 / (self.loop_bandwidth * self.interval) - 1e-9))
+
+    @property
+    def loop_bandwidth(self) -> float:
+        """ω_L (rad/s): the given one or the controller's default for the interval."""
+        return self.bandwidth or default_bandwidth(self.interval)
+
 
 class _Scatter:
     """σ² of a series from its differences of ``order`` over the last :data:`WINDOW` values.
@@ -100,10 +120,12 @@ class _Scatter:
     trend of degree below ``n`` drops out.
     """
 
-    def __init__(self, order: int, factor: float | None = None, lag: int = 1) -> None:
+    def __init__(
+        self, order: int, factor: float | None = None, lag: int = 1, window: int = WINDOW
+    ) -> None:
         self.lag = lag
         self.values: deque[float] = deque(maxlen=order * lag + 1)
-        self.diffs: deque[float] = deque(maxlen=WINDOW)
+        self.diffs: deque[float] = deque(maxlen=window)
         self.factor = float(math.comb(2 * order, order)) if factor is None else factor
 
     def add(self, v: float) -> float:
@@ -131,20 +153,26 @@ class ClosedLoopEstimator:
         self.amplitude_error = math.nan
         self.last_t = 0.0
         self._angle = 0.0  # FTR: integrated angle at the last update's end
-        self._angle_var = 0.0  # FTR: the angle's random-walk variance so far
-        self._angle_bias = 0.0  # FTR: the bound of its correlated error so far
+        self._walk = 0.0  # FTR: the angle's random-walk variance to the last update's end
+        self._unlocked_bias = 0.0  # FTR: the bound of what unlocked intervals added to it
         self._prev: tuple[float, float] | None = None  # whole angle: (centre, θ) before
-        # the FTR rate: second differences (its trend is linear over a few updates); the
-        # whole-angle θ: third (θ follows the integral of a linear rate)
-        # (FTR: the loop filters the thermal rate error, correlated over several updates
-        # (ρ1 ≈ 0.87 at the default bandwidth): third differences BIAS_WINDOW updates apart,
-        # where it is not, and where a smooth rate's cubic term is still small)
+        # the FTR rate: the loop filters the thermal rate error, correlated over several
+        # updates (ρ1 ≈ 0.87 at the default bandwidth): third differences BIAS_WINDOW updates
+        # apart, where it is not, and where a smooth rate's cubic term is still small;
+        # the whole-angle θ: third differences (θ follows the integral of a linear rate)
         ftr = config.mode == "ftr"
-        self._scatter = _Scatter(3, lag=BIAS_WINDOW) if ftr else _Scatter(3)
+        L = config.lag
+        self._scatter = _Scatter(3, lag=L, window=4 * L) if ftr else _Scatter(3)
         # FTR: the long-run variance of the rate error (what its integral, the angle, adds
         # per update): from the sums over BIAS_WINDOW updates, var(sum) / BIAS_WINDOW
-        self._sums: deque[float] = deque(maxlen=BIAS_WINDOW)
-        self._sum_scatter = _Scatter(3, lag=BIAS_WINDOW)
+        self._sums: deque[float] = deque(maxlen=L)
+        self._sum_scatter = _Scatter(3, lag=L, window=4 * L)
+        # FTR: the means over BIAS_WINDOW updates, now and one and two windows before
+        self._means: deque[float] = deque(maxlen=2 * L + 1)
+        # FTR: the loop's tracking error from the rate's derivatives, over the last two
+        # windows (inf until three means exist: then the residual's bound alone holds)
+        self._track_rate: deque[float] = deque(maxlen=2 * L)
+        self._track_angle: deque[float] = deque(maxlen=2 * L)
         # FTR: the residual's own scatter (white: its change is noise below 3 sigma)
         self._res_scatter = _Scatter(2)
         # whole angle: the rate's own scatter (θ may be a random walk, not white: its
@@ -155,7 +183,7 @@ class ClosedLoopEstimator:
         self._angle_walk = 0.0  # whole angle: the random walk of θ's error so far
         self._residual: float | None = None  # FTR: |X|/|Y| of the update before
         self._last_rate: float | None = None  # whole angle: the rate estimated before
-        self._biases: deque[float] = deque(maxlen=BIAS_WINDOW)  # FTR: the residual's bounds
+        self._biases: deque[float] = deque(maxlen=L)  # FTR: the residual's bounds
 
     def lock(self, row: np.ndarray) -> tuple[bool, str]:
         """Whether the row's loops are locked, and why not."""
@@ -176,6 +204,103 @@ class ClosedLoopEstimator:
         if not abs(rate) <= c.rate_range:
             return False, f"rate {rate:.6g} rad/s beyond the loop's range {c.rate_range:.6g}"
         return True, "locked"
+
+    def _noise_gain(self, bandwidth: float) -> float:
+        """:func:`ftr_rate_noise_gain` of the configuration (cached there)."""
+        c = self.config
+        return ftr_rate_noise_gain(eps=c.eps, bandwidth=bandwidth, interval=c.interval)
+
+    def _ftr(self, row: np.ndarray, locked: bool) -> tuple[float, float, float, float, float]:
+        """FTR: ``(rate, stamp, angle, rate_var, angle_var)`` of one row (see the module)."""
+        c = self.config
+        T = c.interval
+        L = c.lag
+        wl = c.loop_bandwidth
+        half_eps = 0.5 * c.eps
+        rate = float(row[COLUMN["rate"]])
+        var = self._scatter.add(rate)
+        scatter = var if math.isfinite(var) else 0.0
+        # -- the rate's tracking error: what the force did not rebalance over the interval,
+        # (ΔX'/T + (ε/2) X̄')/A, bounded by the residual r = |X|/|Y| and its change
+        res = float(row[COLUMN["minor"]])
+        # (before the first update: no sense motion known, 0)
+        prev_res = 0.0 if self._residual is None else self._residual
+        self._residual = res
+        # (its change counts where it stands out of the residual's noise: under thermal
+        # noise the residual is the noise the rate's scatter already holds)
+        rv = self._res_scatter.add(res)
+        dr2 = ((res - prev_res) / T) ** 2
+        noise = 2.0 * rv / (T * T) if math.isfinite(rv) else 0.0
+        dr2 = dr2 - noise if dr2 > 9.0 * noise else 0.0
+        # (the largest over the last few updates: where X' passes near 0, |X| has a kink)
+        self._biases.append(math.sqrt((half_eps * res) ** 2 + dr2))
+        # ... and by the loop's closed-loop response, Ω̂ = (ω_L² + (2ω_L − ε/2) s)/(s + ω_L)²
+        # Ωz: for a rate slow against ω_L the error is −(Ω̈z + (ε/2) Ω̇z)/ω_L², from the
+        # derivatives of the means over windows (counted beyond 3σ of their own noise)
+        self._sums.append(rate)
+        lr = math.nan  # the rate error's long-run variance, per update
+        if len(self._sums) == L:
+            total = math.fsum(self._sums)
+            lr = self._sum_scatter.add(total) / L
+            self._means.append(total / L)
+        track_rate = track_angle = math.inf
+        if len(self._means) == self._means.maxlen and math.isfinite(lr):
+            h = L * T
+            # the fit's centre is h + (L − 2) T / 2 before the stamp
+            lead = h + 0.5 * (L - 2) * T
+            c1 = np.array([-0.5 / h + lead / h**2, -2.0 * lead / h**2, 0.5 / h + lead / h**2])
+            c2 = np.array([1.0, -2.0, 1.0]) / h**2
+            m = np.array([self._means[0], self._means[L], self._means[2 * L]])
+            var_m = lr / L
+            for coef, out in (((c2 + half_eps * c1) / wl**2, "rate"), (c1 / wl**2, "angle")):
+                e = float(coef @ m)
+                v = var_m * float(coef @ coef)
+                b = math.sqrt(e * e - v) if e * e > 9.0 * v else 0.0
+                if out == "rate":
+                    track_rate = b
+                else:
+                    track_angle = b
+        self._track_rate.append(track_rate)
+        self._track_angle.append(track_angle)
+        # (both bound the same error: the smaller holds; before the means, the residual's)
+        bias = min(max(self._biases), max(self._track_rate))
+        # the noise: the thermal force's through the loop when its level is known (exact;
+        # the scatter of a short run still holds the lock acquisition), else the scatter
+        noise_var = scatter
+        if c.thermal_rate_density > 0.0:
+            noise_var = c.thermal_rate_density * self._noise_gain(wl) / T
+        rate_var = noise_var + bias * bias if locked else math.nan
+        # -- the angle: Σ Ω̂ T is off by X'(t)/A + (ε/2)∫X' dt/A (the same identity summed)
+        # and the thermal force's integral. The PI's integrator holds ∫X': with
+        # v_next = kp e + ki ∫e (e = −X̄') it is −(v_next + kp X̄')/ki, i.e. (ε/2)∫X'/A =
+        # τ Ω̂_next − (ε/2)(kp/ki) X̄'/A, τ = ε/(2ω_L²): the angle lags by τ Ωz, which the
+        # estimate adds back; what is left is bounded by the residual, k r.
+        amp = float(row[COLUMN["amplitude"]])
+        omega = float(row[COLUMN["omega"]])
+        nxt = -float(row[COLUMN["rebalance"]]) / (2.0 * omega * amp) if amp > 0.0 else 0.0
+        tau = half_eps / wl**2
+        k = 1.0 + abs(half_eps * (2.0 * wl - half_eps) / wl**2)
+        # (X' at the interval's end: its mean and half its change)
+        ang_bias = min(k * (res + 0.5 * abs(res - prev_res)), k * max(self._track_angle))
+        # the random walk: the thermal ARW (N² per second) or, without it, the long-run
+        # variance of the rate error (the loop's filtering has DC gain 1: the same walk)
+        if c.thermal_rate_density > 0.0:
+            density = c.thermal_rate_density
+        else:
+            density = (lr if math.isfinite(lr) else scatter) * T
+        self._walk += density * T
+        # an interval without its drive amplitude at the set point, or with a force
+        # clamped (the integrator no longer holds ∫X'), may be off by the whole range
+        sat = row[COLUMN["saturated"]] != 0.0
+        if sat or abs(self.amplitude_error) > c.lock_tolerance:
+            self._unlocked_bias += c.rate_range * T
+        angle = self._angle + 0.5 * rate * T + tau * nxt
+        self._angle += rate * T
+        angle_var = math.nan
+        if locked:
+            angle_var = self._walk + 0.25 * T * T * rate_var
+            angle_var += (ang_bias + self._unlocked_bias) ** 2
+        return rate, float(row[COLUMN["t"]]) - 0.5 * T, angle, rate_var, angle_var
 
     def update(self, rows: np.ndarray) -> Estimates:
         """The estimates of the rows (``(K, len(LOOP_FIELDS))``, in update order)."""
@@ -198,47 +323,7 @@ class ClosedLoopEstimator:
             self.locked, self.reason, self.last_t = locked, reason, t
             self.amplitude_error = float(row[COLUMN["amplitude"]]) / c.amplitude - 1.0
             if c.mode == "ftr":
-                rate = float(row[COLUMN["rate"]])
-                var = self._scatter.add(rate)
-                stamp = t - 0.5 * T
-                angle = self._angle + 0.5 * rate * T
-                # what the force did not rebalance: (Ẋ' + (ε/2) X')/A (rebalance.py), bounded
-                # by the residual's magnitude and its change
-                res = float(row[COLUMN["minor"]])
-                # (before the first update: no sense motion known, 0)
-                prev_res = 0.0 if self._residual is None else self._residual
-                self._residual = res
-                scatter = var if math.isfinite(var) else 0.0
-                # (the largest over the last few updates: where X' passes near 0, |X| has a
-                # kink and its own change understates Ẋ')
-                # (its change counts where it stands out of the residual's noise: under
-                # thermal noise the residual is the noise the rate's scatter already holds)
-                rv = self._res_scatter.add(res)
-                dr2 = ((res - prev_res) / T) ** 2
-                noise = 2.0 * rv / (T * T) if math.isfinite(rv) else 0.0
-                dr2 = dr2 - noise if dr2 > 9.0 * noise else 0.0
-                self._biases.append(math.sqrt((0.5 * c.eps * res) ** 2 + dr2))
-                bias = max(self._biases)
-                rate_var = scatter + bias * bias if locked else math.nan
-                # The angle integrates every interval's rate error: the scatter adds up as a
-                # random walk, the unrebalanced part (correlated from one interval to the
-                # next) linearly; an interval without its drive amplitude at the set point
-                # may be off by the whole range.
-                self._sums.append(rate)
-                lr = math.nan
-                if len(self._sums) == BIAS_WINDOW:
-                    lr = self._sum_scatter.add(math.fsum(self._sums)) / BIAS_WINDOW
-                scatter = lr if math.isfinite(lr) else scatter
-                if abs(self.amplitude_error) > c.lock_tolerance:
-                    scatter, bias = 0.0, c.rate_range
-                half = math.nan
-                if locked:
-                    half = self._angle_var + 0.25 * scatter * T * T
-                    half += (self._angle_bias + 0.5 * bias * T) ** 2
-                angle_var = half
-                self._angle += rate * T
-                self._angle_var += scatter * T * T
-                self._angle_bias += bias * T
+                rate, stamp, angle, rate_var, angle_var = self._ftr(row, locked)
             else:
                 theta = float(row[COLUMN["angle"]])
                 centre = t - 0.5 * (c.samples_per_update - 1) * c.dt
