@@ -52,14 +52,15 @@ FORCED_YAML: dict[str, object] = {
 RUNS = 24  # per scenario (each run has its own start bias: fewer make the mean noisy)
 PRESET_RUNS = 8  # per preset (each run thousands of outputs; the closed loops' are short)
 #: The presets' outputs whose mean e²/σ² is in [0.5, 2] under their thermal noise; the rest
-#: are covered (< 1 % beyond 5σ) but over-cautious: paper_model's whole-angle rate and angle
-#: (Q ≈ 1.6: the damping's systematic ε dt terms dominate). The FTR angle needs more runs
+#: are covered (< 1 % beyond 5σ) but over-cautious: paper_model's whole-angle angle (Q ≈ 1.6:
+#: the damping's ε dt/2 bound on its scale dominates). The FTR angle needs more runs
 #: (each run one realized walk): test_ftr_angle_walks_at_the_thermal_arw.
 #: tactical_high_q_thermal: its own tests below.
 IN_BAND = {
     "consumer_mems_ftr": ("rate",),
     "tactical_high_q_ftr": ("rate",),
     "paper_model_ftr": ("rate",),
+    "paper_model_whole_angle": ("rate",),
     "consumer_mems_whole_angle": ("rate", "angle"),
     "tactical_high_q_whole_angle": ("rate", "angle"),
     "tactical_high_q_thermal": ("rate",),
@@ -251,7 +252,9 @@ def test_presets_thermal_noise_is_covered(scenario) -> None:
     sim_node and estimator_node), seeded; truth the preset's constant Ωz and Ωz·t. Before:
     FTR rate mean e²/σ² 0.07 (its scatter from lag-1 differences of a loop-filtered error,
     then a residual bound that was that same noise), whole-angle rate 1.6 and angle 418
-    (θ's thermal random walk was not in its variance).
+    (θ's thermal random walk was not in its variance); then paper_model's rates 0.006 and
+    0.007 (FTR: the residual's bound was its thermal noise, ε/2 = 1/s; whole angle: an
+    ε dt/2 scale bound 100× its scale error).
     """
     out = run_preset_scenario(scenario, runs=PRESET_RUNS, seed=0)
     for key in ("rate", "angle"):

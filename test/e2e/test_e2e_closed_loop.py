@@ -149,6 +149,8 @@ def test_closed_loop_run_recorded_replayed_and_analyzed(mode: str, tmp_path: Pat
     assert loop["locked_at_end"] and loop["saturated_after_settle"] == 0
     assert loop["unlocked_after_settle"] == 0
     assert loop["after_settle"]["amplitude_error"]["max_abs"] < 1e-3
+    # and the run's own summary says the same of the loop (every row it received over DDS)
+    assert s["loop"] == loop
     assert summary["rate_error"]["max_abs"] < RATE_BOUND[mode]
 
 

@@ -65,6 +65,8 @@ from vibrogyro_ros.core.control.gains import default_bandwidth
 from vibrogyro_ros.core.estimators.loop_noise import ftr_rate_noise_gain
 from vibrogyro_ros.core.estimators.results import Estimates, Flag
 
+#: Relative rounding of a double.
+EPS = float(np.finfo(np.float64).eps)
 #: Updates over which the scatter of a loop state is taken.
 WINDOW = 64
 #: Updates over which the FTR residual's bound is the largest one, at the default bandwidth
@@ -334,16 +336,19 @@ class ClosedLoopEstimator:
                 stamp = 0.5 * (prev[0] + centre)
                 rate = (prev[1] - theta) / T
                 angle = c.theta0 - 0.5 * (prev[1] + theta)
-                # the systematic part (see the module): within a sample of its stamp, and the
-                # damping's ε dt/2 on the rate's scale
+                # the systematic part (see the module): within a sample of its stamp, never
+                # below the rounding of θ's difference (a floor: never 0)
                 dt = c.dt
                 accel = 0.0 if self._last_rate is None else (rate - self._last_rate) / T
                 self._last_rate = rate
                 scatter = var if math.isfinite(var) else 0.0
-                sys_rate = (accel * dt) ** 2 + (0.5 * c.eps * dt * rate) ** 2
+                rounding = 4.0 * EPS * max(1.0, abs(theta)) / T
+                sys_rate = (accel * dt) ** 2 + rounding * rounding
                 rv = self._rate_scatter.add(rate)
                 rate_scatter = max(rv if math.isfinite(rv) else 0.0, 2.0 * scatter / (T * T))
-                rate_var = rate_scatter + sys_rate if locked else math.nan
+                # (before the rate's own scatter exists, nothing bounds its error: unmeasured)
+                assessed = locked and math.isfinite(rv)
+                rate_var = rate_scatter + sys_rate if assessed else math.nan
                 sys_angle = (rate * dt) ** 2 + (0.5 * c.eps * dt * angle) ** 2
                 # θ's thermal error is a random walk from the start (the pattern wanders with
                 # the rate error's integral): the rates' white error adds up, D = (3/2) σ_r² T
