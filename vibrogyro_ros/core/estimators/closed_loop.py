@@ -8,7 +8,8 @@ the interval ``[t_k − T, t_k]`` the row measured, ``T`` the control interval):
     the rate is the one the in-phase rebalance force held over the interval carries,
     ``Ωz = −Im(U_x Ȳ)/(2ω|Y|²)`` (the ``rate`` column: Coriolis ``2 Ωz A ω`` per unit mass,
     :mod:`~vibrogyro_ros.core.control.rebalance`), stamped at the interval's middle
-    ``t_k − T/2``; the angle is its integral (rectangle rule over each interval, from 0).
+    ``t_k − T/2``; the angle is its integral (rectangle rule over each interval, from 0)
+    plus the loop's lag given back, ``τ Ω̂_next`` (below).
 ``whole_angle``
     the pattern angle θ of (8) of the controlled pattern is measured over each interval's
     samples (its centre ``c_k = t_k − (N − 1) dt / 2``); the case has turned by
@@ -17,31 +18,54 @@ the interval ``[t_k − T, t_k]`` the row measured, ``T`` the control interval):
     go out at the middle ``(c_{k−1} + c_k)/2`` of the two centres, where the difference
     is centred (the angle there is the mean of the two).
 
-Covariances are the estimator's own, from the scatter of the loop states: σ² of a series
-from its differences over the last :data:`WINDOW` updates (third differences of the FTR
-rate :data:`BIAS_WINDOW` updates apart, ``var = 20 σ²``: the loop filters the thermal rate
-error, correlated over several updates (ρ1 ≈ 0.87 at the default bandwidth), so lag-1
-differences saw 1/16 of it; third differences of the whole-angle θ, ``20 σ²``; a varying
-rate adds its higher derivatives, which errs on the large side). The FTR rate adds what the
-rebalance force left of the Coriolis force, ``(Ẋ' + (ε/2) X')/A``, bounded by the residual
-``r = |X|/|Y|``: ``(ε r/2)² + (Δr/T)²``, the largest over the last :data:`BIAS_WINDOW`
-updates, its change counted only beyond 3σ of the residual's own noise (under thermal
-noise the residual is the noise the scatter already holds: counted twice, the variance was
-16× too large). The FTR angle accumulates the rate error's long-run variance (that of its
-sums over BIAS_WINDOW updates, per update) times ``T²`` per update (a random walk of a
-correlated error) and the residual's bound times ``T`` (linearly: it is correlated from
-update to update). The whole-angle rate has the larger of its own scatter (second
-differences, ``4 σ²``: under thermal noise θ is a random walk averaged over each interval,
-whose increments, the rates, have ρ1 = 1/4, so ``6 − 8ρ1``) and ``2 σ_θ²/T²`` (white θ); the
-angle ``σ_θ²/2`` plus that random walk, ``(3/2) σ_r² T²`` per update from the start (an
-increment of the interval averages has variance ``(2/3) D T``), plus a systematic part: the
-demodulated θ refers to its interval's samples only to within a sample, ``(Ωz dt)²`` on
-the angle and ``(Ω̇z dt)²`` on the rate, and the damping's ``ε dt/2`` on the scale of the
-rate and of the angle turned. (``vibrogyro bench consistency``, the consumer_mems and
-tactical_high_q closed-loop presets: mean e²/σ² 0.88 FTR rate, 1.09 and 0.77 whole-angle
-rate and angle; the FTR angle and paper_model's (Q ≈ 1.6) are covered but over-cautious.)
-These bounds are measured, not derived: at Q ≈ 314, 100 Hz, the whole-angle errors are a
-scale-factor error of −1.1e-4 and a timing offset of 9e-5 s (0.3 dt), which they cover.
+Covariances, FTR. Summing the averaged x plant ``Ẋ' = −(ε/2) X' + u + Ωz A + d`` (``u`` the
+rebalance force over ``2ω``, ``d`` the thermal force) over each interval gives exactly
+``T (Ωz − Ω̂_k) A = ΔX' + (ε/2) ∫X' − ∫d``; summed over the run, the angle ``Σ Ω̂ T`` is off
+by ``X'(t)/A + (ε/2) ∫X' dt/A`` and the thermal force's integral. The PI's integrator holds
+``∫X'``: with the force for the next interval ``v = kp e + ki ∫e`` (``e = −X̄'``, the row's
+``rebalance``) it is ``(ε/2)∫X'/A = τ Ω̂_next − (ε/2)(kp/ki) X̄'/A``, ``τ = ε/(2ω_L²)``: the
+angle lags by ``τ Ωz`` (11 s × Ωz on paper_model), which the estimate adds back (noise-free,
+the angle error after lock is then 2e-14 rad on consumer_mems, 6e-5 on paper_model, against
+0.22 rad before). What is left, ``X'(1 − (ε/2) kp/ki)/A``, is bounded by the residual
+``r = |X|/|Y|`` (``k (r + |Δr|/2)``, ``k = 1 + |(ε/2) kp/ki|``) or, the smaller, by the
+loop's ``|Ω̇z|/ω_L²`` (below). The thermal integral is a random walk at the thermal ARW:
+the loop's DC gain is 1, so its long-run variance is ``N² = k_B T/(m A² ω Q)``
+(``thermal_rate_density``, from estimator_node's ``temperature``, ``mass`` and
+``thermal_noise``), ``N² t`` on the angle; without the thermal level, the rate error's
+long-run variance measured (the third differences of its sums over :attr:`lag` updates).
+So the angle's variance is ``N² t + (T²/4) var_rate + bound²`` (no bound adding up
+linearly: that made the angle 20-30× over-cautious).
+
+The FTR rate's noise is the thermal force through the discrete loop,
+``N² g/T`` (:func:`~vibrogyro_ros.core.estimators.loop_noise.ftr_rate_noise_gain`: the
+interval's exact response and the PI, a Lyapunov equation; 0.198 of ``N²/T`` at the default
+bandwidth), or without the thermal level the rate's scatter: third differences :attr:`lag`
+updates apart (``⌈2/(ω_L T)⌉``, 16 at the default bandwidth, past the loop's correlation;
+``var = 20 σ²``) over the last ``4 lag``. Its tracking error is ``(ΔX'/T + (ε/2) X̄')/A``
+(the identity per interval), bounded by the residual, ``(ε r/2)² + (Δr/T)²`` (the largest
+over ``lag`` updates, its change counted only beyond 3σ of the residual's own noise), or,
+the smaller, by the closed loop's ``Ω̂ = (ω_L² + (2ω_L − ε/2) s)/(s + ω_L)² Ωz``: for a rate
+slow against ω_L the error is ``−(Ω̈z + (ε/2) Ω̇z)/ω_L²``, from the second differences of
+the rate's means over ``lag`` updates (counted beyond 3σ of their noise, the largest over
+``2 lag`` updates). Under thermal noise the residual is that noise (on paper_model,
+ε/2 = 1/s, its bound was 20× the rate's variance), and the derivatives' bound is the one
+that holds; through the lock acquisition the residual's.
+
+Whole angle: the rate has the larger of its own scatter (second differences, ``4 σ²``:
+under thermal noise θ is a random walk averaged over each interval, whose increments, the
+rates, have ρ1 = 1/4, so ``6 − 8ρ1``) and ``2 σ_θ²/T²`` (white θ), plus ``(Ω̇z dt)²`` (θ
+refers to its interval's samples only to within a sample) and a floor from the rounding of
+θ's difference; before its scatter exists it is not measured. The angle ``σ_θ²/2`` plus
+that random walk, ``(3/2) σ_r² T²`` per update from the start (an increment of the interval
+averages has variance ``(2/3) D T``), plus ``(Ωz dt)²`` and the damping's ``ε dt/2`` on the
+scale of the angle turned. (At Q ≈ 314, 100 Hz, the whole-angle errors under a sine are a
+scale-factor error of −1.1e-4 and a timing offset of 9e-5 s (0.3 dt), which they cover; at a
+constant rate the scale error is 3e-8 to 7e-6 for ε from 2 to 100 1/s, 5e-4 at paper_model's
+Q ≈ 1.6, where ``ε dt/2`` on the rate, 0.06, made it 100× over-cautious.)
+
+``vibrogyro bench consistency`` (40 runs): mean e²/σ² FTR rate 0.98, 0.98, 0.92 and angle
+1.34, 1.34, 0.91 (consumer_mems, tactical_high_q, paper_model); whole-angle rate 1.10, 1.10,
+1.37, angle 0.99, 0.99 and 0.37 (paper_model's angle: covered, over-cautious).
 
 A loop that is not locked (a force clamped, the amplitude off its set point by more than
 ``lock_tolerance`` relative, the residual sense motion or the minor axis beyond it, or the
