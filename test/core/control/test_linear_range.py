@@ -6,8 +6,9 @@ softens to ``√(ωn² − Ωz²)`` (the centrifugal Ωz² y), which the PLL fol
 the range is the sampled loop: Coriolis exchanges the slow amplitudes X and Y at the rate
 Ωz, ``Ẋ = ΩzY + …``, ``Ẏ = −ΩzX + …``, while the rebalance force and the decoupling force
 ``2Ω̂ẋ`` act on amplitudes measured over the last interval and held over the next (a delay
-of about 1.5 intervals). At one update a period 10 √(εωn) is ΩzT = 2 rad a update: the
-decoupling arrives about half a turn late and the pair loses lock. Two updates a period
+of about 1.5 intervals): the loop must be fast against Ωz per update. At one update a period
+10 √(εωn) is ΩzT = 2 rad and the pair loses lock (nor does another bandwidth, or the
+decoupling turned by the delay or left out, hold it: docs/control.md). Two updates a period
 (ΩzT = 1 rad) hold it, to 1e-5 of the rate.
 """
 

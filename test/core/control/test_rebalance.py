@@ -92,7 +92,7 @@ def test_ftr_stays_linear_to_ten_times_the_open_loop_range() -> None:
     """At Q = 1e5 the open-loop range √(εωn) is 199 rad/s; the loop holds 10× that.
 
     The rate is ramped in after lock (over 200 periods), as a device meets it. (At Q = 1e3,
-    10 √(εωn) is ωn/3: beyond the averaged design, see docs/control.md.)
+    10 √(εωn) is 0.32 ωn, ΩzT = 2 rad: it needs two updates a period, test_linear_range.py.)
     """
     q = 1e5
     p = isotropic(q)
