@@ -324,6 +324,9 @@ def test_ftr_rate_noise_gain_is_the_continuous_loop_at_short_intervals() -> None
         ref = (b * b * wl * wl + wl**4) / (4.0 * wl**3) * T
         got = ftr_rate_noise_gain(eps=eps, bandwidth=wl, interval=T)
         assert got == pytest.approx(ref, rel=5e-3), eps_over_wl
+    # a loop too fast for its update rate has no stationary variance: said, not a number
+    with pytest.raises(ValueError, match="unstable"):
+        ftr_rate_noise_gain(eps=0.0, bandwidth=3.0, interval=1.0)
 
 
 def test_forced_thermal_rate_is_consistent() -> None:

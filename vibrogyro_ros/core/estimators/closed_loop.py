@@ -187,7 +187,8 @@ class ClosedLoopEstimator:
         # apart, where it is not, and where a smooth rate's cubic term is still small;
         # the whole-angle θ: third differences (θ follows the integral of a linear rate)
         ftr = config.mode == "ftr"
-        L = config.lag
+        # (fixed at the start: the windows below are sized by it)
+        self._lag = L = config.lag
         self._scatter = _Scatter(3, lag=L, window=4 * L) if ftr else _Scatter(3)
         # FTR: the long-run variance of the rate error (what its integral, the angle, adds
         # per update): from the sums over BIAS_WINDOW updates, var(sum) / BIAS_WINDOW
@@ -232,15 +233,18 @@ class ClosedLoopEstimator:
         return True, "locked"
 
     def _noise_gain(self, bandwidth: float) -> float:
-        """:func:`ftr_rate_noise_gain` of the configuration (cached there)."""
+        """:func:`ftr_rate_noise_gain` of the configuration (cached there); NaN if unstable."""
         c = self.config
-        return ftr_rate_noise_gain(eps=c.eps, bandwidth=bandwidth, interval=c.interval)
+        try:
+            return ftr_rate_noise_gain(eps=c.eps, bandwidth=bandwidth, interval=c.interval)
+        except ValueError:  # (no stationary variance: the scatter says what there is)
+            return math.nan
 
     def _ftr(self, row: np.ndarray, locked: bool) -> tuple[float, float, float, float, float]:
         """FTR: ``(rate, stamp, angle, rate_var, angle_var)`` of one row (see the module)."""
         c = self.config
         T = c.interval
-        L = c.lag
+        L = self._lag
         wl = c.loop_bandwidth
         half_eps = 0.5 * c.eps
         rate = float(row[COLUMN["rate"]])
@@ -293,8 +297,8 @@ class ClosedLoopEstimator:
         # the noise: the thermal force's through the loop when its level is known (exact;
         # the scatter of a short run still holds the lock acquisition), else the scatter
         noise_var = scatter
-        if c.thermal_rate_density > 0.0:
-            noise_var = c.thermal_rate_density * self._noise_gain(wl) / T
+        if c.thermal_rate_density > 0.0 and math.isfinite(gain := self._noise_gain(wl)):
+            noise_var = c.thermal_rate_density * gain / T
         rate_var = noise_var + bias * bias if locked else math.nan
         # -- the angle: Σ Ω̂ T is off by X'(t)/A + (ε/2)∫X' dt/A (the same identity summed)
         # and the thermal force's integral. The PI's integrator holds ∫X': with
