@@ -299,7 +299,9 @@ class ClosedLoopEstimator:
         noise_var = scatter
         if c.thermal_rate_density > 0.0 and math.isfinite(gain := self._noise_gain(wl)):
             noise_var = c.thermal_rate_density * gain / T
-        rate_var = noise_var + bias * bias if locked else math.nan
+        # (a floor: the rounding of a force on the range's scale, never 0)
+        floor = (EPS * c.rate_range) ** 2
+        rate_var = noise_var + bias * bias + floor if locked else math.nan
         # -- the angle: Σ Ω̂ T is off by X'(t)/A + (ε/2)∫X' dt/A (the same identity summed)
         # and the thermal force's integral. The PI's integrator holds ∫X': with
         # v_next = kp e + ki ∫e (e = −X̄') it is −(v_next + kp X̄')/ki, i.e. (ε/2)∫X'/A =
