@@ -304,3 +304,29 @@ def test_a_batched_loop_that_skips_the_corrections_is_an_error(monkeypatch) -> N
     monkeypatch.setattr(batch.IntervalBatch, "run", bypass)
     with pytest.raises(RuntimeError, match="^pickoffs"):
         _run(_sim("ftr", **NOISE))
+
+
+def test_the_ftr_rate_noise_from_the_pickoffs_is_the_discrete_loops() -> None:
+    """The closed loop's own rate scatter under pick-off noise: ``r s²/T²`` to 10 %.
+
+    The reference is the simulated loop itself (resonator, demodulation, PI, the batched
+    path with the demodulated errors), against :func:`ftr_pickoff_gains`' Lyapunov equation
+    of the averaged plant; 3000 settled updates (the loop correlates the rate over ~5: the
+    variance's own scatter is ~4 %). Without the pick-offs' share the estimator's rate
+    variance is the thermal model's alone (here 1e-6 of it).
+    """
+    from vibrogyro_ros.core.estimators.loop_noise import ftr_pickoff_gains
+
+    cfg = _sim("ftr", duration=32.0, **NOISE)
+    _, _, rows = _run(cfg)
+    T = cfg.control_samples_per_update * cfg.dt
+    wl = cfg.control_config.loop_bandwidth(cfg.dt)
+    err = rows[200:, COLUMN["rate"]] - cfg.omega_z
+    r, a = ftr_pickoff_gains(eps=cfg.eps, bandwidth=wl, interval=T)
+    sigma_d2 = 0.5 * (
+        NOISE["pickoff_position_density"] ** 2 + (NOISE["pickoff_velocity_density"] / OMEGA) ** 2
+    )
+    s2 = sigma_d2 / (T * A * A)
+    assert err.size >= 3000
+    assert float(np.mean(err * err)) == pytest.approx(r * s2 / T**2, rel=0.1)
+    assert 0.0 < a < 1.0

@@ -70,6 +70,7 @@ ESTIMATOR_DEFAULTS = {
     **{k: SIM_DEFAULTS[k] for k in ("initial_state", "rate_source", "omega_z", "drive_phase")},
     # the thermal level of the forced mode's covariances (issue 17)
     **{k: SIM_DEFAULTS[k] for k in ("temperature", "mass", "thermal_noise")},
+    **{k: SIM_DEFAULTS[k] for k in ("pickoff_position_density", "pickoff_velocity_density")},
 }
 
 

@@ -32,6 +32,7 @@ from vibrogyro_ros.core.estimators import (
 )
 from vibrogyro_ros.core.estimators.common import damping_min
 from vibrogyro_ros.core.identification import DEFAULT_MATCH_TOL, default_periods
+from vibrogyro_ros.core.limits import thermal_arw
 from vibrogyro_ros.core.noise import (
     DriveNoise,
     ForcedExperiment,
@@ -549,6 +550,9 @@ class EstimatorNodeConfig:
     temperature: float = ESTIMATOR_DEFAULTS["temperature"]
     mass: float = ESTIMATOR_DEFAULTS["mass"]
     thermal_noise: bool = ESTIMATOR_DEFAULTS["thermal_noise"]
+    # the pick-off noise the closed loops read (ClosedLoopEstimatorConfig.pickoff_density)
+    pickoff_position_density: float = ESTIMATOR_DEFAULTS["pickoff_position_density"]
+    pickoff_velocity_density: float = ESTIMATOR_DEFAULTS["pickoff_velocity_density"]
 
     def __post_init__(self) -> None:
         check_field_types(self)
@@ -593,6 +597,16 @@ class EstimatorNodeConfig:
         """The closed-loop modes' estimator configuration (the sim's electronics)."""
         sim = self.sim_config
         ctl = sim.control_config
+        ctl_omega = sim.params.omega_n
+        # the FTR angle's random walk: the thermal ARW² of the drive amplitude
+        density = 0.0
+        if self.thermal_noise and self.eps > 0.0:
+            wn = sim.params.omega_n
+            arw = thermal_arw(
+                temperature=self.temperature, mass=self.mass, amplitude=ctl.amplitude,
+                omega=wn, quality=wn / self.eps,
+            )  # fmt: skip
+            density = arw * arw
         return ClosedLoopEstimatorConfig(
             mode=self.mode,
             dt=sim.dt,
@@ -603,6 +617,11 @@ class EstimatorNodeConfig:
             theta0=ctl.theta0,
             lock_tolerance=self.lock_tolerance,
             settling_time=sim.settling_time,
+            bandwidth=ctl.loop_bandwidth(sim.dt),
+            thermal_rate_density=density,
+            # one quadrature of the demodulated pick-off noise, (n_x² + n_v²/ω²)/2
+            pickoff_density=0.5
+            * (self.pickoff_position_density**2 + (self.pickoff_velocity_density / ctl_omega) ** 2),
         )
 
     def estimator_config(

@@ -337,16 +337,18 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "pickoff_position_density",
         0.0,
-        _SIM,
-        "White pick-off noise on x, y, two-sided density; 0 = off",
+        _BOTH,
+        "White pick-off noise on x, y, two-sided density; 0 = off; estimator_node: the closed "
+        "loops' covariances carry it",
         unit="m/sqrt(Hz)",
         bounds=(0.0, 1e6),
     ),
     _row(
         "pickoff_velocity_density",
         0.0,
-        _SIM,
-        "White pick-off noise on vx, vy, two-sided density; 0 = off",
+        _BOTH,
+        "White pick-off noise on vx, vy, two-sided density; 0 = off; estimator_node: the "
+        "closed loops' covariances carry it",
         unit="m/s/sqrt(Hz)",
         bounds=(0.0, 1e9),
     ),

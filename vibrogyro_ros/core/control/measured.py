@@ -13,7 +13,10 @@ amplitudes of the interval's exact solution, without the samples. Demodulation i
 ``demod(true + e) = demod(true) + demod(e)``, so with additive errors only
 (:attr:`Pickoffs.additive`) the stream keeps that path and :class:`MeasuredController`
 adds ``demod(e)`` of each interval's errors to the amplitudes before its loops update (one
-carrier and one demodulation of ``N`` samples per update). A non-additive readout (an ADC)
+carrier and one demodulation of ``N`` samples per update); the compiled loop
+(:mod:`~vibrogyro_ros.core.control.kernel`) takes the same errors
+(:meth:`MeasuredController.pending`) and adds their demodulation in its own sums, so noisy
+runs stay compiled. A non-additive readout (an ADC)
 needs the true samples before the update and takes the per-sample path.
 """
 
@@ -60,17 +63,20 @@ class MeasuredController(Controller):
     path's update) takes the next interval's rows of the errors given, demodulates them
     against the held forces' carrier (in whole-angle mode with the velocities at the rate
     estimate, as the amplitudes it is given) and adds them. Outside, it is the controller.
-    A batched loop must update it through :meth:`update_amplitudes`
-    (:attr:`corrects_amplitudes`; the stream checks that every update was corrected).
+    A batched loop must update it through :meth:`update_amplitudes`, or add the errors of
+    :meth:`pending` itself and :meth:`advance` (the compiled loop,
+    :mod:`~vibrogyro_ros.core.control.kernel`); the stream checks that every update was
+    corrected.
     """
 
-    #: the batched path must call :meth:`update_amplitudes` (not a loop of its own)
+    #: a batched loop must call :meth:`update_amplitudes` or add :meth:`pending` itself
     corrects_amplitudes = True
 
     def __init__(self, config: ControlConfig, *, dt: float) -> None:
         super().__init__(config, dt=dt)
         n = config.samples_per_update
         self._errors: ComplexArray | None = None  # (intervals, 4, N): channels by sample
+        self._real: FloatArray = np.zeros((0, n, 4))  # the same (intervals, N, 4), as given
         self._next = 0
         self._minus_i_steps = -1j * dt * np.arange(1, n + 1, dtype=np.float64)
 
@@ -78,8 +84,22 @@ class MeasuredController(Controller):
         """Add ``errors``' intervals, ``N`` rows each from row 0, to the next updates."""
         n = self.config.samples_per_update
         k = errors.shape[0] // n
-        self._errors = errors[: k * n].reshape(k, n, 4).transpose(0, 2, 1).astype(np.complex128)
+        self._real = np.ascontiguousarray(errors[: k * n].reshape(k, n, 4))
+        self._errors = self._real.transpose(0, 2, 1).astype(np.complex128)
         self._next = 0
+
+    def pending(self, count: int) -> FloatArray | None:
+        """The errors ``(≤ count, N, 4)`` of the next updates (a compiled loop's), or None.
+
+        None outside :meth:`correct`; a loop that adds them itself calls :meth:`advance`.
+        """
+        if self._errors is None:
+            return None
+        return self._real[self._next : self._next + count]
+
+    def advance(self, k: int) -> None:
+        """Count ``k`` updates as corrected (by a loop that added :meth:`pending` itself)."""
+        self._next += k
 
     def stop(self) -> int:
         """Back to the plain controller; how many updates were corrected since :meth:`correct`.

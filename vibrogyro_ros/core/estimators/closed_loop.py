@@ -8,7 +8,8 @@ the interval ``[t_k − T, t_k]`` the row measured, ``T`` the control interval):
     the rate is the one the in-phase rebalance force held over the interval carries,
     ``Ωz = −Im(U_x Ȳ)/(2ω|Y|²)`` (the ``rate`` column: Coriolis ``2 Ωz A ω`` per unit mass,
     :mod:`~vibrogyro_ros.core.control.rebalance`), stamped at the interval's middle
-    ``t_k − T/2``; the angle is its integral (rectangle rule over each interval, from 0).
+    ``t_k − T/2``; the angle is its integral (rectangle rule over each interval, from 0)
+    plus the loop's lag given back, ``τ Ω̂_next`` (below).
 ``whole_angle``
     the pattern angle θ of (8) of the controlled pattern is measured over each interval's
     samples (its centre ``c_k = t_k − (N − 1) dt / 2``); the case has turned by
@@ -17,34 +18,73 @@ the interval ``[t_k − T, t_k]`` the row measured, ``T`` the control interval):
     go out at the middle ``(c_{k−1} + c_k)/2`` of the two centres, where the difference
     is centred (the angle there is the mean of the two).
 
-Covariances are the estimator's own, from the scatter of the loop states: σ² of a series
-from its differences over the last :data:`WINDOW` updates (third differences of the FTR
-rate :data:`BIAS_WINDOW` updates apart, ``var = 20 σ²``: the loop filters the thermal rate
-error, correlated over several updates (ρ1 ≈ 0.87 at the default bandwidth), so lag-1
-differences saw 1/16 of it; third differences of the whole-angle θ, ``20 σ²``; a varying
-rate adds its higher derivatives, which errs on the large side). The FTR rate adds what the
-rebalance force left of the Coriolis force, ``(Ẋ' + (ε/2) X')/A``, bounded by the residual
-``r = |X|/|Y|``: ``(ε r/2)² + (Δr/T)²``, the largest over the last :data:`BIAS_WINDOW`
-updates, its change counted only beyond 3σ of the residual's own noise (under thermal
-noise the residual is the noise the scatter already holds: counted twice, the variance was
-16× too large). The FTR angle accumulates the rate error's long-run variance (that of its
-sums over BIAS_WINDOW updates, per update) times ``T²`` per update (a random walk of a
-correlated error) and the residual's bound times ``T`` (linearly: it is correlated from
-update to update). The whole-angle rate has the larger of its own scatter (second
-differences, ``4 σ²``: under thermal noise θ is a random walk averaged over each interval,
-whose increments, the rates, have ρ1 = 1/4, so ``6 − 8ρ1``) and ``2 σ_θ²/T²`` (white θ); the
-angle ``σ_θ²/2`` plus that random walk, ``(3/2) σ_r² T²`` per update from the start (an
-increment of the interval averages has variance ``(2/3) D T``), plus a systematic part: the
-demodulated θ refers to its interval's samples only to within a sample, ``(Ωz dt)²`` on
-the angle and ``(Ω̇z dt)²`` on the rate, and the damping's ``ε dt/2`` on the scale of the
-rate and of the angle turned. Where θ's scatter is white noise (the pick-offs read θ with
+Covariances, FTR. Summing the averaged x plant ``Ẋ' = −(ε/2) X' + u + Ωz A + d`` (``u`` the
+rebalance force over ``2ω``, ``d`` the thermal force) over each interval gives exactly
+``T (Ωz − Ω̂_k) A = ΔX' + (ε/2) ∫X' − ∫d``; summed over the run, the angle ``Σ Ω̂ T`` is off
+by ``X'(t)/A + (ε/2) ∫X' dt/A`` and the thermal force's integral. The PI's integrator holds
+``∫X'``: with the force for the next interval ``v = kp e + ki ∫e`` (``e = −X̄'``, the row's
+``rebalance``) it is ``(ε/2)∫X'/A = τ Ω̂_next − (ε/2)(kp/ki) X̄'/A``, ``τ = ε/(2ω_L²)``: the
+angle lags by ``τ Ωz`` (11 s × Ωz on paper_model), which the estimate adds back (noise-free,
+the angle error after lock is then 2e-14 rad on consumer_mems, 6e-5 on paper_model, against
+0.22 rad before). What is left, ``X'(1 − (ε/2) kp/ki)/A``, is bounded by the residual
+``r = |X|/|Y|`` (``k (r + |Δr|/2)``, ``k = 1 + |(ε/2) kp/ki|``) or, the smaller, by the
+loop's ``|Ω̇z|/ω_L²`` (below). The thermal integral is a random walk at the thermal ARW:
+the loop's DC gain is 1, so its long-run variance is ``N² = k_B T/(m A² ω Q)``
+(``thermal_rate_density``, from estimator_node's ``temperature``, ``mass`` and
+``thermal_noise``), ``N² t`` on the angle; without the thermal level, the rate error's
+long-run variance measured (the third differences of its sums over :attr:`lag` updates).
+So the angle's variance is ``N² t + (T²/4) var_rate + bound²`` (no bound adding up
+linearly: that made the angle 20-30× over-cautious).
+
+With the pick-offs' level as well (``pickoff_density`` σ_d², from estimator_node's
+``pickoff_position_density`` and ``pickoff_velocity_density``) the loop holds the *measured*
+X at zero, so the true X is off by the demodulated noise ``m`` (``s² = σ_d²/(T A²)`` an
+update) and the force that holds it there is read as rate: ``r s²/T²`` more on the rate
+(:func:`~vibrogyro_ros.core.estimators.loop_noise.ftr_pickoff_gains`, the same discrete
+loop); the integrator gives back the measured lag, not the true one, so the angle walks at
+``N² + N_po²``, ``N_po = (ε/2) σ_d/A``, and carries the stationary ``a s²`` of the loop's
+response in place of the pick-offs' ``(T²/4) r s²/T²``. (The ADC's ``lsb²/12`` a sample is
+left out: 1e-4 of the pick-off noise on consumer_mems.)
+
+The FTR rate's noise is the thermal force through the discrete loop,
+``N² g/T`` (:func:`~vibrogyro_ros.core.estimators.loop_noise.ftr_rate_noise_gain`: the
+interval's exact response and the PI, a Lyapunov equation; 0.198 of ``N²/T`` at the default
+bandwidth), or without the thermal level the rate's scatter: third differences :attr:`lag`
+updates apart (``⌈2/(ω_L T)⌉``, 16 at the default bandwidth, past the loop's correlation;
+``var = 20 σ²``) over the last ``4 lag``. Its tracking error is ``(ΔX'/T + (ε/2) X̄')/A``
+(the identity per interval), bounded by the residual, ``(ε r/2)² + (Δr/T)²`` (the largest
+over ``lag`` updates, its change counted only beyond 3σ of the residual's own noise), or,
+the smaller, by the closed loop's ``Ω̂ = (ω_L² + (2ω_L − ε/2) s)/(s + ω_L)² Ωz``: for a rate
+slow against ω_L the error is ``−(Ω̈z + (ε/2) Ω̇z)/ω_L²``, from the second differences of
+the rate's means over ``lag`` updates (counted beyond 3σ of their noise, the largest over
+``2 lag`` updates). Under thermal noise the residual is that noise (on paper_model,
+ε/2 = 1/s, its bound was 20× the rate's variance), and the derivatives' bound is the one
+that holds; through the lock acquisition the residual's.
+
+Whole angle: the rate has the larger of its own scatter (second differences, ``4 σ²``:
+under thermal noise θ is a random walk averaged over each interval, whose increments, the
+rates, have ρ1 = 1/4, so ``6 − 8ρ1``) and ``2 σ_θ²/T²`` (white θ), plus ``(Ω̇z dt)²`` (θ
+refers to its interval's samples only to within a sample) and a floor from the rounding of
+θ's difference; before its scatter exists it is not measured. The angle ``σ_θ²/2`` plus
+that random walk, ``(3/2) σ_r² T²`` per update from the start (an increment of the interval
+averages has variance ``(2/3) D T``), plus ``(Ωz dt)²`` and the damping's ``ε dt/2`` on the
+scale of the angle turned. Where θ's scatter is white noise (the pick-offs read θ with
 white noise: no walk), third differences :data:`BIAS_WINDOW` updates apart tell it from
 the walk (:func:`_split_theta`): it weighs ``2 w²/T²`` in the rate, not ``5 w²/T²``, and
-adds nothing up in the angle. (``vibrogyro bench consistency``, the consumer_mems and
-tactical_high_q closed-loop presets: mean e²/σ² 0.88 FTR rate, 1.09 and 0.77 whole-angle
-rate and angle; the FTR angle and paper_model's (Q ≈ 1.6) are covered but over-cautious.)
-These bounds are measured, not derived: at Q ≈ 314, 100 Hz, the whole-angle errors are a
-scale-factor error of −1.1e-4 and a timing offset of 9e-5 s (0.3 dt), which they cover.
+adds nothing up in the angle; with both the thermal and the pick-offs' levels the walk is
+theirs, ``(N² + N_po²) t`` (the scatter's split estimate of it, a third of w² an update
+either way, made the angle 30× over-cautious). (At Q ≈ 314, 100 Hz, the whole-angle
+errors under a sine are a scale-factor error of −1.1e-4 and a timing offset of 9e-5 s
+(0.3 dt), which they cover; at a constant rate the scale error is 3e-8 to 7e-6 for ε from 2
+to 100 1/s, 5e-4 at paper_model's Q ≈ 1.6, where ``ε dt/2`` on the rate, 0.06, made it
+100× over-cautious.)
+
+``vibrogyro bench consistency`` (40 runs): mean e²/σ² FTR rate 0.98, 0.98, 0.92 and angle
+1.34, 1.34, 0.91 (consumer_mems, tactical_high_q, paper_model); whole-angle rate 1.11, 1.11,
+1.34, angle 1.02, 1.02 and 0.37 (paper_model's angle: covered, over-cautious). With
+consumer_mems' pick-off noise and ADC as well (the ``*_pickoff`` scenarios): FTR rate 0.99
+and angle 0.89, whole-angle rate 1.04 and angle 1.06 (thermal model only: 1.8e5 and 145;
+whole-angle angle 0.035 from the scatter's walk).
 
 A loop that is not locked (a force clamped, the amplitude off its set point by more than
 ``lock_tolerance`` relative, the residual sense motion or the minor axis beyond it, or the
@@ -64,11 +104,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from vibrogyro_ros.core.closed_loop_sim import COLUMN, LOOP_FIELDS
+from vibrogyro_ros.core.control.gains import default_bandwidth
+from vibrogyro_ros.core.estimators.loop_noise import ftr_pickoff_gains, ftr_rate_noise_gain
 from vibrogyro_ros.core.estimators.results import Estimates, Flag
 
+#: Relative rounding of a double.
+EPS = float(np.finfo(np.float64).eps)
 #: Updates over which the scatter of a loop state is taken.
 WINDOW = 64
-#: Updates over which the FTR residual's bound is the largest one.
+#: Updates over which the FTR residual's bound is the largest one, at the default bandwidth
+#: (:meth:`ClosedLoopEstimatorConfig.lag`: 2/ω_L, past the loop's correlation of the error).
 BIAS_WINDOW = 16
 
 
@@ -85,6 +130,12 @@ class ClosedLoopEstimatorConfig:
     theta0: float = 0.0
     lock_tolerance: float = 1e-2
     settling_time: float = 0.0
+    bandwidth: float = 0.0  # the loops' ω_L (rad/s); 0: the controller's default, 2 % of 2π/T
+    # the thermal ARW² N² = k_B T/(m A² ω Q) (rad²/s) the FTR angle walks at; 0: from the data
+    thermal_rate_density: float = 0.0
+    # the pick-offs' demodulated noise σ_d² = (n_x² + n_v²/ω²)/2 per quadrature (m² s), the
+    # loop reads it: the FTR rate and angle and the whole-angle walk count it; 0: none
+    pickoff_density: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mode not in ("ftr", "whole_angle"):
@@ -95,6 +146,20 @@ class ClosedLoopEstimatorConfig:
         """The control interval T (s)."""
         return self.samples_per_update * self.dt
 
+    @property
+    def lag(self) -> int:
+        """Updates over which the loop-filtered rate error decorrelates: ⌈2/(ω_L T)⌉.
+
+        :data:`BIAS_WINDOW` (16) at the default bandwidth (ω_L T = 0.126); a loop slow
+        against the update rate needs more, a fast one fewer.
+        """
+        return max(1, math.ceil(2.0 / (self.loop_bandwidth * self.interval) - 1e-9))
+
+    @property
+    def loop_bandwidth(self) -> float:
+        """ω_L (rad/s): the given one or the controller's default for the interval."""
+        return self.bandwidth or default_bandwidth(self.interval)
+
 
 class _Scatter:
     """σ² of a series from its differences of ``order`` over the last :data:`WINDOW` values.
@@ -103,10 +168,12 @@ class _Scatter:
     trend of degree below ``n`` drops out.
     """
 
-    def __init__(self, order: int, factor: float | None = None, lag: int = 1) -> None:
+    def __init__(
+        self, order: int, factor: float | None = None, lag: int = 1, window: int = WINDOW
+    ) -> None:
         self.lag = lag
         self.values: deque[float] = deque(maxlen=order * lag + 1)
-        self.diffs: deque[float] = deque(maxlen=WINDOW)
+        self.diffs: deque[float] = deque(maxlen=window)
         self.factor = float(math.comb(2 * order, order)) if factor is None else factor
 
     def add(self, v: float) -> float:
@@ -150,20 +217,27 @@ class ClosedLoopEstimator:
         self.amplitude_error = math.nan
         self.last_t = 0.0
         self._angle = 0.0  # FTR: integrated angle at the last update's end
-        self._angle_var = 0.0  # FTR: the angle's random-walk variance so far
-        self._angle_bias = 0.0  # FTR: the bound of its correlated error so far
+        self._walk = 0.0  # FTR: the angle's random-walk variance to the last update's end
+        self._unlocked_bias = 0.0  # FTR: the bound of what unlocked intervals added to it
         self._prev: tuple[float, float] | None = None  # whole angle: (centre, θ) before
-        # the FTR rate: second differences (its trend is linear over a few updates); the
-        # whole-angle θ: third (θ follows the integral of a linear rate)
-        # (FTR: the loop filters the thermal rate error, correlated over several updates
-        # (ρ1 ≈ 0.87 at the default bandwidth): third differences BIAS_WINDOW updates apart,
-        # where it is not, and where a smooth rate's cubic term is still small)
+        # the FTR rate: the loop filters the thermal rate error, correlated over several
+        # updates (ρ1 ≈ 0.87 at the default bandwidth): third differences BIAS_WINDOW updates
+        # apart, where it is not, and where a smooth rate's cubic term is still small;
+        # the whole-angle θ: third differences (θ follows the integral of a linear rate)
         ftr = config.mode == "ftr"
-        self._scatter = _Scatter(3, lag=BIAS_WINDOW) if ftr else _Scatter(3)
+        # (fixed at the start: the windows below are sized by it)
+        self._lag = L = config.lag
+        self._scatter = _Scatter(3, lag=L, window=4 * L) if ftr else _Scatter(3)
         # FTR: the long-run variance of the rate error (what its integral, the angle, adds
         # per update): from the sums over BIAS_WINDOW updates, var(sum) / BIAS_WINDOW
-        self._sums: deque[float] = deque(maxlen=BIAS_WINDOW)
-        self._sum_scatter = _Scatter(3, lag=BIAS_WINDOW)
+        self._sums: deque[float] = deque(maxlen=L)
+        self._sum_scatter = _Scatter(3, lag=L, window=4 * L)
+        # FTR: the means over BIAS_WINDOW updates, now and one and two windows before
+        self._means: deque[float] = deque(maxlen=2 * L + 1)
+        # FTR: the loop's tracking error from the rate's derivatives, over the last two
+        # windows (inf until three means exist: then the residual's bound alone holds)
+        self._track_rate: deque[float] = deque(maxlen=2 * L)
+        self._track_angle: deque[float] = deque(maxlen=2 * L)
         # FTR: the residual's own scatter (white: its change is noise below 3 sigma)
         self._res_scatter = _Scatter(2)
         # whole angle: the rate's own scatter (θ may be a random walk, not white: its
@@ -178,7 +252,7 @@ class ClosedLoopEstimator:
         self._angle_walk = 0.0  # whole angle: the random walk of θ's error so far
         self._residual: float | None = None  # FTR: |X|/|Y| of the update before
         self._last_rate: float | None = None  # whole angle: the rate estimated before
-        self._biases: deque[float] = deque(maxlen=BIAS_WINDOW)  # FTR: the residual's bounds
+        self._biases: deque[float] = deque(maxlen=L)  # FTR: the residual's bounds
 
     def lock(self, row: np.ndarray) -> tuple[bool, str]:
         """Whether the row's loops are locked, and why not."""
@@ -199,6 +273,138 @@ class ClosedLoopEstimator:
         if not abs(rate) <= c.rate_range:
             return False, f"rate {rate:.6g} rad/s beyond the loop's range {c.rate_range:.6g}"
         return True, "locked"
+
+    def _noise_gain(self, bandwidth: float) -> float:
+        """:func:`ftr_rate_noise_gain` of the configuration (cached there); NaN if unstable."""
+        c = self.config
+        try:
+            return ftr_rate_noise_gain(eps=c.eps, bandwidth=bandwidth, interval=c.interval)
+        except ValueError:  # (no stationary variance: the scatter says what there is)
+            return math.nan
+
+    def _pickoff_arw2(self) -> float:
+        """The pick-offs' ARW² ``N_po² = (ε/2)² σ_d²/A²`` (rad²/s; both modes walk at it)."""
+        c = self.config
+        return (0.5 * c.eps) ** 2 * c.pickoff_density / c.amplitude**2
+
+    def _pickoff(self, bandwidth: float) -> tuple[float, float, float]:
+        """The pick-offs' FTR rate variance, stationary angle variance and ARW² (0s if none).
+
+        (:func:`ftr_pickoff_gains` of ``s² = σ_d²/(T A²)``; ``N_po² = (ε/2)² σ_d²/A²``.)
+        NaN for the variances if the loop is unstable.
+        """
+        c = self.config
+        if c.pickoff_density <= 0.0:
+            return 0.0, 0.0, 0.0
+        T = c.interval
+        s2 = c.pickoff_density / (T * c.amplitude**2)
+        try:
+            r, a = ftr_pickoff_gains(eps=c.eps, bandwidth=bandwidth, interval=T)
+        except ValueError:
+            return math.nan, math.nan, self._pickoff_arw2()
+        return r * s2 / (T * T), a * s2, self._pickoff_arw2()
+
+    def _ftr(self, row: np.ndarray, locked: bool) -> tuple[float, float, float, float, float]:
+        """FTR: ``(rate, stamp, angle, rate_var, angle_var)`` of one row (see the module)."""
+        c = self.config
+        T = c.interval
+        L = self._lag
+        wl = c.loop_bandwidth
+        half_eps = 0.5 * c.eps
+        rate = float(row[COLUMN["rate"]])
+        var = self._scatter.add(rate)
+        scatter = var if math.isfinite(var) else 0.0
+        # -- the rate's tracking error: what the force did not rebalance over the interval,
+        # (ΔX'/T + (ε/2) X̄')/A, bounded by the residual r = |X|/|Y| and its change
+        res = float(row[COLUMN["minor"]])
+        # (before the first update: no sense motion known, 0)
+        prev_res = 0.0 if self._residual is None else self._residual
+        self._residual = res
+        # (its change counts where it stands out of the residual's noise: under thermal
+        # noise the residual is the noise the rate's scatter already holds)
+        rv = self._res_scatter.add(res)
+        dr2 = ((res - prev_res) / T) ** 2
+        noise = 2.0 * rv / (T * T) if math.isfinite(rv) else 0.0
+        dr2 = dr2 - noise if dr2 > 9.0 * noise else 0.0
+        # (the largest over the last few updates: where X' passes near 0, |X| has a kink)
+        self._biases.append(math.sqrt((half_eps * res) ** 2 + dr2))
+        # ... and by the loop's closed-loop response, Ω̂ = (ω_L² + (2ω_L − ε/2) s)/(s + ω_L)²
+        # Ωz: for a rate slow against ω_L the error is −(Ω̈z + (ε/2) Ω̇z)/ω_L², from the
+        # derivatives of the means over windows (counted beyond 3σ of their own noise)
+        self._sums.append(rate)
+        lr = math.nan  # the rate error's long-run variance, per update
+        if len(self._sums) == L:
+            total = math.fsum(self._sums)
+            lr = self._sum_scatter.add(total) / L
+            self._means.append(total / L)
+        track_rate = track_angle = math.inf
+        if len(self._means) == self._means.maxlen and math.isfinite(lr):
+            h = L * T
+            # the fit's centre is h + (L − 2) T / 2 before the stamp
+            lead = h + 0.5 * (L - 2) * T
+            c1 = np.array([-0.5 / h + lead / h**2, -2.0 * lead / h**2, 0.5 / h + lead / h**2])
+            c2 = np.array([1.0, -2.0, 1.0]) / h**2
+            m = np.array([self._means[0], self._means[L], self._means[2 * L]])
+            var_m = lr / L
+            for coef, out in (((c2 + half_eps * c1) / wl**2, "rate"), (c1 / wl**2, "angle")):
+                e = float(coef @ m)
+                v = var_m * float(coef @ coef)
+                b = math.sqrt(e * e - v) if e * e > 9.0 * v else 0.0
+                if out == "rate":
+                    track_rate = b
+                else:
+                    track_angle = b
+        self._track_rate.append(track_rate)
+        self._track_angle.append(track_angle)
+        # (both bound the same error: the smaller holds; before the means, the residual's)
+        bias = min(max(self._biases), max(self._track_rate))
+        # the noise: the thermal force's through the loop when its level is known (exact;
+        # the scatter of a short run still holds the lock acquisition), else the scatter
+        noise_var = scatter
+        # (with the pick-offs' level, their share besides: the loop holds the measured X)
+        po_rate, po_angle, po_arw2 = self._pickoff(wl)
+        modelled = math.isfinite(po_rate)
+        if c.thermal_rate_density > 0.0 and math.isfinite(gain := self._noise_gain(wl)):
+            noise_var = c.thermal_rate_density * gain / T + (po_rate if modelled else 0.0)
+        else:
+            modelled = False
+        # (a floor: the rounding of a force on the range's scale, never 0)
+        floor = (EPS * c.rate_range) ** 2
+        rate_var = noise_var + bias * bias + floor if locked else math.nan
+        # -- the angle: Σ Ω̂ T is off by X'(t)/A + (ε/2)∫X' dt/A (the same identity summed)
+        # and the thermal force's integral. The PI's integrator holds ∫X': with
+        # v_next = kp e + ki ∫e (e = −X̄') it is −(v_next + kp X̄')/ki, i.e. (ε/2)∫X'/A =
+        # τ Ω̂_next − (ε/2)(kp/ki) X̄'/A, τ = ε/(2ω_L²): the angle lags by τ Ωz, which the
+        # estimate adds back; what is left is bounded by the residual, k r.
+        amp = float(row[COLUMN["amplitude"]])
+        omega = float(row[COLUMN["omega"]])
+        nxt = -float(row[COLUMN["rebalance"]]) / (2.0 * omega * amp) if amp > 0.0 else 0.0
+        tau = half_eps / wl**2
+        k = 1.0 + abs(half_eps * (2.0 * wl - half_eps) / wl**2)
+        # (X' at the interval's end: its mean and half its change)
+        ang_bias = min(k * (res + 0.5 * abs(res - prev_res)), k * max(self._track_angle))
+        # the random walk: the thermal ARW (N² per second) or, without it, the long-run
+        # variance of the rate error (the loop's filtering has DC gain 1: the same walk)
+        # (plus the pick-offs': the integrator gives back the measured lag, not the true)
+        if c.thermal_rate_density > 0.0:
+            density = c.thermal_rate_density + po_arw2
+        else:
+            density = (lr if math.isfinite(lr) else scatter) * T
+        self._walk += density * T
+        # an interval without its drive amplitude at the set point, or with a force
+        # clamped (the integrator no longer holds ∫X'), may be off by the whole range
+        sat = row[COLUMN["saturated"]] != 0.0
+        if sat or abs(self.amplitude_error) > c.lock_tolerance:
+            self._unlocked_bias += c.rate_range * T
+        angle = self._angle + 0.5 * rate * T + tau * nxt
+        self._angle += rate * T
+        angle_var = math.nan
+        if locked:
+            # (the pick-offs' part: its own stationary variance, not half an interval's)
+            own = (rate_var - po_rate, po_angle) if modelled else (rate_var, 0.0)
+            angle_var = self._walk + 0.25 * T * T * own[0] + own[1]
+            angle_var += (ang_bias + self._unlocked_bias) ** 2
+        return rate, float(row[COLUMN["t"]]) - 0.5 * T, angle, rate_var, angle_var
 
     def update(self, rows: np.ndarray) -> Estimates:
         """The estimates of the rows (``(K, len(LOOP_FIELDS))``, in update order)."""
@@ -221,47 +427,7 @@ class ClosedLoopEstimator:
             self.locked, self.reason, self.last_t = locked, reason, t
             self.amplitude_error = float(row[COLUMN["amplitude"]]) / c.amplitude - 1.0
             if c.mode == "ftr":
-                rate = float(row[COLUMN["rate"]])
-                var = self._scatter.add(rate)
-                stamp = t - 0.5 * T
-                angle = self._angle + 0.5 * rate * T
-                # what the force did not rebalance: (Ẋ' + (ε/2) X')/A (rebalance.py), bounded
-                # by the residual's magnitude and its change
-                res = float(row[COLUMN["minor"]])
-                # (before the first update: no sense motion known, 0)
-                prev_res = 0.0 if self._residual is None else self._residual
-                self._residual = res
-                scatter = var if math.isfinite(var) else 0.0
-                # (the largest over the last few updates: where X' passes near 0, |X| has a
-                # kink and its own change understates Ẋ')
-                # (its change counts where it stands out of the residual's noise: under
-                # thermal noise the residual is the noise the rate's scatter already holds)
-                rv = self._res_scatter.add(res)
-                dr2 = ((res - prev_res) / T) ** 2
-                noise = 2.0 * rv / (T * T) if math.isfinite(rv) else 0.0
-                dr2 = dr2 - noise if dr2 > 9.0 * noise else 0.0
-                self._biases.append(math.sqrt((0.5 * c.eps * res) ** 2 + dr2))
-                bias = max(self._biases)
-                rate_var = scatter + bias * bias if locked else math.nan
-                # The angle integrates every interval's rate error: the scatter adds up as a
-                # random walk, the unrebalanced part (correlated from one interval to the
-                # next) linearly; an interval without its drive amplitude at the set point
-                # may be off by the whole range.
-                self._sums.append(rate)
-                lr = math.nan
-                if len(self._sums) == BIAS_WINDOW:
-                    lr = self._sum_scatter.add(math.fsum(self._sums)) / BIAS_WINDOW
-                scatter = lr if math.isfinite(lr) else scatter
-                if abs(self.amplitude_error) > c.lock_tolerance:
-                    scatter, bias = 0.0, c.rate_range
-                half = math.nan
-                if locked:
-                    half = self._angle_var + 0.25 * scatter * T * T
-                    half += (self._angle_bias + 0.5 * bias * T) ** 2
-                angle_var = half
-                self._angle += rate * T
-                self._angle_var += scatter * T * T
-                self._angle_bias += bias * T
+                rate, stamp, angle, rate_var, angle_var = self._ftr(row, locked)
             else:
                 theta = float(row[COLUMN["angle"]])
                 centre = t - 0.5 * (c.samples_per_update - 1) * c.dt
@@ -272,19 +438,22 @@ class ClosedLoopEstimator:
                 stamp = 0.5 * (prev[0] + centre)
                 rate = (prev[1] - theta) / T
                 angle = c.theta0 - 0.5 * (prev[1] + theta)
-                # the systematic part (see the module): within a sample of its stamp, and the
-                # damping's ε dt/2 on the rate's scale
+                # the systematic part (see the module): within a sample of its stamp, never
+                # below the rounding of θ's difference (a floor: never 0)
                 dt = c.dt
                 accel = 0.0 if self._last_rate is None else (rate - self._last_rate) / T
                 self._last_rate = rate
                 scatter = var if math.isfinite(var) else 0.0
-                sys_rate = (accel * dt) ** 2 + (0.5 * c.eps * dt * rate) ** 2
+                rounding = 4.0 * EPS * max(1.0, abs(theta)) / T
+                sys_rate = (accel * dt) ** 2 + rounding * rounding
                 rv = self._rate_scatter.add(rate)
+                # (before the rate's own scatter exists, nothing bounds its error: unmeasured)
+                assessed = locked and math.isfinite(rv)
                 rv = rv if math.isfinite(rv) else 0.0
                 # white θ noise w² (the pick-offs) weighs 5 w²/T² in rv, 2 w²/T² in the rate
                 white, walk = _split_theta(scatter, self._lag_scatter.add(theta))
                 rate_scatter = max(rv - 3.0 * white / (T * T), 2.0 * scatter / (T * T))
-                rate_var = rate_scatter + sys_rate if locked else math.nan
+                rate_var = rate_scatter + sys_rate if assessed else math.nan
                 sys_angle = (rate * dt) ** 2 + (0.5 * c.eps * dt * angle) ** 2
                 # θ's thermal error is a random walk from the start (the pattern wanders with
                 # the rate error's integral): the rates' white error adds up, D = (3/2) σ_r² T
@@ -301,7 +470,13 @@ class ClosedLoopEstimator:
                 if self._early_steps is not None:
                     self._early_steps = None if math.isfinite(walk) else self._early_steps + steps
                 incr = 1.5 * rate_scatter * T * T
-                self._angle_walk += steps * (min(incr, walk) if only_white else incr)
+                incr = min(incr, walk) if only_white else incr
+                if c.pickoff_density > 0.0 and c.thermal_rate_density > 0.0:
+                    # (both levels known: the walk's, thermal and the pick-offs' through the
+                    # forces on the measured axis, not the scatter's estimate of it, which
+                    # under white θ noise scatters by a third of w² an update)
+                    incr = (c.thermal_rate_density + self._pickoff_arw2()) * T
+                self._angle_walk += steps * incr
                 angle_var = 0.5 * scatter + sys_angle + self._angle_walk if locked else math.nan
             flags = 0 if locked else int(Flag.OUT_OF_RANGE)
             if stamp < c.settling_time:
