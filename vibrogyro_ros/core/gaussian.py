@@ -301,6 +301,29 @@ class NormalStream:
             done += take
         return res
 
+    def put_back(self, draws: FloatArray) -> None:
+        """Return the last ``draws.size`` draws handed out, to be handed out again next.
+
+        ``draws`` must be those draws, unchanged and in order (the tail of the last
+        requests): for a consumer that drew a block ahead and used only its head (the
+        closed loop's batch that stops early). The stream then continues as if only the
+        head had been asked for: the same values, at the same positions (and scales).
+        """
+        if self._closed:
+            raise ValueError("stream: closed (its Generator's next words are spent)")
+        flat = np.ascontiguousarray(draws, dtype=np.float64).reshape(-1)
+        m = flat.shape[0]
+        if not m:
+            return
+        pos = self._pos
+        # still in the buffer, just before the position (the usual case): step back
+        if m <= pos and self._buf[pos - m : pos].ctypes.data == flat.ctypes.data:
+            self._pos = pos - m
+            return
+        # else ahead of what is left; the buffer still ends where the Generator stands
+        self._buf = np.concatenate((flat, self._buf[pos:]))
+        self._pos = 0
+
     @property
     def pair_scale(self) -> tuple[float, ...] | None:
         """The factors folded into the draws (``None``: N(0, 1) draws)."""

@@ -89,7 +89,7 @@ def test_a_batch_that_stops_early_rewinds_the_noise_stream(monkeypatch: pytest.M
 
 
 def test_a_normal_stream_source_draws_interval_by_interval() -> None:
-    """A NormalStream (not rewindable) feeds the batch an interval at a time: same run."""
+    """A NormalStream feeds the batch (a block ahead on the compiled loop): same run."""
     p = isotropic(1e3, k_xy=1e-4 * OMEGA_N**2)
     kw = {"dt": DT, "n_updates": 100, "omega_z": 10.0, "thermal": THERMAL}
     fast = run_closed_loop(

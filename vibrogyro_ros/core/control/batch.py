@@ -34,7 +34,7 @@ from vibrogyro_ros.core.control.controller import LOOP_STATES, Controller
 from vibrogyro_ros.core.control.forces import HeldForces, HeldSeries
 from vibrogyro_ros.core.control.harmonic import MAX_CONDITION, HarmonicStepper
 from vibrogyro_ros.core.control.measured import MeasuredController
-from vibrogyro_ros.core.gaussian import draw_normal
+from vibrogyro_ros.core.gaussian import NormalStream, draw_normal
 from vibrogyro_ros.core.params import ResonatorParams
 
 #: Samples per interval up to which the products with Ē are complex gemv calls.
@@ -88,8 +88,8 @@ class IntervalBatch:
         stops) go to the first ``k N`` rows of ``out_state`` ``(≥ count N, 4)`` and
         ``out_force`` ``(≥ count N, 2)`` (C-contiguous); returns their loop-state rows
         ``(k, len(LOOP_STATES))`` and held forces. With numba the loop is the compiled one
-        (:mod:`~vibrogyro_ros.core.control.kernel`), except with a noise source other than
-        a ``Generator`` (drawn interval by interval).
+        (:mod:`~vibrogyro_ros.core.control.kernel`), the thermal draws of a ``Generator``
+        or a :class:`NormalStream` made for the block at once.
         """
         n, dt = self.n, self.dt
         steps, msteps, last = self.steps, self.minus_i_steps, self.last
@@ -98,16 +98,6 @@ class IntervalBatch:
             self.s00, self.s11, self.k_xy, self.c_xx, self.c_yy, self.d01, self.d10,
         )  # fmt: skip
         noise_op, rng = self.noise_op, self.rng
-        # With a Generator the block's thermal draws are made at once (the same numbers as
-        # interval by interval: a deterministic function of the stream, in sample order);
-        # if the loop stops early, the stream is rewound and only the used draws re-made.
-        pre: FloatArray | None = None
-        rewind: Mapping[str, Any] = {}
-        if noise_op is not None and isinstance(rng, np.random.Generator):
-            rewind = rng.bit_generator.state
-            draws = draw_normal(rng, (count * n, 4)).reshape(count, 4 * n)
-            pre = (draws @ noise_op.T).reshape(count, n, 4)
-            pre_end = pre[:, -1, :].tolist()
         # a MeasuredController's pick-off errors, which the compiled loop adds as its
         # update_amplitudes does; another controller that corrects its amplitudes (a loop of
         # its own would skip that) and a condition limit that is not a float (a test's
@@ -118,12 +108,27 @@ class IntervalBatch:
         own = isinstance(controller, MeasuredController) or not getattr(
             controller, "corrects_amplitudes", False
         )
-        compiled = (
-            isinstance(MAX_CONDITION, float) and (noise_op is None or pre is not None) and own
-        )
-        if compiled and kernel.available():
+        compiled = isinstance(MAX_CONDITION, float) and own and kernel.available()
+        # The block's thermal draws are made at once (the same numbers as interval by
+        # interval: a deterministic function of the stream, in sample order); if the loop
+        # stops early, the unused ones go back (a Generator rewound and only the used draws
+        # re-made, a NormalStream's put back). A NormalStream's are drawn ahead only for
+        # the compiled loop: the numpy path keeps drawing it interval by interval.
+        pre: FloatArray | None = None
+        rewind: Mapping[str, Any] = {}
+        draws: FloatArray | None = None
+        if noise_op is not None and (
+            isinstance(rng, np.random.Generator) or (compiled and isinstance(rng, NormalStream))
+        ):
+            assert rng is not None
+            if isinstance(rng, np.random.Generator):
+                rewind = rng.bit_generator.state
+            draws = draw_normal(rng, (count * n, 4)).reshape(count, 4 * n)
+            pre = (draws @ noise_op.T).reshape(count, n, 4)
+            pre_end = pre[:, -1, :].tolist()
+        if compiled and (noise_op is None or pre is not None):
             return self._run_compiled(
-                controller, state0, count, out_state, out_force, pre, rewind, errors
+                controller, state0, count, out_state, out_force, pre, rewind, errors, draws
             )
         t_end = float(steps[-1])
         x0, x1, x2, x3 = (float(v) for v in state0)
@@ -214,7 +219,7 @@ class IntervalBatch:
             rows.append(update(zx, zy))
             x0, x1, x2, x3 = e0, e1, e2, e3
         k = len(rows)
-        self._rewind(pre, k, count, rewind)
+        self._rewind(pre, k, count, rewind, draws)
         table = np.array(rows, dtype=np.float64).reshape(k, len(LOOP_STATES))
         if k == 0:
             return table, HeldSeries.of(held_all)
@@ -246,14 +251,27 @@ class IntervalBatch:
         return table, HeldSeries.of(held_all)
 
     def _rewind(
-        self, pre: FloatArray | None, k: int, count: int, rewind: Mapping[str, Any]
+        self,
+        pre: FloatArray | None,
+        k: int,
+        count: int,
+        rewind: Mapping[str, Any],
+        draws: FloatArray | None = None,
     ) -> None:
-        """After a batch stopped at ``k < count``: the stream as if only ``k`` were drawn."""
+        """After a batch stopped at ``k < count``: the stream as if only ``k`` were drawn.
+
+        ``draws`` (``(count, 4N)``, what a :class:`NormalStream` handed out) has its unused
+        rows put back.
+        """
         rng = self.rng
-        if pre is not None and k < count and isinstance(rng, np.random.Generator):
+        if pre is None or k >= count:
+            return
+        if isinstance(rng, np.random.Generator):
             rng.bit_generator.state = rewind
             if k:
                 draw_normal(rng, (k * self.n, 4))
+        elif isinstance(rng, NormalStream) and draws is not None:
+            rng.put_back(draws[k:])
 
     def _run_compiled(
         self,
@@ -265,6 +283,7 @@ class IntervalBatch:
         pre: FloatArray | None,
         rewind: Mapping[str, Any],
         errors: FloatArray | None = None,
+        draws: FloatArray | None = None,
     ) -> tuple[FloatArray, HeldSeries]:
         """:meth:`run` by the compiled loop: the controller packed, run, unpacked.
 
@@ -293,5 +312,5 @@ class IntervalBatch:
         cl.unpack(controller, s)
         if errors is not None and isinstance(controller, MeasuredController):
             controller.advance(k)
-        self._rewind(pre, k, count, rewind)
+        self._rewind(pre, k, count, rewind, draws)
         return rows[:k], HeldSeries(held[:k])
