@@ -43,10 +43,10 @@ class HarmonicStepper:
         self.dt = dt
         self.thermal = thermal
         self.rng = rng
-        self._key: tuple[ResonatorParams, float, int] | None = None
-        self._powers: FloatArray = np.empty((0, 4))
-        self._noise_key: tuple[ResonatorParams, float, int] | None = None
-        self._noise_op: FloatArray = np.empty((0, 0))
+        # a few (parameters, Ωz, n) each: a closed loop cut into blocks alternates the two
+        # pieces of the interval across a block boundary with its whole intervals
+        self._powers: dict[tuple[ResonatorParams, float, int], FloatArray] = {}
+        self._noise_ops: dict[tuple[ResonatorParams, float, int], FloatArray] = {}
         self._steps: FloatArray = np.empty(0)
 
     def _noise_operator(self, p: ResonatorParams, wz: float, n: int) -> FloatArray:
@@ -57,7 +57,8 @@ class HarmonicStepper:
         ``Σ_{i≤j} e^{A(j−i)dt} L w_i``: a lower block-Toeplitz operator.
         """
         key = (p, wz, n)
-        if key != self._noise_key:
+        op_cached = self._noise_ops.get(key)
+        if op_cached is None:
             assert self.thermal is not None
             s, d = _stiffness_damping(p, wz)
             a = np.zeros((4, 4))
@@ -75,9 +76,8 @@ class HarmonicStepper:
             op = np.zeros((n, 4, n, 4))
             for j in range(n):
                 op[j, :, : j + 1, :] = np.moveaxis(blocks[j::-1], 0, 1)
-            self._noise_op = op.reshape(4 * n, 4 * n)
-            self._noise_key = key
-        return self._noise_op
+            op_cached = _keep(self._noise_ops, key, op.reshape(4 * n, 4 * n))
+        return op_cached
 
     def powers(self, p: ResonatorParams, wz: float, n: int) -> FloatArray:
         """``e^{A j dt}`` for ``j = 1..n`` stacked as ``(4n, 4)`` (cached; do not modify)."""
@@ -90,7 +90,8 @@ class HarmonicStepper:
     def _powers_for(self, p: ResonatorParams, wz: float, n: int) -> FloatArray:
         """``e^{A j dt}`` for ``j = 1..n`` stacked as ``(4n, 4)`` (cached)."""
         key = (p, wz, n)
-        if key != self._key:
+        cached = self._powers.get(key)
+        if cached is None:
             s, d = _stiffness_damping(p, wz)
             a = np.zeros((1, 4, 4))
             a[0, 0, 2] = a[0, 1, 3] = 1.0
@@ -102,9 +103,8 @@ class HarmonicStepper:
             powers[0] = step
             for j in range(1, n):
                 powers[j] = step @ powers[j - 1]
-            self._powers = powers.reshape(4 * n, 4)
-            self._key = key
-        return self._powers
+            cached = _keep(self._powers, key, powers.reshape(4 * n, 4))
+        return cached
 
     def step(
         self,
@@ -149,6 +149,22 @@ class HarmonicStepper:
             draws = draw_normal(self.rng, (n, 4)).reshape(-1)
             states += (self._noise_operator(p, wz, n) @ draws).reshape(n, 4)
         return states, both[:, 4:], carrier
+
+
+#: Entries a stepper's caches keep (the oldest goes first).
+_CACHED = 4
+
+
+def _keep(
+    cache: dict[tuple[ResonatorParams, float, int], FloatArray],
+    key: tuple[ResonatorParams, float, int],
+    value: FloatArray,
+) -> FloatArray:
+    """``value`` stored under ``key``, the oldest entry dropped beyond :data:`_CACHED`."""
+    if len(cache) >= _CACHED:
+        del cache[next(iter(cache))]
+    cache[key] = value
+    return value
 
 
 def _stiffness_damping(p: ResonatorParams, wz: float) -> tuple[FloatArray, FloatArray]:
