@@ -117,15 +117,17 @@ def test_a_compiled_batch_that_stops_early_puts_the_draws_back(
     _assert_close(run, ref)
 
 
-@pytest.mark.parametrize("threaded", [False, True])
-def test_draws_put_back_are_handed_out_again(threaded: bool) -> None:
+@pytest.mark.parametrize(("threaded", "scale"), [(False, None), (True, None), (False, (1.0, 3.0))])
+def test_draws_put_back_are_handed_out_again(
+    threaded: bool, scale: tuple[float, float] | None
+) -> None:
     """Whatever is put back (in the buffer or across chunks), the sequence is unchanged."""
     from vibrogyro_ros.core.gaussian import NoiseWorker
 
     pool = NoiseWorker() if threaded else None
     try:
-        stream = NormalStream(np.random.default_rng(3), chunk=64, worker=pool)
-        ref = standard_normal(np.random.default_rng(3), 4000)
+        stream = NormalStream(np.random.default_rng(3), chunk=64, worker=pool, pair_scale=scale)
+        ref = standard_normal(np.random.default_rng(3), 4000, pair_scale=scale)
         got: list[np.ndarray] = []
         # (take, put back): within a chunk, across chunks, longer than a chunk, odd sizes
         for take, back in ((10, 4), (50, 50), (200, 150), (7, 3), (33, 0), (130, 129), (1, 1)):
