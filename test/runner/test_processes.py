@@ -16,8 +16,9 @@ def test_loopback_is_forced_over_the_callers_settings() -> None:
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
     assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(FASTDDS_PROFILE)
     assert env["ROS_DOMAIN_ID"] == "42"  # a chosen domain is kept
-    # the profile: UDPv4 whitelisted to 127.0.0.1, every locator (discovery, initial peers,
-    # data) on 127.0.0.1, no multicast, no built-in transports
+    # the profile: UDPv4 whitelisted to 127.0.0.1, every locator (discovery, initial peers)
+    # on 127.0.0.1 (user data has none of its own: it goes by SHM), no multicast, no
+    # built-in transports
     import xml.etree.ElementTree as ET
 
     root = ET.parse(FASTDDS_PROFILE).getroot()

@@ -9,6 +9,11 @@
     domain), listening on 127.0.0.1 only; no multicast locator at all.
   * SHM with a 32 MiB segment: full-rate sample batches (up to ~1.3 MB each) between
     processes would overflow the 512 KiB default segment and stall reliable writers.
+  * No user-data locator list: each transport announces its own (SHM, and UDPv4 on the
+    whitelisted 127.0.0.1), so user data goes by SHM. A defaultUnicastLocatorList of the
+    UDPv4 locator alone sent it all over UDP loopback: a 1.8 MB batch is ~30 datagrams,
+    which overflowed a slow reader's socket buffer, and the lost small messages (/clock,
+    mass_state, imu_truth) were repaired only at the writer's 3 s heartbeat.
   * useBuiltinTransports=false: the built-in UDP transport (all interfaces, multicast)
     is never created.
   Why not ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: rmw_fastrtps then appends its own SHM
@@ -44,9 +49,8 @@
             <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
           </initialPeersList>
         </builtin>
-        <defaultUnicastLocatorList>
-          <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
-        </defaultUnicastLocatorList>
+        <!-- no defaultUnicastLocatorList: user data then goes by SHM between the processes
+             of this machine (UDPv4 on 127.0.0.1 only where SHM cannot); see the header -->
         <userTransports>
           <transport_id>vibrogyro_shm</transport_id>
           <transport_id>vibrogyro_udp_loopback</transport_id>
