@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from vibrogyro_ros.nodes.ending import waiting_for
+from vibrogyro_ros.nodes.flow import recorder_progress
 from vibrogyro_ros.nodes.pacing import CATCH_UP, MARGIN_S, MAX_LATE_S, OutputPacer
 
 
@@ -72,7 +73,7 @@ def _wait(estimator: dict[str, str] | None, recorder: dict[str, str] | None) -> 
             end_t=2.0,
             dt=0.001,
             estimator=estimator,
-            recorder=recorder,
+            recorders=[] if recorder is None else [recorder_progress(recorder)],
             batch_topic="/b",
             output_topics=("/imu",),
         )

@@ -5,9 +5,11 @@ from __future__ import annotations
 import pytest
 
 from vibrogyro_ros.contract import OUTPUT, RECORDER_BACKLOG
+from vibrogyro_ros.nodes.ending import waiting_for
 from vibrogyro_ros.nodes.flow import (
     FlowControl,
     RecorderProgress,
+    estimator_published,
     recorder_backlog,
     recorder_progress,
     recorder_time,
@@ -31,8 +33,16 @@ def test_recorder_progress_parses_counts_and_times_and_names_a_bad_key() -> None
             "publishers:/imu": "1",
         }
     )
-    assert p == RecorderProgress(counts={"/imu": 5, "/clock": 0}, last_t={"/imu": 0.25})
-    for key, bad in (("count:/imu", "-1"), ("count:/imu", "x"), ("last_t:/imu", "nan")):
+    assert p == RecorderProgress(
+        counts={"/imu": 5, "/clock": 0}, last_t={"/imu": 0.25}, publishers={"/imu": 1}
+    )
+    bad_values = (
+        ("count:/imu", "-1"),
+        ("count:/imu", "x"),
+        ("last_t:/imu", "nan"),
+        ("publishers:/imu", "-2"),
+    )
+    for key, bad in bad_values:
         with pytest.raises(ValueError, match=f"^{key}:"):
             recorder_progress({key: bad})
 
@@ -69,6 +79,28 @@ def test_backlog_is_the_worst_topic_of_the_slowest_recorder() -> None:
     assert recorder_time("/mass_state_batch", [a]) == 1.5
     assert recorder_time("/mass_state_batch", [a, b]) == 0.0
     assert recorder_time("/mass_state_batch", [other]) is None
+
+
+def test_the_estimators_imu_counts_in_the_backlog() -> None:
+    # an unpaced estimator publishes a batch's outputs at once: a recorder that lags on
+    # them holds the run as it does on sim_node's own topics
+    sent = {"/mass_state_batch": 12, **estimator_published({"imu_published": "9000"}, "/imu")}
+    assert sent == {"/mass_state_batch": 12, "/imu": 9000}
+    rec = RecorderProgress(counts={"/mass_state_batch": 12, "/imu": 9000 - RECORDER_BACKLOG - 7})
+    assert recorder_backlog(sent, [rec]) == 7
+    assert estimator_published(None, "/imu") == {}
+    assert estimator_published({"last_t": "1.0"}, "/imu") == {}  # an estimator without it
+    assert estimator_published({"imu_published": "-1"}, "/imu") == {}
+
+
+def test_the_end_waits_for_every_recorder() -> None:
+    done = recorder_progress({"last_t:/b": "2.0", "count:/b": "3"})
+    behind = recorder_progress({"last_t:/b": "1.0", "count:/b": "2"})
+    kw = {"end_t": 2.0, "dt": 0.001, "estimator": None, "batch_topic": "/b"}
+    assert waiting_for(recorders=[done], output_topics=(), **kw) is None
+    assert "recorder" in str(waiting_for(recorders=[done, behind], output_topics=(), **kw))
+    # a recorder on the graph not heard from yet holds nothing
+    assert "recorder" in str(waiting_for(recorders=[RecorderProgress()], output_topics=(), **kw))
 
 
 def test_flow_waits_for_the_slowest_of_estimator_and_recorder_and_for_the_backlog() -> None:

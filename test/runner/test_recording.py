@@ -6,7 +6,12 @@ from pathlib import Path
 
 from vibrogyro_ros.mcap_io.writer import RecordingWriter
 from vibrogyro_ros.runner.monitor import Monitor
-from vibrogyro_ros.runner.recording import expected_counts, recorded_counts, recording_check
+from vibrogyro_ros.runner.recording import (
+    expected_counts,
+    imu_published,
+    recorded_counts,
+    recording_check,
+)
 
 TOPICS = {
     "/mass_state_batch": "std_msgs/msg/Float64MultiArray",
@@ -42,6 +47,16 @@ def test_expected_counts_come_from_the_run_not_the_recorder() -> None:
     want = expected_counts(mon, {"samples": 100, "batches": 5}, decimation=8)
     assert want == {"mass_state_batch": 5, "mass_state": 12, "imu_truth": 12, "imu": 11,
                     "/clock": 5}  # fmt: skip
+
+
+def test_the_imu_expected_is_what_the_estimator_published_not_what_the_runner_saw() -> None:
+    # the runner's reader lost some (a viewer's QoS): the estimator's count is the run's
+    mon = _monitor(imu=11, truth=12, clock=5)
+    mon.status = {"imu_published": "20"}
+    assert imu_published(mon) == 20
+    assert expected_counts(mon, {"samples": 100, "batches": 5}, decimation=8)["imu"] == 20
+    mon.status = {"imu_published": "x"}  # an unreadable count: what the runner saw
+    assert imu_published(mon) == 11
 
 
 def test_a_complete_recording_misses_nothing_and_a_short_one_says_what(tmp_path: Path) -> None:

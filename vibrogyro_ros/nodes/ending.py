@@ -17,6 +17,9 @@ reported times and counts only, never on wall time.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
+
+from vibrogyro_ros.nodes.flow import RecorderProgress
 
 
 def _time(values: dict[str, str], key: str) -> float:
@@ -31,15 +34,17 @@ def waiting_for(
     end_t: float,
     dt: float,
     estimator: dict[str, str] | None,
-    recorder: dict[str, str] | None,
+    recorders: Iterable[RecorderProgress],
     batch_topic: str,
     output_topics: tuple[str, ...],
 ) -> str | None:
     """What the end still waits for (a phrase for the log), or None when the run may end.
 
-    ``end_t`` is the time of the last sample, ``estimator`` / ``recorder`` the latest status
-    of each (None: there is none on the graph), ``batch_topic`` and ``output_topics`` the
-    resolved names under which the recorder reports the batches and the estimator's outputs.
+    ``end_t`` is the time of the last sample, ``estimator`` its latest status (None: there
+    is none on the graph), ``recorders`` the latest progress of each recorder on the graph
+    (an empty one for a recorder not heard from yet), ``batch_topic`` and ``output_topics``
+    the resolved names under which a recorder reports the batches and the estimator's
+    outputs.
     """
     last_output = -math.inf
     if estimator is not None:
@@ -48,11 +53,11 @@ def waiting_for(
         if estimator.get("pending_outputs", "0") != "0":
             return "estimator_node to publish its queued outputs"
         last_output = _time(estimator, "last_output_t")
-    if recorder is not None:
-        if _time(recorder, f"last_t:{batch_topic}") < end_t - 0.5 * dt:
+    for rec in recorders:
+        if rec.last_t.get(batch_topic, -math.inf) < end_t - 0.5 * dt:
             return f"the recorder to hold the batches up to t={end_t!r} s"
         # the outputs it subscribes (it reports their publishers), none of the others
-        kept = [f"last_t:{t}" for t in output_topics if f"publishers:{t}" in recorder]
-        if kept and max(_time(recorder, k) for k in kept) < last_output:
+        kept = [rec.last_t.get(t, -math.inf) for t in output_topics if t in rec.publishers]
+        if kept and max(kept) < last_output:
             return f"the recorder to hold the estimator's outputs up to t={last_output!r} s"
     return None

@@ -13,7 +13,8 @@ Publishes
     ``ros2 topic echo --once`` gets the solution), ``estimator_status``
     (diagnostic_msgs/DiagnosticArray, transient-local: samples, batches, gaps, missing
     samples, last time, and ``pending_outputs`` / ``last_output_t``: outputs queued for
-    pacing, stamp of the last one published) after every batch and when the paced queue
+    pacing, stamp of the last one published; ``imu_published``: ``imu`` messages published,
+    which sim_node holds a recorder's backlog against) after every batch and when the paced queue
     empties; in the closed-loop modes first a status ``estimator_status/loop`` (lock,
     amplitude error, updates), at level WARN with the reason while the loop is not locked.
 
@@ -190,6 +191,7 @@ class EstimatorNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._queue: deque[tuple[float, str, Any, float]] = deque()
         self._last_output_t = -1.0
+        self._imu_published = 0  # for the recorders' back-pressure (sim_node)
         self._pacer: OutputPacer | None = None
         self._pace_timer = self.create_timer(
             1.0, self._release_due, clock=self._steady, autostart=False
@@ -313,7 +315,7 @@ class EstimatorNode(Node):
 
     def _send(self, topic: str, msg: Any, stamp: float) -> None:
         if topic == "imu":
-            self._imu_pub.publish(msg)
+            self._imu_published += bool(self._imu_pub.publish(msg))
         else:
             self._id_pub.publish(msg)
             solution = [st for st in msg.status if st.name == "identification/solution"]
@@ -351,6 +353,7 @@ class EstimatorNode(Node):
             **c.counters(),
             "pending_outputs": len(self._queue),
             "last_output_t": self._last_output_t,
+            "imu_published": self._imu_published,
         }
         # failed publishes (GuardedPublisher): dropped, counted, reported here
         values["publish_failures"] = sum(publish_failures(self).values())

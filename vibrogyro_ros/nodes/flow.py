@@ -9,7 +9,8 @@ Back-pressure from a recorder: a recorder reports, per topic it records, how man
 it has written (``count:<topic>``) and the time of the last (``last_t:<topic>``). The
 simulator keeps the batches within ``max_lead`` of the slowest of the estimator and the
 recorders, and, on every topic it publishes, at most a limit of messages published and not
-yet written (:func:`recorder_backlog`): :data:`~vibrogyro_ros.contract.RECORDER_BACKLOG`,
+yet written (:func:`recorder_backlog`; the estimator's ``imu`` counted as its status reports
+them, :func:`estimator_published`): :data:`~vibrogyro_ros.contract.RECORDER_BACKLOG`,
 or half the publisher's history where it is shorter (``/clock``: 100), since a stalled
 recorder process acknowledges nothing and a KEEP_LAST writer drops what it cannot keep.
 A recorder that cannot keep up (disk, CPU) therefore slows the run instead of losing
@@ -108,38 +109,41 @@ class RecorderProgress:
     """What one recorder reported: messages written and last log time (s), per topic.
 
     A topic it records but has not written yet counts 0 messages (and has no time).
+    ``publishers``: the writers its subscription of each topic has matched.
     """
 
     counts: dict[str, int] = field(default_factory=dict)
     last_t: dict[str, float] = field(default_factory=dict)
+    publishers: dict[str, int] = field(default_factory=dict)
 
 
 def recorder_progress(values: Mapping[str, str]) -> RecorderProgress:
-    """Parse a ``recorder_status``'s values (``count:<topic>``, ``last_t:<topic>``).
+    """Parse a ``recorder_status``'s values (``count:``, ``last_t:``, ``publishers:<topic>``).
 
     Raises ValueError naming the key of a count that is not an integer >= 0 or a time
     that is not a finite number.
     """
     counts: dict[str, int] = {}
     last_t: dict[str, float] = {}
+    publishers: dict[str, int] = {}
     for key, raw in values.items():
         kind, sep, topic = key.partition(":")
-        if not sep or kind not in ("count", "last_t"):
+        if not sep or kind not in ("count", "last_t", "publishers"):
             continue
         try:
-            if kind == "count":
-                n = int(raw)
-                if n < 0:
-                    raise ValueError
-                counts[topic] = n
-            else:
+            if kind == "last_t":
                 t = float(raw)
                 if not math.isfinite(t):
                     raise ValueError
                 last_t[topic] = t
+            else:
+                n = int(raw)
+                if n < 0:
+                    raise ValueError
+                (counts if kind == "count" else publishers)[topic] = n
         except ValueError:
             raise ValueError(f"{key}: not a valid {kind}: {raw!r}") from None
-    return RecorderProgress(counts=counts, last_t=last_t)
+    return RecorderProgress(counts=counts, last_t=last_t, publishers=publishers)
 
 
 def recorder_backlog(
@@ -167,6 +171,20 @@ def recorder_backlog(
             over = sent - written + nxt.get(topic, 0) - lim.get(topic, RECORDER_BACKLOG)
             worst = max(worst, over)
     return worst
+
+
+def estimator_published(values: Mapping[str, str] | None, imu_topic: str) -> dict[str, int]:
+    """The estimator's ``imu`` messages published (``imu_published`` of its status), by topic.
+
+    The recorders' backlog counts them as it counts sim_node's own topics: the estimator's
+    outputs are the run's too, and an unpaced estimator publishes a batch's at once. ``{}``
+    without a status or a valid count.
+    """
+    try:
+        n = int((values or {}).get("imu_published", ""))
+    except ValueError:
+        return {}
+    return {imu_topic: n} if n >= 0 else {}
 
 
 def recorder_time(topic: str, recorders: Iterable[RecorderProgress]) -> float | None:

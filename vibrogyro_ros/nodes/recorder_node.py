@@ -62,6 +62,8 @@ QUEUE_DEPTH = 2 * RECORDER_BACKLOG
 #: Wall-clock period of ``recorder_status`` (published only when something changed): the
 #: simulator's back-pressure waits on it, so it is short against a batch's wall time.
 STATUS_PERIOD_S = 0.01
+#: Most messages of one subscription written in one executor round (see ``_writer_callback``).
+TAKE_MAX = 256
 
 
 def subscription_qos(spec: QosSpec) -> QoSProfile:
@@ -222,10 +224,22 @@ class RecorderNode(Node):
 
     def _writer_callback(self, topic: str) -> Any:
         write = self._writer.write
+        subs = self._subs
 
         def on_message(data: bytes) -> None:
+            # The messages waiting behind this one are taken here, up to TAKE_MAX, rather
+            # than one per executor round: a round costs tens of µs, more than writing a
+            # small message, so a flood of decimated outputs is written at the writer's
+            # rate; the other topics' turn still comes after at most TAKE_MAX.
+            sub = subs[topic]
             try:
                 write(topic, data)
+                for _ in range(TAKE_MAX - 1):
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                    if got is None:
+                        break
+                    write(topic, got[0])
             except OSError as exc:
                 self._failed = True
                 raise WriteFailedError(self._writer.path, exc) from None

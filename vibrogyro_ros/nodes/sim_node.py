@@ -80,6 +80,7 @@ from vibrogyro_ros.nodes.ending import waiting_for
 from vibrogyro_ros.nodes.flow import (
     FlowControl,
     RecorderProgress,
+    estimator_published,
     heartbeat_due,
     recorder_backlog,
     recorder_progress,
@@ -206,6 +207,7 @@ class SimNode(Node):
         # messages published per resolved topic
         self._recorders: dict[str, RecorderProgress] = {}
         self._published: dict[str, int] = {}
+        self._imu_topic = self.resolve_topic_name(ct.IMU.name)
         self._recorders_seen: set[str] = set()
         self._recorder_sub = self.create_subscription(
             DiagnosticArray,
@@ -223,7 +225,6 @@ class SimNode(Node):
         #: done when a bounded run has ended and its readers hold all of it (exit_when_done)
         self.finished = Future()
         self._said: set[str] = set()
-        self._recorder: dict[str, str] | None = None  # the latest recorder_status values
         self._estimator: dict[str, str] | None = None
         # last /clock tick: simulation time and the steady time it was sent
         self._last_tick: tuple[float, Time] | None = None
@@ -337,7 +338,6 @@ class SimNode(Node):
     def _on_recorder(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
             values = cv.diagnostic_values(st)
-            self._recorder = values
             try:
                 self._recorders[st.hardware_id] = recorder_progress(values)
             except ValueError as exc:
@@ -375,7 +375,12 @@ class SimNode(Node):
             nxt[self._clock_pub.topic_name] = 1
             # its KEEP_LAST history is short: a stalled recorder must not fall out of it
             limits[self._clock_pub.topic_name] = ct.CLOCK_TOPIC.qos.depth // 2
-        backlog = recorder_backlog(self._published, recs, nxt, limits)
+        # the estimator's imu too: a recorder that lags on it must hold the run as well
+        published = {
+            **self._published,
+            **estimator_published(self._estimator, self._imu_topic),
+        }
+        backlog = recorder_backlog(published, recs, nxt, limits)
         return recorder_time(self._batch_pub.topic_name, recs), backlog
 
     def _on_clock(self, msg: ClockMsg) -> None:
@@ -515,14 +520,15 @@ class SimNode(Node):
         estimator = (
             (self._estimator or {}) if self.count_publishers(ct.ESTIMATOR_STATUS.name) else None
         )
-        recorder = (
-            (self._recorder or {}) if self.count_publishers(ct.RECORDER_STATUS.name) else None
-        )
+        # every recorder on the graph; one not heard from yet holds nothing
+        recorders = list(self._recorders.values()) or [RecorderProgress()]
+        if not self.count_publishers(ct.RECORDER_STATUS.name):
+            recorders = []
         waits = waiting_for(
             end_t=self._core.t,
             dt=self._cfg.sim.dt,
             estimator=estimator,
-            recorder=recorder,
+            recorders=recorders,
             batch_topic=self._batch_pub.topic_name,
             output_topics=tuple(
                 self.resolve_topic_name(t.name) for t in (ct.IMU, ct.IDENTIFICATION)

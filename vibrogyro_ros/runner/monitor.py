@@ -104,12 +104,11 @@ class Monitor:
     truth_count: int = 0
     clock_count: int = 0
     first_clock: tuple[float, float] | None = None  # (sim t, wall) of the first tick
-    last_clock_t: float | None = None  # sim t of the latest tick
+    last_clock_t: float | None = None  # newest /clock time (re-sent ticks do not move it)
     status: dict[str, str] = field(default_factory=dict)
     identification: dict[str, dict[str, str]] = field(default_factory=dict)
     recorder: dict[str, str] = field(default_factory=dict)  # latest recorder_status values
     sim: dict[str, str] = field(default_factory=dict)  # latest sim_status values
-    clock_max: float = -1.0  # newest /clock time (re-sent ticks do not move it)
     last_msg_wall: float = 0.0
     latency: LatencyHistogram = field(default_factory=LatencyHistogram)
     imu_msgs: list[Any] = field(default_factory=list)  # raw Imu, when keep_messages
@@ -150,8 +149,8 @@ class Monitor:
         self.clock_count += 1
         if self.first_clock is None:
             self.first_clock = (t, wall)
-        self.last_clock_t = t
-        self.clock_max = max(self.clock_max, t)
+        if self.last_clock_t is None or t > self.last_clock_t:
+            self.last_clock_t = t
         self._ticks.append((t, wall))
         # Imus that came before their block's tick: their latency is measured from it
         while self._waiting and self._waiting[0][0] <= t + 1e-12:
@@ -163,7 +162,7 @@ class Monitor:
         for st in m.status:
             self.sim = cv.diagnostic_values(st)
 
-    def progress(self) -> tuple[float, str, str, str]:
+    def progress(self) -> tuple[float | None, str, str, str]:
         """The run's progress in simulation time: it changes only when the run moves on.
 
         The newest ``/clock`` time, the estimator's last sample, the recorder's count of
@@ -171,7 +170,7 @@ class Monitor:
         received (a run waiting for a profile at its start is waiting, not stalled).
         """
         return (
-            self.clock_max,
+            self.last_clock_t,
             self.status.get("last_t", ""),
             self.recorder.get("messages", ""),
             self.sim.get("knots_accepted", ""),

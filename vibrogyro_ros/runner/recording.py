@@ -4,7 +4,8 @@ After the recorder has finished the file, its summary's per-topic message counts
 channel, 0 included) are compared with the least each topic must hold, known without the
 recorder: the batches the estimator received, the decimated ``mass_state`` and
 ``imu_truth`` outputs of those samples (sample ``k`` when ``k % decimation ==
-decimation // 2``), and the ``imu``, ``imu_truth`` and ``/clock`` messages the runner's own
+decimation // 2``), the ``imu`` messages the estimator reports published
+(``imu_published``), and the ``imu``, ``imu_truth`` and ``/clock`` messages the runner's own
 subscriber saw. A topic short of its count is missing messages, and the run fails.
 """
 
@@ -38,6 +39,19 @@ def decimated_outputs(samples: int, decimation: int) -> int:
     return len(range(m // 2, int(samples), m))
 
 
+def imu_published(mon: Monitor) -> int:
+    """The ``imu`` messages of the run: as many as the estimator reports published.
+
+    At least as many as the runner's own subscriber saw: that reader keeps up or loses some
+    (a viewer's QoS), so its count alone would excuse a recording that lost the same ones.
+    """
+    try:
+        reported = int(mon.status.get("imu_published", "0"))
+    except ValueError:
+        reported = 0
+    return max(mon.imu_count, reported)
+
+
 def expected_counts(mon: Monitor, summary: dict[str, Any], decimation: int) -> dict[str, int]:
     """The least each topic of a complete recording holds (module docstring)."""
     outputs = decimated_outputs(int(summary["samples"]), decimation)
@@ -45,7 +59,7 @@ def expected_counts(mon: Monitor, summary: dict[str, Any], decimation: int) -> d
         "mass_state_batch": int(summary["batches"]),
         "mass_state": outputs,
         "imu_truth": max(outputs, mon.truth_count),
-        "imu": mon.imu_count,
+        "imu": imu_published(mon),
         "/clock": mon.clock_count,
     }
 

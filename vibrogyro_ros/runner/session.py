@@ -51,7 +51,12 @@ from vibrogyro_ros.core.parameters import defaults
 from vibrogyro_ros.runner.monitor import Monitor, stall_limit
 from vibrogyro_ros.runner.options import RunOptions
 from vibrogyro_ros.runner.processes import NodeProcess, loopback_env
-from vibrogyro_ros.runner.recording import decimated_outputs, recording_check, written_all
+from vibrogyro_ros.runner.recording import (
+    decimated_outputs,
+    imu_published,
+    recording_check,
+    written_all,
+)
 from vibrogyro_ros.runner.summary import knot_report, summarize
 
 #: Flow control of runs: sim_node stays this many batches ahead of the estimator at most
@@ -96,7 +101,7 @@ class Runner:
         self.node.destroy_node()
         self._ctx.try_shutdown()
 
-    def _progress(self) -> tuple[float, str, str, str]:
+    def _progress(self) -> tuple[float | None, str, str, str]:
         return self.mon.progress()  # simulation time, not message arrival
 
     def _publishers(self, node_name: str) -> frozenset[str]:
@@ -411,7 +416,7 @@ class Runner:
             imu_count = int(rec.get("count:/imu", "0"))
         except ValueError:
             return False
-        if not (last_batch >= end_t - 0.5 * dt and imu_count >= self.mon.imu_count):
+        if not (last_batch >= end_t - 0.5 * dt and imu_count >= imu_published(self.mon)):
             return False
         # every decimated output of the samples the estimator got, and every tick seen
         try:
