@@ -46,6 +46,7 @@ from vibrogyro_ros.contract import (
     NodeSpec,
     live_url,
 )
+from vibrogyro_ros.core.closed_loop_stats import loop_stats_for
 from vibrogyro_ros.core.config import sim_config_from_parameters
 from vibrogyro_ros.core.parameters import defaults
 from vibrogyro_ros.runner.monitor import Monitor, stall_limit
@@ -57,6 +58,7 @@ from vibrogyro_ros.runner.recording import (
     recording_check,
     written_all,
 )
+from vibrogyro_ros.runner.shm import remove_dead_segments
 from vibrogyro_ros.runner.summary import knot_report, summarize
 
 #: Flow control of runs: sim_node stays this many batches ahead of the estimator at most
@@ -84,6 +86,7 @@ class Runner:
         self.sim_params = options.node_parameters("sim_node")
         settle = sim_config_from_parameters(self.sim_params).settling_time
         self.mon = Monitor(settle=settle, keep_messages=keep_messages)
+        self.mon.loop = loop_stats_for(self.sim_params, options.node_parameters("estimator_node"))
         self._imu_sub: Any = None  # the monitor's imu subscription, once open
         self._profile_ids: frozenset[str] | None = None  # its profile_node's publisher GIDs
 
@@ -212,7 +215,7 @@ class Runner:
             nodes[spec.name] = {"ros__parameters": opt.node_parameters(spec.name)}
         return {
             "mode": opt.mode,
-            "params_files": [str(f) for f in opt.files()],
+            "params_files": opt.file_names(),
             "package_version": __version__,
             **nodes,
         }
@@ -234,6 +237,8 @@ class Runner:
         if math.isinf(sim_cfg.end_time):
             raise ValueError("duration: a run needs a finite duration (--duration)")
         self._check_window()
+        # segments of earlier nodes that were killed hold 32 MiB each until reboot
+        remove_dead_segments()
         self._open()
         t_wall0 = time.monotonic()
         try:
@@ -272,7 +277,9 @@ class Runner:
             self._start(
                 RECORDER_NODE,
                 {
-                    "output": str(Path(opt.out).resolve()),
+                    # as given: the recorder starts in this directory, and a recording
+                    # names no path of the machine that wrote it unless the user's does
+                    "output": str(opt.out),
                     "topics": RECORD_TOPICS,
                     "config_json": json.dumps(self.run_config(), sort_keys=True),
                 },
@@ -428,7 +435,7 @@ class Runner:
         return written_all(rec, want)
 
     def _summary(self, sim_cfg: Any, *, t_start: float, t_done: float) -> dict[str, Any]:
-        rec = str(Path(self.opt.out).resolve()) if self.opt.out else None
+        rec = str(self.opt.out) if self.opt.out else None
         return summarize(
             self.mon,
             sim_cfg,
