@@ -61,8 +61,13 @@ def test_a_missing_directory_is_nothing_to_do(tmp_path: Path) -> None:
     assert remove_dead_segments(tmp_path / "absent").segments == 0
 
 
+def _locks() -> list[Path]:
+    """The participants' segment lock files (a port's, ``fastdds_port<N>_el``, is not one)."""
+    return [p for p in SHM_DIR.glob("fastdds_*_el") if not p.name.startswith("fastdds_port")]
+
+
 def _segments() -> set[str]:
-    return {p.name for p in SHM_DIR.glob("fastdds_*_el")}
+    return {p.name for p in _locks()}
 
 
 def _held_by(pid: int) -> set[str]:
@@ -72,7 +77,7 @@ def _held_by(pid: int) -> set[str]:
         fields = line.split()
         if "FLOCK" in fields and fields[4] == str(pid):
             inodes.add(int(fields[5].rsplit(":", 1)[1]))
-    return {p.name for p in SHM_DIR.glob("fastdds_*_el") if p.stat().st_ino in inodes}
+    return {p.name for p in _locks() if p.stat().st_ino in inodes}
 
 
 def _start() -> subprocess.Popen[str]:
