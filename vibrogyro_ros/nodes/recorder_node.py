@@ -47,6 +47,7 @@ from rclpy.qos import (
 )
 from rclpy.signals import SignalHandlerOptions
 
+from vibrogyro_ros.allocator import tune_allocator
 from vibrogyro_ros.contract import CLOCK_TOPIC, RECORDER_BACKLOG, RECORDER_STATUS, QosSpec
 from vibrogyro_ros.core.parameters import node_parameters
 from vibrogyro_ros.mcap_io.topics import TopicSpec, message_class, parse_topics
@@ -319,6 +320,9 @@ def main(args: list[str] | None = None) -> int:
     :class:`_StopRequestedError` between callbacks, the queues are drained, then the file
     is finished.
     """
+    # as every node main (nodes.common.main_for): a 1.8 MB batch's buffer is reused, not
+    # page-faulted in afresh from the kernel each time
+    tune_allocator()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = {"requested": False}
 
