@@ -64,6 +64,9 @@ IN_BAND = {
     "consumer_mems_whole_angle": ("rate", "angle"),
     "tactical_high_q_whole_angle": ("rate", "angle"),
     "tactical_high_q_thermal": ("rate",),
+    # (with pick-off noise both angles are mostly its stationary or white part: no walk)
+    "consumer_mems_ftr_pickoff": ("rate", "angle"),
+    "consumer_mems_whole_angle_pickoff": ("rate", "angle"),
 }
 
 

@@ -41,6 +41,7 @@ SIM_DEFAULTS = {
     "adc_velocity_lsb": 0.0,
     "adc_position_full_scale": 0.0,
     "adc_velocity_full_scale": 0.0,
+    "pickoff_delay": 0,
     "drive_amplitude_noise": 0.0,
     "drive_phase_noise": 0.0,
     "drive_noise_hold": 256,
@@ -69,6 +70,7 @@ ESTIMATOR_DEFAULTS = {
     **{k: SIM_DEFAULTS[k] for k in ("initial_state", "rate_source", "omega_z", "drive_phase")},
     # the thermal level of the forced mode's covariances (issue 17)
     **{k: SIM_DEFAULTS[k] for k in ("temperature", "mass", "thermal_noise")},
+    **{k: SIM_DEFAULTS[k] for k in ("pickoff_position_density", "pickoff_velocity_density")},
 }
 
 

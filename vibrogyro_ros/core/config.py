@@ -188,6 +188,7 @@ class SimConfig:
     adc_velocity_lsb: float = SIM_DEFAULTS["adc_velocity_lsb"]
     adc_position_full_scale: float = SIM_DEFAULTS["adc_position_full_scale"]
     adc_velocity_full_scale: float = SIM_DEFAULTS["adc_velocity_full_scale"]
+    pickoff_delay: int = SIM_DEFAULTS["pickoff_delay"]
     drive_amplitude_noise: float = SIM_DEFAULTS["drive_amplitude_noise"]
     drive_phase_noise: float = SIM_DEFAULTS["drive_phase_noise"]
     drive_noise_hold: int = SIM_DEFAULTS["drive_noise_hold"]
@@ -234,13 +235,12 @@ class SimConfig:
         self._check_noise()
         if self.closed_loop:
             _ = self.control_config  # ValueError naming the control parameter
-            if self.measures:
-                # (the controller and mass_state_batch would have to read the same noisy
-                # samples: not modelled yet)
-                raise ValueError(
-                    "pickoff_position_density: pick-off noise and ADC are not supported in the "
-                    "closed-loop modes yet"
+            if not self.noise.drive.is_zero:
+                # (the forces are the controller's: an error of its actuators is not modelled)
+                name = (
+                    "drive_amplitude_noise" if self.drive_amplitude_noise else "drive_phase_noise"
                 )
+                raise ValueError(f"{name}: drive noise is not modelled in the closed-loop modes")
 
     @property
     def closed_loop(self) -> bool:
@@ -338,9 +338,9 @@ class SimConfig:
 
     @property
     def measures(self) -> bool:
-        """True when the published state differs from the true one (pick-off noise or ADC)."""
+        """True when the published state differs from the true one (pick-off noise, ADC, delay)."""
         n = self.noise
-        return not (n.pickoff.is_zero and n.adc.is_identity)
+        return not (n.pickoff.is_zero and n.adc.is_identity) or self.pickoff_delay > 0
 
     @property
     def drive_noisy(self) -> bool:
@@ -550,6 +550,9 @@ class EstimatorNodeConfig:
     temperature: float = ESTIMATOR_DEFAULTS["temperature"]
     mass: float = ESTIMATOR_DEFAULTS["mass"]
     thermal_noise: bool = ESTIMATOR_DEFAULTS["thermal_noise"]
+    # the pick-off noise the closed loops read (ClosedLoopEstimatorConfig.pickoff_density)
+    pickoff_position_density: float = ESTIMATOR_DEFAULTS["pickoff_position_density"]
+    pickoff_velocity_density: float = ESTIMATOR_DEFAULTS["pickoff_velocity_density"]
 
     def __post_init__(self) -> None:
         check_field_types(self)
@@ -594,6 +597,7 @@ class EstimatorNodeConfig:
         """The closed-loop modes' estimator configuration (the sim's electronics)."""
         sim = self.sim_config
         ctl = sim.control_config
+        ctl_omega = sim.params.omega_n
         # the FTR angle's random walk: the thermal ARW² of the drive amplitude
         density = 0.0
         if self.thermal_noise and self.eps > 0.0:
@@ -615,6 +619,9 @@ class EstimatorNodeConfig:
             settling_time=sim.settling_time,
             bandwidth=ctl.loop_bandwidth(sim.dt),
             thermal_rate_density=density,
+            # one quadrature of the demodulated pick-off noise, (n_x² + n_v²/ω²)/2
+            pickoff_density=0.5
+            * (self.pickoff_position_density**2 + (self.pickoff_velocity_density / ctl_omega) ** 2),
         )
 
     def estimator_config(

@@ -337,16 +337,18 @@ TABLE: tuple[Parameter, ...] = (
     _row(
         "pickoff_position_density",
         0.0,
-        _SIM,
-        "White pick-off noise on x, y, two-sided density; 0 = off",
+        _BOTH,
+        "White pick-off noise on x, y, two-sided density; 0 = off; estimator_node: the closed "
+        "loops' covariances carry it",
         unit="m/sqrt(Hz)",
         bounds=(0.0, 1e6),
     ),
     _row(
         "pickoff_velocity_density",
         0.0,
-        _SIM,
-        "White pick-off noise on vx, vy, two-sided density; 0 = off",
+        _BOTH,
+        "White pick-off noise on vx, vy, two-sided density; 0 = off; estimator_node: the "
+        "closed loops' covariances carry it",
         unit="m/s/sqrt(Hz)",
         bounds=(0.0, 1e9),
     ),
@@ -381,6 +383,16 @@ TABLE: tuple[Parameter, ...] = (
         "ADC saturation of the measured vx, vy (+-); 0 = none",
         unit="m/s",
         bounds=(0.0, 1e12),
+    ),
+    _row(
+        "pickoff_delay",
+        0,
+        _SIM,
+        "Latency of the pick-off readout: the reading at sample k is of the state at sample "
+        "k - pickoff_delay (before sample 0, of sample 0); 0 = none",
+        unit="samples",
+        bounds=(0, 1_000_000),
+        read_only=True,
     ),
     _row(
         "drive_amplitude_noise",

@@ -21,6 +21,7 @@ from _devices import AMPLITUDE, DT, OMEGA_N, SPP, config, isotropic
 from vibrogyro_ros.core.control import LOOP_STATES, ClosedLoopStream, kernel, run_closed_loop
 from vibrogyro_ros.core.control.batch import IntervalBatch
 from vibrogyro_ros.core.control.harmonic import HarmonicStepper
+from vibrogyro_ros.core.control.measured import MeasuredController
 from vibrogyro_ros.core.control.whole_angle import pattern
 from vibrogyro_ros.core.params import ThermalNoise
 
@@ -104,6 +105,42 @@ def test_one_batch_by_each_path_from_the_same_state(
     nxt = [np.array([c.update_amplitudes(zx, zy)]) for c in (c0, c1)]
     _assert_rows(np.vstack([r0, nxt[0]]), np.vstack([r1, nxt[1]]), mode)
     assert abs(c0.held.ux - c1.held.ux) + abs(c0.held.uy - c1.held.uy) <= TOL * force
+
+
+@pytest.mark.parametrize("mode", ["ftr", "whole_angle"])
+@pytest.mark.parametrize("warm", [1, 150])
+def test_the_pickoff_corrections_by_each_path(
+    mode: str, warm: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A MeasuredController's pick-off errors (1e-3 of A), added by each path: to 1e-12.
+
+    (The numpy path adds them in ``update_amplitudes``, the compiled loop in its own sums.)
+    """
+    monkeypatch.setattr(kernel, "ENABLED", False)
+    stream = _warm(mode, warm)
+    errors = np.random.default_rng(6).normal(size=(20 * SPP, 4)) * 1e-3 * AMPLITUDE
+    errors[:, 2:] *= OMEGA_N
+    out = {}
+    for enabled in (False, True):
+        monkeypatch.setattr(kernel, "ENABLED", enabled)
+        ctrl = MeasuredController(stream.controller.config, dt=DT)
+        ctrl.__dict__.update(copy.deepcopy(stream.controller.__dict__))
+        ctrl.correct(errors)
+        batch = IntervalBatch(HarmonicStepper(DT), _device(), RATE, SPP)
+        st, fo = np.empty((20 * SPP, 4)), np.empty((20 * SPP, 2))
+        rows, _ = batch.run(ctrl, stream.state, 20, st, fo)
+        assert ctrl.stop() == 20
+        out[enabled] = (rows, st)
+    plain = IntervalBatch(HarmonicStepper(DT), _device(), RATE, SPP).run(
+        copy.deepcopy(stream.controller), stream.state, 20, np.empty((20 * SPP, 4)),
+        np.empty((20 * SPP, 2)),
+    )[0]  # fmt: skip
+    (r0, s0), (r1, s1) = out[False], out[True]
+    _assert_rows(r0, r1, mode)
+    _assert_states(s0, s1)
+    # (the errors reach the loop: the rows are not the uncorrected ones)
+    minor = LOOP_STATES.index("minor")
+    assert np.max(np.abs(r0[:, minor] - plain[:, minor])) > 1e-6 * np.max(np.abs(plain[:, minor]))
 
 
 @pytest.mark.parametrize("mode", ["ftr", "whole_angle"])

@@ -33,6 +33,7 @@ from vibrogyro_ros.core.control import kernel
 from vibrogyro_ros.core.control.controller import LOOP_STATES, Controller
 from vibrogyro_ros.core.control.forces import HeldForces, HeldSeries
 from vibrogyro_ros.core.control.harmonic import MAX_CONDITION, HarmonicStepper
+from vibrogyro_ros.core.control.measured import MeasuredController
 from vibrogyro_ros.core.gaussian import draw_normal
 from vibrogyro_ros.core.params import ResonatorParams
 
@@ -107,10 +108,23 @@ class IntervalBatch:
             draws = draw_normal(rng, (count * n, 4)).reshape(count, 4 * n)
             pre = (draws @ noise_op.T).reshape(count, n, 4)
             pre_end = pre[:, -1, :].tolist()
-        # (a condition limit that is not a float, a test's stand-in, needs the Python loop)
-        compiled = isinstance(MAX_CONDITION, float) and (noise_op is None or pre is not None)
+        # a MeasuredController's pick-off errors, which the compiled loop adds as its
+        # update_amplitudes does; another controller that corrects its amplitudes (a loop of
+        # its own would skip that) and a condition limit that is not a float (a test's
+        # stand-in) need the Python loop
+        errors = controller.pending(count) if isinstance(controller, MeasuredController) else None
+        if errors is not None and errors.shape[0] < count:
+            raise ValueError(f"errors: {errors.shape[0]} intervals for {count} updates")
+        own = isinstance(controller, MeasuredController) or not getattr(
+            controller, "corrects_amplitudes", False
+        )
+        compiled = (
+            isinstance(MAX_CONDITION, float) and (noise_op is None or pre is not None) and own
+        )
         if compiled and kernel.available():
-            return self._run_compiled(controller, state0, count, out_state, out_force, pre, rewind)
+            return self._run_compiled(
+                controller, state0, count, out_state, out_force, pre, rewind, errors
+            )
         t_end = float(steps[-1])
         x0, x1, x2, x3 = (float(v) for v in state0)
         held_all: list[HeldForces] = []
@@ -250,8 +264,13 @@ class IntervalBatch:
         out_force: FloatArray,
         pre: FloatArray | None,
         rewind: Mapping[str, Any],
+        errors: FloatArray | None = None,
     ) -> tuple[FloatArray, HeldSeries]:
-        """:meth:`run` by the compiled loop: the controller packed, run, unpacked."""
+        """:meth:`run` by the compiled loop: the controller packed, run, unpacked.
+
+        ``errors`` (a :class:`MeasuredController`'s :meth:`~MeasuredController.pending`)
+        are demodulated into the amplitudes, the controller advanced by the updates done.
+        """
         cl = kernel.compiled()
         assert cl is not None
         g = self.consts
@@ -266,9 +285,13 @@ class IntervalBatch:
         held = np.empty((count, 6))
         x0 = np.ascontiguousarray(state0, dtype=np.float64)
         noise = self.no_noise if pre is None else pre
+        read = self.no_noise if errors is None else errors[:count]
         k = cl.run(
-            s, g, x0, count, self.powers3, self.steps, noise, out_state, out_force, rows, held
-        )
+            s, g, x0, count, self.powers3, self.steps, noise, read, out_state, out_force,
+            rows, held,
+        )  # fmt: skip
         cl.unpack(controller, s)
+        if errors is not None and isinstance(controller, MeasuredController):
+            controller.advance(k)
         self._rewind(pre, k, count, rewind)
         return rows[:k], HeldSeries(held[:k])

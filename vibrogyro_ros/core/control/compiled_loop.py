@@ -288,6 +288,7 @@ def run(
     powers: FloatArray,
     steps: FloatArray,
     noise: FloatArray,
+    errors: FloatArray,
     out_state: FloatArray,
     out_force: FloatArray,
     rows: FloatArray,
@@ -296,12 +297,15 @@ def run(
     """:meth:`IntervalBatch.run`'s loop: up to ``count`` intervals; how many were done.
 
     ``powers`` ``(n, 4, 4)`` is ``e^{A j dt}``, ``steps`` ``j dt``; ``noise`` the thermal
-    responses ``(count, n, 4)`` or ``(0, n, 4)``; ``rows`` ``(count, 13)`` and ``held``
+    responses ``(count, n, 4)`` or ``(0, n, 4)``; ``errors`` the pick-off errors of the
+    samples the loop reads (``(count, n, 4)``, demodulated into the amplitudes only: the
+    ``MeasuredController``'s correction) or ``(0, n, 4)``; ``rows`` ``(count, 13)`` and ``held``
     ``(count, 6)`` (ω, θ0, ux, uy as pairs) are written for the intervals done.
     """
     n = steps.shape[0]
     inv_n = 1.0 / n
     has_noise = noise.shape[0] > 0
+    has_errors = errors.shape[0] > 0
     x = np.empty(4)
     x[:] = state0
     a = np.empty(4, dtype=np.complex128)
@@ -347,11 +351,14 @@ def run(
         for r in range(4):
             acc = b[r, 0] * hh[0] + b[r, 1] * hh[1] + b[r, 2] * hh[2] + b[r, 3] * hh[3]
             sm[r] = 0.5 * n * a[r] + half * a[r].conjugate() + cb * acc
-        if has_noise:
+        # the thermal responses' demodulation and (MeasuredController.update_amplitudes)
+        # the pick-off errors': the loop reads true + errors, the samples hold the true
+        if has_noise or has_errors:
             for r in range(4):
                 v = 0j
                 for j in range(n):
-                    v += ebar[j] * noise[idx, j, r]
+                    nu = noise[idx, j, r] if has_noise else 0.0
+                    v += ebar[j] * (nu + errors[idx, j, r] if has_errors else nu)
                 sm[r] += cb * v
         # the samples and the end state: Re[c_j a] + P_j h (+ ν_j)
         base = idx * n

@@ -4,7 +4,8 @@ With one update per period the closed loop's cost is the count of Python-level o
 per update (:mod:`~vibrogyro_ros.core.control.batch`: 10–13 µs an update in numpy, more than
 the 3 M samples/s target's budget of 10.7). When numba is installed (an optional
 dependency) the same loop, interval solve, demodulated amplitudes, the loops' update and
-new forces, and the interval's samples, runs as one compiled function
+new forces, and the interval's samples (with a ``MeasuredController``'s pick-off errors
+demodulated into the amplitudes), runs as one compiled function
 (:mod:`~vibrogyro_ros.core.control.compiled_loop`) over the controller's state packed into a
 float array (its ``pack`` and ``unpack``): ~1.3 µs an update. Without
 numba, with ``VIBROGYRO_NUMBA=0`` in the environment, or :data:`ENABLED` False, the caller

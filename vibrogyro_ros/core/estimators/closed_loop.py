@@ -36,6 +36,16 @@ long-run variance measured (the third differences of its sums over :attr:`lag` u
 So the angle's variance is ``N² t + (T²/4) var_rate + bound²`` (no bound adding up
 linearly: that made the angle 20-30× over-cautious).
 
+With the pick-offs' level as well (``pickoff_density`` σ_d², from estimator_node's
+``pickoff_position_density`` and ``pickoff_velocity_density``) the loop holds the *measured*
+X at zero, so the true X is off by the demodulated noise ``m`` (``s² = σ_d²/(T A²)`` an
+update) and the force that holds it there is read as rate: ``r s²/T²`` more on the rate
+(:func:`~vibrogyro_ros.core.estimators.loop_noise.ftr_pickoff_gains`, the same discrete
+loop); the integrator gives back the measured lag, not the true one, so the angle walks at
+``N² + N_po²``, ``N_po = (ε/2) σ_d/A``, and carries the stationary ``a s²`` of the loop's
+response in place of the pick-offs' ``(T²/4) r s²/T²``. (The ADC's ``lsb²/12`` a sample is
+left out: 1e-4 of the pick-off noise on consumer_mems.)
+
 The FTR rate's noise is the thermal force through the discrete loop,
 ``N² g/T`` (:func:`~vibrogyro_ros.core.estimators.loop_noise.ftr_rate_noise_gain`: the
 interval's exact response and the PI, a Lyapunov equation; 0.198 of ``N²/T`` at the default
@@ -58,14 +68,23 @@ refers to its interval's samples only to within a sample) and a floor from the r
 θ's difference; before its scatter exists it is not measured. The angle ``σ_θ²/2`` plus
 that random walk, ``(3/2) σ_r² T²`` per update from the start (an increment of the interval
 averages has variance ``(2/3) D T``), plus ``(Ωz dt)²`` and the damping's ``ε dt/2`` on the
-scale of the angle turned. (At Q ≈ 314, 100 Hz, the whole-angle errors under a sine are a
-scale-factor error of −1.1e-4 and a timing offset of 9e-5 s (0.3 dt), which they cover; at a
-constant rate the scale error is 3e-8 to 7e-6 for ε from 2 to 100 1/s, 5e-4 at paper_model's
-Q ≈ 1.6, where ``ε dt/2`` on the rate, 0.06, made it 100× over-cautious.)
+scale of the angle turned. Where θ's scatter is white noise (the pick-offs read θ with
+white noise: no walk), third differences :data:`BIAS_WINDOW` updates apart tell it from
+the walk (:func:`_split_theta`): it weighs ``2 w²/T²`` in the rate, not ``5 w²/T²``, and
+adds nothing up in the angle; with both the thermal and the pick-offs' levels the walk is
+theirs, ``(N² + N_po²) t`` (the scatter's split estimate of it, a third of w² an update
+either way, made the angle 30× over-cautious). (At Q ≈ 314, 100 Hz, the whole-angle
+errors under a sine are a scale-factor error of −1.1e-4 and a timing offset of 9e-5 s
+(0.3 dt), which they cover; at a constant rate the scale error is 3e-8 to 7e-6 for ε from 2
+to 100 1/s, 5e-4 at paper_model's Q ≈ 1.6, where ``ε dt/2`` on the rate, 0.06, made it
+100× over-cautious.)
 
 ``vibrogyro bench consistency`` (40 runs): mean e²/σ² FTR rate 0.98, 0.98, 0.92 and angle
-1.34, 1.34, 0.91 (consumer_mems, tactical_high_q, paper_model); whole-angle rate 1.10, 1.10,
-1.37, angle 0.99, 0.99 and 0.37 (paper_model's angle: covered, over-cautious).
+1.34, 1.34, 0.91 (consumer_mems, tactical_high_q, paper_model); whole-angle rate 1.11, 1.11,
+1.34, angle 1.02, 1.02 and 0.37 (paper_model's angle: covered, over-cautious). With
+consumer_mems' pick-off noise and ADC as well (the ``*_pickoff`` scenarios): FTR rate 0.99
+and angle 0.89, whole-angle rate 1.04 and angle 1.06 (thermal model only: 1.8e5 and 145;
+whole-angle angle 0.035 from the scatter's walk).
 
 A loop that is not locked (a force clamped, the amplitude off its set point by more than
 ``lock_tolerance`` relative, the residual sense motion or the minor axis beyond it, or the
@@ -86,7 +105,7 @@ import numpy as np
 
 from vibrogyro_ros.core.closed_loop_sim import COLUMN, LOOP_FIELDS
 from vibrogyro_ros.core.control.gains import default_bandwidth
-from vibrogyro_ros.core.estimators.loop_noise import ftr_rate_noise_gain
+from vibrogyro_ros.core.estimators.loop_noise import ftr_pickoff_gains, ftr_rate_noise_gain
 from vibrogyro_ros.core.estimators.results import Estimates, Flag
 
 #: Relative rounding of a double.
@@ -114,6 +133,9 @@ class ClosedLoopEstimatorConfig:
     bandwidth: float = 0.0  # the loops' ω_L (rad/s); 0: the controller's default, 2 % of 2π/T
     # the thermal ARW² N² = k_B T/(m A² ω Q) (rad²/s) the FTR angle walks at; 0: from the data
     thermal_rate_density: float = 0.0
+    # the pick-offs' demodulated noise σ_d² = (n_x² + n_v²/ω²)/2 per quadrature (m² s), the
+    # loop reads it: the FTR rate and angle and the whole-angle walk count it; 0: none
+    pickoff_density: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mode not in ("ftr", "whole_angle"):
@@ -166,6 +188,22 @@ class _Scatter:
         return math.fsum(self.diffs) / (self.factor * len(self.diffs))
 
 
+def _split_theta(adjacent: float, lagged: float) -> tuple[float, float]:
+    """θ's scatter split into white noise w² and a walk's D T, from Δ³ 1 and L updates apart.
+
+    With ``σ² = var(Δ³θ)/20`` at each lag, white θ noise (the pick-offs) gives ``w²`` at
+    both, a random walk averaged over the intervals (``D T`` an update: thermal noise)
+    ``D T (6L − 10/3)/20``: so ``D T = 20 (σ_L² − σ_1²)/(6(L − 1))`` and
+    ``w² = σ_1² − (2/15) D T``. ``w²`` counts where it is most of σ_1² (under a walk alone
+    its estimate scatters about 0 by a third of σ_1²); ``(0, inf)`` until known.
+    """
+    if not (math.isfinite(adjacent) and math.isfinite(lagged)):
+        return 0.0, math.inf
+    walk = max(0.0, 20.0 * (lagged - adjacent) / (6.0 * (BIAS_WINDOW - 1)))
+    white = adjacent - 2.0 / 15.0 * walk
+    return (white if white > 0.8 * adjacent else 0.0), walk
+
+
 class ClosedLoopEstimator:
     """Rate, angle and lock from successive ``loop_state`` rows (see the module)."""
 
@@ -207,6 +245,10 @@ class ClosedLoopEstimator:
         # increments of a random walk averaged over each interval are correlated, ρ1 = 1/4,
         # so their second differences have E = (6 − 8ρ1) σ² = 4 σ², not 6 σ²
         self._rate_scatter = _Scatter(2, factor=4.0)
+        # whole angle: θ's third differences BIAS_WINDOW updates apart, beside the adjacent
+        # ones, split its scatter into white θ noise (pick-offs) and random walk (thermal)
+        self._lag_scatter = _Scatter(3, lag=BIAS_WINDOW)
+        self._early_steps: float | None = 0.0  # walk steps taken before the split was known
         self._angle_walk = 0.0  # whole angle: the random walk of θ's error so far
         self._residual: float | None = None  # FTR: |X|/|Y| of the update before
         self._last_rate: float | None = None  # whole angle: the rate estimated before
@@ -239,6 +281,28 @@ class ClosedLoopEstimator:
             return ftr_rate_noise_gain(eps=c.eps, bandwidth=bandwidth, interval=c.interval)
         except ValueError:  # (no stationary variance: the scatter says what there is)
             return math.nan
+
+    def _pickoff_arw2(self) -> float:
+        """The pick-offs' ARW² ``N_po² = (ε/2)² σ_d²/A²`` (rad²/s; both modes walk at it)."""
+        c = self.config
+        return (0.5 * c.eps) ** 2 * c.pickoff_density / c.amplitude**2
+
+    def _pickoff(self, bandwidth: float) -> tuple[float, float, float]:
+        """The pick-offs' FTR rate variance, stationary angle variance and ARW² (0s if none).
+
+        (:func:`ftr_pickoff_gains` of ``s² = σ_d²/(T A²)``; ``N_po² = (ε/2)² σ_d²/A²``.)
+        NaN for the variances if the loop is unstable.
+        """
+        c = self.config
+        if c.pickoff_density <= 0.0:
+            return 0.0, 0.0, 0.0
+        T = c.interval
+        s2 = c.pickoff_density / (T * c.amplitude**2)
+        try:
+            r, a = ftr_pickoff_gains(eps=c.eps, bandwidth=bandwidth, interval=T)
+        except ValueError:
+            return math.nan, math.nan, self._pickoff_arw2()
+        return r * s2 / (T * T), a * s2, self._pickoff_arw2()
 
     def _ftr(self, row: np.ndarray, locked: bool) -> tuple[float, float, float, float, float]:
         """FTR: ``(rate, stamp, angle, rate_var, angle_var)`` of one row (see the module)."""
@@ -297,8 +361,13 @@ class ClosedLoopEstimator:
         # the noise: the thermal force's through the loop when its level is known (exact;
         # the scatter of a short run still holds the lock acquisition), else the scatter
         noise_var = scatter
+        # (with the pick-offs' level, their share besides: the loop holds the measured X)
+        po_rate, po_angle, po_arw2 = self._pickoff(wl)
+        modelled = math.isfinite(po_rate)
         if c.thermal_rate_density > 0.0 and math.isfinite(gain := self._noise_gain(wl)):
-            noise_var = c.thermal_rate_density * gain / T
+            noise_var = c.thermal_rate_density * gain / T + (po_rate if modelled else 0.0)
+        else:
+            modelled = False
         # (a floor: the rounding of a force on the range's scale, never 0)
         floor = (EPS * c.rate_range) ** 2
         rate_var = noise_var + bias * bias + floor if locked else math.nan
@@ -316,8 +385,9 @@ class ClosedLoopEstimator:
         ang_bias = min(k * (res + 0.5 * abs(res - prev_res)), k * max(self._track_angle))
         # the random walk: the thermal ARW (N² per second) or, without it, the long-run
         # variance of the rate error (the loop's filtering has DC gain 1: the same walk)
+        # (plus the pick-offs': the integrator gives back the measured lag, not the true)
         if c.thermal_rate_density > 0.0:
-            density = c.thermal_rate_density
+            density = c.thermal_rate_density + po_arw2
         else:
             density = (lr if math.isfinite(lr) else scatter) * T
         self._walk += density * T
@@ -330,7 +400,9 @@ class ClosedLoopEstimator:
         self._angle += rate * T
         angle_var = math.nan
         if locked:
-            angle_var = self._walk + 0.25 * T * T * rate_var
+            # (the pick-offs' part: its own stationary variance, not half an interval's)
+            own = (rate_var - po_rate, po_angle) if modelled else (rate_var, 0.0)
+            angle_var = self._walk + 0.25 * T * T * own[0] + own[1]
             angle_var += (ang_bias + self._unlocked_bias) ** 2
         return rate, float(row[COLUMN["t"]]) - 0.5 * T, angle, rate_var, angle_var
 
@@ -375,9 +447,12 @@ class ClosedLoopEstimator:
                 rounding = 4.0 * EPS * max(1.0, abs(theta)) / T
                 sys_rate = (accel * dt) ** 2 + rounding * rounding
                 rv = self._rate_scatter.add(rate)
-                rate_scatter = max(rv if math.isfinite(rv) else 0.0, 2.0 * scatter / (T * T))
                 # (before the rate's own scatter exists, nothing bounds its error: unmeasured)
                 assessed = locked and math.isfinite(rv)
+                rv = rv if math.isfinite(rv) else 0.0
+                # white θ noise w² (the pick-offs) weighs 5 w²/T² in rv, 2 w²/T² in the rate
+                white, walk = _split_theta(scatter, self._lag_scatter.add(theta))
+                rate_scatter = max(rv - 3.0 * white / (T * T), 2.0 * scatter / (T * T))
                 rate_var = rate_scatter + sys_rate if assessed else math.nan
                 sys_angle = (rate * dt) ** 2 + (0.5 * c.eps * dt * angle) ** 2
                 # θ's thermal error is a random walk from the start (the pattern wanders with
@@ -385,7 +460,23 @@ class ClosedLoopEstimator:
                 # per unit time for a walk averaged over each interval (var of an increment of
                 # the averages: (2/3) D T), once per update, the first one for the update before
                 steps = 2.0 if self._angle_walk == 0.0 else 1.0
-                self._angle_walk += steps * 1.5 * rate_scatter * T * T
+                # (the walk's part only: white θ noise does not add up; rv's is the sharper
+                # estimate where the walk is all of it)
+                # where white θ noise is all but the whole scatter (σ_L² < 2 σ_1²; a walk
+                # alone gives 35 σ_1²), the walk's own estimate, the steps before it included
+                only_white = white > 0.0 and walk < 0.25 * scatter
+                if only_white and self._early_steps is not None:
+                    self._angle_walk = min(self._angle_walk, self._early_steps * walk)
+                if self._early_steps is not None:
+                    self._early_steps = None if math.isfinite(walk) else self._early_steps + steps
+                incr = 1.5 * rate_scatter * T * T
+                incr = min(incr, walk) if only_white else incr
+                if c.pickoff_density > 0.0 and c.thermal_rate_density > 0.0:
+                    # (both levels known: the walk's, thermal and the pick-offs' through the
+                    # forces on the measured axis, not the scatter's estimate of it, which
+                    # under white θ noise scatters by a third of w² an update)
+                    incr = (c.thermal_rate_density + self._pickoff_arw2()) * T
+                self._angle_walk += steps * incr
                 angle_var = 0.5 * scatter + sys_angle + self._angle_walk if locked else math.nan
             flags = 0 if locked else int(Flag.OUT_OF_RANGE)
             if stamp < c.settling_time:

@@ -17,6 +17,16 @@ interval is exactly
 Lyapunov equation), ``g N²/T`` with :func:`ftr_rate_noise_gain` ``g``. The loop's DC gain is
 1, so the long-run variance, what the angle walks at, stays ``N²``.
 
+The pick-offs add their demodulated error ``m_k`` to the measured ``X̄_k`` (white from
+interval to interval, variance ``σ_d²/T`` per quadrature, ``σ_d² = (n_x² + n_v²/ω²)/2`` of
+the position and velocity densities): the loop holds the *measured* X at zero, so the force
+that holds the true X at ``−m`` reads as rate, ``r s²/T²`` per update
+(:func:`ftr_pickoff_gains`, ``s² = σ_d²/(T A²)``; the same Lyapunov equation, ``m`` entering
+as ``w̄`` does, in the error only). Summed, the identity above gives the angle's error as
+``X_k/A − (ε/2)(kp/ki)(X̄_k + m_k)/A`` at the update (the integrator holds the measured
+``∫X̄``: the lag given back is the measured one) less half the last interval's rate error, a
+stationary part ``a s²``, plus the walk ``(ε/2) T Σ m/A``: an ARW ``N_po = (ε/2) σ_d/A``.
+
 Checked against the closed loop's own Monte Carlo (``vibrogyro bench consistency``): g =
 0.198 (consumer_mems, ω_L T = 0.126) and 0.233 (paper_model, ω_L T = 0.58) against 0.197
 and 0.225 measured from the rate's scatter (test/core/test_consistency.py).
@@ -42,6 +52,23 @@ def ftr_rate_noise_gain(*, eps: float, bandwidth: float, interval: float) -> flo
     ``eps`` the damping (1/s), ``bandwidth`` the loops' ω_L (rad/s), ``interval`` T (s).
     ValueError when the discrete loop is not stable (no stationary variance).
     """
+    return _loop(eps, bandwidth, interval)[0]
+
+
+@functools.lru_cache(maxsize=64)
+def ftr_pickoff_gains(*, eps: float, bandwidth: float, interval: float) -> tuple[float, float]:
+    """``(r, a)``: the FTR rate's and angle's variance from the pick-off noise (the module).
+
+    With ``s² = σ_d²/(T A²)`` the variance of an interval's demodulated in-phase error over
+    the amplitude, the rate has ``r s²/T²`` and the angle, besides its walk, ``a s²``.
+    ValueError as :func:`ftr_rate_noise_gain`.
+    """
+    _, r, a = _loop(eps, bandwidth, interval)
+    return r, a
+
+
+def _loop(eps: float, bandwidth: float, interval: float) -> tuple[float, float, float]:
+    """The thermal rate gain g, the pick-off rate and angle gains r, a (see the module)."""
     c = 0.5 * eps
     T = interval
     x, wq = np.polynomial.legendre.leggauss(_NODES)
@@ -79,5 +106,14 @@ def ftr_rate_noise_gain(*, eps: float, bandwidth: float, interval: float) -> flo
             f"bandwidth: the discrete rebalance loop is unstable at ω_L T = {bandwidth * T:.3g}"
         )
     p = solve_discrete_lyapunov(f, g @ q @ g.T)
+    # the pick-off error m_k (unit variance) enters as w̄_k does, in e = −(X̄ + m) only
+    gm = g[:, 1:2]
+    pm = solve_discrete_lyapunov(f, gm @ gm.T)
+    # the angle's part that does not walk, from the state before the update and m_k:
+    # X_k − c1 (X̄_k + m_k) − (X_k − X_{k−1})/2 − (ε T/4) X̄_k, c1 = (ε/2) kp/ki
+    c1 = c * kp / ki
+    k2 = c1 + 0.5 * c * T
+    h = np.array([0.5 * a + 0.5 - k2 * gamma, 0.5 * beta - k2 * delta, 0.0])
+    angle = float(h @ pm @ h) + c1 * c1
     # (the noise's density is A² N²: the rate −u/A has N² times this per unit)
-    return float(p[1, 1]) * T
+    return float(p[1, 1]) * T, float(pm[1, 1]) * T * T, angle
