@@ -238,8 +238,8 @@ def _compiled_split(
     rows, held = np.empty((reps, len(LOOP_STATES))), np.empty((reps, 6))
 
     def call() -> None:
-        cl.run(s, g, state, reps, batch.powers3, batch.steps, batch.no_noise, out_state,
-               out_force, rows, held)  # fmt: skip
+        cl.run(s, g, state, reps, batch.powers3, batch.steps, batch.no_noise, batch.no_noise,
+               out_state, out_force, rows, held)  # fmt: skip
 
     alone = _best_us(call, 1, repeats) / reps
     return {
