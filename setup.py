@@ -37,7 +37,7 @@ setup(
         "PyYAML>=6",
         "allantools>=2024.6",
         # the closed loop's compiled interval loop (core/control/kernel.py); without it the
-        # numpy path runs, ~4x slower at one update a period
+        # numpy path runs, ~8x slower at one update a period (bench core: 21.4 M vs 2.65 M)
         "numba>=0.61",
         # the live view's Foxglove WebSocket server (vibrogyro run --live)
         "foxglove-sdk>=0.30",
