@@ -25,7 +25,7 @@ from vibrogyro_ros.bench.consistency import (
     run_preset_scenario,
     run_scenario,
 )
-from vibrogyro_ros.core.config import EstimatorNodeConfig, SimConfig
+from vibrogyro_ros.core.config import EstimatorNodeConfig, SimConfig, sim_config_from_parameters
 from vibrogyro_ros.core.estimator_stream import EstimatorCore
 from vibrogyro_ros.core.estimators import (
     NOT_PROVIDED,
@@ -51,16 +51,16 @@ FORCED_YAML: dict[str, object] = {
 }
 RUNS = 24  # per scenario (each run has its own start bias: fewer make the mean noisy)
 PRESET_RUNS = 8  # per preset (each run thousands of outputs; the closed loops' are short)
-#: The presets' outputs whose mean e²/σ² is in [0.5, 2] under their thermal noise; the rest
-#: are covered (< 1 % beyond 5σ) but over-cautious: paper_model's whole-angle angle (Q ≈ 1.6:
-#: the damping's ε dt/2 bound on its scale dominates). The FTR angle needs more runs
-#: (each run one realized walk): test_ftr_angle_walks_at_the_thermal_arw.
+#: The presets' outputs whose mean e²/σ² is in [0.5, 2] under their thermal noise (paper_model's
+#: whole-angle angle was 0.37: an ε dt/2 bound on its scale, 0.23 rad at 200 s, stood for the
+#: 0.09 rad the held axis drags the pattern while the loop's rate settles). The FTR angle needs
+#: more runs (each run one realized walk): test_ftr_angle_walks_at_the_thermal_arw.
 #: tactical_high_q_thermal: its own tests below.
 IN_BAND = {
     "consumer_mems_ftr": ("rate",),
     "tactical_high_q_ftr": ("rate",),
     "paper_model_ftr": ("rate",),
-    "paper_model_whole_angle": ("rate",),
+    "paper_model_whole_angle": ("rate", "angle"),
     "consumer_mems_whole_angle": ("rate", "angle"),
     "tactical_high_q_whole_angle": ("rate", "angle"),
     "tactical_high_q_thermal": ("rate",),
@@ -310,6 +310,40 @@ def test_ftr_angle_lag_is_given_back_noise_free() -> None:
     ea = (est.angle - wz * est.t)[ok]
     assert ok.sum() > 40 and np.abs(ea).max() < 1e-3, np.abs(ea).max()
     assert np.all(est.angle_var[ok] > 0.0) and np.all(ea * ea <= 25.0 * est.angle_var[ok])
+
+
+def test_whole_angle_drag_is_the_angle_error_noise_free() -> None:
+    """paper_model in whole angle, noise-free: the angle's σ is the held axis's drag.
+
+    While the loop's rate settles from 0 the forces hold an axis behind the pattern, which
+    relaxes towards it at κ = ε/2 = 1/s: the angle stays 0.091 rad off after lock. Its σ
+    was an ε dt/2 bound on the angle's scale (0.1 to 0.23 rad over the run); now the drag
+    summed from the loop states (0.096 rad), within 10 %, also for an estimator that joins
+    the running loop (its start lag from the rate, 0.11 rad) and never 0.
+    """
+    from vibrogyro_ros.bench import consistency as bc
+    from vibrogyro_ros.core.estimators.closed_loop import ClosedLoopEstimator
+
+    sc = next(p for p in PRESET_SCENARIOS if p.name == "paper_model_whole_angle")
+    prm = bc._preset_parameters(sc.preset)
+    prm["thermal_noise"] = False
+    prm["duration"] = 120.0
+    sim = SimCore(config=sim_config_from_parameters(prm))
+    names = set(EstimatorNodeConfig.__dataclass_fields__)
+    kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in prm.items() if k in names}
+    ecfg = EstimatorNodeConfig(**kw).closed_loop_config()
+    rows = []
+    while (b := sim.next_block()) is not None:
+        assert b.loop is not None
+        rows.append(b.loop)
+    loop = np.vstack(rows)
+    wz = float(prm["omega_z"])
+    for first, lo, hi in ((0, 0.8, 1.25), (30, 0.5, 1.0)):  # (joined at update 30, 58 s)
+        est = ClosedLoopEstimator(ecfg).update(loop[first:])
+        ok = est.t > 60.0  # (after lock)
+        z2 = (est.angle - wz * est.t)[ok] ** 2 / est.angle_var[ok]
+        assert ok.sum() > 20 and np.all(est.angle_var[ok] > 0.0)
+        assert lo < z2.min() and z2.max() < hi, (first, z2.min(), z2.max())
 
 
 def test_ftr_rate_noise_gain_is_the_continuous_loop_at_short_intervals() -> None:

@@ -7,7 +7,8 @@ run``) with a recording: profile_node -> sim_node (the controller inside) -> est
 * the live Imu equals, bit for bit, the pure core's (SimCore + EstimatorCore.feed_loop, no
   DDS), and the replay of the recording reproduces the recorded ``imu`` byte for byte;
 * the rate and angle errors are taken against the profile's closed form (config/*.yaml:
-  Ωz = 2 sin(2π·0.25 t), φ its integral), not against anything the pipeline computed;
+  Ωz = 2 sin(2π·0.25 t), φ the exact integral of its knots joined linearly, as the sim
+  follows them), not against anything the pipeline computed;
   bounds: the figures measured (FTR max 6.5e-3 rad/s, whole angle 3.0e-4 rad/s) with
   margin, and every error within 3 σ of the Imu's own covariance;
 * ``analyze`` reads the loop states: locked at the end, no saturation after settling,
@@ -42,6 +43,8 @@ pytestmark = [pytest.mark.e2e, pytest.mark.timeout(300)]
 
 #: The profile of config/ftr.yaml and config/whole_angle.yaml, in closed form.
 AMP, FREQ = 2.0, 0.25
+#: Their knot_spacing: sim_node follows the knots linearly.
+KNOT = 0.02
 #: Max |rate error| after settling per mode (rad/s): the measured figure with margin.
 RATE_BOUND = {"ftr": 1.0e-2, "whole_angle": 5.0e-4}
 ANGLE_BOUND = {"ftr": 1.0e-2, "whole_angle": 5.0e-4}
@@ -52,8 +55,17 @@ def _true_rate(t: np.ndarray) -> np.ndarray:
 
 
 def _true_angle(t: np.ndarray) -> np.ndarray:
-    w = 2.0 * math.pi * FREQ
-    return AMP / w * (1.0 - np.cos(w * t))
+    """φ the sim turns: the exact integral of the closed form's knots joined linearly.
+
+    (The sim follows the knots k·KNOT linearly; the closed form's own integral is off by
+    (KNOT²/12)(Ω̇(t) − Ω̇(0)), 2e-4 rad at the rate's turn, more than the angle's σ there.)
+    """
+    k = np.floor(t / KNOT).astype(int)
+    knots = KNOT * np.arange(int(k.max()) + 2)
+    v = _true_rate(knots)
+    at_knot = np.concatenate([[0.0], np.cumsum(0.5 * KNOT * (v[:-1] + v[1:]))])
+    tau = t - knots[k]
+    return at_knot[k] + v[k] * tau + 0.5 * (v[k + 1] - v[k]) * tau * tau / KNOT
 
 
 def _values(opts: RunOptions, node: str) -> dict[str, object]:

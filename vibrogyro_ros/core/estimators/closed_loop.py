@@ -67,21 +67,28 @@ rates, have ρ1 = 1/4, so ``6 − 8ρ1``) and ``2 σ_θ²/T²`` (white θ), plus
 refers to its interval's samples only to within a sample) and a floor from the rounding of
 θ's difference; before its scatter exists it is not measured. The angle ``σ_θ²/2`` plus
 that random walk, ``(3/2) σ_r² T²`` per update from the start (an increment of the interval
-averages has variance ``(2/3) D T``), plus ``(Ωz dt)²`` and the damping's ``ε dt/2`` on the
-scale of the angle turned. Where θ's scatter is white noise (the pick-offs read θ with
-white noise: no walk), third differences :data:`BIAS_WINDOW` updates apart tell it from
+averages has variance ``(2/3) D T``), plus ``(Ωz dt)²`` and the square of the held axis's drag
+of the pattern (:meth:`ClosedLoopEstimator._drag_step`: the forces hold the axis predicted
+from the last θ and the loop's rate, and the pattern relaxes towards it at ``κ = g/(2ωa)``,
+ε/2 at the set point; from a start at rate 0 a lag ``κ T (θ0 − θ̄_1 + lead Ωz)``, 0.096 rad on
+paper_model against its angle's 0.091 after lock, below 1e-5 of the angle's variance on
+the other presets; an ``ε dt/2`` bound on the scale of the angle turned, 0.23 rad at 200 s,
+had stood for it, mean e²/σ² 0.37). Where θ's scatter is white noise (the pick-offs read θ
+with white noise: no walk), third differences :data:`BIAS_WINDOW` updates apart tell it from
 the walk (:func:`_split_theta`): it weighs ``2 w²/T²`` in the rate, not ``5 w²/T²``, and
 adds nothing up in the angle; with both the thermal and the pick-offs' levels the walk is
 theirs, ``(N² + N_po²) t`` (the scatter's split estimate of it, a third of w² an update
 either way, made the angle 30× over-cautious). (At Q ≈ 314, 100 Hz, the whole-angle
-errors under a sine are a scale-factor error of −1.1e-4 and a timing offset of 9e-5 s
-(0.3 dt), which they cover; at a constant rate the scale error is 3e-8 to 7e-6 for ε from 2
-to 100 1/s, 5e-4 at paper_model's Q ≈ 1.6, where ``ε dt/2`` on the rate, 0.06, made it
-100× over-cautious.)
+angle under a sine is 9e-5 s late, the drag's lag ``κ T lead`` = 1e-4 s, plus 4e-5 rad rms;
+what looked like a scale-factor error of −1.1e-4 was the truth's: the sim follows the
+profile's knots linearly, whose integral is ``(h²/12)(Ω̇z(t) − Ω̇z(0))`` off the closed
+form's, 2e-4 rad at h = 0.02 s. At a constant rate the scale error is 3e-8 to 7e-6 for ε
+from 2 to 100 1/s, 1e-5 at paper_model's Q ≈ 1.6, where ``ε dt/2`` on the rate, 0.06, made
+it 100× over-cautious.)
 
 ``vibrogyro bench consistency`` (40 runs): mean e²/σ² FTR rate 0.98, 0.98, 0.92 and angle
 1.34, 1.34, 0.91 (consumer_mems, tactical_high_q, paper_model); whole-angle rate 1.11, 1.11,
-1.34, angle 1.02, 1.02 and 0.37 (paper_model's angle: covered, over-cautious). With
+1.34, angle 1.02, 1.02 and 0.89. With
 consumer_mems' pick-off noise and ADC as well (the ``*_pickoff`` scenarios): FTR rate 0.99
 and angle 0.89, whole-angle rate 1.04 and angle 1.06 (thermal model only: 1.8e5 and 145;
 whole-angle angle 0.035 from the scatter's walk).
@@ -252,6 +259,11 @@ class ClosedLoopEstimator:
         self._angle_walk = 0.0  # whole angle: the random walk of θ's error so far
         self._residual: float | None = None  # FTR: |X|/|Y| of the update before
         self._last_rate: float | None = None  # whole angle: the rate estimated before
+        # whole angle: the pattern's drag by the held axis so far (rad), and the row before's
+        # (θ, the loop's rate, the drag coefficient g/(2ωa) of the forces it set)
+        self._drag = 0.0
+        self._axis_row: tuple[float, float, float] | None = None
+        self._first_interval = True  # whole angle: the first interval's drag still to add
         self._biases: deque[float] = deque(maxlen=L)  # FTR: the residual's bounds
 
     def lock(self, row: np.ndarray) -> tuple[bool, str]:
@@ -433,6 +445,7 @@ class ClosedLoopEstimator:
                 centre = t - 0.5 * (c.samples_per_update - 1) * c.dt
                 var = self._scatter.add(theta)
                 prev, self._prev = self._prev, (centre, theta)
+                drag = self._drag_step(row, theta)
                 if prev is None:
                     continue
                 stamp = 0.5 * (prev[0] + centre)
@@ -454,7 +467,9 @@ class ClosedLoopEstimator:
                 white, walk = _split_theta(scatter, self._lag_scatter.add(theta))
                 rate_scatter = max(rv - 3.0 * white / (T * T), 2.0 * scatter / (T * T))
                 rate_var = rate_scatter + sys_rate if assessed else math.nan
-                sys_angle = (rate * dt) ** 2 + (0.5 * c.eps * dt * angle) ** 2
+                # (a floor: θ's rounding, never 0 where nothing turns)
+                floor = (4.0 * EPS * max(1.0, abs(theta))) ** 2
+                sys_angle = (rate * dt) ** 2 + drag * drag + floor
                 # θ's thermal error is a random walk from the start (the pattern wanders with
                 # the rate error's integral): the rates' white error adds up, D = (3/2) σ_r² T
                 # per unit time for a walk averaged over each interval (var of an increment of
@@ -495,6 +510,42 @@ class ClosedLoopEstimator:
             angle_var=np.asarray(out_av, dtype=np.float64),
             flags=np.asarray(out_flags, dtype=np.uint8),
         )
+
+    def _drag_step(self, row: np.ndarray, theta: float) -> float:
+        """Whole angle: the held axis's drag of the pattern up to this row (rad, see the module).
+
+        Over interval j the forces hold the axis ``α_j = θ_{j−1} − ρ_{j−1} lead`` (``ρ`` the
+        loop's rate, ``lead = T − dt/2``; ``α_1 = θ0``) and the pattern relaxes towards it at
+        ``κ = g/(2ωa)``: it turns by ``κ ∫(α_j − θ) dt = κ T (α_j − θ̄_j)`` more than the
+        case does, ``θ̄_j = θ_j + r_j dt/2`` its mean over the interval (θ_j is the mean of
+        the samples, half a sample later). With ρ = r that is ``κ T lead (r_j − r_{j−1})``:
+        a lag ``κ T (θ0 − θ̄_1 + lead Ωz)`` from a start at rate 0 (``θ0 − θ̄_1`` is
+        ``Ωz T/2`` for κ T ≪ 1; 0.096 rad on paper_model, κ T = 1.9, its angle 0.091 off).
+        The first interval's term waits for the first rate. Rows from a loop already
+        running (the first one past 1.5 T) start from that lag, ``κ T (T/2 + lead) ρ``.
+        """
+        c = self.config
+        T = c.interval
+        amp = float(row[COLUMN["amplitude"]])
+        omega = float(row[COLUMN["omega"]])
+        rho = float(row[COLUMN["rate"]])
+        kappa = float(row[COLUMN["gain"]]) / (2.0 * omega * amp) if amp > 0.0 else 0.0
+        lead = T - 0.5 * c.dt
+        before, self._axis_row = self._axis_row, (theta, rho, kappa)
+        if before is None:
+            if float(row[COLUMN["t"]]) > 1.5 * T:  # (joined a running loop)
+                self._first_interval = False
+                self._drag = kappa * T * (0.5 * T + lead) * rho
+            return self._drag
+        th1, rho1, k1 = before
+        r = (th1 - theta) / T
+        if self._first_interval:  # (the first interval: axis θ0, κ of the feedforward ε/2)
+            self._first_interval = False
+            k0 = 0.5 * c.eps * c.amplitude / amp if amp > 0.0 else 0.0
+            self._drag += k0 * T * (c.theta0 - th1 - 0.5 * r * c.dt)
+        alpha = th1 - rho1 * lead
+        self._drag += k1 * T * (alpha - theta - 0.5 * r * c.dt)
+        return self._drag
 
     def status(self) -> tuple[bool, str, dict[str, float | int | str]]:
         """``(locked, message, values)`` of the loop, for ``estimator_status``."""
