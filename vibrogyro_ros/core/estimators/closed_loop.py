@@ -354,13 +354,16 @@ class ClosedLoopEstimator:
             h = L * T
             # the fit's centre is h + (L − 2) T / 2 before the stamp
             lead = h + 0.5 * (L - 2) * T
-            c1 = np.array([-0.5 / h + lead / h**2, -2.0 * lead / h**2, 0.5 / h + lead / h**2])
-            c2 = np.array([1.0, -2.0, 1.0]) / h**2
-            m = np.array([self._means[0], self._means[L], self._means[2 * L]])
+            c1 = (-0.5 / h + lead / h**2, -2.0 * lead / h**2, 0.5 / h + lead / h**2)
+            c2 = (1.0 / h**2, -2.0 / h**2, 1.0 / h**2)
+            m = (self._means[0], self._means[L], self._means[2 * L])
             var_m = lr / L
-            for coef, out in (((c2 + half_eps * c1) / wl**2, "rate"), (c1 / wl**2, "angle")):
-                e = float(coef @ m)
-                v = var_m * float(coef @ coef)
+            # plain float sums, not a BLAS dot: a replay must give these bits on any machine
+            rate_coef = tuple((b + half_eps * a) / wl**2 for a, b in zip(c1, c2, strict=True))
+            angle_coef = tuple(a / wl**2 for a in c1)
+            for coef, out in ((rate_coef, "rate"), (angle_coef, "angle")):
+                e = math.fsum(k * x for k, x in zip(coef, m, strict=True))
+                v = var_m * math.fsum(k * k for k in coef)
                 b = math.sqrt(e * e - v) if e * e > 9.0 * v else 0.0
                 if out == "rate":
                     track_rate = b

@@ -37,12 +37,49 @@ from __future__ import annotations
 import functools
 import math
 
-import numpy as np
-from scipy.linalg import solve_discrete_lyapunov
+#: Doublings of the Lyapunov series before the loop counts as unstable (F^(2^k) → 0 for
+#: any spectral radius below 1 - 1e-16).
+_DOUBLINGS = 64
 
-#: Gauss–Legendre nodes for the interval's noise integrals (smooth integrands: exact to
-#: rounding for any ε T met in practice).
-_NODES = 24
+# Every number here is computed in plain float arithmetic, in a fixed order: a replay must
+# give the recorded covariances bit for bit on any machine, and LAPACK/BLAS results depend
+# on the OpenBLAS kernel the environment selects.
+Matrix = list[list[float]]
+
+
+def _phi(n: int, u: float) -> float:
+    """``φ_n(u) = Σ_k (−u)^k/(k+n)!``: φ_1 = (1 − e^{−u})/u, φ_n = (1/(n−1)! − φ_{n−1})/u."""
+    if abs(u) < 0.5:
+        term, total = 1.0 / math.factorial(n), 0.0
+        for k in range(28):  # 0.5^28/28! is far below rounding
+            total += term
+            term *= -u / (k + n + 1)
+        return total
+    value = math.exp(-u)
+    for m in range(1, n + 1):
+        value = (1.0 / math.factorial(m - 1) - value) / u
+    return value
+
+
+def _mul(a: Matrix, b: Matrix) -> Matrix:
+    return [[sum(a[i][k] * b[k][j] for k in range(len(b))) for j in range(len(b[0]))]
+            for i in range(len(a))]  # fmt: skip
+
+
+def _t(a: Matrix) -> Matrix:
+    return [list(row) for row in zip(*a, strict=True)]
+
+
+def _lyapunov(f: Matrix, q: Matrix) -> Matrix | None:
+    """``P = F P Fᵀ + Q`` by Smith's doubling; None when F is not stable."""
+    p, fk = [row[:] for row in q], [row[:] for row in f]
+    for _ in range(_DOUBLINGS):
+        step = _mul(_mul(fk, p), _t(fk))
+        p = [[p[i][j] + step[i][j] for j in range(len(p))] for i in range(len(p))]
+        fk = _mul(fk, fk)
+        if max(abs(v) for row in fk for v in row) < 1e-300:
+            return p
+    return None
 
 
 @functools.lru_cache(maxsize=64)
@@ -71,49 +108,35 @@ def _loop(eps: float, bandwidth: float, interval: float) -> tuple[float, float, 
     """The thermal rate gain g, the pick-off rate and angle gains r, a (see the module)."""
     c = 0.5 * eps
     T = interval
-    x, wq = np.polynomial.legendre.leggauss(_NODES)
-    tau = 0.5 * T * (x + 1.0)
-    wq = 0.5 * T * wq
-    decay = np.exp(-c * tau)
-    # (1 − e^{−cτ})/c, τ at c = 0
-    phi = -np.expm1(-c * tau) / c if c > 0.0 else tau
-    a = math.exp(-c * T)
-    beta = -math.expm1(-c * T) / c if c > 0.0 else T
-    gamma = float(wq @ decay) / T
-    delta = float(wq @ phi) / T
+    u = c * T
+    a = math.exp(-u)
+    beta = T * _phi(1, u)  # ∫₀ᵀ e^{−cτ} dτ
+    gamma = _phi(1, u)  # its mean over the interval, and X̄'s weight on X_{k−1}
+    delta = T * _phi(2, u)  # (1/T) ∫₀ᵀ (1 − e^{−cτ})/c dτ
     # (w, w̄) for a white force of unit two-sided density: w = ∫ e^{−c(T−s)} d(s) ds,
-    # w̄ = (1/T) ∫ (1 − e^{−c(T−s)})/c d(s) ds
-    q = np.array(
-        [
-            [float(wq @ (decay * decay)), float(wq @ (decay * phi)) / T],
-            [float(wq @ (decay * phi)) / T, float(wq @ (phi * phi)) / T**2],
-        ]
-    )
+    # w̄ = (1/T) ∫ (1 − e^{−c(T−s)})/c d(s) ds; their covariance, in closed form
+    q01 = T * (2.0 * _phi(2, 2.0 * u) - _phi(2, u))
+    q = [[T * _phi(1, 2.0 * u), q01], [q01, 2.0 * T * (2.0 * _phi(3, 2.0 * u) - _phi(3, u))]]
     kp = 2.0 * bandwidth - c
     ki = bandwidth * bandwidth
     # state after update k: (X_k, u_{k+1}, I_k)
-    xbar = np.array([gamma, delta, 0.0])
-    f = np.zeros((3, 3))
-    g = np.zeros((3, 2))
-    f[0] = [a, beta, 0.0]
-    g[0] = [1.0, 0.0]
-    f[2] = np.array([0.0, 0.0, 1.0]) - ki * T * xbar
-    g[2] = [0.0, -ki * T]
-    f[1] = -kp * xbar + f[2]
-    g[1] = [0.0, -kp] + g[2]
-    if not np.max(np.abs(np.linalg.eigvals(f))) < 1.0:
+    xbar = [gamma, delta, 0.0]
+    f2 = [-ki * T * xbar[0], -ki * T * xbar[1], 1.0]
+    f = [[a, beta, 0.0], [-kp * xbar[j] + f2[j] for j in range(3)], f2]
+    g = [[1.0, 0.0], [0.0, -kp - ki * T], [0.0, -ki * T]]
+    p = _lyapunov(f, _mul(_mul(g, q), _t(g)))
+    # the pick-off error m_k (unit variance) enters as w̄_k does, in e = −(X̄ + m) only
+    gm = [[row[1]] for row in g]
+    pm = _lyapunov(f, _mul(gm, _t(gm)))
+    if p is None or pm is None:
         raise ValueError(
             f"bandwidth: the discrete rebalance loop is unstable at ω_L T = {bandwidth * T:.3g}"
         )
-    p = solve_discrete_lyapunov(f, g @ q @ g.T)
-    # the pick-off error m_k (unit variance) enters as w̄_k does, in e = −(X̄ + m) only
-    gm = g[:, 1:2]
-    pm = solve_discrete_lyapunov(f, gm @ gm.T)
     # the angle's part that does not walk, from the state before the update and m_k:
     # X_k − c1 (X̄_k + m_k) − (X_k − X_{k−1})/2 − (ε T/4) X̄_k, c1 = (ε/2) kp/ki
     c1 = c * kp / ki
     k2 = c1 + 0.5 * c * T
-    h = np.array([0.5 * a + 0.5 - k2 * gamma, 0.5 * beta - k2 * delta, 0.0])
-    angle = float(h @ pm @ h) + c1 * c1
+    h = [[0.5 * a + 0.5 - k2 * gamma, 0.5 * beta - k2 * delta, 0.0]]
+    angle = _mul(_mul(h, pm), _t(h))[0][0] + c1 * c1
     # (the noise's density is A² N²: the rate −u/A has N² times this per unit)
-    return float(p[1, 1]) * T, float(pm[1, 1]) * T * T, angle
+    return p[1][1] * T, pm[1][1] * T * T, angle
