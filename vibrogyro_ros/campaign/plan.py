@@ -180,18 +180,8 @@ class Planner:
 
     def run_config(self, index: int) -> dict[str, Any]:
         """Run ``index``'s configuration in a recording's form (``vibrogyro run``'s keys)."""
-        from vibrogyro_ros import __version__
-        from vibrogyro_ros.contract import MODE_NODES
-
-        opt = self.options(index)
-        out: dict[str, Any] = {
-            "mode": opt.mode,
-            "params_files": opt.file_names(),
-            "package_version": __version__,
-            "campaign": {"run": index, "values": dict(self.values(index))},
-        }
-        for spec in MODE_NODES[opt.mode]:
-            out[spec.name] = {"ros__parameters": opt.node_parameters(spec.name)}
+        out = self.options(index).recorded_config()
+        out["campaign"] = {"run": index, "values": dict(self.values(index))}
         return out
 
     def setup(self, index: int) -> RunSetup | InvalidRun:

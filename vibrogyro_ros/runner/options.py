@@ -204,3 +204,21 @@ class RunOptions:
         merged = _merged(self._documents, name)
         merged.update(self.node_overrides(name))
         return merged
+
+    def recorded_config(self) -> dict[str, Any]:
+        """The run's full configuration, in parameter-file form, for a recording's metadata.
+
+        Every node's merged parameters (mode file, user file, runner overrides) under its
+        name, so ``vibrogyro replay`` and ``vibrogyro analyze`` can rebuild the estimator and
+        the true resonator, and a recording documents how to reproduce itself.
+        """
+        from vibrogyro_ros import __version__
+
+        out: dict[str, Any] = {
+            "mode": self.mode,
+            "params_files": self.file_names(),
+            "package_version": __version__,
+        }
+        for spec in MODE_NODES[self.mode]:
+            out[spec.name] = {"ros__parameters": self.node_parameters(spec.name)}
+        return out

@@ -35,12 +35,10 @@ import yaml
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-from vibrogyro_ros import __version__
 from vibrogyro_ros.contract import (
     ANGULAR_RATE_PROFILE,
     LIVE_BRIDGE,
     LIVE_HOST,
-    MODE_NODES,
     RECORD_TOPICS,
     RECORDER_NODE,
     NodeSpec,
@@ -202,24 +200,6 @@ class Runner:
         del spec
         return ()
 
-    def run_config(self) -> dict[str, Any]:
-        """The run's full configuration, in parameter-file form, for the recording's metadata.
-
-        Every node's merged parameters (mode file, user file, runner overrides) under its
-        name, so ``vibrogyro replay`` and ``vibrogyro analyze`` can rebuild the estimator and
-        the true resonator, and a recording documents how to reproduce itself.
-        """
-        opt = self.opt
-        nodes = {}
-        for spec in MODE_NODES[opt.mode]:
-            nodes[spec.name] = {"ros__parameters": opt.node_parameters(spec.name)}
-        return {
-            "mode": opt.mode,
-            "params_files": opt.file_names(),
-            "package_version": __version__,
-            **nodes,
-        }
-
     def _count(self, kind: str, topic: str) -> int:
         if kind == "sub":
             return int(self.node.count_subscribers(topic))
@@ -281,7 +261,7 @@ class Runner:
                     # names no path of the machine that wrote it unless the user's does
                     "output": str(opt.out),
                     "topics": RECORD_TOPICS,
-                    "config_json": json.dumps(self.run_config(), sort_keys=True),
+                    "config_json": json.dumps(opt.recorded_config(), sort_keys=True),
                 },
             )
             self._spin_until(
