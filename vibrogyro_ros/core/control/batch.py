@@ -125,11 +125,12 @@ class IntervalBatch:
                 rewind = rng.bit_generator.state
             draws = draw_normal(rng, (count * n, 4)).reshape(count, 4 * n)
             pre = (draws @ noise_op.T).reshape(count, n, 4)
-            pre_end = pre[:, -1, :].tolist()
         if compiled and (noise_op is None or pre is not None):
             return self._run_compiled(
                 controller, state0, count, out_state, out_force, pre, rewind, errors, draws
             )
+        if pre is not None:
+            pre_end = pre[:, -1, :].tolist()  # the Python loop's end states, as floats
         t_end = float(steps[-1])
         x0, x1, x2, x3 = (float(v) for v in state0)
         held_all: list[HeldForces] = []
