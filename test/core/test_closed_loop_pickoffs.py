@@ -13,6 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from _closed_loop_sim import A, run_blocks, sim_config
 
 from vibrogyro_ros.core.closed_loop_sim import COLUMN
 from vibrogyro_ros.core.config import EstimatorNodeConfig, SimConfig
@@ -22,9 +23,7 @@ from vibrogyro_ros.core.noise import NoiseConfig, NoiseStreams, PickoffNoise, Qu
 from vibrogyro_ros.core.pickoff_readout import NoisyPickoffs
 from vibrogyro_ros.core.sim_stream import SimCore
 
-A = 1e-6
 OMEGA = 2.0 * math.pi * 100.0  # the _sim device (config/ftr.yaml's)
-START = {"ftr": (0.0, A, 0.0, 0.0), "whole_angle": (A, 0.0, 0.0, 0.0)}
 #: pick-off noise 1e-4 of A per interval (10 ms), position and velocity alike
 NOISE = {"pickoff_position_density": 1e-11, "pickoff_velocity_density": 1e-11 * OMEGA}
 #: an ADC of 1e-3 of A a step (10 bits over ±A), saturating at 2 A
@@ -35,24 +34,12 @@ ADC = {
 
 
 def _sim(mode: str, **kw: object) -> SimConfig:
-    base: dict[str, object] = dict(
-        mode=mode, eps=2.0, rate_source="parameter", omega_z=1.5, duration=1.5,
-        initial_state=START[mode], control_amplitude=A, control_bandwidth=30.0, noise_seed=3,
-    )  # fmt: skip
-    base.update(kw)
-    return SimConfig(**base)  # type: ignore[arg-type]
+    return sim_config(mode, **{"noise_seed": 3, **kw})
 
 
-def _run(cfg: SimConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _run(cfg: SimConfig) -> tuple[np.ndarray, ...]:
     """Published states, true states and loop rows of a whole run."""
-    core = SimCore(config=cfg)
-    state, truth, loop = [], [], []
-    while (b := core.next_block()) is not None:
-        assert b.loop is not None
-        state.append(b.state)
-        truth.append(b.truth)
-        loop.append(b.loop)
-    return np.vstack(state), np.vstack(truth), np.vstack(loop)
+    return run_blocks(SimCore(config=cfg), "state", "truth", "loop")
 
 
 def _demod(s: np.ndarray, theta0: float, omega: float, dt: float, rate: float) -> tuple:

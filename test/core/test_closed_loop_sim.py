@@ -12,6 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from _closed_loop_sim import START, run_blocks, sim_config
 
 from vibrogyro_ros import conversions as cv
 from vibrogyro_ros.core.closed_loop_sim import (
@@ -27,28 +28,11 @@ from vibrogyro_ros.core.estimator_stream import EstimatorCore
 from vibrogyro_ros.core.estimators import Estimates
 from vibrogyro_ros.core.sim_stream import SimCore
 
-A = 1e-6
-START = {"ftr": (0.0, A, 0.0, 0.0), "whole_angle": (A, 0.0, 0.0, 0.0)}
+_sim = sim_config
 
 
-def _sim(mode: str, **kw: object) -> SimConfig:
-    base: dict[str, object] = dict(
-        mode=mode, eps=2.0, rate_source="parameter", omega_z=1.5, duration=1.5,
-        initial_state=START[mode], control_amplitude=A, control_bandwidth=30.0,
-    )  # fmt: skip
-    base.update(kw)
-    return SimConfig(**base)  # type: ignore[arg-type]
-
-
-def _run(cfg: SimConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    core = SimCore(config=cfg)
-    t, state, loop = [], [], []
-    while (b := core.next_block()) is not None:
-        assert b.loop is not None
-        t.append(b.t)
-        state.append(b.state)
-        loop.append(b.loop)
-    return np.concatenate(t), np.vstack(state), np.vstack(loop)
+def _run(cfg: SimConfig) -> tuple[np.ndarray, ...]:
+    return run_blocks(SimCore(config=cfg), "t", "state", "loop")
 
 
 def _estimate(cfg: SimConfig, **kw: object) -> tuple[Estimates, EstimatorCore]:

@@ -15,39 +15,26 @@ from typing import Any
 
 import numpy as np
 import pytest
+from _closed_loop_sim import A, run_blocks, sim_config
 
 from vibrogyro_ros.core.config import SimConfig
 from vibrogyro_ros.core.control import batch, kernel
 from vibrogyro_ros.core.gaussian import NormalStream, standard_normal
 from vibrogyro_ros.core.sim_stream import SimCore
 
-A = 1e-6
-START = {"ftr": (0.0, A, 0.0, 0.0), "whole_angle": (A, 0.0, 0.0, 0.0)}
-
 pytestmark = pytest.mark.skipif(not kernel.available(), reason="needs numba")
 
 
 def _config(mode: str, **kw: Any) -> SimConfig:
-    base: dict[str, Any] = dict(
-        mode=mode, eps=2.0, rate_source="parameter", omega_z=1.5, duration=1.0,
-        initial_state=START[mode], control_amplitude=A, control_bandwidth=30.0,
-        thermal_noise=True, noise_seed=7,
-    )  # fmt: skip
-    base.update(kw)
-    return SimConfig(**base)
+    return sim_config(mode, **{"duration": 1.0, "thermal_noise": True, "noise_seed": 7, **kw})
 
 
-def _run(cfg: SimConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _run(cfg: SimConfig) -> tuple[np.ndarray, ...]:
     """States, forces, loop rows and the thermal stream's next draws after the run."""
     core = SimCore(config=cfg)
-    st, fo, lp = [], [], []
-    while (b := core.next_block()) is not None:
-        assert b.loop is not None
-        st.append(b.state)
-        fo.append(b.force)
-        lp.append(b.loop)
+    st, fo, lp = run_blocks(core, "state", "force", "loop")
     after = core._sources().thermal.normal(16).copy()
-    return np.vstack(st), np.vstack(fo), np.vstack(lp), after
+    return st, fo, lp, after
 
 
 def _counting(monkeypatch: pytest.MonkeyPatch) -> list[int]:
