@@ -9,7 +9,11 @@ from __future__ import annotations
 import os
 import random
 import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PROFILE = ROOT / "vibrogyro_ros" / "config" / "fastdds_localhost.xml"
@@ -22,6 +26,18 @@ os.environ["ROS_DOMAIN_ID"] = os.environ.get(
     "VIBROGYRO_TEST_DOMAIN", str(random.SystemRandom().randint(1, 100))
 )
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+
+
+@pytest.fixture
+def ctx() -> Iterator[Any]:
+    """An rclpy Context of the test's own, initialised and shut down around it."""
+    import rclpy
+    from rclpy.context import Context
+
+    c = Context()
+    rclpy.init(context=c, args=[])
+    yield c
+    c.try_shutdown()
 
 
 def pytest_sessionfinish() -> None:

@@ -101,14 +101,6 @@ def rogue() -> Iterator[Callable[[Callable[[Rogue], bool]], Rogue]]:
         r.close()
 
 
-@pytest.fixture
-def ctx() -> Iterator[Context]:
-    c = Context()
-    rclpy.init(context=c, args=[])
-    yield c
-    c.try_shutdown()
-
-
 # -- finding 1: a rogue knot far ahead hijacks the profile ------------------------------------
 def test_a_rogue_knot_far_ahead_is_refused_counted_and_fails_the_run(rogue: Any) -> None:
     # Once the run is under way, a second participant publishes one knot 5e5 s ahead

@@ -10,7 +10,7 @@ import array
 import itertools
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -42,14 +42,6 @@ OUTPUT_QOS = qos_profile(ct.OUTPUT)
 LATCHED_QOS = qos_profile(ct.LATCHED)
 
 pytestmark = pytest.mark.timeout(120)
-
-
-@pytest.fixture
-def ctx() -> Iterator[Context]:
-    c = Context()
-    rclpy.init(context=c, args=[])
-    yield c
-    c.try_shutdown()
 
 
 def _spin_until(

@@ -14,10 +14,9 @@ The pure rules (backlog per topic, the slowest recorder) are in test_recorder_fl
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -37,14 +36,6 @@ DT = 1.0 / 3200.0  # the default resonator: ωn = 2π·100, 32 samples per perio
 LEAD = 4 * BATCH * DT
 #: Wall seconds a held simulation is watched for not moving (a negative needs some time).
 HOLD_S = 1.0
-
-
-@pytest.fixture
-def ctx() -> Iterator[Context]:
-    c = Context()
-    rclpy.init(context=c, args=[])
-    yield c
-    c.try_shutdown()
 
 
 def _spin_until(ex: SingleThreadedExecutor, pred: Callable[[], bool], timeout: float) -> bool:
